@@ -1,0 +1,210 @@
+"""The one YAML loader: read, validate with pydantic, write atomically, update in place.
+
+Every file the project reads (tracks, vehicles, calibrations) goes through
+:func:`load_model`. A validation failure becomes an :class:`InputError` whose
+message is one line naming the file, the field path and what was wrong, e.g.
+``tracks/x.yaml: centerline[12].w_left: must be > 0, got -1.0``.
+
+Files are parsed with ruamel.yaml in round-trip mode so that :func:`update_yaml`
+can change a few keys and keep the comments people wrote by hand.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ValidationError
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+
+from av4ev_cli.errors import InputError
+
+M = TypeVar("M", bound=BaseModel)
+
+MAX_FILE_BYTES = 64 * 1024 * 1024  # refuse absurdly large config files
+
+
+def _yaml() -> YAML:
+    y = YAML(typ="rt")
+    y.preserve_quotes = True
+    y.width = 4096
+    return y
+
+
+def read_yaml(path: Path) -> Any:
+    """Parse a YAML file (round-trip types). Raises InputError on any problem."""
+    where = str(path)
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise InputError("file not found", where) from None
+    except OSError as exc:
+        raise InputError(f"cannot read file: {exc.strerror}", where) from None
+    if path.is_dir():
+        raise InputError("is a folder, expected a YAML file", where)
+    if size > MAX_FILE_BYTES:
+        raise InputError(f"file is {size} bytes, larger than the {MAX_FILE_BYTES} allowed", where)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read file: {exc.strerror}", where) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte {exc.start}), expected a YAML file", where) from None
+    if "\x00" in text:
+        raise InputError("binary data (NUL byte), expected a YAML file", where)
+    try:
+        data = _yaml().load(text)
+    except YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise InputError(f"invalid YAML: {line}{problem}", where) from None
+    except (RecursionError, ValueError, TypeError) as exc:
+        raise InputError(f"invalid YAML: {exc}", where) from None
+    if data is None:
+        raise InputError("file is empty, expected a YAML mapping", where)
+    return data
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def _fmt_value(value: Any) -> str:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    text = repr(value) if isinstance(value, str) else str(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    """One line ``field.path: what was wrong`` for the first error of a ValidationError."""
+    err = exc.errors(include_url=False)[0]
+    loc = _loc(tuple(err.get("loc", ())))
+    kind = err.get("type", "")
+    ctx = err.get("ctx") or {}
+    got = err.get("input")
+    if kind == "missing":
+        msg = "required field is missing"
+    elif kind == "extra_forbidden":
+        msg = "unknown field (check the spelling; see docs/files.md)"
+    elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
+        bound = next(iter(ctx.values()), "?")
+        msg = f"must be {op} {bound}, got {_fmt_value(got)}"
+    elif kind == "finite_number":
+        msg = f"must be a finite number, got {_fmt_value(got)}"
+    elif kind in ("float_parsing", "float_type", "int_parsing", "int_type", "int_from_float"):
+        msg = f"must be a number, got {_fmt_value(got)}"
+    elif kind in ("list_type", "tuple_type"):
+        msg = f"must be a list, got {type(got).__name__}"
+    elif kind in ("model_type", "model_attributes_type", "dict_type"):
+        msg = f"must be a mapping, got {type(got).__name__}"
+    elif kind in ("string_type",):
+        msg = f"must be text, got {_fmt_value(got)}"
+    elif kind in ("bool_type", "bool_parsing"):
+        msg = f"must be true or false, got {_fmt_value(got)}"
+    elif kind == "literal_error":
+        msg = f"must be one of {ctx.get('expected', '?')}, got {_fmt_value(got)}"
+    elif kind in ("too_short", "too_long"):
+        msg = err.get("msg", kind).replace("List should", "must").replace("Tuple should", "must")
+        msg = msg[0].lower() + msg[1:]
+    elif kind == "value_error":
+        msg = str(ctx.get("error", err.get("msg", "")))
+    else:
+        msg = err.get("msg", kind)
+        msg = msg[0].lower() + msg[1:] if msg else kind
+    return f"{loc}: {msg}" if err.get("loc") else msg
+
+
+def validate(model: type[M], data: Any, where: str) -> M:
+    """Validate plain data against a pydantic model; InputError on failure."""
+    try:
+        return model.model_validate(to_plain(data))
+    except ValidationError as exc:
+        raise InputError(format_validation_error(exc), where) from None
+    except RecursionError:
+        raise InputError("structure nested too deeply", where) from None
+
+
+def load_model(model: type[M], path: Path) -> M:
+    """Read ``path`` as YAML and validate it against ``model``."""
+    return validate(model, read_yaml(path), str(path))
+
+
+def to_plain(data: Any) -> Any:
+    """Round-trip ruamel types to plain dict/list/float/str (recursively)."""
+    if isinstance(data, dict):
+        return {str(k): to_plain(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [to_plain(v) for v in data]
+    if isinstance(data, bool) or data is None:
+        return data
+    if isinstance(data, int):
+        return int(data)
+    if isinstance(data, float):
+        return float(data)
+    if isinstance(data, str):
+        return str(data)
+    return data
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same folder and a rename.
+
+    The file is never seen half-written; the data is fsynced before the rename.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    try:
+        dfd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass
+
+
+def dump_yaml(data: Any) -> str:
+    """Serialise data (plain or round-trip) to YAML text."""
+    buf = io.StringIO()
+    _yaml().dump(data, buf)
+    return buf.getvalue()
+
+
+def update_yaml(path: Path, updates: dict[str, Any]) -> None:
+    """Set top-level keys of an existing YAML file, keeping comments and everything else."""
+    data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise InputError("top level must be a mapping", str(path))
+    for key, value in updates.items():
+        data[key] = value
+    atomic_write_text(path, dump_yaml(data))

@@ -1,0 +1,139 @@
+"""WGS84 <-> local metric frame, and heading conventions.
+
+Local frame: ENU about an origin, x east, y north, z up, metres.
+Yaw: radians, counter-clockwise from east (+x). The TUM trajectory format's
+``psi`` is measured from north (+y), counter-clockwise: ``psi = yaw - pi/2``.
+
+Two projections:
+
+* ``enu`` (default): geodetic to ENU on the WGS84 ellipsoid, via pymap3d.
+* ``equirectangular``: the AV4EV paper's method, kept for compatibility with the
+  original ROS 2 stack: ``x = r*cos(lat0)*(lon - lon0)``, ``y = r*(lat - lat0)``,
+  ``r = 6371 km``. The paper writes ``x = r*cos(lat)*lon`` with each point's own
+  latitude and the origin left implicit; measured from the reference point with
+  ``cos(lat0)`` as here is the form that round-trips exactly.
+
+All functions are vectorised over numpy arrays (or take scalars).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pymap3d
+
+from av4ev_cli.errors import InputError
+
+EARTH_RADIUS_M = 6_371_000.0  # mean Earth radius used by the paper's projection
+Projection = Literal["enu", "equirectangular"]
+PROJECTIONS: tuple[str, ...] = ("enu", "equirectangular")
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Reference point of a local frame: WGS84 latitude/longitude in degrees, altitude in metres."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+
+def parse_origin(text: str, where: str = "--origin") -> Origin:
+    """Parse ``LAT,LON[,ALT]`` (degrees, metres). InputError if malformed."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) not in (2, 3):
+        raise InputError(f"expected LAT,LON[,ALT] in degrees and metres, got {text!r}", where)
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise InputError(f"expected numbers LAT,LON[,ALT], got {text!r}", where) from None
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(f"expected finite numbers, got {text!r}", where)
+    lat, lon = vals[0], vals[1]
+    if not -90.0 <= lat <= 90.0:
+        raise InputError(f"latitude must be within [-90, 90] degrees, got {lat}", where)
+    if not -180.0 <= lon <= 180.0:
+        raise InputError(f"longitude must be within [-180, 180] degrees, got {lon}", where)
+    return Origin(lat, lon, vals[2] if len(vals) == 3 else 0.0)
+
+
+def parse_xy(text: str, where: str) -> tuple[float, float]:
+    """Parse ``X,Y`` in metres. InputError if malformed."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise InputError(f"expected X,Y in metres, got {text!r}", where) from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"expected finite numbers, got {text!r}", where)
+    return x, y
+
+
+def _check_projection(projection: str) -> None:
+    if projection not in PROJECTIONS:
+        raise InputError(f"unknown projection {projection!r}, expected one of {', '.join(PROJECTIONS)}")
+
+
+def geodetic_to_local(
+    lat_deg: np.ndarray | float,
+    lon_deg: np.ndarray | float,
+    alt_m: np.ndarray | float,
+    origin: Origin,
+    projection: Projection = "enu",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """WGS84 (deg, deg, m) to local (x east, y north, z up) metres about ``origin``."""
+    _check_projection(projection)
+    lat = np.asarray(lat_deg, dtype=float)
+    lon = np.asarray(lon_deg, dtype=float)
+    alt = np.asarray(alt_m, dtype=float)
+    if projection == "enu":
+        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        return np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)
+    lat0 = math.radians(origin.lat_deg)
+    dlon = np.radians(lon - origin.lon_deg)
+    dlon = (dlon + np.pi) % (2 * np.pi) - np.pi  # across the antimeridian
+    x = EARTH_RADIUS_M * math.cos(lat0) * dlon
+    y = EARTH_RADIUS_M * np.radians(lat - origin.lat_deg)
+    return x, y, alt - origin.alt_m
+
+
+def local_to_geodetic(
+    x_m: np.ndarray | float,
+    y_m: np.ndarray | float,
+    z_m: np.ndarray | float,
+    origin: Origin,
+    projection: Projection = "enu",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local (x east, y north, z up) metres about ``origin`` to WGS84 (deg, deg, m)."""
+    _check_projection(projection)
+    x = np.asarray(x_m, dtype=float)
+    y = np.asarray(y_m, dtype=float)
+    z = np.asarray(z_m, dtype=float)
+    if projection == "enu":
+        lat, lon, alt = pymap3d.enu2geodetic(x, y, z, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
+    lat0 = math.radians(origin.lat_deg)
+    lat = origin.lat_deg + np.degrees(y / EARTH_RADIUS_M)
+    lon = origin.lon_deg + np.degrees(x / (EARTH_RADIUS_M * math.cos(lat0)))
+    lon = (lon + 180.0) % 360.0 - 180.0
+    return lat, lon, z + origin.alt_m
+
+
+def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(angle_rad, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def yaw_to_tum_psi(yaw_rad: np.ndarray | float) -> np.ndarray:
+    """Yaw (CCW from east) to TUM ``psi`` (CCW from north), wrapped to [-pi, pi)."""
+    return wrap_angle(np.asarray(yaw_rad, dtype=float) - np.pi / 2)
+
+
+def tum_psi_to_yaw(psi_rad: np.ndarray | float) -> np.ndarray:
+    """TUM ``psi`` (CCW from north) to yaw (CCW from east), wrapped to [-pi, pi)."""
+    return wrap_angle(np.asarray(psi_rad, dtype=float) + np.pi / 2)

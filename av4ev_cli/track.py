@@ -1,0 +1,348 @@
+"""The one track model: centre line with widths, optional boundaries and race line.
+
+Frame: local ENU metres, x east, y north. Point order is the driving direction;
+the first centre-line point is the start/finish line. ``w_right_m``/``w_left_m``
+are the distances from the centre line to the right/left edge, measured along
+the centre line's normal (left normal = tangent rotated +90 degrees).
+
+The YAML file format is documented in ``docs/files.md``; :func:`load_track`
+validates it and :func:`save_track` writes it atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from av4ev_cli.config import atomic_write_text, load_model, read_yaml, update_yaml
+from av4ev_cli.errors import InputError
+from av4ev_cli.geo import Origin
+
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
+DUPLICATE_TOL_M = 1e-6  # consecutive points closer than this are duplicates
+FILE_HEADER = "# AV4EV track file, see docs/files.md. Local metres: x east, y north.\n"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class OriginModel(_Strict):
+    lat: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-90, le=90)]
+    lon: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-180, le=180)]
+    alt: Finite = 0.0
+
+
+class CenterPoint(_Strict):
+    x: Finite
+    y: Finite
+    w_right: Positive
+    w_left: Positive
+
+
+class RacePoint(_Strict):
+    x: Finite
+    y: Finite
+    v: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
+
+
+class TrackFile(_Strict):
+    """Schema of a track YAML file."""
+
+    name: Annotated[str, Field(min_length=1, strict=True)]
+    closed: Annotated[bool, Field(strict=True)]
+    source: Annotated[str, Field(strict=True)] = ""
+    license: Annotated[str, Field(strict=True)] | None = None
+    origin: OriginModel | None = None
+    projection: Literal["enu", "equirectangular"] = "enu"
+    centerline: list[CenterPoint]
+    left: list[tuple[Finite, Finite]] | None = None
+    right: list[tuple[Finite, Finite]] | None = None
+    raceline: list[RacePoint] | None = None
+
+
+@dataclass(frozen=True)
+class Track:
+    """A track in the local frame (metres). Arrays are read-only by convention."""
+
+    name: str
+    xy_m: np.ndarray  # (N, 2) centre line, driving order
+    w_right_m: np.ndarray  # (N,)
+    w_left_m: np.ndarray  # (N,)
+    closed: bool
+    origin: Origin | None = None
+    projection: str = "enu"
+    source: str = ""
+    license: str | None = None
+    left_m: np.ndarray | None = None  # (L, 2) measured left boundary
+    right_m: np.ndarray | None = None  # (R, 2) measured right boundary
+    raceline: np.ndarray | None = None  # (M, 3) x_m, y_m, v_mps
+    path: Path | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        check_polyline(self.xy_m, self.closed, "centerline", self.path)
+
+    # --- geometry -------------------------------------------------------
+    @property
+    def n_points(self) -> int:
+        return int(len(self.xy_m))
+
+    @property
+    def segment_lengths_m(self) -> np.ndarray:
+        """Length of each segment; for a closed track the last one closes the loop (N values)."""
+        pts = np.vstack([self.xy_m, self.xy_m[:1]]) if self.closed else self.xy_m
+        return np.hypot(*np.diff(pts, axis=0).T)
+
+    @property
+    def s_m(self) -> np.ndarray:
+        """Arc length at each centre-line point, starting at 0 (N values)."""
+        seg = self.segment_lengths_m
+        return np.concatenate([[0.0], np.cumsum(seg[: self.n_points - 1])])
+
+    @property
+    def length_m(self) -> float:
+        """Centre-line length, including the closing segment of a closed track."""
+        return float(self.segment_lengths_m.sum())
+
+    @property
+    def tangents(self) -> np.ndarray:
+        """Unit tangents (N, 2), central differences (periodic when closed)."""
+        return unit_tangents(self.xy_m, self.closed)
+
+    @property
+    def normals_left(self) -> np.ndarray:
+        """Unit normals pointing to the left of the driving direction (N, 2)."""
+        t = self.tangents
+        return np.column_stack([-t[:, 1], t[:, 0]])
+
+    @property
+    def left_edge_m(self) -> np.ndarray:
+        """Left edge from the widths (N, 2)."""
+        return self.xy_m + self.normals_left * self.w_left_m[:, None]
+
+    @property
+    def right_edge_m(self) -> np.ndarray:
+        """Right edge from the widths (N, 2)."""
+        return self.xy_m - self.normals_left * self.w_right_m[:, None]
+
+    @property
+    def width_m(self) -> np.ndarray:
+        """Total width, left plus right (N,)."""
+        return self.w_left_m + self.w_right_m
+
+    def require_origin(self, purpose: str) -> Origin:
+        """The origin, or an InputError saying ``purpose`` needs one."""
+        if self.origin is None:
+            where = str(self.path) if self.path else self.name
+            raise InputError(
+                f"track has no origin (lat/lon), which {purpose} needs; "
+                "add 'origin: {lat: .., lon: .., alt: ..}' or import it with --origin",
+                where,
+            )
+        return self.origin
+
+    # --- transforms -----------------------------------------------------
+    def reversed(self) -> Track:
+        """The same track driven the other way (left and right swap)."""
+        rl = self.raceline[::-1].copy() if self.raceline is not None else None
+        xy = self.xy_m[::-1].copy()
+        wr, wl = self.w_left_m[::-1].copy(), self.w_right_m[::-1].copy()
+        if self.closed:  # keep the same start/finish point first
+            xy, wr, wl = np.roll(xy, 1, axis=0), np.roll(wr, 1), np.roll(wl, 1)
+        return replace(
+            self,
+            xy_m=xy,
+            w_right_m=wr,
+            w_left_m=wl,
+            left_m=None if self.right_m is None else self.right_m[::-1].copy(),
+            right_m=None if self.left_m is None else self.left_m[::-1].copy(),
+            raceline=rl,
+        )
+
+    def with_start_near(self, x_m: float, y_m: float) -> Track:
+        """Closed track rotated so the centre-line point nearest (x, y) comes first."""
+        if not self.closed:
+            raise InputError("--start needs a closed track; an open track starts at its first point")
+        i = int(np.argmin(np.hypot(self.xy_m[:, 0] - x_m, self.xy_m[:, 1] - y_m)))
+        return replace(
+            self,
+            xy_m=np.roll(self.xy_m, -i, axis=0),
+            w_right_m=np.roll(self.w_right_m, -i),
+            w_left_m=np.roll(self.w_left_m, -i),
+        )
+
+
+def unit_tangents(xy: np.ndarray, closed: bool) -> np.ndarray:
+    """Unit tangents of a polyline by central differences (one-sided at open ends)."""
+    if closed:
+        d = np.roll(xy, -1, axis=0) - np.roll(xy, 1, axis=0)
+    else:
+        d = np.gradient(xy, axis=0)
+    n = np.hypot(d[:, 0], d[:, 1])
+    n[n == 0] = 1.0
+    return d / n[:, None]
+
+
+def check_polyline(xy: np.ndarray, closed: bool, what: str, path: Path | None = None) -> None:
+    """Raise InputError for fewer than 3 points, non-finite or duplicate consecutive points."""
+    where = str(path) if path else None
+    xy = np.asarray(xy)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise InputError(f"{what}: expected N x 2 coordinates, got shape {xy.shape}", where)
+    if len(xy) < 3:
+        raise InputError(f"{what}: needs at least 3 points, got {len(xy)}", where)
+    bad = np.flatnonzero(~np.isfinite(xy).all(axis=1))
+    if bad.size:
+        raise InputError(f"{what}[{bad[0]}]: coordinates must be finite numbers", where)
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    dup = np.flatnonzero(seg < DUPLICATE_TOL_M)
+    if dup.size:
+        i = int(dup[0]) + 1
+        raise InputError(f"{what}[{i}]: duplicate of point {i - 1} (consecutive points must differ)", where)
+    if closed and math.hypot(*(xy[-1] - xy[0])) < DUPLICATE_TOL_M:
+        raise InputError(f"{what}[{len(xy) - 1}]: duplicate of point 0", where)
+
+
+def _drop_closing_repeat(xy: np.ndarray, closed: bool) -> slice:
+    if closed and len(xy) > 1 and math.hypot(*(xy[-1] - xy[0])) < DUPLICATE_TOL_M:
+        return slice(0, len(xy) - 1)
+    return slice(0, len(xy))
+
+
+def track_from_file(model: TrackFile, path: Path | None = None) -> Track:
+    """Build a Track from a validated TrackFile (drops a closed loop's repeated last point)."""
+    c = np.array([[p.x, p.y, p.w_right, p.w_left] for p in model.centerline], dtype=float).reshape(-1, 4)
+    keep = _drop_closing_repeat(c[:, :2], model.closed)
+    c = c[keep]
+    origin = None
+    if model.origin is not None:
+        origin = Origin(model.origin.lat, model.origin.lon, model.origin.alt)
+
+    def poly(points: list[tuple[float, float]] | None, what: str) -> np.ndarray | None:
+        if points is None:
+            return None
+        a = np.array(points, dtype=float).reshape(-1, 2)
+        a = a[_drop_closing_repeat(a, model.closed)]
+        check_polyline(a, model.closed, what, path)
+        return a
+
+    rl = None
+    if model.raceline is not None:
+        rl = np.array([[p.x, p.y, p.v] for p in model.raceline], dtype=float).reshape(-1, 3)
+        rl = rl[_drop_closing_repeat(rl[:, :2], model.closed)]
+        check_polyline(rl[:, :2], model.closed, "raceline", path)
+    return Track(
+        name=model.name,
+        xy_m=c[:, :2].copy(),
+        w_right_m=c[:, 2].copy(),
+        w_left_m=c[:, 3].copy(),
+        closed=model.closed,
+        origin=origin,
+        projection=model.projection,
+        source=model.source,
+        license=model.license,
+        left_m=poly(model.left, "left"),
+        right_m=poly(model.right, "right"),
+        raceline=rl,
+        path=path,
+    )
+
+
+def load_track(path: Path) -> Track:
+    """Load and validate a track YAML file. InputError (one line) on any problem."""
+    path = Path(path)
+    return track_from_file(load_model(TrackFile, path), path)
+
+
+def _num(v: float) -> str:
+    r = round(float(v), 4)
+    return repr(0.0 if r == 0 else r)
+
+
+def _raceline_rows(raceline: np.ndarray) -> list[str]:
+    return [f"  - {{x: {_num(x)}, y: {_num(y)}, v: {_num(v)}}}" for x, y, v in raceline]
+
+
+def track_to_yaml(track: Track) -> str:
+    """YAML text of a track (coordinates rounded to 0.1 mm)."""
+    q = json.dumps  # a JSON string is a valid double-quoted YAML scalar
+    lines = [FILE_HEADER.rstrip("\n"), f"name: {q(track.name)}", f"closed: {'true' if track.closed else 'false'}"]
+    lines.append(f"source: {q(track.source)}")
+    if track.license:
+        lines.append(f"license: {q(track.license)}")
+    if track.origin is not None:
+        o = track.origin
+        lines.append(f"origin: {{lat: {o.lat_deg!r}, lon: {o.lon_deg!r}, alt: {_num(o.alt_m)}}}")
+    lines.append(f"projection: {track.projection}")
+    lines.append("# Centre line in driving order; the first point is the start/finish line.")
+    lines.append("# w_right / w_left: metres from the centre line to the right / left edge.")
+    lines.append("centerline:")
+    for (x, y), wr, wl in zip(track.xy_m, track.w_right_m, track.w_left_m):
+        lines.append(f"  - {{x: {_num(x)}, y: {_num(y)}, w_right: {_num(wr)}, w_left: {_num(wl)}}}")
+    for key, poly in (("left", track.left_m), ("right", track.right_m)):
+        if poly is not None:
+            lines.append(f"{key}:  # measured {key} boundary, [x, y] metres")
+            lines.extend(f"  - [{_num(x)}, {_num(y)}]" for x, y in poly)
+    if track.raceline is not None:
+        lines.append("raceline:  # x, y in metres, v in m/s")
+        lines.extend(_raceline_rows(track.raceline))
+    return "\n".join(lines) + "\n"
+
+
+def save_track(track: Track, path: Path) -> None:
+    """Write a track YAML file atomically."""
+    atomic_write_text(Path(path), track_to_yaml(track))
+
+
+def write_raceline(path: Path, raceline_xyv: np.ndarray) -> None:
+    """Store a race line (M x 3: x_m, y_m, v_mps) in an existing track file, keeping all else.
+
+    Comments and the order of the other keys are kept (ruamel round trip).
+    """
+    from ruamel.yaml.comments import CommentedMap, CommentedSeq
+
+    rl = np.asarray(raceline_xyv, dtype=float)
+    if rl.ndim != 2 or rl.shape[1] != 3 or not np.isfinite(rl).all():
+        raise InputError("race line must be finite M x 3 (x, y, v)")
+    seq = CommentedSeq()
+    for x, y, v in rl:
+        m = CommentedMap([("x", round(float(x), 4)), ("y", round(float(y), 4)), ("v", round(float(v), 4))])
+        m.fa.set_flow_style()
+        seq.append(m)
+    read_yaml(Path(path))  # fail early and clearly if the file went bad
+    update_yaml(Path(path), {"raceline": seq})
+
+
+def as_plain_summary(track: Track) -> dict[str, Any]:
+    """The summary ``av4ev track show --json`` prints (units in key names)."""
+    seg = track.segment_lengths_m
+    out: dict[str, Any] = {
+        "name": track.name,
+        "length_m": round(track.length_m, 3),
+        "n_points": track.n_points,
+        "closed": track.closed,
+        "spacing_mean_m": round(float(seg.mean()), 3),
+        "spacing_min_m": round(float(seg.min()), 3),
+        "spacing_max_m": round(float(seg.max()), 3),
+        "min_width_m": round(float(track.width_m.min()), 3),
+        "max_width_m": round(float(track.width_m.max()), 3),
+        "has_origin": track.origin is not None,
+        "origin": None,
+        "projection": track.projection,
+        "has_boundaries": track.left_m is not None and track.right_m is not None,
+        "has_raceline": track.raceline is not None,
+        "source": track.source,
+        "license": track.license,
+        "path": str(track.path) if track.path else None,
+    }
+    if track.origin is not None:
+        o = track.origin
+        out["origin"] = {"lat": o.lat_deg, "lon": o.lon_deg, "alt": o.alt_m}
+    return out

@@ -1,0 +1,516 @@
+"""Build tracks from the formats teams already have.
+
+* TUM racetrack-database CSV: ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` (closed loops).
+* Two boundary surveys (left and right edge), lat/lon or local x/y CSV: the
+  centre line is found midway between them, resampled evenly, and both widths
+  are measured along its normals.
+* AV4EV waypoint CSV ``x,y[,v]`` (no header) with a constant half width.
+
+Every function returns ``(track, warnings)``; warnings are plain sentences for
+the CLI to show. Frames: local ENU metres, x east, y north.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.ndimage import median_filter
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.geo import Origin, geodetic_to_local
+from av4ev_cli.track import DUPLICATE_TOL_M, Track
+
+MAX_CSV_BYTES = 256 * 1024 * 1024
+GAP_WARN_M = 10.0  # survey gaps longer than this are reported
+LAT_NAMES = ("latitude", "lat", "lat_deg")
+LON_NAMES = ("longitude", "lon", "lng", "long", "lon_deg")
+ALT_NAMES = ("ellipsoidal height", "alt", "altitude", "alt_m", "height", "elevation")
+X_NAMES = ("x", "x_m", "east", "e")
+Y_NAMES = ("y", "y_m", "north", "n")
+STATUS_NAMES = ("solution status", "status", "fix", "solution")
+
+
+# --- CSV reading -------------------------------------------------------------
+def _read_text(path: Path) -> str:
+    where = str(path)
+    try:
+        size = path.stat().st_size
+        if path.is_dir():
+            raise InputError("is a folder, expected a CSV file", where)
+        if size > MAX_CSV_BYTES:
+            raise InputError(f"file is {size} bytes, larger than the {MAX_CSV_BYTES} allowed", where)
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError("file not found", where) from None
+    except OSError as exc:
+        raise InputError(f"cannot read file: {exc.strerror}", where) from None
+    if b"\x00" in raw:
+        raise InputError("binary data (NUL byte), expected a CSV text file", where)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte {exc.start}), expected a CSV file", where) from None
+
+
+def _to_float(cell: str, where: str, column: str) -> float:
+    try:
+        v = float(cell)
+    except ValueError:
+        raise InputError(f"column {column}: expected a number, got {cell.strip()[:30]!r}", where) from None
+    if not math.isfinite(v):
+        raise InputError(f"column {column}: expected a finite number, got {cell.strip()}", where)
+    return v
+
+
+def read_numeric_rows(path: Path, n_min: int, n_max: int, what: str) -> np.ndarray:
+    """Rows of a headerless numeric CSV (``#`` comments skipped), n_min..n_max columns."""
+    text = _read_text(path)
+    rows: list[list[float]] = []
+    for lineno, line in enumerate(io.StringIO(text), start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        cells = [c for c in line.replace(";", ",").split(",")]
+        cells = [c.strip() for c in cells]
+        if cells and cells[-1] == "":
+            cells = cells[:-1]
+        where = f"{path}:{lineno}"
+        if not n_min <= len(cells) <= n_max:
+            cols = f"{n_min}" if n_min == n_max else f"{n_min} to {n_max}"
+            raise InputError(f"expected {cols} columns ({what}), got {len(cells)}", where)
+        rows.append([_to_float(c, where, str(i + 1)) for i, c in enumerate(cells)])
+    if not rows:
+        raise InputError(f"no data rows, expected {what}", str(path))
+    width = max(len(r) for r in rows)
+    return np.array([r + [math.nan] * (width - len(r)) for r in rows], dtype=float)
+
+
+@dataclass
+class Survey:
+    """One boundary survey: points in file order, either geodetic or local."""
+
+    lat_deg: np.ndarray | None
+    lon_deg: np.ndarray | None
+    alt_m: np.ndarray | None
+    xy_m: np.ndarray | None
+    dropped_rows: list[int]  # 1-based data rows dropped for their solution status
+
+
+def _find(header: list[str], names: tuple[str, ...]) -> int | None:
+    low = [h.strip().lower() for h in header]
+    for n in names:
+        if n in low:
+            return low.index(n)
+    return None
+
+
+def read_survey(path: Path) -> Survey:
+    """Read a boundary survey CSV: lat/lon columns (header), x/y columns, or two bare numbers."""
+    text = _read_text(path)
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise InputError("no data rows, expected a boundary survey (latitude/longitude or x,y)", str(path))
+    first = next(csv.reader([lines[0]]))
+    try:
+        [float(c) for c in first if c.strip()]
+        has_header = False
+    except ValueError:
+        has_header = True
+    if not has_header:
+        rows = read_numeric_rows(path, 2, 3, "x,y in metres")
+        return Survey(None, None, None, rows[:, :2], [])
+    reader = csv.reader(lines)
+    header = next(reader)
+    ilat, ilon = _find(header, LAT_NAMES), _find(header, LON_NAMES)
+    ix, iy = _find(header, X_NAMES), _find(header, Y_NAMES)
+    ialt, istat = _find(header, ALT_NAMES), _find(header, STATUS_NAMES)
+    geodetic = ilat is not None and ilon is not None
+    if not geodetic and (ix is None or iy is None):
+        raise InputError(
+            f"header {','.join(h.strip() for h in header)[:80]!r} has no Latitude/Longitude or x/y columns",
+            f"{path}:1",
+        )
+    a_col, b_col = (ilat, ilon) if geodetic else (ix, iy)
+    vals, alts, status = [], [], []
+    for k, row in enumerate(reader, start=2):
+        where = f"{path}:{k}"
+        if max(a_col, b_col) >= len(row):
+            raise InputError(f"row has {len(row)} columns, header has {len(header)}", where)
+        vals.append((_to_float(row[a_col], where, header[a_col].strip()), _to_float(row[b_col], where, header[b_col].strip())))
+        alts.append(_to_float(row[ialt], where, header[ialt].strip()) if ialt is not None and ialt < len(row) and row[ialt].strip() else 0.0)
+        status.append(row[istat].strip().upper() if istat is not None and istat < len(row) else "")
+    if not vals:
+        raise InputError("no data rows after the header", str(path))
+    a = np.array(vals)
+    keep = np.ones(len(a), bool)
+    dropped: list[int] = []
+    if istat is not None and "FIX" in status:
+        keep = np.array([s == "FIX" for s in status])
+        dropped = [i + 1 for i in np.flatnonzero(~keep)]
+    if geodetic:
+        lat, lon = a[:, 0], a[:, 1]
+        if (np.abs(lat) > 90).any() or (np.abs(lon) > 180).any():
+            bad = int(np.flatnonzero((np.abs(lat) > 90) | (np.abs(lon) > 180))[0])
+            raise InputError(f"latitude/longitude out of range: {lat[bad]}, {lon[bad]}", f"{path}:{bad + 2}")
+        return Survey(lat[keep], lon[keep], np.array(alts)[keep], None, dropped)
+    return Survey(None, None, None, a[keep], dropped)
+
+
+# --- geometry helpers --------------------------------------------------------
+def drop_consecutive_duplicates(xy: np.ndarray, closed: bool) -> tuple[np.ndarray, int]:
+    """Remove points closer than 1 mm to their predecessor (and a closed loop's repeated end)."""
+    if len(xy) == 0:
+        return xy, 0
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    keep = np.concatenate([[True], seg > 1e-3])
+    out = xy[keep]
+    if closed and len(out) > 1 and math.hypot(*(out[-1] - out[0])) <= 1e-3:
+        out = out[:-1]
+    return out, len(xy) - len(out)
+
+
+def signed_area(xy: np.ndarray) -> float:
+    """Shoelace area of a closed polygon; > 0 when counter-clockwise."""
+    x, y = xy[:, 0], xy[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def points_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd rule point-in-polygon, vectorised over points."""
+    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
+    x1, y1 = poly[:, 0][None, :], poly[:, 1][None, :]
+    x2, y2 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
+    crosses = (y1 > y) != (y2 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xint = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+    return (crosses & (x < xint)).sum(axis=1) % 2 == 1
+
+
+def resample_polyline(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
+    """Evenly spaced points along a polyline (linear), about ``step_m`` apart."""
+    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(int(round(s[-1] / step_m)), 3)
+    t = np.linspace(0.0, s[-1], n, endpoint=not closed)
+    return np.column_stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])])
+
+
+def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
+    """A smooth curve through survey points (centripetal cubic spline), sampled every ``step_m``.
+
+    Bridges the long gaps of a sparse survey with a curve rather than a chord.
+    """
+    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    chord = np.hypot(*np.diff(pts, axis=0).T)
+    u = np.concatenate([[0.0], np.cumsum(np.sqrt(chord))])
+    spline = CubicSpline(u, pts, bc_type="periodic" if closed else "natural", axis=0)
+    fine = spline(np.linspace(0.0, u[-1], max(20 * len(pts), 200)))
+    return resample_polyline(fine[:-1] if closed else fine, step_m, closed)
+
+
+def smooth_closed(xy: np.ndarray, window: int, closed: bool) -> np.ndarray:
+    """Moving average over ``window`` points (periodic if closed, shrinking at open ends)."""
+    if window < 2:
+        return xy
+    k = np.ones(window) / window
+    if closed:
+        pad = window
+        ext = np.vstack([xy[-pad:], xy, xy[:pad]])
+        out = np.column_stack([np.convolve(ext[:, i], k, mode="same") for i in range(2)])
+        return out[pad:-pad]
+    half = window // 2
+    out = xy.copy()
+    cs = np.vstack([np.zeros((1, 2)), np.cumsum(xy, axis=0)])
+    idx = np.arange(len(xy))
+    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, len(xy))
+    out = (cs[hi] - cs[lo]) / (hi - lo)[:, None]
+    out[0], out[-1] = xy[0], xy[-1]
+    return out
+
+
+def ray_distances(origins: np.ndarray, dirs: np.ndarray, poly: np.ndarray, closed: bool) -> np.ndarray:
+    """Distance along each ray (origin + t*dir, t > 0) to the nearest crossing of a polyline.
+
+    NaN where a ray misses. Vectorised in chunks over rays x segments.
+    """
+    a = poly
+    b = np.roll(poly, -1, axis=0) if closed else poly[1:]
+    a = a if closed else poly[:-1]
+    d = b - a
+    out = np.full(len(origins), np.nan)
+    chunk = max(1, 2_000_000 // max(len(a), 1))
+    for lo in range(0, len(origins), chunk):
+        p = origins[lo : lo + chunk, None, :]
+        n = dirs[lo : lo + chunk, None, :]
+        ap = a[None, :, :] - p
+        denom = n[..., 0] * d[None, :, 1] - n[..., 1] * d[None, :, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ap[..., 0] * d[None, :, 1] - ap[..., 1] * d[None, :, 0]) / denom
+            u = (ap[..., 0] * n[..., 1] - ap[..., 1] * n[..., 0]) / denom
+        ok = (np.abs(denom) > 1e-12) & (t > 1e-9) & (u >= 0) & (u <= 1)
+        t = np.where(ok, t, np.inf)
+        best = t.min(axis=1)
+        best[~np.isfinite(best)] = np.nan
+        out[lo : lo + chunk] = best
+    return out
+
+
+def polyline_distance(pts: np.ndarray, poly: np.ndarray, closed: bool) -> np.ndarray:
+    """Shortest distance from each point to a polyline (segments), vectorised in chunks."""
+    a = poly if closed else poly[:-1]
+    b = np.roll(poly, -1, axis=0) if closed else poly[1:]
+    d = b - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-18)
+    out = np.empty(len(pts))
+    chunk = max(1, 2_000_000 // max(len(a), 1))
+    for lo in range(0, len(pts), chunk):
+        p = pts[lo : lo + chunk, None, :]
+        u = np.clip(((p - a[None]) * d[None]).sum(axis=2) / dd[None], 0.0, 1.0)
+        q = a[None] + u[..., None] * d[None]
+        out[lo : lo + chunk] = np.sqrt(((p - q) ** 2).sum(axis=2)).min(axis=1)
+    return out
+
+
+def _gap_warning(label: str, xy: np.ndarray, closed: bool) -> str | None:
+    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    big = np.flatnonzero(seg > GAP_WARN_M)
+    if not big.size:
+        return None
+    i = int(big[np.argmax(seg[big])])
+    j = (i + 1) % len(xy)
+    return (
+        f"{label} survey has {big.size} gap(s) over {GAP_WARN_M:g} m between points, the largest "
+        f"{seg[i]:.1f} m between points {i + 1} and {j + 1}; the edge there is interpolated"
+    )
+
+
+# --- importers ---------------------------------------------------------------
+def import_tum_csv(path: Path, name: str | None = None) -> Track:
+    """A TUM racetrack-database CSV (``x_m,y_m,w_tr_right_m,w_tr_left_m``) as a closed track."""
+    rows = read_numeric_rows(path, 4, 4, "x_m,y_m,w_tr_right_m,w_tr_left_m")
+    bad = np.flatnonzero((rows[:, 2] <= 0) | (rows[:, 3] <= 0))
+    if bad.size:
+        raise InputError(f"row {bad[0] + 1}: widths must be > 0, got {rows[bad[0], 2]}, {rows[bad[0], 3]}", str(path))
+    keep = np.concatenate([[True], np.hypot(*np.diff(rows[:, :2], axis=0).T) > DUPLICATE_TOL_M])
+    rows = rows[keep]
+    if len(rows) > 1 and math.hypot(*(rows[-1, :2] - rows[0, :2])) <= DUPLICATE_TOL_M:
+        rows = rows[:-1]
+    if len(rows) < 3:
+        raise InputError(f"needs at least 3 distinct points, got {len(rows)}", str(path))
+    return Track(
+        name=name or path.stem,
+        xy_m=rows[:, :2].copy(),
+        w_right_m=rows[:, 2].copy(),
+        w_left_m=rows[:, 3].copy(),
+        closed=True,
+        source=f"TUM racetrack-database CSV {path.name}",
+        path=path,
+    )
+
+
+def import_waypoints(
+    path: Path,
+    half_width_m: float,
+    name: str | None = None,
+    origin: Origin | None = None,
+    closed: bool | None = None,
+) -> tuple[Track, list[str]]:
+    """An AV4EV waypoint CSV (``x,y[,v]``, no header) as a track of constant half width.
+
+    ``closed=None`` decides from the data: closed when the last point repeats the
+    first or lies within three median spacings of it. Speeds, when present, are
+    kept as the track's race line (the path the original stack drove).
+    """
+    if not (half_width_m > 0 and math.isfinite(half_width_m)):
+        raise InputError(f"must be > 0, got {half_width_m}", "--half-width")
+    rows = read_numeric_rows(path, 2, 3, "x,y[,v] in metres and m/s")
+    warnings: list[str] = []
+    xy = rows[:, :2]
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    gap = math.hypot(*(xy[-1] - xy[0]))
+    if closed is None:
+        closed = bool(len(xy) > 3 and gap <= 3 * max(float(np.median(seg)), 1e-6))
+    keep = np.concatenate([[True], seg > DUPLICATE_TOL_M])
+    if closed and len(xy) > 1 and gap <= DUPLICATE_TOL_M:
+        keep[-1] = False
+    if (~keep).sum() > (1 if closed and gap <= DUPLICATE_TOL_M else 0):
+        warnings.append(f"dropped {int((~keep).sum())} repeated waypoint(s)")
+    rows = rows[keep]
+    if len(rows) < 3:
+        raise InputError(f"needs at least 3 distinct waypoints, got {len(rows)}", str(path))
+    n = len(rows)
+    raceline = None
+    if rows.shape[1] == 3 and np.isfinite(rows[:, 2]).all():
+        if (rows[:, 2] < 0).any():
+            i = int(np.flatnonzero(rows[:, 2] < 0)[0])
+            raise InputError(f"row {i + 1}: speed v must be >= 0, got {rows[i, 2]}", str(path))
+        raceline = rows[:, :3].copy()
+    track = Track(
+        name=name or path.stem,
+        xy_m=rows[:, :2].copy(),
+        w_right_m=np.full(n, half_width_m),
+        w_left_m=np.full(n, half_width_m),
+        closed=closed,
+        origin=origin,
+        source=f"AV4EV waypoint CSV {path.name}, half width {half_width_m:g} m",
+        raceline=raceline,
+    )
+    return track, warnings
+
+
+def _survey_xy(s: Survey, origin: Origin, projection: str) -> np.ndarray:
+    if s.xy_m is not None:
+        return s.xy_m
+    x, y, _ = geodetic_to_local(s.lat_deg, s.lon_deg, s.alt_m, origin, projection)  # type: ignore[arg-type]
+    return np.column_stack([x, y])
+
+
+def import_boundaries(
+    left_path: Path,
+    right_path: Path,
+    origin: Origin | None = None,
+    projection: str = "enu",
+    spacing_m: float = 1.0,
+    name: str | None = None,
+    closed: bool | None = None,
+) -> tuple[Track, list[str]]:
+    """A track from two edge surveys: centre line midway, widths along its normals.
+
+    The file given as ``left`` is the kart's left edge, which fixes the driving
+    direction whatever order the points were surveyed in. Uneven spacing, opposite
+    point orders, long gaps and RTK-float points (dropped when a status column
+    says FIX elsewhere) are handled; the returned warnings say what was done.
+    """
+    if not (spacing_m > 0 and math.isfinite(spacing_m)):
+        raise InputError(f"must be > 0, got {spacing_m}", "--spacing")
+    warnings: list[str] = []
+    ls, rs = read_survey(left_path), read_survey(right_path)
+    for label, s, p in (("left", ls, left_path), ("right", rs, right_path)):
+        if s.dropped_rows:
+            warnings.append(f"{label} survey {p.name}: dropped {len(s.dropped_rows)} point(s) without an RTK FIX "
+                            f"(data rows {', '.join(map(str, s.dropped_rows[:5]))})")
+    geodetic = ls.xy_m is None
+    if geodetic != (rs.xy_m is None):
+        raise InputError("one survey is latitude/longitude and the other local x,y; use the same for both", str(right_path))
+    if geodetic and origin is None:
+        origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), float(ls.alt_m[0]))  # type: ignore[index]
+        warnings.append(f"no --origin given: using the first left survey point {origin.lat_deg:.8f},{origin.lon_deg:.8f}")
+    left = _survey_xy(ls, origin, projection) if geodetic else ls.xy_m  # type: ignore[arg-type]
+    right = _survey_xy(rs, origin, projection) if geodetic else rs.xy_m  # type: ignore[arg-type]
+    first_left = left[0].copy() if len(left) else None
+
+    if closed is None:
+        closed = bool(len(left) >= 3 and len(right) >= 3 and
+                      (points_in_polygon(right, left).mean() > 0.9 or points_in_polygon(left, right).mean() > 0.9))
+    left, n1 = drop_consecutive_duplicates(left, closed)
+    right, n2 = drop_consecutive_duplicates(right, closed)
+    for label, pts, p in (("left", left, left_path), ("right", right, right_path)):
+        if len(pts) < 3:
+            raise InputError(f"{label} survey needs at least 3 distinct points, got {len(pts)}", str(p))
+    if n1 + n2:
+        warnings.append(f"dropped {n1 + n2} repeated survey point(s)")
+
+    if closed:
+        # Drive so that the 'left' survey is on the left: CCW if it is the inner edge.
+        left_inside = points_in_polygon(left, right).mean() > 0.5
+        want_ccw = bool(left_inside)
+        for arr_name in ("left", "right"):
+            arr = left if arr_name == "left" else right
+            if (signed_area(arr) > 0) != want_ccw:
+                arr = arr[::-1].copy()
+            if arr_name == "left":
+                left = arr
+            else:
+                right = arr
+    else:
+        # Open: the left file's order is the driving direction; orient the right file to match.
+        if np.hypot(*(right[0] - left[0])) > np.hypot(*(right[-1] - left[0])):
+            right = right[::-1].copy()
+    for label, pts in (("left", left), ("right", right)):
+        w = _gap_warning(label, pts, closed)
+        if w:
+            warnings.append(w)
+
+    dense_step = min(0.25, spacing_m / 2)
+    left_d = spline_densify(left, dense_step, closed)
+    right_d = spline_densify(right, dense_step, closed)
+
+    # First guess: from each left-edge point, cross the track along its inward normal
+    # to the right edge and take the midpoint. The first crossing belongs to the same
+    # stretch of track even where other stretches run close by (unlike nearest points).
+    inward = -_normals(left_d, closed)
+    width = ray_distances(left_d, inward, right_d, closed)
+    miss = ~np.isfinite(width)
+    if miss.all():
+        raise InputError("no crossing from the left survey to the right one; are they the two edges of one track?",
+                         str(right_path))
+    if miss.any():
+        width[miss] = np.interp(np.flatnonzero(miss), np.flatnonzero(~miss), width[~miss])
+    # A ray that slips past a kink in the edge hits a far stretch: replace such outliers.
+    med = median_filter(width, size=max(5, int(round(10.0 / dense_step))) | 1, mode="wrap" if closed else "nearest")
+    odd = width > 1.5 * med + 0.5
+    if odd.any() and not odd.all():
+        width[odd] = np.interp(np.flatnonzero(odd), np.flatnonzero(~odd), width[~odd])
+    mid = left_d + inward * (0.5 * width)[:, None]
+    window = max(3, int(round(4.0 / dense_step)))
+    center = resample_polyline(smooth_closed(mid, window, closed), spacing_m, closed)
+
+    # Refine: move each point to the middle (nearest distances to both edges, which
+    # are robust once the point is on its own stretch), then smooth and resample.
+    for _ in range(4):
+        dl = polyline_distance(center, left_d, closed)
+        dr = polyline_distance(center, right_d, closed)
+        center = center + _normals(center, closed) * (0.5 * (dl - dr))[:, None]
+        center = resample_polyline(smooth_closed(center, max(3, int(round(3.0 / spacing_m))) | 1, closed), spacing_m, closed)
+    center, wl, wr = _widths_along_normals(center, left_d, right_d, closed)
+    if (wl <= 0).any() or (wr <= 0).any():
+        raise InputError("the two surveys cross each other; check which file is the left edge", str(left_path))
+
+    track = Track(
+        name=name or left_path.stem,
+        xy_m=center,
+        w_right_m=wr,
+        w_left_m=wl,
+        closed=closed,
+        origin=origin if geodetic else origin,
+        projection=projection,
+        source=f"boundary surveys {left_path.name} (left) and {right_path.name} (right)",
+        left_m=left_d,
+        right_m=right_d,
+    )
+    if closed and first_left is not None:
+        track = track.with_start_near(float(first_left[0]), float(first_left[1]))
+    return track, warnings
+
+
+def _normals(xy: np.ndarray, closed: bool) -> np.ndarray:
+    from av4ev_cli.track import unit_tangents
+
+    t = unit_tangents(xy, closed)
+    return np.column_stack([-t[:, 1], t[:, 0]])
+
+
+def _widths_along_normals(
+    center: np.ndarray, left: np.ndarray, right: np.ndarray, closed: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distances from each centre point along its left normal to ``left`` and against it to ``right``.
+
+    Where a ray misses (open ends) or slips through a kink to a far stretch (much
+    longer than the shortest distance), the shortest distance to that edge is used.
+    """
+    n = _normals(center, closed)
+    wl = ray_distances(center, n, left, closed)
+    wr = ray_distances(center, -n, right, closed)
+    for w, poly in ((wl, left), (wr, right)):
+        near = polyline_distance(center, poly, closed)
+        bad = ~np.isfinite(w) | (w > 1.5 * near + 0.5)
+        w[bad] = near[bad]
+    return center, wl, wr
