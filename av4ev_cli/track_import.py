@@ -278,6 +278,35 @@ def polyline_distance(pts: np.ndarray, poly: np.ndarray, closed: bool) -> np.nda
     return out
 
 
+def reorder_survey(xy: np.ndarray, closed: bool, reach: int = 6) -> tuple[np.ndarray, int]:
+    """Put survey points in along-track order when a few were taken out of sequence.
+
+    Each point is projected onto a smoothed copy of the survey (a moving average over
+    seven points), looking only at segments within ``reach`` indices of its own, and
+    the points are sorted by that position. Returns (points, how many moved).
+    """
+    n = len(xy)
+    if n < 8:
+        return xy, 0
+    sm = smooth_closed(xy, 7, closed)
+    seg_a = sm if closed else sm[:-1]
+    seg_b = np.roll(sm, -1, axis=0) if closed else sm[1:]
+    m = len(seg_a)
+    offs = np.arange(-reach, reach + 1)
+    idx = np.arange(n)[:, None] + offs[None, :]  # candidate segments per point (unwrapped)
+    cand = idx % m if closed else np.clip(idx, 0, m - 1)
+    a, b = seg_a[cand], seg_b[cand]
+    d = b - a
+    u = np.clip(((xy[:, None, :] - a) * d).sum(axis=2) / np.maximum((d * d).sum(axis=2), 1e-12), 0.0, 1.0)
+    dist = np.hypot(*(a + u[..., None] * d - xy[:, None, :]).transpose(2, 0, 1))
+    best = dist.argmin(axis=1)
+    rows = np.arange(n)
+    pos = (idx[rows, best] if closed else cand[rows, best]) + u[rows, best]
+    order = np.argsort(pos, kind="stable")
+    moved = int((order != np.arange(n)).sum())
+    return xy[order], moved
+
+
 def _gap_warning(label: str, xy: np.ndarray, closed: bool) -> str | None:
     pts = np.vstack([xy, xy[:1]]) if closed else xy
     seg = np.hypot(*np.diff(pts, axis=0).T)
@@ -417,6 +446,11 @@ def import_boundaries(
             raise InputError(f"{label} survey needs at least 3 distinct points, got {len(pts)}", str(p))
     if n1 + n2:
         warnings.append(f"dropped {n1 + n2} repeated survey point(s)")
+    left, m1 = reorder_survey(left, closed)
+    right, m2 = reorder_survey(right, closed)
+    for label, moved in (("left", m1), ("right", m2)):
+        if moved:
+            warnings.append(f"{label} survey: {moved} point(s) were out of along-track order and were re-ordered")
 
     if closed:
         # Drive so that the 'left' survey is on the left: CCW if it is the inner edge.

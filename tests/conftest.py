@@ -1,0 +1,60 @@
+"""Shared test helpers: run the CLI in-process with a swapped Environment."""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from av4ev_cli.cli.app import main
+from av4ev_cli.cli.env import Environment, use_env
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "data"
+if not SHARED.is_dir():  # CI lays shared/ beside the clone
+    for cand in (REPO.parent.parent / "shared" / "data", Path("/work/shared/data")):
+        if cand.is_dir():
+            SHARED = cand
+            break
+
+
+@dataclass
+class Result:
+    code: int
+    out: str
+    err: str
+
+    def json(self) -> dict:
+        lines = [ln for ln in self.out.splitlines() if ln.strip()]
+        assert len(lines) == 1, f"expected one JSON line on stdout, got {self.out!r}"
+        return json.loads(lines[0])
+
+
+def run_cli(args: list[str], cwd: Path | None = None, config_dir: Path | None = None) -> Result:
+    """Run ``av4ev ARGS`` in-process; returns exit code, stdout and stderr text."""
+    out, err = io.StringIO(), io.StringIO()
+    env = Environment(stdout=out, stderr=err, cwd=cwd, config_dir=config_dir or Path("/nonexistent-av4ev-config"),
+                      stderr_isatty=False)
+    with use_env(env):
+        code = main([str(a) for a in args])
+    return Result(code, out.getvalue(), err.getvalue())
+
+
+@pytest.fixture
+def cli(tmp_path: Path):
+    """``cli(*args)`` runs av4ev in-process from ``tmp_path`` (so ./tracks is empty)."""
+
+    def _run(*args: object, cwd: Path | None = None) -> Result:
+        return run_cli([str(a) for a in args], cwd=cwd or tmp_path)
+
+    return _run
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    if not SHARED.is_dir():
+        pytest.skip("../shared/data not found")
+    return SHARED
