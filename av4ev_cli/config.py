@@ -104,6 +104,7 @@ def format_validation_error(exc: ValidationError) -> str:
     elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
         bound = next(iter(ctx.values()), "?")
+        bound = f"{bound:g}" if isinstance(bound, (int, float)) else bound
         msg = f"must be {op} {bound}, got {_fmt_value(got)}"
     elif kind == "finite_number":
         msg = f"must be a finite number, got {_fmt_value(got)}"

@@ -203,13 +203,13 @@ def resample_polyline(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray
 
 
 def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
-    """A smooth curve through survey points (centripetal cubic spline), sampled every ``step_m``.
+    """A smooth curve through survey points (chord-length cubic spline), sampled every ``step_m``.
 
     Bridges the long gaps of a sparse survey with a curve rather than a chord.
     """
     pts = np.vstack([xy, xy[:1]]) if closed else xy
     chord = np.hypot(*np.diff(pts, axis=0).T)
-    u = np.concatenate([[0.0], np.cumsum(np.sqrt(chord))])
+    u = np.concatenate([[0.0], np.cumsum(chord)])
     spline = CubicSpline(u, pts, bc_type="periodic" if closed else "natural", axis=0)
     fine = spline(np.linspace(0.0, u[-1], max(20 * len(pts), 200)))
     return resample_polyline(fine[:-1] if closed else fine, step_m, closed)
