@@ -13,7 +13,6 @@ from av4ev_cli.errors import InputError
 from av4ev_cli.geo import PROJECTIONS, parse_xy
 from av4ev_cli.resources import open_track
 from av4ev_cli.track import as_plain_summary, save_track
-from av4ev_cli.track_import import import_boundaries, import_tum_csv, import_waypoints
 
 app = typer.Typer(help="List, show and import track files.", no_args_is_help=True)
 
@@ -103,6 +102,8 @@ def import_track(
       av4ev track import --waypoints waypoints.csv --half-width 1.8 -o tracks/y.yaml
     """
     from dataclasses import replace
+
+    from av4ev_cli.track_import import import_boundaries, import_tum_csv, import_waypoints
 
     env = get_env()
     chosen = [n for n, v in (("--tum", tum), ("--left/--right", left or right), ("--waypoints", waypoints)) if v]
