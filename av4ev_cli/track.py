@@ -68,7 +68,7 @@ class TrackFile(_Strict):
     raceline: list[RacePoint] | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Track:
     """A track in the local frame (metres). Arrays are read-only by convention."""
 
