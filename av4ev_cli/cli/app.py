@@ -13,7 +13,7 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli import __version__
-from av4ev_cli.cli import track_cmd
+from av4ev_cli.cli import record_cmd, track_cmd
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import Av4evError, Terminated
 
@@ -47,6 +47,7 @@ def _root(
 # --- commands: one module each -------------------------------------------
 app.add_typer(track_cmd.app, name="track")
 # (further commands register here)
+app.command("record-waypoints")(record_cmd.record_waypoints)
 
 
 def _on_sigterm(signum: int, frame: object) -> None:

@@ -1,0 +1,351 @@
+"""``av4ev record-waypoints``: record a track from a GNSS receiver (or a replay of one)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.markup import escape
+
+from av4ev_cli.cli.env import Environment, get_env
+from av4ev_cli.cli.options import JSON, parse_origin_opt, positive, writable
+from av4ev_cli.errors import InputError, Terminated, WorkFailed
+from av4ev_cli.geo import PROJECTIONS
+from av4ev_cli.gnss import sources
+from av4ev_cli.gnss.fix import Fix, FixQuality
+from av4ev_cli.gnss.nmea import NmeaStreamParser
+from av4ev_cli.gnss.recorder import (REASONS, WHATS, Journal, Recorder, RecorderSettings, beside, read_journal,
+                                     write_fixes_csv)
+from av4ev_cli.resources import open_track, open_vehicle
+from av4ev_cli.track import save_track
+
+MIN_FIX_CHOICES = ("rtk-fixed", "rtk-float", "dgps", "gps")
+SPEED_MARGIN = 1.5  # jump gate: vehicle top speed x this
+DEFAULT_TOP_SPEED_MPS = 5.0  # when no vehicle file can be found
+PLAIN_EVERY_S = 5.0
+
+
+def record_waypoints(
+    port: str = typer.Option(None, "--port", metavar="DEVICE", help="Serial device of an NMEA receiver, e.g. /dev/ttyUSB0."),
+    baud: int = typer.Option(115200, "--baud", help="Serial baud rate, with --port."),
+    nmea_file: Path = typer.Option(None, "--nmea-file", metavar="FILE", help="Replay a captured NMEA stream."),
+    gpsd_flag: bool = typer.Option(False, "--gpsd", help="Read fixes from gpsd (see --gpsd-server)."),
+    gpsd_server: str = typer.Option(None, "--gpsd-server", metavar="HOST:PORT",
+                                    help=f"gpsd address, implies --gpsd [default: {sources.GPSD_DEFAULT}]."),
+    bag: Path = typer.Option(None, "--bag", metavar="FILE.mcap", help="ROS 2 / Foxglove MCAP with NavSatFix or LocationFix."),
+    topic: str = typer.Option(None, "--topic", help="Topic in --bag (needed when it has several GNSS topics)."),
+    sim: bool = typer.Option(False, "--sim", help="Simulated RTK receiver driving one lap (see --sim-track)."),
+    sim_track: str = typer.Option(None, "--sim-track", metavar="TRACK",
+                                  help="Track the simulator drives, implies --sim [default: purdue-gp]."),
+    recover: Path = typer.Option(None, "--recover", metavar="JOURNAL", help="Build the track from a journal left by a killed run."),
+    output: Path = typer.Option(..., "-o", "--output", help="Track YAML to write, e.g. tracks/NAME.yaml.", dir_okay=False),
+    min_fix: str = typer.Option(None, "--min-fix", help="Worst fix accepted: rtk-fixed, rtk-float, dgps or gps [default: rtk-float]."),
+    spacing: float = typer.Option(None, "--spacing", metavar="M", help="Metres between points [default: 0.5]."),
+    period: float = typer.Option(None, "--period", metavar="S", help="Seconds between points, instead of --spacing."),
+    what: str = typer.Option(None, "--what", help="What is driven: centerline, left or right (edge) [default: centerline]."),
+    half_width: float = typer.Option(None, "--half-width", metavar="M", help="Half track width stored with the centre line [default: 1.8]."),
+    origin: str = typer.Option(None, "--origin", metavar="LAT,LON[,ALT]", help="Origin of the local frame [default: the first accepted fix]."),
+    projection: str = typer.Option(None, "--projection", help="enu or equirectangular [default: enu]."),
+    auto_close: bool = typer.Option(None, "--auto-close/--no-auto-close", help="Stop and close the loop when back at the start."),
+    min_length: float = typer.Option(None, "--min-length", metavar="M", help="Path length before the loop may close [default: 50]."),
+    close_radius: float = typer.Option(None, "--close-radius", metavar="M", help="How near the start closes the loop [default: 3]."),
+    vehicle: str = typer.Option(None, "--vehicle", help="Vehicle file whose top speed bounds jumps [default: av4ev-gokart]."),
+    max_speed: float = typer.Option(None, "--max-speed", metavar="MPS", help="Reject jumps faster than this [default: vehicle top speed x 1.5]."),
+    min_speed: float = typer.Option(None, "--min-speed", metavar="MPS", help="No points while slower than this (standing still) [default: 0.3]."),
+    realtime: bool = typer.Option(False, "--realtime", help="Replay --nmea-file, --bag and --sim at receiver speed, not as fast as possible."),
+    max_duration: float = typer.Option(None, "--max-duration", metavar="S", help="Stop after this many seconds of wall time."),
+    json_out: bool = JSON,
+) -> int:
+    """Record a track (centre line or an edge) from GNSS while the kart goes round.
+
+    Examples:
+      av4ev record-waypoints --port /dev/ttyUSB0 --auto-close -o tracks/purdue.yaml
+      av4ev record-waypoints --nmea-file capture.nmea --min-fix gps -o tracks/test.yaml
+      av4ev record-waypoints --recover tracks/purdue.yaml.journal -o tracks/purdue.yaml
+    """
+    env = get_env()
+    gpsd_on = gpsd_flag or gpsd_server is not None
+    sim_on = sim or sim_track is not None
+    chosen = [n for n, on in (("--port", port is not None), ("--nmea-file", nmea_file is not None), ("--gpsd", gpsd_on),
+                              ("--bag", bag is not None), ("--sim", sim_on), ("--recover", recover is not None)) if on]
+    if len(chosen) != 1:
+        raise InputError("give exactly one source: --port, --nmea-file, --gpsd, --bag, --sim or --recover "
+                         f"(got {', '.join(chosen) or 'none'})", "record-waypoints")
+    if topic is not None and bag is None:
+        raise InputError("--topic goes with --bag", "record-waypoints")
+    writable(output, "-o")
+    if spacing is not None and period is not None:
+        raise InputError("give --spacing or --period, not both", "record-waypoints")
+    overrides = _overrides(min_fix, spacing, period, what, half_width, origin, projection, auto_close, min_length,
+                           close_radius, max_speed, min_speed, vehicle, env)
+    if recover is not None:
+        return _recover(env, recover, output, overrides, json_out)
+
+    settings = RecorderSettings(**{**RecorderSettings().to_dict(), "max_speed_mps": _default_max_speed(env),
+                                   "origin": None, **overrides})
+    if settings.period_s is not None:
+        settings = RecorderSettings(**{**settings.to_dict(), "spacing_m": None,
+                                       "origin": settings.origin})
+    parser = NmeaStreamParser()
+    label, items = _open_source(env, parser, port, baud, nmea_file, gpsd_on, gpsd_server, bag, topic, sim_on,
+                                sim_track, realtime)
+    journal_path = beside(output, ".journal")
+    journal = Journal(journal_path, {"output": str(output), "source": label, "settings": settings.to_dict(),
+                                     "started_unix_s": time.time()})
+    rec = Recorder(settings, journal)
+    live = _Live(env)
+    ended, code, reconnects = "source ended", 0, 0
+    t0 = time.monotonic()
+    try:
+        try:
+            for item in items:
+                if isinstance(item, Fix):
+                    rec.offer(item)
+                elif isinstance(item, sources.SourceEvent):
+                    reconnects += item.kind == "reconnected"
+                    live.event(item)
+                    rec.tick()
+                else:
+                    rec.tick()
+                live.update(rec)
+                if rec.done:
+                    ended = "loop closed"
+                    break
+                if max_duration is not None and time.monotonic() - t0 >= max_duration:
+                    ended = "--max-duration reached"
+                    break
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()
+            rec.tick()
+    except KeyboardInterrupt:
+        ended, code = "interrupted (Ctrl-C)", 130
+    except Terminated:
+        ended, code = "terminated (SIGTERM)", 143
+    live.stop()
+    rec.finish()
+    summary = _finish(env, rec, output, label, journal, ended, time.monotonic() - t0)
+    summary["stream"] = parser.stats.as_dict() if parser.stats.sentences or label.startswith(("nmea", "serial", "sim")) \
+        else None
+    summary["reconnects"] = reconnects
+    return _report(env, summary, json_out, code)
+
+
+def _overrides(min_fix: str | None, spacing: float | None, period: float | None, what: str | None,
+               half_width: float | None, origin: str | None, projection: str | None, auto_close: bool | None,
+               min_length: float | None, close_radius: float | None, max_speed: float | None,
+               min_speed: float | None, vehicle: str | None, env: Environment) -> dict[str, Any]:
+    """The settings given on the command line (validated), by RecorderSettings field."""
+    o: dict[str, Any] = {}
+    if min_fix is not None:
+        if min_fix.strip().lower() not in MIN_FIX_CHOICES:
+            raise InputError(f"expected one of {', '.join(MIN_FIX_CHOICES)}, got {min_fix!r}", "--min-fix")
+        o["min_fix"] = min_fix.strip().lower()
+    if spacing is not None:
+        o["spacing_m"], o["period_s"] = positive(spacing, "--spacing"), None
+    if period is not None:
+        o["period_s"], o["spacing_m"] = positive(period, "--period"), None
+    if what is not None:
+        if what not in WHATS:
+            raise InputError(f"expected one of {', '.join(WHATS)}, got {what!r}", "--what")
+        o["what"] = what
+    if half_width is not None:
+        o["half_width_m"] = positive(half_width, "--half-width")
+    org = parse_origin_opt(origin)
+    if org is not None:
+        o["origin"] = (org.lat_deg, org.lon_deg, org.alt_m)
+    if projection is not None:
+        if projection not in PROJECTIONS:
+            raise InputError(f"expected one of {', '.join(PROJECTIONS)}, got {projection!r}", "--projection")
+        o["projection"] = projection
+    if auto_close is not None:
+        o["auto_close"] = auto_close
+    if min_length is not None:
+        o["min_length_m"] = positive(min_length, "--min-length")
+    if close_radius is not None:
+        o["close_radius_m"] = positive(close_radius, "--close-radius")
+    if max_speed is not None:
+        o["max_speed_mps"] = positive(max_speed, "--max-speed")
+    elif vehicle is not None:
+        o["max_speed_mps"] = open_vehicle(vehicle, env.search("calibrations")).max_speed_mps * SPEED_MARGIN
+    if min_speed is not None:
+        if not (min_speed >= 0 and min_speed != float("inf")):
+            raise InputError(f"must be a finite number >= 0, got {min_speed}", "--min-speed")
+        o["min_speed_mps"] = min_speed
+    return o
+
+
+def _default_max_speed(env: Environment) -> float:
+    try:
+        return open_vehicle("av4ev-gokart", env.search("calibrations")).max_speed_mps * SPEED_MARGIN
+    except InputError:
+        return DEFAULT_TOP_SPEED_MPS * SPEED_MARGIN
+
+
+def _open_source(env: Environment, parser: NmeaStreamParser, port: str | None, baud: int, nmea_file: Path | None,
+                 gpsd_on: bool, gpsd_server: str | None, bag: Path | None, topic: str | None, sim_on: bool,
+                 sim_track: str | None, realtime: bool) -> tuple[str, Any]:
+    if port is not None:
+        if baud <= 0:
+            raise InputError(f"must be > 0, got {baud}", "--baud")
+        return f"serial {port} @ {baud} baud", sources.serial_port(port, baud, parser)
+    if nmea_file is not None:
+        return f"nmea-file {nmea_file}", sources.nmea_file(nmea_file, parser, realtime)
+    if gpsd_on:
+        server = gpsd_server or sources.GPSD_DEFAULT
+        host, p = sources.parse_host_port(server)
+        return f"gpsd {host}:{p}", sources.gpsd(server)
+    if bag is not None:
+        items = sources.bag(bag, topic, realtime)
+        return f"bag {bag}" + (f" topic {topic}" if topic else ""), items
+    name = sim_track or "purdue-gp"
+    track = open_track(name, env.search("tracks"))
+    return f"sim {name}", sources.simulator(track, parser, realtime)
+
+
+def _finish(env: Environment, rec: Recorder, output: Path, label: str, journal: Journal | None, ended: str,
+            wall_s: float) -> dict[str, Any]:
+    """Write the track and raw CSV (or say why not); remove the journal once they are on disk."""
+    csv_path = output.with_suffix(".fixes.csv")
+    reason = rec.no_track_reason()
+    written = None
+    if reason is None:
+        track = rec.build_track(output.stem, f"recorded by av4ev record-waypoints from {label}, "
+                                             f"min fix {rec.s.min_fix}, {rec.s.what}", output)
+        save_track(track, output)
+        written = str(output)
+    if rec.fixes:
+        write_fixes_csv(csv_path, rec.fixes)
+    if journal is not None:
+        journal.close(remove=True)  # everything is in the track file and the CSV now
+    ts = [f.time_s for f in rec.fixes if f.time_s is not None]
+    return {
+        "output": written, "n_points": len(rec.points) if written else 0,
+        "length_m": round(rec.loop_length_m, 3) if written else 0.0, "closed": rec.closed and written is not None,
+        "accepted_fixes": rec.stats.accepted, "rejected": {r: rec.stats.rejected.get(r, 0) for r in REASONS},
+        "stationary_fixes": rec.stats.stationary, "source": label,
+        "duration_s": round(ts[-1] - ts[0], 3) if len(ts) > 1 else 0.0, "wall_time_s": round(wall_s, 3),
+        "fixes_csv": str(csv_path) if rec.fixes else None, "what": rec.s.what, "min_fix": rec.s.min_fix,
+        "origin": None if rec.origin is None else {"lat": rec.origin.lat_deg, "lon": rec.origin.lon_deg,
+                                                   "alt": rec.origin.alt_m},
+        "ended": ended, "no_track_reason": reason,
+    }
+
+
+def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int) -> int:
+    rej = ", ".join(f"{k} {v}" for k, v in summary["rejected"].items() if v) or "none"
+    if summary["output"]:
+        env.info(f"{summary['ended']}: wrote {summary['output']}: {summary['n_points']} points, "
+                 f"{summary['length_m']:.1f} m, {'closed' if summary['closed'] else 'open'}; "
+                 f"{summary['accepted_fixes']} fixes accepted (raw in {summary['fixes_csv']}), rejected: {rej}")
+    else:
+        env.info(f"{summary['ended']}: {summary['accepted_fixes']} fixes accepted, rejected: {rej}"
+                 + (f"; raw fixes in {summary['fixes_csv']}" if summary["fixes_csv"] else ""))
+    if json_out:
+        env.print_json(summary)
+    if code:
+        return code
+    if not summary["output"]:
+        raise WorkFailed(f"no track written: {summary['no_track_reason']}")
+    return 0
+
+
+def _recover(env: Environment, journal_path: Path, output: Path, overrides: dict[str, Any], json_out: bool) -> int:
+    header, fixes, bad = read_journal(journal_path)
+    where = f"--recover {journal_path}"
+    raw = header.get("settings") if isinstance(header.get("settings"), dict) else {}
+    base = RecorderSettings.from_dict(raw, where)
+    settings = RecorderSettings(**{**base.to_dict(), "origin": base.origin, **overrides})
+    rec = Recorder(settings)
+    for f in fixes:
+        rec.offer(f)
+    rec.finish()
+    label = f"recover {journal_path} (from {header.get('source', '?')})"
+    t0 = time.monotonic()
+    summary = _finish(env, rec, output, label, None, "recovered", time.monotonic() - t0)
+    summary["journal_lines_bad"] = bad
+    summary["stream"] = None
+    summary["reconnects"] = 0
+    if summary["output"] and journal_path.resolve() == beside(output, ".journal").resolve():
+        journal_path.unlink(missing_ok=True)
+        summary["journal_removed"] = True
+    else:
+        summary["journal_removed"] = False
+    if bad:
+        env.warn(f"{bad} unreadable journal line(s) skipped (a torn last line after kill -9 is normal)")
+    return _report(env, summary, json_out, 0)
+
+
+class _Live:
+    """Live status on stderr: a rich Live panel on a terminal, a plain line every few seconds otherwise."""
+
+    def __init__(self, env: Environment) -> None:
+        self.env = env
+        self._live = None
+        self._last_draw = 0.0
+        self._last_plain = time.monotonic()
+        if env.is_terminal:
+            from rich.live import Live
+
+            self._live = Live(console=env.console, refresh_per_second=4, transient=False)
+            self._live.start()
+
+    def event(self, ev: sources.SourceEvent) -> None:
+        style = "yellow" if ev.kind == "disconnected" else "green" if ev.kind == "reconnected" else "cyan"
+        text = f"[{style}]{escape(ev.kind)}:[/{style}] {escape(ev.message)}"
+        if self._live is not None:
+            self._live.console.print(text)
+        else:
+            self.env.console.print(text, markup=True, highlight=False)
+
+    def update(self, rec: Recorder) -> None:
+        now = time.monotonic()
+        if self._live is not None:
+            if now - self._last_draw >= 0.2:
+                self._last_draw = now
+                self._live.update(self._table(rec))
+        elif now - self._last_plain >= PLAIN_EVERY_S:
+            self._last_plain = now
+            self.env.info(status_line(rec))
+
+    def _table(self, rec: Recorder) -> Any:
+        from rich.table import Table
+
+        t = Table(show_header=False, title="record-waypoints", box=None)
+        for k, v in status_fields(rec):
+            t.add_row(k, v)
+        return t
+
+    def stop(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None
+
+
+def status_fields(rec: Recorder) -> list[tuple[str, str]]:
+    """(label, value) rows of the live view."""
+    f = rec.stats.last
+    q = f.quality.label if f is not None else "waiting"
+    acc = "-"
+    if f is not None and f.sigma_m is not None:
+        acc = f"σ {f.sigma_m:.3f} m"
+    elif f is not None and f.hdop is not None:
+        acc = f"HDOP {f.hdop:.1f}"
+    sp = rec.stats.speed_mps
+    rej = ", ".join(f"{k} {v}" for k, v in sorted(rec.stats.rejected.items()) if v) or "none"
+    return [("fix", q + ("" if f is None or f.quality >= rec.min_quality else f" (below {rec.s.min_fix})")),
+            ("satellites", str(f.sats) if f is not None and f.sats is not None else "-"), ("accuracy", acc),
+            ("points", str(len(rec.points))), ("distance", f"{rec.length_m:.1f} m"),
+            ("speed", f"{sp:.1f} m/s" if sp is not None else "-"),
+            ("accepted", str(rec.stats.accepted)), ("rejected", rej)]
+
+
+def status_line(rec: Recorder) -> str:
+    """The plain one-line status for non-terminals."""
+    return " | ".join(f"{k} {v}" for k, v in status_fields(rec))
+
+
+__all__ = ["record_waypoints", "FixQuality"]

@@ -1,0 +1,78 @@
+"""Write NMEA 0183 sentences (GGA, RMC, GST) with valid checksums, via pynmea2.
+
+Used by the simulated receiver and by tests that generate streams.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+
+import pynmea2
+
+from av4ev_cli.gnss.fix import FixQuality
+
+GGA_QUALITY = {FixQuality.NONE: 0, FixQuality.GPS: 1, FixQuality.DGPS: 2, FixQuality.RTK_FLOAT: 5,
+               FixQuality.RTK_FIXED: 4}
+RMC_MODE = {FixQuality.NONE: "N", FixQuality.GPS: "A", FixQuality.DGPS: "D", FixQuality.RTK_FLOAT: "F",
+            FixQuality.RTK_FIXED: "R"}
+
+
+def _hms(t: dt.datetime) -> str:
+    return t.strftime("%H%M%S.") + f"{t.microsecond // 10000:02d}"
+
+
+def _lat(lat_deg: float) -> tuple[str, str]:
+    a = abs(lat_deg)
+    d = int(a)
+    return f"{d:02d}{(a - d) * 60:011.8f}", "N" if lat_deg >= 0 else "S"
+
+
+def _lon(lon_deg: float) -> tuple[str, str]:
+    a = abs(lon_deg)
+    d = int(a)
+    return f"{d:03d}{(a - d) * 60:011.8f}", "E" if lon_deg >= 0 else "W"
+
+
+def gga(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, alt_m: float, quality: FixQuality,
+        sats: int = 12, hdop: float = 0.7, talker: str = "GN") -> str:
+    """A GGA sentence; ``lat_deg=None`` writes the empty no-fix form."""
+    if lat_deg is None or lon_deg is None:
+        pos = ("", "", "", "")
+        alt = ""
+    else:
+        pos = (*_lat(lat_deg), *_lon(lon_deg))
+        alt = f"{alt_m:.3f}"
+    q = GGA_QUALITY[quality] if lat_deg is not None else 0
+    fields = (_hms(t), *pos, str(q), f"{sats:02d}", f"{hdop:.2f}", alt, "M", "-34.0", "M", "", "")
+    return str(pynmea2.GGA(talker, "GGA", fields))
+
+
+def rmc(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, speed_mps: float, course_deg: float,
+        quality: FixQuality, talker: str = "GN") -> str:
+    """An RMC sentence (NMEA 2.3 with mode indicator)."""
+    ok = lat_deg is not None and lon_deg is not None and quality > FixQuality.NONE
+    pos = (*_lat(lat_deg), *_lon(lon_deg)) if lat_deg is not None and lon_deg is not None else ("", "", "", "")
+    fields = (_hms(t), "A" if ok else "V", *pos, f"{speed_mps / (1852.0 / 3600.0):.3f}",
+              f"{course_deg % 360.0:.2f}", t.strftime("%d%m%y"), "", "", RMC_MODE[quality] if ok else "N")
+    return str(pynmea2.RMC(talker, "RMC", fields))
+
+
+def gst(t: dt.datetime, sd_lat_m: float, sd_lon_m: float, sd_alt_m: float, talker: str = "GN") -> str:
+    """A GST sentence with the given 1-sigma errors in metres."""
+    rms = math.hypot(sd_lat_m, sd_lon_m)
+    fields = (_hms(t), f"{rms:.3f}", f"{max(sd_lat_m, sd_lon_m):.3f}", f"{min(sd_lat_m, sd_lon_m):.3f}", "0.0",
+              f"{sd_lat_m:.3f}", f"{sd_lon_m:.3f}", f"{sd_alt_m:.3f}")
+    return str(pynmea2.GST(talker, "GST", fields))
+
+
+def epoch(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, alt_m: float, quality: FixQuality,
+          speed_mps: float = 0.0, course_deg: float = 0.0, sigma_m: float | None = None, sats: int = 12,
+          hdop: float = 0.7) -> bytes:
+    """RMC + GGA (+ GST when ``sigma_m`` is given) of one epoch, CRLF-terminated."""
+    lines = [rmc(t, lat_deg, lon_deg, speed_mps, course_deg, quality), gga(t, lat_deg, lon_deg, alt_m, quality,
+                                                                             sats, hdop)]
+    if sigma_m is not None:
+        s = sigma_m / math.sqrt(2.0)
+        lines.append(gst(t, s, s, 2.0 * s))
+    return ("\r\n".join(lines) + "\r\n").encode("ascii")

@@ -1,0 +1,491 @@
+"""Turn a stream of fixes into track points: gate, thin, close the loop, journal to disk.
+
+Frame: local ENU metres about the origin (x east, y north), via :mod:`av4ev_cli.geo`.
+
+Pipeline per fix (:meth:`Recorder.offer`):
+
+1. gates, each counted by reason when it rejects: ``no_fix`` (no position or
+   quality NONE), ``below_min_fix``, ``bad_value`` (altitude/time missing or absurd),
+   ``out_of_order`` (time not after the last accepted fix), ``jump`` (further from
+   the last accepted fix than the top speed allows);
+2. an accepted fix is appended to the journal (fsynced at least every
+   :data:`SYNC_S` seconds) and kept for the raw CSV;
+3. thinning: a point is added every ``spacing_m`` metres (or ``period_s`` seconds)
+   while the kart moves faster than ``min_speed_mps``;
+4. loop closure (``auto_close``): once the path is ``min_length_m`` long and back
+   within ``close_radius_m`` of the first point, the point nearest the start ends
+   the lap, and :attr:`Recorder.done` turns true.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from av4ev_cli.config import atomic_write_text
+from av4ev_cli.errors import InputError
+from av4ev_cli.geo import Origin, geodetic_to_local
+from av4ev_cli.gnss.fix import Fix, FixQuality
+from av4ev_cli.track import DUPLICATE_TOL_M, Track, unit_tangents
+
+SYNC_S = 0.25  # journal fsync period (the promise is one second)
+JOURNAL_VERSION = 1
+JUMP_SLACK_M = 1.0  # allowed beyond top speed x dt, plus 3 sigma of both fixes
+JUMP_REANCHOR = 5  # this many consecutive, mutually consistent "jumps" mean the earlier fix was wrong
+MIN_MOVE_M = 0.01  # period mode: points closer than this are not added
+REASONS = ("no_fix", "below_min_fix", "bad_value", "out_of_order", "jump")
+WHATS = ("centerline", "left", "right")
+
+
+@dataclass(frozen=True)
+class RecorderSettings:
+    """Options of a recording (lengths in metres, speeds in m/s, times in seconds)."""
+
+    min_fix: str = "rtk-float"
+    spacing_m: float | None = 0.5  # None when recording by period
+    period_s: float | None = None
+    what: str = "centerline"
+    half_width_m: float = 1.8
+    origin: tuple[float, float, float] | None = None  # lat_deg, lon_deg, alt_m; None: first accepted fix
+    projection: str = "enu"
+    auto_close: bool = False
+    min_length_m: float = 50.0
+    close_radius_m: float = 3.0
+    max_speed_mps: float = 7.5  # kart top speed with a margin
+    min_speed_mps: float = 0.3
+
+    @property
+    def min_quality(self) -> FixQuality:
+        return FixQuality.parse(self.min_fix)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["origin"] = list(self.origin) if self.origin is not None else None
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> RecorderSettings:
+        try:
+            known = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
+            if known.get("origin") is not None:
+                known["origin"] = tuple(float(v) for v in known["origin"])
+            s = cls(**known)
+            s.min_quality  # noqa: B018 - validates
+        except (TypeError, ValueError, KeyError):
+            raise InputError("journal header has invalid settings", where) from None
+        return s
+
+
+@dataclass
+class RecorderStats:
+    """Counters shown live and in the summary."""
+
+    seen: int = 0
+    accepted: int = 0
+    rejected: Counter = field(default_factory=Counter)
+    stationary: int = 0  # accepted fixes not turned into points because the kart stood still
+    last: Fix | None = None  # last fix seen (accepted or not)
+    speed_mps: float | None = None
+
+
+def fix_to_record(fix: Fix, rx_unix_s: float | None = None) -> dict[str, Any]:
+    """The journal / CSV fields of an accepted fix."""
+    rec = {"t": fix.time_s, "utc": fix.utc, "lat": fix.lat_deg, "lon": fix.lon_deg, "alt": fix.alt_m,
+           "q": fix.quality.label, "sats": fix.sats, "hdop": fix.hdop, "sigma": fix.sigma_m,
+           "speed": fix.speed_mps, "course": fix.course_deg}
+    if rx_unix_s is not None:
+        rec["rx"] = round(rx_unix_s, 3)
+    return rec
+
+
+def fix_from_record(rec: dict[str, Any]) -> Fix:
+    """Inverse of :func:`fix_to_record`; ValueError/TypeError/KeyError on a bad record."""
+    def num(k: str) -> float | None:
+        v = rec.get(k)
+        if v is None:
+            return None
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise TypeError(k)
+        return float(v)
+
+    sats = rec.get("sats")
+    return Fix(time_s=num("t"), lat_deg=num("lat"), lon_deg=num("lon"), alt_m=num("alt"),
+               quality=FixQuality.parse(rec["q"]), sats=int(sats) if isinstance(sats, int) else None,
+               hdop=num("hdop"), sigma_m=num("sigma"), speed_mps=num("speed"), course_deg=num("course"),
+               utc=rec.get("utc") if isinstance(rec.get("utc"), str) else None)
+
+
+class Journal:
+    """Append-only JSON-lines file of accepted fixes; line 1 is a header with the settings.
+
+    ``append`` buffers; ``sync`` flushes and fsyncs when the oldest unsynced fix is
+    :data:`SYNC_S` old (call it on every fix and every idle tick), so a fix is on
+    disk within one second of being accepted even after ``kill -9``.
+    """
+
+    def __init__(self, path: Path, header: dict[str, Any]) -> None:
+        self.path = Path(path)
+        try:
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            raise InputError("a journal from an earlier run is here: build its track with "
+                             f"--recover {self.path} -o TRACK.yaml, or delete it", str(self.path)) from None
+        except OSError as exc:
+            raise InputError(f"cannot create journal: {exc.strerror}", str(self.path)) from None
+        self._f = os.fdopen(fd, "w", encoding="utf-8")
+        self._f.write(json.dumps({"av4ev_journal": JOURNAL_VERSION, **header}) + "\n")
+        self._dirty_since: float | None = None
+        self._hard_sync()
+        _fsync_dir(self.path.parent)
+        self.lines = 0
+
+    def append(self, fix: Fix) -> None:
+        self._f.write(json.dumps(fix_to_record(fix, time.time()), allow_nan=False) + "\n")
+        self.lines += 1
+        if self._dirty_since is None:
+            self._dirty_since = time.monotonic()
+
+    def sync(self, force: bool = False) -> None:
+        if self._dirty_since is None or self._f.closed:
+            return
+        if force or time.monotonic() - self._dirty_since >= SYNC_S:
+            self._hard_sync()
+
+    def _hard_sync(self) -> None:
+        self._f.flush()
+        os.fsync(self._f.fileno())
+        self._dirty_since = None
+
+    def close(self, remove: bool) -> None:
+        if not self._f.closed:
+            self._hard_sync()
+            self._f.close()
+        if remove:
+            try:
+                self.path.unlink()
+            except FileNotFoundError:
+                pass
+            _fsync_dir(self.path.parent)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def read_journal(path: Path) -> tuple[dict[str, Any], list[Fix], int]:
+    """(header, fixes, bad_lines) of a journal; a torn last line (kill -9) is skipped."""
+    path = Path(path)
+    where = f"--recover {path}"
+    if not path.is_file():
+        raise InputError("file not found" if not path.exists() else "is not a file", where)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", where) from None
+    lines = raw.split(b"\n")
+    try:
+        header = json.loads(lines[0])
+    except (ValueError, RecursionError):
+        header = None
+    if not isinstance(header, dict) or header.get("av4ev_journal") != JOURNAL_VERSION:
+        raise InputError("not an av4ev record-waypoints journal (bad first line)", where)
+    fixes: list[Fix] = []
+    bad = 0
+    for line in lines[1:]:
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+            fixes.append(fix_from_record(rec))
+        except (ValueError, TypeError, KeyError, AttributeError, RecursionError):
+            bad += 1
+    return header, fixes, bad
+
+
+class Recorder:
+    """Gating, thinning and loop closure. Feed fixes with :meth:`offer`."""
+
+    def __init__(self, settings: RecorderSettings, journal: Journal | None = None) -> None:
+        self.s = settings
+        self.journal = journal
+        self.min_quality = settings.min_quality
+        self.origin: Origin | None = Origin(*settings.origin) if settings.origin is not None else None
+        self.stats = RecorderStats()
+        self.fixes: list[Fix] = []  # every accepted fix, for the raw CSV
+        self.points: list[tuple[float, float]] = []
+        self.point_times: list[float] = []
+        self.length_m = 0.0
+        self.done = False
+        self.closed = False
+        self._last: Fix | None = None
+        self._last_xy: tuple[float, float] | None = None
+        self._jumps: list[tuple[Fix, tuple[float, float]]] = []
+        self._closing_best: int | None = None  # index of the point nearest the start while closing
+
+    # --- gates ----------------------------------------------------------
+    def offer(self, fix: Fix) -> str | None:
+        """Gate one fix; returns the rejection reason or None when accepted."""
+        self.stats.seen += 1
+        self.stats.last = fix
+        reason = self._gate(fix)
+        if reason is not None:
+            self.stats.rejected[reason] += 1
+            return reason
+        self.stats.accepted += 1
+        self.fixes.append(fix)
+        if self.journal is not None:
+            self.journal.append(fix)
+            self.journal.sync()
+        if not self.done:
+            self._add_point(fix)
+        return None
+
+    def tick(self) -> None:
+        """Idle tick: keep the journal promise."""
+        if self.journal is not None:
+            self.journal.sync()
+
+    def _xy(self, fix: Fix) -> tuple[float, float]:
+        if self.origin is None:
+            self.origin = Origin(fix.lat_deg, fix.lon_deg, fix.alt_m or 0.0)
+        x, y, _ = geodetic_to_local(fix.lat_deg, fix.lon_deg, fix.alt_m or 0.0, self.origin, self.s.projection)
+        return float(x), float(y)
+
+    def _gate(self, fix: Fix) -> str | None:
+        if not fix.has_position or fix.quality == FixQuality.NONE:
+            return "no_fix"
+        if fix.quality < self.min_quality:
+            return "below_min_fix"
+        if fix.time_s is None or not math.isfinite(fix.time_s) or (
+                fix.alt_m is not None and not -1000.0 < fix.alt_m < 20000.0):
+            return "bad_value"
+        prev = self._last
+        xy = self._xy(fix)
+        if not all(math.isfinite(v) for v in xy):
+            return "bad_value"
+        if prev is not None:
+            dt_s = fix.time_s - prev.time_s
+            if dt_s <= 0:
+                return "out_of_order"
+            d = math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
+            if d > self._allowed_m(prev, fix, dt_s):
+                if self._consistent_jumps(fix, xy):
+                    self._jumps.clear()  # the receiver really is elsewhere: follow it
+                else:
+                    return "jump"
+        self._jumps.clear()
+        self._last, self._last_xy = fix, xy
+        self._pending_xy = xy
+        return None
+
+    def _allowed_m(self, a: Fix, b: Fix, dt_s: float) -> float:
+        sig = (a.sigma_m or 0.0) + (b.sigma_m or 0.0)
+        return self.s.max_speed_mps * dt_s + JUMP_SLACK_M + 3.0 * sig
+
+    def _consistent_jumps(self, fix: Fix, xy: tuple[float, float]) -> bool:
+        if self._jumps:
+            pf, pxy = self._jumps[-1]
+            dt_s = fix.time_s - pf.time_s
+            if dt_s <= 0 or math.hypot(xy[0] - pxy[0], xy[1] - pxy[1]) > self._allowed_m(pf, fix, dt_s):
+                self._jumps.clear()
+        self._jumps.append((fix, xy))
+        return len(self._jumps) >= JUMP_REANCHOR
+
+    # --- thinning and closure -------------------------------------------------
+    def _add_point(self, fix: Fix) -> None:
+        xy = self._pending_xy
+        prev_fix = self.fixes[-2] if len(self.fixes) >= 2 else None
+        speed = fix.speed_mps
+        if speed is None and prev_fix is not None and self._prev_xy_for_speed is not None:
+            dt_s = fix.time_s - prev_fix.time_s
+            speed = math.hypot(xy[0] - self._prev_xy_for_speed[0], xy[1] - self._prev_xy_for_speed[1]) / dt_s \
+                if dt_s > 0 else None
+        self._prev_xy_for_speed = xy
+        self.stats.speed_mps = speed
+        if not self.points:
+            self._append(xy, fix.time_s)
+            return
+        if speed is not None and speed < self.s.min_speed_mps:
+            self.stats.stationary += 1
+            self._path_xy = xy  # jitter while standing still is not path
+            return
+        if self.s.period_s is not None:
+            last = self.points[-1]
+            d = math.hypot(xy[0] - last[0], xy[1] - last[1])
+            if fix.time_s - self.point_times[-1] >= self.s.period_s and d >= MIN_MOVE_M:
+                self._append(xy, fix.time_s, d)
+                if self.s.auto_close:
+                    self._check_closure()
+            self._path_xy = xy
+            return
+        # spacing: points every spacing_m of arc length along the path of fixes (linear in between)
+        p = self._path_xy if self._path_xy is not None else self.points[-1]
+        seg = math.hypot(xy[0] - p[0], xy[1] - p[1])
+        pos = 0.0  # distance along this segment already used
+        while seg > 0 and self._since_point_m + (seg - pos) >= self.s.spacing_m and not self.done:
+            pos += self.s.spacing_m - self._since_point_m
+            a = pos / seg
+            q = (p[0] + a * (xy[0] - p[0]), p[1] + a * (xy[1] - p[1]))
+            last = self.points[-1]
+            self._append(q, fix.time_s, math.hypot(q[0] - last[0], q[1] - last[1]))
+            self._since_point_m = 0.0
+            if self.s.auto_close:
+                self._check_closure()
+        self._since_point_m += seg - pos
+        self._path_xy = xy
+
+    _path_xy: tuple[float, float] | None = None
+    _since_point_m: float = 0.0
+    _prev_xy_for_speed: tuple[float, float] | None = None
+    _pending_xy: tuple[float, float] = (0.0, 0.0)
+
+    def _append(self, xy: tuple[float, float], t: float, d: float = 0.0) -> None:
+        self.points.append(xy)
+        self.point_times.append(t)
+        self.length_m += d
+
+    def _dist_to_start(self, i: int) -> float:
+        (x0, y0), (x, y) = self.points[0], self.points[i]
+        return math.hypot(x - x0, y - y0)
+
+    def _check_closure(self) -> None:
+        i = len(self.points) - 1
+        d = self._dist_to_start(i)
+        if self._closing_best is None:
+            if self.length_m >= self.s.min_length_m and d <= self.s.close_radius_m:
+                self._closing_best = i
+            return
+        if d < self._dist_to_start(self._closing_best):
+            self._closing_best = i
+        elif d > self.s.close_radius_m or i - self._closing_best >= 3:
+            self.finish_closure()
+
+    def finish_closure(self) -> None:
+        """End the lap at the point nearest the start; drop points that would overlap the start."""
+        if self._closing_best is None or self.closed:
+            return
+        keep = self._closing_best + 1
+        # the end must not lie on top of the start: drop end points closer than half the spacing
+        step = self.s.spacing_m if self.s.spacing_m is not None else float(
+            np.median(np.hypot(*np.diff(np.asarray(self.points), axis=0).T)))
+        while keep > 3 and self._dist_to_start(keep - 1) < 0.5 * step:
+            keep -= 1
+        del self.points[keep:], self.point_times[keep:]
+        pts = np.asarray(self.points)
+        self.length_m = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+        self.closed = True
+        self.done = True
+
+    def finish(self) -> None:
+        """End of recording: close a lap that was being closed."""
+        if self.s.auto_close and self._closing_best is not None:
+            self.finish_closure()
+
+    # --- output -------------------------------------------------------------------
+    @property
+    def loop_length_m(self) -> float:
+        """Path length including the closing segment of a closed loop."""
+        if self.closed and len(self.points) > 1:
+            return self.length_m + self._dist_to_start(len(self.points) - 1)
+        return self.length_m
+
+    def no_track_reason(self) -> str | None:
+        """Why no track can be built (None if it can)."""
+        if not self.fixes:
+            return "no fix passed the gates"
+        if len(self.points) < 3:
+            return (f"the receiver did not move ({self.stats.accepted} accepted fixes, {len(self.points)} "
+                    f"point(s); a track needs 3 points, {self.s.spacing_m or 0:g} m apart while moving faster "
+                    f"than {self.s.min_speed_mps:g} m/s)")
+        return None
+
+    def build_track(self, name: str, source: str, path: Path | None = None) -> Track:
+        """The Track of the points so far (see :func:`build_track`)."""
+        return build_track(np.asarray(self.points, dtype=float), self.closed, self.s, self.origin, name, source,
+                           path)
+
+
+def build_track(pts: np.ndarray, closed: bool, s: RecorderSettings, origin: Origin | None, name: str, source: str,
+                path: Path | None = None) -> Track:
+    """Track from recorded points. A boundary (``what`` left/right) is stored as that boundary and
+    the centre line is it shifted ``half_width_m`` towards the track (right of a left edge)."""
+    pts = _dedupe(pts, closed)
+    hw = np.full(len(pts), s.half_width_m)
+    left = right = None
+    center = pts
+    if s.what != "centerline":
+        n_left = unit_tangents(pts, closed) @ np.array([[0.0, 1.0], [-1.0, 0.0]])
+        center = pts - n_left * s.half_width_m if s.what == "left" else pts + n_left * s.half_width_m
+        center = _dedupe(center, closed)
+        if len(center) != len(pts):
+            hw = np.full(len(center), s.half_width_m)
+        if s.what == "left":
+            left = pts
+        else:
+            right = pts
+    return Track(name=name, xy_m=center, w_right_m=hw, w_left_m=hw.copy(), closed=closed, origin=origin,
+                 projection=s.projection, source=source, left_m=left, right_m=right, path=path)
+
+
+def _dedupe(pts: np.ndarray, closed: bool) -> np.ndarray:
+    """Drop points that would round to the previous one in the file (0.1 mm)."""
+    keep = [0]
+    for i in range(1, len(pts)):
+        if math.hypot(*(pts[i] - pts[keep[-1]])) > max(DUPLICATE_TOL_M, 2e-4):
+            keep.append(i)
+    out = pts[keep]
+    if closed and len(out) > 3 and math.hypot(*(out[-1] - out[0])) <= 2e-4:
+        out = out[:-1]
+    return out
+
+
+CSV_COLUMNS = ("time_s", "utc", "lat_deg", "lon_deg", "alt_m", "quality", "sigma_m", "sats", "hdop", "speed_mps",
+               "course_deg")
+
+
+def fixes_csv_text(fixes: list[Fix]) -> str:
+    """The raw accepted fixes as CSV (header row, one row per fix, empty cell = unknown)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+
+    def c(v: Any, fmt: str = "") -> str:
+        return "" if v is None else (format(v, fmt) if fmt else str(v))
+
+    for f in fixes:
+        w.writerow([c(f.time_s, ".3f"), c(f.utc), c(f.lat_deg, ".10f"), c(f.lon_deg, ".10f"), c(f.alt_m, ".3f"),
+                    f.quality.label, c(f.sigma_m, ".4f"), c(f.sats), c(f.hdop, ".2f"), c(f.speed_mps, ".3f"),
+                    c(f.course_deg, ".2f")])
+    return buf.getvalue()
+
+
+def write_fixes_csv(path: Path, fixes: list[Fix]) -> None:
+    atomic_write_text(Path(path), fixes_csv_text(fixes))
+
+
+def beside(output: Path, suffix: str) -> Path:
+    """``tracks/x.yaml`` -> ``tracks/x.yaml.journal`` style sibling (suffix appended to the full name)."""
+    return output.with_name(output.name + suffix)
+
+
+def replace_settings(s: RecorderSettings, **kw: Any) -> RecorderSettings:
+    return replace(s, **{k: v for k, v in kw.items() if v is not None})
