@@ -1,0 +1,160 @@
+"""Recorder: fix gating on generated RTK streams, thinning, loop closure, journal, track building."""
+
+import math
+
+import numpy as np
+import pytest
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.gnss.fix import FixQuality
+from av4ev_cli.gnss.nmea import parse_bytes
+from av4ev_cli.gnss.nmea_write import loop_stream
+from av4ev_cli.gnss.recorder import (Journal, Recorder, RecorderSettings, fixes_csv_text, read_journal)
+from av4ev_cli.track import load_track, save_track
+
+Q = FixQuality
+
+
+def _run(data: bytes, **kw) -> Recorder:
+    rec = Recorder(RecorderSettings(**kw))
+    for f in parse_bytes(data)[0]:
+        rec.offer(f)
+        if rec.done:
+            break
+    rec.finish()
+    return rec
+
+
+def test_rtk_fixed_stream_accepted_everywhere():
+    data = loop_stream(laps=0.8)
+    n = len(parse_bytes(data)[0])
+    for level in ("rtk-fixed", "rtk-float", "dgps", "gps"):
+        rec = _run(data, min_fix=level)
+        assert rec.stats.accepted == n and sum(rec.stats.rejected.values()) == 0
+
+
+def test_float_stretch_rejected_only_with_rtk_fixed():
+    data = loop_stream(laps=0.8, quality=lambda i: Q.RTK_FLOAT if 40 <= i < 60 else Q.RTK_FIXED)
+    n = len(parse_bytes(data)[0])
+    strict = _run(data, min_fix="rtk-fixed")
+    assert strict.stats.rejected["below_min_fix"] == 20 and strict.stats.accepted == n - 20
+    assert _run(data, min_fix="rtk-float").stats.accepted == n
+
+
+def test_gps_and_no_fix_counted_by_reason():
+    data = loop_stream(laps=0.8, quality=lambda i: Q.GPS if i % 10 == 0 else Q.NONE if i % 10 == 1 else Q.RTK_FIXED)
+    rec = _run(data)
+    n = len(parse_bytes(data)[0])
+    assert rec.stats.rejected["below_min_fix"] == math.ceil(n / 10)
+    assert rec.stats.rejected["no_fix"] == len(range(1, n, 10))
+
+
+def test_jumps_rejected_by_top_speed():
+    # 3 m/s at 5 Hz; epochs 50 and 51 are 30 m off (a multipath outlier)
+    data = loop_stream(laps=0.8, offset_m=lambda i: (30.0, 0.0) if i in (50, 51) else (0.0, 0.0))
+    rec = _run(data, max_speed_mps=7.5)
+    assert rec.stats.rejected["jump"] == 2
+    pts = np.asarray(rec.points)
+    r = np.hypot(pts[:, 0] - (pts[0, 0] - 20.0), pts[:, 1] - pts[0, 1])
+    assert np.all(np.abs(r - 20.0) < 0.1)  # no point off the circle
+
+
+def test_persistent_jump_is_followed():
+    # the receiver really moves 30 m (e.g. the first fixes were wrong): after 5 consistent fixes, follow it
+    data = loop_stream(laps=0.8, offset_m=lambda i: (30.0, 0.0) if i >= 50 else (0.0, 0.0))
+    rec = _run(data)
+    assert rec.stats.rejected["jump"] == 4
+    assert rec.stats.accepted == len(parse_bytes(data)[0]) - 4
+
+
+def test_spacing_is_arc_length():
+    rec = _run(loop_stream(laps=0.9), spacing_m=0.5)
+    seg = np.hypot(*np.diff(np.asarray(rec.points), axis=0).T)
+    assert np.allclose(seg, 0.5, atol=0.01)
+
+
+def test_period_mode():
+    rec = _run(loop_stream(laps=0.9, rate_hz=10.0), spacing_m=None, period_s=1.0)
+    dt_s = np.diff(rec.point_times)
+    assert np.allclose(dt_s, 1.0, atol=1e-6) and len(rec.points) > 30
+
+
+def test_auto_close_without_overlap():
+    rec = _run(loop_stream(laps=1.5, radius_m=20.0), auto_close=True, min_length_m=50.0, spacing_m=0.5)
+    assert rec.closed and rec.done
+    pts = np.asarray(rec.points)
+    closing = math.hypot(*(pts[-1] - pts[0]))
+    assert 0.25 <= closing <= 0.75  # the last point is one spacing-ish before the first, never on or past it
+    assert rec.loop_length_m == pytest.approx(2 * math.pi * 20.0, rel=0.01)
+    ang = np.unwrap(np.arctan2(pts[:, 1], pts[:, 0] - (pts[0, 0] - 20.0)))
+    assert ang[-1] - ang[0] < 2 * math.pi  # less than one full turn: ends do not overlap
+
+
+def test_standing_still_makes_no_points():
+    data = loop_stream(speed_mps=0.05, laps=0.01, rate_hz=1.0, radius_m=5.0)
+    rec = _run(data)
+    assert rec.stats.accepted > 5 and len(rec.points) == 1 and "did not move" in rec.no_track_reason()
+
+
+def test_journal_round_trip_and_torn_line(tmp_path):
+    fixes = parse_bytes(loop_stream(laps=0.3))[0]
+    j = Journal(tmp_path / "t.yaml.journal", {"settings": RecorderSettings().to_dict()})
+    rec = Recorder(RecorderSettings(), j)
+    for f in fixes:
+        rec.offer(f)
+    j.close(remove=False)
+    with open(j.path, "a") as fh:
+        fh.write('{"t": 12.0, "lat": 4')  # torn by kill -9
+    header, back, bad = read_journal(j.path)
+    assert bad == 1 and len(back) == len(fixes)
+    assert [(f.lat_deg, f.lon_deg, f.quality) for f in back] == [(f.lat_deg, f.lon_deg, f.quality) for f in fixes]
+    assert RecorderSettings.from_dict(header["settings"], "x") == RecorderSettings()
+    with pytest.raises(InputError, match="earlier run"):
+        Journal(j.path, {})
+
+
+def test_journal_is_synced_within_a_second(tmp_path):
+    j = Journal(tmp_path / "a.journal", {})
+    rec = Recorder(RecorderSettings(), j)
+    f = parse_bytes(loop_stream(laps=0.01))[0][0]
+    rec.offer(f)
+    import time
+    time.sleep(0.3)
+    rec.tick()
+    # read through a separate descriptor: the bytes are in the file, not in our buffer
+    assert len((tmp_path / "a.journal").read_text().splitlines()) == 2
+    j.close(remove=True)
+    assert not (tmp_path / "a.journal").exists()
+
+
+def test_not_a_journal(tmp_path):
+    p = tmp_path / "x.journal"
+    p.write_text("hello\n")
+    with pytest.raises(InputError, match="not an av4ev"):
+        read_journal(p)
+
+
+@pytest.mark.parametrize("what", ["left", "right"])
+def test_boundary_gives_centre_line_inside(tmp_path, what):
+    rec = _run(loop_stream(laps=1.5, radius_m=20.0), auto_close=True, what=what, half_width_m=2.0)
+    t = rec.build_track("b", "test", tmp_path / "b.yaml")
+    save_track(t, tmp_path / "b.yaml")
+    back = load_track(tmp_path / "b.yaml")
+    edge = back.left_m if what == "left" else back.right_m
+    assert edge is not None and (back.right_m is None if what == "left" else back.left_m is None)
+    c = edge.mean(axis=0)
+    r_edge = np.hypot(*(edge - c).T).mean()
+    r_centre = np.hypot(*(back.xy_m - c).T).mean()
+    # counter-clockwise circle: the left edge is inside, so the centre is outside it, and vice versa
+    assert r_centre - r_edge == pytest.approx(2.0 if what == "left" else -2.0, abs=0.05)
+    assert np.allclose(back.w_left_m, 2.0) and back.closed
+
+
+def test_raw_csv():
+    fixes = parse_bytes(loop_stream(laps=0.05, sigma_m=0.02))[0]
+    lines = fixes_csv_text(fixes).splitlines()
+    assert lines[0].split(",")[:7] == ["time_s", "utc", "lat_deg", "lon_deg", "alt_m", "quality", "sigma_m"]
+    assert len(lines) == len(fixes) + 1
+    row = lines[1].split(",")
+    assert row[5] == "rtk-fixed" and float(row[6]) == pytest.approx(0.02, abs=1e-3)
+    assert float(row[2]) == pytest.approx(fixes[0].lat_deg, abs=1e-9)
