@@ -448,6 +448,11 @@ def import_boundaries(
         warnings.append(f"dropped {n1 + n2} repeated survey point(s)")
     left, m1 = reorder_survey(left, closed)
     right, m2 = reorder_survey(right, closed)
+    left, _ = drop_consecutive_duplicates(left, closed)
+    right, _ = drop_consecutive_duplicates(right, closed)
+    for label, pts, p in (("left", left, left_path), ("right", right, right_path)):
+        if len(pts) < 3:
+            raise InputError(f"{label} survey needs at least 3 distinct points, got {len(pts)}", str(p))
     for label, moved in (("left", m1), ("right", m2)):
         if moved:
             warnings.append(f"{label} survey: {moved} point(s) were out of along-track order and were re-ordered")

@@ -220,3 +220,32 @@ def test_track_list(cli, tmp_path):
     j = cli("track", "list", "--json").json()
     rows = {(r["name"], r["where"]): r for r in j["tracks"]}
     assert ("purdue-gp", "local") in rows and rows[("purdue-gp", "shipped")]["shadowed"] is True
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_cell = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=6),
+                  st.sampled_from(["", "FIX", "FLOAT", "40.43", "-86.94"]))
+_rows = st.lists(st.lists(_cell, min_size=0, max_size=6).map(",".join), max_size=12)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(left=_rows, header=st.sampled_from(["", "Latitude,Longitude\n", "x,y\n", "Name,Longitude,Latitude,Solution status\n"]))
+def test_hypothesis_surveys_never_crash(cli, tmp_path, shared_data, left, header):
+    f = tmp_path / "l.csv"
+    f.write_text(header + "\n".join(left))
+    r = cli("track", "import", "--left", f, "--right", shared_data / "purdue/boundary_right_rtk.csv", "-o",
+            tmp_path / "o.yaml")
+    assert r.code in (0, 2), r.err
+    if r.code == 2:
+        assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.binary(max_size=400))
+def test_hypothesis_waypoint_bytes_never_crash(cli, tmp_path, data):
+    f = tmp_path / "w.csv"
+    f.write_bytes(data)
+    r = cli("track", "import", "--waypoints", f, "--half-width", 1, "-o", tmp_path / "o.yaml")
+    assert r.code in (0, 2) and "Traceback" not in r.err
