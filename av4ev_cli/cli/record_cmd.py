@@ -88,10 +88,13 @@ def record_waypoints(
     if settings.period_s is not None:
         settings = RecorderSettings(**{**settings.to_dict(), "spacing_m": None,
                                        "origin": settings.origin})
+    journal_path = beside(output, ".journal")
+    if journal_path.exists():  # before opening the receiver
+        raise InputError("a journal from an earlier run is here: build its track with "
+                         f"--recover {journal_path} -o TRACK.yaml, or delete it", str(journal_path))
     parser = NmeaStreamParser()
     label, items = _open_source(env, parser, port, baud, nmea_file, gpsd_on, gpsd_server, bag, topic, sim_on,
                                 sim_track, realtime)
-    journal_path = beside(output, ".journal")
     journal = Journal(journal_path, {"output": str(output), "source": label, "settings": settings.to_dict(),
                                      "started_unix_s": time.time()})
     rec = Recorder(settings, journal)

@@ -1,0 +1,284 @@
+"""``av4ev record-waypoints`` end to end: real captures, the simulator, errors, recovery, signals, live view."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from av4ev_cli.geo import Origin
+from av4ev_cli.gnss.nmea import parse_bytes
+from av4ev_cli.gnss.nmea_write import loop_stream
+from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings
+from av4ev_cli.track import Track, load_track, save_track
+
+CAPTURES = ["ublox-zed-f9p_hpg1.11.log", "telit-he910.log", "skytraq-dgps.log", "bundg_zeus_9.log", "haicom-305N.log"]
+KEYS = {"n_points", "length_m", "closed", "accepted_fixes", "rejected", "source", "duration_s", "output"}
+REASONS = {"no_fix", "below_min_fix", "bad_value", "out_of_order", "jump"}
+
+
+def circle_track(path: Path, radius_m: float = 12.0) -> Path:
+    a = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    xy = np.column_stack([radius_m * np.cos(a), radius_m * np.sin(a)])
+    save_track(Track("circle", xy, np.full(60, 2.0), np.full(60, 2.0), True,
+                     origin=Origin(40.4377, -86.9444, 180.0)), path)
+    return path
+
+
+# --- real captures ----------------------------------------------------------------------
+def test_zed_f9p_stands_still(cli, shared_data, tmp_path):
+    out = tmp_path / "zed.yaml"
+    r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / CAPTURES[0], "--min-fix", "gps", "-o", out,
+            "--json")
+    assert r.code == 1
+    s = r.json()
+    assert s["accepted_fixes"] == 655 and s["output"] is None and s["n_points"] == 0
+    assert "did not move" in r.err and "no track" in r.err
+    assert not out.exists() and not (tmp_path / "zed.yaml.journal").exists()
+    assert len((tmp_path / "zed.fixes.csv").read_text().splitlines()) == 656
+    assert s["stream"]["skipped_bytes"] > 1_000_000 and s["duration_s"] == pytest.approx(654.0)
+
+
+def test_zed_f9p_default_min_fix_rejects_plain_gps(cli, shared_data, tmp_path):
+    r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / CAPTURES[0], "-o", tmp_path / "z.yaml", "--json")
+    s = r.json()
+    assert r.code == 1 and s["accepted_fixes"] == 0 and s["rejected"]["below_min_fix"] == 655
+    assert s["min_fix"] == "rtk-float"
+
+
+def test_telit_empty_sentences_skipped(cli, shared_data, tmp_path):
+    r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / "telit-he910.log", "--min-fix", "gps",
+            "-o", tmp_path / "t.yaml", "--json")
+    s = r.json()
+    assert s["rejected"]["no_fix"] == 37 and s["accepted_fixes"] == 186
+    lats = [float(row.split(",")[2]) for row in (tmp_path / "t.fixes.csv").read_text().splitlines()[1:]]
+    assert min(lats) > 50.8  # no empty field became latitude 0
+
+
+@pytest.mark.parametrize("name", CAPTURES)
+@pytest.mark.parametrize("level", ["gps", "dgps"])
+def test_all_captures_run(cli, shared_data, tmp_path, name, level):
+    r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / name, "--min-fix", level,
+            "-o", tmp_path / "c.yaml", "--json")
+    assert r.code in (0, 1), r.err
+    s = r.json()
+    assert KEYS <= set(s) and set(s["rejected"]) == REASONS
+    assert (r.code == 0) == (s["output"] is not None) == (tmp_path / "c.yaml").exists()
+    if r.code == 0:
+        t = load_track(tmp_path / "c.yaml")
+        assert t.n_points == s["n_points"] and t.origin is not None
+    assert not (tmp_path / "c.yaml.journal").exists()
+
+
+def test_moving_capture_makes_a_track(cli, shared_data, tmp_path):
+    r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / "bundg_zeus_9.log", "--min-fix", "gps",
+            "-o", tmp_path / "boat.yaml", "--json", "--spacing", "2")
+    s = r.json()
+    assert r.code == 0 and s["n_points"] > 100 and s["length_m"] > 300 and not s["closed"]
+    seg = load_track(tmp_path / "boat.yaml").segment_lengths_m[:-1]
+    assert np.allclose(seg, 2.0, atol=0.1)
+
+
+# --- simulator and options ---------------------------------------------------------------
+def test_sim_closed_loop(cli, tmp_path):
+    trk = circle_track(tmp_path / "circle.yaml")
+    r = cli("record-waypoints", "--sim-track", trk, "--auto-close", "--min-length", "30", "-o", tmp_path / "o.yaml",
+            "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["closed"] and s["ended"] == "loop closed" and s["source"] == f"sim {trk}"
+    t = load_track(tmp_path / "o.yaml")
+    assert t.closed and t.length_m == pytest.approx(2 * math.pi * 12.0, rel=0.02)
+    assert t.segment_lengths_m.max() < 1.0 and t.segment_lengths_m[-1] > 0.2  # no overlapping ends
+    assert np.allclose(t.w_left_m, 1.8) and t.origin is not None
+
+
+def test_sim_shipped_purdue(cli, tmp_path):
+    r = cli("record-waypoints", "--sim", "--auto-close", "--min-fix", "rtk-fixed", "--half-width", "2.5",
+            "--projection", "equirectangular", "-o", tmp_path / "p.yaml", "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["closed"] and 400 < s["length_m"] < 470 and s["rejected"]["below_min_fix"] == 30  # 3 s of float
+    t = load_track(tmp_path / "p.yaml")
+    assert t.projection == "equirectangular" and np.allclose(t.w_right_m, 2.5)
+
+
+def test_origin_option_and_period(cli, tmp_path):
+    trk = circle_track(tmp_path / "circle.yaml")
+    r = cli("record-waypoints", "--sim-track", trk, "--origin", "40.4377,-86.9444,180", "--period", "0.5",
+            "-o", tmp_path / "o.yaml", "--json")
+    s = r.json()
+    assert r.code == 0 and s["origin"] == {"lat": 40.4377, "lon": -86.9444, "alt": 180.0}
+    t = load_track(tmp_path / "o.yaml")
+    r_m = np.hypot(*t.xy_m.T)
+    assert np.all(np.abs(r_m - 12.0) < 0.5)  # the simulated circle in the track's own frame
+
+
+@pytest.mark.parametrize("args,needle", [
+    ([], "exactly one source"),
+    (["--sim", "--nmea-file", "x"], "exactly one source"),
+    (["--sim", "--min-fix", "rtk"], "--min-fix"),
+    (["--sim", "--spacing", "1", "--period", "1"], "not both"),
+    (["--sim", "--spacing", "-1"], "--spacing"),
+    (["--sim", "--what", "middle"], "--what"),
+    (["--sim", "--origin", "91,0"], "--origin"),
+    (["--sim", "--projection", "utm"], "--projection"),
+    (["--nmea-file", "missing.nmea"], "file not found"),
+    (["--sim-track", "no-such-track"], "no track"),
+    (["--topic", "/x", "--sim"], "--topic goes with --bag"),
+    (["--sim", "--vehicle", "no-such-kart"], "no vehicle"),
+])
+def test_bad_usage_exit_2(cli, tmp_path, args, needle):
+    r = cli("record-waypoints", *args, "-o", tmp_path / "o.yaml")
+    assert r.code == 2 and needle in r.err and len(r.err.strip().splitlines()) == 1
+    assert not (tmp_path / "o.yaml.journal").exists()
+
+
+def test_output_folder_missing(cli, tmp_path):
+    r = cli("record-waypoints", "--sim", "-o", tmp_path / "nope" / "o.yaml")
+    assert r.code == 2 and "does not exist" in r.err
+
+
+def test_leftover_journal_refuses_to_overwrite(cli, tmp_path):
+    (tmp_path / "o.yaml.journal").write_text("{}\n")
+    r = cli("record-waypoints", "--sim", "-o", tmp_path / "o.yaml")
+    assert r.code == 2 and "--recover" in r.err
+    assert (tmp_path / "o.yaml.journal").read_text() == "{}\n"
+
+
+def test_max_speed_option(cli, tmp_path):
+    data = loop_stream(laps=1.3, radius_m=15.0, speed_mps=3.0, rate_hz=1.0)
+    f = tmp_path / "fast.nmea"
+    f.write_bytes(data)
+    r = cli("record-waypoints", "--nmea-file", f, "--max-speed", "1.0", "-o", tmp_path / "o.yaml", "--json")
+    assert r.json()["rejected"]["jump"] > 0  # 3 m/s is impossible for a 1 m/s vehicle (3 m per fix, 2 m allowed)
+
+
+# --- recovery -------------------------------------------------------------------------------
+def test_recover_from_journal(cli, tmp_path):
+    out = tmp_path / "r.yaml"
+    settings = RecorderSettings(auto_close=True, min_length_m=40.0)
+    j = Journal(tmp_path / "r.yaml.journal", {"output": str(out), "source": "test", "settings": settings.to_dict()})
+    rec = Recorder(settings, j)
+    for f in parse_bytes(loop_stream(laps=1.3, radius_m=15.0))[0]:
+        rec.offer(f)
+    j._f.flush()  # as after kill -9: no close, journal left behind
+    r = cli("record-waypoints", "--recover", j.path, "-o", out, "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["closed"] and s["accepted_fixes"] == rec.stats.accepted and s["journal_removed"]
+    assert not j.path.exists() and load_track(out).closed
+    rec.finish()
+    assert s["n_points"] == len(rec.points)
+
+
+def test_recover_to_other_file_keeps_journal(cli, tmp_path):
+    j = Journal(tmp_path / "a.yaml.journal", {"settings": RecorderSettings().to_dict()})
+    rec = Recorder(RecorderSettings(), j)
+    for f in parse_bytes(loop_stream(laps=0.5))[0]:
+        rec.offer(f)
+    j.close(remove=False)
+    r = cli("record-waypoints", "--recover", j.path, "-o", tmp_path / "b.yaml", "--spacing", "1", "--json")
+    s = r.json()
+    assert r.code == 0 and not s["journal_removed"] and j.path.exists()
+    assert np.allclose(load_track(tmp_path / "b.yaml").segment_lengths_m[:-1], 1.0, atol=0.01)
+
+
+def test_recover_garbage(cli, tmp_path):
+    p = tmp_path / "g.journal"
+    p.write_bytes(os.urandom(300))
+    r = cli("record-waypoints", "--recover", p, "-o", tmp_path / "o.yaml")
+    assert r.code == 2 and "not an av4ev" in r.err
+
+
+# --- subprocesses: kill -9, SIGTERM, Ctrl-C, live view ----------------------------------------------
+def _start(tmp_path: Path, *extra: str, **kw) -> subprocess.Popen:
+    trk = circle_track(tmp_path / "circle.yaml", radius_m=30.0)
+    env = {**os.environ, "AV4EV_CONFIG_DIR": str(tmp_path / "cfg")}
+    return subprocess.Popen([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--sim-track", str(trk),
+                             "--realtime", "--spacing", "0.1", "-o", str(tmp_path / "k.yaml"), *extra], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=kw.pop("stderr", subprocess.PIPE), **kw)
+
+
+def _wait_lines(path: Path, n: int, timeout_s: float = 20.0) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if path.exists() and path.read_bytes().count(b"\n") >= n:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{path} never reached {n} lines")
+
+
+def test_kill_9_loses_at_most_one_second_and_recovers(cli, tmp_path):
+    proc = _start(tmp_path)
+    journal = tmp_path / "k.yaml.journal"
+    try:
+        _wait_lines(journal, 22)  # ~2.2 s of 10 Hz fixes: the kart is moving
+        time.sleep(0.7)
+        t_kill = time.time()
+        proc.kill()
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    lines = journal.read_text().splitlines()
+    last_rx = json.loads(lines[-1])["rx"]
+    assert last_rx >= t_kill - 1.0  # every fix accepted up to one second before the kill is on disk
+    assert not (tmp_path / "k.yaml").exists()
+    r = cli("record-waypoints", "--recover", journal, "-o", tmp_path / "k.yaml", "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["accepted_fixes"] == len(lines) - 1 and s["n_points"] >= 3 and not journal.exists()
+    assert load_track(tmp_path / "k.yaml").n_points == s["n_points"]
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_writes_track(tmp_path, sig, code):
+    proc = _start(tmp_path, "--json")
+    journal = tmp_path / "k.yaml.journal"
+    try:
+        _wait_lines(journal, 22)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, err
+    s = json.loads(out)
+    assert s["output"] == str(tmp_path / "k.yaml") and s["n_points"] >= 3 and s["ended"].startswith(
+        "terminated" if code == 143 else "interrupted")
+    assert load_track(tmp_path / "k.yaml").n_points == s["n_points"]
+    assert not journal.exists() and (tmp_path / "k.fixes.csv").exists()
+
+
+def test_live_view_on_a_terminal(tmp_path):
+    master, slave = os.openpty()
+    trk = circle_track(tmp_path / "circle.yaml")
+    env = {**os.environ, "AV4EV_CONFIG_DIR": str(tmp_path / "cfg"), "COLUMNS": "100", "TERM": "xterm"}
+    proc = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--sim-track", str(trk),
+                             "--auto-close", "--min-length", "30", "-o", str(tmp_path / "l.yaml")], cwd=tmp_path,
+                            env=env, stdout=subprocess.PIPE, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            b = os.read(master, 65536)
+        except OSError:
+            break
+        if not b:
+            break
+        chunks.append(b)
+    proc.wait(30)
+    os.close(master)
+    text = b"".join(chunks).decode("utf-8", "replace")
+    assert proc.returncode == 0
+    for label in ("fix", "satellites", "accuracy", "points", "distance", "speed", "rejected"):
+        assert label in text
+    assert "rtk-fixed" in text and "\x1b[" in text  # drawn with terminal control codes
