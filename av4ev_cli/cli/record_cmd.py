@@ -33,27 +33,27 @@ def record_waypoints(
     nmea_file: Path = typer.Option(None, "--nmea-file", metavar="FILE", help="Replay a captured NMEA stream."),
     gpsd_flag: bool = typer.Option(False, "--gpsd", help="Read fixes from gpsd (see --gpsd-server)."),
     gpsd_server: str = typer.Option(None, "--gpsd-server", metavar="HOST:PORT",
-                                    help=f"gpsd address, implies --gpsd [default: {sources.GPSD_DEFAULT}]."),
+                                    help=f"gpsd address, implies --gpsd (default {sources.GPSD_DEFAULT})."),
     bag: Path = typer.Option(None, "--bag", metavar="FILE.mcap", help="ROS 2 / Foxglove MCAP with NavSatFix or LocationFix."),
     topic: str = typer.Option(None, "--topic", help="Topic in --bag (needed when it has several GNSS topics)."),
     sim: bool = typer.Option(False, "--sim", help="Simulated RTK receiver driving one lap (see --sim-track)."),
     sim_track: str = typer.Option(None, "--sim-track", metavar="TRACK",
-                                  help="Track the simulator drives, implies --sim [default: purdue-gp]."),
+                                  help="Track the simulator drives, implies --sim (default purdue-gp)."),
     recover: Path = typer.Option(None, "--recover", metavar="JOURNAL", help="Build the track from a journal left by a killed run."),
     output: Path = typer.Option(..., "-o", "--output", help="Track YAML to write, e.g. tracks/NAME.yaml.", dir_okay=False),
-    min_fix: str = typer.Option(None, "--min-fix", help="Worst fix accepted: rtk-fixed, rtk-float, dgps or gps [default: rtk-float]."),
-    spacing: float = typer.Option(None, "--spacing", metavar="M", help="Metres between points [default: 0.5]."),
+    min_fix: str = typer.Option(None, "--min-fix", help="Worst fix accepted: rtk-fixed, rtk-float, dgps or gps (default rtk-float)."),
+    spacing: float = typer.Option(None, "--spacing", metavar="M", help="Metres between points (default 0.5)."),
     period: float = typer.Option(None, "--period", metavar="S", help="Seconds between points, instead of --spacing."),
-    what: str = typer.Option(None, "--what", help="What is driven: centerline, left or right (edge) [default: centerline]."),
-    half_width: float = typer.Option(None, "--half-width", metavar="M", help="Half track width stored with the centre line [default: 1.8]."),
-    origin: str = typer.Option(None, "--origin", metavar="LAT,LON[,ALT]", help="Origin of the local frame [default: the first accepted fix]."),
-    projection: str = typer.Option(None, "--projection", help="enu or equirectangular [default: enu]."),
+    what: str = typer.Option(None, "--what", help="What is driven: centerline, left or right (edge) (default centerline)."),
+    half_width: float = typer.Option(None, "--half-width", metavar="M", help="Half track width stored with the centre line (default 1.8)."),
+    origin: str = typer.Option(None, "--origin", metavar="LAT,LON[,ALT]", help="Origin of the local frame (default the first accepted fix)."),
+    projection: str = typer.Option(None, "--projection", help="enu or equirectangular (default enu)."),
     auto_close: bool = typer.Option(None, "--auto-close/--no-auto-close", help="Stop and close the loop when back at the start."),
-    min_length: float = typer.Option(None, "--min-length", metavar="M", help="Path length before the loop may close [default: 50]."),
-    close_radius: float = typer.Option(None, "--close-radius", metavar="M", help="How near the start closes the loop [default: 3]."),
-    vehicle: str = typer.Option(None, "--vehicle", help="Vehicle file whose top speed bounds jumps [default: av4ev-gokart]."),
-    max_speed: float = typer.Option(None, "--max-speed", metavar="MPS", help="Reject jumps faster than this [default: vehicle top speed x 1.5]."),
-    min_speed: float = typer.Option(None, "--min-speed", metavar="MPS", help="No points while slower than this (standing still) [default: 0.3]."),
+    min_length: float = typer.Option(None, "--min-length", metavar="M", help="Path length before the loop may close (default 50)."),
+    close_radius: float = typer.Option(None, "--close-radius", metavar="M", help="How near the start closes the loop (default 3)."),
+    vehicle: str = typer.Option(None, "--vehicle", help="Vehicle file whose top speed bounds jumps (default av4ev-gokart)."),
+    max_speed: float = typer.Option(None, "--max-speed", metavar="MPS", help="Reject jumps faster than this (default vehicle top speed x 1.5)."),
+    min_speed: float = typer.Option(None, "--min-speed", metavar="MPS", help="No points while slower than this (standing still) (default 0.3)."),
     realtime: bool = typer.Option(False, "--realtime", help="Replay --nmea-file, --bag and --sim at receiver speed, not as fast as possible."),
     max_duration: float = typer.Option(None, "--max-duration", metavar="S", help="Stop after this many seconds of wall time."),
     json_out: bool = JSON,
@@ -218,10 +218,20 @@ def _finish(env: Environment, rec: Recorder, output: Path, label: str, journal: 
     if reason is None:
         track = rec.build_track(output.stem, f"recorded by av4ev record-waypoints from {label}, "
                                              f"min fix {rec.s.min_fix}, {rec.s.what}", output)
-        save_track(track, output)
+        try:
+            save_track(track, output)
+            if rec.fixes:
+                write_fixes_csv(csv_path, rec.fixes)
+        except OSError as exc:  # disk full, read-only: the journal stays for --recover
+            kept = f"; the fixes are kept in {journal.path}" if journal is not None else ""
+            raise WorkFailed(f"cannot write {output}: {exc.strerror or exc}{kept}") from None
         written = str(output)
-    if rec.fixes:
-        write_fixes_csv(csv_path, rec.fixes)
+    elif rec.fixes:
+        try:
+            write_fixes_csv(csv_path, rec.fixes)
+        except OSError as exc:
+            kept = f"; the fixes are kept in {journal.path}" if journal is not None else ""
+            raise WorkFailed(f"cannot write {csv_path}: {exc.strerror or exc}{kept}") from None
     if journal is not None:
         journal.close(remove=True)  # everything is in the track file and the CSV now
     ts = [f.time_s for f in rec.fixes if f.time_s is not None]
