@@ -14,7 +14,7 @@ from av4ev_cli.cli.options import JSON, parse_origin_opt, positive, writable
 from av4ev_cli.errors import InputError, Terminated, WorkFailed
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import sources
-from av4ev_cli.gnss.fix import Fix, FixQuality
+from av4ev_cli.gnss.fix import Fix
 from av4ev_cli.gnss.nmea import NmeaStreamParser
 from av4ev_cli.gnss.recorder import (REASONS, WHATS, Journal, Recorder, RecorderSettings, beside, read_journal,
                                      write_fixes_csv)
@@ -360,5 +360,3 @@ def status_line(rec: Recorder) -> str:
     """The plain one-line status for non-terminals."""
     return " | ".join(f"{k} {v}" for k, v in status_fields(rec))
 
-
-__all__ = ["record_waypoints", "FixQuality"]

@@ -26,7 +26,7 @@ import math
 import os
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -485,7 +485,3 @@ def write_fixes_csv(path: Path, fixes: list[Fix]) -> None:
 def beside(output: Path, suffix: str) -> Path:
     """``tracks/x.yaml`` -> ``tracks/x.yaml.journal`` style sibling (suffix appended to the full name)."""
     return output.with_name(output.name + suffix)
-
-
-def replace_settings(s: RecorderSettings, **kw: Any) -> RecorderSettings:
-    return replace(s, **{k: v for k, v in kw.items() if v is not None})

@@ -21,8 +21,7 @@ from pathlib import Path
 from typing import Any, Union
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.gnss.fix import (Fix, FixQuality, quality_from_gpsd, quality_from_navsatfix,
-                                quality_from_sigma)
+from av4ev_cli.gnss.fix import Fix, quality_from_gpsd, quality_from_navsatfix, quality_from_sigma
 from av4ev_cli.gnss.nmea import NmeaStreamParser
 
 TICK_S = 0.1  # live sources yield an idle tick at least this often
