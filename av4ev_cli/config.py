@@ -5,8 +5,10 @@ Every file the project reads (tracks, vehicles, calibrations) goes through
 message is one line naming the file, the field path and what was wrong, e.g.
 ``tracks/x.yaml: centerline[12].w_left: must be > 0, got -1.0``.
 
-Files are parsed with ruamel.yaml in round-trip mode so that :func:`update_yaml`
-can change a few keys and keep the comments people wrote by hand.
+Files are read with PyYAML's C loader (fast: a 4,000-line track file loads in
+about 50 ms, against 0.7-0.8 s with ruamel.yaml) with duplicate keys refused;
+:func:`update_yaml` re-reads with ruamel.yaml in round-trip mode so that it can
+change a few keys and keep the comments people wrote by hand.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, TypeVar
 
+import yaml as pyyaml
 from pydantic import BaseModel, ValidationError
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
@@ -36,8 +39,30 @@ def _yaml() -> YAML:
     return y
 
 
-def read_yaml(path: Path) -> Any:
-    """Parse a YAML file (round-trip types). Raises InputError on any problem."""
+class _FastLoader(getattr(pyyaml, "CSafeLoader", pyyaml.SafeLoader)):  # type: ignore[misc]
+    """PyYAML safe loader (C parser when available) that refuses duplicate keys."""
+
+
+def _mapping_without_duplicates(loader: Any, node: Any) -> dict:
+    seen: set = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            dup = key in seen
+            seen.add(key)
+        except TypeError:  # unhashable key: construct_mapping reports it
+            break
+        if dup:
+            raise pyyaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark)
+    return loader.construct_mapping(node, deep=True)
+
+
+_FastLoader.add_constructor("tag:yaml.org,2002:map", _mapping_without_duplicates)
+
+
+def _check_file(path: Path) -> str:
+    """The text of a YAML file, or InputError (missing, folder, huge, binary, not UTF-8)."""
     where = str(path)
     try:
         size = path.stat().st_size
@@ -59,13 +84,39 @@ def read_yaml(path: Path) -> Any:
         raise InputError(f"not UTF-8 text (byte {exc.start}), expected a YAML file", where) from None
     if "\x00" in text:
         raise InputError("binary data (NUL byte), expected a YAML file", where)
+    return text
+
+
+def _yaml_error(exc: Exception, where: str) -> InputError:
+    mark = getattr(exc, "problem_mark", None)
+    line = f"line {mark.line + 1}: " if mark is not None else ""
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return InputError(f"invalid YAML: {line}{problem}", where)
+
+
+def read_yaml(path: Path) -> Any:
+    """Parse a YAML file to plain dicts/lists/scalars. Raises InputError on any problem."""
+    where = str(path)
+    text = _check_file(path)
+    try:
+        data = pyyaml.load(text, Loader=_FastLoader)  # noqa: S506 - a safe loader
+    except pyyaml.YAMLError as exc:
+        raise _yaml_error(exc, where) from None
+    except (RecursionError, ValueError, TypeError) as exc:
+        raise InputError(f"invalid YAML: {exc}", where) from None
+    if data is None:
+        raise InputError("file is empty, expected a YAML mapping", where)
+    return data
+
+
+def read_yaml_roundtrip(path: Path) -> Any:
+    """Parse a YAML file keeping comments and order (ruamel round trip), for updates."""
+    where = str(path)
+    text = _check_file(path)
     try:
         data = _yaml().load(text)
     except YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise InputError(f"invalid YAML: {line}{problem}", where) from None
+        raise _yaml_error(exc, where) from None
     except (RecursionError, ValueError, TypeError) as exc:
         raise InputError(f"invalid YAML: {exc}", where) from None
     if data is None:
@@ -203,7 +254,7 @@ def dump_yaml(data: Any) -> str:
 
 def update_yaml(path: Path, updates: dict[str, Any]) -> None:
     """Set top-level keys of an existing YAML file, keeping comments and everything else."""
-    data = read_yaml(path)
+    data = read_yaml_roundtrip(path)
     if not isinstance(data, dict):
         raise InputError("top level must be a mapping", str(path))
     for key, value in updates.items():
