@@ -15,7 +15,7 @@ import json
 import math
 import socket
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Union
@@ -103,14 +103,17 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser,
     except (serial.SerialException, OSError, ValueError) as exc:
         raise InputError(f"cannot open serial port: {exc}", f"--port {device}") from None
 
+    errors = (serial.SerialException, OSError, ValueError)
+
     def gen() -> Iterator[Item]:
         nonlocal port
-        attempt = 0
+        failures = 0
         try:
             while True:
                 try:
                     data = port.read(max(1, port.in_waiting))
                     if data:
+                        failures = 0
                         more = port.in_waiting
                         if more:
                             data += port.read(min(more, CHUNK_BYTES))
@@ -119,22 +122,13 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser,
                         yield from parser.flush()
                         yield None
                     continue
-                except (serial.SerialException, OSError) as exc:
+                except errors as exc:
                     err = exc
                 yield from parser.flush()
                 _close(port)
                 yield SourceEvent("disconnected", f"serial port {device} lost ({err}); reconnecting")
-                while True:
-                    delay = BACKOFF_S[min(attempt, len(BACKOFF_S) - 1)]
-                    attempt += 1
-                    yield from _sleep(delay)
-                    try:
-                        port = open_port()
-                        break
-                    except (serial.SerialException, OSError, ValueError):
-                        yield None
-                yield SourceEvent("reconnected", f"serial port {device} back after {attempt} attempt(s)")
-                attempt = 0
+                port = yield from _reconnect(open_port, errors, failures, f"serial port {device}")
+                failures += 1
         finally:
             _close(port)
 
@@ -146,6 +140,27 @@ def _close(port: Any) -> None:
         port.close()
     except Exception:
         pass
+
+
+def _reconnect(open_link: Callable[[], Any], errors: tuple[type[BaseException], ...], failures: int,
+               name: str) -> Generator[Item, None, Any]:
+    """Re-open a lost link with backoff, yielding ticks; returns the new handle.
+
+    ``failures`` counts losses since data last arrived, so a link that connects and
+    drops again at once (a flapping device or a gpsd that closes at once) waits longer
+    each time instead of retrying every half second.
+    """
+    attempts = 0
+    while True:
+        yield from _sleep(BACKOFF_S[min(failures + attempts, len(BACKOFF_S) - 1)])
+        attempts += 1
+        try:
+            link = open_link()
+        except errors:
+            yield None
+            continue
+        yield SourceEvent("reconnected", f"{name} back after {attempts} attempt(s)")
+        return link
 
 
 # --- gpsd ------------------------------------------------------------------------
@@ -235,7 +250,7 @@ def gpsd(server: str) -> Iterator[Item]:
         nonlocal sock
         sky: dict | None = None
         buf = b""
-        attempt = 0
+        failures = 0
         try:
             while True:
                 try:
@@ -249,16 +264,8 @@ def gpsd(server: str) -> Iterator[Item]:
                     _close(sock)
                     buf = b""
                     yield SourceEvent("disconnected", f"gpsd {host}:{port} lost ({exc}); reconnecting")
-                    while True:
-                        yield from _sleep(BACKOFF_S[min(attempt, len(BACKOFF_S) - 1)])
-                        attempt += 1
-                        try:
-                            sock = connect()
-                            break
-                        except OSError:
-                            yield None
-                    yield SourceEvent("reconnected", f"gpsd {host}:{port} back after {attempt} attempt(s)")
-                    attempt = 0
+                    sock = yield from _reconnect(connect, (OSError,), failures, f"gpsd {host}:{port}")
+                    failures += 1
                     continue
                 buf += data
                 *lines, buf = buf.split(b"\n")
@@ -275,6 +282,7 @@ def gpsd(server: str) -> Iterator[Item]:
                     if cls == "SKY":
                         sky = obj
                     elif cls == "TPV":
+                        failures = 0
                         yield fix_from_tpv(obj, sky)
                     elif cls == "ERROR":
                         yield SourceEvent("note", f"gpsd: {obj.get('message', '')}")
@@ -333,6 +341,63 @@ def fix_from_message(schema: str, msg: Any, log_time_ns: int) -> Fix:
                alt_m=_fnum(_get(msg, "altitude")), quality=quality, sigma_m=sigma, utc=utc)
 
 
+def _usable(ch: Any, sc: Any) -> bool:
+    name = sc.name if sc else ""
+    return (name == NAVSATFIX and ch.message_encoding == "cdr"
+            or name in LOCATIONFIX and ch.message_encoding in ("json", "cdr"))
+
+
+def _read_index(f: Any, where: str) -> tuple[dict[str, tuple[Any, Any]], list[tuple[Any, Any, Any]] | None,
+                                             str | None]:
+    """(channels by topic, messages, note) of an MCAP file.
+
+    An intact file is read through its summary and ``messages`` is None (read lazily later).
+    A file without a readable summary (the recorder was killed, the copy was cut short) is
+    scanned from the start up to the damage: its GNSS messages come back in log-time order,
+    with a note saying how far the scan got.
+    """
+    from mcap.reader import NonSeekingReader, make_reader
+
+    try:
+        summary = make_reader(f).get_summary()
+    except Exception:  # mcap raises its own errors (and struct/OS errors) for bad footers
+        summary = None
+    if summary is not None:
+        return {ch.topic: (ch, summary.schemas.get(ch.schema_id)) for ch in summary.channels.values()}, None, None
+    f.seek(0)
+    channels: dict[str, tuple[Any, Any]] = {}
+    messages: list[tuple[Any, Any, Any]] = []
+    damage = None
+    try:
+        for sc, ch, m in NonSeekingReader(f).iter_messages(log_time_order=False):
+            channels.setdefault(ch.topic, (ch, sc))
+            if _usable(ch, sc):
+                messages.append((sc, ch, m))
+    except Exception as exc:
+        damage = str(exc) or type(exc).__name__
+    if not channels:
+        why = f"damaged before its first message: {damage}" if damage else "no messages"
+        raise InputError(f"not a readable MCAP file ({why})", where)
+    messages.sort(key=lambda t: t[2].log_time)
+    note = "MCAP file has no index (cut short?): read from the start" + (
+        f" up to the damage ({damage})" if damage else "")
+    return channels, messages, note
+
+
+def _choose_topics(channels: dict[str, tuple[Any, Any]], topic: str | None, where: str) -> list[str]:
+    usable = sorted(t for t, (ch, sc) in channels.items() if _usable(ch, sc))
+    if topic is not None:
+        if topic not in usable:
+            raise InputError(f"no NavSatFix/LocationFix topic {topic!r}; topics: {', '.join(sorted(channels)) or 'none'}",
+                             where)
+        return [topic]
+    if not usable:
+        raise InputError(f"no {NAVSATFIX} (CDR) or foxglove.LocationFix (JSON) channel", where)
+    if len(usable) > 1:
+        raise InputError(f"several GNSS topics ({', '.join(usable)}): choose one with --topic", where)
+    return usable
+
+
 def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Iterator[Item]:
     """NavSatFix (CDR) or LocationFix (JSON or CDR) messages of an MCAP file, in log-time order."""
     from mcap.reader import make_reader
@@ -342,45 +407,29 @@ def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Iterato
     where = f"--bag {path}"
     if not path.is_file():
         raise InputError("file not found" if not path.exists() else "is not a file", where)
-    f = path.open("rb")
     try:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-    except Exception as exc:  # mcap raises its own errors for bad files
+        f = path.open("rb")
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", where) from None
+    try:
+        channels, scanned, note = _read_index(f, where)
+        chosen = _choose_topics(channels, topic, where)
+    except BaseException:
         f.close()
-        raise InputError(f"not a readable MCAP file ({exc})", where) from None
-    if summary is None:
-        f.close()
-        raise InputError("MCAP file has no summary section (re-save it with `mcap recover`)", where)
-    usable = {}
-    for ch in summary.channels.values():
-        sc = summary.schemas.get(ch.schema_id)
-        name = sc.name if sc else ""
-        if name == NAVSATFIX and ch.message_encoding == "cdr" or name in LOCATIONFIX and ch.message_encoding in (
-                "json", "cdr"):
-            usable[ch.topic] = (ch, sc)
-    if topic is not None:
-        if topic not in usable:
-            topics = sorted(ch.topic for ch in summary.channels.values())
-            f.close()
-            raise InputError(f"no NavSatFix/LocationFix topic {topic!r}; topics: {', '.join(topics) or 'none'}",
-                             where)
-        chosen = [topic]
-    else:
-        if not usable:
-            f.close()
-            raise InputError(f"no {NAVSATFIX} (CDR) or foxglove.LocationFix (JSON) channel", where)
-        if len(usable) > 1:
-            f.close()
-            raise InputError(f"several GNSS topics ({', '.join(sorted(usable))}): choose one with --topic", where)
-        chosen = list(usable)
+        raise
     ros2 = DecoderFactory()
 
     def gen() -> Iterator[Item]:
         decoders: dict[int, Callable[[bytes], Any]] = {}
         with f:
+            if note is not None:
+                yield SourceEvent("note", note)
             try:
-                for sc, ch, m in reader.iter_messages(topics=chosen, log_time_order=True):
+                if scanned is None:
+                    messages = make_reader(f).iter_messages(topics=chosen, log_time_order=True)
+                else:
+                    messages = iter([t for t in scanned if t[1].topic in chosen])
+                for sc, ch, m in messages:
                     name = sc.name if sc else ""
                     try:
                         if ch.message_encoding == "json":
@@ -393,7 +442,7 @@ def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Iterato
                         yield SourceEvent("note", f"undecodable message on {ch.topic} at {m.log_time} ns")
                         continue
                     yield fix_from_message(name, obj, m.log_time)
-            except Exception as exc:  # truncated or corrupt chunk: stop with what was read
+            except Exception as exc:  # a corrupt chunk: stop with what was read
                 yield SourceEvent("note", f"bag read stopped early: {exc}")
 
     return _paced(gen(), realtime)

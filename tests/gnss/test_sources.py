@@ -121,6 +121,40 @@ def test_gpsd_not_running_is_input_error(cli, tmp_path):
     assert r.code == 2 and "cannot connect to gpsd" in r.err and not (tmp_path / "g.yaml.journal").exists()
 
 
+def test_gpsd_that_closes_at_once_backs_off_longer_each_time(monkeypatch):
+    # a gpsd that accepts and hangs up at once (or sends only garbage) must not be hammered every 0.5 s
+    from av4ev_cli.gnss import sources
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+
+    def serve():
+        while True:
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                return
+            conn.sendall(b'{"class":"VERSION","release":"3.25"}\nnot json\n')
+            conn.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    delays = []
+    monkeypatch.setattr(sources, "_sleep", lambda seconds: delays.append(seconds) or iter(()))
+    events, fixes = [], []
+    items = sources.gpsd(f"127.0.0.1:{srv.getsockname()[1]}")
+    for item in items:
+        if isinstance(item, sources.SourceEvent):
+            events.append(item.kind)
+        elif item is not None:
+            fixes.append(item)
+        if len(delays) == 5:
+            break
+    items.close()
+    srv.close()
+    assert delays == [0.5, 1.0, 2.0, 4.0, 5.0] and events.count("disconnected") == 5 and fixes == []
+
+
 def test_tpv_parsing():
     f = fix_from_tpv({"class": "TPV", "mode": 3, "status": 4, "lat": 1.5, "lon": 2.5, "alt": 9.0,
                       "time": "2024-06-01T12:00:00.000Z", "epx": 0.3, "epy": 0.4}, {"hdop": 0.9, "satellites": [
@@ -170,11 +204,11 @@ def _loop_fixes():
     return parse_bytes(loop_stream(**LOOP))[0]
 
 
-def write_navsatfix_bag(path: Path, topics=("/gnss/fix",), status=2, var=0.0002):
+def write_navsatfix_bag(path: Path, topics=("/gnss/fix",), status=2, var=0.0002, chunk_size=1024 * 1024):
     from mcap_ros2.writer import Writer
 
     with path.open("wb") as f:
-        w = Writer(f)
+        w = Writer(f, chunk_size=chunk_size)
         schema = w.register_msgdef("sensor_msgs/msg/NavSatFix", NAVSATFIX_DEF)
         for i, fx in enumerate(_loop_fixes()):
             t_ns = 1_717_243_200_000_000_000 + i * 200_000_000
@@ -240,6 +274,24 @@ def test_bag_foxglove_locationfix_json(cli, tmp_path):
             "--json")
     assert r.code == 0, r.err
     assert r.json()["closed"] and r.json()["accepted_fixes"] > 100
+
+
+def test_bag_cut_short_is_read_up_to_the_cut(cli, tmp_path):
+    # a recorder killed mid-run leaves no summary or footer, and a half-written last chunk
+    whole = tmp_path / "whole.mcap"
+    write_navsatfix_bag(whole, chunk_size=2048)
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:int(len(data) * 0.7)])
+    r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "c.yaml", "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    n = len(_loop_fixes())
+    assert 0.5 * n < s["accepted_fixes"] < 0.9 * n and "no index" in r.err and "damage" in r.err
+    assert s["duration_s"] == pytest.approx((s["accepted_fixes"] - 1) * 0.2, abs=0.01)  # in order, no gaps
+    cut.write_bytes(data[:len(data) // 100])  # cut inside the first chunk: nothing to read
+    r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "c.yaml")
+    assert r.code == 2 and "not a readable MCAP file (damaged before its first message" in r.err
 
 
 @pytest.mark.parametrize("content", [b"", b"\x89MCAP0\r\n" + b"\x00" * 50, b"not a bag at all"])
