@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -11,15 +12,12 @@ from rich.markup import escape
 
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, parse_origin_opt, positive, writable
-from av4ev_cli.errors import InputError, Terminated, WorkFailed
+from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.geo import PROJECTIONS
-from av4ev_cli.gnss import sources
-from av4ev_cli.gnss.fix import Fix
+from av4ev_cli.gnss import session, sources
 from av4ev_cli.gnss.nmea import NmeaStreamParser
-from av4ev_cli.gnss.recorder import (REASONS, WHATS, Journal, Recorder, RecorderSettings, beside, read_journal,
-                                     write_fixes_csv)
+from av4ev_cli.gnss.recorder import WHATS, Journal, Recorder, RecorderSettings, beside
 from av4ev_cli.resources import open_track, open_vehicle
-from av4ev_cli.track import save_track
 
 MIN_FIX_CHOICES = ("rtk-fixed", "rtk-float", "dgps", "gps")
 SPEED_MARGIN = 1.5  # jump gate: vehicle top speed x this
@@ -78,16 +76,18 @@ def record_waypoints(
     writable(output, "-o")
     if spacing is not None and period is not None:
         raise InputError("give --spacing or --period, not both", "record-waypoints")
+    if max_duration is not None:
+        positive(max_duration, "--max-duration")
     overrides = _overrides(min_fix, spacing, period, what, half_width, origin, projection, auto_close, min_length,
                            close_radius, max_speed, min_speed, vehicle, env)
     if recover is not None:
-        return _recover(env, recover, output, overrides, json_out)
+        summary = session.recover(recover, output, overrides)
+        if summary["journal_lines_bad"]:
+            env.warn(f"{summary['journal_lines_bad']} unreadable journal line(s) skipped "
+                     "(a torn last line after kill -9 is normal)")
+        return _report(env, summary, json_out, 0)
 
-    settings = RecorderSettings(**{**RecorderSettings().to_dict(), "max_speed_mps": _default_max_speed(env),
-                                   "origin": None, **overrides})
-    if settings.period_s is not None:
-        settings = RecorderSettings(**{**settings.to_dict(), "spacing_m": None,
-                                       "origin": settings.origin})
+    settings = replace(RecorderSettings(max_speed_mps=_default_max_speed(env)), **overrides)
     journal_path = beside(output, ".journal")
     if journal_path.exists():  # before opening the receiver
         raise InputError("a journal from an earlier run is here: build its track with "
@@ -99,42 +99,13 @@ def record_waypoints(
                                      "started_unix_s": time.time()})
     rec = Recorder(settings, journal)
     live = _Live(env)
-    ended, code, reconnects = "source ended", 0, 0
-    t0 = time.monotonic()
     try:
-        try:
-            for item in items:
-                if isinstance(item, Fix):
-                    rec.offer(item)
-                elif isinstance(item, sources.SourceEvent):
-                    reconnects += item.kind == "reconnected"
-                    live.event(item)
-                    rec.tick()
-                else:
-                    rec.tick()
-                live.update(rec)
-                if rec.done:
-                    ended = "loop closed"
-                    break
-                if max_duration is not None and time.monotonic() - t0 >= max_duration:
-                    ended = "--max-duration reached"
-                    break
-        finally:
-            close = getattr(items, "close", None)
-            if close is not None:
-                close()
-            rec.tick()
-    except KeyboardInterrupt:
-        ended, code = "interrupted (Ctrl-C)", 130
-    except Terminated:
-        ended, code = "terminated (SIGTERM)", 143
-    live.stop()
-    rec.finish()
-    summary = _finish(env, rec, output, label, journal, ended, time.monotonic() - t0)
-    summary["stream"] = parser.stats.as_dict() if parser.stats.sentences or label.startswith(("nmea", "serial", "sim")) \
-        else None
-    summary["reconnects"] = reconnects
-    return _report(env, summary, json_out, code)
+        end = session.run(items, rec, live.update, live.event, max_duration)
+    finally:
+        live.stop()
+    summary = session.write_outputs(rec, output, label, journal, end)
+    summary["stream"] = None if bag is not None or gpsd_on else parser.stats.as_dict()  # NMEA sources only
+    return _report(env, summary, json_out, end.exit_code)
 
 
 def _overrides(min_fix: str | None, spacing: float | None, period: float | None, what: str | None,
@@ -209,45 +180,6 @@ def _open_source(env: Environment, parser: NmeaStreamParser, port: str | None, b
     return f"sim {name}", sources.simulator(track, parser, realtime)
 
 
-def _finish(env: Environment, rec: Recorder, output: Path, label: str, journal: Journal | None, ended: str,
-            wall_s: float) -> dict[str, Any]:
-    """Write the track and raw CSV (or say why not); remove the journal once they are on disk."""
-    csv_path = output.with_suffix(".fixes.csv")
-    reason = rec.no_track_reason()
-    written = None
-    if reason is None:
-        track = rec.build_track(output.stem, f"recorded by av4ev record-waypoints from {label}, "
-                                             f"min fix {rec.s.min_fix}, {rec.s.what}", output)
-        try:
-            save_track(track, output)
-            if rec.fixes:
-                write_fixes_csv(csv_path, rec.fixes)
-        except OSError as exc:  # disk full, read-only: the journal stays for --recover
-            kept = f"; the fixes are kept in {journal.path}" if journal is not None else ""
-            raise WorkFailed(f"cannot write {output}: {exc.strerror or exc}{kept}") from None
-        written = str(output)
-    elif rec.fixes:
-        try:
-            write_fixes_csv(csv_path, rec.fixes)
-        except OSError as exc:
-            kept = f"; the fixes are kept in {journal.path}" if journal is not None else ""
-            raise WorkFailed(f"cannot write {csv_path}: {exc.strerror or exc}{kept}") from None
-    if journal is not None:
-        journal.close(remove=True)  # everything is in the track file and the CSV now
-    ts = [f.time_s for f in rec.fixes if f.time_s is not None]
-    return {
-        "output": written, "n_points": len(rec.points) if written else 0,
-        "length_m": round(rec.loop_length_m, 3) if written else 0.0, "closed": rec.closed and written is not None,
-        "accepted_fixes": rec.stats.accepted, "rejected": {r: rec.stats.rejected.get(r, 0) for r in REASONS},
-        "stationary_fixes": rec.stats.stationary, "source": label,
-        "duration_s": round(ts[-1] - ts[0], 3) if len(ts) > 1 else 0.0, "wall_time_s": round(wall_s, 3),
-        "fixes_csv": str(csv_path) if rec.fixes else None, "what": rec.s.what, "min_fix": rec.s.min_fix,
-        "origin": None if rec.origin is None else {"lat": rec.origin.lat_deg, "lon": rec.origin.lon_deg,
-                                                   "alt": rec.origin.alt_m},
-        "ended": ended, "no_track_reason": reason,
-    }
-
-
 def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int) -> int:
     rej = ", ".join(f"{k} {v}" for k, v in summary["rejected"].items() if v) or "none"
     if summary["output"]:
@@ -264,32 +196,6 @@ def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int
     if not summary["output"]:
         raise WorkFailed(f"no track written: {summary['no_track_reason']}")
     return 0
-
-
-def _recover(env: Environment, journal_path: Path, output: Path, overrides: dict[str, Any], json_out: bool) -> int:
-    header, fixes, bad = read_journal(journal_path)
-    where = f"--recover {journal_path}"
-    raw = header.get("settings") if isinstance(header.get("settings"), dict) else {}
-    base = RecorderSettings.from_dict(raw, where)
-    settings = RecorderSettings(**{**base.to_dict(), "origin": base.origin, **overrides})
-    rec = Recorder(settings)
-    for f in fixes:
-        rec.offer(f)
-    rec.finish()
-    label = f"recover {journal_path} (from {header.get('source', '?')})"
-    t0 = time.monotonic()
-    summary = _finish(env, rec, output, label, None, "recovered", time.monotonic() - t0)
-    summary["journal_lines_bad"] = bad
-    summary["stream"] = None
-    summary["reconnects"] = 0
-    if summary["output"] and journal_path.resolve() == beside(output, ".journal").resolve():
-        journal_path.unlink(missing_ok=True)
-        summary["journal_removed"] = True
-    else:
-        summary["journal_removed"] = False
-    if bad:
-        env.warn(f"{bad} unreadable journal line(s) skipped (a torn last line after kill -9 is normal)")
-    return _report(env, summary, json_out, 0)
 
 
 class _Live:

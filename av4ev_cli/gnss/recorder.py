@@ -34,7 +34,7 @@ import numpy as np
 
 from av4ev_cli.config import atomic_write_text
 from av4ev_cli.errors import InputError
-from av4ev_cli.geo import Origin, geodetic_to_local
+from av4ev_cli.geo import PROJECTIONS, Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.track import DUPLICATE_TOL_M, Track, unit_tangents
 
@@ -64,6 +64,24 @@ class RecorderSettings:
     max_speed_mps: float = 7.5  # kart top speed with a margin
     min_speed_mps: float = 0.3
 
+    def __post_init__(self) -> None:
+        """ValueError unless every field is of its type and in range (journal headers are input too)."""
+        FixQuality.parse(self.min_fix)
+        if (self.spacing_m is None) == (self.period_s is None):
+            raise ValueError("exactly one of spacing_m and period_s")
+        for name in ("spacing_m", "period_s", "half_width_m", "min_length_m", "close_radius_m", "max_speed_mps"):
+            v = getattr(self, name)
+            if v is not None and not (_is_number(v) and 0 < v < math.inf):
+                raise ValueError(name)
+        if not (_is_number(self.min_speed_mps) and 0 <= self.min_speed_mps < math.inf):
+            raise ValueError("min_speed_mps")
+        if self.what not in WHATS or self.projection not in PROJECTIONS or not isinstance(self.auto_close, bool):
+            raise ValueError("what, projection or auto_close")
+        if self.origin is not None:
+            lat, lon, alt = self.origin
+            if not (all(_is_number(v) for v in self.origin) and -90 <= lat <= 90 and -180 <= lon <= 180):
+                raise ValueError("origin")
+
     @property
     def min_quality(self) -> FixQuality:
         return FixQuality.parse(self.min_fix)
@@ -79,11 +97,13 @@ class RecorderSettings:
             known = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
             if known.get("origin") is not None:
                 known["origin"] = tuple(float(v) for v in known["origin"])
-            s = cls(**known)
-            s.min_quality  # noqa: B018 - validates
+            return cls(**known)
         except (TypeError, ValueError, KeyError):
             raise InputError("journal header has invalid settings", where) from None
-        return s
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 @dataclass

@@ -133,6 +133,11 @@ def test_origin_option_and_period(cli, tmp_path):
     (["--sim-track", "no-such-track"], "no track"),
     (["--topic", "/x", "--sim"], "--topic goes with --bag"),
     (["--sim", "--vehicle", "no-such-kart"], "no vehicle"),
+    (["--sim", "--max-duration", "nan"], "--max-duration"),
+    (["--sim", "--half-width", "nan"], "--half-width"),
+    (["--port", "/dev/null", "--baud", "0"], "--baud"),
+    (["--port", "/dev/null"], "cannot open serial port"),
+    (["--bag", "/bin/ls"], "not a readable MCAP file"),
 ])
 def test_bad_usage_exit_2(cli, tmp_path, args, needle):
     r = cli("record-waypoints", *args, "-o", tmp_path / "o.yaml")
@@ -188,6 +193,25 @@ def test_recover_to_other_file_keeps_journal(cli, tmp_path):
     s = r.json()
     assert r.code == 0 and not s["journal_removed"] and j.path.exists()
     assert np.allclose(load_track(tmp_path / "b.yaml").segment_lengths_m[:-1], 1.0, atol=0.01)
+
+
+@pytest.mark.parametrize("content", [b"", b"\x7fELF\x02\x01" + bytes(range(256)) * 40])
+def test_nmea_file_without_nmea_fails_cleanly(cli, tmp_path, content):
+    f = tmp_path / "x.nmea"
+    f.write_bytes(content)
+    r = cli("record-waypoints", "--nmea-file", f, "-o", tmp_path / "o.yaml", "--json")
+    assert r.code == 1 and r.json()["accepted_fixes"] == 0 and r.json()["stream"]["epochs"] == 0
+    assert r.err.strip().splitlines()[-1] == "error: no track written: no fix passed the gates"
+    assert not (tmp_path / "o.yaml.journal").exists() and not (tmp_path / "o.yaml").exists()
+
+
+@pytest.mark.parametrize("settings", ['{"spacing_m": "x"}', '{"spacing_m": 0.5, "period_s": 2}',
+                                      '{"origin": [1, 2]}', '{"what": "middle"}', '{"min_speed_mps": -1}'])
+def test_recover_bad_settings_header(cli, tmp_path, settings):
+    p = tmp_path / "s.journal"
+    p.write_text(f'{{"av4ev_journal": 1, "settings": {settings}}}\n')
+    r = cli("record-waypoints", "--recover", p, "-o", tmp_path / "o.yaml")
+    assert r.code == 2 and "journal header has invalid settings" in r.err and len(r.err.strip().splitlines()) == 1
 
 
 def test_recover_garbage(cli, tmp_path):
