@@ -222,12 +222,14 @@ def test_recover_garbage(cli, tmp_path):
 
 
 # --- subprocesses: kill -9, SIGTERM, Ctrl-C, live view ----------------------------------------------
-def _start(tmp_path: Path, *extra: str, **kw) -> subprocess.Popen:
-    trk = circle_track(tmp_path / "circle.yaml", radius_m=30.0)
+def _start(tmp_path: Path, *extra: str) -> subprocess.Popen:
+    """A real `av4ev` process replaying, at receiver speed, a 10 Hz RTK stream that moves from its first fix."""
+    stream = tmp_path / "drive.nmea"
+    stream.write_bytes(loop_stream(rate_hz=10.0, laps=1.0))
     env = {**os.environ, "AV4EV_CONFIG_DIR": str(tmp_path / "cfg")}
-    return subprocess.Popen([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--sim-track", str(trk),
-                             "--realtime", "--spacing", "0.1", "-o", str(tmp_path / "k.yaml"), *extra], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=kw.pop("stderr", subprocess.PIPE), **kw)
+    return subprocess.Popen([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--nmea-file", str(stream),
+                             "--realtime", "--spacing", "0.1", "-o", str(tmp_path / "k.yaml"), *extra], cwd=tmp_path,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 def _wait_lines(path: Path, n: int, timeout_s: float = 20.0) -> None:
@@ -243,8 +245,8 @@ def test_kill_9_loses_at_most_one_second_and_recovers(cli, tmp_path):
     proc = _start(tmp_path)
     journal = tmp_path / "k.yaml.journal"
     try:
-        _wait_lines(journal, 22)  # ~2.2 s of 10 Hz fixes: the kart is moving
-        time.sleep(0.7)
+        _wait_lines(journal, 6)  # header + 0.5 s of 10 Hz fixes at 3 m/s: points are being made
+        time.sleep(0.7)  # keep recording, so the kill lands in steady state
         t_kill = time.time()
         proc.kill()
         proc.wait(10)
@@ -268,7 +270,7 @@ def test_signal_writes_track(tmp_path, sig, code):
     proc = _start(tmp_path, "--json")
     journal = tmp_path / "k.yaml.journal"
     try:
-        _wait_lines(journal, 22)
+        _wait_lines(journal, 6)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=20)
     finally:
@@ -279,7 +281,9 @@ def test_signal_writes_track(tmp_path, sig, code):
     assert s["output"] == str(tmp_path / "k.yaml") and s["n_points"] >= 3 and s["ended"].startswith(
         "terminated" if code == 143 else "interrupted")
     assert load_track(tmp_path / "k.yaml").n_points == s["n_points"]
-    assert not journal.exists() and (tmp_path / "k.fixes.csv").exists()
+    rows = (tmp_path / "k.fixes.csv").read_text().splitlines()
+    assert s["accepted_fixes"] >= 5 and len(rows) == s["accepted_fixes"] + 1  # every fix so far, none lost
+    assert not journal.exists()
 
 
 def test_live_view_on_a_terminal(tmp_path):

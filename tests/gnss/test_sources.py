@@ -341,17 +341,39 @@ class FakeReceiver:
                 pass
 
 
+def _fds_on(tty_name: str) -> int:
+    """How many descriptors of this process are open on ``tty_name`` (ours plus the recorder's)."""
+    n = 0
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            n += os.readlink(f"/proc/self/fd/{fd}") == tty_name
+        except OSError:
+            pass
+    return n
+
+
+def _wait_for(cond, timeout_s: float = 10.0):
+    end = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.01)
+
+
 def _feeder(rcv: FakeReceiver, data: bytes, unplug_at: int | None):
-    time.sleep(0.3)  # let the command open the port
+    name = os.ttyname(rcv.slave)
+    _wait_for(lambda: _fds_on(name) >= 2)  # the command has opened the port...
+    time.sleep(0.1)  # ...and flushed its input (pyserial does on open)
     if unplug_at is None:
         rcv.write(data)
         return
     rcv.write(data[:unplug_at])
-    time.sleep(0.3)
+    time.sleep(0.1)
     rcv.unplug()
-    time.sleep(0.2)
+    _wait_for(lambda: _fds_on(name) == 0)  # the command saw the loss and closed the port
     rcv.replug()
-    time.sleep(1.5)  # first retry comes after 0.5 s
+    name = os.ttyname(rcv.slave)
+    _wait_for(lambda: _fds_on(name) >= 2)  # reopened after the first backoff
+    time.sleep(0.1)
     rcv.write(data[unplug_at:])
 
 
