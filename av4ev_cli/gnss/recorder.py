@@ -260,6 +260,10 @@ class Recorder:
         self._last_xy: tuple[float, float] | None = None
         self._jumps: list[tuple[Fix, tuple[float, float]]] = []
         self._closing_best: int | None = None  # index of the point nearest the start while closing
+        self._pending_xy: tuple[float, float] = (0.0, 0.0)  # local xy of the fix the gates just accepted
+        self._path_xy: tuple[float, float] | None = None  # last accepted position on the path
+        self._since_point_m = 0.0  # path length since the last point (spacing mode)
+        self._prev_xy_for_speed: tuple[float, float] | None = None
 
     # --- gates ----------------------------------------------------------
     def offer(self, fix: Fix) -> str | None:
@@ -372,11 +376,6 @@ class Recorder:
                 self._check_closure()
         self._since_point_m += seg - pos
         self._path_xy = xy
-
-    _path_xy: tuple[float, float] | None = None
-    _since_point_m: float = 0.0
-    _prev_xy_for_speed: tuple[float, float] | None = None
-    _pending_xy: tuple[float, float] = (0.0, 0.0)
 
     def _append(self, xy: tuple[float, float], t: float, d: float = 0.0) -> None:
         self.points.append(xy)

@@ -53,6 +53,8 @@ def simulate(track: Track, settings: SimSettings = SimSettings(),
     seg = np.hypot(*np.diff(pts, axis=0).T)
     s_pts = np.concatenate([[0.0], np.cumsum(seg)])
     lap = float(s_pts[-1])
+    if lap <= 0:  # checked before the first epoch: an error after fixes were recorded would lose them
+        raise InputError("track has zero length", str(track.path or track.name))
     total = lap + settings.overrun_m if track.closed else lap
     dt_s = 1.0 / settings.rate_hz
     float_start = 0.4 * lap
@@ -83,5 +85,3 @@ def simulate(track: Track, settings: SimSettings = SimSettings(),
                                   sats=18 if not is_float else 11, hdop=0.6 if not is_float else 1.1)
         s += v * dt_s
         t += dt_s
-    if total <= 0:
-        raise InputError("track has zero length", str(track.path or track.name))
