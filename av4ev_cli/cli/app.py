@@ -14,6 +14,7 @@ from rich.markup import escape
 
 from av4ev_cli import __version__
 from av4ev_cli.cli import record_cmd, track_cmd
+from av4ev_cli.cli import raceline_cmd
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import Av4evError, Terminated
 
@@ -47,6 +48,7 @@ def _root(
 # --- commands: one module each -------------------------------------------
 app.add_typer(track_cmd.app, name="track")
 # (further commands register here)
+app.command("optimize-raceline")(raceline_cmd.optimize_raceline)
 app.command("record-waypoints")(record_cmd.record_waypoints)
 
 

@@ -1,0 +1,201 @@
+"""Minimum-curvature race line, velocity profile and lap time (``av4ev optimize-raceline``).
+
+One entry point, :func:`optimize`. Stages, one module each:
+
+* :mod:`.preprocess` -- checks, smoothing spline, even resampling, offset bounds;
+* :mod:`.spline` -- the banded cubic-spline maps;
+* :mod:`.mincurv` -- the sparse QP (OSQP) and its Gauss-Newton iteration;
+* :mod:`.velocity` -- forward-backward speed profile and exact lap time;
+* :mod:`.export`, :mod:`.plot` -- files and pictures.
+
+Frame: local ENU metres (x east, y north); yaw counter-clockwise from east.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
+from av4ev_cli.raceline.preprocess import Reference, alpha_bounds, default_step_m, prepare
+from av4ev_cli.raceline.spline import curvature, spline_derivatives
+from av4ev_cli.raceline.velocity import lap_time_s, velocity_profile
+from av4ev_cli.track import Track
+from av4ev_cli.vehicle import Vehicle
+
+DEFAULT_METHOD = "mincurv-iter"
+DEFAULT_MARGIN_M = 0.3
+
+__all__ = ["DEFAULT_MARGIN_M", "DEFAULT_METHOD", "METHODS", "RacelineResult", "default_step_m", "line_metrics",
+           "optimize", "boundary_distance_m"]
+
+
+@dataclass
+class LineMetrics:
+    """Geometry and speed of a line through nodes (closed lines wrap)."""
+
+    xy_m: np.ndarray  # (N, 2)
+    s_m: np.ndarray  # (N,) arc length at the nodes (chords)
+    ds_m: np.ndarray  # (N,) closed / (N-1,) open: segment lengths
+    yaw_rad: np.ndarray  # (N,) heading, CCW from east
+    kappa_radpm: np.ndarray  # (N,) signed curvature, + left
+    v_mps: np.ndarray  # (N,)
+    ax_mps2: np.ndarray  # (N,) constant acceleration of the segment starting at each node
+    length_m: float
+    lap_time_s: float
+    kappa_sq_integral: float  # trapezoid integral of kappa^2 ds
+
+
+def line_metrics(xy_m: np.ndarray, h_m: float, closed: bool, vehicle: Vehicle, v_max_mps: float) -> LineMetrics:
+    """Curvature of the spline through ``xy_m`` (parameter step ``h_m``), speed profile and lap time."""
+    d1, d2 = spline_derivatives(xy_m, h_m, closed)
+    kappa = curvature(d1, d2)
+    yaw = np.arctan2(d1[:, 1], d1[:, 0])
+    pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
+    ds = np.hypot(*np.diff(pts, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(ds)])
+    length = float(s[-1])
+    v, ax = velocity_profile(kappa, ds, vehicle, v_max_mps, closed)
+    k2 = kappa**2
+    k2_next = np.roll(k2, -1) if closed else k2[1:]
+    k2_here = k2 if closed else k2[:-1]
+    integral = float(np.sum(0.5 * (k2_here + k2_next) * ds))
+    return LineMetrics(xy_m, s[: len(xy_m)], ds, yaw, kappa, v, ax, length, lap_time_s(v, ds, closed), integral)
+
+
+def _densify(poly: np.ndarray, closed: bool, max_seg_m: float) -> np.ndarray:
+    pts = np.vstack([poly, poly[:1]]) if closed else poly
+    seg = np.diff(pts, axis=0)
+    k = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / max_seg_m).astype(int))
+    idx = np.repeat(np.arange(len(seg)), k)
+    start = np.repeat(np.cumsum(k) - k, k)
+    frac = (np.arange(len(idx)) - start) / np.repeat(k, k)
+    out = pts[idx] + seg[idx] * frac[:, None]
+    return out if closed else np.vstack([out, pts[-1:]])
+
+
+def boundary_distance_m(points_m: np.ndarray, poly_m: np.ndarray, closed: bool) -> np.ndarray:
+    """Distance (m) from each point to a polyline: nearest vertex of a finely divided copy, then the
+    exact distance to the two segments beside it."""
+    fine = _densify(poly_m, closed, 0.05)
+    _, j = cKDTree(fine).query(points_m)
+    n = len(fine)
+    best = np.full(len(points_m), np.inf)
+    for off in (-1, 0):  # segment before and after the nearest vertex
+        a_i = j + off
+        if closed:
+            a_i, b_i = a_i % n, (a_i + 1) % n
+        else:
+            a_i = np.clip(a_i, 0, n - 2)
+            b_i = a_i + 1
+        a, b = fine[a_i], fine[b_i]
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", points_m - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18),
+                    0, 1)
+        best = np.minimum(best, np.hypot(*(a + ab * t[:, None] - points_m).T))
+    return best
+
+
+def track_boundaries(track: Track) -> tuple[np.ndarray, np.ndarray]:
+    """(left, right) edge polylines: the measured ones if the track has them, else from the widths."""
+    left = track.left_m if track.left_m is not None else track.left_edge_m
+    right = track.right_m if track.right_m is not None else track.right_edge_m
+    return left, right
+
+
+@dataclass
+class RacelineResult:
+    """The optimised race line and everything the command reports."""
+
+    track: Track
+    ref: Reference
+    alpha_m: np.ndarray  # (N,) offsets along the reference's left normals
+    line: LineMetrics
+    centerline: LineMetrics
+    method: str
+    margin_m: float
+    half_width_m: float
+    v_max_mps: float
+    min_margin_m: float  # smallest distance to either boundary, less half the vehicle width
+    stats: QPStats
+    times_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def solve_time_s(self) -> float:
+        return float(sum(self.times_s.values()))
+
+    def xyv(self) -> np.ndarray:
+        """(N, 3) x_m, y_m, v_mps."""
+        return np.column_stack([self.line.xy_m, self.line.v_mps])
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON summary (units in key names)."""
+        ln, cl = self.line, self.centerline
+        return {
+            "track": self.track.name,
+            "method": self.method,
+            "step_m": round(self.ref.step_m, 4),
+            "n_points": int(len(ln.xy_m)),
+            "closed": self.ref.closed,
+            "length_m": round(ln.length_m, 3),
+            "lap_time_s": round(ln.lap_time_s, 4),
+            "max_abs_kappa": round(float(np.max(np.abs(ln.kappa_radpm))), 6),
+            "kappa_sq_integral": round(ln.kappa_sq_integral, 6),
+            "min_margin_m": round(self.min_margin_m, 4),
+            "margin_m": self.margin_m,
+            "vehicle_width_m": 2 * self.half_width_m,
+            "max_speed_mps": self.v_max_mps,
+            "v_min_mps": round(float(ln.v_mps.min()), 3),
+            "v_max_reached_mps": round(float(ln.v_mps.max()), 3),
+            "iterations": self.stats.iterations,
+            "osqp_iterations": self.stats.osqp_iterations,
+            "exact_active_set": self.stats.exact,
+            "solve_time_s": round(self.solve_time_s, 4),
+            "stage_times_s": {k: round(v, 4) for k, v in self.times_s.items()},
+            "centerline_length_m": round(cl.length_m, 3),
+            "centerline_lap_time_s": round(cl.lap_time_s, 4),
+            "centerline_kappa_sq_integral": round(cl.kappa_sq_integral, 6),
+        }
+
+
+def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method: str = DEFAULT_METHOD,
+             margin_m: float = DEFAULT_MARGIN_M, max_speed_mps: float | None = None) -> RacelineResult:
+    """Minimum-curvature race line of ``track`` for ``vehicle``, with its speed profile.
+
+    ``step_m``: node spacing (default from the track length); ``margin_m``: kept
+    clear between the vehicle's side and the edge; ``max_speed_mps``: cap below
+    the vehicle's own. InputError on bad input, WorkFailed if the solver fails.
+    """
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", "--method")
+    if not (margin_m >= 0 and math.isfinite(margin_m)):
+        raise InputError(f"must be a finite number >= 0, got {margin_m}", "--margin")
+    v_max = vehicle.max_speed_mps if max_speed_mps is None else min(float(max_speed_mps), vehicle.max_speed_mps)
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    step = default_step_m(track.length_m) if step_m is None else float(step_m)
+    if step > track.length_m / 20:
+        raise InputError(f"step {step:g} m is too coarse for a {track.length_m:.0f} m track "
+                         f"(at most {track.length_m / 20:.1f} m)", "--step")
+    ref = prepare(track, step)
+    half = vehicle.width_m / 2
+    where = str(track.path) if track.path else track.name
+    lo, hi = alpha_bounds(ref, half, margin_m, where)
+    t1 = time.perf_counter()
+    alpha, stats = solve_alpha(ref, lo, hi, method)
+    t2 = time.perf_counter()
+    xy = race_nodes(ref, alpha)
+    line = line_metrics(xy, ref.step_m, ref.closed, vehicle, v_max)
+    t3 = time.perf_counter()
+    centre = line_metrics(ref.xy_m, ref.step_m, ref.closed, vehicle, v_max)
+    left, right = track_boundaries(track)
+    dist = np.minimum(boundary_distance_m(xy, left, track.closed), boundary_distance_m(xy, right, track.closed))
+    times.update(preprocess_s=t1 - t0, qp_s=t2 - t1, velocity_s=t3 - t2)
+    return RacelineResult(track, ref, alpha, line, centre, method, float(margin_m), half, float(v_max),
+                          float(dist.min() - half), stats, times)

@@ -1,0 +1,62 @@
+"""Race line files: the TUM trajectory CSV and the original AV4EV ``x,y,v`` CSV.
+
+TUM (``global_racetrajectory_optimization`` export convention)::
+
+    # s_m; x_m; y_m; psi_rad; kappa_radpm; vx_mps; ax_mps2
+
+``;``-separated; ``psi_rad`` is the heading measured counter-clockwise from
+north (+y), as TUM defines it (``geo.yaw_to_tum_psi``); internally yaw is
+counter-clockwise from east (+x). A closed line repeats its first point at the
+end with ``s_m`` = lap length, as TUM's closed export does; ``ax_mps2`` of a
+row is the constant acceleration of the segment that starts there.
+
+AV4EV (``--format av4ev``): ``x,y,v`` rows, no header, the last row repeating
+the first for a closed line (like the 2024 waypoint files).
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from av4ev_cli.config import atomic_write_text
+from av4ev_cli.geo import yaw_to_tum_psi
+
+TUM_HEADER = "# s_m; x_m; y_m; psi_rad; kappa_radpm; vx_mps; ax_mps2"
+FORMATS = ("tum", "av4ev")
+
+
+def _closed_rows(a: np.ndarray, closed: bool) -> np.ndarray:
+    return np.concatenate([a, a[:1]]) if closed else a
+
+
+def tum_table(s_m: np.ndarray, xy_m: np.ndarray, yaw_rad: np.ndarray, kappa_radpm: np.ndarray,
+              v_mps: np.ndarray, ax_mps2: np.ndarray, length_m: float, closed: bool) -> np.ndarray:
+    """(M, 7) rows s, x, y, psi, kappa, vx, ax in TUM's convention."""
+    s = np.append(s_m, length_m) if closed else s_m
+    cols = [_closed_rows(c, closed) for c in (xy_m[:, 0], xy_m[:, 1], yaw_to_tum_psi(yaw_rad), kappa_radpm,
+                                               v_mps, ax_mps2)]
+    return np.column_stack([s] + cols)
+
+
+def write_tum_csv(path: Path, table: np.ndarray) -> None:
+    """Write a TUM trajectory CSV atomically."""
+    buf = io.StringIO()
+    np.savetxt(buf, table, delimiter="; ", fmt=["%.4f", "%.4f", "%.4f", "%.6f", "%.7f", "%.4f", "%.4f"],
+               header=TUM_HEADER[2:], comments="# ")
+    atomic_write_text(Path(path), buf.getvalue())
+
+
+def write_av4ev_csv(path: Path, xy_m: np.ndarray, v_mps: np.ndarray, closed: bool) -> None:
+    """Write the original stack's ``x,y,v`` CSV (no header) atomically."""
+    rows = np.column_stack([_closed_rows(xy_m, closed), _closed_rows(v_mps, closed)])
+    buf = io.StringIO()
+    np.savetxt(buf, rows, delimiter=",", fmt="%.4f")
+    atomic_write_text(Path(path), buf.getvalue())
+
+
+def read_tum_csv(path: Path) -> np.ndarray:
+    """Read back a TUM trajectory CSV as (M, 7)."""
+    return np.loadtxt(Path(path), delimiter=";", comments="#", ndmin=2)

@@ -1,0 +1,194 @@
+"""Centre line preprocessing: checks, smoothing spline, even resampling at ``step_m``.
+
+Frame: local ENU metres (x east, y north). Normals point left of the driving
+direction. The smoothing spline is parametrised by chord length of the input;
+the resampled nodes are evenly spaced in arc length of that spline.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import splev, splprep
+from scipy.spatial import cKDTree
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.track import Track, unit_tangents
+
+MIN_INPUT_POINTS = 10  # fewer than this cannot describe a track
+MAX_GAP_RATIO = 8.0  # a gap this many times the median spacing makes the line too sparse
+MAX_TURN_DEG = 60.0  # heading change between consecutive input segments
+MAX_SIGMA_M = 0.10  # at most this much lateral noise (rms, metres) is smoothed away
+NOISE_FLOOR_M = 0.005  # below this the centre line is interpolated, not smoothed
+MIN_NODES = 20  # resampled nodes at least
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Evenly resampled, smoothed centre line with widths (N nodes, ``step_m`` apart)."""
+
+    xy_m: np.ndarray  # (N, 2) centre line nodes
+    normals: np.ndarray  # (N, 2) unit left normals
+    w_right_m: np.ndarray  # (N,) distance to the right edge along the normal
+    w_left_m: np.ndarray  # (N,)
+    s_m: np.ndarray  # (N,) arc length of the nodes
+    step_m: float  # node spacing (arc length); also the spline parameter step
+    length_m: float  # whole length (closed: including the closing segment)
+    closed: bool
+
+
+def default_step_m(length_m: float) -> float:
+    """Default node spacing: ~1 m on a kart track, up to 3 m on a long circuit (0.25 m steps)."""
+    return float(min(3.0, max(0.5, round(length_m / 400.0 * 4) / 4)))
+
+
+def noise_sigma_m(xy_m: np.ndarray, closed: bool) -> float:
+    """Robust estimate of the lateral noise (rms, m) of a centre line from its 4th differences.
+
+    For a smooth curve sampled at spacing ``d`` the 4th difference is O(d^4 kappa'');
+    white lateral noise of rms sigma gives a 4th difference of rms sigma*sqrt(70).
+    Only the part along the local normal counts, so uneven spacing does not.
+    """
+    xy = np.vstack([xy_m[-2:], xy_m, xy_m[:2]]) if closed else xy_m
+    d4 = xy[:-4] - 4 * xy[1:-3] + 6 * xy[2:-2] - 4 * xy[3:-1] + xy[4:]
+    t = unit_tangents(xy, False)[2:-2]
+    lateral = np.abs(d4[:, 0] * -t[:, 1] + d4[:, 1] * t[:, 0])
+    return float(min(MAX_SIGMA_M, 1.4826 * np.median(lateral) / math.sqrt(70.0)))
+
+
+def _where_s(s_m: float) -> str:
+    return f"s = {s_m:.1f} m"
+
+
+def _check_input(track: Track) -> None:
+    """Too few points, big gaps or sharp kinks in the input centre line."""
+    xy = track.xy_m
+    where = str(track.path) if track.path else track.name
+    if len(xy) < MIN_INPUT_POINTS:
+        raise InputError(f"centre line too sparse: {len(xy)} points, a race line needs at least "
+                         f"{MIN_INPUT_POINTS}", where)
+    pts = np.vstack([xy, xy[:1]]) if track.closed else xy
+    seg = np.diff(pts, axis=0)
+    d = np.hypot(seg[:, 0], seg[:, 1])
+    s = np.concatenate([[0.0], np.cumsum(d)])
+    med = float(np.median(d))
+    big = np.flatnonzero(d > MAX_GAP_RATIO * med)
+    if big.size:
+        i = int(big[np.argmax(d[big])])
+        raise InputError(f"centre line too sparse: a {d[i]:.1f} m gap at {_where_s(s[i])} "
+                         f"(median spacing {med:.2f} m, at most {MAX_GAP_RATIO:g} times that allowed)", where)
+    hd = np.arctan2(seg[:, 1], seg[:, 0])
+    turn = np.abs(np.angle(np.exp(1j * (np.roll(hd, -1) - hd))))
+    if not track.closed:
+        turn = turn[:-1]
+    sharp = np.flatnonzero(turn > math.radians(MAX_TURN_DEG))
+    if sharp.size:
+        i = int(sharp[0])
+        raise InputError(f"centre line turns {math.degrees(turn[i]):.0f} deg between two points at "
+                         f"{_where_s(s[i + 1])}: too sparse or a spike there (at most {MAX_TURN_DEG:g} deg)", where)
+
+
+def _segments_cross(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """Proper crossing of segments a0-a1 and b0-b1 (vectorised, rows)."""
+
+    def orient(p, q, r):
+        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
+
+    o1, o2 = orient(a0, a1, b0), orient(a0, a1, b1)
+    o3, o4 = orient(b0, b1, a0), orient(b0, b1, a1)
+    return (o1 * o2 < 0) & (o3 * o4 < 0)
+
+
+def self_crossing(xy_m: np.ndarray, closed: bool) -> tuple[int, int] | None:
+    """Indices (i, j) of two non-adjacent segments that cross, or None. O(N log N)."""
+    pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
+    a, b = pts[:-1], pts[1:]
+    mid = 0.5 * (a + b)
+    half = 0.5 * np.hypot(*(b - a).T)
+    pairs = cKDTree(mid).query_pairs(2.0 * float(half.max()) + 1e-9, output_type="ndarray")
+    if len(pairs) == 0:
+        return None
+    i, j = pairs[:, 0], pairs[:, 1]
+    n = len(a)
+    gap = np.abs(i - j)
+    keep = (gap > 1) & ~(closed & (gap == n - 1))
+    i, j = i[keep], j[keep]
+    hit = _segments_cross(a[i], b[i], a[j], b[j])
+    if not hit.any():
+        return None
+    k = int(np.flatnonzero(hit)[0])
+    return int(min(i[k], j[k])), int(max(i[k], j[k]))
+
+
+def prepare(track: Track, step_m: float) -> Reference:
+    """Smooth and resample ``track``'s centre line and widths at ``step_m``.
+
+    InputError if the centre line is too sparse, kinked or crosses itself.
+    """
+    _check_input(track)
+    where = str(track.path) if track.path else track.name
+    xy = track.xy_m
+    closed = track.closed
+    if self_crossing(xy, closed) is not None:
+        i, j = self_crossing(xy, closed)
+        s = track.s_m
+        raise InputError(f"centre line crosses itself (segments at {_where_s(s[i])} and {_where_s(s[j])})", where)
+    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    d = np.hypot(*np.diff(pts, axis=0).T)
+    u = np.concatenate([[0.0], np.cumsum(d)])
+    m = len(pts)
+    sigma = noise_sigma_m(xy, closed)
+    sigma = 0.0 if sigma < NOISE_FLOOR_M else sigma
+    tck, _ = splprep([pts[:, 0], pts[:, 1]], u=u, s=m * sigma**2, per=1 if closed else 0, k=3, quiet=2)
+    # arc length of the smoothing spline on a fine grid, then even nodes in arc length
+    uf = np.linspace(u[0], u[-1], 10 * m + 1)
+    fx, fy = splev(uf, tck)
+    sf = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(fx), np.diff(fy)))])
+    length = float(sf[-1])
+    n = max(MIN_NODES, int(round(length / step_m)))
+    if closed:
+        s_nodes = np.arange(n) * (length / n)
+        h = length / n
+    else:
+        n += 1
+        s_nodes = np.linspace(0.0, length, n)
+        h = length / (n - 1)
+    u_nodes = np.interp(s_nodes, sf, uf)
+    x, y = splev(u_nodes, tck)
+    dx, dy = splev(u_nodes, tck, der=1)
+    nrm = np.hypot(dx, dy)
+    normals = np.column_stack([-dy / nrm, dx / nrm])
+    period = u[-1] if closed else None
+    wr_in = np.append(track.w_right_m, track.w_right_m[0]) if closed else track.w_right_m
+    wl_in = np.append(track.w_left_m, track.w_left_m[0]) if closed else track.w_left_m
+    wr = np.interp(u_nodes, u, wr_in, period=period)
+    wl = np.interp(u_nodes, u, wl_in, period=period)
+    nodes = np.column_stack([x, y])
+    if self_crossing(nodes, closed) is not None:
+        i, j = self_crossing(nodes, closed)
+        raise InputError(f"smoothed centre line crosses itself near {_where_s(s_nodes[i])} and "
+                         f"{_where_s(s_nodes[j])}", where)
+    return Reference(nodes, normals, wr, wl, s_nodes, float(h), length, closed)
+
+
+def alpha_bounds(ref: Reference, half_width_m: float, margin_m: float, where: str | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Lateral offset bounds (metres, + left) keeping ``half_width_m + margin_m`` off each edge.
+
+    InputError naming the arc length where the track is too narrow.
+    """
+    keep = half_width_m + margin_m
+    lo = -ref.w_right_m + keep
+    hi = ref.w_left_m - keep
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        width = ref.w_right_m + ref.w_left_m
+        i = int(bad[np.argmin(width[bad])])
+        first, last = ref.s_m[bad[0]], ref.s_m[bad[-1]]
+        span = _where_s(first) if bad.size == 1 else f"{bad.size} places between s = {first:.1f} and {last:.1f} m"
+        raise InputError(
+            f"track too narrow at {span}: {width[i]:.2f} m wide at {_where_s(ref.s_m[i])}, the vehicle needs "
+            f"{2 * keep:.2f} m (width {2 * half_width_m:.2f} m + 2 x margin {margin_m:.2f} m)", where)
+    return lo, hi
