@@ -94,34 +94,28 @@ def _yaml_error(exc: Exception, where: str) -> InputError:
     return InputError(f"invalid YAML: {line}{problem}", where)
 
 
-def read_yaml(path: Path) -> Any:
-    """Parse a YAML file to plain dicts/lists/scalars. Raises InputError on any problem."""
+def _parse(path: Path, load: Any, errors: tuple[type[Exception], ...]) -> Any:
     where = str(path)
     text = _check_file(path)
     try:
-        data = pyyaml.load(text, Loader=_FastLoader)  # noqa: S506 - a safe loader
-    except pyyaml.YAMLError as exc:
+        data = load(text)
+    except errors as exc:
         raise _yaml_error(exc, where) from None
     except (RecursionError, ValueError, TypeError) as exc:
         raise InputError(f"invalid YAML: {exc}", where) from None
     if data is None:
         raise InputError("file is empty, expected a YAML mapping", where)
     return data
+
+
+def read_yaml(path: Path) -> Any:
+    """Parse a YAML file to plain dicts/lists/scalars. Raises InputError on any problem."""
+    return _parse(path, lambda text: pyyaml.load(text, Loader=_FastLoader), (pyyaml.YAMLError,))  # noqa: S506
 
 
 def read_yaml_roundtrip(path: Path) -> Any:
     """Parse a YAML file keeping comments and order (ruamel round trip), for updates."""
-    where = str(path)
-    text = _check_file(path)
-    try:
-        data = _yaml().load(text)
-    except YAMLError as exc:
-        raise _yaml_error(exc, where) from None
-    except (RecursionError, ValueError, TypeError) as exc:
-        raise InputError(f"invalid YAML: {exc}", where) from None
-    if data is None:
-        raise InputError("file is empty, expected a YAML mapping", where)
-    return data
+    return _parse(path, _yaml().load, (YAMLError,))
 
 
 def _loc(loc: tuple[Any, ...]) -> str:

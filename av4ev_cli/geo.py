@@ -40,6 +40,14 @@ class Origin:
     lon_deg: float
     alt_m: float = 0.0
 
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in (self.lat_deg, self.lon_deg, self.alt_m)):
+            raise InputError(f"origin must be finite numbers, got {self.lat_deg}, {self.lon_deg}, {self.alt_m}")
+        if not -90.0 <= self.lat_deg <= 90.0:
+            raise InputError(f"origin latitude must be within [-90, 90] degrees, got {self.lat_deg}")
+        if not -180.0 <= self.lon_deg <= 180.0:
+            raise InputError(f"origin longitude must be within [-180, 180] degrees, got {self.lon_deg}")
+
 
 def parse_origin(text: str, where: str = "--origin") -> Origin:
     """Parse ``LAT,LON[,ALT]`` (degrees, metres). InputError if malformed."""
@@ -52,12 +60,10 @@ def parse_origin(text: str, where: str = "--origin") -> Origin:
         raise InputError(f"expected numbers LAT,LON[,ALT], got {text!r}", where) from None
     if not all(math.isfinite(v) for v in vals):
         raise InputError(f"expected finite numbers, got {text!r}", where)
-    lat, lon = vals[0], vals[1]
-    if not -90.0 <= lat <= 90.0:
-        raise InputError(f"latitude must be within [-90, 90] degrees, got {lat}", where)
-    if not -180.0 <= lon <= 180.0:
-        raise InputError(f"longitude must be within [-180, 180] degrees, got {lon}", where)
-    return Origin(lat, lon, vals[2] if len(vals) == 3 else 0.0)
+    try:
+        return Origin(vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0)
+    except InputError as exc:
+        raise InputError(exc.detail, where) from None
 
 
 def parse_xy(text: str, where: str) -> tuple[float, float]:
