@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from av4ev_cli.errors import InputError
+from av4ev_cli.raceline.geometry import EdgeDistance, boundary_distance_m, track_boundaries
 from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
-from av4ev_cli.raceline.preprocess import Reference, alpha_bounds, default_step_m, prepare
+from av4ev_cli.raceline.preprocess import Reference, alpha_bounds, default_step_m, crosses_itself, prepare, tighten_bounds
 from av4ev_cli.raceline.spline import curvature, spline_derivatives
 from av4ev_cli.raceline.velocity import lap_time_s, velocity_profile
 from av4ev_cli.track import Track
@@ -67,46 +67,6 @@ def line_metrics(xy_m: np.ndarray, h_m: float, closed: bool, vehicle: Vehicle, v
     k2_here = k2 if closed else k2[:-1]
     integral = float(np.sum(0.5 * (k2_here + k2_next) * ds))
     return LineMetrics(xy_m, s[: len(xy_m)], ds, yaw, kappa, v, ax, length, lap_time_s(v, ds, closed), integral)
-
-
-def _densify(poly: np.ndarray, closed: bool, max_seg_m: float) -> np.ndarray:
-    pts = np.vstack([poly, poly[:1]]) if closed else poly
-    seg = np.diff(pts, axis=0)
-    k = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / max_seg_m).astype(int))
-    idx = np.repeat(np.arange(len(seg)), k)
-    start = np.repeat(np.cumsum(k) - k, k)
-    frac = (np.arange(len(idx)) - start) / np.repeat(k, k)
-    out = pts[idx] + seg[idx] * frac[:, None]
-    return out if closed else np.vstack([out, pts[-1:]])
-
-
-def boundary_distance_m(points_m: np.ndarray, poly_m: np.ndarray, closed: bool) -> np.ndarray:
-    """Distance (m) from each point to a polyline: nearest vertex of a finely divided copy, then the
-    exact distance to the two segments beside it."""
-    fine = _densify(poly_m, closed, 0.05)
-    _, j = cKDTree(fine).query(points_m)
-    n = len(fine)
-    best = np.full(len(points_m), np.inf)
-    for off in (-1, 0):  # segment before and after the nearest vertex
-        a_i = j + off
-        if closed:
-            a_i, b_i = a_i % n, (a_i + 1) % n
-        else:
-            a_i = np.clip(a_i, 0, n - 2)
-            b_i = a_i + 1
-        a, b = fine[a_i], fine[b_i]
-        ab = b - a
-        t = np.clip(np.einsum("ij,ij->i", points_m - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18),
-                    0, 1)
-        best = np.minimum(best, np.hypot(*(a + ab * t[:, None] - points_m).T))
-    return best
-
-
-def track_boundaries(track: Track) -> tuple[np.ndarray, np.ndarray]:
-    """(left, right) edge polylines: the measured ones if the track has them, else from the widths."""
-    left = track.left_m if track.left_m is not None else track.left_edge_m
-    right = track.right_m if track.right_m is not None else track.right_edge_m
-    return left, right
 
 
 @dataclass
@@ -187,6 +147,11 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     half = vehicle.width_m / 2
     where = str(track.path) if track.path else track.name
     lo, hi = alpha_bounds(ref, half, margin_m, where)
+    left, right = track_boundaries(track)
+    d_left, d_right = EdgeDistance(left, track.closed), EdgeDistance(right, track.closed)
+    # a figure-of-eight: only the edges of the same branch count (lap fraction within 1/8)
+    frac = ref.s_m / ref.length_m if crosses_itself(ref.xy_m, ref.closed) else None
+    lo, hi = tighten_bounds(ref, lo, hi, d_left, d_right, half + margin_m, where, frac=frac)
     t1 = time.perf_counter()
     alpha, stats = solve_alpha(ref, lo, hi, method)
     t2 = time.perf_counter()
@@ -194,8 +159,7 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     line = line_metrics(xy, ref.step_m, ref.closed, vehicle, v_max)
     t3 = time.perf_counter()
     centre = line_metrics(ref.xy_m, ref.step_m, ref.closed, vehicle, v_max)
-    left, right = track_boundaries(track)
-    dist = np.minimum(boundary_distance_m(xy, left, track.closed), boundary_distance_m(xy, right, track.closed))
     times.update(preprocess_s=t1 - t0, qp_s=t2 - t1, velocity_s=t3 - t2)
+    dist = np.minimum(d_left(xy, frac), d_right(xy, frac))
     return RacelineResult(track, ref, alpha, line, centre, method, float(margin_m), half, float(v_max),
                           float(dist.min() - half), stats, times)

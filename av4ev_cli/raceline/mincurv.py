@@ -261,9 +261,14 @@ def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "m
     stats.objective.append(f)
     if method == "mincurv":
         return alpha, stats
+    alpha_c = np.clip(np.zeros(len(lo)), lo, hi)  # the linearised optimum can be worse than the centre
+    f_c = true_objective(ref, alpha_c)
+    if f_c < f:
+        alpha, f = alpha_c, f_c
+        x = y = None
     for _ in range(max_iter - 1):
         e0, G, z0 = _residual_jacobian(ref, maps, alpha, full=True)
-        z, x, y = _solve_qp(e0, G, z0, A, l, u, t_lu, (x, y), stats)
+        z, x, y = _solve_qp(e0, G, z0, A, l, u, t_lu, None if x is None else (x, y), stats)
         stats.iterations += 1
         step = np.clip(z[: len(lo)], lo, hi) - alpha
         t, f_new = 1.0, np.inf

@@ -23,6 +23,8 @@ MAX_TURN_DEG = 60.0  # heading change between consecutive input segments
 MAX_SIGMA_M = 0.10  # at most this much lateral noise (rms, metres) is smoothed away
 NOISE_FLOOR_M = 0.005  # below this the centre line is interpolated, not smoothed
 MIN_NODES = 20  # resampled nodes at least
+MIN_LOOP_M = 50.0  # a self-crossing that closes a shorter loop is a fault (glitch, reversed points)
+MIN_CROSS_DEG = 20.0  # so is one at a shallower angle (the line runs back over itself)
 
 
 @dataclass(frozen=True)
@@ -102,12 +104,18 @@ def _segments_cross(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarr
 
 
 def self_crossing(xy_m: np.ndarray, closed: bool) -> tuple[int, int] | None:
-    """Indices (i, j) of two non-adjacent segments that cross, or None. O(N log N)."""
+    """Indices (i, j) of two segments that cross in a way no track does, or None. O(N log N).
+
+    A crossing is a fault when the loop it closes is short (under ``MIN_LOOP_M``)
+    or the two segments meet at a shallow angle (under ``MIN_CROSS_DEG``). A
+    figure-of-eight (Suzuka's bridge) crosses far along the lap at a steep
+    angle and is allowed.
+    """
     pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
     a, b = pts[:-1], pts[1:]
     mid = 0.5 * (a + b)
-    half = 0.5 * np.hypot(*(b - a).T)
-    pairs = cKDTree(mid).query_pairs(2.0 * float(half.max()) + 1e-9, output_type="ndarray")
+    seg = np.hypot(*(b - a).T)
+    pairs = cKDTree(mid).query_pairs(float(seg.max()) + 1e-9, output_type="ndarray")
     if len(pairs) == 0:
         return None
     i, j = pairs[:, 0], pairs[:, 1]
@@ -118,8 +126,32 @@ def self_crossing(xy_m: np.ndarray, closed: bool) -> tuple[int, int] | None:
     hit = _segments_cross(a[i], b[i], a[j], b[j])
     if not hit.any():
         return None
-    k = int(np.flatnonzero(hit)[0])
-    return int(min(i[k], j[k])), int(max(i[k], j[k]))
+    i, j = np.minimum(i[hit], j[hit]), np.maximum(i[hit], j[hit])
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    loop = s[j] - s[i + 1]
+    if closed:
+        loop = np.minimum(loop, s[-1] - loop)
+    ta, tb = b[i] - a[i], b[j] - a[j]
+    cosang = np.abs(np.einsum("ij,ij->i", ta, tb)) / (seg[i] * seg[j])
+    bad = (loop < MIN_LOOP_M) | (cosang > math.cos(math.radians(MIN_CROSS_DEG)))
+    if not bad.any():
+        return None
+    k = int(np.flatnonzero(bad)[0])
+    return int(i[k]), int(j[k])
+
+
+def crosses_itself(xy_m: np.ndarray, closed: bool) -> bool:
+    """True if the line crosses itself anywhere (a figure-of-eight included)."""
+    pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
+    a, b = pts[:-1], pts[1:]
+    mid = 0.5 * (a + b)
+    pairs = cKDTree(mid).query_pairs(float(np.hypot(*(b - a).T).max()) + 1e-9, output_type="ndarray")
+    if len(pairs) == 0:
+        return False
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.abs(i - j)
+    keep = (gap > 1) & ~(closed & (gap == len(a) - 1))
+    return bool(_segments_cross(a[i[keep]], b[i[keep]], a[j[keep]], b[j[keep]]).any())
 
 
 def prepare(track: Track, step_m: float) -> Reference:
@@ -131,10 +163,11 @@ def prepare(track: Track, step_m: float) -> Reference:
     where = str(track.path) if track.path else track.name
     xy = track.xy_m
     closed = track.closed
-    if self_crossing(xy, closed) is not None:
-        i, j = self_crossing(xy, closed)
+    cross = self_crossing(xy, closed)
+    if cross is not None:
         s = track.s_m
-        raise InputError(f"centre line crosses itself (segments at {_where_s(s[i])} and {_where_s(s[j])})", where)
+        raise InputError(f"centre line crosses itself (segments at {_where_s(s[cross[0]])} and "
+                         f"{_where_s(s[cross[1]])})", where)
     pts = np.vstack([xy, xy[:1]]) if closed else xy
     d = np.hypot(*np.diff(pts, axis=0).T)
     u = np.concatenate([[0.0], np.cumsum(d)])
@@ -166,10 +199,10 @@ def prepare(track: Track, step_m: float) -> Reference:
     wr = np.interp(u_nodes, u, wr_in, period=period)
     wl = np.interp(u_nodes, u, wl_in, period=period)
     nodes = np.column_stack([x, y])
-    if self_crossing(nodes, closed) is not None:
-        i, j = self_crossing(nodes, closed)
-        raise InputError(f"smoothed centre line crosses itself near {_where_s(s_nodes[i])} and "
-                         f"{_where_s(s_nodes[j])}", where)
+    cross = self_crossing(nodes, closed)
+    if cross is not None:
+        raise InputError(f"smoothed centre line crosses itself near {_where_s(s_nodes[cross[0]])} and "
+                         f"{_where_s(s_nodes[cross[1]])}", where)
     return Reference(nodes, normals, wr, wl, s_nodes, float(h), length, closed)
 
 
@@ -191,4 +224,35 @@ def alpha_bounds(ref: Reference, half_width_m: float, margin_m: float, where: st
         raise InputError(
             f"track too narrow at {span}: {width[i]:.2f} m wide at {_where_s(ref.s_m[i])}, the vehicle needs "
             f"{2 * keep:.2f} m (width {2 * half_width_m:.2f} m + 2 x margin {margin_m:.2f} m)", where)
+    return lo, hi
+
+
+def tighten_bounds(ref: Reference, lo: np.ndarray, hi: np.ndarray, d_left, d_right, keep_m: float,
+                   where: str | None = None, rounds: int = 8, frac: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Shrink the offset bounds until the extreme points keep ``keep_m`` from both edge polylines.
+
+    Offsets along the normal are not distances: where a corner is tighter than
+    the track is wide, the inner edge folds and a point ``w - keep`` along the
+    normal can be closer than ``keep`` to another part of that edge.
+    ``d_left``/``d_right`` map points (K, 2) and their lap fractions ``frac``
+    (None: whole edge) to their distance from each edge.
+    """
+    lo, hi = lo.copy(), hi.copy()
+    for _ in range(rounds):
+        changed = False
+        for bound, sign in ((hi, -1.0), (lo, 1.0)):
+            pts = ref.xy_m + ref.normals * bound[:, None]
+            d = np.minimum(d_left(pts, frac), d_right(pts, frac))
+            short = d < keep_m - 1e-4
+            if short.any():
+                bound[short] += sign * (keep_m - d[short] + 2e-3)
+                changed = True
+        if not changed:
+            break
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"track too narrow at {_where_s(ref.s_m[i])}: no point there keeps {keep_m:.2f} m "
+                         "from both edges (half the vehicle width + margin)", where)
     return lo, hi
