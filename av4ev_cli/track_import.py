@@ -24,7 +24,7 @@ from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local
-from av4ev_cli.track import DUPLICATE_TOL_M, Track
+from av4ev_cli.track import DUPLICATE_TOL_M, Track, unit_tangents
 
 MAX_CSV_BYTES = 256 * 1024 * 1024
 GAP_WARN_M = 10.0  # survey gaps longer than this are reported
@@ -215,7 +215,7 @@ def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
     return resample_polyline(fine[:-1] if closed else fine, step_m, closed)
 
 
-def smooth_closed(xy: np.ndarray, window: int, closed: bool) -> np.ndarray:
+def moving_average(xy: np.ndarray, window: int, closed: bool) -> np.ndarray:
     """Moving average over ``window`` points (periodic if closed, shrinking at open ends)."""
     if window < 2:
         return xy
@@ -226,7 +226,6 @@ def smooth_closed(xy: np.ndarray, window: int, closed: bool) -> np.ndarray:
         out = np.column_stack([np.convolve(ext[:, i], k, mode="same") for i in range(2)])
         return out[pad:-pad]
     half = window // 2
-    out = xy.copy()
     cs = np.vstack([np.zeros((1, 2)), np.cumsum(xy, axis=0)])
     idx = np.arange(len(xy))
     lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, len(xy))
@@ -288,7 +287,7 @@ def reorder_survey(xy: np.ndarray, closed: bool, reach: int = 6) -> tuple[np.nda
     n = len(xy)
     if n < 8:
         return xy, 0
-    sm = smooth_closed(xy, 7, closed)
+    sm = moving_average(xy, 7, closed)
     seg_a = sm if closed else sm[:-1]
     seg_b = np.roll(sm, -1, axis=0) if closed else sm[1:]
     m = len(seg_a)
@@ -500,7 +499,7 @@ def import_boundaries(
         width[odd] = np.interp(np.flatnonzero(odd), np.flatnonzero(~odd), width[~odd])
     mid = left_d + inward * (0.5 * width)[:, None]
     window = max(3, int(round(4.0 / dense_step)))
-    center = resample_polyline(smooth_closed(mid, window, closed), spacing_m, closed)
+    center = resample_polyline(moving_average(mid, window, closed), spacing_m, closed)
 
     # Refine: move each point to the middle (nearest distances to both edges, which
     # are robust once the point is on its own stretch), then smooth and resample.
@@ -508,7 +507,7 @@ def import_boundaries(
         dl = polyline_distance(center, left_d, closed)
         dr = polyline_distance(center, right_d, closed)
         center = center + _normals(center, closed) * (0.5 * (dl - dr))[:, None]
-        center = resample_polyline(smooth_closed(center, max(3, int(round(3.0 / spacing_m))) | 1, closed), spacing_m, closed)
+        center = resample_polyline(moving_average(center, max(3, int(round(3.0 / spacing_m))) | 1, closed), spacing_m, closed)
     center, wl, wr = _widths_along_normals(center, left_d, right_d, closed)
     if (wl <= 0).any() or (wr <= 0).any():
         raise InputError("the two surveys cross each other; check which file is the left edge", str(left_path))
@@ -519,7 +518,7 @@ def import_boundaries(
         w_right_m=wr,
         w_left_m=wl,
         closed=closed,
-        origin=origin if geodetic else origin,
+        origin=origin,
         projection=projection,
         source=f"boundary surveys {left_path.name} (left) and {right_path.name} (right)",
         left_m=left_d,
@@ -531,8 +530,7 @@ def import_boundaries(
 
 
 def _normals(xy: np.ndarray, closed: bool) -> np.ndarray:
-    from av4ev_cli.track import unit_tangents
-
+    """Unit left normals of a polyline (N, 2)."""
     t = unit_tangents(xy, closed)
     return np.column_stack([-t[:, 1], t[:, 0]])
 
