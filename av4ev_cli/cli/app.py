@@ -52,6 +52,33 @@ app.command("optimize-raceline")(raceline_cmd.optimize_raceline)
 app.command("record-waypoints")(record_cmd.record_waypoints)
 
 
+# Options that take an optional value (``--gpsd [HOST:PORT]``): click has no such
+# thing, so ``--gpsd X`` is rewritten to the command's value option (``--gpsd-server X``)
+# before parsing. A following word that starts with "-" is the next option, not a value.
+OPTIONAL_VALUES: dict[str, dict[str, str]] = {"record-waypoints": record_cmd.OPTIONAL_VALUES}
+
+
+def expand_optional_values(argv: list[str]) -> list[str]:
+    """``--flag VALUE`` / ``--flag=VALUE`` to ``--value-option VALUE`` for OPTIONAL_VALUES."""
+    table = next((OPTIONAL_VALUES[a] for a in argv if a in OPTIONAL_VALUES), None)
+    if not table:
+        return argv
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        name, eq, value = arg.partition("=")
+        if name in table and eq:
+            out += [table[name], value]
+        elif arg in table and i + 1 < len(argv) and not argv[i + 1].startswith("-"):
+            out += [table[arg], argv[i + 1]]
+            i += 1
+        else:
+            out.append(arg)
+        i += 1
+    return out
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated()
 
@@ -65,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:  # not the main thread
         pass
     try:
-        rv = app(args=argv, prog_name="av4ev", standalone_mode=False)
+        args = expand_optional_values(list(sys.argv[1:] if argv is None else argv))
+        rv = app(args=args, prog_name="av4ev", standalone_mode=False)
         return int(rv) if isinstance(rv, int) else EXIT_OK
     except typer.Exit as exc:
         return int(exc.exit_code)

@@ -23,6 +23,8 @@ MIN_FIX_CHOICES = ("rtk-fixed", "rtk-float", "dgps", "gps")
 SPEED_MARGIN = 1.5  # jump gate: vehicle top speed x this
 DEFAULT_TOP_SPEED_MPS = 5.0  # when no vehicle file can be found
 PLAIN_EVERY_S = 5.0
+# ``--gpsd [HOST:PORT]`` and ``--sim [TRACK]``: the CLI turns ``--gpsd X`` into ``--gpsd-server X``.
+OPTIONAL_VALUES = {"--gpsd": "--gpsd-server", "--sim": "--sim-track"}
 
 
 def record_waypoints(

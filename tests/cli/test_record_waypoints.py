@@ -88,7 +88,7 @@ def test_moving_capture_makes_a_track(cli, shared_data, tmp_path):
 # --- simulator and options ---------------------------------------------------------------
 def test_sim_closed_loop(cli, tmp_path):
     trk = circle_track(tmp_path / "circle.yaml")
-    r = cli("record-waypoints", "--sim-track", trk, "--auto-close", "--min-length", "30", "-o", tmp_path / "o.yaml",
+    r = cli("record-waypoints", "--sim", trk, "--auto-close", "--min-length", "30", "-o", tmp_path / "o.yaml",
             "--json")
     assert r.code == 0, r.err
     s = r.json()

@@ -78,7 +78,7 @@ class GpsdServer:
 
 def test_gpsd_records_a_closed_loop(cli, tmp_path):
     srv = GpsdServer([_tpvs()])
-    r = cli("record-waypoints", "--gpsd-server", f"127.0.0.1:{srv.port}", "--auto-close", "--min-length", "40",
+    r = cli("record-waypoints", "--gpsd", f"127.0.0.1:{srv.port}", "--auto-close", "--min-length", "40",
             "-o", tmp_path / "g.yaml", "--json", "--max-duration", "30")
     srv.close()
     assert r.code == 0, r.err
