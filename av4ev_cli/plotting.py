@@ -24,8 +24,7 @@ def _closed(xy: np.ndarray, closed: bool) -> np.ndarray:
 
 def draw_track(ax, track: Track) -> None:
     """Boundaries (measured if present, else from widths), centre line and start marker."""
-    left = track.left_m if track.left_m is not None else track.left_edge_m
-    right = track.right_m if track.right_m is not None else track.right_edge_m
+    left, right = track.edges()
     for edge, label in ((left, "left edge"), (right, "right edge")):
         e = _closed(edge, track.closed)
         ax.plot(e[:, 0], e[:, 1], "-", color="0.25", lw=1.2, label=label)

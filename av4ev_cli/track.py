@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from av4ev_cli.config import atomic_write_text, load_model, read_yaml, update_yaml
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin
+from av4ev_cli.polyline import unit_tangents
 
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
@@ -137,6 +138,12 @@ class Track:
         """Total width, left plus right (N,)."""
         return self.w_left_m + self.w_right_m
 
+    def edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """(left, right) edge polylines: the measured ones if present, else from the widths."""
+        left = self.left_m if self.left_m is not None else self.left_edge_m
+        right = self.right_m if self.right_m is not None else self.right_edge_m
+        return left, right
+
     def require_origin(self, purpose: str) -> Origin:
         """The origin, or an InputError saying ``purpose`` needs one."""
         if self.origin is None:
@@ -177,17 +184,6 @@ class Track:
             w_right_m=np.roll(self.w_right_m, -i),
             w_left_m=np.roll(self.w_left_m, -i),
         )
-
-
-def unit_tangents(xy: np.ndarray, closed: bool) -> np.ndarray:
-    """Unit tangents of a polyline by central differences (one-sided at open ends)."""
-    if closed:
-        d = np.roll(xy, -1, axis=0) - np.roll(xy, 1, axis=0)
-    else:
-        d = np.gradient(xy, axis=0)
-    n = np.hypot(d[:, 0], d[:, 1])
-    n[n == 0] = 1.0
-    return d / n[:, None]
 
 
 def check_polyline(xy: np.ndarray, closed: bool, what: str, path: Path | None = None) -> None:

@@ -24,7 +24,9 @@ from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local
-from av4ev_cli.track import DUPLICATE_TOL_M, Track, unit_tangents
+from av4ev_cli.polyline import (distance_to_polyline, moving_average, points_in_polygon, ray_distances,
+                                resample_polyline, signed_area, unit_tangents)
+from av4ev_cli.track import DUPLICATE_TOL_M, Track
 
 MAX_CSV_BYTES = 256 * 1024 * 1024
 GAP_WARN_M = 10.0  # survey gaps longer than this are reported
@@ -175,33 +177,6 @@ def drop_consecutive_duplicates(xy: np.ndarray, closed: bool) -> tuple[np.ndarra
     return out, len(xy) - len(out)
 
 
-def signed_area(xy: np.ndarray) -> float:
-    """Shoelace area of a closed polygon; > 0 when counter-clockwise."""
-    x, y = xy[:, 0], xy[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def points_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Even-odd rule point-in-polygon, vectorised over points."""
-    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
-    x1, y1 = poly[:, 0][None, :], poly[:, 1][None, :]
-    x2, y2 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
-    crosses = (y1 > y) != (y2 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xint = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-    return (crosses & (x < xint)).sum(axis=1) % 2 == 1
-
-
-def resample_polyline(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
-    """Evenly spaced points along a polyline (linear), about ``step_m`` apart."""
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    n = max(int(round(s[-1] / step_m)), 3)
-    t = np.linspace(0.0, s[-1], n, endpoint=not closed)
-    return np.column_stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])])
-
-
 def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
     """A smooth curve through survey points (chord-length cubic spline), sampled every ``step_m``.
 
@@ -213,68 +188,6 @@ def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
     spline = CubicSpline(u, pts, bc_type="periodic" if closed else "natural", axis=0)
     fine = spline(np.linspace(0.0, u[-1], max(20 * len(pts), 200)))
     return resample_polyline(fine[:-1] if closed else fine, step_m, closed)
-
-
-def moving_average(xy: np.ndarray, window: int, closed: bool) -> np.ndarray:
-    """Moving average over ``window`` points (periodic if closed, shrinking at open ends)."""
-    if window < 2:
-        return xy
-    k = np.ones(window) / window
-    if closed:
-        pad = window
-        ext = np.vstack([xy[-pad:], xy, xy[:pad]])
-        out = np.column_stack([np.convolve(ext[:, i], k, mode="same") for i in range(2)])
-        return out[pad:-pad]
-    half = window // 2
-    cs = np.vstack([np.zeros((1, 2)), np.cumsum(xy, axis=0)])
-    idx = np.arange(len(xy))
-    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, len(xy))
-    out = (cs[hi] - cs[lo]) / (hi - lo)[:, None]
-    out[0], out[-1] = xy[0], xy[-1]
-    return out
-
-
-def ray_distances(origins: np.ndarray, dirs: np.ndarray, poly: np.ndarray, closed: bool) -> np.ndarray:
-    """Distance along each ray (origin + t*dir, t > 0) to the nearest crossing of a polyline.
-
-    NaN where a ray misses. Vectorised in chunks over rays x segments.
-    """
-    a = poly
-    b = np.roll(poly, -1, axis=0) if closed else poly[1:]
-    a = a if closed else poly[:-1]
-    d = b - a
-    out = np.full(len(origins), np.nan)
-    chunk = max(1, 2_000_000 // max(len(a), 1))
-    for lo in range(0, len(origins), chunk):
-        p = origins[lo : lo + chunk, None, :]
-        n = dirs[lo : lo + chunk, None, :]
-        ap = a[None, :, :] - p
-        denom = n[..., 0] * d[None, :, 1] - n[..., 1] * d[None, :, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (ap[..., 0] * d[None, :, 1] - ap[..., 1] * d[None, :, 0]) / denom
-            u = (ap[..., 0] * n[..., 1] - ap[..., 1] * n[..., 0]) / denom
-        ok = (np.abs(denom) > 1e-12) & (t > 1e-9) & (u >= 0) & (u <= 1)
-        t = np.where(ok, t, np.inf)
-        best = t.min(axis=1)
-        best[~np.isfinite(best)] = np.nan
-        out[lo : lo + chunk] = best
-    return out
-
-
-def polyline_distance(pts: np.ndarray, poly: np.ndarray, closed: bool) -> np.ndarray:
-    """Shortest distance from each point to a polyline (segments), vectorised in chunks."""
-    a = poly if closed else poly[:-1]
-    b = np.roll(poly, -1, axis=0) if closed else poly[1:]
-    d = b - a
-    dd = np.maximum((d * d).sum(axis=1), 1e-18)
-    out = np.empty(len(pts))
-    chunk = max(1, 2_000_000 // max(len(a), 1))
-    for lo in range(0, len(pts), chunk):
-        p = pts[lo : lo + chunk, None, :]
-        u = np.clip(((p - a[None]) * d[None]).sum(axis=2) / dd[None], 0.0, 1.0)
-        q = a[None] + u[..., None] * d[None]
-        out[lo : lo + chunk] = np.sqrt(((p - q) ** 2).sum(axis=2)).min(axis=1)
-    return out
 
 
 def reorder_survey(xy: np.ndarray, closed: bool, reach: int = 6) -> tuple[np.ndarray, int]:
@@ -504,8 +417,8 @@ def import_boundaries(
     # Refine: move each point to the middle (nearest distances to both edges, which
     # are robust once the point is on its own stretch), then smooth and resample.
     for _ in range(4):
-        dl = polyline_distance(center, left_d, closed)
-        dr = polyline_distance(center, right_d, closed)
+        dl = distance_to_polyline(center, left_d, closed)
+        dr = distance_to_polyline(center, right_d, closed)
         center = center + _normals(center, closed) * (0.5 * (dl - dr))[:, None]
         center = resample_polyline(moving_average(center, max(3, int(round(3.0 / spacing_m))) | 1, closed), spacing_m, closed)
     center, wl, wr = _widths_along_normals(center, left_d, right_d, closed)
@@ -547,7 +460,7 @@ def _widths_along_normals(
     wl = ray_distances(center, n, left, closed)
     wr = ray_distances(center, -n, right, closed)
     for w, poly in ((wl, left), (wr, right)):
-        near = polyline_distance(center, poly, closed)
+        near = distance_to_polyline(center, poly, closed)
         bad = ~np.isfinite(w) | (w > 1.5 * near + 0.5)
         w[bad] = near[bad]
     return center, wl, wr

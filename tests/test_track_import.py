@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from av4ev_cli.track import load_track
-from av4ev_cli.track_import import import_boundaries, polyline_distance, signed_area
+from av4ev_cli.polyline import distance_to_polyline, signed_area
+from av4ev_cli.track_import import import_boundaries
 
 PURDUE_ORIGIN = "40.437687525,-86.944410401,172.91"
 FIRST_2024_WAYPOINT = "1.08306527200207,-2.60382792054552"
@@ -54,7 +55,7 @@ def test_purdue_survey_import(cli, tmp_path, shared_data):
     # start/finish nearest the first 2024 waypoint
     assert math.hypot(*(t.xy_m[0] - np.array([1.083, -2.604]))) < 2.0
     # independent check: every centre point lies between the measured edges, widths match the distances
-    dl, dr = polyline_distance(t.xy_m, t.left_m, True), polyline_distance(t.xy_m, t.right_m, True)
+    dl, dr = distance_to_polyline(t.xy_m, t.left_m, True), distance_to_polyline(t.xy_m, t.right_m, True)
     assert np.all(np.abs(dl - dr) < 0.3)
     assert np.allclose(dl, t.w_left_m, atol=0.25) and np.allclose(dr, t.w_right_m, atol=0.25)
     assert 4.5 < t.width_m.min() and t.width_m.max() < 8
@@ -66,7 +67,7 @@ def test_purdue_survey_import(cli, tmp_path, shared_data):
     assert "RTK FIX" in text and "gap" in text and "27.8 m" in text
     # the 2024 driven path stays on this track
     w = np.loadtxt(shared_data / "purdue/waypoints_2024_enu.csv", delimiter=",")
-    assert polyline_distance(w[:, :2], t.xy_m, True).max() < t.width_m.min() / 2 + 1.0
+    assert distance_to_polyline(w[:, :2], t.xy_m, True).max() < t.width_m.min() / 2 + 1.0
 
 
 def test_survey_order_does_not_matter(tmp_path, shared_data):
@@ -81,7 +82,7 @@ def test_survey_order_does_not_matter(tmp_path, shared_data):
     a, _ = import_boundaries(left, d / "boundary_right_rtk.csv", o)
     b, _ = import_boundaries(left, right_rev, o)
     assert abs(a.length_m - b.length_m) < 0.5
-    assert polyline_distance(b.xy_m, a.xy_m, True).max() < 0.1
+    assert distance_to_polyline(b.xy_m, a.xy_m, True).max() < 0.1
     # swapping the files swaps the driving direction
     c, _ = import_boundaries(d / "boundary_right_rtk.csv", left, o)
     assert np.sign(signed_area(c.xy_m)) == -np.sign(signed_area(a.xy_m))

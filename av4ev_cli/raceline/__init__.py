@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.raceline.geometry import EdgeDistance, boundary_distance_m, track_boundaries
+from av4ev_cli.polyline import EdgeDistance
 from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
 from av4ev_cli.raceline.preprocess import Reference, alpha_bounds, default_step_m, crosses_itself, prepare, tighten_bounds
 from av4ev_cli.raceline.spline import curvature, spline_derivatives
@@ -33,7 +33,7 @@ DEFAULT_METHOD = "mincurv-iter"
 DEFAULT_MARGIN_M = 0.3
 
 __all__ = ["DEFAULT_MARGIN_M", "DEFAULT_METHOD", "METHODS", "RacelineResult", "default_step_m", "line_metrics",
-           "optimize", "boundary_distance_m"]
+           "optimize"]
 
 
 @dataclass
@@ -147,7 +147,7 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     half = vehicle.width_m / 2
     where = str(track.path) if track.path else track.name
     lo, hi = alpha_bounds(ref, half, margin_m, where)
-    left, right = track_boundaries(track)
+    left, right = track.edges()
     d_left, d_right = EdgeDistance(left, track.closed), EdgeDistance(right, track.closed)
     # a figure-of-eight: only the edges of the same branch count (lap fraction within 1/8)
     frac = ref.s_m / ref.length_m if crosses_itself(ref.xy_m, ref.closed) else None
