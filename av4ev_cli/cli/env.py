@@ -76,6 +76,15 @@ class Environment:
         self.console.print(message, markup=False, highlight=False)
 
     @contextlib.contextmanager
+    def status(self, message: str) -> Iterator[None]:
+        """A spinner with ``message`` on stderr while the block runs (terminal only)."""
+        if not self.is_terminal:
+            yield
+            return
+        with self.console.status(message):
+            yield
+
+    @contextlib.contextmanager
     def progress(self, description: str, total: float | None = None) -> Iterator[Any]:
         """A rich progress bar on a terminal; a do-nothing stand-in in pipes.
 

@@ -63,7 +63,8 @@ def optimize_raceline(
     if write_track and (t.path is None or t.path.suffix.lower() not in (".yaml", ".yml")):
         raise InputError("--write-track needs a track YAML (name or path), not a CSV", "--write-track")
     veh = open_vehicle(vehicle, env.search("calibrations"))
-    res = optimize(t, veh, step, method, margin, max_speed)
+    with env.status(f"optimising the race line of {t.name} ({method})..."):
+        res = optimize(t, veh, step, method, margin, max_speed)
     summary = res.summary()
     ln = res.line
     if output is not None:

@@ -128,7 +128,8 @@ def import_track(
     else:
         if not (left and right):
             raise InputError("boundary import needs both --left FILE and --right FILE", "track import")
-        t, warnings = import_boundaries(left, right, org, projection, positive(spacing, "--spacing"), name)
+        with env.status("finding the centre line between the two edges..."):
+            t, warnings = import_boundaries(left, right, org, projection, positive(spacing, "--spacing"), name)
     if reverse:
         t = t.reversed()
     if start_xy is not None:
