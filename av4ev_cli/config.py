@@ -229,14 +229,21 @@ def atomic_write_text(path: Path, text: str) -> None:
         except OSError:
             pass
         raise
+    fsync_dir(folder)
+
+
+def fsync_dir(folder: Path) -> None:
+    """fsync a folder so a file created, renamed or removed in it survives a crash (best effort)."""
     try:
-        dfd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
     except OSError:
         pass
+    finally:
+        os.close(fd)
 
 
 def dump_yaml(data: Any) -> str:

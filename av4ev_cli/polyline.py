@@ -21,6 +21,12 @@ def unit_tangents(xy: np.ndarray, closed: bool) -> np.ndarray:
     return d / n[:, None]
 
 
+def left_normals(xy: np.ndarray, closed: bool) -> np.ndarray:
+    """Unit normals pointing left of the direction of travel (tangent rotated +90 degrees), (N, 2)."""
+    t = unit_tangents(xy, closed)
+    return np.column_stack([-t[:, 1], t[:, 0]])
+
+
 def signed_area(xy: np.ndarray) -> float:
     """Shoelace area of a closed polygon; > 0 when counter-clockwise."""
     x, y = xy[:, 0], xy[:, 1]

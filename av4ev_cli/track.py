@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from av4ev_cli.config import atomic_write_text, load_model, read_yaml, update_yaml
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin
-from av4ev_cli.polyline import unit_tangents
+from av4ev_cli.polyline import left_normals, unit_tangents
 
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
@@ -120,8 +120,7 @@ class Track:
     @property
     def normals_left(self) -> np.ndarray:
         """Unit normals pointing to the left of the driving direction (N, 2)."""
-        t = self.tangents
-        return np.column_stack([-t[:, 1], t[:, 0]])
+        return left_normals(self.xy_m, self.closed)
 
     @property
     def left_edge_m(self) -> np.ndarray:

@@ -24,8 +24,8 @@ from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local
-from av4ev_cli.polyline import (distance_to_polyline, moving_average, points_in_polygon, ray_distances,
-                                resample_polyline, signed_area, unit_tangents)
+from av4ev_cli.polyline import (distance_to_polyline, left_normals, moving_average, points_in_polygon, ray_distances,
+                                resample_polyline, signed_area)
 from av4ev_cli.track import DUPLICATE_TOL_M, Track
 
 MAX_CSV_BYTES = 256 * 1024 * 1024
@@ -397,7 +397,7 @@ def import_boundaries(
     # First guess: from each left-edge point, cross the track along its inward normal
     # to the right edge and take the midpoint. The first crossing belongs to the same
     # stretch of track even where other stretches run close by (unlike nearest points).
-    inward = -_normals(left_d, closed)
+    inward = -left_normals(left_d, closed)
     width = ray_distances(left_d, inward, right_d, closed)
     miss = ~np.isfinite(width)
     if miss.all():
@@ -419,7 +419,7 @@ def import_boundaries(
     for _ in range(4):
         dl = distance_to_polyline(center, left_d, closed)
         dr = distance_to_polyline(center, right_d, closed)
-        center = center + _normals(center, closed) * (0.5 * (dl - dr))[:, None]
+        center = center + left_normals(center, closed) * (0.5 * (dl - dr))[:, None]
         center = resample_polyline(moving_average(center, max(3, int(round(3.0 / spacing_m))) | 1, closed), spacing_m, closed)
     center, wl, wr = _widths_along_normals(center, left_d, right_d, closed)
     if (wl <= 0).any() or (wr <= 0).any():
@@ -442,12 +442,6 @@ def import_boundaries(
     return track, warnings
 
 
-def _normals(xy: np.ndarray, closed: bool) -> np.ndarray:
-    """Unit left normals of a polyline (N, 2)."""
-    t = unit_tangents(xy, closed)
-    return np.column_stack([-t[:, 1], t[:, 0]])
-
-
 def _widths_along_normals(
     center: np.ndarray, left: np.ndarray, right: np.ndarray, closed: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -456,7 +450,7 @@ def _widths_along_normals(
     Where a ray misses (open ends) or slips through a kink to a far stretch (much
     longer than the shortest distance), the shortest distance to that edge is used.
     """
-    n = _normals(center, closed)
+    n = left_normals(center, closed)
     wl = ray_distances(center, n, left, closed)
     wr = ray_distances(center, -n, right, closed)
     for w, poly in ((wl, left), (wr, right)):

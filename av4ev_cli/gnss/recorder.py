@@ -32,11 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from av4ev_cli.config import atomic_write_text
+from av4ev_cli.config import atomic_write_text, fsync_dir
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import PROJECTIONS, Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
-from av4ev_cli.track import DUPLICATE_TOL_M, Track, unit_tangents
+from av4ev_cli.polyline import left_normals
+from av4ev_cli.track import DUPLICATE_TOL_M, Track
 
 SYNC_S = 0.25  # journal fsync period (the promise is one second)
 JOURNAL_VERSION = 1
@@ -166,7 +167,7 @@ class Journal:
         self._f.write(json.dumps({"av4ev_journal": JOURNAL_VERSION, **header}) + "\n")
         self._dirty_since: float | None = None
         self._hard_sync()
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
         self.lines = 0
 
     def append(self, fix: Fix) -> None:
@@ -195,20 +196,7 @@ class Journal:
                 self.path.unlink()
             except FileNotFoundError:
                 pass
-            _fsync_dir(self.path.parent)
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+            fsync_dir(self.path.parent)
 
 
 def read_journal(path: Path) -> tuple[dict[str, Any], list[Fix], int]:
@@ -452,7 +440,7 @@ def build_track(pts: np.ndarray, closed: bool, s: RecorderSettings, origin: Orig
     left = right = None
     center = pts
     if s.what != "centerline":
-        n_left = unit_tangents(pts, closed) @ np.array([[0.0, 1.0], [-1.0, 0.0]])
+        n_left = left_normals(pts, closed)
         center = pts - n_left * s.half_width_m if s.what == "left" else pts + n_left * s.half_width_m
         center = _dedupe(center, closed)
         if len(center) != len(pts):

@@ -188,7 +188,6 @@ def _active_set_refine(G: sp.csc_matrix, k: np.ndarray, C: sp.csc_matrix, b: np.
     t0 = time.perf_counter()
     n = len(lo)
     nz = G.shape[1]
-    n_eq = C.shape[0]
 
     def feasible(z: np.ndarray) -> tuple[np.ndarray, float]:
         a = np.clip(z[:n], lo, hi)

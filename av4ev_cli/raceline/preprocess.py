@@ -15,7 +15,8 @@ from scipy.interpolate import splev, splprep
 from scipy.spatial import cKDTree
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.track import Track, unit_tangents
+from av4ev_cli.polyline import unit_tangents
+from av4ev_cli.track import Track
 
 MIN_INPUT_POINTS = 10  # fewer than this cannot describe a track
 MAX_GAP_RATIO = 8.0  # a gap this many times the median spacing makes the line too sparse
