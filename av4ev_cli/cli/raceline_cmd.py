@@ -98,7 +98,8 @@ def optimize_raceline(
         ("min margin", f"{summary['min_margin_m']:.3f} m to the edge beside the vehicle (asked {margin:g} m)"),
         ("speed", f"{summary['v_min_mps']:.2f}-{summary['v_max_reached_mps']:.2f} m/s "
                   f"(cap {summary['max_speed_mps']:g} m/s)"),
-        ("iterations", f"{summary['iterations']} QP(s), {summary['osqp_iterations']} OSQP iterations"),
+        ("iterations", f"{summary['iterations']} QP(s): {summary['ipm_iterations']} interior-point iterations, "
+                       f"OSQP confirmed {summary['osqp_checked']} ({summary['osqp_iterations']} iterations)"),
         ("solve time", f"{summary['solve_time_s']:.3f} s"),
     ):
         table.add_row(key, value)

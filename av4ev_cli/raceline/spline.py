@@ -98,3 +98,60 @@ def curvature(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
     """Signed curvature (1/m, positive turning left) from first and second derivatives (N, 2)."""
     q = d1[:, 0] ** 2 + d1[:, 1] ** 2
     return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / q**1.5
+
+
+@dataclass(frozen=True)
+class BSplineMaps:
+    """The same spline written with its uniform cubic B-spline control points ``c`` (one per node).
+
+    Node values ``S @ c``, first derivatives ``D1 @ c`` and second derivatives
+    ``D2 @ c`` at the nodes are all explicit and banded (three entries a row):
+
+    * ``x_i = (c_(i-1) + 4 c_i + c_(i+1)) / 6``
+    * ``x'_i = (c_(i+1) - c_(i-1)) / (2 h)``
+    * ``x''_i = (c_(i-1) - 2 c_i + c_(i+1)) / h^2``
+
+    Closed: indices wrap. Open: the natural ends (``x'' = 0``) come from the
+    ghost points ``c_(-1) = 2 c_0 - c_1`` and ``c_N = 2 c_(N-1) - c_(N-2)``.
+    This is the interpolating spline of :func:`spline_maps`, parametrised so
+    that no banded system has to be inverted.
+    """
+
+    n: int
+    h_m: float
+    closed: bool
+    S: sp.csr_matrix
+    D1: sp.csr_matrix
+    D2: sp.csr_matrix
+
+    def control_points(self, xy_m: np.ndarray) -> np.ndarray:
+        """Control points (N, 2) of the spline through the nodes ``xy_m``."""
+        return _s_lu(self.n, self.closed).solve(np.ascontiguousarray(xy_m, dtype=float))
+
+
+@lru_cache(maxsize=16)
+def _s_lu(n: int, closed: bool):
+    return splu(bspline_maps(n, 1.0, closed).S.tocsc())
+
+
+@lru_cache(maxsize=16)
+def bspline_maps(n: int, h_m: float, closed: bool) -> BSplineMaps:
+    """Build (and cache) the control-point maps for N nodes, step ``h_m``."""
+    if n < 4:
+        raise ValueError("a spline needs at least 4 nodes")
+    h = float(h_m)
+    if closed:
+        S = _cyc(n, (-1, 0, 1), (1 / 6, 4 / 6, 1 / 6))
+        D1 = _cyc(n, (-1, 1), (-1 / (2 * h), 1 / (2 * h)))
+        D2 = _cyc(n, (-1, 0, 1), (1 / h**2, -2 / h**2, 1 / h**2))
+    else:
+        S = sp.diags([np.full(n - 1, 1 / 6), np.full(n, 4 / 6), np.full(n - 1, 1 / 6)], [-1, 0, 1]).tolil()
+        D1 = sp.diags([np.full(n - 1, -1 / (2 * h)), np.full(n - 1, 1 / (2 * h))], [-1, 1]).tolil()
+        D2 = sp.diags([np.full(n - 1, 1 / h**2), np.full(n, -2 / h**2), np.full(n - 1, 1 / h**2)], [-1, 0, 1]).tolil()
+        for row, (a, b) in ((0, (0, 1)), (n - 1, (n - 1, n - 2))):  # ghost point eliminated
+            S[row, :] = 0
+            S[row, a] = 1.0
+            D1[row, :] = 0
+            D1[row, a], D1[row, b] = (-1 / h, 1 / h) if row == 0 else (1 / h, -1 / h)
+            D2[row, :] = 0
+    return BSplineMaps(n, h, closed, S.tocsr(), D1.tocsr(), D2.tocsr())

@@ -38,7 +38,7 @@ def main() -> None:
     cases = [("purdue-gp", load_track(shipped_dir("tracks") / "purdue-gp.yaml"), kart),
              ("Monza", import_tum_csv(SHARED / "tum-racetrack-database" / "tracks" / "Monza.csv"), car)]
     print(f"{'track':10} {'method':13} {'step':>5} {'N':>5} {'total_s':>8} {'prep_s':>7} {'qp_s':>7} "
-          f"{'vel_s':>7} {'it':>3} {'osqp_it':>7} {'lap_s':>9} {'int_k2':>8} {'margin':>7}")
+          f"{'vel_s':>7} {'it':>3} {'ipm_it':>7} {'lap_s':>9} {'int_k2':>8} {'margin':>7}")
     optimize(cases[0][1], kart, 3.0)  # warm up imports and caches
     for name, track, veh in cases:
         for method in ("mincurv", "mincurv-iter"):
@@ -54,7 +54,7 @@ def main() -> None:
                 t = res.times_s
                 print(f"{name:10} {method:13} {step:5.1f} {len(res.alpha_m):5d} {res.solve_time_s:8.3f} "
                       f"{t['preprocess_s']:7.3f} {t['qp_s']:7.3f} {t['velocity_s']:7.3f} {res.stats.iterations:3d} "
-                      f"{res.stats.osqp_iterations:7d} {res.line.lap_time_s:9.3f} {res.line.kappa_sq_integral:8.4f} "
+                      f"{res.stats.ipm_iterations:7d} {res.line.lap_time_s:9.3f} {res.line.kappa_sq_integral:8.4f} "
                       f"{res.min_margin_m:7.3f}")
 
 

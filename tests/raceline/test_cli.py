@@ -186,12 +186,13 @@ def test_solver_failure_is_exit_1(cli, monkeypatch):
     assert "OSQP" in res.err
 
 
-def test_osqp_failure_status_maps_to_workfailed(monkeypatch):
-    """A real OSQP run stopped after one iteration reports its status as WorkFailed."""
-    from av4ev_cli.raceline import mincurv, optimize
+def test_solver_failure_maps_to_workfailed(monkeypatch):
+    """Interior point stopped after one step and OSQP after one iteration: a real failure, WorkFailed."""
+    from av4ev_cli.raceline import ipm, mincurv, optimize
     from av4ev_cli.vehicle import load_vehicle
 
+    monkeypatch.setattr(ipm, "MAX_ITER", 1)
     monkeypatch.setitem(mincurv.OSQP_SETTINGS, "max_iter", 1)
-    with pytest.raises(WorkFailed, match="OSQP status"):
+    with pytest.raises(WorkFailed, match="interior-point method did not converge and OSQP ended"):
         optimize(load_track(shipped_dir("tracks") / "purdue-gp.yaml"),
                  load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml"), 3.0, "mincurv", 0.3)

@@ -1,0 +1,102 @@
+"""The QP solver: banded KKT solves, the interior-point method against OSQP, and the fallback path."""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import pytest
+import scipy.sparse as sp
+from _helpers import check_inside, stadium_xy, vehicle
+
+from av4ev_cli.raceline import ipm, mincurv, optimize
+from av4ev_cli.raceline.banded import BandPattern
+from av4ev_cli.raceline.preprocess import alpha_bounds, prepare
+from av4ev_cli.resources import shipped_dir
+from av4ev_cli.track import Track, load_track
+
+
+def _cyclic_banded(n: int, bw: int, seed: int) -> sp.csr_matrix:
+    rng = np.random.default_rng(seed)
+    rows, cols = [], []
+    for o in range(-bw, bw + 1):
+        rows.append(np.arange(n))
+        cols.append((np.arange(n) + o) % n)
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    a = sp.csr_matrix((rng.normal(size=r.size), (r, c)), shape=(n, n))
+    return (a + a.T + sp.identity(n) * 4 * bw).tocsr()  # symmetric, indefinite-free enough to be safe
+
+
+@pytest.mark.parametrize("n,bw", [(40, 3), (301, 8)])
+def test_banded_solve_with_wraparound_matches_dense(n, bw):
+    K = _cyclic_banded(n, bw, n)
+    coo = K.tocoo()
+    pat = BandPattern(coo.row, coo.col, n)
+    assert pat.kl == pat.ku == bw and pat.corner.size > 0
+    uniq, summ, band, cr, cc = pat.summing(coo.row, coo.col)
+    ab = np.zeros(pat.shape)
+    ab.ravel()[uniq] = summ @ coo.data[band]
+    corner = np.zeros((pat.corner.size,) * 2)
+    np.add.at(corner, (cr, cc), coo.data[~band])
+    rhs = np.random.default_rng(1).normal(size=n)
+    x = pat.factor(ab, corner).solve(rhs)
+    np.testing.assert_allclose(x, np.linalg.solve(K.toarray(), rhs), rtol=1e-9, atol=1e-10)
+
+
+def _monza_like_qp():
+    """The one-shot QP of the shipped Purdue track (kart width), as the solver sees it."""
+    tr = load_track(shipped_dir("tracks") / "purdue-gp.yaml")
+    ref = prepare(tr, 1.0)
+    lo, hi = alpha_bounds(ref, 0.55, 0.3)
+    prob = mincurv._Problem.build(ref)
+    d0 = prob.offsets(np.clip(np.zeros(len(lo)), lo, hi))
+    J, k = prob.linearise(d0, full=False)
+    return prob, J, k, lo, hi, d0
+
+
+def test_interior_point_optimum_matches_osqp_run_alone():
+    """Same QP, two solvers: OSQP from scratch at tight tolerance reaches the interior-point objective."""
+    prob, J, k, lo, hi, d0 = _monza_like_qp()
+    res = ipm.BoxLSQ(J, prob.E, prob.F, prob.order).solve(k, prob.zeros, prob.zeros, lo, hi, d0)
+    assert res.converged and res.iterations < 40
+    a = prob.F @ res.x
+    assert np.all(a >= lo - 1e-7) and np.all(a <= hi + 1e-7)
+    assert np.abs(prob.E @ res.x).max() < 1e-8  # nodes stay on their normals
+    solver = osqp.OSQP()
+    solver.setup(sp.triu(J.T @ J, format="csc"), -(J.T @ k), sp.vstack([prob.E, prob.F], format="csc"),
+                 np.concatenate([prob.zeros, lo]), np.concatenate([prob.zeros, hi]),
+                 eps_abs=1e-8, eps_rel=1e-8, max_iter=400000, polishing=True, verbose=False)
+    alone = solver.solve(raise_error=False)
+    f_ipm = mincurv._qp_objective(prob, J, k, np.clip(a, lo, hi))
+    f_osqp = mincurv._qp_objective(prob, J, k, np.clip(prob.F @ alone.x, lo, hi))
+    assert f_ipm <= f_osqp * (1 + 1e-6)
+    assert f_osqp <= f_ipm * (1 + 1e-3)
+
+
+def test_osqp_confirms_every_qp_on_the_shipped_track():
+    tr = load_track(shipped_dir("tracks") / "purdue-gp.yaml")
+    res = optimize(tr, vehicle(width_m=1.1), 1.0, "mincurv-iter", 0.3)
+    st = res.stats
+    assert st.iterations >= 2 and st.osqp_checked == st.iterations and st.fallbacks == 0
+    assert st.osqp_iterations <= 10 * st.iterations  # warm-started at the optimum, OSQP stops at once
+
+
+def test_osqp_takes_over_when_the_interior_point_method_fails(monkeypatch):
+    prob, J, k, lo, hi, d0 = _monza_like_qp()
+    exact = mincurv._solve_qp(prob, J, k, lo, hi, d0, mincurv.QPStats())
+    monkeypatch.setattr(ipm, "MAX_ITER", 2)
+    stats = mincurv.QPStats()
+    alpha = mincurv._solve_qp(prob, J, k, lo, hi, d0, stats)
+    assert stats.fallbacks == 1 and stats.osqp_checked == 0 and stats.osqp_iterations > 25
+    assert np.all(alpha >= lo) and np.all(alpha <= hi)
+    f_exact = mincurv._qp_objective(prob, J, k, exact)
+    assert f_exact <= mincurv._qp_objective(prob, J, k, alpha) <= f_exact * 1.02
+
+
+def test_open_track_has_no_wraparound_and_solves():
+    s = np.linspace(0.0, 250.0, 251)
+    xy = stadium_xy(s)
+    tr = Track("open", xy, np.full(len(xy), 4.0), np.full(len(xy), 4.0), False)
+    res = optimize(tr, vehicle(width_m=1.0), 1.0, "mincurv-iter", 0.3)
+    assert res.stats.fallbacks == 0
+    check_inside(tr, res.line.xy_m, 0.5, 1e-3)
+    assert res.line.kappa_sq_integral < res.centerline.kappa_sq_integral
