@@ -24,7 +24,7 @@ from av4ev_cli.errors import InputError
 from av4ev_cli.polyline import EdgeDistance
 from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
 from av4ev_cli.raceline.preprocess import Reference, alpha_bounds, default_step_m, crosses_itself, prepare, tighten_bounds
-from av4ev_cli.raceline.spline import curvature, spline_derivatives
+from av4ev_cli.raceline.spline import curvature, node_curvature, spline_derivatives
 from av4ev_cli.raceline.velocity import lap_time_s, velocity_profile
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import Vehicle
@@ -53,19 +53,24 @@ class LineMetrics:
 
 
 def line_metrics(xy_m: np.ndarray, h_m: float, closed: bool, vehicle: Vehicle, v_max_mps: float) -> LineMetrics:
-    """Curvature of the spline through ``xy_m`` (parameter step ``h_m``), speed profile and lap time."""
+    """Curvature at the nodes ``xy_m`` (spline of parameter step ``h_m``, limited), speed profile and lap time.
+
+    The curvature is the spline's without its ringing at jumps (:func:`.spline.node_curvature`);
+    yaw is the spline's tangent. ``kappa_sq_integral`` integrates kappa^2 over each segment
+    with the same split between its two ends as the speed profile (trapezoid where smooth).
+    """
     d1, d2 = spline_derivatives(xy_m, h_m, closed)
-    kappa = curvature(d1, d2)
+    kappa, split = node_curvature(xy_m, curvature(d1, d2), closed)
     yaw = np.arctan2(d1[:, 1], d1[:, 0])
     pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
     ds = np.hypot(*np.diff(pts, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(ds)])
     length = float(s[-1])
-    v, ax = velocity_profile(kappa, ds, vehicle, v_max_mps, closed)
+    v, ax = velocity_profile(kappa, ds, vehicle, v_max_mps, closed, split=split)
     k2 = kappa**2
     k2_next = np.roll(k2, -1) if closed else k2[1:]
     k2_here = k2 if closed else k2[:-1]
-    integral = float(np.sum(0.5 * (k2_here + k2_next) * ds))
+    integral = float(np.sum((split * k2_here + (1.0 - split) * k2_next) * ds))
     return LineMetrics(xy_m, s[: len(xy_m)], ds, yaw, kappa, v, ax, length, lap_time_s(v, ds, closed), integral)
 
 

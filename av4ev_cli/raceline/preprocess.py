@@ -2,7 +2,10 @@
 
 Frame: local ENU metres (x east, y north). Normals point left of the driving
 direction. The smoothing spline is parametrised by chord length of the input;
-the resampled nodes are evenly spaced in arc length of that spline.
+the resampled nodes are evenly spaced in arc length of that spline. A clean
+input (interpolated, not smoothed) gets points on the circles either side of
+each jump in its curvature first (:func:`refine_at_jumps`), so the spline does
+not ring there.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from scipy.spatial import cKDTree
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.polyline import unit_tangents
+from av4ev_cli.raceline.spline import curvature_jumps
 from av4ev_cli.track import Track
 
 MIN_INPUT_POINTS = 10  # fewer than this cannot describe a track
@@ -26,6 +30,8 @@ NOISE_FLOOR_M = 0.005  # below this the centre line is interpolated, not smoothe
 MIN_NODES = 20  # resampled nodes at least
 MIN_LOOP_M = 50.0  # a self-crossing that closes a shorter loop is a fault (glitch, reversed points)
 MIN_CROSS_DEG = 20.0  # so is one at a shallower angle (the line runs back over itself)
+JUMP_REFINE_POINTS = 8  # points added in each input segment at and next to a jump in curvature
+JUMP_MEET_TOL = 0.01  # the circles either side of a jump must meet within this fraction of its segment
 
 
 @dataclass(frozen=True)
@@ -155,6 +161,67 @@ def crosses_itself(xy_m: np.ndarray, closed: bool) -> bool:
     return bool(_segments_cross(a[i[keep]], b[i[keep]], a[j[keep]], b[j[keep]]).any())
 
 
+def _arc_points(p0_m: np.ndarray, yaw0_rad: np.ndarray, kappa_radpm: np.ndarray, s_m: np.ndarray) -> np.ndarray:
+    """Points (J, K, 2) at arc lengths ``s_m`` (J, K; negative: backwards) along circles from ``p0_m`` (J, 2)."""
+    half = kappa_radpm[:, None] * s_m / 2
+    chord = s_m * np.sinc(half / np.pi)
+    ang = yaw0_rad[:, None] + half
+    return p0_m[:, None, :] + np.stack([chord * np.cos(ang), chord * np.sin(ang)], axis=-1)
+
+
+def _arc_length_m(chord_m: np.ndarray, kappa_radpm: np.ndarray) -> np.ndarray:
+    """Arc length of a circle of curvature ``kappa`` over a chord."""
+    x = np.clip(np.abs(kappa_radpm) * chord_m / 2, 0.0, 1.0)
+    return chord_m / np.sinc(np.arcsin(x) / np.pi)
+
+
+def refine_at_jumps(xy_m: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Input points plus points on the one-sided circles around each jump in curvature.
+
+    An interpolating cubic spline rings where the curvature of the points it
+    goes through jumps (a straight meeting an arc), and nodes resampled between
+    input points inherit it. At each jump (:func:`.spline.curvature_jumps`)
+    ``JUMP_REFINE_POINTS`` points are added in the segment that holds it (on the
+    circle before up to where the turn puts the jump, on the circle after from
+    there) and in the segment on either side (on that side's circle), so the
+    ringing dies within the added points. Returns the points (M, 2) and the
+    fractional index of each in the input (for the widths).
+    """
+    xy = np.asarray(xy_m, dtype=float)
+    n = len(xy)
+    at = np.arange(n, dtype=float)
+    jumps = curvature_jumps(xy, closed)
+    if jumps.seg.size == 0:
+        return xy, at
+    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    ds = np.hypot(*np.diff(pts, axis=0).T)
+    k = jumps.seg
+    t = np.arange(1, JUMP_REFINE_POINTS + 1) / (JUMP_REFINE_POINTS + 1)
+    kl, kr = jumps.kappa_left_radpm, jumps.kappa_right_radpm
+    # the segment with the jump: on the circle before from node k, on the circle after back from node k+1
+    p0, p1 = xy[k], xy[(k + 1) % n]
+    before = _arc_points(p0, jumps.yaw_left_rad, kl, ds[k][:, None] * t)
+    after = _arc_points(p1, jumps.yaw_right_rad, kr, -ds[k][:, None] * (1 - t))
+    mid = np.where((t <= jumps.frac[:, None])[..., None], before, after)
+    # the two circles must meet where the turn puts the jump (a kink or a wiggle does not)
+    meet_before = _arc_points(p0, jumps.yaw_left_rad, kl, (ds[k] * jumps.frac)[:, None])[:, 0]
+    meet_after = _arc_points(p1, jumps.yaw_right_rad, kr, -(ds[k] * (1 - jumps.frac))[:, None])[:, 0]
+    fits = np.hypot(*(meet_before - meet_after).T) <= JUMP_MEET_TOL * ds[k]
+    # the segments on either side lie on the circle of their side
+    prev_seg = (k - 1) % len(ds)
+    next_seg = (k + 1) % len(ds)
+    left = _arc_points(p0, jumps.yaw_left_rad, kl, -_arc_length_m(ds[prev_seg], kl)[:, None] * (1 - t))
+    right = _arc_points(p1, jumps.yaw_right_rad, kr, _arc_length_m(ds[next_seg], kr)[:, None] * t)
+    segs = np.concatenate([k[fits], prev_seg[fits], next_seg[fits]])
+    new = np.concatenate([mid[fits], left[fits], right[fits]])
+    segs, first = np.unique(segs, return_index=True)  # a segment next to two jumps: the first claim
+    new = new[first]
+    xy_all = np.vstack([xy, new.reshape(-1, 2)])
+    at_all = np.concatenate([at, (segs[:, None] + t).ravel()])
+    order = np.argsort(at_all, kind="stable")
+    return xy_all[order], at_all[order]
+
+
 def prepare(track: Track, step_m: float) -> Reference:
     """Smooth and resample ``track``'s centre line and widths at ``step_m``.
 
@@ -169,12 +236,15 @@ def prepare(track: Track, step_m: float) -> Reference:
         s = track.s_m
         raise InputError(f"centre line crosses itself (segments at {_where_s(s[cross[0]])} and "
                          f"{_where_s(s[cross[1]])})", where)
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    sigma = noise_sigma_m(xy, closed)
+    sigma = 0.0 if sigma < NOISE_FLOOR_M else sigma
+    # interpolated (not smoothed): no ringing from jumps in curvature (a straight meeting an arc)
+    xy_fit, at_input = refine_at_jumps(xy, closed) if sigma == 0.0 else (xy, np.arange(len(xy), dtype=float))
+    pts = np.vstack([xy_fit, xy_fit[:1]]) if closed else xy_fit
+    at_input = np.append(at_input, len(xy)) if closed else at_input
     d = np.hypot(*np.diff(pts, axis=0).T)
     u = np.concatenate([[0.0], np.cumsum(d)])
     m = len(pts)
-    sigma = noise_sigma_m(xy, closed)
-    sigma = 0.0 if sigma < NOISE_FLOOR_M else sigma
     tck, _ = splprep([pts[:, 0], pts[:, 1]], u=u, s=m * sigma**2, per=1 if closed else 0, k=3, quiet=2)
     # arc length of the smoothing spline on a fine grid, then even nodes in arc length
     uf = np.linspace(u[0], u[-1], 10 * m + 1)
@@ -194,11 +264,11 @@ def prepare(track: Track, step_m: float) -> Reference:
     dx, dy = splev(u_nodes, tck, der=1)
     nrm = np.hypot(dx, dy)
     normals = np.column_stack([-dy / nrm, dx / nrm])
-    period = u[-1] if closed else None
     wr_in = np.append(track.w_right_m, track.w_right_m[0]) if closed else track.w_right_m
     wl_in = np.append(track.w_left_m, track.w_left_m[0]) if closed else track.w_left_m
-    wr = np.interp(u_nodes, u, wr_in, period=period)
-    wl = np.interp(u_nodes, u, wl_in, period=period)
+    k_nodes = np.interp(u_nodes, u, at_input)  # fractional input index: widths along the input
+    wr = np.interp(k_nodes, np.arange(len(wr_in)), wr_in)
+    wl = np.interp(k_nodes, np.arange(len(wl_in)), wl_in)
     nodes = np.column_stack([x, y])
     cross = self_crossing(nodes, closed)
     if cross is not None:

@@ -16,6 +16,10 @@ line). With ``M_i = x''(t_i)`` the spline's second derivatives at the nodes:
 
 Everything is a ``scipy.sparse`` matrix with a few entries a row; nothing dense
 N x N is ever formed.
+
+The curvature reported and used for the speed profile is :func:`node_curvature`:
+the spline's at the nodes, limited by the circles through neighbouring nodes so
+it does not ring where the curvature jumps (a straight meeting an arc).
 """
 
 from __future__ import annotations
@@ -98,6 +102,135 @@ def curvature(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
     """Signed curvature (1/m, positive turning left) from first and second derivatives (N, 2)."""
     q = d1[:, 0] ** 2 + d1[:, 1] ** 2
     return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / q**1.5
+
+
+# --- node curvature for the speed profile and the reported metrics -----------------------------------------------
+
+JUMP_FLATNESS_RATIO = 30.0  # a jump must be this many times the wiggle of the curvature on both sides
+JUMP_TURN_TOL = 0.25  # slack (fraction of the jump) on where the turn of the straddled segment puts it
+JUMP_MIN_RADPM = 1e-6  # smaller jumps in curvature (1/m) are rounding, not geometry
+
+
+def _at(a: np.ndarray, k: int, closed: bool) -> np.ndarray:
+    """``a[i + k]`` for every i: wrapped when closed, NaN past the ends when open."""
+    if closed:
+        return np.roll(a, -k, axis=0)
+    out = np.full(a.shape, np.nan)
+    n = len(a)
+    if abs(k) < n:
+        if k >= 0:
+            out[: n - k] = a[k:]
+        else:
+            out[-k:] = a[: n + k]
+    return out
+
+
+def three_point_curvature(xy_m: np.ndarray, closed: bool) -> np.ndarray:
+    """Signed curvature (1/m, + left) of the circle through each node and its two neighbours (N,).
+
+    Exact on circles and straight lines, second order on smooth curves; NaN at
+    the two end nodes of an open line.
+    """
+    xy = np.asarray(xy_m, dtype=float)
+    prev, nxt = _at(xy, -1, closed), _at(xy, 1, closed)
+    a, b, c = xy - prev, nxt - xy, nxt - prev
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return 2.0 * cross / (np.hypot(a[:, 0], a[:, 1]) * np.hypot(b[:, 0], b[:, 1]) * np.hypot(c[:, 0], c[:, 1]))
+
+
+@dataclass(frozen=True)
+class Jumps:
+    """Jumps in curvature inside segments of a polyline (segment i runs from node i to i+1)."""
+
+    seg: np.ndarray  # (J,) segment indices
+    kappa_left_radpm: np.ndarray  # (J,) curvature before the jump: circle through nodes i-2, i-1, i
+    kappa_right_radpm: np.ndarray  # (J,) after it: circle through nodes i+1, i+2, i+3
+    yaw_left_rad: np.ndarray  # (J,) heading at node i on the circle before
+    yaw_right_rad: np.ndarray  # (J,) heading at node i+1 on the circle after
+    frac: np.ndarray  # (J,) where the jump lies: fraction of the segment (chord) from node i, 0..1
+
+
+def curvature_jumps(xy_m: np.ndarray, closed: bool) -> Jumps:
+    """Segments across which the curvature of a polyline jumps between two flat stretches.
+
+    The two three-point circles that straddle segment i (centred on nodes i and
+    i+1) are mixed; the one-sided circles (centred on i-1 and i+2) are clean.
+    A jump: the clean circles differ ``JUMP_FLATNESS_RATIO`` times more than any
+    two consecutive circles among the three on each side (centred on i-3..i-1
+    and i+2..i+4), and the turn of the segment between their tangents puts the
+    jump inside it (else it is a kink, not a jump). Of two neighbouring
+    candidates (a jump close to a node) the flatter one is kept.
+    """
+    xy = np.asarray(xy_m, dtype=float)
+    n = len(xy)
+    pts = np.vstack([xy, xy[:1]]) if closed else xy
+    seg = np.diff(pts, axis=0)
+    ds = np.hypot(seg[:, 0], seg[:, 1])
+    ns = len(ds)
+    empty = np.zeros(0)
+    none = Jumps(np.zeros(0, dtype=int), empty, empty, empty, empty, empty)
+    if n < 8:
+        return none
+    c = three_point_curvature(xy, closed)
+    c_left, c_right = _at(c, -1, closed)[:ns], _at(c, 2, closed)[:ns]
+    wiggle = np.maximum.reduce([np.abs(_at(c, a, closed) - _at(c, a - 1, closed))[:ns] for a in (-1, -2, 4, 3)])
+    jump = np.abs(c_right - c_left)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        score = np.where((jump > JUMP_FLATNESS_RATIO * wiggle) & (jump > JUMP_MIN_RADPM),
+                         jump / (wiggle + 1e-12 * jump), -1.0)
+    score = np.nan_to_num(score, nan=-1.0)
+    prev_score = np.roll(score, 1) if closed else np.r_[-1.0, score[:-1]]
+    next_score = np.roll(score, -1) if closed else np.r_[score[1:], -1.0]
+    g = np.flatnonzero((score > 0) & (score > prev_score) & (score >= next_score))
+    if g.size == 0:
+        return none
+    head = np.arctan2(seg[:, 1], seg[:, 0])
+    ds_prev, ds_next = _at(ds, -1, closed)[g], _at(ds, 1, closed)[g]
+    yaw_left = _at(head, -1, closed)[g] + np.arcsin(np.clip(c_left[g] * ds_prev / 2, -1, 1))
+    yaw_right = _at(head, 1, closed)[g] - np.arcsin(np.clip(c_right[g] * ds_next / 2, -1, 1))
+    turn = np.angle(np.exp(1j * (yaw_right - yaw_left)))
+    frac = (turn / ds[g] - c_right[g]) / (c_left[g] - c_right[g])  # |c_left - c_right| = jump > 0 here
+    ok = (frac >= -JUMP_TURN_TOL) & (frac <= 1 + JUMP_TURN_TOL)
+    g = g[ok]
+    return Jumps(g, c_left[g], c_right[g], yaw_left[ok], yaw_right[ok], np.clip(frac[ok], 0.0, 1.0))
+
+
+def node_curvature(xy_m: np.ndarray, spline_kappa_radpm: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Curvature at the nodes (1/m, + left) without spline ringing, and where each segment's jump lies.
+
+    * Limiter: the spline's curvature is clipped to the range of the three-point
+      circles at the node and its two neighbours; a node whose circle is a local
+      extremum may exceed that range by as much as its circle exceeds the
+      neighbours' (smooth apexes keep the spline's value, overshoot next to a
+      jump in curvature does not survive). Circles come out exact.
+    * Jumps (:func:`curvature_jumps`): the two nodes of a segment across which
+      the curvature jumps take the one-sided circles, each its own side's.
+
+    Returns ``kappa`` (N,) and ``split`` (segments,): the fraction of segment i
+    (node i to i+1) that has node i's curvature, where the jump lies, 0.5
+    elsewhere (the speed profile's Heun rule).
+    """
+    xy = np.asarray(xy_m, dtype=float)
+    n = len(xy)
+    jumps = curvature_jumps(xy, closed)
+    c = three_point_curvature(xy, closed)
+    c[jumps.seg] = jumps.kappa_left_radpm  # the circles straddling a jump are mixed: each side's clean one
+    c[(jumps.seg + 1) % n] = jumps.kappa_right_radpm
+    cm, cp = _at(c, -1, closed), _at(c, 1, closed)
+    lo = np.fmin(np.fmin(cm, c), cp)
+    hi = np.fmax(np.fmax(cm, c), cp)
+    nb_hi, nb_lo = np.maximum(cm, cp), np.minimum(cm, cp)  # NaN next to an open end: not widened there
+    with np.errstate(invalid="ignore"):
+        hi = np.where(c > nb_hi, 2 * c - nb_hi, hi)
+        lo = np.where(c < nb_lo, 2 * c - nb_lo, lo)
+    kappa = np.clip(spline_kappa_radpm, lo, hi)
+    kappa = np.where(np.isnan(lo), spline_kappa_radpm, kappa)
+    kappa[jumps.seg] = jumps.kappa_left_radpm
+    kappa[(jumps.seg + 1) % n] = jumps.kappa_right_radpm
+    split = np.full(n if closed else n - 1, 0.5)
+    split[jumps.seg] = jumps.frac
+    return kappa, split
 
 
 @dataclass(frozen=True)

@@ -83,17 +83,44 @@ def test_stadium_coarse_step_stays_close(step):
     assert lap_time_s(v, np.full(n, h), True) == pytest.approx(STADIUM_LAP_S, rel=3e-3)
 
 
-def test_stadium_centerline_through_pipeline():
-    """The spline through the stadium cannot follow the curvature jump; the lap is still close."""
-    length = 200 + 2 * math.pi * 30
-    xy = stadium_xy(np.arange(int(length / 0.5)) * (length / int(length / 0.5)))
-    tr = Track("stadium", xy, np.full(len(xy), 5.0), np.full(len(xy), 5.0), True)
+STADIUM_LENGTH_M = 200 + 2 * math.pi * 30
+
+
+def _stadium_track(spacing_m: float, start_m: float, even: bool) -> Track:
+    """Stadium points ``spacing_m`` apart from ``start_m`` (even: n points evenly round; else a short last gap)."""
+    length = STADIUM_LENGTH_M
+    if even:
+        n = int(round(length / spacing_m))
+        s = start_m + np.arange(n) * (length / n)
+    else:
+        s = start_m + np.arange(0.0, length - 1e-9, spacing_m)
+    xy = stadium_xy(s)
+    return Track("stadium", xy, np.full(len(xy), 5.0), np.full(len(xy), 5.0), True)
+
+
+@pytest.mark.parametrize("even", [True, False], ids=["even", "short-last-gap"])
+@pytest.mark.parametrize("start_m", [0.0, 0.3, 47.1, 101.3, 333.3])
+@pytest.mark.parametrize("spacing_m", [0.1, 0.25, 0.5, 1.0, 2.0])
+def test_stadium_centerline_through_pipeline(spacing_m, start_m, even):
+    """Input every 0.1..2 m from any start, nodes at the default 1 m: the centre line's lap within 0.1 %.
+
+    Measured: within 0.01 % (with the spline's own curvature: +0.47..+1.06 %)."""
+    tr = _stadium_track(spacing_m, start_m, even)
     veh = vehicle(a_mps2=5.0, v_max_mps=20.0)
     res = optimize(tr, veh, None, "mincurv-iter", 0.3)
-    assert res.centerline.length_m == pytest.approx(length, rel=1e-4)  # chords at ~1 m
-    assert res.centerline.lap_time_s == pytest.approx(STADIUM_LAP_S, rel=1e-2)
+    assert res.ref.step_m == pytest.approx(1.0, abs=0.01)
+    assert res.centerline.length_m == pytest.approx(STADIUM_LENGTH_M, rel=1e-4)  # chords at ~1 m
+    assert res.centerline.lap_time_s == pytest.approx(STADIUM_LAP_S, rel=1e-3)
+    assert np.abs(res.centerline.kappa_radpm).max() <= 1 / 30 * 1.005  # no overshoot at the joins (was +13 %)
     assert res.line.lap_time_s < res.centerline.lap_time_s
     assert res.line.kappa_sq_integral < res.centerline.kappa_sq_integral
+
+
+@pytest.mark.parametrize("step_m", [0.5, 2.0, 3.0])
+def test_stadium_centerline_other_steps(step_m):
+    """Through the pipeline at other node spacings (1 m input, short last gap): within 0.1 % too."""
+    res = optimize(_stadium_track(1.0, 13.7, False), vehicle(a_mps2=5.0, v_max_mps=20.0), step_m, "mincurv-iter", 0.3)
+    assert res.centerline.lap_time_s == pytest.approx(STADIUM_LAP_S, rel=1e-3)
 
 
 def test_velocity_closed_loop_consistent_and_within_limits():
