@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
+import math
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
+from _helpers import stadium_xy
 
 from av4ev_cli.errors import WorkFailed
 from av4ev_cli.geo import tum_psi_to_yaw
@@ -196,3 +200,25 @@ def test_solver_failure_maps_to_workfailed(monkeypatch):
     with pytest.raises(WorkFailed, match="interior-point method did not converge and OSQP ended"):
         optimize(load_track(shipped_dir("tracks") / "purdue-gp.yaml"),
                  load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml"), 3.0, "mincurv", 0.3)
+
+
+def test_stadium_lap_through_the_command(cli, tmp_path):
+    """What a team would run: a stadium track file and a 5 m/s^2 vehicle file, JSON out (closed form 26.5926 s)."""
+
+    length = 200 + 2 * math.pi * 30
+    xy = stadium_xy(np.arange(388) * (length / 388))
+    rows = "\n".join(f"  - {{x: {x:.4f}, y: {y:.4f}, w_right: 5.0, w_left: 5.0}}" for x, y in xy)
+    track = tmp_path / "stadium.yaml"
+    track.write_text(f"name: stadium\nclosed: true\ncenterline:\n{rows}\n")
+    veh = yaml.safe_load(CAR.read_text())
+    veh.update(name="slow", width_m=1.0, track_width_m=0.9, max_speed_mps=20.0, max_accel_mps2=5.0, max_decel_mps2=5.0,
+               max_lat_accel_mps2=5.0)
+    vfile = tmp_path / "slow.yaml"
+    vfile.write_text(yaml.safe_dump(veh))
+    res = cli("optimize-raceline", track, "--vehicle", vfile, "--json")
+    assert res.code == 0, res.err
+    out = json.loads(res.out)
+    assert out["step_m"] == pytest.approx(1.0, abs=0.01)
+    assert out["centerline_lap_time_s"] == pytest.approx(26.5926, rel=1e-3)
+    assert out["lap_time_s"] < out["centerline_lap_time_s"]
+    assert out["osqp_checked"] == out["iterations"]
