@@ -3,8 +3,9 @@
 One entry point, :func:`optimize`. Stages, one module each:
 
 * :mod:`.preprocess` -- checks, smoothing spline, even resampling, offset bounds;
-* :mod:`.spline` -- the banded cubic-spline maps;
-* :mod:`.mincurv` -- the sparse QP (OSQP) and its Gauss-Newton iteration;
+* :mod:`.spline` -- the banded cubic-spline maps and the node curvature;
+* :mod:`.mincurv` -- the sparse QP and its Gauss-Newton iteration;
+* :mod:`.ipm`, :mod:`.banded` -- its interior-point solver and banded KKT solves (OSQP confirms);
 * :mod:`.velocity` -- forward-backward speed profile and exact lap time;
 * :mod:`.export`, :mod:`.plot` -- files and pictures.
 
@@ -49,7 +50,7 @@ class LineMetrics:
     ax_mps2: np.ndarray  # (N,) constant acceleration of the segment starting at each node
     length_m: float
     lap_time_s: float
-    kappa_sq_integral: float  # trapezoid integral of kappa^2 ds
+    kappa_sq_integral: float  # integral of kappa^2 ds (trapezoid, split where the curvature jumps)
 
 
 def line_metrics(xy_m: np.ndarray, h_m: float, closed: bool, vehicle: Vehicle, v_max_mps: float) -> LineMetrics:
@@ -122,6 +123,7 @@ class RacelineResult:
             "ipm_iterations": self.stats.ipm_iterations,
             "osqp_iterations": self.stats.osqp_iterations,
             "osqp_checked": self.stats.osqp_checked,
+            "ipm_failed": self.stats.ipm_failed,
             "solve_time_s": round(self.solve_time_s, 4),
             "stage_times_s": {k: round(v, 4) for k, v in self.times_s.items()},
             "centerline_length_m": round(cl.length_m, 3),
@@ -142,6 +144,10 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
         raise InputError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", "--method")
     if not (margin_m >= 0 and math.isfinite(margin_m)):
         raise InputError(f"must be a finite number >= 0, got {margin_m}", "--margin")
+    if max_speed_mps is not None and not (math.isfinite(max_speed_mps) and max_speed_mps > 0):
+        raise InputError(f"must be a finite number > 0, got {max_speed_mps}", "--max-speed")
+    if step_m is not None and not (math.isfinite(step_m) and step_m > 0):
+        raise InputError(f"must be a finite number > 0, got {step_m}", "--step")
     v_max = vehicle.max_speed_mps if max_speed_mps is None else min(float(max_speed_mps), vehicle.max_speed_mps)
     times: dict[str, float] = {}
     t0 = time.perf_counter()

@@ -4,8 +4,9 @@ The race-line KKT matrix, with its unknowns ordered node by node, is banded
 with a bandwidth of a few entries; on a closed track a few entries also join
 the first and last nodes. :class:`BandPattern` fixes the pattern once; each
 factorisation then costs O(n): LAPACK's band LU (``dgbtrf``, partial
-pivoting) on the band, and a Woodbury correction of rank r (r ~ 12) for the
-wrap-around corner entries.
+pivoting) on the band, and a Woodbury correction of rank r for the
+wrap-around corner entries (r = 10 for the race line: the first and last
+two nodes).
 """
 
 from __future__ import annotations

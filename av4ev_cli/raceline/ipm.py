@@ -3,16 +3,22 @@
 Problem (x: n unknowns)::
 
     minimise   1/2 |J x - k|^2
-    subject to E x = b                (m_e rows)
-               lo <= F x - f <= hi     (m rows)
+    subject to E x = 0            (m_e rows)
+               lo <= F x <= hi     (m rows)
 
 Mehrotra's predictor-corrector (Nocedal & Wright, *Numerical Optimization*,
 2nd ed., sections 14.2 and 16.6), one step length for primal and dual. Each
 iteration solves one KKT system ``[[J^T J + F^T S F, E^T], [E, 0]]`` whose
 pattern is fixed; the caller orders the unknowns so that it is banded (node
 by node), and :mod:`.banded` factors it in O(n). Iteration counts hardly grow
-with n (15-30 here), so the whole solve is linear in the number of nodes,
-unlike a first-order method such as ADMM on this ill-conditioned Hessian.
+with n (11-32 on the race lines measured), so the whole solve is linear in the
+number of nodes, unlike a first-order method such as ADMM on this
+ill-conditioned Hessian.
+
+The objective is scaled to 1/2 at the start, so the tolerances are relative.
+The iterate with the smallest KKT error is kept; if the method stalls (round-
+off, a degenerate optimum) that one is returned, converged if its error is
+within ``ACCEPT`` of the tolerance.
 """
 
 from __future__ import annotations
@@ -25,9 +31,12 @@ import scipy.sparse as sp
 from av4ev_cli.raceline.banded import BandPattern
 
 MAX_ITER = 80
-TOL = 1e-10  # on the scaled residuals
-MU_TOL = 1e-14  # on the mean complementarity (bounds met to ~1e-8 m, so the active set is plain)
+TOL = 1e-10  # on the residuals, relative to the size of the terms they sum
+MU_TOL = 1e-14  # on the mean complementarity, in units of the scaled objective (1/2 at the start)
+ACCEPT = 1e3  # a stalled run whose best KKT error is within this factor of the tolerance counts as converged
+STALL_ITER = 8  # stop when the KKT error has not improved for this many iterations
 STEP_FRACTION = 0.995  # of the way to the boundary
+MIN_RESIDUAL = 1e-4  # floor on |J x0 - k| for the scaling (a straight line has zero curvature)
 
 
 @dataclass
@@ -36,9 +45,8 @@ class IPMResult:
     nu: np.ndarray  # equality multipliers
     z_lo: np.ndarray  # lower-bound multipliers (>= 0)
     z_hi: np.ndarray  # upper-bound multipliers (>= 0)
-    iterations: int
+    iterations: int  # Newton steps taken
     converged: bool
-    objective: float  # 1/2 |J x - k|^2
 
 
 class BoxLSQ:
@@ -98,13 +106,13 @@ class BoxLSQ:
             np.add.at(corner, (self._ff_cr, self._ff_cc), self._ff_wrap_v * sigma[self._ff_wrap_who])
         return ab, corner
 
-    def solve(self, k: np.ndarray, b: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-              x0: np.ndarray, max_iter: int | None = None) -> IPMResult:
+    def solve(self, k: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.ndarray, max_iter: int | None = None
+              ) -> IPMResult:
         """Minimise from ``x0`` (need not be feasible). Never raises on non-convergence; see ``converged``."""
         max_iter = MAX_ITER if max_iter is None else max_iter
         J, E, F = self.J, self.E, self.F
         n, me = self.n, self.me
-        scale = 1.0 / max(float(np.linalg.norm(J @ x0 - k)), 1e-12)  # objective 1/2 at x0
+        scale = 1.0 / max(float(np.linalg.norm(J @ x0 - k)), MIN_RESIDUAL)  # objective ~1/2 at x0
         Js_k = k * scale
         g = -(J.T @ Js_k) * scale  # gradient of the scaled objective at 0
         Hs = self.H * scale**2
@@ -112,33 +120,44 @@ class BoxLSQ:
         width = np.maximum(hi - lo, 0.0)
         x = x0.astype(float).copy()
         nu = np.zeros(me)
-        w = F @ x - f
-        push = np.clip(0.05 * width, 1e-4, 0.5)  # start strictly inside the box
+        w = F @ x
+        push = np.minimum(np.clip(0.05 * width, 1e-4, 0.5), 0.25 * width)  # start strictly inside the box
         s_l = np.maximum(w - lo, push)
         s_u = np.maximum(hi - w, push)
         z_l = np.full(self.m, 1e-2)
         z_u = np.full(self.m, 1e-2)
-        g_norm = 1.0 + float(np.abs(g).max())
-        b_norm = 1.0 + float(np.abs(b).max())
-        it, converged = 0, False
+        p_norm = 1.0 + float(np.abs(np.concatenate([lo, hi])).max())
         ordered = np.empty(n + me)
-        inv = self.order
+        order = self.order
+        best: tuple[float, tuple] | None = None
+        since_best = 0
+        steps = 0
 
         def kkt_solve(fac, r1: np.ndarray, r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            ordered[inv] = np.concatenate([r1, r2])
-            sol = fac.solve(ordered)[inv]
+            ordered[order] = np.concatenate([r1, r2])  # unknown i goes to banded position order[i]
+            sol = fac.solve(ordered)[order]
             return sol[:n], sol[n:]
 
-        for it in range(1, max_iter + 1):
-            w = F @ x - f
-            r_d = Hs @ x + g + E.T @ nu - F.T @ (z_l - z_u)
-            r_p = E @ x - b
+        for steps in range(max_iter + 1):
+            w = F @ x
+            hx, enu, fz = Hs @ x, E.T @ nu, F.T @ (z_l - z_u)
+            r_d = hx + g + enu - fz
+            r_p = E @ x
             r_sl = w - lo - s_l
             r_su = hi - w - s_u
             mu = float((s_l @ z_l + s_u @ z_u) / (2 * self.m))
-            if (np.abs(r_d).max() <= TOL * g_norm and np.abs(r_p).max() <= TOL * b_norm
-                    and max(np.abs(r_sl).max(), np.abs(r_su).max()) <= TOL * b_norm and mu <= MU_TOL):
-                converged = True
+            d_norm = 1.0 + max(float(np.abs(g).max()), float(np.abs(hx).max()), float(np.abs(enu).max()),
+                               float(np.abs(fz).max()))
+            err = max(float(np.abs(r_d).max()) / d_norm,
+                      max(float(np.abs(r_p).max()), float(np.abs(r_sl).max()), float(np.abs(r_su).max())) / p_norm,
+                      mu / MU_TOL * TOL)
+            if not np.isfinite(err):
+                break
+            if best is None or err < best[0]:
+                best, since_best = (err, (x.copy(), nu.copy(), z_l.copy(), z_u.copy())), 0
+            else:
+                since_best += 1
+            if err <= TOL or since_best >= STALL_ITER or steps == max_iter:
                 break
             sig_l, sig_u = z_l / s_l, z_u / s_u
             try:
@@ -157,7 +176,8 @@ class BoxLSQ:
                 return dx, dnu, ds_l, ds_u, dz_l, dz_u
 
             def max_step(d: tuple) -> float:
-                t = 1.0
+                """Longest step keeping slacks and multipliers >= 0 (may exceed 1)."""
+                t = np.inf
                 for v, dv in ((s_l, d[2]), (s_u, d[3]), (z_l, d[4]), (z_u, d[5])):
                     neg = dv < 0
                     if neg.any():
@@ -165,7 +185,7 @@ class BoxLSQ:
                 return t
 
             aff = direction(s_l * z_l, s_u * z_u)
-            t_aff = max_step(aff)
+            t_aff = min(1.0, max_step(aff))
             mu_aff = float(((s_l + t_aff * aff[2]) @ (z_l + t_aff * aff[4])
                             + (s_u + t_aff * aff[3]) @ (z_u + t_aff * aff[5])) / (2 * self.m))
             centring = (mu_aff / mu) ** 3 if mu > 0 else 0.0
@@ -177,5 +197,8 @@ class BoxLSQ:
             s_u += t * d[3]
             z_l += t * d[4]
             z_u += t * d[5]
-        r = J @ x - k
-        return IPMResult(x, nu / scale**2, z_l / scale**2, z_u / scale**2, it, converged, 0.5 * float(r @ r))
+        if best is None:
+            return IPMResult(x, nu, z_l, z_u, steps, False)
+        err, (x, nu, z_l, z_u) = best
+        s2 = scale**2  # multipliers of the unscaled problem
+        return IPMResult(x, nu / s2, z_l / s2, z_u / s2, steps, bool(err <= ACCEPT * TOL))

@@ -40,24 +40,25 @@ import osqp
 import scipy.sparse as sp
 
 from av4ev_cli.errors import WorkFailed
-from av4ev_cli.raceline.ipm import BoxLSQ
+from av4ev_cli.raceline.ipm import MIN_RESIDUAL, BoxLSQ
 from av4ev_cli.raceline.preprocess import Reference
 from av4ev_cli.raceline.spline import BSplineMaps, bspline_maps, curvature, spline_derivatives
 
 METHODS = ("mincurv", "mincurv-iter")
-OSQP_SETTINGS = {
-    "eps_abs": 1e-5,
-    "eps_rel": 1e-5,
-    "max_iter": 50000,  # warm-started at a correct solution OSQP stops after ~20
+OSQP_SETTINGS = {  # on the QP scaled to objective 1/2 at its start, so the tolerances are relative
+    "eps_abs": 1e-6,
+    "eps_rel": 1e-6,
+    "max_iter": 100000,
     "check_termination": 5,
     "polishing": False,
     "verbose": False,
 }
-CONFIRM_ITER = 200  # OSQP confirms the interior-point solution if it stops within this many iterations
+CONFIRM_ITER = 25  # OSQP confirms the interior-point solution if it stops within this many iterations ...
+CONFIRM_TOL_M = 1e-3  # ... with every offset alpha within this of the interior-point one
 ACTIVE_TOL_M = 1e-6  # a bound this close counts as active when the multipliers are handed to OSQP
 MAX_ITER = 25  # Gauss-Newton iterations of mincurv-iter
 REL_TOL = 5e-4  # stop when the true objective improves by less than this (relative)
-MIN_WIDTH_M = 1e-7  # offset ranges narrower than this are widened to it (the interior-point method needs room)
+MIN_WIDTH_M = 1e-4  # offset ranges narrower than this are widened to it (the interior-point method needs room)
 
 
 @dataclass
@@ -67,8 +68,8 @@ class QPStats:
     iterations: int = 0  # QPs solved (Gauss-Newton steps)
     ipm_iterations: int = 0
     osqp_iterations: int = 0
-    osqp_checked: int = 0  # QPs whose solution OSQP confirmed (status solved)
-    fallbacks: int = 0  # QPs where OSQP did not confirm the interior-point solution and solved on its own
+    osqp_checked: int = 0  # QPs whose interior-point solution OSQP confirmed
+    ipm_failed: int = 0  # QPs the interior-point method did not solve (OSQP solved them alone)
     ipm_s: float = 0.0
     osqp_s: float = 0.0
     objective: list[float] = field(default_factory=list)
@@ -158,15 +159,25 @@ class _Problem:
 
 def _osqp(J: sp.csr_matrix, k: np.ndarray, prob: _Problem, lo: np.ndarray, hi: np.ndarray,
           warm: tuple[np.ndarray, np.ndarray] | None, stats: QPStats):
-    """OSQP on the same QP: minimise 1/2 d^T J^T J d - (J^T k)^T d subject to the [E; F] rows."""
+    """OSQP on the same QP, ``1/2 d^T P d + q^T d`` with ``P = s^2 J^T J``, ``q = -s^2 J^T k``, [E; F] rows.
+
+    ``s`` scales the objective to 1/2 at the start (``warm``'s primal, else 0),
+    as the interior-point method does, so OSQP's tolerances are relative;
+    ``warm``'s multipliers are those of the unscaled QP. None if OSQP refuses
+    the problem (non-finite data).
+    """
     t0 = time.perf_counter()
-    P = sp.triu(J.T @ J, format="csc")
+    d0 = np.zeros(J.shape[1]) if warm is None else warm[0]
+    s2 = 1.0 / max(float(np.linalg.norm(J @ d0 - k)), MIN_RESIDUAL) ** 2
     A = sp.vstack([prob.E, prob.F], format="csc")
     solver = osqp.OSQP()
-    solver.setup(P, -(J.T @ k), A, np.concatenate([prob.zeros, lo]), np.concatenate([prob.zeros, hi]),
-                 **OSQP_SETTINGS)
+    try:
+        solver.setup(sp.triu(J.T @ J, format="csc") * s2, -(J.T @ k) * s2, A,
+                     np.concatenate([prob.zeros, lo]), np.concatenate([prob.zeros, hi]), **OSQP_SETTINGS)
+    except ValueError:
+        return None
     if warm is not None:
-        solver.warm_start(x=warm[0], y=warm[1])
+        solver.warm_start(x=warm[0], y=warm[1] * s2)
     res = solver.solve(raise_error=False)
     stats.osqp_s += time.perf_counter() - t0
     stats.osqp_iterations += int(res.info.iter)
@@ -183,40 +194,41 @@ def _solve_qp(prob: _Problem, J: sp.csr_matrix, k: np.ndarray, lo: np.ndarray, h
     """Offsets alpha minimising |J d - k|^2 over the node-on-normal, in-track control points (start ``d0``).
 
     The interior-point solution goes to OSQP as a warm start, with the
-    multipliers of inactive bounds set to zero (OSQP's fixed point). If OSQP
-    confirms it (stops within ``CONFIRM_ITER``), it is returned; otherwise
-    OSQP's own solution competes with it on the QP objective.
+    multipliers of inactive bounds set to zero (at the optimum that is OSQP's
+    fixed point). It is confirmed when OSQP stops at once (``CONFIRM_ITER``)
+    with the same offsets (``CONFIRM_TOL_M``); otherwise OSQP runs on and
+    whichever answer has the lower QP objective is kept. If the interior-point
+    method fails, OSQP solves the QP alone, started from its best iterate.
     """
     t0 = time.perf_counter()
     hi = np.maximum(hi, lo + MIN_WIDTH_M)
-    ipm = BoxLSQ(J, prob.E, prob.F, prob.order).solve(k, prob.zeros, prob.zeros, lo, hi, d0)
+    ipm = BoxLSQ(J, prob.E, prob.F, prob.order).solve(k, lo, hi, d0)
     stats.ipm_s += time.perf_counter() - t0
     stats.ipm_iterations += ipm.iterations
-    warm = None
+    finite = bool(np.all(np.isfinite(ipm.x)))
+    alpha_ipm = np.clip(prob.alpha(ipm.x), lo, hi) if finite else None
     if ipm.converged:
         a = prob.alpha(ipm.x)
         active = (a - lo < ACTIVE_TOL_M) | (hi - a < ACTIVE_TOL_M)
         warm = (ipm.x, np.concatenate([ipm.nu, np.where(active, ipm.z_hi - ipm.z_lo, 0.0)]))
+    else:
+        stats.ipm_failed += 1
+        warm = (ipm.x, np.zeros(prob.E.shape[0] + prob.F.shape[0])) if finite else None
     res = _osqp(J, k, prob, lo, hi, warm, stats)
-    status = str(res.info.status).lower()
-    ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
-    if ipm.converged:
-        alpha = np.clip(prob.alpha(ipm.x), lo, hi)
-        if status == "solved" and res.info.iter <= CONFIRM_ITER:
-            stats.osqp_checked += 1
-            return alpha
-        stats.fallbacks += 1
-        if ok:
-            other = np.clip(prob.alpha(np.asarray(res.x)), lo, hi)
-            if _qp_objective(prob, J, k, other) < _qp_objective(prob, J, k, alpha):
-                return other
-        return alpha
-    stats.fallbacks += 1
-    if not ok:
-        raise WorkFailed(f"race line QP not solved: the interior-point method did not converge and OSQP "
-                         f"ended '{res.info.status}' after {res.info.iter} iterations "
+    status = "" if res is None else str(res.info.status).lower()
+    ok = status in ("solved", "solved inaccurate") and res.x is not None and bool(np.all(np.isfinite(res.x)))
+    alpha_osqp = np.clip(prob.alpha(np.asarray(res.x)), lo, hi) if ok else None
+    if ipm.converged and alpha_osqp is not None and status == "solved" and res.info.iter <= CONFIRM_ITER \
+            and float(np.abs(alpha_osqp - alpha_ipm).max()) <= CONFIRM_TOL_M:
+        stats.osqp_checked += 1
+        return alpha_ipm
+    candidates = [a for a in (alpha_ipm if ipm.converged else None, alpha_osqp) if a is not None]
+    if not candidates:
+        why = "refused the problem (non-finite data)" if res is None else \
+            f"ended '{res.info.status}' after {res.info.iter} iterations"
+        raise WorkFailed(f"race line QP not solved: the interior-point method did not converge and OSQP {why} "
                          "(try a larger --step or a smaller --margin)")
-    return np.clip(prob.alpha(np.asarray(res.x)), lo, hi)
+    return min(candidates, key=lambda a: _qp_objective(prob, J, k, a))
 
 
 def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "mincurv-iter",

@@ -42,7 +42,7 @@ def test_banded_solve_with_wraparound_matches_dense(n, bw):
     np.testing.assert_allclose(x, np.linalg.solve(K.toarray(), rhs), rtol=1e-9, atol=1e-10)
 
 
-def _monza_like_qp():
+def _purdue_qp():
     """The one-shot QP of the shipped Purdue track (kart width), as the solver sees it."""
     tr = load_track(shipped_dir("tracks") / "purdue-gp.yaml")
     ref = prepare(tr, 1.0)
@@ -55,8 +55,8 @@ def _monza_like_qp():
 
 def test_interior_point_optimum_matches_osqp_run_alone():
     """Same QP, two solvers: OSQP from scratch at tight tolerance reaches the interior-point objective."""
-    prob, J, k, lo, hi, d0 = _monza_like_qp()
-    res = ipm.BoxLSQ(J, prob.E, prob.F, prob.order).solve(k, prob.zeros, prob.zeros, lo, hi, d0)
+    prob, J, k, lo, hi, d0 = _purdue_qp()
+    res = ipm.BoxLSQ(J, prob.E, prob.F, prob.order).solve(k, lo, hi, d0)
     assert res.converged and res.iterations < 40
     a = prob.F @ res.x
     assert np.all(a >= lo - 1e-7) and np.all(a <= hi + 1e-7)
@@ -76,17 +76,17 @@ def test_osqp_confirms_every_qp_on_the_shipped_track():
     tr = load_track(shipped_dir("tracks") / "purdue-gp.yaml")
     res = optimize(tr, vehicle(width_m=1.1), 1.0, "mincurv-iter", 0.3)
     st = res.stats
-    assert st.iterations >= 2 and st.osqp_checked == st.iterations and st.fallbacks == 0
+    assert st.iterations >= 2 and st.osqp_checked == st.iterations and st.ipm_failed == 0
     assert st.osqp_iterations <= 10 * st.iterations  # warm-started at the optimum, OSQP stops at once
 
 
 def test_osqp_takes_over_when_the_interior_point_method_fails(monkeypatch):
-    prob, J, k, lo, hi, d0 = _monza_like_qp()
+    prob, J, k, lo, hi, d0 = _purdue_qp()
     exact = mincurv._solve_qp(prob, J, k, lo, hi, d0, mincurv.QPStats())
     monkeypatch.setattr(ipm, "MAX_ITER", 2)
     stats = mincurv.QPStats()
     alpha = mincurv._solve_qp(prob, J, k, lo, hi, d0, stats)
-    assert stats.fallbacks == 1 and stats.osqp_checked == 0 and stats.osqp_iterations > 25
+    assert stats.ipm_failed == 1 and stats.osqp_checked == 0 and stats.osqp_iterations > 25
     assert np.all(alpha >= lo) and np.all(alpha <= hi)
     f_exact = mincurv._qp_objective(prob, J, k, exact)
     assert f_exact <= mincurv._qp_objective(prob, J, k, alpha) <= f_exact * 1.02
@@ -97,6 +97,51 @@ def test_open_track_has_no_wraparound_and_solves():
     xy = stadium_xy(s)
     tr = Track("open", xy, np.full(len(xy), 4.0), np.full(len(xy), 4.0), False)
     res = optimize(tr, vehicle(width_m=1.0), 1.0, "mincurv-iter", 0.3)
-    assert res.stats.fallbacks == 0
+    assert res.stats.ipm_failed == 0
     check_inside(tr, res.line.xy_m, 0.5, 1e-3)
     assert res.line.kappa_sq_integral < res.centerline.kappa_sq_integral
+
+
+def _big_circle(radius_m: float, step_m: float) -> Track:
+    n = int(2 * np.pi * radius_m / step_m)
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    xy = np.column_stack([radius_m * np.cos(th), radius_m * np.sin(th)])
+    return Track("big circle", xy, np.full(n, 5.0), np.full(n, 5.0), True)
+
+
+def test_osqp_alone_is_not_fooled_by_a_flat_objective(monkeypatch):
+    """A 2 km circle: the QP objective is tiny and flat; OSQP alone must still reach the inner edge."""
+    tr = _big_circle(2000.0, 2.0)
+    monkeypatch.setattr(ipm, "MAX_ITER", 2)
+    res = optimize(tr, vehicle(width_m=1.0), 2.0, "mincurv", 0.3)
+    assert res.stats.ipm_failed == 1
+    assert np.abs(res.alpha_m - (5.0 - 0.8)).max() < 0.01  # one-shot optimum: the inner (left) edge
+
+
+@pytest.mark.parametrize("warm", ["centre line", "flipped multipliers"])
+def test_confirmation_rejects_a_wrong_warm_start(warm):
+    """OSQP started away from the optimum must not count as confirming it (it moves, or takes long)."""
+    prob, J, k, lo, hi, d0 = _purdue_qp()
+    good = ipm.BoxLSQ(J, prob.E, prob.F, prob.order).solve(k, lo, hi, d0)
+    y = np.concatenate([good.nu, good.z_hi - good.z_lo])
+    start = (d0, np.zeros_like(y)) if warm == "centre line" else (good.x, -y)
+    res = mincurv._osqp(J, k, prob, lo, hi, start, mincurv.QPStats())
+    moved = np.abs(np.clip(prob.F @ res.x, lo, hi) - np.clip(prob.F @ good.x, lo, hi)).max()
+    assert res.info.iter > mincurv.CONFIRM_ITER or moved > mincurv.CONFIRM_TOL_M
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_bounds_with_no_room_and_straight_lines(closed):
+    """Nodes where the track is exactly as wide as the vehicle plus margins, and a straight open track."""
+    if closed:
+        th = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+        xy = np.column_stack([50 * np.cos(th), 50 * np.sin(th)])
+        w = np.full(400, 3.0)
+        w[100:110] = 0.802  # half vehicle (0.5) + margin (0.3) + 2 mm: almost no room there
+    else:
+        xy = np.column_stack([np.linspace(0, 200, 201), np.zeros(201)])
+        w = np.full(201, 0.802)
+    tr = Track("tight", xy, w, w, closed)
+    for method in ("mincurv", "mincurv-iter"):
+        res = optimize(tr, vehicle(width_m=1.0), 1.0, method, 0.3)
+        check_inside(tr, res.line.xy_m, 0.5, 1e-3)
