@@ -13,7 +13,7 @@ their normals by banded equalities::
     lo_i <= n_i . (S d)_i <= hi_i  (alpha_i, within the track)
 
 Objective: squared curvature residuals ``e_i`` linearised at a reference
-``c0``, ``|e0 + J (c - c0)|^2``, ``J`` banded.
+``d0``, ``|e0 + J (d - d0)|^2``, ``J`` banded (three nodes a row).
 
 * ``mincurv`` (Heilmeier): one linearisation at the centre line with the first
   derivatives frozen there, ``e_i = sqrt(h) kappa_i``. On a circle this leans
@@ -25,9 +25,11 @@ Objective: squared curvature residuals ``e_i`` linearised at a reference
 
 Solver: each QP is solved by a primal-dual interior-point method whose KKT
 systems are banded (:mod:`.ipm`, :mod:`.banded`), so its cost is linear in N.
-OSQP then takes the same sparse QP warm-started at that solution and checks
-it (residuals, duality gap, polish on the active set); if the interior-point
-method ever fails, OSQP solves the QP from scratch instead.
+OSQP then takes the same sparse QP warm-started at that solution and confirms
+it (it stops at once at its own tolerance, with the same offsets); if the
+interior-point method fails, OSQP solves the QP alone from its best iterate.
+The offset bounds of a QP may be widened by ``MIN_WIDTH_M`` (0.1 mm) where
+they are narrower than that.
 """
 
 from __future__ import annotations
