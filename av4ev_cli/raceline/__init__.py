@@ -32,6 +32,7 @@ from av4ev_cli.vehicle import Vehicle
 
 DEFAULT_METHOD = "mincurv-iter"
 DEFAULT_MARGIN_M = 0.3
+MAX_NODES = 200_000  # a 1 GB-ish problem; finer steps are refused, not attempted
 
 __all__ = ["DEFAULT_MARGIN_M", "DEFAULT_METHOD", "METHODS", "RacelineResult", "default_step_m", "line_metrics",
            "optimize"]
@@ -155,6 +156,10 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     if step > track.length_m / 20:
         raise InputError(f"step {step:g} m is too coarse for a {track.length_m:.0f} m track "
                          f"(at most {track.length_m / 20:.1f} m)", "--step")
+    if track.length_m / step > MAX_NODES:
+        raise InputError(f"step {step:g} m is too fine for a {track.length_m:.0f} m track: "
+                         f"{track.length_m / step:.3g} nodes, at most {MAX_NODES} "
+                         f"(use at least {track.length_m / MAX_NODES:.3g} m)", "--step")
     ref = prepare(track, step)
     half = vehicle.width_m / 2
     where = str(track.path) if track.path else track.name

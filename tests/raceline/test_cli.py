@@ -116,6 +116,7 @@ def _circle(n: int, r: float = 30.0) -> np.ndarray:
     (["--step", "0"], "--step"),
     (["--step", "nan"], "--step"),
     (["--step", "100"], "too coarse"),
+    (["--step", "1e-9"], "too fine"),
     (["--margin", "-1"], "--margin"),
     (["--max-speed", "-3"], "--max-speed"),
     (["--method", "fastest"], "--method"),
