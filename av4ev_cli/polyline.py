@@ -120,6 +120,16 @@ class EdgeDistance:
         self.closed = closed
         self.tree = cKDTree(self.fine)
 
+    def _on_branch(self, points_m: np.ndarray, frac: np.ndarray, window: float, k: int) -> np.ndarray:
+        """Index of the nearest fine vertex within ``window`` lap fraction of each point, -1 if none in the k nearest."""
+        _, jj = self.tree.query(points_m, k=k)
+        jj = jj.reshape(len(points_m), -1)
+        df = np.abs(self.frac[jj] - frac[:, None])
+        df = np.minimum(df, 1.0 - df) if self.closed else df
+        ok = df <= window
+        first = np.argmax(ok, axis=1)  # nearest candidate on this branch (k-d results are sorted)
+        return np.where(ok.any(axis=1), jj[np.arange(len(jj)), first], -1)
+
     def __call__(self, points_m: np.ndarray, frac: np.ndarray | None = None, window: float = 0.125) -> np.ndarray:
         """Distances; with ``frac`` (lap fraction of each point) only edge parts within ``window`` of it
         count, so the other branch of a figure-of-eight is not an edge."""
@@ -127,13 +137,15 @@ class EdgeDistance:
         if frac is None or self.frac is None:
             _, j = self.tree.query(points_m)
         else:
-            k = min(400, n)
-            _, jj = self.tree.query(points_m, k=k)
-            df = np.abs(self.frac[jj] - np.asarray(frac)[:, None])
-            df = np.minimum(df, 1.0 - df) if self.closed else df
-            ok = df <= window
-            first = np.argmax(ok, axis=1)  # nearest candidate on this branch (k-d results are sorted)
-            j = np.where(ok.any(axis=1), jj[np.arange(len(jj)), first], jj[:, 0])
+            points_m = np.asarray(points_m, float)
+            frac = np.asarray(frac, float)
+            j = self._on_branch(points_m, frac, window, min(16, n))
+            far = j < 0  # no candidate of this branch among the nearest 16: look further (near a crossing)
+            if far.any():
+                j_far = self._on_branch(points_m[far], frac[far], window, min(400, n))
+                _, j0 = self.tree.query(points_m[far][j_far < 0])
+                j_far[j_far < 0] = j0
+                j[far] = j_far
         best = np.full(len(points_m), np.inf)
         for off in (-1, 0):  # segment before and after the nearest vertex
             a_i = j + off
