@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
+from av4ev_cli.polyline import loop
 from av4ev_cli.track import Track
 
 
@@ -18,17 +17,13 @@ def _pyplot():
     return plt
 
 
-def _closed(xy: np.ndarray, closed: bool) -> np.ndarray:
-    return np.vstack([xy, xy[:1]]) if closed else xy
-
-
 def draw_track(ax, track: Track) -> None:
     """Boundaries (measured if present, else from widths), centre line and start marker."""
     left, right = track.edges()
     for edge, label in ((left, "left edge"), (right, "right edge")):
-        e = _closed(edge, track.closed)
+        e = loop(edge, track.closed)
         ax.plot(e[:, 0], e[:, 1], "-", color="0.25", lw=1.2, label=label)
-    c = _closed(track.xy_m, track.closed)
+    c = loop(track.xy_m, track.closed)
     ax.plot(c[:, 0], c[:, 1], "--", color="tab:blue", lw=0.8, label="centre line")
     ax.plot(*track.xy_m[0], "o", color="tab:green", label="start/finish")
     t0 = track.tangents[0] * max(track.length_m / 60, 1.0)

@@ -10,6 +10,16 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 
+def loop(a: np.ndarray, closed: bool) -> np.ndarray:
+    """``a`` (points or per-point values) with its first row repeated at the end when closed."""
+    return np.concatenate([a, a[:1]]) if closed else a
+
+
+def segment_lengths(xy: np.ndarray, closed: bool) -> np.ndarray:
+    """Length (m) of each segment: N values when closed (the last one closes the loop), else N - 1."""
+    return np.hypot(*np.diff(loop(xy, closed), axis=0).T)
+
+
 def unit_tangents(xy: np.ndarray, closed: bool) -> np.ndarray:
     """Unit tangents of a polyline by central differences (one-sided at open ends)."""
     if closed:
@@ -44,9 +54,8 @@ def points_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
 
 def resample_polyline(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
     """Evenly spaced points along a polyline (linear), about ``step_m`` apart."""
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    pts = loop(xy, closed)
+    s = np.concatenate([[0.0], np.cumsum(segment_lengths(xy, closed))])
     n = max(int(round(s[-1] / step_m)), 3)
     t = np.linspace(0.0, s[-1], n, endpoint=not closed)
     return np.column_stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])])
@@ -98,7 +107,7 @@ def ray_distances(origins: np.ndarray, dirs: np.ndarray, poly: np.ndarray, close
 
 def _densify(poly: np.ndarray, closed: bool, max_seg_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Polyline with segments of at most ``max_seg_m`` (same shape), and the lap fraction of each vertex."""
-    pts = np.vstack([poly, poly[:1]]) if closed else poly
+    pts = loop(poly, closed)
     seg = np.diff(pts, axis=0)
     k = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / max_seg_m).astype(int))
     idx = np.repeat(np.arange(len(seg)), k)

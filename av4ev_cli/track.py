@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from av4ev_cli.config import atomic_write_text, load_model, read_yaml, update_yaml
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin
-from av4ev_cli.polyline import left_normals, unit_tangents
+from av4ev_cli.polyline import left_normals, segment_lengths, unit_tangents
 
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
@@ -98,8 +98,7 @@ class Track:
     @property
     def segment_lengths_m(self) -> np.ndarray:
         """Length of each segment; for a closed track the last one closes the loop (N values)."""
-        pts = np.vstack([self.xy_m, self.xy_m[:1]]) if self.closed else self.xy_m
-        return np.hypot(*np.diff(pts, axis=0).T)
+        return segment_lengths(self.xy_m, self.closed)
 
     @property
     def s_m(self) -> np.ndarray:

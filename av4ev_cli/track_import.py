@@ -24,7 +24,7 @@ from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local
-from av4ev_cli.polyline import (distance_to_polyline, left_normals, moving_average, points_in_polygon, ray_distances,
+from av4ev_cli.polyline import (loop, segment_lengths, distance_to_polyline, left_normals, moving_average, points_in_polygon, ray_distances,
                                 resample_polyline, signed_area)
 from av4ev_cli.track import DUPLICATE_TOL_M, Track
 
@@ -182,9 +182,8 @@ def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
 
     Bridges the long gaps of a sparse survey with a curve rather than a chord.
     """
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
-    chord = np.hypot(*np.diff(pts, axis=0).T)
-    u = np.concatenate([[0.0], np.cumsum(chord)])
+    pts = loop(xy, closed)
+    u = np.concatenate([[0.0], np.cumsum(segment_lengths(xy, closed))])
     spline = CubicSpline(u, pts, bc_type="periodic" if closed else "natural", axis=0)
     fine = spline(np.linspace(0.0, u[-1], max(20 * len(pts), 200)))
     return resample_polyline(fine[:-1] if closed else fine, step_m, closed)
@@ -220,8 +219,7 @@ def reorder_survey(xy: np.ndarray, closed: bool, reach: int = 6) -> tuple[np.nda
 
 
 def _gap_warning(label: str, xy: np.ndarray, closed: bool) -> str | None:
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
-    seg = np.hypot(*np.diff(pts, axis=0).T)
+    seg = segment_lengths(xy, closed)
     big = np.flatnonzero(seg > GAP_WARN_M)
     if not big.size:
         return None

@@ -21,6 +21,7 @@ from av4ev_cli.errors import InputError
 from av4ev_cli.geo import local_to_geodetic
 from av4ev_cli.gnss import nmea_write
 from av4ev_cli.gnss.fix import FixQuality
+from av4ev_cli.polyline import loop
 from av4ev_cli.track import Track
 
 
@@ -49,8 +50,8 @@ def simulate(track: Track, settings: SimSettings = SimSettings(),
     origin = track.require_origin("the simulated receiver")
     rng = np.random.default_rng(settings.seed)
     xy = track.xy_m
-    pts = np.vstack([xy, xy[:1]]) if track.closed else xy
-    seg = np.hypot(*np.diff(pts, axis=0).T)
+    pts = loop(xy, track.closed)
+    seg = track.segment_lengths_m
     s_pts = np.concatenate([[0.0], np.cumsum(seg)])
     lap = float(s_pts[-1])
     if lap <= 0:  # checked before the first epoch: an error after fixes were recorded would lose them

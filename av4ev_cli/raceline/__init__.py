@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.polyline import EdgeDistance
+from av4ev_cli.polyline import EdgeDistance, segment_lengths
 from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
 from av4ev_cli.raceline.preprocess import Reference, alpha_bounds, default_step_m, crosses_itself, prepare, tighten_bounds
 from av4ev_cli.raceline.spline import curvature, node_curvature, spline_derivatives
@@ -64,8 +64,7 @@ def line_metrics(xy_m: np.ndarray, h_m: float, closed: bool, vehicle: Vehicle, v
     d1, d2 = spline_derivatives(xy_m, h_m, closed)
     kappa, split = node_curvature(xy_m, curvature(d1, d2), closed)
     yaw = np.arctan2(d1[:, 1], d1[:, 0])
-    pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
-    ds = np.hypot(*np.diff(pts, axis=0).T)
+    ds = segment_lengths(xy_m, closed)
     s = np.concatenate([[0.0], np.cumsum(ds)])
     length = float(s[-1])
     v, ax = velocity_profile(kappa, ds, vehicle, v_max_mps, closed, split=split)

@@ -23,20 +23,17 @@ import numpy as np
 
 from av4ev_cli.config import atomic_write_text
 from av4ev_cli.geo import yaw_to_tum_psi
+from av4ev_cli.polyline import loop
 
 TUM_HEADER = "# s_m; x_m; y_m; psi_rad; kappa_radpm; vx_mps; ax_mps2"
 FORMATS = ("tum", "av4ev")
-
-
-def _closed_rows(a: np.ndarray, closed: bool) -> np.ndarray:
-    return np.concatenate([a, a[:1]]) if closed else a
 
 
 def tum_table(s_m: np.ndarray, xy_m: np.ndarray, yaw_rad: np.ndarray, kappa_radpm: np.ndarray,
               v_mps: np.ndarray, ax_mps2: np.ndarray, length_m: float, closed: bool) -> np.ndarray:
     """(M, 7) rows s, x, y, psi, kappa, vx, ax in TUM's convention."""
     s = np.append(s_m, length_m) if closed else s_m
-    cols = [_closed_rows(c, closed) for c in (xy_m[:, 0], xy_m[:, 1], yaw_to_tum_psi(yaw_rad), kappa_radpm,
+    cols = [loop(c, closed) for c in (xy_m[:, 0], xy_m[:, 1], yaw_to_tum_psi(yaw_rad), kappa_radpm,
                                                v_mps, ax_mps2)]
     return np.column_stack([s] + cols)
 
@@ -51,7 +48,7 @@ def write_tum_csv(path: Path, table: np.ndarray) -> None:
 
 def write_av4ev_csv(path: Path, xy_m: np.ndarray, v_mps: np.ndarray, closed: bool) -> None:
     """Write the original stack's ``x,y,v`` CSV (no header) atomically."""
-    rows = np.column_stack([_closed_rows(xy_m, closed), _closed_rows(v_mps, closed)])
+    rows = np.column_stack([loop(xy_m, closed), loop(v_mps, closed)])
     buf = io.StringIO()
     np.savetxt(buf, rows, delimiter=",", fmt="%.4f")
     atomic_write_text(Path(path), buf.getvalue())

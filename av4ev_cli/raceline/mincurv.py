@@ -99,8 +99,6 @@ class _Problem:
 
     ref: Reference
     maps: BSplineMaps
-    sx: sp.csr_matrix
-    sy: sp.csr_matrix
     d1x: sp.csr_matrix
     d1y: sp.csr_matrix
     d2x: sp.csr_matrix
@@ -125,7 +123,7 @@ class _Problem:
         node = np.arange(n)
         order = np.concatenate([np.column_stack([3 * node, 3 * node + 1]).ravel(), 3 * node + 2])
         c_ref = maps.control_points(ref.xy_m).ravel()
-        return cls(ref, maps, sx, sy, d1x, d1y, d2x, d2y, E, F, c_ref, np.zeros(n), order)
+        return cls(ref, maps, d1x, d1y, d2x, d2y, E, F, c_ref, np.zeros(n), order)
 
     def offsets(self, alpha_m: np.ndarray) -> np.ndarray:
         """Control-point offsets d (2N,) of the spline through ``p + alpha n``."""

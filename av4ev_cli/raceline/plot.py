@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from av4ev_cli.plotting import _pyplot, draw_track
+from av4ev_cli.polyline import loop
 
 if TYPE_CHECKING:
     from av4ev_cli.raceline import RacelineResult
@@ -23,8 +24,7 @@ def plot_raceline(res: RacelineResult, out: Path) -> None:
     grid = fig.add_gridspec(3, 1, height_ratios=[3, 1, 1])
     ax = fig.add_subplot(grid[0])
     draw_track(ax, res.track)
-    xy = np.vstack([ln.xy_m, ln.xy_m[:1]]) if res.ref.closed else ln.xy_m
-    v = np.append(ln.v_mps, ln.v_mps[0]) if res.ref.closed else ln.v_mps
+    xy, v = loop(ln.xy_m, res.ref.closed), loop(ln.v_mps, res.ref.closed)
     segs = np.stack([xy[:-1], xy[1:]], axis=1)
     lc = LineCollection(segs, cmap="viridis", linewidths=2.2, label="race line")
     lc.set_array(0.5 * (v[:-1] + v[1:]))

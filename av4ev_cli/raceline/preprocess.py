@@ -18,7 +18,7 @@ from scipy.interpolate import splev, splprep
 from scipy.spatial import cKDTree
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.polyline import unit_tangents
+from av4ev_cli.polyline import loop, segment_lengths, unit_tangents
 from av4ev_cli.raceline.spline import curvature_jumps
 from av4ev_cli.track import Track
 
@@ -78,8 +78,7 @@ def _check_input(track: Track) -> None:
     if len(xy) < MIN_INPUT_POINTS:
         raise InputError(f"centre line too sparse: {len(xy)} points, a race line needs at least "
                          f"{MIN_INPUT_POINTS}", where)
-    pts = np.vstack([xy, xy[:1]]) if track.closed else xy
-    seg = np.diff(pts, axis=0)
+    seg = np.diff(loop(xy, track.closed), axis=0)
     d = np.hypot(seg[:, 0], seg[:, 1])
     s = np.concatenate([[0.0], np.cumsum(d)])
     med = float(np.median(d))
@@ -110,6 +109,23 @@ def _segments_cross(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarr
     return (o1 * o2 < 0) & (o3 * o4 < 0)
 
 
+def _crossings(xy_m: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Segments (start a, end b, length) of a polyline and the index pairs (i < j) of those that cross."""
+    pts = loop(xy_m, closed)
+    a, b = pts[:-1], pts[1:]
+    seg = np.hypot(*(b - a).T)
+    none = np.zeros(0, dtype=int)
+    pairs = cKDTree(0.5 * (a + b)).query_pairs(float(seg.max()) + 1e-9, output_type="ndarray")
+    if len(pairs) == 0:
+        return a, b, seg, none, none
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.abs(i - j)
+    keep = (gap > 1) & ~(closed & (gap == len(a) - 1))  # neighbours share a point, they do not cross
+    i, j = i[keep], j[keep]
+    hit = _segments_cross(a[i], b[i], a[j], b[j])
+    return a, b, seg, np.minimum(i[hit], j[hit]), np.maximum(i[hit], j[hit])
+
+
 def self_crossing(xy_m: np.ndarray, closed: bool) -> tuple[int, int] | None:
     """Indices (i, j) of two segments that cross in a way no track does, or None. O(N log N).
 
@@ -118,29 +134,16 @@ def self_crossing(xy_m: np.ndarray, closed: bool) -> tuple[int, int] | None:
     figure-of-eight (Suzuka's bridge) crosses far along the lap at a steep
     angle and is allowed.
     """
-    pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
-    a, b = pts[:-1], pts[1:]
-    mid = 0.5 * (a + b)
-    seg = np.hypot(*(b - a).T)
-    pairs = cKDTree(mid).query_pairs(float(seg.max()) + 1e-9, output_type="ndarray")
-    if len(pairs) == 0:
+    a, b, seg, i, j = _crossings(xy_m, closed)
+    if i.size == 0:
         return None
-    i, j = pairs[:, 0], pairs[:, 1]
-    n = len(a)
-    gap = np.abs(i - j)
-    keep = (gap > 1) & ~(closed & (gap == n - 1))
-    i, j = i[keep], j[keep]
-    hit = _segments_cross(a[i], b[i], a[j], b[j])
-    if not hit.any():
-        return None
-    i, j = np.minimum(i[hit], j[hit]), np.maximum(i[hit], j[hit])
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    loop = s[j] - s[i + 1]
+    loop_m = s[j] - s[i + 1]
     if closed:
-        loop = np.minimum(loop, s[-1] - loop)
+        loop_m = np.minimum(loop_m, s[-1] - loop_m)
     ta, tb = b[i] - a[i], b[j] - a[j]
     cosang = np.abs(np.einsum("ij,ij->i", ta, tb)) / (seg[i] * seg[j])
-    bad = (loop < MIN_LOOP_M) | (cosang > math.cos(math.radians(MIN_CROSS_DEG)))
+    bad = (loop_m < MIN_LOOP_M) | (cosang > math.cos(math.radians(MIN_CROSS_DEG)))
     if not bad.any():
         return None
     k = int(np.flatnonzero(bad)[0])
@@ -149,16 +152,7 @@ def self_crossing(xy_m: np.ndarray, closed: bool) -> tuple[int, int] | None:
 
 def crosses_itself(xy_m: np.ndarray, closed: bool) -> bool:
     """True if the line crosses itself anywhere (a figure-of-eight included)."""
-    pts = np.vstack([xy_m, xy_m[:1]]) if closed else xy_m
-    a, b = pts[:-1], pts[1:]
-    mid = 0.5 * (a + b)
-    pairs = cKDTree(mid).query_pairs(float(np.hypot(*(b - a).T).max()) + 1e-9, output_type="ndarray")
-    if len(pairs) == 0:
-        return False
-    i, j = pairs[:, 0], pairs[:, 1]
-    gap = np.abs(i - j)
-    keep = (gap > 1) & ~(closed & (gap == len(a) - 1))
-    return bool(_segments_cross(a[i[keep]], b[i[keep]], a[j[keep]], b[j[keep]]).any())
+    return bool(_crossings(xy_m, closed)[3].size)
 
 
 def _arc_points(p0_m: np.ndarray, yaw0_rad: np.ndarray, kappa_radpm: np.ndarray, s_m: np.ndarray) -> np.ndarray:
@@ -193,8 +187,7 @@ def refine_at_jumps(xy_m: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndar
     jumps = curvature_jumps(xy, closed)
     if jumps.seg.size == 0:
         return xy, at
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
-    ds = np.hypot(*np.diff(pts, axis=0).T)
+    ds = segment_lengths(xy, closed)
     k = jumps.seg
     t = np.arange(1, JUMP_REFINE_POINTS + 1) / (JUMP_REFINE_POINTS + 1)
     kl, kr = jumps.kappa_left_radpm, jumps.kappa_right_radpm
@@ -240,7 +233,7 @@ def prepare(track: Track, step_m: float) -> Reference:
     sigma = 0.0 if sigma < NOISE_FLOOR_M else sigma
     # interpolated (not smoothed): no ringing from jumps in curvature (a straight meeting an arc)
     xy_fit, at_input = refine_at_jumps(xy, closed) if sigma == 0.0 else (xy, np.arange(len(xy), dtype=float))
-    pts = np.vstack([xy_fit, xy_fit[:1]]) if closed else xy_fit
+    pts = loop(xy_fit, closed)
     at_input = np.append(at_input, len(xy)) if closed else at_input
     d = np.hypot(*np.diff(pts, axis=0).T)
     u = np.concatenate([[0.0], np.cumsum(d)])

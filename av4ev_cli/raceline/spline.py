@@ -27,6 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
+from av4ev_cli.polyline import loop
+
 
 def _cyc(n: int, offsets: tuple[int, ...], values: tuple[float, ...]) -> sp.csr_matrix:
     """Cyclic banded matrix with ``values[k]`` on (wrapped) diagonal ``offsets[k]``."""
@@ -159,8 +161,7 @@ def curvature_jumps(xy_m: np.ndarray, closed: bool) -> Jumps:
     """
     xy = np.asarray(xy_m, dtype=float)
     n = len(xy)
-    pts = np.vstack([xy, xy[:1]]) if closed else xy
-    seg = np.diff(pts, axis=0)
+    seg = np.diff(loop(xy, closed), axis=0)
     ds = np.hypot(seg[:, 0], seg[:, 1])
     ns = len(ds)
     empty = np.zeros(0)
