@@ -31,6 +31,13 @@ def positive(value: float, option: str) -> float:
     return value
 
 
+def one_of(value: str, choices: tuple[str, ...] | list[str], option: str) -> str:
+    """InputError unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise InputError(f"expected one of {', '.join(choices)}, got {value!r}", option)
+    return value
+
+
 def writable(path: Path, option: str) -> Path:
     """InputError if the folder of ``path`` does not exist or ``path`` is a folder."""
     if path.is_dir():

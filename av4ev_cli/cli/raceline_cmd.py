@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, positive, writable
+from av4ev_cli.cli.options import JSON, PLOT, one_of, positive, writable
 from av4ev_cli.errors import InputError
 from av4ev_cli.resources import open_track, open_vehicle
 
@@ -45,10 +45,8 @@ def optimize_raceline(
     from av4ev_cli.raceline.export import FORMATS, tum_table, write_av4ev_csv, write_tum_csv
 
     env = get_env()
-    if method not in METHODS:
-        raise InputError(f"expected one of {', '.join(METHODS)}, got {method!r}", "--method")
-    if fmt not in FORMATS:
-        raise InputError(f"expected one of {', '.join(FORMATS)}, got {fmt!r}", "--format")
+    one_of(method, METHODS, "--method")
+    one_of(fmt, FORMATS, "--format")
     if step is not None:
         positive(step, "--step")
     if max_speed is not None:

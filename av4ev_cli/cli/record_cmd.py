@@ -11,7 +11,7 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import JSON, parse_origin_opt, positive, writable
+from av4ev_cli.cli.options import JSON, one_of, parse_origin_opt, positive, writable
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import session, sources
@@ -117,26 +117,20 @@ def _overrides(min_fix: str | None, spacing: float | None, period: float | None,
     """The settings given on the command line (validated), by RecorderSettings field."""
     o: dict[str, Any] = {}
     if min_fix is not None:
-        if min_fix.strip().lower() not in MIN_FIX_CHOICES:
-            raise InputError(f"expected one of {', '.join(MIN_FIX_CHOICES)}, got {min_fix!r}", "--min-fix")
-        o["min_fix"] = min_fix.strip().lower()
+        o["min_fix"] = one_of(min_fix.strip().lower(), MIN_FIX_CHOICES, "--min-fix")
     if spacing is not None:
         o["spacing_m"], o["period_s"] = positive(spacing, "--spacing"), None
     if period is not None:
         o["period_s"], o["spacing_m"] = positive(period, "--period"), None
     if what is not None:
-        if what not in WHATS:
-            raise InputError(f"expected one of {', '.join(WHATS)}, got {what!r}", "--what")
-        o["what"] = what
+        o["what"] = one_of(what, WHATS, "--what")
     if half_width is not None:
         o["half_width_m"] = positive(half_width, "--half-width")
     org = parse_origin_opt(origin)
     if org is not None:
         o["origin"] = (org.lat_deg, org.lon_deg, org.alt_m)
     if projection is not None:
-        if projection not in PROJECTIONS:
-            raise InputError(f"expected one of {', '.join(PROJECTIONS)}, got {projection!r}", "--projection")
-        o["projection"] = projection
+        o["projection"] = one_of(projection, PROJECTIONS, "--projection")
     if auto_close is not None:
         o["auto_close"] = auto_close
     if min_length is not None:

@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, parse_origin_opt, positive, writable
+from av4ev_cli.cli.options import JSON, PLOT, one_of, parse_origin_opt, positive, writable
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import PROJECTIONS, parse_xy
 from av4ev_cli.resources import open_track
@@ -110,8 +110,7 @@ def import_track(
     if len(chosen) != 1:
         raise InputError("give exactly one source: --tum FILE, --left FILE --right FILE, or --waypoints FILE "
                          f"(got {', '.join(chosen) or 'none'})", "track import")
-    if projection not in PROJECTIONS:
-        raise InputError(f"expected one of {', '.join(PROJECTIONS)}, got {projection!r}", "--projection")
+    one_of(projection, PROJECTIONS, "--projection")
     writable(output, "-o")
     org = parse_origin_opt(origin)
     start_xy = parse_xy(start, "--start") if start else None

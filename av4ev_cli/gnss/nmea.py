@@ -177,7 +177,7 @@ class NmeaStreamParser:
             self.stats.unparsable += 1
             return
         self.stats.used[kind] += 1
-        key = str(getattr(msg, "data", [""])[0] if getattr(msg, "data", None) else "").strip()
+        key = _field(msg, 0).strip()
         if self._epoch is not None and key != self._epoch.key:
             yield from self._finish_epoch()
         if self._epoch is None:

@@ -12,6 +12,7 @@ from collections.abc import Callable
 import pynmea2
 
 from av4ev_cli.gnss.fix import FixQuality
+from av4ev_cli.gnss.nmea import KNOT_MPS
 
 GGA_QUALITY = {FixQuality.NONE: 0, FixQuality.GPS: 1, FixQuality.DGPS: 2, FixQuality.RTK_FLOAT: 5,
                FixQuality.RTK_FIXED: 4}
@@ -54,7 +55,7 @@ def rmc(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, speed_mps:
     """An RMC sentence (NMEA 2.3 with mode indicator)."""
     ok = lat_deg is not None and lon_deg is not None and quality > FixQuality.NONE
     pos = (*_lat(lat_deg), *_lon(lon_deg)) if lat_deg is not None and lon_deg is not None else ("", "", "", "")
-    fields = (_hms(t), "A" if ok else "V", *pos, f"{speed_mps / (1852.0 / 3600.0):.3f}",
+    fields = (_hms(t), "A" if ok else "V", *pos, f"{speed_mps / KNOT_MPS:.3f}",
               f"{course_deg % 360.0:.2f}", t.strftime("%d%m%y"), "", "", RMC_MODE[quality] if ok else "N")
     return str(pynmea2.RMC(talker, "RMC", fields))
 

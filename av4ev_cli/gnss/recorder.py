@@ -168,11 +168,9 @@ class Journal:
         self._dirty_since: float | None = None
         self._hard_sync()
         fsync_dir(self.path.parent)
-        self.lines = 0
 
     def append(self, fix: Fix) -> None:
         self._f.write(json.dumps(fix_to_record(fix, time.time()), allow_nan=False) + "\n")
-        self.lines += 1
         if self._dirty_since is None:
             self._dirty_since = time.monotonic()
 
@@ -242,7 +240,6 @@ class Recorder:
         self.points: list[tuple[float, float]] = []
         self.point_times: list[float] = []
         self.length_m = 0.0
-        self.done = False
         self.closed = False
         self._last: Fix | None = None
         self._last_xy: tuple[float, float] | None = None
@@ -400,7 +397,11 @@ class Recorder:
         pts = np.asarray(self.points)
         self.length_m = float(np.hypot(*np.diff(pts, axis=0).T).sum())
         self.closed = True
-        self.done = True
+
+    @property
+    def done(self) -> bool:
+        """The lap is closed: recording can stop."""
+        return self.closed
 
     def finish(self) -> None:
         """End of recording: close a lap that was being closed."""

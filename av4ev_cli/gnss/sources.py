@@ -185,11 +185,7 @@ def parse_host_port(text: str, where: str = "--gpsd-server") -> tuple[str, int]:
 
 
 def _num(obj: dict, key: str) -> float | None:
-    v = obj.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
+    return _fnum(obj.get(key))
 
 
 def _iso_time(text: Any) -> float | None:
@@ -209,9 +205,9 @@ def fix_from_tpv(tpv: dict, sky: dict | None = None) -> Fix:
     mode, status = _num(tpv, "mode"), _num(tpv, "status")
     quality = quality_from_gpsd(int(mode) if mode is not None else None,
                                 int(status) if status is not None else None)
-    sigma = _num(tpv, "eph")
-    if sigma is None and _num(tpv, "epx") is not None and _num(tpv, "epy") is not None:
-        sigma = math.hypot(_num(tpv, "epx"), _num(tpv, "epy"))
+    sigma, epx, epy = _num(tpv, "eph"), _num(tpv, "epx"), _num(tpv, "epy")
+    if sigma is None and epx is not None and epy is not None:
+        sigma = math.hypot(epx, epy)
     sats = hdop = None
     if sky:
         hdop = _num(sky, "hdop")
