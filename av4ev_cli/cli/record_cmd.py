@@ -89,7 +89,9 @@ def record_waypoints(
                      "(a torn last line after kill -9 is normal)")
         return _report(env, summary, json_out, 0)
 
-    settings = replace(RecorderSettings(max_speed_mps=_default_max_speed(env)), **overrides)
+    if "max_speed_mps" not in overrides:  # --max-speed or --vehicle given: the kart file is not needed
+        overrides["max_speed_mps"] = _default_max_speed(env)
+    settings = replace(RecorderSettings(), **overrides)
     journal_path = beside(output, ".journal")
     if journal_path.exists():  # before opening the receiver
         raise InputError("a journal from an earlier run is here: build its track with "
