@@ -28,6 +28,7 @@ from av4ev_cli.polyline import left_normals, segment_lengths, unit_tangents
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
 DUPLICATE_TOL_M = 1e-6  # consecutive points closer than this are duplicates
+REPEAT_TOL_M = 2e-4  # files keep 0.1 mm: points closer than this may be written as one (importers drop them)
 FILE_HEADER = "# AV4EV track file, see docs/files.md. Local metres: x east, y north.\n"
 
 
@@ -202,6 +203,27 @@ def check_polyline(xy: np.ndarray, closed: bool, what: str, path: Path | None = 
         raise InputError(f"{what}[{i}]: duplicate of point {i - 1} (consecutive points must differ)", where)
     if closed and math.hypot(*(xy[-1] - xy[0])) < DUPLICATE_TOL_M:
         raise InputError(f"{what}[{len(xy) - 1}]: duplicate of point 0", where)
+
+
+def repeated_points(xy: np.ndarray, closed: bool, tol_m: float = REPEAT_TOL_M) -> np.ndarray:
+    """Mask (N,) of the points to drop: within ``tol_m`` of the last point kept, and a closed
+    line's last point when it is back within ``tol_m`` of the first. One pass, greedy."""
+    xy = np.asarray(xy, float)
+    drop = np.zeros(len(xy), dtype=bool)
+    if len(xy) == 0:
+        return drop
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    if (seg <= tol_m).any():  # only then can the last kept point differ from the predecessor
+        last = xy[0]
+        for i in range(1, len(xy)):
+            if math.hypot(*(xy[i] - last)) <= tol_m:
+                drop[i] = True
+            else:
+                last = xy[i]
+    kept = np.flatnonzero(~drop)
+    if closed and kept.size > 1 and math.hypot(*(xy[kept[-1]] - xy[0])) <= tol_m:
+        drop[kept[-1]] = True
+    return drop
 
 
 def _drop_closing_repeat(xy: np.ndarray, closed: bool) -> slice:

@@ -26,10 +26,11 @@ from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local
 from av4ev_cli.polyline import (loop, segment_lengths, distance_to_polyline, left_normals, moving_average, points_in_polygon, ray_distances,
                                 resample_polyline, signed_area)
-from av4ev_cli.track import DUPLICATE_TOL_M, Track
+from av4ev_cli.track import REPEAT_TOL_M, Track, repeated_points
 
 MAX_CSV_BYTES = 256 * 1024 * 1024
 GAP_WARN_M = 10.0  # survey gaps longer than this are reported
+SURVEY_REPEAT_TOL_M = 1e-3  # survey points within 1 mm of the previous one are repeats
 LAT_NAMES = ("latitude", "lat", "lat_deg")
 LON_NAMES = ("longitude", "lon", "lng", "long", "lon_deg")
 ALT_NAMES = ("ellipsoidal height", "alt", "altitude", "alt_m", "height", "elevation")
@@ -166,15 +167,9 @@ def read_survey(path: Path) -> Survey:
 
 # --- geometry helpers --------------------------------------------------------
 def drop_consecutive_duplicates(xy: np.ndarray, closed: bool) -> tuple[np.ndarray, int]:
-    """Remove points closer than 1 mm to their predecessor (and a closed loop's repeated end)."""
-    if len(xy) == 0:
-        return xy, 0
-    seg = np.hypot(*np.diff(xy, axis=0).T)
-    keep = np.concatenate([[True], seg > 1e-3])
-    out = xy[keep]
-    if closed and len(out) > 1 and math.hypot(*(out[-1] - out[0])) <= 1e-3:
-        out = out[:-1]
-    return out, len(xy) - len(out)
+    """Remove survey points within 1 mm of the previous one kept (and a closed loop's repeated end)."""
+    drop = repeated_points(xy, closed, SURVEY_REPEAT_TOL_M)
+    return xy[~drop], int(drop.sum())
 
 
 def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
@@ -238,10 +233,7 @@ def import_tum_csv(path: Path, name: str | None = None) -> Track:
     bad = np.flatnonzero((rows[:, 2] <= 0) | (rows[:, 3] <= 0))
     if bad.size:
         raise InputError(f"row {bad[0] + 1}: widths must be > 0, got {rows[bad[0], 2]}, {rows[bad[0], 3]}", str(path))
-    keep = np.concatenate([[True], np.hypot(*np.diff(rows[:, :2], axis=0).T) > DUPLICATE_TOL_M])
-    rows = rows[keep]
-    if len(rows) > 1 and math.hypot(*(rows[-1, :2] - rows[0, :2])) <= DUPLICATE_TOL_M:
-        rows = rows[:-1]
+    rows = rows[~repeated_points(rows[:, :2], True)]
     if len(rows) < 3:
         raise InputError(f"needs at least 3 distinct points, got {len(rows)}", str(path))
     return Track(
@@ -277,12 +269,10 @@ def import_waypoints(
     gap = math.hypot(*(xy[-1] - xy[0]))
     if closed is None:
         closed = bool(len(xy) > 3 and gap <= 3 * max(float(np.median(seg)), 1e-6))
-    keep = np.concatenate([[True], seg > DUPLICATE_TOL_M])
-    if closed and len(xy) > 1 and gap <= DUPLICATE_TOL_M:
-        keep[-1] = False
-    if (~keep).sum() > (1 if closed and gap <= DUPLICATE_TOL_M else 0):
-        warnings.append(f"dropped {int((~keep).sum())} repeated waypoint(s)")
-    rows = rows[keep]
+    drop = repeated_points(xy, closed)
+    if drop.sum() > (1 if closed and gap <= REPEAT_TOL_M else 0):  # a loop's repeated end is no news
+        warnings.append(f"dropped {int(drop.sum())} repeated waypoint(s)")
+    rows = rows[~drop]
     if len(rows) < 3:
         raise InputError(f"needs at least 3 distinct waypoints, got {len(rows)}", str(path))
     n = len(rows)

@@ -249,3 +249,17 @@ def test_hypothesis_waypoint_bytes_never_crash(cli, tmp_path, data):
     f.write_bytes(data)
     r = cli("track", "import", "--waypoints", f, "--half-width", 1, "-o", tmp_path / "o.yaml")
     assert r.code in (0, 2) and "Traceback" not in r.err
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_points_closer_than_the_file_resolution_do_not_make_an_unloadable_file(tmp_path, closed):
+    """Waypoints 0.03 mm apart used to import and save, then fail to load (both round to one point)."""
+    from av4ev_cli.track import save_track
+    from av4ev_cli.track_import import import_waypoints
+
+    src = tmp_path / "wp.csv"
+    src.write_text("0,0\n10,0\n10.00003,0\n10,10\n0,10\n" + ("0,0.00005\n" if closed else ""))
+    t, warnings = import_waypoints(src, 1.8, closed=closed)
+    assert t.n_points == 4 and any("repeated waypoint" in w for w in warnings)
+    save_track(t, tmp_path / "wp.yaml")
+    assert load_track(tmp_path / "wp.yaml").n_points == 4

@@ -37,7 +37,7 @@ from av4ev_cli.errors import InputError
 from av4ev_cli.geo import PROJECTIONS, Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.polyline import left_normals
-from av4ev_cli.track import DUPLICATE_TOL_M, Track
+from av4ev_cli.track import Track, repeated_points
 
 SYNC_S = 0.25  # journal fsync period (the promise is one second)
 JOURNAL_VERSION = 1
@@ -455,15 +455,8 @@ def build_track(pts: np.ndarray, closed: bool, s: RecorderSettings, origin: Orig
 
 
 def _dedupe(pts: np.ndarray, closed: bool) -> np.ndarray:
-    """Drop points that would round to the previous one in the file (0.1 mm)."""
-    keep = [0]
-    for i in range(1, len(pts)):
-        if math.hypot(*(pts[i] - pts[keep[-1]])) > max(DUPLICATE_TOL_M, 2e-4):
-            keep.append(i)
-    out = pts[keep]
-    if closed and len(out) > 3 and math.hypot(*(out[-1] - out[0])) <= 2e-4:
-        out = out[:-1]
-    return out
+    """Drop points that would round to the previous one in the file (``track.repeated_points``)."""
+    return pts[~repeated_points(pts, closed)]
 
 
 CSV_COLUMNS = ("time_s", "utc", "lat_deg", "lon_deg", "alt_m", "quality", "sigma_m", "sats", "hdop", "speed_mps",
