@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+EXIT_SIGINT, EXIT_SIGTERM = 130, 143  # 128 + signal number, as shells report them
+
 
 class Av4evError(Exception):
     """Base class of every error the core raises on purpose."""

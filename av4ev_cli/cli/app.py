@@ -16,9 +16,9 @@ from av4ev_cli import __version__
 from av4ev_cli.cli import record_cmd, track_cmd
 from av4ev_cli.cli import raceline_cmd
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.errors import Av4evError, Terminated
+from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Av4evError, Terminated
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 2, 130, 143
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 app = typer.Typer(
     name="av4ev",

@@ -16,7 +16,7 @@ from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import session, sources
 from av4ev_cli.gnss.nmea import NmeaStreamParser
-from av4ev_cli.gnss.recorder import WHATS, Journal, Recorder, RecorderSettings, beside
+from av4ev_cli.gnss.recorder import WHATS, Journal, Recorder, RecorderSettings, beside, journal_exists
 from av4ev_cli.resources import open_track, open_vehicle
 
 MIN_FIX_CHOICES = ("rtk-fixed", "rtk-float", "dgps", "gps")
@@ -94,8 +94,7 @@ def record_waypoints(
     settings = replace(RecorderSettings(), **overrides)
     journal_path = beside(output, ".journal")
     if journal_path.exists():  # before opening the receiver
-        raise InputError("a journal from an earlier run is here: build its track with "
-                         f"--recover {journal_path} -o TRACK.yaml, or delete it", str(journal_path))
+        raise journal_exists(journal_path)
     parser = NmeaStreamParser()
     label, items = _open_source(env, parser, port, baud, nmea_file, gpsd_on, gpsd_server, bag, topic, sim_on,
                                 sim_track, realtime)

@@ -146,6 +146,12 @@ def fix_from_record(rec: dict[str, Any]) -> Fix:
                utc=rec.get("utc") if isinstance(rec.get("utc"), str) else None)
 
 
+def journal_exists(path: Path) -> InputError:
+    """The error for a journal left by an earlier run (it must be recovered or deleted, never overwritten)."""
+    return InputError("a journal from an earlier run is here: build its track with "
+                      f"--recover {path} -o TRACK.yaml, or delete it", str(path))
+
+
 class Journal:
     """Append-only JSON-lines file of accepted fixes; line 1 is a header with the settings.
 
@@ -159,8 +165,7 @@ class Journal:
         try:
             fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         except FileExistsError:
-            raise InputError("a journal from an earlier run is here: build its track with "
-                             f"--recover {self.path} -o TRACK.yaml, or delete it", str(self.path)) from None
+            raise journal_exists(self.path) from None
         except OSError as exc:
             raise InputError(f"cannot create journal: {exc.strerror}", str(self.path)) from None
         self._f = os.fdopen(fd, "w", encoding="utf-8")
