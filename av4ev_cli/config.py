@@ -1,4 +1,4 @@
-"""The one YAML loader: read, validate with pydantic, write atomically, update in place.
+"""The one YAML loader: read and validate with pydantic, and update keys in place.
 
 Every file the project reads (tracks, vehicles, calibrations) goes through
 :func:`load_model`. A validation failure becomes an :class:`InputError` whose
@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -26,6 +24,7 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from av4ev_cli.errors import InputError
+from av4ev_cli.files import atomic_write_text
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -206,44 +205,6 @@ def to_plain(data: Any) -> Any:
     if isinstance(data, str):
         return str(data)
     return data
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and a rename.
-
-    The file is never seen half-written; the data is fsynced before the rename.
-    """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    fsync_dir(folder)
-
-
-def fsync_dir(folder: Path) -> None:
-    """fsync a folder so a file created, renamed or removed in it survives a crash (best effort)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def dump_yaml(data: Any) -> str:

@@ -20,8 +20,9 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from av4ev_cli.config import atomic_write_text, load_model, read_yaml, update_yaml
+from av4ev_cli.config import load_model, read_yaml, update_yaml
 from av4ev_cli.errors import InputError
+from av4ev_cli.files import atomic_write_text
 from av4ev_cli.geo import Origin
 from av4ev_cli.polyline import left_normals, segment_lengths, unit_tangents
 

@@ -24,8 +24,17 @@ from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local
-from av4ev_cli.polyline import (loop, segment_lengths, distance_to_polyline, left_normals, moving_average, points_in_polygon, ray_distances,
-                                resample_polyline, signed_area)
+from av4ev_cli.polyline import (
+    distance_to_polyline,
+    left_normals,
+    loop,
+    moving_average,
+    points_in_polygon,
+    ray_distances,
+    resample_polyline,
+    segment_lengths,
+    signed_area,
+)
 from av4ev_cli.track import REPEAT_TOL_M, Track, repeated_points
 
 MAX_CSV_BYTES = 256 * 1024 * 1024

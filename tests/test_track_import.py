@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from av4ev_cli.track import load_track
 from av4ev_cli.polyline import distance_to_polyline, signed_area
+from av4ev_cli.track import load_track
 from av4ev_cli.track_import import import_boundaries
 
 PURDUE_ORIGIN = "40.437687525,-86.944410401,172.91"
@@ -57,7 +57,7 @@ def test_purdue_survey_import(cli, tmp_path, shared_data):
     dl, dr = distance_to_polyline(t.xy_m, t.left_m, True), distance_to_polyline(t.xy_m, t.right_m, True)
     assert np.all(np.abs(dl - dr) < 0.3)
     assert np.allclose(dl, t.w_left_m, atol=0.25) and np.allclose(dr, t.w_right_m, atol=0.25)
-    assert 4.5 < t.width_m.min() and t.width_m.max() < 8
+    assert t.width_m.min() > 4.5 and t.width_m.max() < 8
     # even spacing
     seg = t.segment_lengths_m
     assert seg.max() - seg.min() < 0.05

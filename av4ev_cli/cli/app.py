@@ -13,8 +13,7 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli import __version__
-from av4ev_cli.cli import record_cmd, track_cmd
-from av4ev_cli.cli import raceline_cmd
+from av4ev_cli.cli import raceline_cmd, record_cmd, track_cmd
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Av4evError, Terminated
 

@@ -85,7 +85,7 @@ def loop_stream(lat0_deg: float = 40.4377, lon0_deg: float = -86.9444, radius_m:
                 quality: Callable[[int], FixQuality] | None = None,
                 offset_m: Callable[[int], tuple[float, float]] | None = None,
                 sigma_m: float | None = 0.01,
-                start: dt.datetime = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.timezone.utc)) -> bytes:
+                start: dt.datetime = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)) -> bytes:
     """NMEA bytes of a receiver going round a circle (counter-clockwise, starting due east of the centre).
 
     ``quality(i)`` and ``offset_m(i)`` (east, north metres added to epoch i) shape the

@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from av4ev_cli.config import atomic_write_text, fsync_dir
 from av4ev_cli.errors import InputError
+from av4ev_cli.files import atomic_write_text, fsync_dir
 from av4ev_cli.geo import PROJECTIONS, Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.polyline import left_normals

@@ -13,11 +13,9 @@ from typing import Any
 
 from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Terminated, WorkFailed
 from av4ev_cli.gnss.fix import Fix
-from av4ev_cli.gnss.recorder import (REASONS, Journal, Recorder, RecorderSettings, beside, read_journal,
-                                     write_fixes_csv)
+from av4ev_cli.gnss.recorder import REASONS, Journal, Recorder, RecorderSettings, beside, read_journal, write_fixes_csv
 from av4ev_cli.gnss.sources import Item, SourceEvent
 from av4ev_cli.track import save_track
-
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ class SimSettings:
     seed: int = 0
 
 
-SIM_START = dt.datetime(2024, 6, 1, 14, 0, 0, tzinfo=dt.timezone.utc)
+SIM_START = dt.datetime(2024, 6, 1, 14, 0, 0, tzinfo=dt.UTC)
 
 
 def simulate(track: Track, settings: SimSettings = SimSettings(),

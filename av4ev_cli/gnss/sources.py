@@ -196,7 +196,7 @@ def _iso_time(text: Any) -> float | None:
     except ValueError:
         return None
     if t.tzinfo is None:
-        t = t.replace(tzinfo=dt.timezone.utc)
+        t = t.replace(tzinfo=dt.UTC)
     return t.timestamp()
 
 
@@ -332,7 +332,7 @@ def fix_from_message(schema: str, msg: Any, log_time_ns: int) -> Fix:
         quality = quality_from_navsatfix(int(status) if isinstance(status, int) else -1, sigma)
     else:  # LocationFix has no fix type: judge by the covariance
         quality = quality_from_sigma(sigma)
-    utc = dt.datetime.fromtimestamp(t, dt.timezone.utc).isoformat().replace("+00:00", "Z")
+    utc = dt.datetime.fromtimestamp(t, dt.UTC).isoformat().replace("+00:00", "Z")
     return Fix(time_s=t, lat_deg=_fnum(_get(msg, "latitude")), lon_deg=_fnum(_get(msg, "longitude")),
                alt_m=_fnum(_get(msg, "altitude")), quality=quality, sigma_m=sigma, utc=utc)
 
@@ -449,7 +449,7 @@ def simulator(track: Any, parser: NmeaStreamParser, realtime: bool = False) -> I
     """The simulated receiver (:mod:`av4ev_cli.gnss.sim`) through the NMEA parser."""
     from av4ev_cli.gnss.sim import SIM_START, simulate
 
-    start = dt.datetime.now(dt.timezone.utc) if realtime else SIM_START
+    start = dt.datetime.now(dt.UTC) if realtime else SIM_START
     track.require_origin("the simulated receiver")
 
     def gen() -> Iterator[Item]:

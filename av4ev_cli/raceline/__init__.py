@@ -24,7 +24,14 @@ import numpy as np
 from av4ev_cli.errors import InputError
 from av4ev_cli.polyline import EdgeDistance, segment_lengths
 from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
-from av4ev_cli.raceline.preprocess import Reference, alpha_bounds, default_step_m, crosses_itself, prepare, tighten_bounds
+from av4ev_cli.raceline.preprocess import (
+    Reference,
+    alpha_bounds,
+    crosses_itself,
+    default_step_m,
+    prepare,
+    tighten_bounds,
+)
 from av4ev_cli.raceline.spline import curvature, node_curvature, spline_derivatives
 from av4ev_cli.raceline.velocity import lap_time_s, velocity_profile
 from av4ev_cli.track import Track

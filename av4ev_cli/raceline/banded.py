@@ -50,7 +50,7 @@ class BandPattern:
         m = sp.csr_matrix((np.ones(lin.size), (inv, np.arange(lin.size))), shape=(uniq.size, lin.size))
         return uniq, m, band, cr, cc
 
-    def factor(self, ab: np.ndarray, corner: np.ndarray | None) -> "BandedFactor":
+    def factor(self, ab: np.ndarray, corner: np.ndarray | None) -> BandedFactor:
         """Factor the matrix given by its band storage ``ab`` and its corner block (r x r, or None).
 
         ``ab`` is overwritten. LinAlgError if the band part is singular.

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from av4ev_cli.config import atomic_write_text
+from av4ev_cli.files import atomic_write_text
 from av4ev_cli.geo import yaw_to_tum_psi
 from av4ev_cli.polyline import loop
 

@@ -110,7 +110,7 @@ class _Problem:
     order: np.ndarray  # KKT unknowns [c; nu] -> node-by-node banded positions
 
     @classmethod
-    def build(cls, ref: Reference) -> "_Problem":
+    def build(cls, ref: Reference) -> _Problem:
         n = len(ref.xy_m)
         maps = bspline_maps(n, ref.step_m, ref.closed)
         sx, sy = _coordinate_rows(maps.S)

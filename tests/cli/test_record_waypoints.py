@@ -68,7 +68,7 @@ def test_all_captures_run(cli, shared_data, tmp_path, name, level):
             "-o", tmp_path / "c.yaml", "--json")
     assert r.code in (0, 1), r.err
     s = r.json()
-    assert KEYS <= set(s) and set(s["rejected"]) == REASONS
+    assert set(s) >= KEYS and set(s["rejected"]) == REASONS
     assert (r.code == 0) == (s["output"] is not None) == (tmp_path / "c.yaml").exists()
     if r.code == 0:
         t = load_track(tmp_path / "c.yaml")

@@ -12,7 +12,7 @@ from av4ev_cli.gnss.nmea import NmeaStreamParser
 from av4ev_cli.gnss.nmea_write import epoch
 from av4ev_cli.gnss.recorder import Recorder, RecorderSettings
 
-T0 = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)
 GOOD = [epoch(T0 + dt.timedelta(seconds=i * 0.2), 40.4377 + i * 1e-6, -86.9444, 180.0, FixQuality.RTK_FIXED,
               speed_mps=1.0, sigma_m=0.02) for i in range(40)]
 LINES = [ln + b"\r\n" for e in GOOD for ln in e.split(b"\r\n") if ln]

@@ -4,8 +4,15 @@ import math
 
 import pytest
 
-from av4ev_cli.gnss.fix import (Fix, FixQuality, quality_from_gga, quality_from_gpsd, quality_from_navsatfix,
-                                quality_from_rmc_mode, quality_from_sigma)
+from av4ev_cli.gnss.fix import (
+    Fix,
+    FixQuality,
+    quality_from_gga,
+    quality_from_gpsd,
+    quality_from_navsatfix,
+    quality_from_rmc_mode,
+    quality_from_sigma,
+)
 
 Q = FixQuality
 

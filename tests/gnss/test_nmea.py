@@ -9,7 +9,7 @@ from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import NmeaStreamParser, parse_bytes
 from av4ev_cli.gnss.nmea_write import epoch, gga, loop_stream
 
-T = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.timezone.utc)
+T = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)
 
 
 def _capture(shared_data: Path, name: str) -> bytes:
@@ -89,7 +89,7 @@ def test_empty_gga_has_no_position():
 
 
 def test_midnight_rollover_keeps_time_monotonic():
-    late = dt.datetime(2024, 6, 1, 23, 59, 59, tzinfo=dt.timezone.utc)
+    late = dt.datetime(2024, 6, 1, 23, 59, 59, tzinfo=dt.UTC)
     data = b"".join(epoch(late + dt.timedelta(seconds=i), 1.0, 1.0, 0.0, FixQuality.GPS) for i in range(3))
     fixes, _ = parse_bytes(data)
     assert [round(f.time_s - fixes[0].time_s) for f in fixes] == [0, 1, 2]

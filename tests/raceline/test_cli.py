@@ -36,7 +36,7 @@ def test_json_summary_on_shipped_track(cli):
     res = cli("optimize-raceline", "purdue-gp", "--json")
     assert res.code == 0, res.err
     js = res.json()
-    assert KEYS <= set(js)
+    assert set(js) >= KEYS
     assert js["method"] == "mincurv-iter" and js["iterations"] >= 2
     assert 400 < js["length_m"] < 470
     assert js["min_margin_m"] > 0.29
