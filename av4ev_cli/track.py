@@ -18,45 +18,42 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from av4ev_cli.config import load_model, read_yaml, update_yaml
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import atomic_write_text
 from av4ev_cli.geo import Origin
 from av4ev_cli.polyline import left_normals, segment_lengths, unit_tangents
+from av4ev_cli.schema import Finite, Positive, Strict
 
-Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
 DUPLICATE_TOL_M = 1e-6  # consecutive points closer than this are duplicates
 REPEAT_TOL_M = 2e-4  # files keep 0.1 mm: points closer than this may be written as one (importers drop them)
 FILE_HEADER = "# AV4EV track file, see docs/files.md. Local metres: x east, y north.\n"
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
-class OriginModel(_Strict):
+class OriginModel(Strict):
     lat: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-90, le=90)]
     lon: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-180, le=180)]
     alt: Finite = 0.0
 
 
-class CenterPoint(_Strict):
+class CenterPoint(Strict):
     x: Finite
     y: Finite
     w_right: Positive
     w_left: Positive
 
 
-class RacePoint(_Strict):
+class RacePoint(Strict):
     x: Finite
     y: Finite
     v: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
 
 
-class TrackFile(_Strict):
+class TrackFile(Strict):
     """Schema of a track YAML file."""
 
     name: Annotated[str, Field(min_length=1, strict=True)]

@@ -12,20 +12,13 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from av4ev_cli.config import load_model
-
-Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
-NonNeg = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
+from av4ev_cli.schema import Finite, NonNeg, Positive, Strict
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class GGVPoint(_Strict):
+class GGVPoint(Strict):
     """One row of a g-g-v table: acceleration limits at a speed."""
 
     v_mps: NonNeg
@@ -34,7 +27,7 @@ class GGVPoint(_Strict):
     ay_max_mps2: Positive  # lateral limit
 
 
-class Actuators(_Strict):
+class Actuators(Strict):
     """First-order actuator models shared by the simulator and the emulator."""
 
     steer_rate_max_deg_s: Positive = 360.0  # steering-shaft slew rate limit
@@ -43,7 +36,7 @@ class Actuators(_Strict):
     speed_lag_s: NonNeg = 0.4  # drivetrain speed response time constant
 
 
-class Gnss(_Strict):
+class Gnss(Strict):
     """GNSS antenna lever arm from the rear-axle centre (vehicle frame) and heading offset."""
 
     antenna_x_m: Finite = 0.0
@@ -52,7 +45,7 @@ class Gnss(_Strict):
     heading_offset_deg: Finite = 0.0  # dual-antenna baseline yaw relative to vehicle x
 
 
-class Camera(_Strict):
+class Camera(Strict):
     """Camera pose in the vehicle frame."""
 
     x_m: Finite = 0.0
@@ -63,7 +56,7 @@ class Camera(_Strict):
     yaw_deg: Finite = 0.0
 
 
-class Vehicle(_Strict):
+class Vehicle(Strict):
     """Schema and model of a vehicle file."""
 
     name: Annotated[str, Field(min_length=1, strict=True)]

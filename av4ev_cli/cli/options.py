@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import typer
@@ -46,3 +48,18 @@ def writable(path: Path, option: str) -> Path:
     if not parent.is_dir():
         raise InputError(f"folder {parent} does not exist", f"{option} {path}")
     return path
+
+
+@contextlib.contextmanager
+def as_flags(names: dict[str, str]) -> Iterator[None]:
+    """Re-raise the core's InputErrors under the command's flag names.
+
+    The core names its parameters (``InputError(msg, where="step_m")``); a command maps
+    them to what the user typed: ``with as_flags({"step_m": "--step"}): optimize(...)``.
+    """
+    try:
+        yield
+    except InputError as exc:
+        if exc.where in names:
+            raise InputError(exc.detail, names[exc.where]) from None
+        raise
