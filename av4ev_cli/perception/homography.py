@@ -1,0 +1,205 @@
+"""Fitting the image -> BEV homography from point pairs or a checkerboard on the ground.
+
+Ground points are metres in the vehicle frame from the calibration's reference point (x forward,
+y left, ROS REP 103). Exactly 4 pairs: cv2.getPerspectiveTransform (exact, as in the paper);
+more: cv2.findHomography with RANSAC, refined on the inliers. Degenerate input is refused with an
+:class:`InputError` naming the parameter (``image_points``, ``ground_points``, ``image_size``,
+``image``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.perception.calibration import ground_to_bev_matrix
+
+RANSAC_PX = 3.0  # BEV px: inlier threshold of the robust fit
+
+
+def parse_points(text: str, where: str) -> np.ndarray:
+    """``"u1,v1 u2,v2 ..."`` -> (N, 2) float array; InputError on anything else."""
+    pts = []
+    for tok in text.replace(";", " ").split():
+        parts = tok.split(",")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            a, b = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise InputError(f"expected points as 'A,B A,B ...', got {tok!r}", where) from None
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise InputError(f"point {tok!r} is not finite", where)
+        pts.append((a, b))
+    if not pts:
+        raise InputError("no points given, expected 'A,B A,B A,B A,B'", where)
+    return np.asarray(pts, dtype=np.float64)
+
+
+@dataclass
+class Fit:
+    """A fitted homography (image px -> BEV px) and how well it reproduces the pairs."""
+
+    homography: np.ndarray
+    rms_px: float  # ground points projected into the image vs the measured image points
+    rms_m: float  # image points projected onto the ground vs the measured ground points
+    inliers: np.ndarray  # bool per pair
+    method: str  # "exact" (4 pairs) or "ransac"
+
+
+def _check_distinct(pts: np.ndarray, tol: float, unit: str, where: str) -> None:
+    for i, j in itertools.combinations(range(len(pts)), 2):
+        if np.hypot(*(pts[i] - pts[j])) < tol:
+            raise InputError(f"points {i + 1} and {j + 1} are the same ({pts[i][0]:g},{pts[i][1]:g}); "
+                             f"expected distinct points (at least {tol:g} {unit} apart)", where)
+
+
+def _check_collinear(pts: np.ndarray, tol: float, unit: str, where: str) -> None:
+    span = float(np.ptp(pts, axis=0).max())
+    lim = max(tol, 0.01 * span)
+    if len(pts) == 4:
+        for i, j, k in itertools.combinations(range(4), 3):
+            d = pts[j] - pts[i]
+            e = pts[k] - pts[i]
+            off = abs(d[0] * e[1] - d[1] * e[0]) / max(np.hypot(*d), 1e-12)
+            if off < lim:
+                raise InputError(f"points {i + 1}, {j + 1} and {k + 1} lie on one line (within {off:.3g} {unit}); "
+                                 "expected four points with no three in a line", where)
+        return
+    c = pts - pts.mean(axis=0)
+    s = np.linalg.svd(c, compute_uv=False)
+    if s[1] * 2.0 / math.sqrt(len(pts)) < lim:
+        raise InputError(f"the {len(pts)} points lie on one line; expected points spread over an area", where)
+
+
+def check_pairs(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tuple[int, int]) -> None:
+    """InputError for too few, unequal, duplicate, collinear or out-of-image points."""
+    if len(image_pts) != len(ground_pts):
+        raise InputError(f"{len(image_pts)} image points but {len(ground_pts)} ground points; expected pairs",
+                         "ground_points")
+    if len(image_pts) < 4:
+        raise InputError(f"{len(image_pts)} points, expected at least 4 (4: exact, more: robust fit)", "image_points")
+    w, h = image_size
+    for i, (u, v) in enumerate(image_pts):
+        if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+            raise InputError(f"point {i + 1} ({u:g},{v:g}) lies outside the {w}x{h} image; the image size "
+                             "contradicts the points (wrong image or wrong resolution?)", "image_points")
+    for i, (x, _y) in enumerate(ground_pts):
+        if x <= 0:
+            raise InputError(f"point {i + 1} has x = {x:g} m; ground points must lie ahead of the reference point "
+                             "(x forward, y left, metres)", "ground_points")
+    _check_distinct(image_pts, 1.0, "px", "image_points")
+    _check_distinct(ground_pts, 0.01, "m", "ground_points")
+    _check_collinear(image_pts, 2.0, "px", "image_points")
+    _check_collinear(ground_pts, 0.02, "m", "ground_points")
+
+
+def fit_homography(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tuple[int, int],
+                   vehicle_px: tuple[float, float], resolution_m_per_px: float) -> Fit:
+    """Fit image px -> BEV px from pairs (image px, ground metres); checks the input first."""
+    import cv2
+
+    image_pts = np.asarray(image_pts, dtype=np.float64).reshape(-1, 2)
+    ground_pts = np.asarray(ground_pts, dtype=np.float64).reshape(-1, 2)
+    check_pairs(image_pts, ground_pts, image_size)
+    a = ground_to_bev_matrix(vehicle_px, resolution_m_per_px)
+    bev = ground_pts @ a[:2, :2].T + a[:2, 2]
+    if len(image_pts) == 4:
+        h = cv2.getPerspectiveTransform(image_pts.astype(np.float32), bev.astype(np.float32))
+        inl = np.ones(4, dtype=bool)
+        method = "exact"
+    else:
+        h, m = cv2.findHomography(image_pts, bev, cv2.RANSAC, RANSAC_PX)
+        if h is None or m is None or int(m.sum()) < 4:
+            raise InputError("no homography fits these points (fewer than 4 agree); check the pairs", "image_points")
+        inl = m.ravel().astype(bool)
+        h2, _ = cv2.findHomography(image_pts[inl], bev[inl], 0)
+        if h2 is not None:
+            h = h2
+        method = "ransac"
+    h = np.asarray(h, dtype=np.float64)
+    if not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-15:
+        raise InputError("the points give a degenerate homography; check the pairs", "image_points")
+    h = h / h[2, 2]
+    _check_horizon(h, image_pts, image_size)
+    rms_px, rms_m = reprojection_rms(h, image_pts, ground_pts, vehicle_px, resolution_m_per_px)
+    return Fit(h, rms_px, rms_m, inl, method)
+
+
+def _check_horizon(h: np.ndarray, image_pts: np.ndarray, image_size: tuple[int, int]) -> None:
+    """Every point, and the image's bottom row, must lie on the ground side of the horizon."""
+    w, hgt = image_size
+    ones = np.ones((len(image_pts), 1))
+    c = (np.concatenate([image_pts, ones], axis=1) @ h.T)[:, 2]
+    ref = (h @ np.array([(w - 1) / 2.0, hgt - 1.0, 1.0]))[2]
+    bad = np.nonzero(np.sign(c) != np.sign(ref))[0]
+    if len(bad) or abs(ref) < 1e-12:
+        which = ", ".join(str(i + 1) for i in bad) or "the bottom of the image"
+        raise InputError(f"point(s) {which} lie beyond the horizon of the fitted ground plane (the pairs do not "
+                         "describe flat ground seen from one camera); check their order and signs", "image_points")
+
+
+def reprojection_rms(h: np.ndarray, image_pts: np.ndarray, ground_pts: np.ndarray,
+                     vehicle_px: tuple[float, float], resolution_m_per_px: float) -> tuple[float, float]:
+    """(RMS in image px, RMS in metres on the ground) of a homography over the pairs."""
+    a = ground_to_bev_matrix(vehicle_px, resolution_m_per_px)
+    ones = np.ones((len(image_pts), 1))
+    g_h = np.concatenate([ground_pts, ones], axis=1) @ (np.linalg.inv(h) @ a).T
+    img_back = g_h[:, :2] / g_h[:, 2:3]
+    i_h = np.concatenate([image_pts, ones], axis=1) @ (np.linalg.inv(a) @ h).T
+    gnd = i_h[:, :2] / i_h[:, 2:3]
+    rms_px = float(np.sqrt(np.mean(np.sum((img_back - image_pts) ** 2, axis=1))))
+    rms_m = float(np.sqrt(np.mean(np.sum((gnd - ground_pts) ** 2, axis=1))))
+    return rms_px, rms_m
+
+
+def parse_board(spec: str, where: str = "checkerboard") -> tuple[int, int]:
+    """``"COLSxROWS"`` (inner corners) -> (cols, rows)."""
+    parts = spec.lower().split("x")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        cols, rows = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise InputError(f"expected COLSxROWS inner corners such as 7x5, got {spec!r}", where) from None
+    if cols < 2 or rows < 2:
+        raise InputError(f"expected at least 2x2 inner corners, got {spec!r}", where)
+    return cols, rows
+
+
+def board_points(bgr: np.ndarray, cols: int, rows: int, square_m: float, origin_x_m: float, origin_y_m: float,
+                 yaw_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Detect a checkerboard lying flat on the ground: (image px, ground m) of its inner corners.
+
+    Board frame: the origin is the inner corner nearest the kart on the left (bottom left in the
+    image); rows of corners run to the right, columns away from the camera. With ``yaw_deg`` = 0
+    the board's "away" axis is the vehicle's x; ``yaw_deg`` turns the board counter-clockwise.
+    """
+    import cv2
+
+    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr
+    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    ok, corners = cv2.findChessboardCornersSB(gray, (cols, rows), flags=flags)
+    if not ok or corners is None:
+        raise InputError(f"no {cols}x{rows} checkerboard (inner corners) found in the image; check the size, "
+                         "the light and that the whole board is in view", "image")
+    grid = corners.reshape(rows, cols, 2).astype(np.float64)
+    if cols == rows:
+        d_c = grid[0, -1] - grid[0, 0]
+        if abs(d_c[1]) > abs(d_c[0]):  # the column index runs up the image: transpose
+            grid = grid.transpose(1, 0, 2)
+    if (grid[0, -1] - grid[0, 0])[0] < 0:
+        grid = grid[:, ::-1]
+    if (grid[-1, 0] - grid[0, 0])[1] > 0:
+        grid = grid[::-1, :]
+    r_idx, c_idx = np.mgrid[0:grid.shape[0], 0:grid.shape[1]]
+    bx = r_idx.ravel() * square_m
+    by = -c_idx.ravel() * square_m
+    yaw = math.radians(yaw_deg)
+    gx = origin_x_m + math.cos(yaw) * bx - math.sin(yaw) * by
+    gy = origin_y_m + math.sin(yaw) * bx + math.cos(yaw) * by
+    return grid.reshape(-1, 2), np.stack([gx, gy], axis=1)

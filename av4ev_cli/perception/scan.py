@@ -1,0 +1,153 @@
+"""The paper's 2-D depth scan: 361 rays, -90..+90 deg in 0.5 deg steps, from the reference point.
+
+Angles are counter-clockwise from the heading (vehicle x forward, y left). A ray is sampled every
+``step_px`` BEV pixels from the reference pixel out to the maximum range; it is scanned only where
+it lies in the seen area (BEV cells the camera sees). Status and range of each ray:
+
+* ``hit``: grass on the ray; range half a step before the first grass sample (the edge lies
+  between the last track sample and the first grass sample), or the entry point if the ray
+  enters the seen area on grass;
+* ``free``: no grass up to the maximum range; range = the maximum range;
+* ``unseen``: the ray left the seen area first; range = where it left (NaN if it never entered).
+
+Everything static (sample positions, entry and exit, image indices) is computed once; a frame
+costs one gather and one ``minimum.reduceat``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+HIT, FREE, UNSEEN = 0, 1, 2
+STATUS_NAMES = ("hit", "free", "unseen")
+N_RAYS = 361
+REFINE_BACK, REFINE_AHEAD = 12, 3  # samples looked at around a hit for the sub-sample edge
+
+
+def ray_angles_rad() -> np.ndarray:
+    """The 361 scan angles, -pi/2..pi/2 in 0.5 deg steps, counter-clockwise from the heading."""
+    return np.deg2rad(np.linspace(-90.0, 90.0, N_RAYS))
+
+
+@dataclass
+class ScanResult:
+    """One scan: ``ranges_m`` (NaN: never entered the seen area) and ``status`` codes per ray."""
+
+    angles_rad: np.ndarray
+    ranges_m: np.ndarray
+    status: np.ndarray  # int8: HIT, FREE, UNSEEN
+
+    def status_names(self) -> list[str]:
+        return [STATUS_NAMES[int(s)] for s in self.status]
+
+    def as_json(self) -> dict:
+        return {
+            "angles_rad": [round(float(a), 6) for a in self.angles_rad],
+            "ranges_m": [None if not np.isfinite(r) else round(float(r), 4) for r in self.ranges_m],
+            "status": self.status_names(),
+        }
+
+
+class RayCaster:
+    """Precomputed rays over a flat mask.
+
+    ``seen(k_samples, n_rays)``: for each sample, is it in the seen area; ``flat_index``: the
+    mask's flat index of each sample (any value where not seen).
+    """
+
+    def __init__(self, sample_r_m: np.ndarray, seen: np.ndarray, flat_index: np.ndarray, max_range_m: float,
+                 angles_rad: np.ndarray, sample_xy: np.ndarray | None = None) -> None:
+        n_rays, n_s = seen.shape
+        self.angles_rad = angles_rad
+        self.max_range_m = float(max_range_m)
+        self.r = sample_r_m.astype(np.float64)
+        self.step_m = float(self.r[1] - self.r[0]) if n_s > 1 else 0.0
+        k = np.arange(n_s)
+        any_seen = seen.any(axis=1)
+        entry = np.where(any_seen, seen.argmax(axis=1), n_s)
+        after = seen | (k[None, :] < entry[:, None])  # still inside (or not yet entered)
+        exit_ = np.where((~after).any(axis=1), (~after).argmax(axis=1), n_s)
+        self.entry, self.exit = entry, exit_
+        self.entered = any_seen
+        rays = np.nonzero(any_seen)[0]
+        self.rays = rays
+        lengths = exit_[rays] - entry[rays]
+        self.starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.intp)
+        ks = [np.arange(entry[i], exit_[i]) for i in rays]
+        kk = np.concatenate(ks) if ks else np.zeros(0, np.intp)
+        rr = np.repeat(rays, lengths)
+        self.k = kk.astype(np.int32)
+        self.index = flat_index[rr, kk].astype(np.intp)
+        # Sub-pixel refinement: each sample's exact position in the mask's image (float32).
+        self.xy = None if sample_xy is None else sample_xy[rr, kk].astype(np.float32)
+        self.ray_start = np.zeros(n_rays, dtype=np.intp)
+        self.ray_start[rays] = self.starts
+        self.ray_end = self.ray_start.copy()
+        self.ray_end[rays] = self.starts + lengths
+        self.n_samples = int(len(kk))
+        self.big = np.int32(n_s + 1)
+        # Static part of the answer.
+        self.base_status = np.full(n_rays, UNSEEN, dtype=np.int8)
+        self.base_range = np.full(n_rays, np.nan)
+        free = any_seen & (exit_ >= n_s)
+        self.base_status[free] = FREE
+        self.base_range[free] = self.max_range_m
+        left = any_seen & (exit_ < n_s)
+        self.base_range[left] = self.r[np.minimum(exit_[left], n_s - 1)]
+
+    def __call__(self, mask_flat: np.ndarray, value: np.ndarray | None = None, tau: float = 0.0) -> ScanResult:
+        """Scan a flat mask (nonzero = grass) laid out as the precomputed indices expect.
+
+        With ``value`` (the blurred feature image the mask came from) and ``tau``, each hit is moved
+        to where the feature, interpolated along the ray, crosses ``tau`` next to the mask's edge.
+        """
+        status = self.base_status.copy()
+        ranges = self.base_range.copy()
+        if self.n_samples:
+            vals = mask_flat[self.index]
+            cand = np.where(vals != 0, self.k, self.big)
+            first = np.minimum.reduceat(cand, self.starts)
+            hit = first < self.big
+            rays = self.rays[hit]
+            kf = first[hit]
+            r = self.r[kf] - 0.5 * self.step_m
+            at_entry = kf == self.entry[rays]
+            r[at_entry] = self.r[kf[at_entry]]
+            if value is not None and self.xy is not None and len(rays):
+                r = self._refine(rays, kf, r, at_entry, value, tau)
+            status[rays] = HIT
+            ranges[rays] = r
+        return ScanResult(self.angles_rad, ranges, status)
+
+    def _refine(self, rays: np.ndarray, kf: np.ndarray, r: np.ndarray, at_entry: np.ndarray, value: np.ndarray,
+                tau: float) -> np.ndarray:
+        """Sub-sample hit ranges: the tau crossing of the bilinear feature on samples kf-12..kf+3.
+
+        Far away one image row spans several samples, so the window reaches back a dozen samples;
+        of several crossings the one nearest the mask's edge wins.
+        """
+        import cv2
+
+        assert self.xy is not None
+        offs = np.arange(-REFINE_BACK, REFINE_AHEAD + 1)
+        j = (self.ray_start[rays] + (kf - self.entry[rays]))[:, None] + offs[None, :]
+        lo, hi = self.ray_start[rays][:, None], self.ray_end[rays][:, None] - 1
+        valid = (j >= lo) & (j <= hi)
+        jc = np.clip(j, lo, hi)
+        pts = self.xy[jc.ravel()]
+        v = cv2.remap(value, pts[:, 0].reshape(1, -1), pts[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(jc.shape).astype(np.float64)
+        a, b = v[:, :-1], v[:, 1:]
+        cross = (a < tau) & (b >= tau) & valid[:, :-1] & valid[:, 1:]
+        pref = np.abs(np.arange(len(offs) - 1) - (REFINE_BACK - 1))[None, :] + np.where(cross, 0, 1000)
+        best = pref.argmin(axis=1)
+        ok = cross[np.arange(len(rays)), best] & ~at_entry
+        row = np.arange(len(rays))
+        va, vb = a[row, best], b[row, best]
+        frac = np.clip((tau - va) / np.where(vb - va == 0, 1.0, vb - va), 0.0, 1.0)
+        k_cross = kf + offs[best] + frac
+        out = r.copy()
+        out[ok] = (k_cross[ok] * self.step_m)
+        return out
