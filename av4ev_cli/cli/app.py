@@ -13,7 +13,15 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli import __version__
-from av4ev_cli.cli import raceline_cmd, record_cmd, track_cmd
+from av4ev_cli.cli import (  # perception (issue 10)
+    bench_cmd,
+    calibrate_cmd,
+    perceive_cmd,
+    raceline_cmd,
+    record_cmd,
+    track_cmd,
+    tune_cmd,
+)
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Av4evError, Terminated
 
@@ -49,6 +57,10 @@ app.add_typer(track_cmd.app, name="track")
 # (further commands register here)
 app.command("optimize-raceline")(raceline_cmd.optimize_raceline)
 app.command("record-waypoints")(record_cmd.record_waypoints)
+app.command("calibrate-bev")(calibrate_cmd.calibrate_bev)
+app.command("perceive")(perceive_cmd.perceive)
+app.command("tune-grass")(tune_cmd.tune_grass)
+app.add_typer(bench_cmd.app, name="bench")
 
 
 # Options that take an optional value (``--gpsd [HOST:PORT]``): click has no such

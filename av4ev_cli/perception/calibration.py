@@ -210,3 +210,37 @@ def ground_to_bev_matrix(vehicle_px: tuple[float, float], res: float) -> np.ndar
     """3x3 affine map ground (x, y, 1) -> BEV (u, v, 1)."""
     u0, v0 = vehicle_px
     return np.array([[0.0, -1.0 / res, u0], [-1.0 / res, 0.0, v0], [0.0, 0.0, 1.0]])
+
+
+HEADER = """\
+# AV4EV BEV calibration, written by av4ev calibrate-bev (docs/perception.md).
+# homography: image px (u, v, 1) -> BEV px at image_size. BEV pixel of a ground point
+# (x forward, y left, metres from the reference point): u = u0 - y / res, v = v0 - x / res,
+# (u0, v0) = vehicle_px, res = resolution_m_per_px. reference_offset_m: the reference point's
+# (x, y) from the rear-axle centre. tau, blur_px, open_px, close_px: see av4ev tune-grass.
+"""
+
+
+def calibration_text(cal: BevCalibration, header: str = HEADER) -> str:
+    """YAML text of a calibration (plain keys in the schema's order), with a comment header."""
+    from av4ev_cli.config import dump_yaml
+
+    data = cal.model_dump(mode="json")
+    return header + dump_yaml(_flow_lists(data))
+
+
+def _flow_lists(data: object) -> object:
+    """Short lists of numbers in flow style ([a, b]) so the file reads like the shipped one."""
+    from ruamel.yaml.comments import CommentedMap, CommentedSeq
+
+    if isinstance(data, dict):
+        m = CommentedMap()
+        for k, v in data.items():
+            m[k] = _flow_lists(v)
+        return m
+    if isinstance(data, list):
+        s = CommentedSeq([_flow_lists(v) for v in data])
+        if all(isinstance(v, (int, float)) for v in data):
+            s.fa.set_flow_style()
+        return s
+    return data

@@ -43,6 +43,9 @@ class Scene:
     grass_m: float = 2.0  # ground metres covered by one grass texture tile
     asphalt_m: float = 4.0
     seed: int = 0
+    # A checkerboard flat on the ground: (cols, rows) inner corners, square (m), origin x, y (m), yaw (deg);
+    # the origin is the inner corner nearest the kart on the left (as homography.board_points expects).
+    board: tuple[int, int, float, float, float, float] | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -173,6 +176,18 @@ def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asph
             shade |= ((xg - cx) / ax) ** 2 + ((yg - cy) / ay) ** 2 < 1.0
         tint = np.array([1.1, 1.0, 0.9], dtype=np.float32) * scene.shadow_gain
         img = np.where(shade[..., None], img * tint, img)
+    if scene.board is not None:
+        cols, rows, sq, bx0, by0, yaw_deg = scene.board
+        yaw = np.deg2rad(yaw_deg)
+        dx, dy = xg - bx0, yg - by0
+        along = (np.cos(yaw) * dx + np.sin(yaw) * dy) / sq  # board rows, away from the kart
+        right = -(-np.sin(yaw) * dx + np.cos(yaw) * dy) / sq  # board columns, to the right
+        on = (along > -1) & (along < rows) & (right > -1) & (right < cols) & ground
+        black = ((np.floor(along) + np.floor(right)).astype(np.int64) % 2) == 0
+        rim = (along > -1.5) & (along < rows + 0.5) & (right > -1.5) & (right < cols + 0.5) & ground & ~on
+        img = np.where(rim[..., None], np.float32(230.0), img)
+        img = np.where((on & black)[..., None], np.float32(25.0), np.where((on & ~black)[..., None],
+                                                                             np.float32(230.0), img))
     sky_t = np.clip((np.arange(height * s, dtype=np.float32) / (height * s))[:, None, None], 0, 1)
     sky = np.array(SKY_BGR, dtype=np.float32) * (0.9 + 0.1 * sky_t)
     img = np.where(ground[..., None], img, sky)

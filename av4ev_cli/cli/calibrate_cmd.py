@@ -1,0 +1,166 @@
+"""``av4ev calibrate-bev``: fit the image -> BEV homography from point pairs or a checkerboard."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from av4ev_cli.cli.env import get_env
+from av4ev_cli.cli.options import JSON, as_flags, positive
+from av4ev_cli.cli.perceive_cmd import check_out, parse_size
+from av4ev_cli.errors import InputError
+
+
+def _pair(text: str, flag: str, n: tuple[int, ...] = (2,)) -> tuple[float, ...]:
+    import math
+
+    try:
+        vals = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) not in n or not all(math.isfinite(v) for v in vals):
+        want = " or ".join({2: "X,Y", 3: "X,Y,YAW"}[k] for k in n)
+        raise InputError(f"expected {want} (numbers), got {text!r}", flag)
+    return vals
+
+
+def calibrate_bev(
+    image: Path = typer.Argument(None, help="Camera frame of the ground points or the board (PNG/JPEG).",
+                                 dir_okay=False),
+    image_points: str = typer.Option(None, "--image-points", metavar='"U,V U,V ..."',
+                                     help="Image pixels of the ground points (4: exact fit; more: robust fit)."),
+    ground_points: str = typer.Option(None, "--ground-points", metavar='"X,Y X,Y ..."',
+                                      help="Ground points in metres from the reference point: x forward, y left."),
+    checkerboard: str = typer.Option(None, "--checkerboard", metavar="COLSxROWS",
+                                     help="Detect a board flat on the ground instead (inner corners, e.g. 7x5)."),
+    square: float = typer.Option(None, "--square", metavar="M", help="Board square size, metres."),
+    board_origin: str = typer.Option(None, "--board-origin", metavar="X,Y[,YAW]",
+                                     help="Ground position (m) of the board's inner corner nearest the kart on its "
+                                          "left, and the board's yaw (deg, counter-clockwise)."),
+    image_size: str = typer.Option(None, "--image-size", metavar="WxH",
+                                   help="Camera frame size when no IMAGE is given (must match IMAGE if both)."),
+    resolution: float = typer.Option(0.04, "--resolution", metavar="M", help="BEV resolution, metres per pixel."),
+    bev_size: str = typer.Option("500x700", "--bev-size", metavar="WxH", help="BEV size in pixels."),
+    vehicle_px: str = typer.Option(None, "--vehicle-px", metavar="U0,V0",
+                                   help="BEV pixel of the reference point (default: bottom centre)."),
+    reference_offset: str = typer.Option(None, "--reference-offset", metavar="X,Y",
+                                         help="Reference point from the rear-axle centre, metres (default: the "
+                                              "camera position in --vehicle)."),
+    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file for the default reference offset."),
+    max_range: float = typer.Option(20.0, "--max-range", metavar="M", help="Scan range, metres."),
+    name: str = typer.Option(None, "--name", help="Calibration name (default: the output file's stem)."),
+    output: Path = typer.Option(None, "-o", "--output", dir_okay=False, help="Calibration YAML to write."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing -o or --preview file."),
+    preview: Path = typer.Option(None, "--preview", metavar="OUT.png", dir_okay=False,
+                                 help="Write the BEV with a metric grid beside the image with the ground grid."),
+    json_out: bool = JSON,
+) -> None:
+    """Fit the camera's bird's-eye-view homography from ground points (tape measure and cones) or a board.
+
+    Examples:
+      av4ev calibrate-bev cones.png --image-points "58,702 712,493 1092,493 1666,702"
+        --ground-points "3.048,2.6 12.192,2.6 12.192,-2.4 3.048,-2.4" -o calibrations/mykart.yaml --preview bev.png
+      av4ev calibrate-bev board.png --checkerboard 7x5 --square 0.1 --board-origin 3.0,0.3 -o calibrations/mykart.yaml
+    """
+    from av4ev_cli.files import atomic_write_bytes, atomic_write_text
+    from av4ev_cli.log.images import read_image
+    from av4ev_cli.perception.calibration import BevCalibration, calibration_text
+    from av4ev_cli.perception.draw import encode_png
+    from av4ev_cli.perception.draw import preview as draw_preview
+    from av4ev_cli.perception.homography import board_points, fit_homography, parse_board, parse_points
+
+    env = get_env()
+    positive(resolution, "--resolution")
+    positive(max_range, "--max-range")
+    bw, bh = parse_size(bev_size, "--bev-size")
+    use_board = checkerboard is not None
+    if use_board and (image_points or ground_points):
+        raise InputError("give either --checkerboard or --image-points/--ground-points, not both", "--checkerboard")
+    if not use_board and (image_points is None or ground_points is None):
+        raise InputError("give --image-points and --ground-points (or --checkerboard with --square and "
+                         "--board-origin)", "--image-points" if image_points is None else "--ground-points")
+    if use_board:
+        if image is None:
+            raise InputError("--checkerboard needs the IMAGE the board is in", "IMAGE")
+        if square is None or board_origin is None:
+            raise InputError("--checkerboard needs --square M and --board-origin X,Y[,YAW]",
+                             "--square" if square is None else "--board-origin")
+        positive(square, "--square")
+    check_out(output, "-o", force, inputs=(image,))
+    check_out(preview, "--preview", force, inputs=(image,))
+    if output is not None and preview is not None and Path(output).resolve() == Path(preview).resolve():
+        raise InputError("-o and --preview name the same file", "--preview")
+
+    frame = read_image(image) if image is not None else None
+    if frame is not None:
+        size = (frame.shape[1], frame.shape[0])
+        if image_size is not None and parse_size(image_size, "--image-size") != size:
+            raise InputError(f"says {image_size} but IMAGE is {size[0]}x{size[1]}; the image size contradicts",
+                             "--image-size")
+    elif image_size is not None:
+        size = parse_size(image_size, "--image-size")
+    else:
+        raise InputError("give the IMAGE (or --image-size WxH) so the fit knows the frame size", "IMAGE")
+
+    u0v0 = _pair(vehicle_px, "--vehicle-px") if vehicle_px else (float(bw // 2), float(bh - 1))
+    if reference_offset is not None:
+        ref_off = _pair(reference_offset, "--reference-offset")
+    else:
+        from av4ev_cli.resources import open_vehicle
+
+        cam = open_vehicle(vehicle, env.search("calibrations")).camera
+        ref_off = (cam.x_m, cam.y_m)
+
+    if use_board:
+        assert frame is not None and board_origin is not None and square is not None
+        cols, rows = parse_board(checkerboard, "--checkerboard")
+        org = _pair(board_origin, "--board-origin", (2, 3))
+        with as_flags({"image": str(image)}):
+            img_pts, gnd_pts = board_points(frame, cols, rows, square, org[0], org[1], org[2] if len(org) > 2 else 0.0)
+    else:
+        img_pts = parse_points(image_points, "--image-points")
+        gnd_pts = parse_points(ground_points, "--ground-points")
+    with as_flags({"image_points": "--image-points" if not use_board else "--checkerboard",
+                   "ground_points": "--ground-points" if not use_board else "--board-origin"}):
+        fit = fit_homography(img_pts, gnd_pts, size, (u0v0[0], u0v0[1]), resolution)
+    cal_name = name or (output.stem if output is not None else "bev")
+    src = (f"av4ev calibrate-bev: {'checkerboard ' + checkerboard if use_board else 'point pairs'}, "
+           f"{len(img_pts)} pairs, {fit.method} fit" + (f", image {image.name}" if image is not None else ""))
+    cal = BevCalibration(
+        name=cal_name, source=src, image_size=size, bev_size=(bw, bh), resolution_m_per_px=resolution,
+        vehicle_px=(float(u0v0[0]), float(u0v0[1])), reference_offset_m=(float(ref_off[0]), float(ref_off[1])),
+        homography=tuple(tuple(float(x) for x in r) for r in fit.homography),
+        image_points=[(float(u), float(v)) for u, v in img_pts] if len(img_pts) <= 64 else None,
+        ground_points=[(float(x), float(y)) for x, y in gnd_pts] if len(img_pts) <= 64 else None,
+        rms_px=fit.rms_px, rms_m=fit.rms_m, max_range_m=max_range)
+    from av4ev_cli.perception.pipeline import Perception
+
+    with as_flags({"calibration": "--bev-size"}):
+        Perception(cal, size[0], size[1])  # the BEV must see some ground within --max-range
+    if output is not None:
+        atomic_write_text(output, calibration_text(cal))
+    if preview is not None:
+        atomic_write_bytes(preview, encode_png(draw_preview(cal, frame, img_pts, gnd_pts)))
+    out = {"homography": [[float(x) for x in r] for r in fit.homography], "rms_px": fit.rms_px, "rms_m": fit.rms_m,
+           "image_size": list(size), "bev_size": [bw, bh], "resolution_m_per_px": resolution,
+           "vehicle_px": list(cal.vehicle_px), "reference_offset_m": list(cal.reference_offset_m),
+           "n_points": int(len(img_pts)), "inliers": int(fit.inliers.sum()), "method": fit.method,
+           "horizon_v": cal.horizon_v(), "output": str(output) if output is not None else None,
+           "preview": str(preview) if preview is not None else None}
+    if json_out:
+        env.print_json(out)
+        return
+    env.info(f"{fit.method} fit of {len(img_pts)} pairs ({int(fit.inliers.sum())} inliers): "
+             f"RMS {fit.rms_px:.3f} px in the image, {fit.rms_m:.4f} m on the ground")
+    hv = cal.horizon_v()
+    if hv is not None:
+        env.info(f"horizon at image row {hv:.0f} (of {size[1]})")
+    env.info("homography (image px -> BEV px):")
+    for r in fit.homography:
+        env.info("  " + "  ".join(f"{x: .6g}" for x in r))
+    if output is None:
+        env.info("no -o given: nothing written")
+    for p in (output, preview):
+        if p is not None:
+            env.info(f"wrote {p}")

@@ -1,0 +1,116 @@
+"""``av4ev perceive``: run the grass -> BEV -> scan pipeline on one frame (and helpers the
+perception commands share: calibration lookup, sizes, output checks)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from av4ev_cli.cli.env import get_env
+from av4ev_cli.cli.options import JSON
+from av4ev_cli.errors import InputError
+
+DEFAULT_CALIBRATION = "oakd-bev"
+CALIBRATION = typer.Option(DEFAULT_CALIBRATION, "--calibration", metavar="NAME|FILE",
+                           help="BEV calibration: a name in ./calibrations, the user's folder or the shipped set, "
+                                "or a YAML path.")
+
+
+def open_calibration(ref: str):  # -> BevCalibration
+    """Load a calibration by name or path (names as for vehicles and tracks)."""
+    from av4ev_cli.perception.calibration import load_calibration
+
+    return load_calibration(get_env().search("calibrations").resolve(ref, "calibration"))
+
+
+def calibration_path(ref: str) -> Path:
+    return get_env().search("calibrations").resolve(ref, "calibration")
+
+
+def parse_size(text: str, flag: str) -> tuple[int, int]:
+    """``"WxH"`` -> (w, h), both > 0."""
+    parts = text.lower().split("x")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        w, h = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise InputError(f"expected WIDTHxHEIGHT in pixels such as 640x360, got {text!r}", flag) from None
+    if w <= 0 or h <= 0 or w > 20000 or h > 20000:
+        raise InputError(f"expected a size between 1x1 and 20000x20000 pixels, got {text!r}", flag)
+    return w, h
+
+
+def check_out(path: Path | None, flag: str, force: bool = False, inputs: tuple = (), update: bool = False) -> None:
+    """files.check_output with the flag in the message (and the --force hint)."""
+    from av4ev_cli.files import OutputExists, check_output
+
+    if path is None:
+        return
+    try:
+        check_output(path, inputs=inputs, force=force, update=update, where=f"{flag} {path}")
+    except OutputExists:
+        raise InputError("exists; add --force to replace it", f"{flag} {path}") from None
+
+
+def perceive(
+    image: Path = typer.Argument(..., help="Camera frame (PNG or JPEG), BGR colour.", dir_okay=False),
+    calibration: str = CALIBRATION,
+    overlay: Path = typer.Option(None, "--overlay", metavar="OUT.png", dir_okay=False,
+                                 help="Write the frame with its grass mask beside the BEV and the scan rays."),
+    tau: float = typer.Option(None, "--tau", metavar="T", help="Grass threshold on 0.6 g - b (0-255), "
+                              "instead of the calibration's."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --overlay file."),
+    json_out: bool = JSON,
+) -> None:
+    """Run the paper's grass -> BEV -> 361-ray scan pipeline on one frame and show what the kart sees.
+
+    Example: av4ev perceive frame.png --calibration oakd-bev --overlay seen.png
+    """
+    import time
+
+    import numpy as np
+
+    from av4ev_cli.files import atomic_write_bytes
+    from av4ev_cli.log.images import read_image
+    from av4ev_cli.perception.draw import encode_png
+    from av4ev_cli.perception.draw import overlay as draw_overlay
+    from av4ev_cli.perception.pipeline import Perception
+
+    env = get_env()
+    if tau is not None and not np.isfinite(tau):
+        raise InputError(f"must be a finite number, got {tau}", "--tau")
+    check_out(overlay, "--overlay", force, inputs=(image,))
+    cal = open_calibration(calibration)
+    frame = read_image(image)
+    h, w = frame.shape[:2]
+    try:
+        pipe = Perception(cal, w, h, tau=tau)
+    except InputError as exc:
+        raise InputError(exc.detail, str(image) if exc.where in ("image_size", "frame") else exc.where) from None
+    pipe(frame)  # first call warms the caches; time the second
+    t0 = time.perf_counter()
+    res, _ = pipe.run(frame)
+    ms = (time.perf_counter() - t0) * 1e3
+    scan = res.scan
+    out = {"image": str(image), "calibration": cal.name, "size": [w, h], **scan.as_json(),
+           "tau": pipe.grass.tau, "time_ms": round(ms, 3), "stage_ms": {k: round(v, 3) for k, v in res.stage_ms.items()},
+           "reference_offset_m": list(cal.reference_offset_m)}
+    if overlay is not None:
+        atomic_write_bytes(overlay, encode_png(draw_overlay(frame, pipe, res.mask, scan)))
+        out["overlay"] = str(overlay)
+    if json_out:
+        env.print_json(out)
+        return
+    st = scan.status
+    names = scan.status_names()
+    hits = np.nonzero(st == 0)[0]
+    env.info(f"{image}: {w}x{h}, calibration {cal.name}, tau {pipe.grass.tau:g}, {ms:.2f} ms")
+    env.info(f"rays: {names.count('hit')} hit, {names.count('free')} free, {names.count('unseen')} unseen "
+             f"({int(np.isnan(scan.ranges_m).sum())} never enter the camera's view)")
+    if len(hits):
+        near = hits[np.argmin(scan.ranges_m[hits])]
+        env.info(f"nearest grass: {scan.ranges_m[near]:.2f} m at {np.rad2deg(scan.angles_rad[near]):+.1f} deg")
+    if overlay is not None:
+        env.info(f"wrote {overlay}")

@@ -1,0 +1,133 @@
+"""Camera frames from image files, folders, globs and MCAP logs (``foxglove.CompressedImage``).
+
+Every frame comes out as a BGR uint8 array with a name (the file, or ``LOG.mcap#TOPIC@NS``).
+Bad input raises :class:`InputError` naming the file: empty, truncated (a JPEG without its end
+marker, a PNG without IEND), not an image, or an MCAP log without a CompressedImage channel.
+"""
+
+from __future__ import annotations
+
+import glob
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from av4ev_cli.errors import InputError
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+MAX_IMAGE_BYTES = 200 * 1024 * 1024
+COMPRESSED_IMAGE = "foxglove.CompressedImage"
+
+
+@dataclass
+class Frame:
+    """One camera frame: where it came from and its pixels (BGR uint8)."""
+
+    name: str
+    image: np.ndarray
+
+
+def decode_image(data: bytes, where: str) -> np.ndarray:
+    """Decode PNG/JPEG/... bytes to BGR uint8; InputError if empty, truncated or not an image."""
+    import cv2
+
+    if not data:
+        raise InputError("is empty, expected an image (PNG or JPEG)", where)
+    if data[:3] == b"\xff\xd8\xff" and b"\xff\xd9" not in data[-64:]:
+        raise InputError("JPEG is truncated (no end-of-image marker)", where)
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
+        raise InputError("PNG is truncated (no IEND chunk)", where)
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if img is None or img.size == 0:
+        raise InputError("is not an image OpenCV can read (expected PNG or JPEG)", where)
+    if img.dtype != np.uint8:
+        img = cv2.convertScaleAbs(img)
+    return img
+
+
+def read_image(path: Path) -> np.ndarray:
+    """An image file as BGR uint8."""
+    where = str(path)
+    if not path.exists():
+        raise InputError("file not found", where)
+    if path.is_dir():
+        raise InputError("is a folder, expected an image file", where)
+    try:
+        size = path.stat().st_size
+        if size > MAX_IMAGE_BYTES:
+            raise InputError(f"is {size} bytes, larger than the {MAX_IMAGE_BYTES} allowed for one image", where)
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", where) from None
+    return decode_image(data, where)
+
+
+def read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """A ground-truth mask (PNG, nonzero = grass) as bool of ``shape`` (rows, cols)."""
+    import cv2
+
+    img = read_image(path)
+    if img.shape[:2] != shape:
+        raise InputError(f"mask is {img.shape[1]}x{img.shape[0]}, its image is {shape[1]}x{shape[0]}", str(path))
+    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) > 0
+
+
+def mcap_frames(path: Path, topic: str | None = None) -> Iterator[Frame]:
+    """The ``foxglove.CompressedImage`` messages of an MCAP log, decoded, in log order."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    where = str(path)
+    found = False
+    try:
+        with open(path, "rb") as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            for schema, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=[topic] if topic else None):
+                if schema is None or schema.name != COMPRESSED_IMAGE:
+                    continue
+                found = True
+                name = f"{path.name}#{channel.topic}@{message.log_time}"
+                yield Frame(name, decode_image(bytes(decoded.data), name))
+    except FileNotFoundError:
+        raise InputError("file not found", where) from None
+    except (McapError, ValueError, EOFError, OSError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"not a readable MCAP log: {exc}", where) from None
+    if not found:
+        raise InputError(f"no {COMPRESSED_IMAGE} messages" + (f" on topic {topic}" if topic else ""), where)
+
+
+def expand_inputs(specs: list[str]) -> list[Path]:
+    """Files, folders (their images, sorted) and globs -> paths; InputError if one gives nothing."""
+    out: list[Path] = []
+    for spec in specs:
+        p = Path(spec).expanduser()
+        if p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES + (".mcap",) and f.is_file())
+            if not found:
+                raise InputError("folder has no images (.png, .jpg, ...) or .mcap logs", spec)
+            out += found
+        elif p.exists():
+            out.append(p)
+        elif any(c in spec for c in "*?["):
+            hits = sorted(Path(h) for h in glob.glob(spec))
+            if not hits:
+                raise InputError("pattern matches no file", spec)
+            out += hits
+        else:
+            raise InputError("file not found", spec)
+    return out
+
+
+def frames(specs: list[str], topic: str | None = None) -> Iterator[Frame]:
+    """Every frame of the inputs: images are read one by one, MCAP logs message by message."""
+    for p in expand_inputs(specs):
+        if p.suffix.lower() == ".mcap":
+            yield from mcap_frames(p, topic)
+        else:
+            yield Frame(str(p), read_image(p))
