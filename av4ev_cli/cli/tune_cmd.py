@@ -24,7 +24,7 @@ def tune_grass(
     masks: Path = typer.Option(None, "--masks", metavar="DIR", file_okay=False,
                                help="Ground-truth masks: for each image a PNG of the same name, nonzero = grass."),
     calibration: str = CALIBRATION,
-    tau_range: str = typer.Option("0:80", "--range", metavar="A:B[:STEP]", help="Taus to sweep with --masks."),
+    tau_range: str = typer.Option("-30:80", "--range", metavar="A:B[:STEP]", help="Taus to sweep with --masks."),
     tau: float = typer.Option(None, "--tau", metavar="T", help="Pin tau instead of choosing it."),
     blur_px: int = typer.Option(None, "--blur-px", metavar="K", help="Gaussian kernel (odd px at the "
                                 "calibration's image size)."),

@@ -148,7 +148,7 @@ def sheet_row(frame: np.ndarray, pipe: Perception, tau: float, height: int = 240
 
     value = pipe.grass.value(pipe.crop(frame))
     mask = pipe.grass.clean(pipe.grass.threshold(value, tau))
-    scan = pipe.caster(mask.reshape(-1), value, tau)
+    scan = pipe.scan_mask(mask, value, tau)
     full = np.zeros(frame.shape[:2], np.uint8)
     full[pipe.row0:pipe.row0 + mask.shape[0]] = mask
     bev_mask = pipe.bev(mask)

@@ -33,6 +33,18 @@ class FrameResult:
     stage_ms: dict[str, float] = field(default_factory=dict)
 
 
+def levels(value: np.ndarray, mask: np.ndarray) -> tuple[float, float] | None:
+    """(mean feature off the mask, on the mask): the track and grass levels of a frame."""
+    import cv2
+
+    n_on = cv2.countNonZero(mask)
+    if n_on == 0 or n_on == mask.size:
+        return None
+    on = cv2.mean(value, mask)[0]
+    off = cv2.mean(value, cv2.bitwise_not(mask))[0]
+    return float(off), float(on)
+
+
 class Perception:
     """The pipeline for one calibration at one frame size (``width`` x ``height``)."""
 
@@ -111,9 +123,12 @@ class Perception:
         """Grass mask of the rows the BEV needs (uint8, 255 = grass)."""
         return self.grass(self.crop(frame), tau)
 
-    def scan_mask(self, mask: np.ndarray, value: np.ndarray | None = None) -> ScanResult:
+    def scan_mask(self, mask: np.ndarray, value: np.ndarray | None = None, tau: float | None = None) -> ScanResult:
         """Scan a mask of the cropped rows; with the feature ``value`` the hits are refined."""
-        return self.caster(mask.reshape(-1), value if self.refine else None, self.grass.tau)
+        t = self.grass.tau if tau is None else tau
+        if value is None or not self.refine:
+            return self.caster(mask.reshape(-1), None, t)
+        return self.caster(mask.reshape(-1), value, t, levels(value, mask))
 
     def __call__(self, frame: np.ndarray) -> ScanResult:
         """Scan one BGR frame."""

@@ -23,7 +23,8 @@ import numpy as np
 HIT, FREE, UNSEEN = 0, 1, 2
 STATUS_NAMES = ("hit", "free", "unseen")
 N_RAYS = 361
-REFINE_BACK, REFINE_AHEAD = 12, 3  # samples looked at around a hit for the sub-sample edge
+REFINE_BACK = REFINE_AHEAD = 24  # samples looked at around a hit for the sub-sample edge
+MIN_STEP = 8.0  # feature units: smaller level differences fall back to the crossing of tau
 
 
 def ray_angles_rad() -> np.ndarray:
@@ -97,7 +98,8 @@ class RayCaster:
         left = any_seen & (exit_ < n_s)
         self.base_range[left] = self.r[np.minimum(exit_[left], n_s - 1)]
 
-    def __call__(self, mask_flat: np.ndarray, value: np.ndarray | None = None, tau: float = 0.0) -> ScanResult:
+    def __call__(self, mask_flat: np.ndarray, value: np.ndarray | None = None, tau: float = 0.0,
+                 levels: tuple[float, float] | None = None) -> ScanResult:
         """Scan a flat mask (nonzero = grass) laid out as the precomputed indices expect.
 
         With ``value`` (the blurred feature image the mask came from) and ``tau``, each hit is moved
@@ -116,38 +118,47 @@ class RayCaster:
             at_entry = kf == self.entry[rays]
             r[at_entry] = self.r[kf[at_entry]]
             if value is not None and self.xy is not None and len(rays):
-                r = self._refine(rays, kf, r, at_entry, value, tau)
+                r = self._refine(rays, kf, r, at_entry, value, tau, levels)
             status[rays] = HIT
             ranges[rays] = r
         return ScanResult(self.angles_rad, ranges, status)
 
     def _refine(self, rays: np.ndarray, kf: np.ndarray, r: np.ndarray, at_entry: np.ndarray, value: np.ndarray,
-                tau: float) -> np.ndarray:
-        """Sub-sample hit ranges: the tau crossing of the bilinear feature on samples kf-12..kf+3.
+                tau: float, levels: tuple[float, float] | None) -> np.ndarray:
+        """Sub-sample hit ranges from the blurred feature, bilinear, on samples kf-24..kf+24.
 
-        Far away one image row spans several samples, so the window reaches back a dozen samples;
-        of several crossings the one nearest the mask's edge wins.
+        The edge is where the feature crosses the middle of its two levels (``levels``: the
+        frame's mean feature on track and on grass), the usual sub-pixel step locator: that is
+        where the blurred profile of a sharp edge is half way, whatever tau is. Of several
+        crossings the one nearest the mask's edge wins; with none in the window the mask's
+        estimate stays. Where the levels are less than ``MIN_STEP`` apart, the crossing of tau
+        is used. Far away one image row spans several samples, hence the wide window.
         """
         import cv2
 
         assert self.xy is not None
         offs = np.arange(-REFINE_BACK, REFINE_AHEAD + 1)
+        start = self.ray_start[rays][:, None]
+        end = self.ray_end[rays][:, None] - 1
         j = (self.ray_start[rays] + (kf - self.entry[rays]))[:, None] + offs[None, :]
-        lo, hi = self.ray_start[rays][:, None], self.ray_end[rays][:, None] - 1
-        valid = (j >= lo) & (j <= hi)
-        jc = np.clip(j, lo, hi)
+        valid = (j >= start) & (j <= end)
+        jc = np.clip(j, start, end)
         pts = self.xy[jc.ravel()]
         v = cv2.remap(value, pts[:, 0].reshape(1, -1), pts[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(jc.shape).astype(np.float64)
+        if levels is not None and levels[1] - levels[0] >= MIN_STEP:
+            level = np.full((len(rays), 1), 0.5 * (levels[0] + levels[1]))
+        else:
+            level = np.full((len(rays), 1), float(tau))
         a, b = v[:, :-1], v[:, 1:]
-        cross = (a < tau) & (b >= tau) & valid[:, :-1] & valid[:, 1:]
-        pref = np.abs(np.arange(len(offs) - 1) - (REFINE_BACK - 1))[None, :] + np.where(cross, 0, 1000)
+        cross = (a < level) & (b >= level) & valid[:, :-1] & valid[:, 1:]
+        pref = np.abs(np.arange(len(offs) - 1) - (REFINE_BACK - 1))[None, :] + np.where(cross, 0, 10_000)
         best = pref.argmin(axis=1)
-        ok = cross[np.arange(len(rays)), best] & ~at_entry
         row = np.arange(len(rays))
+        ok = cross[row, best] & ~at_entry
         va, vb = a[row, best], b[row, best]
-        frac = np.clip((tau - va) / np.where(vb - va == 0, 1.0, vb - va), 0.0, 1.0)
+        frac = np.clip((level[:, 0] - va) / np.where(vb - va == 0, 1.0, vb - va), 0.0, 1.0)
         k_cross = kf + offs[best] + frac
         out = r.copy()
-        out[ok] = (k_cross[ok] * self.step_m)
+        out[ok] = k_cross[ok] * self.step_m
         return out

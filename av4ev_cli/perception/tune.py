@@ -106,7 +106,7 @@ def auto_table(pipes: list[Perception], frames: list[np.ndarray], taus: list[flo
         for p, v in zip(pipes, values, strict=True):
             m = p.grass.clean(p.grass.threshold(v, tau))
             share.append(float(np.count_nonzero(m)) / m.size)
-            hits.append(int(np.count_nonzero(p.caster(m.reshape(-1), v, tau).status == 0)))
+            hits.append(int(np.count_nonzero(p.scan_mask(m, v, tau).status == 0)))
         out.append({"tau": round(float(tau), 3), "grass_share": round(float(np.mean(share)), 5),
                     "hit_rays": round(float(np.mean(hits)), 2)})
     return out
