@@ -8,6 +8,7 @@ marker, a PNG without IEND), not an image, or an MCAP log without a CompressedIm
 from __future__ import annotations
 
 import glob
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,14 +93,21 @@ def mcap_frames(path: Path, topic: str | None = None) -> Iterator[Frame]:
                 found = True
                 name = f"{path.name}#{channel.topic}@{message.log_time}"
                 yield Frame(name, decode_image(bytes(decoded.data), name))
+    except InputError:
+        raise
     except FileNotFoundError:
         raise InputError("file not found", where) from None
-    except (McapError, ValueError, EOFError, OSError) as exc:
-        if isinstance(exc, InputError):
-            raise
-        raise InputError(f"not a readable MCAP log: {exc}", where) from None
+    except (McapError, ValueError, EOFError, OSError, struct.error, KeyError, IndexError) as exc:
+        raise InputError(f"not a readable MCAP log ({_one_line(exc)})", where) from None
+    except Exception as exc:  # noqa: BLE001 - protobuf decode errors and the like: a bad log, one line
+        raise InputError(f"not a readable MCAP log ({_one_line(exc)})", where) from None
     if not found:
         raise InputError(f"no {COMPRESSED_IMAGE} messages" + (f" on topic {topic}" if topic else ""), where)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}"[:200]
 
 
 def expand_inputs(specs: list[str]) -> list[Path]:

@@ -48,3 +48,20 @@ def frame(shared: Path, name: str, width: int = 640, height: int = 360, supersam
     """(BGR frame, truth mask) of a named hard scene (cached per session)."""
     f, m = _render_cached(str(shared), name, width, height, supersample)
     return f.copy(), m.copy()
+
+
+def write_mcap(path, images, topic="/camera/image", fmt="png") -> None:
+    """An MCAP log with foxglove.CompressedImage messages, as av4ev drive writes them."""
+    import foxglove
+    from foxglove.channels import CompressedImageChannel
+    from foxglove.messages import CompressedImage
+
+    ctx = foxglove.Context()
+    writer = foxglove.open_mcap(str(path), allow_overwrite=True, context=ctx)
+    ch = CompressedImageChannel(topic, context=ctx)
+    for i, img in enumerate(images):
+        import cv2
+
+        data = cv2.imencode(".png" if fmt == "png" else ".jpg", img)[1].tobytes()
+        ch.log(CompressedImage(data=data, format=fmt, frame_id="oakd"), log_time=1_000_000 * (i + 1))
+    writer.close()
