@@ -33,18 +33,6 @@ class FrameResult:
     stage_ms: dict[str, float] = field(default_factory=dict)
 
 
-def levels(value: np.ndarray, mask: np.ndarray) -> tuple[float, float] | None:
-    """(mean feature off the mask, on the mask): the track and grass levels of a frame."""
-    import cv2
-
-    n_on = cv2.countNonZero(mask)
-    if n_on == 0 or n_on == mask.size:
-        return None
-    on = cv2.mean(value, mask)[0]
-    off = cv2.mean(value, cv2.bitwise_not(mask))[0]
-    return float(off), float(on)
-
-
 class Perception:
     """The pipeline for one calibration at one frame size (``width`` x ``height``)."""
 
@@ -128,7 +116,7 @@ class Perception:
         t = self.grass.tau if tau is None else tau
         if value is None or not self.refine:
             return self.caster(mask.reshape(-1), None, t)
-        return self.caster(mask.reshape(-1), value, t, levels(value, mask))
+        return self.caster(mask.reshape(-1), value, t)
 
     def __call__(self, frame: np.ndarray) -> ScanResult:
         """Scan one BGR frame."""

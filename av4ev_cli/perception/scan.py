@@ -23,7 +23,8 @@ import numpy as np
 HIT, FREE, UNSEEN = 0, 1, 2
 STATUS_NAMES = ("hit", "free", "unseen")
 N_RAYS = 361
-REFINE_BACK = REFINE_AHEAD = 24  # samples looked at around a hit for the sub-sample edge
+REFINE_BACK = REFINE_AHEAD = 16  # samples looked at around a hit for the sub-sample edge
+LEVEL_EVERY = 8  # every 8th scanned sample gives the levels
 MIN_STEP = 8.0  # feature units: smaller level differences fall back to the crossing of tau
 
 
@@ -118,17 +119,34 @@ class RayCaster:
             at_entry = kf == self.entry[rays]
             r[at_entry] = self.r[kf[at_entry]]
             if value is not None and self.xy is not None and len(rays):
+                if levels is None:
+                    levels = self._levels(value, vals)
                 r = self._refine(rays, kf, r, at_entry, value, tau, levels)
             status[rays] = HIT
             ranges[rays] = r
         return ScanResult(self.angles_rad, ranges, status)
 
+    def _levels(self, value: np.ndarray, vals: np.ndarray) -> tuple[float, float] | None:
+        """(mean feature on track, on grass) over the scanned samples: the frame's two levels."""
+        on = vals != 0
+        n_on = int(np.count_nonzero(on))
+        if n_on == 0 or n_on == len(vals):
+            return None
+        sub = on[::LEVEL_EVERY]
+        n_sub = int(np.count_nonzero(sub))
+        if n_sub == 0 or n_sub == len(sub):
+            return None
+        fv = value.reshape(-1)[self.index[::LEVEL_EVERY]]
+        s_all = float(fv.sum(dtype=np.float64))
+        s_on = float(np.dot(fv, sub.astype(np.float32)))
+        return (s_all - s_on) / (len(sub) - n_sub), s_on / n_sub
+
     def _refine(self, rays: np.ndarray, kf: np.ndarray, r: np.ndarray, at_entry: np.ndarray, value: np.ndarray,
                 tau: float, levels: tuple[float, float] | None) -> np.ndarray:
-        """Sub-sample hit ranges from the blurred feature, bilinear, on samples kf-24..kf+24.
+        """Sub-sample hit ranges from the blurred feature, bilinear, on samples kf-16..kf+16.
 
         The edge is where the feature crosses the middle of its two levels (``levels``: the
-        frame's mean feature on track and on grass), the usual sub-pixel step locator: that is
+        mean feature on track and on grass over the scanned samples), the usual sub-pixel step locator: that is
         where the blurred profile of a sharp edge is half way, whatever tau is. Of several
         crossings the one nearest the mask's edge wins; with none in the window the mask's
         estimate stays. Where the levels are less than ``MIN_STEP`` apart, the crossing of tau
