@@ -20,7 +20,7 @@ def _pair(text: str, flag: str, n: tuple[int, ...] = (2,)) -> tuple[float, ...]:
     except ValueError:
         vals = ()
     if len(vals) not in n or not all(math.isfinite(v) for v in vals):
-        want = " or ".join({2: "X,Y", 3: "X,Y,YAW"}[k] for k in n)
+        want = " or ".join({2: "X,Y", 3: "X,Y,YAW"}.get(k, f"{k} numbers") for k in n)
         raise InputError(f"expected {want} (numbers), got {text!r}", flag)
     return vals
 
@@ -48,6 +48,11 @@ def calibrate_bev(
                                          help="Reference point from the rear-axle centre, metres (default: the "
                                               "camera position in --vehicle)."),
     vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file for the default reference offset."),
+    intrinsics: str = typer.Option(None, "--intrinsics", metavar="FX,FY,CX,CY",
+                                   help="Lens intrinsics at the image size, px (with --distortion)."),
+    distortion: str = typer.Option(None, "--distortion", metavar="K1,K2,P1,P2[,K3...]",
+                                   help="OpenCV distortion coefficients; image points stay raw pixels and are "
+                                        "undistorted before the fit."),
     max_range: float = typer.Option(20.0, "--max-range", metavar="M", help="Scan range, metres."),
     name: str = typer.Option(None, "--name", help="Calibration name (default: the output file's stem)."),
     output: Path = typer.Option(None, "-o", "--output", dir_okay=False, help="Calibration YAML to write."),
@@ -112,6 +117,21 @@ def calibrate_bev(
         cam = open_vehicle(vehicle, env.search("calibrations")).camera
         ref_off = (cam.x_m, cam.y_m)
 
+    lens: dict = {}
+    k_mat = dist = None
+    if (intrinsics is None) != (distortion is None):
+        raise InputError("give --intrinsics and --distortion together", "--intrinsics" if intrinsics is None
+                         else "--distortion")
+    if intrinsics is not None and distortion is not None:
+        import numpy as np
+
+        fx, fy, cx, cy = _pair(intrinsics, "--intrinsics", (4,))
+        coeffs = _pair(distortion, "--distortion", (4, 5, 8, 12, 14))
+        if fx <= 0 or fy <= 0:
+            raise InputError("fx and fy must be > 0", "--intrinsics")
+        lens = {"intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy}, "distortion": list(coeffs)}
+        k_mat = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        dist = np.asarray(coeffs, dtype=np.float64)
     if use_board:
         assert frame is not None and board_origin is not None and square is not None
         cols, rows = parse_board(checkerboard, "--checkerboard")
@@ -123,7 +143,7 @@ def calibrate_bev(
         gnd_pts = parse_points(ground_points, "--ground-points")
     with as_flags({"image_points": "--image-points" if not use_board else "--checkerboard",
                    "ground_points": "--ground-points" if not use_board else "--board-origin"}):
-        fit = fit_homography(img_pts, gnd_pts, size, (u0v0[0], u0v0[1]), resolution)
+        fit = fit_homography(img_pts, gnd_pts, size, (u0v0[0], u0v0[1]), resolution, k_mat, dist)
     cal_name = name or (output.stem if output is not None else "bev")
     src = (f"av4ev calibrate-bev: {'checkerboard ' + checkerboard if use_board else 'point pairs'}, "
            f"{len(img_pts)} pairs, {fit.method} fit" + (f", image {image.name}" if image is not None else ""))
@@ -133,7 +153,7 @@ def calibrate_bev(
         homography=tuple(tuple(float(x) for x in r) for r in fit.homography),
         image_points=[(float(u), float(v)) for u, v in img_pts] if len(img_pts) <= 64 else None,
         ground_points=[(float(x), float(y)) for x, y in gnd_pts] if len(img_pts) <= 64 else None,
-        rms_px=fit.rms_px, rms_m=fit.rms_m, max_range_m=max_range)
+        rms_px=fit.rms_px, rms_m=fit.rms_m, max_range_m=max_range, **lens)
     from av4ev_cli.perception.pipeline import Perception
 
     with as_flags({"calibration": "--bev-size"}):

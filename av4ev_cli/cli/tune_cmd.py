@@ -8,7 +8,7 @@ import typer
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.cli.perceive_cmd import CALIBRATION, calibration_path, check_out, open_calibration
+from av4ev_cli.cli.perceive_cmd import DEFAULT_CALIBRATION, calibration_path, check_out, open_calibration
 from av4ev_cli.errors import InputError
 
 
@@ -23,7 +23,8 @@ def tune_grass(
                                        "foxglove.CompressedImage channel."),
     masks: Path = typer.Option(None, "--masks", metavar="DIR", file_okay=False,
                                help="Ground-truth masks: for each image a PNG of the same name, nonzero = grass."),
-    calibration: str = CALIBRATION,
+    calibration: str = typer.Option(None, "--calibration", metavar="NAME|FILE",
+                                    help="BEV calibration to tune with (default: the existing -o file, else oakd-bev)."),
     tau_range: str = typer.Option("-30:80", "--range", metavar="A:B[:STEP]", help="Taus to sweep with --masks."),
     tau: float = typer.Option(None, "--tau", metavar="T", help="Pin tau instead of choosing it."),
     blur_px: int = typer.Option(None, "--blur-px", metavar="K", help="Gaussian kernel (odd px at the "
@@ -78,13 +79,15 @@ def tune_grass(
     taus = tune.parse_range(tau_range, "--range")
     if masks is not None and not masks.is_dir():
         raise InputError("folder not found", f"--masks {masks}")
+    update = output is not None and output.exists()
+    if calibration is None:
+        calibration = str(output) if update and output is not None else DEFAULT_CALIBRATION
     cal_file = calibration_path(calibration)
     cal = open_calibration(calibration)
     kernels = {k: v for k, v in (("blur_px", blur_px), ("open_px", open_px), ("close_px", close_px)) if v is not None}
     if kernels:
         cal = cal.model_copy(update=kernels)
-    update = output is not None and output.exists()
-    check_out(output, "-o", update=update, inputs=() if update else ())
+    check_out(output, "-o", update=update)
     check_out(sheet, "--sheet", force)
 
     frames, names = [], []

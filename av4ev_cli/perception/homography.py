@@ -76,15 +76,20 @@ def _check_collinear(pts: np.ndarray, tol: float, unit: str, where: str) -> None
         raise InputError(f"the {len(pts)} points lie on one line; expected points spread over an area", where)
 
 
-def check_pairs(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tuple[int, int]) -> None:
-    """InputError for too few, unequal, duplicate, collinear or out-of-image points."""
+def check_pairs(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tuple[int, int],
+                raw_pts: np.ndarray | None = None) -> None:
+    """InputError for too few, unequal, duplicate, collinear or out-of-image points.
+
+    ``raw_pts``: the pixels as measured in the raw frame, when ``image_pts`` are undistorted ones
+    (the frame-size check is on what was measured).
+    """
     if len(image_pts) != len(ground_pts):
         raise InputError(f"{len(image_pts)} image points but {len(ground_pts)} ground points; expected pairs",
                          "ground_points")
     if len(image_pts) < 4:
         raise InputError(f"{len(image_pts)} points, expected at least 4 (4: exact, more: robust fit)", "image_points")
     w, h = image_size
-    for i, (u, v) in enumerate(image_pts):
+    for i, (u, v) in enumerate(image_pts if raw_pts is None else raw_pts):
         if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
             raise InputError(f"point {i + 1} ({u:g},{v:g}) lies outside the {w}x{h} image; the image size "
                              "contradicts the points (wrong image or wrong resolution?)", "image_points")
@@ -99,13 +104,23 @@ def check_pairs(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tuple
 
 
 def fit_homography(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tuple[int, int],
-                   vehicle_px: tuple[float, float], resolution_m_per_px: float) -> Fit:
-    """Fit image px -> BEV px from pairs (image px, ground metres); checks the input first."""
+                   vehicle_px: tuple[float, float], resolution_m_per_px: float,
+                   camera_matrix: np.ndarray | None = None, distortion: np.ndarray | None = None) -> Fit:
+    """Fit image px -> BEV px from pairs (image px, ground metres); checks the input first.
+
+    With ``camera_matrix`` and ``distortion`` the image points are raw pixels, undistorted
+    (cv2.undistortPoints) before the fit, so the homography is for the undistorted image.
+    """
     import cv2
 
     image_pts = np.asarray(image_pts, dtype=np.float64).reshape(-1, 2)
     ground_pts = np.asarray(ground_pts, dtype=np.float64).reshape(-1, 2)
-    check_pairs(image_pts, ground_pts, image_size)
+    raw = None
+    if camera_matrix is not None and distortion is not None and len(image_pts):
+        raw = image_pts
+        image_pts = cv2.undistortPoints(raw.reshape(-1, 1, 2), camera_matrix, distortion,
+                                        P=camera_matrix).reshape(-1, 2).astype(np.float64)
+    check_pairs(image_pts, ground_pts, image_size, raw)
     a = ground_to_bev_matrix(vehicle_px, resolution_m_per_px)
     bev = ground_pts @ a[:2, :2].T + a[:2, 2]
     if len(image_pts) == 4:
@@ -125,17 +140,21 @@ def fit_homography(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tu
     if not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-15:
         raise InputError("the points give a degenerate homography; check the pairs", "image_points")
     h = h / h[2, 2]
-    _check_horizon(h, image_pts, image_size)
+    _check_horizon(h, image_pts, image_size if raw is None else None)
     rms_px, rms_m = reprojection_rms(h, image_pts, ground_pts, vehicle_px, resolution_m_per_px)
     return Fit(h, rms_px, rms_m, inl, method)
 
 
-def _check_horizon(h: np.ndarray, image_pts: np.ndarray, image_size: tuple[int, int]) -> None:
-    """Every point, and the image's bottom row, must lie on the ground side of the horizon."""
-    w, hgt = image_size
+def _check_horizon(h: np.ndarray, image_pts: np.ndarray, image_size: tuple[int, int] | None) -> None:
+    """Every point, and the image's bottom row (when ``image_size`` is given), must lie on the
+    ground side of the horizon."""
     ones = np.ones((len(image_pts), 1))
     c = (np.concatenate([image_pts, ones], axis=1) @ h.T)[:, 2]
-    ref = (h @ np.array([(w - 1) / 2.0, hgt - 1.0, 1.0]))[2]
+    if image_size is not None:
+        w, hgt = image_size
+        ref = (h @ np.array([(w - 1) / 2.0, hgt - 1.0, 1.0]))[2]
+    else:
+        ref = float(np.median(c))
     bad = np.nonzero(np.sign(c) != np.sign(ref))[0]
     if len(bad) or abs(ref) < 1e-12:
         which = ", ".join(str(i + 1) for i in bad) or "the bottom of the image"

@@ -256,3 +256,29 @@ def test_help_has_examples(cli, capsys):
     for cmd in (["calibrate-bev"], ["perceive"], ["tune-grass"], ["bench", "perception"]):
         r = cli(*cmd, "--help")
         assert r.code == 0 and "Example" in capsys.readouterr().out, cmd
+
+
+def test_calibrate_bev_with_a_lens_model(cli, tmp_path):
+    """Raw (distorted) pixels of the 2024 ground points plus the lens model give back the shipped
+    homography for the undistorted image, and the file carries the lens model."""
+    from av4ev_cli.perception.calibration import BevCalibration, load_calibration
+
+    cal = calibration()
+    k = {"fx": 1442.19, "fy": 1440.91, "cx": 943.94, "cy": 542.58}
+    d = [-0.1, 0.02, 0.0, 0.0]
+    lens = BevCalibration.model_validate({**cal.model_dump(), "intrinsics": k, "distortion": d})
+    gnd = np.array(cal.ground_points)
+    raw, _ = lens.bev_to_image(cal.ground_to_bev(gnd))
+    pts = " ".join(f"{u:.4f},{v:.4f}" for u, v in raw)
+    out = tmp_path / "lens.yaml"
+    r = cli("calibrate-bev", "--image-size", "1920x1080", "--image-points", pts, "--ground-points", GND_PTS,
+            "--intrinsics", "1442.19,1440.91,943.94,542.58", "--distortion", "-0.1,0.02,0,0", "-o", out, "--json")
+    assert r.code == 0, r.err
+    got = load_calibration(out)
+    assert got.distortion == d and got.intrinsics is not None and got.intrinsics.fx == 1442.19
+    probe = np.array([[960.0, 900.0, 1.0], [300.0, 650.0, 1.0]]).T
+    a, b = got.H @ probe, cal.H @ probe
+    assert np.abs(a[:2] / a[2] - b[:2] / b[2]).max() < 0.05
+    r = cli("calibrate-bev", "--image-size", "1920x1080", "--image-points", pts, "--ground-points", GND_PTS,
+            "--intrinsics", "1442.19,1440.91,943.94,542.58")
+    assert "together" in _one_line_exit_2(r)

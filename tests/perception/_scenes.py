@@ -65,3 +65,14 @@ def write_mcap(path, images, topic="/camera/image", fmt="png") -> None:
         data = cv2.imencode(".png" if fmt == "png" else ".jpg", img)[1].tobytes()
         ch.log(CompressedImage(data=data, format=fmt, frame_id="oakd"), log_time=1_000_000 * (i + 1))
     writer.close()
+
+
+def distort_frame(img: np.ndarray, k: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """What a lens with ``dist`` would have recorded of the ideal (undistorted) frame ``img``."""
+    import cv2
+
+    h, w = img.shape[:2]
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    raw = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
+    und = cv2.undistortPoints(raw, k, dist, P=k).reshape(h, w, 2).astype(np.float32)
+    return cv2.remap(img, und[..., 0], und[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)

@@ -171,3 +171,28 @@ def test_json_of_a_scan():
     assert len(j["angles_rad"]) == len(j["ranges_m"]) == len(j["status"]) == 361
     assert j["ranges_m"][0] is None and j["status"][0] == "unseen"
     assert j["status"][180] == "hit" and abs(j["ranges_m"][180] - 1.44) < 0.05  # grass from the first seen cell
+
+
+def test_lens_model_gives_the_same_scan_from_the_raw_frame(shared_data_module):
+    """A frame through a distorting lens, scanned with the lens model, matches the ideal frame."""
+    from _scenes import distort_frame
+
+    from av4ev_cli.perception.calibration import BevCalibration
+
+    grass, asphalt = textures(shared_data_module)
+    cal = calibration().scaled(960, 540)
+    ideal, _ = render(cal, 960, 540, grass, asphalt, Scene(seed=13, curvature_1pm=0.02), supersample=2)
+    k = np.array([[721.1, 0, 471.7], [0, 720.5, 271.0], [0, 0, 1.0]])
+    d = np.array([-0.12, 0.03, 0.0, 0.0])
+    raw = distort_frame(ideal, k, d)
+    lens = BevCalibration.model_validate({**cal.model_dump(), "distortion": d.tolist(),
+                                          "intrinsics": {"fx": 721.1, "fy": 720.5, "cx": 471.7, "cy": 271.0}})
+    a = Perception(cal, 960, 540)(ideal)
+    b = Perception(lens, 960, 540)(raw)
+    wrong = Perception(cal, 960, 540)(raw)
+    both = (a.status == HIT) & (b.status == HIT)
+    assert both.sum() > 100
+    err = np.abs(a.ranges_m[both] - b.ranges_m[both]) / RES
+    assert np.median(err) < 1.0 and np.percentile(err, 95) < 4.0
+    w_both = (a.status == HIT) & (wrong.status == HIT)
+    assert np.median(np.abs(a.ranges_m[w_both] - wrong.ranges_m[w_both]) / RES) > 2 * np.median(err)
