@@ -201,8 +201,14 @@ def board_points(bgr: np.ndarray, cols: int, rows: int, square_m: float, origin_
     import cv2
 
     gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr
-    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    ok, corners = cv2.findChessboardCornersSB(gray, (cols, rows), flags=flags)
+    # A quick search first, refined with cornerSubPix; the exhaustive, accurate one if it fails.
+    ok, corners = cv2.findChessboardCornersSB(gray, (cols, rows), flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if ok and corners is not None:
+        crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.01)
+        corners = cv2.cornerSubPix(gray, corners.astype(np.float32), (5, 5), (-1, -1), crit)
+    else:
+        flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+        ok, corners = cv2.findChessboardCornersSB(gray, (cols, rows), flags=flags)
     if not ok or corners is None:
         raise InputError(f"no {cols}x{rows} checkerboard (inner corners) found in the image; check the size, "
                          "the light and that the whole board is in view", "image")

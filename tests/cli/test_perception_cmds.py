@@ -92,7 +92,7 @@ def test_calibrate_bev_image_size_contradicts_the_image(cli, tmp_path):
 
 def test_calibrate_bev_checkerboard(cli, shared_data, tmp_path):
     grass, asphalt = textures(shared_data)
-    f, _ = render(calibration(), 1920, 1080, grass, asphalt, Scene(seed=5, board=(7, 5, 0.15, 2.6, 0.45, 0.0)),
+    f, _ = render(calibration(), 1280, 720, grass, asphalt, Scene(seed=5, board=(7, 5, 0.15, 2.6, 0.45, 0.0)),
                   supersample=1)
     img = _png(tmp_path / "board.png", f)
     r = cli("calibrate-bev", img, "--checkerboard", "7x5", "--square", "0.15", "--board-origin", "2.6,0.45,0",

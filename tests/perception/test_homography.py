@@ -98,15 +98,16 @@ def test_any_good_four_points_reproduce_the_ground(pts):
 
 @pytest.mark.parametrize("yaw", [0.0, 12.0])
 def test_checkerboard_on_the_ground(shared_data, yaw):
-    cal = calibration()
+    cal = calibration().scaled(1280, 720)
     grass, asphalt = textures(shared_data)
     board = (7, 5, 0.15, 2.6, 0.45, yaw)
-    frame, _ = render(cal, 1920, 1080, grass, asphalt, Scene(seed=3, board=board), supersample=2)
+    frame, _ = render(cal, 1280, 720, grass, asphalt, Scene(seed=3, board=board), supersample=2)
     img, gnd = board_points(frame, 7, 5, 0.15, 2.6, 0.45, yaw)
     assert len(img) == 35
     # Detected corners sit where the true camera puts those ground points.
-    assert np.abs(img - _img_of(gnd)).max() < 2.0
-    f = _fit(img, gnd)
+    true_img = cal.bev_to_image(cal.ground_to_bev(gnd))[0]
+    assert np.abs(img - true_img).max() < 2.0  # far corners of a turned board are a few px tall
+    f = fit_homography(img, gnd, (1280, 720), *BEV)
     assert f.rms_px < 0.5 and f.rms_m < 0.005
     # Near the board the fitted BEV agrees with the true one within a pixel.
     near = cal.bev_to_image(cal.ground_to_bev(np.array([[3.0, 0.0], [3.5, -0.5]])))[0]
