@@ -37,7 +37,9 @@ def tune_grass(
     white_balance: float = typer.Option(None, "--white-balance", metavar="K",
                                         help="Locked white balance of the frames, kelvin."),
     topic: str = typer.Option(None, "--topic", help="MCAP topic to read (default: every CompressedImage channel)."),
-    max_frames: int = typer.Option(200, "--max-frames", metavar="N", help="Use at most N frames."),
+    max_frames: int = typer.Option(40, "--max-frames", metavar="N",
+                                   help="Use at most N frames (they are held in memory)."),
+    every: int = typer.Option(1, "--every", metavar="N", help="Use every N-th frame (thin out a long log)."),
     output: Path = typer.Option(None, "-o", "--output", dir_okay=False,
                                 help="Calibration to write tau into: updated in place if it exists (other keys "
                                      "kept), else a copy of --calibration with the new values."),
@@ -71,6 +73,8 @@ def tune_grass(
         raise InputError(f"must be a finite number, got {tau}", "--tau")
     if max_frames < 1:
         raise InputError(f"must be at least 1, got {max_frames}", "--max-frames")
+    if every < 1:
+        raise InputError(f"must be at least 1, got {every}", "--every")
     for v, f in ((blur_px, "--blur-px"), (open_px, "--open-px"), (close_px, "--close-px")):
         _odd(v, f)
     for v2, f2 in ((exposure_us, "--exposure-us"), (iso, "--iso"), (white_balance, "--white-balance")):
@@ -91,7 +95,9 @@ def tune_grass(
     check_out(sheet, "--sheet", force)
 
     frames, names = [], []
-    for fr in read_frames(images, topic):
+    for i, fr in enumerate(read_frames(images, topic)):
+        if i % every:
+            continue
         frames.append(fr.image)
         names.append(fr.name)
         if len(frames) >= max_frames:

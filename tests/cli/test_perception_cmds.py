@@ -282,3 +282,14 @@ def test_calibrate_bev_with_a_lens_model(cli, tmp_path):
     r = cli("calibrate-bev", "--image-size", "1920x1080", "--image-points", pts, "--ground-points", GND_PTS,
             "--intrinsics", "1442.19,1440.91,943.94,542.58")
     assert "together" in _one_line_exit_2(r)
+
+
+def test_tune_grass_thins_a_log(cli, shared_data, tmp_path):
+    frames = [frame(shared_data, n)[0] for n in ("everything", "hard-shadows", "motion-noise", "dim-blue-cast")]
+    log = tmp_path / "drive.mcap"
+    write_mcap(log, frames, fmt="png")
+    r = cli("tune-grass", log, "--every", "2", "--json")
+    assert r.code == 0 and r.json()["frames"] == 2
+    r = cli("tune-grass", log, "--max-frames", "3", "--json")
+    assert r.code == 0 and r.json()["frames"] == 3
+    assert "--every" in _one_line_exit_2(cli("tune-grass", log, "--every", "0"))
