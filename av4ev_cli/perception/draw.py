@@ -37,7 +37,9 @@ def _fit_height(img: np.ndarray, height: int) -> np.ndarray:
 def _label(img: np.ndarray, text: str, org: tuple[int, int] = (8, 22), scale: float = 0.6) -> None:
     import cv2
 
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    x, y = org
+    cv2.rectangle(img, (x - 3, y - th - 3), (x + tw + 3, y + base + 1), (0, 0, 0), -1)
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, WHITE, 1, cv2.LINE_AA)
 
 
@@ -135,7 +137,8 @@ def preview(cal: BevCalibration, image: np.ndarray | None, image_pts: np.ndarray
     if image_pts is not None and ground_pts is not None:
         for (u, v), g in zip(image_pts, cal.ground_to_bev(ground_pts), strict=True):
             cv2.circle(img, (int(round(u)), int(round(v))), max(4, w // 200), RED, 2, cv2.LINE_AA)
-            cv2.circle(bev, (int(round(g[0])), int(round(g[1]))), 4, RED, 2, cv2.LINE_AA)
+            cv2.circle(bev, (int(round(g[0])), int(round(g[1]))), 4 if len(image_pts) <= 8 else 1, RED,
+                       2 if len(image_pts) <= 8 else -1, cv2.LINE_AA)
     img = _fit_height(img, bh)
     _label(img, "camera + ground grid (1 m)")
     _label(bev, f"BEV {bw}x{bh} px, {res:g} m/px")
