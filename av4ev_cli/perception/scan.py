@@ -55,8 +55,10 @@ class ScanResult:
 class RayCaster:
     """Precomputed rays over a flat mask.
 
-    ``seen(k_samples, n_rays)``: for each sample, is it in the seen area; ``flat_index``: the
-    mask's flat index of each sample (any value where not seen).
+    ``seen`` (n_rays, n_samples): is each sample in the seen area; ``flat_index`` (same shape):
+    the mask's flat index of each sample (any value where not seen); ``sample_xy`` (n_rays,
+    n_samples, 2): its exact position in the mask's image, for the sub-sample refinement.
+    Built once (a loop over rays here is fine); a call has no loop.
     """
 
     def __init__(self, sample_r_m: np.ndarray, seen: np.ndarray, flat_index: np.ndarray, max_range_m: float,
@@ -103,8 +105,9 @@ class RayCaster:
                  levels: tuple[float, float] | None = None) -> ScanResult:
         """Scan a flat mask (nonzero = grass) laid out as the precomputed indices expect.
 
-        With ``value`` (the blurred feature image the mask came from) and ``tau``, each hit is moved
-        to where the feature, interpolated along the ray, crosses ``tau`` next to the mask's edge.
+        With ``value`` (the blurred feature image the mask came from), each hit is moved to where
+        the feature, interpolated along the ray, crosses half way between the track and grass
+        ``levels`` (measured on the samples when not given; ``tau`` when they are too close).
         """
         status = self.base_status.copy()
         ranges = self.base_range.copy()
