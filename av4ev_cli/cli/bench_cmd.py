@@ -14,17 +14,21 @@ from av4ev_cli.errors import InputError
 app = typer.Typer(help="Time a pipeline on this machine.", no_args_is_help=True)
 
 
-def time_pipeline(pipe, frames: list, n: int) -> tuple[float, dict[str, float], float]:  # noqa: ANN001
-    """(frames/s of the scan pipeline, mean stage ms, frames/s with the BEV image warped too)."""
+def time_pipeline(pipe, frames: list, n: int) -> tuple[float, dict[str, float], float, float]:  # noqa: ANN001
+    """(frames/s of the scan pipeline, median stage ms, frames/s with the BEV image warped too,
+    frames/s from the median frame time, which other processes on the machine disturb less)."""
     import time
 
     import numpy as np
 
     for i in range(min(20, n)):
         pipe(frames[i % len(frames)])
+    per = np.empty(n)
     t0 = time.perf_counter()
     for i in range(n):
+        t1 = time.perf_counter()
         pipe(frames[i % len(frames)])
+        per[i] = time.perf_counter() - t1
     fps = n / (time.perf_counter() - t0)
     stages: dict[str, list[float]] = {}
     t0 = time.perf_counter()
@@ -33,7 +37,7 @@ def time_pipeline(pipe, frames: list, n: int) -> tuple[float, dict[str, float], 
         for k, v in res.stage_ms.items():
             stages.setdefault(k, []).append(v)
     fps_bev = n / (time.perf_counter() - t0)
-    return fps, {k: float(np.median(v)) for k, v in stages.items()}, fps_bev
+    return fps, {k: float(np.median(v)) for k, v in stages.items()}, fps_bev, float(1.0 / np.median(per))
 
 
 @app.command("perception")
@@ -77,16 +81,17 @@ def bench_perception(
             imgs = [render(cal, w, h, grass, asphalt, s, supersample=1)[0] for s in scenes]
             pipe = Perception(cal, w, h)
         with env.status(f"timing {frames} frames at {w}x{h}..."):
-            fps, stage_ms, fps_bev = time_pipeline(pipe, imgs, frames)
+            fps, stage_ms, fps_bev, fps_median = time_pipeline(pipe, imgs, frames)
     finally:
         cv2.setNumThreads(old)
-    out = {"fps": round(fps, 1), "fps_with_bev_image": round(fps_bev, 1), "size": [w, h], "frames": frames,
+    out = {"fps": round(fps, 1), "fps_median_frame": round(fps_median, 1), "fps_with_bev_image": round(fps_bev, 1), "size": [w, h], "frames": frames,
            "threads": threads, "stage_ms": {k: round(v, 4) for k, v in stage_ms.items()},
            "rows": [pipe.row0, pipe.row1], "samples": pipe.caster.n_samples}
     if json_out:
         env.print_json(out)
         return
     env.info(f"{w}x{h}, {frames} frames, {threads} thread(s): {fps:.0f} frames/s "
-             f"({1e3 / fps:.3f} ms a frame); {fps_bev:.0f} frames/s with the BEV image warped too")
+             f"({1e3 / fps:.3f} ms a frame; {fps_median:.0f} frames/s from the median frame time); "
+             f"{fps_bev:.0f} frames/s with the BEV image warped too")
     env.info("median per stage: " + ", ".join(f"{k} {v:.3f} ms" for k, v in stage_ms.items()))
     env.info(f"rows {pipe.row0}-{pipe.row1} of {h} used; {pipe.caster.n_samples} ray samples a frame")

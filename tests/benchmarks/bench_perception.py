@@ -4,7 +4,8 @@ Run: /work/venv/bin/python tests/benchmarks/bench_perception.py [--frames N] [--
 Renders hard scenes (kerbs, lines, brown grass, shadows, blur, noise) from the real track textures
 (../shared/data/textures; procedural ones if absent) through the shipped calibration, and prints,
 for 640x360 and 1280x720, the best of R runs: frames/s of the scan pipeline (what the driving loop
-runs), frames/s with the full 500x700 BEV image warped as well, and the median ms of each stage.
+runs) over the whole run and from the median frame time (less disturbed by other processes),
+frames/s with the full 500x700 BEV image warped as well, and the median ms of each stage.
 Target: >= 500 frames/s at 640x360 on one core. Not collected by pytest.
 """
 
@@ -35,20 +36,25 @@ def scenes() -> list[Scene]:
 
 
 def bench(pipe: Perception, frames: list[np.ndarray], n: int) -> tuple[float, float, dict[str, float]]:
+    ms: dict[str, float] = {}
+    stages: dict[str, list[float]] = {}
     for i in range(50):
         pipe(frames[i % len(frames)])
+    per = np.empty(n)
     t0 = time.perf_counter()
     for i in range(n):
+        t1 = time.perf_counter()
         pipe(frames[i % len(frames)])
+        per[i] = time.perf_counter() - t1
     fps = n / (time.perf_counter() - t0)
-    stages: dict[str, list[float]] = {}
+    ms["median_frame"] = float(np.median(per) * 1e3)
     t0 = time.perf_counter()
     for i in range(n):
         res, _ = pipe.run(frames[i % len(frames)], with_bev=True)
         for k, v in res.stage_ms.items():
             stages.setdefault(k, []).append(v)
     fps_bev = n / (time.perf_counter() - t0)
-    ms = {k: float(np.median(v)) for k, v in stages.items()}
+    ms.update({k: float(np.median(v)) for k, v in stages.items()})
     return fps, fps_bev, ms
 
 
@@ -73,8 +79,10 @@ def main() -> int:
         pipe = Perception(cal, w, h)
         best = max((bench(pipe, frames, a.frames) for _ in range(a.repeat)), key=lambda r: r[0])
         fps, fps_bev, ms = best
+        med = ms.pop("median_frame")
         stages = "  ".join(f"{k} {v:.3f}" for k, v in ms.items())
-        print(f"{w}x{h}: {fps:7.0f} frames/s ({1e3 / fps:.3f} ms)   with the BEV image: {fps_bev:6.0f} frames/s   "
+        print(f"{w}x{h}: {fps:7.0f} frames/s ({1e3 / fps:.3f} ms; median frame {med:.3f} ms = {1e3 / med:.0f}/s)   "
+              f"with the BEV image: {fps_bev:6.0f} frames/s   "
               f"stage ms: {stages}   rows {pipe.row0}-{pipe.row1}, {pipe.caster.n_samples} ray samples")
     return 0
 
