@@ -114,9 +114,10 @@ def preview(cal: BevCalibration, image: np.ndarray | None, image_pts: np.ndarray
 
     w, h = cal.image_size
     img = image.copy() if image is not None else np.full((h, w, 3), 40, np.uint8)
-    pipe = Perception(cal, w, h)
-    bev = pipe.bev(pipe.crop(img), cv2.INTER_LINEAR, border=0)
     bw, bh = cal.bev_size
+    whole = cal.model_copy(update={"max_range_m": float(np.hypot(bw, bh) * cal.resolution_m_per_px)})
+    pipe = Perception(whole, w, h)  # the whole BEV, not only the scan's range
+    bev = pipe.bev(pipe.crop(img), cv2.INTER_LINEAR, border=0)
     res = cal.resolution_m_per_px
     u0, v0 = cal.vehicle_px
     max_x = v0 * res

@@ -87,9 +87,13 @@ class Perception:
         self.caster = RayCaster(r, sseen.reshape(len(angles), n_s), flat, cal.max_range_m, angles, sxy)
         self.refine = True
 
-        # cv2.remap maps of the BEV into the cropped rows (unseen cells read the border value).
-        mx = np.where(seen, ix, -10.0).astype(np.float32)
-        my = np.where(seen, iy - self.row0, -10.0).astype(np.float32)
+        # cv2.remap maps of the BEV into the cropped rows (unseen cells read the border value),
+        # for the BEV window that holds every cell seen within the range; the rest is unseen.
+        vs, us = np.nonzero(need)
+        self._win = (slice(int(vs.min()), int(vs.max()) + 1), slice(int(us.min()), int(us.max()) + 1))
+        seen_w = need[self._win]
+        mx = np.where(seen_w, ix[self._win], -10.0).astype(np.float32)
+        my = np.where(seen_w, iy[self._win] - self.row0, -10.0).astype(np.float32)
         self._map1, self._map2 = cv2.convertMaps(mx, my, cv2.CV_16SC2)
         self._mapf = (mx, my)
 
@@ -124,15 +128,21 @@ class Perception:
         return self.scan_mask(self.grass.clean(self.grass.threshold(value)), value)
 
     def bev(self, crop_img: np.ndarray, interpolation: int | None = None, border: int = UNSEEN_VALUE) -> np.ndarray:
-        """BEV image of the cropped rows (a mask or a colour crop); unseen cells are ``border``."""
+        """BEV image of the cropped rows (a mask or a colour crop); cells not seen within the
+        maximum range are ``border``."""
         import cv2
 
         interp = cv2.INTER_NEAREST if interpolation is None else interpolation
+        bw, bh = self.cal.bev_size
+        out = np.full((bh, bw) + crop_img.shape[2:], border, dtype=crop_img.dtype)
         if interp == cv2.INTER_NEAREST:
-            return cv2.remap(crop_img, self._map1, self._map2, interp, borderMode=cv2.BORDER_CONSTANT,
-                             borderValue=border)
-        return cv2.remap(crop_img, self._mapf[0], self._mapf[1], interp, borderMode=cv2.BORDER_CONSTANT,
-                         borderValue=border)
+            win = cv2.remap(crop_img, self._map1, self._map2, interp, borderMode=cv2.BORDER_CONSTANT,
+                            borderValue=border)
+        else:
+            win = cv2.remap(crop_img, self._mapf[0], self._mapf[1], interp, borderMode=cv2.BORDER_CONSTANT,
+                            borderValue=border)
+        out[self._win] = win.reshape(out[self._win].shape)
+        return out
 
     def run(self, frame: np.ndarray, with_bev: bool = False) -> tuple[FrameResult, np.ndarray | None]:
         """One frame with stage times in ms (``feature`` includes the blur); optionally the BEV mask."""
