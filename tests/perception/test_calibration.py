@@ -26,6 +26,7 @@ def test_shipped_file_is_the_2024_calibration():
     cal = calibration()
     assert cal.image_size == (1920, 1080) and cal.bev_size == (500, 700)
     assert cal.resolution_m_per_px == 0.04 and cal.vehicle_px == (250.0, 699.0)
+    assert cal.image_points is not None and cal.ground_points is not None
     assert np.allclose(cal.image_points, PAIRS_IMG) and np.allclose(cal.ground_points, PAIRS_GND)
     # The homography takes every 2024 image point to its ground point (through the BEV convention).
     g = cal.bev_to_ground(_apply(cal.H, PAIRS_IMG))
@@ -41,9 +42,10 @@ def test_nearest_seen_ground_and_horizon():
     cal = calibration()
     bottom = cal.bev_to_ground(_apply(cal.H, np.array([[959.5, 1079.0]])))[0]
     assert 1.3 < bottom[0] < 1.5  # "about 1.4 m ahead"
-    assert 400 < cal.horizon_v() < 460
+    hv = cal.horizon_v()
+    assert hv is not None and 400 < hv < 460
     pipe = Perception(cal, 1920, 1080)
-    assert pipe.row0 > cal.horizon_v()  # the sky is never processed
+    assert pipe.row0 > hv  # the sky is never processed
 
 
 def test_bev_to_image_inverts_the_homography():
@@ -109,6 +111,7 @@ def test_lens_model_is_applied_when_given():
 
     # Undistorting the raw pixels gives back the pixels the homography was fitted in.
     kk = lens.camera_matrix()
+    assert kk is not None
     back = cv2.undistortPoints(raw.reshape(-1, 1, 2), kk, np.array([-0.1, 0.02, 0, 0]), P=kk).reshape(-1, 2)
     assert np.abs(back - undist).max() < 0.05
     assert np.abs(raw - undist).max() > 1.0  # and the model did move them
