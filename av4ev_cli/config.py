@@ -24,7 +24,7 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.files import atomic_write_text
+from av4ev_cli.files import atomic_write_text, read_input_text
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -62,28 +62,7 @@ _FastLoader.add_constructor("tag:yaml.org,2002:map", _mapping_without_duplicates
 
 def _check_file(path: Path) -> str:
     """The text of a YAML file, or InputError (missing, folder, huge, binary, not UTF-8)."""
-    where = str(path)
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise InputError("file not found", where) from None
-    except OSError as exc:
-        raise InputError(f"cannot read file: {exc.strerror}", where) from None
-    if path.is_dir():
-        raise InputError("is a folder, expected a YAML file", where)
-    if size > MAX_FILE_BYTES:
-        raise InputError(f"file is {size} bytes, larger than the {MAX_FILE_BYTES} allowed", where)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read file: {exc.strerror}", where) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"not UTF-8 text (byte {exc.start}), expected a YAML file", where) from None
-    if "\x00" in text:
-        raise InputError("binary data (NUL byte), expected a YAML file", where)
-    return text
+    return read_input_text(path, "a YAML file", MAX_FILE_BYTES)
 
 
 def _yaml_error(exc: Exception, where: str) -> InputError:

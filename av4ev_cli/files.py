@@ -15,12 +15,15 @@ Rules (docs/cli.md, "Files the tool writes"):
   and saying that the old one was kept; no temporary file is left behind.
 * :func:`write_together` writes several files so that either all are replaced or none is
   (a recording's track, ``.fixes.csv`` and journal).
+* :func:`read_input_bytes` / :func:`read_input_text` open an input or fail with one line
+  (missing, a folder, unreadable, too large, binary, not UTF-8).
 
 Nothing here knows about the terminal or command-line flags.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
@@ -95,10 +98,8 @@ def probe_folder(folder: Path, where: str) -> None:
     except OSError as exc:
         raise InputError(f"cannot write in folder {folder}: {exc.strerror or exc}", where) from None
     os.close(fd)
-    try:
+    with contextlib.suppress(OSError):
         os.unlink(tmp)
-    except OSError:
-        pass
 
 
 def check_output(
@@ -174,10 +175,8 @@ def _write_temp(target: Path, content: Content) -> str:
 
 
 def _unlink(name: str) -> None:
-    try:
+    with contextlib.suppress(OSError):
         os.unlink(name)
-    except OSError:
-        pass
 
 
 def atomic_write_bytes(path: Path | str, content: Content) -> None:
@@ -230,3 +229,64 @@ def fsync_dir(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+# --- inputs -------------------------------------------------------------------
+DEFAULT_MAX_INPUT_BYTES = 256 * 1024 * 1024
+
+
+def read_input_bytes(path: Path | str, what: str = "file", max_bytes: int = DEFAULT_MAX_INPUT_BYTES) -> bytes:
+    """The bytes of an input file, or an InputError of one line naming the file.
+
+    ``what`` says what was expected (``"a YAML file"``, ``"an NMEA log"``). Refused: a missing
+    file, a folder, an unreadable file (permission, I/O error such as ``/proc/self/mem``) and a
+    file larger than ``max_bytes`` (read in chunks, so pipes and ``/proc`` files whose size is
+    reported as 0 are capped too).
+    """
+    path = Path(path)
+    where = str(path)
+    if path.is_dir():
+        raise InputError(f"is a folder, expected {what}", where)
+    try:
+        with open(path, "rb") as fh:
+            chunks: list[bytes] = []
+            total = 0
+            while True:
+                chunk = fh.read(min(1 << 20, max_bytes + 1 - total))
+                if not chunk:
+                    break
+                chunks.append(chunk)
+                total += len(chunk)
+                if total > max_bytes:
+                    raise InputError(f"file is larger than the {max_bytes} bytes allowed for {what}", where)
+    except FileNotFoundError:
+        raise InputError("file not found", where) from None
+    except IsADirectoryError:
+        raise InputError(f"is a folder, expected {what}", where) from None
+    except OSError as exc:
+        raise InputError(f"cannot read file: {exc.strerror or exc}", where) from None
+    return b"".join(chunks)
+
+
+def read_input_text(
+    path: Path | str,
+    what: str = "a text file",
+    max_bytes: int = DEFAULT_MAX_INPUT_BYTES,
+    *,
+    encoding: str = "utf-8",
+    allow_nul: bool = False,
+) -> str:
+    """The text of an input file (UTF-8, a leading BOM dropped), or a one-line InputError.
+
+    Besides :func:`read_input_bytes`'s refusals: bytes that are not UTF-8, and NUL bytes
+    (binary data) unless ``allow_nul``.
+    """
+    raw = read_input_bytes(path, what, max_bytes)
+    where = str(path)
+    if not allow_nul and b"\x00" in raw:
+        raise InputError(f"binary data (NUL byte), expected {what}", where)
+    try:
+        text = raw.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte {exc.start}), expected {what}", where) from None
+    return text[1:] if text.startswith("\ufeff") else text

@@ -87,10 +87,7 @@ def open_track(ref: str | Path, search: SearchPath):
 
     text = str(ref)
     if text.lower().endswith((".csv", ".txt")):
-        p = Path(text).expanduser()
-        if not p.is_file():
-            raise InputError("file not found", text)
-        return import_tum_csv(p)
+        return import_tum_csv(Path(text).expanduser())
     return load_track(search.resolve(ref, "track"))
 
 

@@ -23,6 +23,7 @@ from scipy.interpolate import CubicSpline
 from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
+from av4ev_cli.files import read_input_text
 from av4ev_cli.geo import Origin, geodetic_to_local
 from av4ev_cli.polyline import (
     distance_to_polyline,
@@ -50,24 +51,7 @@ STATUS_NAMES = ("solution status", "status", "fix", "solution")
 
 # --- CSV reading -------------------------------------------------------------
 def _read_text(path: Path) -> str:
-    where = str(path)
-    try:
-        size = path.stat().st_size
-        if path.is_dir():
-            raise InputError("is a folder, expected a CSV file", where)
-        if size > MAX_CSV_BYTES:
-            raise InputError(f"file is {size} bytes, larger than the {MAX_CSV_BYTES} allowed", where)
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError("file not found", where) from None
-    except OSError as exc:
-        raise InputError(f"cannot read file: {exc.strerror}", where) from None
-    if b"\x00" in raw:
-        raise InputError("binary data (NUL byte), expected a CSV text file", where)
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"not UTF-8 text (byte {exc.start}), expected a CSV file", where) from None
+    return read_input_text(path, "a CSV text file", MAX_CSV_BYTES)
 
 
 def _to_float(cell: str, where: str, column: str) -> float:
