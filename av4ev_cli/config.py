@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -58,6 +59,12 @@ def _mapping_without_duplicates(loader: Any, node: Any) -> dict:
 
 
 _FastLoader.add_constructor("tag:yaml.org,2002:map", _mapping_without_duplicates)
+# YAML 1.2 floats: PyYAML's 1.1 rule needs a dot, so ``1e-05`` (Python's own repr) was a string.
+_FastLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
 
 
 def _check_file(path: Path) -> str:
@@ -72,23 +79,53 @@ def _yaml_error(exc: Exception, where: str) -> InputError:
     return InputError(f"invalid YAML: {line}{problem}", where)
 
 
-def _parse(path: Path, load: Any, errors: tuple[type[Exception], ...]) -> Any:
-    where = str(path)
-    text = _check_file(path)
+def _refuse_aliases(text: str, where: str) -> None:
+    """InputError if the document uses anchors/aliases (``&a`` / ``*a``).
+
+    No av4ev file needs them, and nested aliases expand exponentially (a "billion laughs"
+    document of a few hundred bytes would take minutes to validate). Only documents that
+    contain ``&`` or ``*`` at all are scanned, so ordinary files pay nothing.
+    """
+    if "&" not in text and "*" not in text:
+        return
+    for event in pyyaml.parse(text, Loader=_FastLoader):
+        if isinstance(event, pyyaml.AliasEvent) or getattr(event, "anchor", None):
+            line = f"line {event.start_mark.line + 1}: " if event.start_mark is not None else ""
+            raise InputError(f"invalid YAML: {line}anchors and aliases (&name, *name) "
+                             "are not allowed in av4ev files", where)
+
+
+def _parse_text(text: str, where: str, load: Any, errors: tuple[type[Exception], ...]) -> Any:
     try:
+        _refuse_aliases(text, where)
         data = load(text)
     except errors as exc:
         raise _yaml_error(exc, where) from None
     except (RecursionError, ValueError, TypeError) as exc:
+        if isinstance(exc, InputError):
+            raise
         raise InputError(f"invalid YAML: {exc}", where) from None
     if data is None:
         raise InputError("file is empty, expected a YAML mapping", where)
     return data
 
 
+def _parse(path: Path, load: Any, errors: tuple[type[Exception], ...]) -> Any:
+    return _parse_text(_check_file(path), str(path), load, errors)
+
+
+def _fast_load(text: str) -> Any:
+    return pyyaml.load(text, Loader=_FastLoader)  # noqa: S506
+
+
 def read_yaml(path: Path) -> Any:
     """Parse a YAML file to plain dicts/lists/scalars. Raises InputError on any problem."""
-    return _parse(path, lambda text: pyyaml.load(text, Loader=_FastLoader), (pyyaml.YAMLError,))  # noqa: S506
+    return _parse(path, _fast_load, (pyyaml.YAMLError,))
+
+
+def compose_yaml(text: str, where: str) -> Any:
+    """The node tree of a YAML document (positions of keys and values), InputError if invalid."""
+    return _parse_text(text, where, lambda t: pyyaml.compose(t, Loader=_FastLoader), (pyyaml.YAMLError,))
 
 
 def read_yaml_roundtrip(path: Path) -> Any:
@@ -148,6 +185,9 @@ def format_validation_error(exc: ValidationError) -> str:
         msg = msg[0].lower() + msg[1:]
     elif kind == "value_error":
         msg = str(ctx.get("error", err.get("msg", "")))
+        sub = re.match(r"^([a-z_]+): (.*)$", msg)
+        if sub and err.get("loc"):  # a field inside the value (origin's lat): name it in the path
+            return f"{loc}.{sub.group(1)}: {sub.group(2)}"
     else:
         msg = err.get("msg", kind)
         msg = msg[0].lower() + msg[1:] if msg else kind
@@ -167,6 +207,11 @@ def validate(model: type[M], data: Any, where: str) -> M:
 def load_model(model: type[M], path: Path) -> M:
     """Read ``path`` as YAML and validate it against ``model``."""
     return validate(model, read_yaml(path), str(path))
+
+
+def validate_text(model: type[M], text: str, where: str) -> M:
+    """Parse YAML ``text`` and validate it against ``model`` (``where`` names it in errors)."""
+    return validate(model, _parse_text(text, where, _fast_load, (pyyaml.YAMLError,)), where)
 
 
 def to_plain(data: Any) -> Any:

@@ -19,11 +19,11 @@ All functions are vectorised over numpy arrays (or take scalars).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
-import pymap3d
 
 from av4ev_cli.errors import InputError
 
@@ -32,21 +32,77 @@ Projection = Literal["enu", "equirectangular"]
 PROJECTIONS: tuple[str, ...] = ("enu", "equirectangular")
 
 
+def lat_lon_error(lat_deg: np.ndarray | float, lon_deg: np.ndarray | float) -> tuple[int, str] | None:
+    """The first (index, reason) where latitude/longitude are not finite or out of range, else None.
+
+    The one latitude/longitude range check: [-90, 90] and [-180, 180] degrees.
+    """
+    lat = np.atleast_1d(np.asarray(lat_deg, dtype=float))
+    lon = np.atleast_1d(np.asarray(lon_deg, dtype=float))
+    bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0))
+    if not bad.any():
+        return None
+    i = int(np.flatnonzero(bad)[0])
+    la, lo = float(lat[i]), float(lon[i])
+    if not (math.isfinite(la) and math.isfinite(lo)):
+        return i, f"latitude/longitude must be finite numbers, got {la}, {lo}"
+    if abs(la) > 90.0:
+        return i, f"latitude must be within [-90, 90] degrees, got {la}"
+    return i, f"longitude must be within [-180, 180] degrees, got {lo}"
+
+
 @dataclass(frozen=True)
 class Origin:
-    """Reference point of a local frame: WGS84 latitude/longitude in degrees, altitude in metres."""
+    """Reference point of a local frame: WGS84 latitude/longitude in degrees, altitude in metres.
+
+    The one origin type of the project (track files, the recorder, importers). In files it is
+    written ``{lat: .., lon: .., alt: ..}`` (:meth:`from_mapping`, :meth:`as_mapping`).
+    """
 
     lat_deg: float
     lon_deg: float
     alt_m: float = 0.0
 
     def __post_init__(self) -> None:
-        if not all(math.isfinite(v) for v in (self.lat_deg, self.lon_deg, self.alt_m)):
-            raise InputError(f"origin must be finite numbers, got {self.lat_deg}, {self.lon_deg}, {self.alt_m}")
-        if not -90.0 <= self.lat_deg <= 90.0:
-            raise InputError(f"origin latitude must be within [-90, 90] degrees, got {self.lat_deg}")
-        if not -180.0 <= self.lon_deg <= 180.0:
-            raise InputError(f"origin longitude must be within [-180, 180] degrees, got {self.lon_deg}")
+        if not math.isfinite(self.alt_m):
+            raise InputError(f"origin altitude must be a finite number, got {self.alt_m}")
+        bad = lat_lon_error(self.lat_deg, self.lon_deg)
+        if bad is not None:
+            raise InputError(f"origin {bad[1]}")
+
+    @classmethod
+    def from_mapping(cls, data: Any) -> Origin:
+        """An Origin from a file's ``{lat, lon[, alt]}`` mapping (numbers only); ValueError naming the key."""
+        if isinstance(data, Origin):
+            return data
+        if not isinstance(data, Mapping):
+            raise ValueError(f"must be a mapping {{lat: .., lon: .., alt: ..}}, got {type(data).__name__}")
+        extra = sorted(set(map(str, data)) - {"lat", "lon", "alt"})
+        if extra:
+            raise ValueError(f"unknown field {extra[0]!r} (expected lat, lon, alt)")
+        vals = []
+        for key in ("lat", "lon", "alt"):
+            if key not in data:
+                if key == "alt":
+                    vals.append(0.0)
+                    continue
+                raise ValueError(f"{key}: required field is missing")
+            v = data[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{key}: must be a number, got {v!r}")
+            vals.append(float(v))
+        bad = lat_lon_error(vals[0], vals[1])
+        if bad is not None:
+            key = "lat" if bad[1].startswith("latitude must") else "lon"
+            raise ValueError(f"{key}: {bad[1].split(' ', 1)[1]}")
+        try:
+            return cls(vals[0], vals[1], vals[2])
+        except InputError as exc:
+            raise ValueError(exc.detail.removeprefix("origin ")) from None
+
+    def as_mapping(self) -> dict[str, float]:
+        """``{lat, lon, alt}`` as in the files and JSON summaries."""
+        return {"lat": self.lat_deg, "lon": self.lon_deg, "alt": self.alt_m}
 
 
 def parse_origin(text: str, where: str = "--origin") -> Origin:
@@ -98,6 +154,8 @@ def geodetic_to_local(
     lon = np.asarray(lon_deg, dtype=float)
     alt = np.asarray(alt_m, dtype=float)
     if projection == "enu":
+        import pymap3d
+
         e, n, u = pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
         return np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)
     lat0 = math.radians(origin.lat_deg)
@@ -121,6 +179,8 @@ def local_to_geodetic(
     y = np.asarray(y_m, dtype=float)
     z = np.asarray(z_m, dtype=float)
     if projection == "enu":
+        import pymap3d
+
         lat, lon, alt = pymap3d.enu2geodetic(x, y, z, origin.lat_deg, origin.lon_deg, origin.alt_m)
         return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
     lat0 = math.radians(origin.lat_deg)

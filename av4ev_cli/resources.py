@@ -9,6 +9,7 @@ environment decide where to look; this module never touches the terminal.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -26,6 +27,16 @@ def shipped_dir(kind: Kind) -> Path:
     if inside.is_dir():
         return inside
     return pkg.parent / kind  # source checkout / editable install
+
+
+def is_shipped_file(path: Path) -> bool:
+    """True for a file of the shipped set (inside the installed package, or the source checkout's
+    ``tracks/`` and ``calibrations/`` that the wheel ships). Such files are never written."""
+    from av4ev_cli.files import is_shipped
+
+    real = Path(os.path.realpath(path))
+    return is_shipped(path) or any(real.parent == Path(os.path.realpath(shipped_dir(k)))
+                                   for k in ("tracks", "calibrations"))
 
 
 @dataclass(frozen=True)

@@ -5,67 +5,34 @@ the first centre-line point is the start/finish line. ``w_right_m``/``w_left_m``
 are the distances from the centre line to the right/left edge, measured along
 the centre line's normal (left normal = tangent rotated +90 degrees).
 
-The YAML file format is documented in ``docs/files.md``; :func:`load_track`
-validates it and :func:`save_track` writes it atomically.
+The YAML file format is documented in ``docs/files.md``. Modules: :mod:`.track_schema`
+(the file's schema), this one (the model, :func:`load_track`), :mod:`.track_io` (the one
+writer: :func:`save_track`, and the ``raceline:`` block update).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from pydantic import Field
 
-from av4ev_cli.config import load_model, read_yaml, update_yaml
+from av4ev_cli.config import load_model
 from av4ev_cli.errors import InputError
-from av4ev_cli.files import atomic_write_text
 from av4ev_cli.geo import Origin
 from av4ev_cli.polyline import left_normals, segment_lengths, unit_tangents
-from av4ev_cli.schema import Finite, Positive, Strict
+from av4ev_cli.track_schema import TrackFile
+
+if TYPE_CHECKING:
+    from av4ev_cli.track_io import save_track, track_to_yaml, write_raceline
+
+__all__ = ["Track", "TrackFile", "check_polyline", "load_track", "repeated_points", "save_track",
+           "track_from_file", "track_to_yaml", "write_raceline"]
 
 DUPLICATE_TOL_M = 1e-6  # consecutive points closer than this are duplicates
 REPEAT_TOL_M = 2e-4  # files keep 0.1 mm: points closer than this may be written as one (importers drop them)
-FILE_HEADER = "# AV4EV track file, see docs/files.md. Local metres: x east, y north.\n"
-
-
-
-
-class OriginModel(Strict):
-    lat: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-90, le=90)]
-    lon: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-180, le=180)]
-    alt: Finite = 0.0
-
-
-class CenterPoint(Strict):
-    x: Finite
-    y: Finite
-    w_right: Positive
-    w_left: Positive
-
-
-class RacePoint(Strict):
-    x: Finite
-    y: Finite
-    v: Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
-
-
-class TrackFile(Strict):
-    """Schema of a track YAML file."""
-
-    name: Annotated[str, Field(min_length=1, strict=True)]
-    closed: Annotated[bool, Field(strict=True)]
-    source: Annotated[str, Field(strict=True)] = ""
-    license: Annotated[str, Field(strict=True)] | None = None
-    origin: OriginModel | None = None
-    projection: Literal["enu", "equirectangular"] = "enu"
-    centerline: list[CenterPoint]
-    left: list[tuple[Finite, Finite]] | None = None
-    right: list[tuple[Finite, Finite]] | None = None
-    raceline: list[RacePoint] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,7 +140,7 @@ class Track:
     def with_start_near(self, x_m: float, y_m: float) -> Track:
         """Closed track rotated so the centre-line point nearest (x, y) comes first."""
         if not self.closed:
-            raise InputError("--start needs a closed track; an open track starts at its first point")
+            raise InputError("needs a closed track; an open track starts at its first point", "start_xy")
         i = int(np.argmin(np.hypot(self.xy_m[:, 0] - x_m, self.xy_m[:, 1] - y_m)))
         return replace(
             self,
@@ -235,9 +202,7 @@ def track_from_file(model: TrackFile, path: Path | None = None) -> Track:
     c = np.array([[p.x, p.y, p.w_right, p.w_left] for p in model.centerline], dtype=float).reshape(-1, 4)
     keep = _drop_closing_repeat(c[:, :2], model.closed)
     c = c[keep]
-    origin = None
-    if model.origin is not None:
-        origin = Origin(model.origin.lat, model.origin.lon, model.origin.alt)
+    origin = model.origin
 
     def poly(points: list[tuple[float, float]] | None, what: str) -> np.ndarray | None:
         if points is None:
@@ -275,88 +240,10 @@ def load_track(path: Path) -> Track:
     return track_from_file(load_model(TrackFile, path), path)
 
 
-def _num(v: float) -> str:
-    r = round(float(v), 4)
-    return repr(0.0 if r == 0 else r)
+def __getattr__(name: str) -> Any:
+    """The writer lives in :mod:`av4ev_cli.track_io`; these names stay importable from here."""
+    if name in ("save_track", "track_to_yaml", "write_raceline", "FILE_HEADER"):
+        from av4ev_cli import track_io
 
-
-def _raceline_rows(raceline: np.ndarray) -> list[str]:
-    return [f"  - {{x: {_num(x)}, y: {_num(y)}, v: {_num(v)}}}" for x, y, v in raceline]
-
-
-def track_to_yaml(track: Track) -> str:
-    """YAML text of a track (coordinates rounded to 0.1 mm)."""
-    q = json.dumps  # a JSON string is a valid double-quoted YAML scalar
-    lines = [FILE_HEADER.rstrip("\n"), f"name: {q(track.name)}", f"closed: {'true' if track.closed else 'false'}"]
-    lines.append(f"source: {q(track.source)}")
-    if track.license:
-        lines.append(f"license: {q(track.license)}")
-    if track.origin is not None:
-        o = track.origin
-        lines.append(f"origin: {{lat: {o.lat_deg!r}, lon: {o.lon_deg!r}, alt: {_num(o.alt_m)}}}")
-    lines.append(f"projection: {track.projection}")
-    lines.append("# Centre line in driving order; the first point is the start/finish line.")
-    lines.append("# w_right / w_left: metres from the centre line to the right / left edge.")
-    lines.append("centerline:")
-    for (x, y), wr, wl in zip(track.xy_m, track.w_right_m, track.w_left_m):
-        lines.append(f"  - {{x: {_num(x)}, y: {_num(y)}, w_right: {_num(wr)}, w_left: {_num(wl)}}}")
-    for key, poly in (("left", track.left_m), ("right", track.right_m)):
-        if poly is not None:
-            lines.append(f"{key}:  # measured {key} boundary, [x, y] metres")
-            lines.extend(f"  - [{_num(x)}, {_num(y)}]" for x, y in poly)
-    if track.raceline is not None:
-        lines.append("raceline:  # x, y in metres, v in m/s")
-        lines.extend(_raceline_rows(track.raceline))
-    return "\n".join(lines) + "\n"
-
-
-def save_track(track: Track, path: Path) -> None:
-    """Write a track YAML file atomically."""
-    atomic_write_text(Path(path), track_to_yaml(track))
-
-
-def write_raceline(path: Path, raceline_xyv: np.ndarray) -> None:
-    """Store a race line (M x 3: x_m, y_m, v_mps) in an existing track file, keeping all else.
-
-    Comments and the order of the other keys are kept (ruamel round trip).
-    """
-    from ruamel.yaml.comments import CommentedMap, CommentedSeq
-
-    rl = np.asarray(raceline_xyv, dtype=float)
-    if rl.ndim != 2 or rl.shape[1] != 3 or not np.isfinite(rl).all():
-        raise InputError("race line must be finite M x 3 (x, y, v)")
-    seq = CommentedSeq()
-    for x, y, v in rl:
-        m = CommentedMap([("x", round(float(x), 4)), ("y", round(float(y), 4)), ("v", round(float(v), 4))])
-        m.fa.set_flow_style()
-        seq.append(m)
-    read_yaml(Path(path))  # fail early and clearly if the file went bad
-    update_yaml(Path(path), {"raceline": seq})
-
-
-def as_plain_summary(track: Track) -> dict[str, Any]:
-    """The summary ``av4ev track show --json`` prints (units in key names)."""
-    seg = track.segment_lengths_m
-    out: dict[str, Any] = {
-        "name": track.name,
-        "length_m": round(track.length_m, 3),
-        "n_points": track.n_points,
-        "closed": track.closed,
-        "spacing_mean_m": round(float(seg.mean()), 3),
-        "spacing_min_m": round(float(seg.min()), 3),
-        "spacing_max_m": round(float(seg.max()), 3),
-        "min_width_m": round(float(track.width_m.min()), 3),
-        "max_width_m": round(float(track.width_m.max()), 3),
-        "has_origin": track.origin is not None,
-        "origin": None,
-        "projection": track.projection,
-        "has_boundaries": track.left_m is not None and track.right_m is not None,
-        "has_raceline": track.raceline is not None,
-        "source": track.source,
-        "license": track.license,
-        "path": str(track.path) if track.path else None,
-    }
-    if track.origin is not None:
-        o = track.origin
-        out["origin"] = {"lat": o.lat_deg, "lon": o.lon_deg, "alt": o.alt_m}
-    return out
+        return getattr(track_io, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -24,7 +24,7 @@ from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import read_input_text
-from av4ev_cli.geo import Origin, geodetic_to_local
+from av4ev_cli.geo import Origin, geodetic_to_local, lat_lon_error
 from av4ev_cli.polyline import (
     distance_to_polyline,
     left_normals,
@@ -46,6 +46,8 @@ LON_NAMES = ("longitude", "lon", "lng", "long", "lon_deg")
 ALT_NAMES = ("ellipsoidal height", "alt", "altitude", "alt_m", "height", "elevation")
 X_NAMES = ("x", "x_m", "east", "e")
 Y_NAMES = ("y", "y_m", "north", "n")
+EASTING_NAMES = ("easting",)  # projected coordinates, read with a CRS (track import --crs)
+NORTHING_NAMES = ("northing",)
 STATUS_NAMES = ("solution status", "status", "fix", "solution")
 
 
@@ -106,8 +108,43 @@ def _find(header: list[str], names: tuple[str, ...]) -> int | None:
     return None
 
 
-def read_survey(path: Path) -> Survey:
-    """Read a boundary survey CSV: lat/lon columns (header), x/y columns, or two bare numbers."""
+def _from_crs(xy: np.ndarray, crs: str, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """Projected (x, y) in ``crs`` (e.g. ``EPSG:32616``) to WGS84 (lat, lon) degrees, via pyproj."""
+    from pyproj import CRS, Transformer
+    from pyproj.exceptions.errors import CRSError
+
+    try:
+        src = CRS.from_user_input(crs)
+    except CRSError:
+        raise InputError(f"unknown coordinate reference system {crs!r}, expected e.g. EPSG:32616", "crs") from None
+    if src.is_geographic:
+        raise InputError(f"{crs} is geographic (degrees); give the survey's latitude/longitude columns instead "
+                         "and leave out the CRS", "crs")
+    lon, lat = Transformer.from_crs(src, "EPSG:4326", always_xy=True).transform(xy[:, 0], xy[:, 1])
+    lat, lon = np.asarray(lat, float), np.asarray(lon, float)
+    bad = lat_lon_error(lat, lon)
+    if bad is not None:
+        raise InputError(f"x/y in {crs} do not map to a place on Earth: {bad[1]}", f"{where}:{bad[0] + 2}")
+    return lat, lon
+
+
+def read_survey(path: Path, crs: str | None = None) -> Survey:
+    """Read a boundary survey CSV: lat/lon columns (header), x/y columns, or two bare numbers.
+
+    ``crs``: the x/y (Easting/Northing) columns are projected coordinates in that CRS; they
+    are converted to latitude/longitude (lat/lon columns, if any, are not used).
+    """
+    s = _read_survey(path, projected=crs is not None)
+    if crs is None:
+        return s
+    lat, lon = _from_crs(s.xy_m, crs, str(path))  # type: ignore[arg-type]
+    alt = s.alt_m if s.alt_m is not None else np.zeros(len(lat))
+    return Survey(lat, lon, alt, None, s.dropped_rows)
+
+
+def _read_survey(path: Path, projected: bool = False) -> Survey:
+    """The survey's points; ``projected``: use the Easting/Northing (x/y) columns even when
+    latitude/longitude columns are present too, and keep the heights."""
     text = _read_text(path)
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
@@ -124,15 +161,19 @@ def read_survey(path: Path) -> Survey:
     reader = csv.reader(lines)
     header = next(reader)
     ilat, ilon = _find(header, LAT_NAMES), _find(header, LON_NAMES)
-    ix, iy = _find(header, X_NAMES), _find(header, Y_NAMES)
+    if projected:
+        ix, iy = _find(header, EASTING_NAMES + X_NAMES), _find(header, NORTHING_NAMES + Y_NAMES)
+    else:
+        ix, iy = _find(header, X_NAMES), _find(header, Y_NAMES)
     ialt, istat = _find(header, ALT_NAMES), _find(header, STATUS_NAMES)
-    geodetic = ilat is not None and ilon is not None
+    geodetic = not projected and ilat is not None and ilon is not None
     if not geodetic and (ix is None or iy is None):
-        raise InputError(
-            f"header {','.join(h.strip() for h in header)[:80]!r} has no Latitude/Longitude or x/y columns",
-            f"{path}:1",
-        )
-    a_col, b_col = (ilat, ilon) if geodetic else (ix, iy)
+        wanted = "Easting/Northing or x/y columns (a CRS was given)" if projected else \
+            "Latitude/Longitude or x/y columns"
+        raise InputError(f"header {','.join(h.strip() for h in header)[:80]!r} has no {wanted}", f"{path}:1")
+    cols = (ilat, ilon) if geodetic else (ix, iy)
+    assert cols[0] is not None and cols[1] is not None
+    a_col, b_col = cols[0], cols[1]
     vals, alts, status = [], [], []
     for k, row in enumerate(reader, start=2):
         where = f"{path}:{k}"
@@ -148,14 +189,14 @@ def read_survey(path: Path) -> Survey:
     dropped: list[int] = []
     if istat is not None and "FIX" in status:
         keep = np.array([s == "FIX" for s in status])
-        dropped = [i + 1 for i in np.flatnonzero(~keep)]
+        dropped = [int(i) + 1 for i in np.flatnonzero(~keep)]
     if geodetic:
         lat, lon = a[:, 0], a[:, 1]
-        if (np.abs(lat) > 90).any() or (np.abs(lon) > 180).any():
-            bad = int(np.flatnonzero((np.abs(lat) > 90) | (np.abs(lon) > 180))[0])
-            raise InputError(f"latitude/longitude out of range: {lat[bad]}, {lon[bad]}", f"{path}:{bad + 2}")
+        bad = lat_lon_error(lat, lon)
+        if bad is not None:
+            raise InputError(bad[1], f"{path}:{bad[0] + 2}")
         return Survey(lat[keep], lon[keep], np.array(alts)[keep], None, dropped)
-    return Survey(None, None, None, a[keep], dropped)
+    return Survey(None, None, np.array(alts)[keep] if projected else None, a[keep], dropped)
 
 
 # --- geometry helpers --------------------------------------------------------
@@ -220,24 +261,51 @@ def _gap_warning(label: str, xy: np.ndarray, closed: bool) -> str | None:
 
 
 # --- importers ---------------------------------------------------------------
-def import_tum_csv(path: Path, name: str | None = None) -> Track:
-    """A TUM racetrack-database CSV (``x_m,y_m,w_tr_right_m,w_tr_left_m``) as a closed track."""
+CLOSING_GAP_RATIO = 5.0  # a closing gap this many median spacings long looks like an open stretch
+
+
+def closing_gap_warning(xy: np.ndarray, label: str) -> str | None:
+    """A warning when a line read as closed has a closing gap far longer than its spacing."""
+    if len(xy) < 3:
+        return None
+    med = float(np.median(np.hypot(*np.diff(xy, axis=0).T)))
+    gap = math.hypot(*(xy[-1] - xy[0]))
+    if gap <= CLOSING_GAP_RATIO * max(med, 1e-9):
+        return None
+    return (f"{label} is read as a closed loop, but the closing gap from the last point to the first is "
+            f"{gap:.1f} m, {gap / max(med, 1e-9):.0f} times the median spacing of {med:.2f} m: "
+            "if it is an open stretch, import it as open")
+
+
+def import_tum(path: Path, name: str | None = None, closed: bool = True) -> tuple[Track, list[str]]:
+    """A TUM racetrack-database CSV (``x_m,y_m,w_tr_right_m,w_tr_left_m``); closed unless ``closed=False``.
+
+    The warnings say when a file read as closed looks like an open stretch (its closing gap
+    is over :data:`CLOSING_GAP_RATIO` median spacings).
+    """
     rows = read_numeric_rows(path, 4, 4, "x_m,y_m,w_tr_right_m,w_tr_left_m")
     bad = np.flatnonzero((rows[:, 2] <= 0) | (rows[:, 3] <= 0))
     if bad.size:
         raise InputError(f"row {bad[0] + 1}: widths must be > 0, got {rows[bad[0], 2]}, {rows[bad[0], 3]}", str(path))
-    rows = rows[~repeated_points(rows[:, :2], True)]
+    rows = rows[~repeated_points(rows[:, :2], closed)]
     if len(rows) < 3:
         raise InputError(f"needs at least 3 distinct points, got {len(rows)}", str(path))
-    return Track(
+    warning = closing_gap_warning(rows[:, :2], f"{path.name}") if closed else None
+    track = Track(
         name=name or path.stem,
         xy_m=rows[:, :2].copy(),
         w_right_m=rows[:, 2].copy(),
         w_left_m=rows[:, 3].copy(),
-        closed=True,
+        closed=closed,
         source=f"TUM racetrack-database CSV {path.name}",
         path=path,
     )
+    return track, [warning] if warning else []
+
+
+def import_tum_csv(path: Path, name: str | None = None) -> Track:
+    """A TUM racetrack-database CSV as a closed track (as the database's tracks are)."""
+    return import_tum(path, name)[0]
 
 
 def import_waypoints(
@@ -254,7 +322,7 @@ def import_waypoints(
     kept as the track's race line (the path the original stack drove).
     """
     if not (half_width_m > 0 and math.isfinite(half_width_m)):
-        raise InputError(f"must be > 0, got {half_width_m}", "--half-width")
+        raise InputError(f"must be > 0, got {half_width_m}", "half_width_m")
     rows = read_numeric_rows(path, 2, 3, "x,y[,v] in metres and m/s")
     warnings: list[str] = []
     xy = rows[:, :2]
@@ -295,86 +363,58 @@ def _survey_xy(s: Survey, origin: Origin, projection: str) -> np.ndarray:
     return np.column_stack([x, y])
 
 
-def import_boundaries(
-    left_path: Path,
-    right_path: Path,
-    origin: Origin | None = None,
-    projection: str = "enu",
-    spacing_m: float = 1.0,
-    name: str | None = None,
-    closed: bool | None = None,
-) -> tuple[Track, list[str]]:
-    """A track from two edge surveys: centre line midway, widths along its normals.
-
-    The file given as ``left`` is the kart's left edge, which fixes the driving
-    direction whatever order the points were surveyed in. Uneven spacing, opposite
-    point orders, long gaps and RTK-float points (dropped when a status column
-    says FIX elsewhere) are handled; the returned warnings say what was done.
-    """
-    if not (spacing_m > 0 and math.isfinite(spacing_m)):
-        raise InputError(f"must be > 0, got {spacing_m}", "--spacing")
-    warnings: list[str] = []
-    ls, rs = read_survey(left_path), read_survey(right_path)
+def _read_pair(left_path: Path, right_path: Path, crs: str | None, warnings: list[str]) -> tuple[Survey, Survey]:
+    """Both surveys, the same kind (lat/lon or local x,y), with dropped-row warnings."""
+    ls, rs = read_survey(left_path, crs), read_survey(right_path, crs)
     for label, s, p in (("left", ls, left_path), ("right", rs, right_path)):
         if s.dropped_rows:
             warnings.append(f"{label} survey {p.name}: dropped {len(s.dropped_rows)} point(s) without an RTK FIX "
                             f"(data rows {', '.join(map(str, s.dropped_rows[:5]))})")
-    geodetic = ls.xy_m is None
-    if geodetic != (rs.xy_m is None):
-        raise InputError("one survey is latitude/longitude and the other local x,y; use the same for both", str(right_path))
-    if geodetic and origin is None:
-        origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), float(ls.alt_m[0]))  # type: ignore[index]
-        warnings.append(f"no --origin given: using the first left survey point {origin.lat_deg:.8f},{origin.lon_deg:.8f}")
-    left = _survey_xy(ls, origin, projection) if geodetic else ls.xy_m  # type: ignore[arg-type]
-    right = _survey_xy(rs, origin, projection) if geodetic else rs.xy_m  # type: ignore[arg-type]
-    first_left = left[0].copy() if len(left) else None
+    if (ls.xy_m is None) != (rs.xy_m is None):
+        raise InputError("one survey is latitude/longitude and the other local x,y; use the same for both",
+                         str(right_path))
+    return ls, rs
 
-    if closed is None:
-        closed = bool(len(left) >= 3 and len(right) >= 3 and
-                      (points_in_polygon(right, left).mean() > 0.9 or points_in_polygon(left, right).mean() > 0.9))
+
+def _clean_pair(left: np.ndarray, right: np.ndarray, closed: bool, paths: tuple[Path, Path],
+                warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Drop repeated points and put out-of-order points back in along-track order."""
+    def enough(pair: tuple[np.ndarray, np.ndarray]) -> None:
+        for label, pts, p in zip(("left", "right"), pair, paths, strict=True):
+            if len(pts) < 3:
+                raise InputError(f"{label} survey needs at least 3 distinct points, got {len(pts)}", str(p))
+
     left, n1 = drop_consecutive_duplicates(left, closed)
     right, n2 = drop_consecutive_duplicates(right, closed)
-    for label, pts, p in (("left", left, left_path), ("right", right, right_path)):
-        if len(pts) < 3:
-            raise InputError(f"{label} survey needs at least 3 distinct points, got {len(pts)}", str(p))
+    enough((left, right))
     if n1 + n2:
         warnings.append(f"dropped {n1 + n2} repeated survey point(s)")
     left, m1 = reorder_survey(left, closed)
     right, m2 = reorder_survey(right, closed)
     left, _ = drop_consecutive_duplicates(left, closed)
     right, _ = drop_consecutive_duplicates(right, closed)
-    for label, pts, p in (("left", left, left_path), ("right", right, right_path)):
-        if len(pts) < 3:
-            raise InputError(f"{label} survey needs at least 3 distinct points, got {len(pts)}", str(p))
+    enough((left, right))
     for label, moved in (("left", m1), ("right", m2)):
         if moved:
             warnings.append(f"{label} survey: {moved} point(s) were out of along-track order and were re-ordered")
+    return left, right
 
-    if closed:
-        # Drive so that the 'left' survey is on the left: CCW if it is the inner edge.
-        left_inside = points_in_polygon(left, right).mean() > 0.5
-        want_ccw = bool(left_inside)
-        for arr_name in ("left", "right"):
-            arr = left if arr_name == "left" else right
-            if (signed_area(arr) > 0) != want_ccw:
-                arr = arr[::-1].copy()
-            if arr_name == "left":
-                left = arr
-            else:
-                right = arr
-    else:
-        # Open: the left file's order is the driving direction; orient the right file to match.
+
+def _orient_pair(left: np.ndarray, right: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Both edges in the driving direction, with the 'left' survey on the kart's left."""
+    if not closed:  # open: the left file's order is the driving direction; the right file follows it
         if np.hypot(*(right[0] - left[0])) > np.hypot(*(right[-1] - left[0])):
             right = right[::-1].copy()
-    for label, pts in (("left", left), ("right", right)):
-        w = _gap_warning(label, pts, closed)
-        if w:
-            warnings.append(w)
+        return left, right
+    want_ccw = bool(points_in_polygon(left, right).mean() > 0.5)  # left is the inner edge: drive CCW
+    left = left if (signed_area(left) > 0) == want_ccw else left[::-1].copy()
+    right = right if (signed_area(right) > 0) == want_ccw else right[::-1].copy()
+    return left, right
 
-    dense_step = min(0.25, spacing_m / 2)
-    left_d = spline_densify(left, dense_step, closed)
-    right_d = spline_densify(right, dense_step, closed)
 
+def _centre_line(left_d: np.ndarray, right_d: np.ndarray, dense_step: float, spacing_m: float, closed: bool,
+                 paths: tuple[Path, Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centre, w_left, w_right) midway between two dense edges, resampled every ``spacing_m``."""
     # First guess: from each left-edge point, cross the track along its inward normal
     # to the right edge and take the midpoint. The first crossing belongs to the same
     # stretch of track even where other stretches run close by (unlike nearest points).
@@ -383,7 +423,7 @@ def import_boundaries(
     miss = ~np.isfinite(width)
     if miss.all():
         raise InputError("no crossing from the left survey to the right one; are they the two edges of one track?",
-                         str(right_path))
+                         str(paths[1]))
     if miss.any():
         width[miss] = np.interp(np.flatnonzero(miss), np.flatnonzero(~miss), width[~miss])
     # A ray that slips past a kink in the edge hits a far stretch: replace such outliers.
@@ -394,18 +434,65 @@ def import_boundaries(
     mid = left_d + inward * (0.5 * width)[:, None]
     window = max(3, int(round(4.0 / dense_step)))
     center = resample_polyline(moving_average(mid, window, closed), spacing_m, closed)
-
     # Refine: move each point to the middle (nearest distances to both edges, which
     # are robust once the point is on its own stretch), then smooth and resample.
     for _ in range(4):
         dl = distance_to_polyline(center, left_d, closed)
         dr = distance_to_polyline(center, right_d, closed)
         center = center + left_normals(center, closed) * (0.5 * (dl - dr))[:, None]
-        center = resample_polyline(moving_average(center, max(3, int(round(3.0 / spacing_m))) | 1, closed), spacing_m, closed)
+        center = resample_polyline(moving_average(center, max(3, int(round(3.0 / spacing_m))) | 1, closed),
+                                   spacing_m, closed)
     center, wl, wr = _widths_along_normals(center, left_d, right_d, closed)
     if (wl <= 0).any() or (wr <= 0).any():
-        raise InputError("the two surveys cross each other; check which file is the left edge", str(left_path))
+        raise InputError("the two surveys cross each other; check which file is the left edge", str(paths[0]))
+    return center, wl, wr
 
+
+def import_boundaries(
+    left_path: Path,
+    right_path: Path,
+    origin: Origin | None = None,
+    projection: str = "enu",
+    spacing_m: float = 1.0,
+    name: str | None = None,
+    closed: bool | None = None,
+    crs: str | None = None,
+) -> tuple[Track, list[str]]:
+    """A track from two edge surveys: centre line midway, widths along its normals.
+
+    The file given as ``left`` is the kart's left edge, which fixes the driving
+    direction whatever order the points were surveyed in. Uneven spacing, opposite
+    point orders, long gaps and RTK-float points (dropped when a status column
+    says FIX elsewhere) are handled; the returned warnings say what was done.
+    ``crs`` (``EPSG:N``): the surveys' x/y columns are projected coordinates in that CRS.
+    """
+    if not (spacing_m > 0 and math.isfinite(spacing_m)):
+        raise InputError(f"must be > 0, got {spacing_m}", "spacing_m")
+    warnings: list[str] = []
+    paths = (left_path, right_path)
+    ls, rs = _read_pair(left_path, right_path, crs, warnings)
+    if ls.xy_m is None:  # geodetic
+        if origin is None:
+            origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), float(ls.alt_m[0]))  # type: ignore[index]
+            warnings.append(f"no origin given: using the first left survey point "
+                            f"{origin.lat_deg:.8f},{origin.lon_deg:.8f}")
+        left, right = _survey_xy(ls, origin, projection), _survey_xy(rs, origin, projection)
+    else:
+        left, right = ls.xy_m, rs.xy_m  # type: ignore[assignment]
+    first_left = left[0].copy() if len(left) else None
+    if closed is None:
+        closed = bool(len(left) >= 3 and len(right) >= 3 and
+                      (points_in_polygon(right, left).mean() > 0.9 or points_in_polygon(left, right).mean() > 0.9))
+    left, right = _clean_pair(left, right, closed, paths, warnings)
+    left, right = _orient_pair(left, right, closed)
+    for label, pts in (("left", left), ("right", right)):
+        w = _gap_warning(label, pts, closed)
+        if w:
+            warnings.append(w)
+    dense_step = min(0.25, spacing_m / 2)
+    left_d = spline_densify(left, dense_step, closed)
+    right_d = spline_densify(right, dense_step, closed)
+    center, wl, wr = _centre_line(left_d, right_d, dense_step, spacing_m, closed, paths)
     track = Track(
         name=name or left_path.stem,
         xy_m=center,

@@ -53,7 +53,7 @@ BAD_TRACKS = [
     ("centerline not a list", "name: t\nclosed: true\ncenterline: 5\n", "centerline: must be a list"),
     ("point not a mapping", "name: t\nclosed: true\ncenterline: [1, 2, 3]\n", "centerline[0]: must be a mapping"),
     ("bad projection", GOOD_TRACK + "projection: mercator\n", "projection: must be one of"),
-    ("origin latitude", GOOD_TRACK + "origin: {lat: 123, lon: 0}\n", "origin.lat: must be <= 90"),
+    ("origin latitude", GOOD_TRACK + "origin: {lat: 123, lon: 0}\n", "origin.lat: must be within [-90, 90] degrees, got 123.0"),
     ("origin missing lon", GOOD_TRACK + "origin: {lat: 40}\n", "origin.lon: required field is missing"),
     ("raceline negative speed", GOOD_TRACK + "raceline:\n  - {x: 0, y: 0, v: -1}\n  - {x: 1, y: 0, v: 1}\n"
                                 "  - {x: 1, y: 1, v: 1}\n", "raceline[0].v: must be >= 0"),

@@ -3,18 +3,23 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+import os
+from collections.abc import Iterable, Iterator
+from enum import StrEnum
 from pathlib import Path
 
 import typer
 
+from av4ev_cli import files
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, parse_origin
 
 
-def origin_option(help_extra: str = "") -> Origin | None:
-    return typer.Option(None, "--origin", metavar="LAT,LON[,ALT]",
-                        help="WGS84 origin of the local frame, degrees and metres." + help_extra)
+class Projection(StrEnum):
+    """``--projection``: how latitude/longitude map to local metres (geo.PROJECTIONS)."""
+
+    enu = "enu"
+    equirectangular = "equirectangular"
 
 
 def parse_origin_opt(text: str | None) -> Origin | None:
@@ -22,8 +27,9 @@ def parse_origin_opt(text: str | None) -> Origin | None:
 
 
 JSON = typer.Option(False, "--json", help="Print one JSON object on stdout and nothing else there.")
-OUTPUT = typer.Option(..., "-o", "--output", help="File to write.", dir_okay=False)
-PLOT = typer.Option(None, "--plot", metavar="OUT.png", help="Write a PNG plot.", dir_okay=False)
+PLOT = typer.Option(None, "--plot", metavar="OUT.png", dir_okay=False,
+                    help="Write a plot; the suffix picks the format: .png, .svg or .pdf.")
+FORCE = typer.Option(False, "--force", help="Replace output files that already exist.")
 
 
 def positive(value: float, option: str) -> float:
@@ -41,13 +47,59 @@ def one_of(value: str, choices: tuple[str, ...] | list[str], option: str) -> str
 
 
 def writable(path: Path, option: str) -> Path:
-    """InputError if the folder of ``path`` does not exist or ``path`` is a folder."""
+    """InputError if the folder of ``path`` does not exist or ``path`` is a folder.
+
+    Superseded by :func:`check_output`, which also refuses inputs, devices and existing files.
+    """
     if path.is_dir():
         raise InputError("is a folder, expected a file name", f"{option} {path}")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(f"folder {parent} does not exist", f"{option} {path}")
     return path
+
+
+def check_output(
+    path: Path,
+    option: str,
+    *,
+    inputs: Iterable[Path | str | None] = (),
+    force: bool = False,
+    update: bool = False,
+    make_folder: bool = False,
+) -> Path:
+    """files.check_output under the command's flag, before any work: ``-o x.csv: exists; add --force ...``."""
+    where = f"{option} {path}"
+    try:
+        return files.check_output(path, inputs=inputs, force=force, update=update, make_folder=make_folder,
+                                  where=where)
+    except files.OutputExists:
+        raise InputError("exists; add --force to replace it", where) from None
+
+
+def check_plot(path: Path, *, inputs: Iterable[Path | str | None] = (), force: bool = False) -> Path:
+    """``--plot`` checked before any work: suffix png/svg/pdf, then as any output."""
+    from av4ev_cli.plotting import plot_format
+
+    with as_flags({"plot": f"--plot {path}"}):
+        plot_format(path)
+    return check_output(path, "--plot", inputs=inputs, force=force)
+
+
+def distinct_outputs(outputs: Iterable[tuple[str, Path | None]]) -> None:
+    """InputError if two outputs of one command are the same file (``-o x.png --plot x.png``)."""
+    seen: list[tuple[str, Path]] = []
+    for option, path in outputs:
+        if path is None:
+            continue
+        for other, p in seen:
+            same = os.path.realpath(p) == os.path.realpath(path)
+            with contextlib.suppress(OSError):
+                same = same or (p.exists() and path.exists() and os.path.samefile(p, path))
+            if same:
+                raise InputError(f"is the same file as {other} {p}; give each output its own file",
+                                 f"{option} {path}")
+        seen.append((option, path))
 
 
 @contextlib.contextmanager

@@ -2,17 +2,36 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 
 import typer
 from rich.table import Table
 
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, one_of, positive, writable
+from av4ev_cli.cli.options import FORCE, JSON, PLOT, as_flags, check_output, check_plot, distinct_outputs
 from av4ev_cli.errors import InputError
-from av4ev_cli.resources import open_track, open_vehicle
+from av4ev_cli.resources import is_shipped_file, open_track, open_vehicle
 
 DEFAULT_VEHICLE = "av4ev-gokart"
+
+
+class Method(StrEnum):
+    """``--method``: the names of av4ev_cli.raceline.METHODS (a test keeps them equal)."""
+
+    mincurv = "mincurv"
+    mincurv_iter = "mincurv-iter"
+
+
+class Format(StrEnum):
+    """``--format``: the names of av4ev_cli.raceline.export.FORMATS (a test keeps them equal)."""
+
+    tum = "tum"
+    av4ev = "av4ev"
+
+
+# the core names its parameters; the user typed these flags
+FLAGS = {"step_m": "--step", "method": "--method", "margin_m": "--margin", "max_speed_mps": "--max-speed"}
 
 
 def optimize_raceline(
@@ -20,19 +39,21 @@ def optimize_raceline(
     vehicle: str = typer.Option(DEFAULT_VEHICLE, "--vehicle", help="Vehicle file name or path (width, limits)."),
     step: float = typer.Option(None, "--step", metavar="M",
                                help="Node spacing in metres (default from the track length: ~1 m kart, 3 m F1)."),
-    method: str = typer.Option("mincurv-iter", "--method", help="mincurv (Heilmeier, one linearisation) or "
-                               "mincurv-iter (re-linearised until the true curvature stops improving)."),
+    method: Method = typer.Option(Method.mincurv_iter, "--method", help="mincurv (Heilmeier, one linearisation) or "
+                                  "mincurv-iter (re-linearised until the true curvature stops improving)."),
     margin: float = typer.Option(0.3, "--margin", metavar="M",
                                  help="Clearance between the vehicle's side and the track edge, metres."),
     max_speed: float = typer.Option(None, "--max-speed", metavar="MPS",
-                                    help="Speed cap in m/s (default: the vehicle's max_speed_mps)."),
+                                    help="Speed cap in m/s (default, and at most: the vehicle's max_speed_mps)."),
     output: Path = typer.Option(None, "-o", "--output", dir_okay=False,
                                 help="Race line CSV to write (TUM trajectory format unless --format av4ev)."),
-    fmt: str = typer.Option("tum", "--format", help="tum (s_m; x_m; y_m; psi_rad; kappa_radpm; vx_mps; ax_mps2) "
-                            "or av4ev (x,y,v)."),
+    fmt: Format = typer.Option(Format.tum, "--format", help="tum (s_m; x_m; y_m; psi_rad; kappa_radpm; vx_mps; "
+                               "ax_mps2) or av4ev (x,y,v)."),
     write_track: bool = typer.Option(False, "--write-track",
-                                     help="Also store the race line (x, y, v) in the track YAML, keeping the rest."),
+                                     help="Also store the race line (x, y, v) in the track YAML, changing nothing "
+                                          "else; a shipped track is copied to ./tracks/NAME.yaml instead."),
     plot: Path = PLOT,
+    force: bool = FORCE,
     json_out: bool = JSON,
 ) -> None:
     """Optimise a minimum-curvature race line and its speed profile; report the lap time.
@@ -41,51 +62,50 @@ def optimize_raceline(
       av4ev optimize-raceline purdue-gp -o raceline.csv --plot raceline.png
       av4ev optimize-raceline Monza.csv --vehicle race-car --step 3 --json
     """
-    from av4ev_cli.raceline import METHODS, optimize
-    from av4ev_cli.raceline.export import FORMATS, tum_table, write_av4ev_csv, write_tum_csv
+    from av4ev_cli.raceline import optimize
 
     env = get_env()
-    one_of(method, METHODS, "--method")
-    one_of(fmt, FORMATS, "--format")
-    if step is not None:
-        positive(step, "--step")
-    if max_speed is not None:
-        positive(max_speed, "--max-speed")
-    if not (margin == margin and 0 <= margin < float("inf")):
-        raise InputError(f"must be a finite number >= 0, got {margin}", "--margin")
-    if output is not None:
-        writable(output, "-o")
-    if plot is not None:
-        writable(plot, "--plot")
     t = open_track(track, env.search("tracks"))
-    if write_track and (t.path is None or t.path.suffix.lower() not in (".yaml", ".yml")):
-        raise InputError("--write-track needs a track YAML (name or path), not a CSV", "--write-track")
-    veh = open_vehicle(vehicle, env.search("calibrations"))
-    with env.status(f"optimising the race line of {t.name} ({method})..."):
-        res = optimize(t, veh, step, method, margin, max_speed)
-    summary = res.summary()
-    ln = res.line
-    if output is not None:
-        if fmt == "tum":
-            write_tum_csv(output, tum_table(ln.s_m, ln.xy_m, ln.yaw_rad, ln.kappa_radpm, ln.v_mps, ln.ax_mps2,
-                                            ln.length_m, res.ref.closed))
-        else:
-            write_av4ev_csv(output, ln.xy_m, ln.v_mps, res.ref.closed)
-        summary["output"] = str(output)
+    veh_path = env.search("calibrations").resolve(vehicle, "vehicle file")
+    veh = open_vehicle(veh_path, env.search("calibrations"))
+    inputs = [t.path, veh_path]
+    warnings: list[str] = []
+    track_file = None
     if write_track:
-        from av4ev_cli.track import write_raceline
-
-        write_raceline(t.path, res.xyv())
-        summary["track_file"] = str(t.path)
+        if t.path is None or t.path.suffix.lower() not in (".yaml", ".yml"):
+            raise InputError("--write-track needs a track YAML (name or path), not a CSV", "--write-track")
+        if is_shipped_file(t.path):  # never written: the updated copy goes to ./tracks/
+            track_file = (env.cwd or Path.cwd()) / "tracks" / f"{t.path.stem}.yaml"
+            check_output(track_file, "--write-track", inputs=inputs, force=force, make_folder=True)
+        else:
+            track_file = check_output(t.path, "--write-track", update=True)
+    if output is not None:
+        check_output(output, "-o", inputs=inputs, force=force)
     if plot is not None:
-        from av4ev_cli.raceline.plot import plot_raceline
+        check_plot(plot, inputs=inputs, force=force)
+    distinct_outputs([("-o", output), ("--plot", plot), ("--write-track", track_file)])
+    if t.path is not None and t.path.suffix.lower() in (".csv", ".txt"):
+        from av4ev_cli.track_import import closing_gap_warning
 
-        plot_raceline(res, plot)
-        summary["plot"] = str(plot)
+        w = closing_gap_warning(t.xy_m, t.path.name)
+        if w:
+            warnings.append(w + " (track import --tum FILE --open)")
+    if max_speed is not None and max_speed == max_speed and max_speed > veh.max_speed_mps:
+        warnings.append(f"--max-speed {max_speed:g} is above {veh.name}'s max_speed_mps; "
+                        f"the cap is {veh.max_speed_mps:g} m/s")
+    for w in warnings:
+        env.warn(w)
+    with as_flags(FLAGS), env.status(f"optimising the race line of {t.name} ({method.value})..."):
+        res = optimize(t, veh, step, method.value, margin, max_speed)
+    summary = res.summary()
+    if max_speed is not None:
+        summary["max_speed_asked_mps"] = max_speed
+    summary["warnings"] = warnings
+    _write_outputs(res, output, fmt, track_file, t.path, plot, summary)
     if json_out:
         env.print_json(summary)
         return
-    table = Table(show_header=False, title=f"race line {t.name} ({method}, {veh.name})")
+    table = Table(show_header=False, title=f"race line {t.name} ({method.value}, {veh.name})")
     for key, value in (
         ("lap time", f"{summary['lap_time_s']:.3f} s (centre line {summary['centerline_lap_time_s']:.3f} s)"),
         ("length", f"{summary['length_m']:.1f} m (centre line {summary['centerline_length_m']:.1f} m)"),
@@ -105,3 +125,32 @@ def optimize_raceline(
     for key in ("output", "track_file", "plot"):
         if key in summary:
             env.info(f"wrote {summary[key]}")
+
+
+def _write_outputs(res, output: Path | None, fmt: Format, track_file: Path | None, track_path: Path | None,
+                   plot: Path | None, summary: dict) -> None:
+    """Render every output in memory, then write them together: all are replaced or none is."""
+    from av4ev_cli.files import write_together
+    from av4ev_cli.raceline.export import av4ev_csv_text, tum_csv_text, tum_table
+    from av4ev_cli.track_io import updated_track_text
+
+    files: list[tuple[Path, bytes]] = []
+    ln = res.line
+    if output is not None:
+        if fmt == Format.tum:
+            text = tum_csv_text(tum_table(ln.s_m, ln.xy_m, ln.yaw_rad, ln.kappa_radpm, ln.v_mps, ln.ax_mps2,
+                                          ln.length_m, res.ref.closed))
+        else:
+            text = av4ev_csv_text(ln.xy_m, ln.v_mps, res.ref.closed)
+        files.append((output, text.encode()))
+        summary["output"] = str(output)
+    if track_file is not None and track_path is not None:
+        files.append((track_file, updated_track_text(track_path, res.xyv()).encode()))
+        summary["track_file"] = str(track_file)
+    if plot is not None:
+        from av4ev_cli.plotting import figure_bytes
+        from av4ev_cli.raceline.plot import raceline_figure
+
+        files.append((plot, figure_bytes(raceline_figure(res), plot)))
+        summary["plot"] = str(plot)
+    write_together(files)

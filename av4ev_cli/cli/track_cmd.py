@@ -1,20 +1,64 @@
-"""``av4ev track``: list, show and import track files."""
+"""``av4ev track``: list, show, check and import track files."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.table import Table
 
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, one_of, parse_origin_opt, positive, writable
-from av4ev_cli.errors import InputError
-from av4ev_cli.geo import PROJECTIONS, parse_xy
+from av4ev_cli.cli.options import (
+    FORCE,
+    JSON,
+    PLOT,
+    Projection,
+    as_flags,
+    check_output,
+    check_plot,
+    parse_origin_opt,
+    positive,
+)
+from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.geo import parse_xy
 from av4ev_cli.resources import open_track
-from av4ev_cli.track import as_plain_summary, save_track
 
-app = typer.Typer(help="List, show and import track files.", no_args_is_help=True)
+if TYPE_CHECKING:
+    from av4ev_cli.track import Track
+
+app = typer.Typer(help="List, show, check and import track files.", no_args_is_help=True)
+
+TRACK_ARG = typer.Argument(..., help="Track name (e.g. purdue-gp), YAML file or TUM CSV.")
+
+
+def track_summary(track: Track) -> dict[str, Any]:
+    """The summary ``track show --json`` and ``track import --json`` print (units in key names).
+
+    ``track`` is the track's name, as in ``optimize-raceline``'s JSON.
+    """
+    seg = track.segment_lengths_m
+    measured = [k for k, v in (("left", track.left_m), ("right", track.right_m)) if v is not None]
+    return {
+        "track": track.name,
+        "length_m": round(track.length_m, 3),
+        "n_points": track.n_points,
+        "closed": track.closed,
+        "spacing_mean_m": round(float(seg.mean()), 3),
+        "spacing_min_m": round(float(seg.min()), 3),
+        "spacing_max_m": round(float(seg.max()), 3),
+        "min_width_m": round(float(track.width_m.min()), 3),
+        "max_width_m": round(float(track.width_m.max()), 3),
+        "has_origin": track.origin is not None,
+        "origin": track.origin.as_mapping() if track.origin is not None else None,
+        "projection": track.projection,
+        "has_boundaries": bool(measured),
+        "measured_boundaries": measured,
+        "has_raceline": track.raceline is not None,
+        "source": track.source,
+        "license": track.license,
+        "path": str(track.path) if track.path else None,
+    }
 
 
 @app.command("list")
@@ -36,8 +80,9 @@ def list_tracks(json_out: bool = JSON) -> None:
 
 @app.command("show")
 def show(
-    track: str = typer.Argument(..., help="Track name (e.g. purdue-gp), YAML file or TUM CSV."),
+    track: str = TRACK_ARG,
     plot: Path = PLOT,
+    force: bool = FORCE,
     json_out: bool = JSON,
 ) -> None:
     """Summarise a track: length, points, spacing, widths, origin, source.
@@ -46,17 +91,20 @@ def show(
     """
     env = get_env()
     t = open_track(track, env.search("tracks"))
-    summary = as_plain_summary(t)
+    if plot is not None:
+        check_plot(plot, inputs=[t.path], force=force)
+    summary = track_summary(t)
     if plot is not None:
         from av4ev_cli.plotting import plot_track
 
-        plot_track(t, writable(plot, "--plot"))
+        plot_track(t, plot)
         summary["plot"] = str(plot)
     if json_out:
         env.print_json(summary)
         return
     table = Table(show_header=False, title=f"track {t.name}")
     o = summary["origin"]
+    measured = summary["measured_boundaries"]
     for key, value in (
         ("length", f"{summary['length_m']:.1f} m"),
         ("points", f"{summary['n_points']} (spacing {summary['spacing_min_m']:.2f}-{summary['spacing_max_m']:.2f} m, "
@@ -64,7 +112,8 @@ def show(
         ("width", f"{summary['min_width_m']:.2f}-{summary['max_width_m']:.2f} m (left + right)"),
         ("closed", "yes" if t.closed else "no"),
         ("origin", f"{o['lat']:.9f}, {o['lon']:.9f}, {o['alt']:.2f} m ({t.projection})" if o else "none (no GNSS use)"),
-        ("boundaries", "measured" if summary["has_boundaries"] else "from widths"),
+        ("boundaries", ("measured " + " and ".join(measured) + ("" if len(measured) == 2 else ", the other from widths"))
+         if measured else "from widths"),
         ("race line", f"{len(t.raceline)} points" if t.raceline is not None else "none"),
         ("source", t.source or "-"),
         ("licence", t.license or "-"),
@@ -76,22 +125,73 @@ def show(
         env.info(f"plot written to {plot}")
 
 
+@app.command("check")
+def check(
+    track: str = TRACK_ARG,
+    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file name or path (its width)."),
+    margin: float = typer.Option(0.3, "--margin", metavar="M", help="Clearance to each edge, metres."),
+    json_out: bool = JSON,
+) -> None:
+    """Run the geometry checks optimize-raceline runs before it solves; exit 1 with the reason if one fails.
+
+    Checks: enough points, no big gaps or kinks, no self-crossing (also after smoothing),
+    and room for the vehicle plus the margin everywhere.
+
+    Example: av4ev track check tracks/new.yaml
+    """
+    from av4ev_cli.polyline import EdgeDistance
+    from av4ev_cli.raceline.preprocess import alpha_bounds, crosses_itself, default_step_m, prepare, tighten_bounds
+    from av4ev_cli.resources import open_vehicle
+
+    env = get_env()
+    t = open_track(track, env.search("tracks"))
+    veh = open_vehicle(vehicle, env.search("calibrations"))
+    if not (margin == margin and 0 <= margin < float("inf")):
+        raise InputError(f"must be a finite number >= 0, got {margin}", "--margin")
+    where = str(t.path) if t.path else t.name
+    reason = None
+    try:
+        ref = prepare(t, min(default_step_m(t.length_m), t.length_m / 20))
+        half = veh.width_m / 2
+        lo, hi = alpha_bounds(ref, half, margin, where)
+        left, right = t.edges()
+        frac = ref.s_m / ref.length_m if crosses_itself(ref.xy_m, ref.closed) else None
+        tighten_bounds(ref, lo, hi, EdgeDistance(left, t.closed), EdgeDistance(right, t.closed), half + margin,
+                       where, frac=frac)
+    except InputError as exc:
+        reason = exc.detail
+    summary = {"track": t.name, "path": where, "ok": reason is None, "reason": reason}
+    if json_out:
+        env.print_json(summary)
+    if reason is not None:
+        raise WorkFailed(f"{where}: {reason}")
+    if not json_out:
+        env.info(f"{where}: ok ({t.n_points} points, {t.length_m:.1f} m, room for {veh.name} "
+                 f"with {margin:g} m margin)")
+
+
 @app.command("import")
 def import_track(
-    output: Path = typer.Option(..., "-o", "--output", help="Track YAML to write.", dir_okay=False),
+    output: Path = typer.Option(..., "-o", "--output", help="Track YAML to write (a missing tracks/ folder is made).",
+                                dir_okay=False),
     tum: Path = typer.Option(None, "--tum", help="TUM racetrack-database CSV (x_m,y_m,w_tr_right_m,w_tr_left_m)."),
     left: Path = typer.Option(None, "--left", help="Survey of the kart's left edge (lat/lon or x,y CSV)."),
     right: Path = typer.Option(None, "--right", help="Survey of the kart's right edge (lat/lon or x,y CSV)."),
     waypoints: Path = typer.Option(None, "--waypoints", help="AV4EV waypoint CSV x,y[,v] (no header)."),
     half_width: float = typer.Option(None, "--half-width", help="Half width in metres, for --waypoints."),
     origin: str = typer.Option(None, "--origin", metavar="LAT,LON[,ALT]", help="WGS84 origin of the local frame."),
-    projection: str = typer.Option("enu", "--projection", help="enu (default) or equirectangular."),
+    projection: Projection = typer.Option(Projection.enu, "--projection", help="How lat/lon map to local metres."),
+    crs: str = typer.Option(None, "--crs", metavar="EPSG:N",
+                            help="The surveys' x/y (Easting/Northing) are projected coordinates in this CRS "
+                                 "(e.g. EPSG:32616, UTM 16N); read through pyproj."),
     spacing: float = typer.Option(1.0, "--spacing", help="Centre-line spacing in metres, for --left/--right."),
+    open_: bool = typer.Option(False, "--open", help="The track is an open stretch, not a loop (--tum)."),
     reverse: bool = typer.Option(False, "--reverse", help="Flip the driving direction."),
     start: str = typer.Option(None, "--start", metavar="X,Y", help="Put the start/finish at the centre-line point nearest X,Y (m)."),
     name: str = typer.Option(None, "--name", help="Track name (default: the file name)."),
     source: str = typer.Option(None, "--source", help="Where the data came from (stored in the file)."),
     license_: str = typer.Option(None, "--license", help="Licence of the data (stored in the file)."),
+    force: bool = FORCE,
     json_out: bool = JSON,
 ) -> None:
     """Import a track from a TUM CSV, two boundary surveys, or an AV4EV waypoint CSV.
@@ -103,41 +203,47 @@ def import_track(
     """
     from dataclasses import replace
 
-    from av4ev_cli.track_import import import_boundaries, import_tum_csv, import_waypoints
+    from av4ev_cli.track_import import import_boundaries, import_tum, import_waypoints
+    from av4ev_cli.track_io import save_track
 
     env = get_env()
     chosen = [n for n, v in (("--tum", tum), ("--left/--right", left or right), ("--waypoints", waypoints)) if v]
     if len(chosen) != 1:
         raise InputError("give exactly one source: --tum FILE, --left FILE --right FILE, or --waypoints FILE "
                          f"(got {', '.join(chosen) or 'none'})", "track import")
-    one_of(projection, PROJECTIONS, "--projection")
-    writable(output, "-o")
+    if crs is not None and not (left or right):
+        raise InputError("--crs applies to boundary surveys (--left/--right)", "--crs")
     org = parse_origin_opt(origin)
     start_xy = parse_xy(start, "--start") if start else None
+    proj = projection.value
+    check_output(output, "-o", inputs=[tum, left, right, waypoints], force=force,
+                 make_folder=output.parent.name == "tracks")
     warnings: list[str] = []
-    if tum:
-        t = import_tum_csv(tum, name)
-        if org is not None:
-            t = replace(t, origin=org, projection=projection)
-    elif waypoints:
-        if half_width is None:
-            raise InputError("--waypoints needs --half-width M (metres from the path to each edge)", "track import")
-        t, warnings = import_waypoints(waypoints, positive(half_width, "--half-width"), name, org)
-        t = replace(t, projection=projection)
-    else:
-        if not (left and right):
-            raise InputError("boundary import needs both --left FILE and --right FILE", "track import")
-        with env.status("finding the centre line between the two edges..."):
-            t, warnings = import_boundaries(left, right, org, projection, positive(spacing, "--spacing"), name)
-    if reverse:
-        t = t.reversed()
-    if start_xy is not None:
-        t = t.with_start_near(*start_xy)
+    flags = {"half_width_m": "--half-width", "spacing_m": "--spacing", "crs": "--crs", "start_xy": "--start"}
+    with as_flags(flags):
+        if tum:
+            t, warnings = import_tum(tum, name, closed=not open_)
+            if org is not None:
+                t = replace(t, origin=org, projection=proj)
+        elif waypoints:
+            if half_width is None:
+                raise InputError("--waypoints needs --half-width M (metres from the path to each edge)", "track import")
+            t, warnings = import_waypoints(waypoints, positive(half_width, "--half-width"), name, org)
+            t = replace(t, projection=proj)
+        else:
+            if not (left and right):
+                raise InputError("boundary import needs both --left FILE and --right FILE", "track import")
+            with env.status("finding the centre line between the two edges..."):
+                t, warnings = import_boundaries(left, right, org, proj, positive(spacing, "--spacing"), name, crs=crs)
+        if reverse:
+            t = t.reversed()
+        if start_xy is not None:
+            t = t.with_start_near(*start_xy)
     t = replace(t, name=name or output.stem, source=source or t.source, license=license_ or t.license, path=output)
     save_track(t, output)
     for w in warnings:
         env.warn(w)
-    summary = as_plain_summary(t)
+    summary = track_summary(t)
     summary["output"] = str(output)
     summary["warnings"] = warnings
     if json_out:

@@ -38,20 +38,30 @@ def tum_table(s_m: np.ndarray, xy_m: np.ndarray, yaw_rad: np.ndarray, kappa_radp
     return np.column_stack([s] + cols)
 
 
-def write_tum_csv(path: Path, table: np.ndarray) -> None:
-    """Write a TUM trajectory CSV atomically."""
+def tum_csv_text(table: np.ndarray) -> str:
+    """The text of a TUM trajectory CSV for the rows of :func:`tum_table`."""
     buf = io.StringIO()
     np.savetxt(buf, table, delimiter="; ", fmt=["%.4f", "%.4f", "%.4f", "%.6f", "%.7f", "%.4f", "%.4f"],
                header=TUM_HEADER[2:], comments="# ")
-    atomic_write_text(Path(path), buf.getvalue())
+    return buf.getvalue()
+
+
+def av4ev_csv_text(xy_m: np.ndarray, v_mps: np.ndarray, closed: bool) -> str:
+    """The text of the original stack's ``x,y,v`` CSV (no header; a closed line repeats its first row)."""
+    rows = np.column_stack([loop(xy_m, closed), loop(v_mps, closed)])
+    buf = io.StringIO()
+    np.savetxt(buf, rows, delimiter=",", fmt="%.4f")
+    return buf.getvalue()
+
+
+def write_tum_csv(path: Path, table: np.ndarray) -> None:
+    """Write a TUM trajectory CSV atomically."""
+    atomic_write_text(Path(path), tum_csv_text(table))
 
 
 def write_av4ev_csv(path: Path, xy_m: np.ndarray, v_mps: np.ndarray, closed: bool) -> None:
     """Write the original stack's ``x,y,v`` CSV (no header) atomically."""
-    rows = np.column_stack([loop(xy_m, closed), loop(v_mps, closed)])
-    buf = io.StringIO()
-    np.savetxt(buf, rows, delimiter=",", fmt="%.4f")
-    atomic_write_text(Path(path), buf.getvalue())
+    atomic_write_text(Path(path), av4ev_csv_text(xy_m, v_mps, closed))
 
 
 def read_tum_csv(path: Path) -> np.ndarray:

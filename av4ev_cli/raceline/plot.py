@@ -1,13 +1,13 @@
-"""PNG of a race line: plan view coloured by speed, curvature and speed over s."""
+"""Plot of a race line (png, svg or pdf): plan view coloured by speed, curvature and speed over s."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from av4ev_cli.plotting import _pyplot, draw_track
+from av4ev_cli.plotting import _pyplot, draw_track, plot_format, save_figure
 from av4ev_cli.polyline import loop
 
 if TYPE_CHECKING:
@@ -15,7 +15,13 @@ if TYPE_CHECKING:
 
 
 def plot_raceline(res: RacelineResult, out: Path) -> None:
-    """Boundaries, centre line and race line (colour = speed), plus kappa(s) and v(s)."""
+    """Write boundaries, centre line and race line (colour = speed), plus kappa(s) and v(s), atomically."""
+    plot_format(out)
+    save_figure(raceline_figure(res), out)
+
+
+def raceline_figure(res: RacelineResult) -> Any:
+    """The race-line figure (matplotlib)."""
     from matplotlib.collections import LineCollection
 
     plt = _pyplot()
@@ -26,7 +32,7 @@ def plot_raceline(res: RacelineResult, out: Path) -> None:
     draw_track(ax, res.track)
     xy, v = loop(ln.xy_m, res.ref.closed), loop(ln.v_mps, res.ref.closed)
     segs = np.stack([xy[:-1], xy[1:]], axis=1)
-    lc = LineCollection(segs, cmap="viridis", linewidths=2.2, label="race line")
+    lc = LineCollection(list(segs), cmap="viridis", linewidths=2.2, label="race line")
     lc.set_array(0.5 * (v[:-1] + v[1:]))
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, label="speed [m/s]", shrink=0.7)
@@ -46,5 +52,4 @@ def plot_raceline(res: RacelineResult, out: Path) -> None:
     av.set_ylabel("speed [m/s]")
     av.grid(True, alpha=0.4)
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    return fig
