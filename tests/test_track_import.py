@@ -236,7 +236,7 @@ def test_hypothesis_surveys_never_crash(cli, tmp_path, shared_data, left, header
     f = tmp_path / "l.csv"
     f.write_text(header + "\n".join(left))
     r = cli("track", "import", "--left", f, "--right", shared_data / "purdue/boundary_right_rtk.csv", "-o",
-            tmp_path / "o.yaml")
+            tmp_path / "o.yaml", "--force")
     assert r.code in (0, 2), r.err
     if r.code == 2:
         assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
@@ -247,7 +247,7 @@ def test_hypothesis_surveys_never_crash(cli, tmp_path, shared_data, left, header
 def test_hypothesis_waypoint_bytes_never_crash(cli, tmp_path, data):
     f = tmp_path / "w.csv"
     f.write_bytes(data)
-    r = cli("track", "import", "--waypoints", f, "--half-width", 1, "-o", tmp_path / "o.yaml")
+    r = cli("track", "import", "--waypoints", f, "--half-width", 1, "-o", tmp_path / "o.yaml", "--force")
     assert r.code in (0, 2) and "Traceback" not in r.err
 
 
