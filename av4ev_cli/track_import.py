@@ -111,7 +111,7 @@ def _find(header: list[str], names: tuple[str, ...]) -> int | None:
 def _from_crs(xy: np.ndarray, crs: str, where: str) -> tuple[np.ndarray, np.ndarray]:
     """Projected (x, y) in ``crs`` (e.g. ``EPSG:32616``) to WGS84 (lat, lon) degrees, via pyproj."""
     from pyproj import CRS, Transformer
-    from pyproj.exceptions.errors import CRSError
+    from pyproj.exceptions import CRSError
 
     try:
         src = CRS.from_user_input(crs)
@@ -262,6 +262,7 @@ def _gap_warning(label: str, xy: np.ndarray, closed: bool) -> str | None:
 
 # --- importers ---------------------------------------------------------------
 CLOSING_GAP_RATIO = 5.0  # a closing gap this many median spacings long looks like an open stretch
+OPEN_HINT = "if it is an open stretch, import it as open"
 
 
 def closing_gap_warning(xy: np.ndarray, label: str) -> str | None:
@@ -274,7 +275,7 @@ def closing_gap_warning(xy: np.ndarray, label: str) -> str | None:
         return None
     return (f"{label} is read as a closed loop, but the closing gap from the last point to the first is "
             f"{gap:.1f} m, {gap / max(med, 1e-9):.0f} times the median spacing of {med:.2f} m: "
-            "if it is an open stretch, import it as open")
+            + OPEN_HINT)
 
 
 def import_tum(path: Path, name: str | None = None, closed: bool = True) -> tuple[Track, list[str]]:

@@ -89,7 +89,7 @@ def optimize_raceline(
 
         w = closing_gap_warning(t.xy_m, t.path.name)
         if w:
-            warnings.append(w + " (track import --tum FILE --open)")
+            warnings.append(w + " with track import --tum FILE --open")
     if max_speed is not None and max_speed == max_speed and max_speed > veh.max_speed_mps:
         warnings.append(f"--max-speed {max_speed:g} is above {veh.name}'s max_speed_mps; "
                         f"the cap is {veh.max_speed_mps:g} m/s")

@@ -203,7 +203,7 @@ def import_track(
     """
     from dataclasses import replace
 
-    from av4ev_cli.track_import import import_boundaries, import_tum, import_waypoints
+    from av4ev_cli.track_import import OPEN_HINT, import_boundaries, import_tum, import_waypoints
     from av4ev_cli.track_io import save_track
 
     env = get_env()
@@ -223,6 +223,7 @@ def import_track(
     with as_flags(flags):
         if tum:
             t, warnings = import_tum(tum, name, closed=not open_)
+            warnings = [w + " (--open)" if w.endswith(OPEN_HINT) else w for w in warnings]
             if org is not None:
                 t = replace(t, origin=org, projection=proj)
         elif waypoints:
