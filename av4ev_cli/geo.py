@@ -105,7 +105,7 @@ class Origin:
         return {"lat": self.lat_deg, "lon": self.lon_deg, "alt": self.alt_m}
 
 
-def parse_origin(text: str, where: str = "--origin") -> Origin:
+def parse_origin(text: str, where: str = "origin") -> Origin:
     """Parse ``LAT,LON[,ALT]`` (degrees, metres). InputError if malformed."""
     parts = [p.strip() for p in str(text).split(",")]
     if len(parts) not in (2, 3):

@@ -114,7 +114,7 @@ class Track:
             where = str(self.path) if self.path else self.name
             raise InputError(
                 f"track has no origin (lat/lon), which {purpose} needs; "
-                "add 'origin: {lat: .., lon: .., alt: ..}' or import it with --origin",
+                "add 'origin: {lat: .., lon: .., alt: ..}' to the file, or import the track again with its origin",
                 where,
             )
         return self.origin
