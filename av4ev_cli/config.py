@@ -21,8 +21,6 @@ from typing import Any, TypeVar
 
 import yaml as pyyaml
 from pydantic import BaseModel, ValidationError
-from ruamel.yaml import YAML
-from ruamel.yaml.error import YAMLError
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import atomic_write_text, read_input_text
@@ -32,7 +30,9 @@ M = TypeVar("M", bound=BaseModel)
 MAX_FILE_BYTES = 64 * 1024 * 1024  # refuse absurdly large config files
 
 
-def _yaml() -> YAML:
+def _yaml() -> Any:
+    from ruamel.yaml import YAML
+
     y = YAML(typ="rt")
     y.preserve_quotes = True
     y.width = 4096
@@ -130,6 +130,8 @@ def compose_yaml(text: str, where: str) -> Any:
 
 def read_yaml_roundtrip(path: Path) -> Any:
     """Parse a YAML file keeping comments and order (ruamel round trip), for updates."""
+    from ruamel.yaml.error import YAMLError
+
     return _parse(path, _yaml().load, (YAMLError,))
 
 

@@ -119,7 +119,7 @@ def parse_origin(text: str, where: str = "origin") -> Origin:
     try:
         return Origin(vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0)
     except InputError as exc:
-        raise InputError(exc.detail, where) from None
+        raise InputError(exc.detail.removeprefix("origin "), where) from None
 
 
 def parse_xy(text: str, where: str) -> tuple[float, float]:

@@ -94,10 +94,11 @@ class SearchPath:
 def open_track(ref: str | Path, search: SearchPath):
     """Load a track by name, YAML path, or TUM racetrack-database CSV path."""
     from av4ev_cli.track import load_track
-    from av4ev_cli.track_import import import_tum_csv
 
     text = str(ref)
     if text.lower().endswith((".csv", ".txt")):
+        from av4ev_cli.track_import import import_tum_csv
+
         return import_tum_csv(Path(text).expanduser())
     return load_track(search.resolve(ref, "track"))
 

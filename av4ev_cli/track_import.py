@@ -19,8 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.ndimage import median_filter
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import read_input_text
@@ -211,6 +209,8 @@ def spline_densify(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
 
     Bridges the long gaps of a sparse survey with a curve rather than a chord.
     """
+    from scipy.interpolate import CubicSpline
+
     pts = loop(xy, closed)
     u = np.concatenate([[0.0], np.cumsum(segment_lengths(xy, closed))])
     spline = CubicSpline(u, pts, bc_type="periodic" if closed else "natural", axis=0)
@@ -416,6 +416,8 @@ def _orient_pair(left: np.ndarray, right: np.ndarray, closed: bool) -> tuple[np.
 def _centre_line(left_d: np.ndarray, right_d: np.ndarray, dense_step: float, spacing_m: float, closed: bool,
                  paths: tuple[Path, Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(centre, w_left, w_right) midway between two dense edges, resampled every ``spacing_m``."""
+    from scipy.ndimage import median_filter
+
     # First guess: from each left-edge point, cross the track along its inward normal
     # to the right edge and take the midpoint. The first crossing belongs to the same
     # stretch of track even where other stretches run close by (unlike nearest points).

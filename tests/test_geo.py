@@ -92,7 +92,10 @@ def test_tum_psi_convention():
 def test_parse_origin_rejects(text):
     with pytest.raises(InputError) as e:
         parse_origin(text)
-    assert "--origin" in str(e.value)
+    assert str(e.value).startswith("origin: ") and "origin: origin" not in str(e.value)  # the core's own word
+    with pytest.raises(InputError) as e:
+        parse_origin(text, "--origin")
+    assert str(e.value).startswith("--origin: ")
 
 
 def test_parse_origin_accepts():

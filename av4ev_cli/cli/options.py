@@ -7,12 +7,15 @@ import os
 from collections.abc import Iterable, Iterator
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from av4ev_cli import files
 from av4ev_cli.errors import InputError
-from av4ev_cli.geo import Origin, parse_origin
+
+if TYPE_CHECKING:
+    from av4ev_cli.geo import Origin
 
 
 class Projection(StrEnum):
@@ -23,7 +26,12 @@ class Projection(StrEnum):
 
 
 def parse_origin_opt(text: str | None) -> Origin | None:
-    return None if text is None else parse_origin(text, "--origin")
+    """``--origin LAT,LON[,ALT]`` parsed (geo, and so numpy, imported only when it is given)."""
+    if text is None:
+        return None
+    from av4ev_cli.geo import parse_origin
+
+    return parse_origin(text, "--origin")
 
 
 JSON = typer.Option(False, "--json", help="Print one JSON object on stdout and nothing else there.")

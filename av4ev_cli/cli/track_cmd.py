@@ -21,7 +21,6 @@ from av4ev_cli.cli.options import (
     positive,
 )
 from av4ev_cli.errors import InputError, WorkFailed
-from av4ev_cli.geo import parse_xy
 from av4ev_cli.resources import open_track
 
 if TYPE_CHECKING:
@@ -203,6 +202,7 @@ def import_track(
     """
     from dataclasses import replace
 
+    from av4ev_cli.geo import parse_xy
     from av4ev_cli.track_import import OPEN_HINT, import_boundaries, import_tum, import_waypoints
     from av4ev_cli.track_io import save_track
 
