@@ -85,7 +85,7 @@ class Vehicle(Strict):
             raise ValueError("max_steer_shaft_deg / steering_ratio must be below 90 degrees")
         if self.ggv is not None:
             v = [p.v_mps for p in self.ggv]
-            if len(v) < 2 or any(b <= a for a, b in zip(v, v[1:])):
+            if len(v) < 2 or any(b <= a for a, b in zip(v, v[1:], strict=False)):
                 raise ValueError("ggv: needs at least 2 rows with strictly increasing v_mps")
         return self
 
