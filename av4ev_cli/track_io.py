@@ -101,6 +101,11 @@ def replace_raceline(text: str, raceline_xyv: np.ndarray, where: str) -> str:
     return out
 
 
+def check_updatable(path: Path) -> None:
+    """InputError now, before any work, if a race line could not be stored in ``path`` later."""
+    _block_span(read_input_text(path, "a YAML file"), str(path))
+
+
 def updated_track_text(path: Path, raceline_xyv: np.ndarray) -> str:
     """The text ``path`` would have with this race line stored in it (nothing else changed)."""
     return replace_raceline(read_input_text(path, "a YAML file"), raceline_xyv, str(path))

@@ -210,6 +210,23 @@ def test_write_track_appends_a_block_when_there_is_none(cli, tmp_path):
     assert load_track(f).raceline is not None
 
 
+def test_write_track_on_a_flow_mapping_file_is_refused_before_the_work(cli, tmp_path, no_solve):
+    f = tmp_path / "flow.yaml"
+    f.write_text("{name: t, closed: true, centerline: [" + ", ".join(
+        f"{{x: {30 * np.cos(t):.3f}, y: {30 * np.sin(t):.3f}, w_right: 3, w_left: 3}}"
+        for t in np.linspace(0, 2 * np.pi, 40, endpoint=False)) + "]}\n")
+    before = f.read_bytes()
+    line = _one_line(cli("optimize-raceline", f, "--write-track"), 2)
+    assert "flow mapping" in line and f.read_bytes() == before
+
+
+def test_write_track_keeps_crlf_line_ends(cli, tmp_path, gp):
+    gp.write_bytes(gp.read_bytes().replace(b"\n", b"\r\n"))
+    assert cli("optimize-raceline", gp, "--write-track", "--step", "3").code == 0
+    data = gp.read_bytes()
+    assert data.count(b"\n") == data.count(b"\r\n") and load_track(gp).raceline is not None
+
+
 def test_write_track_through_a_symlink(cli, tmp_path, gp):
     link = tmp_path / "link.yaml"
     link.symlink_to(gp)

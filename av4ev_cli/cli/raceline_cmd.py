@@ -74,6 +74,9 @@ def optimize_raceline(
     if write_track:
         if t.path is None or t.path.suffix.lower() not in (".yaml", ".yml"):
             raise InputError("--write-track needs a track YAML (name or path), not a CSV", "--write-track")
+        from av4ev_cli.track_io import check_updatable
+
+        check_updatable(t.path)
         if is_shipped_file(t.path):  # never written: the updated copy goes to ./tracks/
             track_file = (env.cwd or Path.cwd()) / "tracks" / f"{t.path.stem}.yaml"
             check_output(track_file, "--write-track", inputs=inputs, force=force, make_folder=True)
