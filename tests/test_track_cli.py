@@ -46,6 +46,8 @@ def test_open_tum_stretch_warns_and_imports_open(cli, tmp_path, shared_data):
     res = cli("track", "import", "--tum", part, "-o", tmp_path / "b.yaml", "--open", "--json")
     js = res.json()
     assert js["closed"] is False and js["warnings"] == [] and js["length_m"] == pytest.approx(244.9, abs=0.1)
+    # track show and optimize-raceline on the CSV say so too
+    assert "closing gap" in cli("track", "show", part, "--json").json()["warnings"][0]
     # a whole lap gives no warning
     res = cli("track", "import", "--tum", shared_data / "tum-racetrack-database/tracks/Monza.csv",
               "-o", tmp_path / "c.yaml", "--json")
@@ -136,6 +138,17 @@ def test_choices_are_enums_listed_in_help(cli, capsys):
     assert "mincurv|mincurv-iter" in shown and "tum|av4ev" in shown and "enu|equirectangular" in shown
     res = cli("optimize-raceline", "purdue-gp", "--format", "xml")
     assert res.code == 2 and "--format" in res.err and "tum" in res.err
+
+
+def test_defaults_match_the_core():
+    import inspect
+
+    from av4ev_cli import raceline
+    from av4ev_cli.cli.raceline_cmd import optimize_raceline
+
+    params = inspect.signature(optimize_raceline).parameters
+    assert params["margin"].default.default == raceline.DEFAULT_MARGIN_M
+    assert params["method"].default.default.value == raceline.DEFAULT_METHOD
 
 
 def test_raceline_options_checked_once_by_the_core_and_named_as_flags(cli, monkeypatch):

@@ -10,6 +10,7 @@ from rich.table import Table
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import FORCE, JSON, PLOT, as_flags, check_output, check_plot, distinct_outputs
+from av4ev_cli.cli.track_cmd import csv_warnings
 from av4ev_cli.errors import InputError
 from av4ev_cli.resources import is_shipped_file, open_track, open_vehicle
 
@@ -87,12 +88,7 @@ def optimize_raceline(
     if plot is not None:
         check_plot(plot, inputs=inputs, force=force)
     distinct_outputs([("-o", output), ("--plot", plot), ("--write-track", track_file)])
-    if t.path is not None and t.path.suffix.lower() in (".csv", ".txt"):
-        from av4ev_cli.track_import import closing_gap_warning
-
-        w = closing_gap_warning(t.xy_m, t.path.name)
-        if w:
-            warnings.append(w + " with track import --tum FILE --open")
+    warnings += csv_warnings(t)
     if max_speed is not None and max_speed == max_speed and max_speed > veh.max_speed_mps:
         warnings.append(f"--max-speed {max_speed:g} is above {veh.name}'s max_speed_mps; "
                         f"the cap is {veh.max_speed_mps:g} m/s")

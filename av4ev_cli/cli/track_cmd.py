@@ -60,6 +60,16 @@ def track_summary(track: Track) -> dict[str, Any]:
     }
 
 
+def csv_warnings(t: Track) -> list[str]:
+    """A TUM CSV read as a loop that looks like an open stretch (its closing gap is long)."""
+    if t.path is None or t.path.suffix.lower() not in (".csv", ".txt") or not t.closed:
+        return []
+    from av4ev_cli.track_import import closing_gap_warning
+
+    w = closing_gap_warning(t.xy_m, t.path.name)
+    return [w + " with track import --tum FILE --open"] if w else []
+
+
 @app.command("list")
 def list_tracks(json_out: bool = JSON) -> None:
     """List the tracks found in ./tracks, the user's config folder and the shipped set.
@@ -93,6 +103,9 @@ def show(
     if plot is not None:
         check_plot(plot, inputs=[t.path], force=force)
     summary = track_summary(t)
+    summary["warnings"] = csv_warnings(t)
+    for w in summary["warnings"]:
+        env.warn(w)
     if plot is not None:
         from av4ev_cli.plotting import plot_track
 
