@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -261,6 +262,7 @@ def _gap_warning(label: str, xy: np.ndarray, closed: bool) -> str | None:
 
 
 # --- importers ---------------------------------------------------------------
+IMPORT_STAGES = 4  # read, clean and orient, draw the edges, find the centre line
 CLOSING_GAP_RATIO = 5.0  # a closing gap this many median spacings long looks like an open stretch
 OPEN_HINT = "if it is an open stretch, import it as open"
 
@@ -460,6 +462,7 @@ def import_boundaries(
     name: str | None = None,
     closed: bool | None = None,
     crs: str | None = None,
+    on_stage: Callable[[], None] | None = None,
 ) -> tuple[Track, list[str]]:
     """A track from two edge surveys: centre line midway, widths along its normals.
 
@@ -468,12 +471,15 @@ def import_boundaries(
     point orders, long gaps and RTK-float points (dropped when a status column
     says FIX elsewhere) are handled; the returned warnings say what was done.
     ``crs`` (``EPSG:N``): the surveys' x/y columns are projected coordinates in that CRS.
+    ``on_stage`` is called after each of the :data:`IMPORT_STAGES` stages (a progress bar).
     """
+    stage = on_stage or (lambda: None)
     if not (spacing_m > 0 and math.isfinite(spacing_m)):
         raise InputError(f"must be > 0, got {spacing_m}", "spacing_m")
     warnings: list[str] = []
     paths = (left_path, right_path)
     ls, rs = _read_pair(left_path, right_path, crs, warnings)
+    stage()
     if ls.xy_m is None:  # geodetic
         if origin is None:
             origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), float(ls.alt_m[0]))  # type: ignore[index]
@@ -488,6 +494,7 @@ def import_boundaries(
                       (points_in_polygon(right, left).mean() > 0.9 or points_in_polygon(left, right).mean() > 0.9))
     left, right = _clean_pair(left, right, closed, paths, warnings)
     left, right = _orient_pair(left, right, closed)
+    stage()
     for label, pts in (("left", left), ("right", right)):
         w = _gap_warning(label, pts, closed)
         if w:
@@ -495,7 +502,9 @@ def import_boundaries(
     dense_step = min(0.25, spacing_m / 2)
     left_d = spline_densify(left, dense_step, closed)
     right_d = spline_densify(right, dense_step, closed)
+    stage()
     center, wl, wr = _centre_line(left_d, right_d, dense_step, spacing_m, closed, paths)
+    stage()
     track = Track(
         name=name or left_path.stem,
         xy_m=center,

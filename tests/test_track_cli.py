@@ -202,3 +202,22 @@ def test_no_dead_options():
     from av4ev_cli.cli import options
 
     assert not hasattr(options, "OUTPUT") and not hasattr(options, "origin_option")
+
+
+def test_survey_import_reports_its_stages(tmp_path, shared_data):
+    """The boundary import calls its progress hook once per stage; a terminal shows the bar."""
+    import io
+
+    from av4ev_cli.cli.app import main
+    from av4ev_cli.cli.env import Environment, use_env
+    from av4ev_cli.track_import import IMPORT_STAGES, import_boundaries
+
+    d = shared_data / "purdue"
+    calls = []
+    import_boundaries(d / "boundary_left_rtk.csv", d / "boundary_right_rtk.csv", on_stage=lambda: calls.append(1))
+    assert len(calls) == IMPORT_STAGES
+    err = io.StringIO()
+    with use_env(Environment(stdout=io.StringIO(), stderr=err, cwd=tmp_path, stderr_isatty=True)):
+        code = main(["track", "import", "--left", str(d / "boundary_left_rtk.csv"), "--right",
+                     str(d / "boundary_right_rtk.csv"), "-o", str(tmp_path / "p.yaml")])
+    assert code == 0 and "finding the centre line" in err.getvalue()

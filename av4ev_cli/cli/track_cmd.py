@@ -216,7 +216,7 @@ def import_track(
     from dataclasses import replace
 
     from av4ev_cli.geo import parse_xy
-    from av4ev_cli.track_import import OPEN_HINT, import_boundaries, import_tum, import_waypoints
+    from av4ev_cli.track_import import IMPORT_STAGES, OPEN_HINT, import_boundaries, import_tum, import_waypoints
     from av4ev_cli.track_io import save_track
 
     env = get_env()
@@ -247,8 +247,9 @@ def import_track(
         else:
             if not (left and right):
                 raise InputError("boundary import needs both --left FILE and --right FILE", "track import")
-            with env.status("finding the centre line between the two edges..."):
-                t, warnings = import_boundaries(left, right, org, proj, positive(spacing, "--spacing"), name, crs=crs)
+            with env.progress("finding the centre line between the two edges", total=IMPORT_STAGES) as bar:
+                t, warnings = import_boundaries(left, right, org, proj, positive(spacing, "--spacing"), name, crs=crs,
+                                                on_stage=bar.advance)
         if reverse:
             t = t.reversed()
         if start_xy is not None:
