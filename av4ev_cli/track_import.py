@@ -325,7 +325,7 @@ def import_waypoints(
     kept as the track's race line (the path the original stack drove).
     """
     if not (half_width_m > 0 and math.isfinite(half_width_m)):
-        raise InputError(f"must be > 0, got {half_width_m}", "half_width_m")
+        raise InputError(f"must be a finite number > 0, got {half_width_m}", "half_width_m")
     rows = read_numeric_rows(path, 2, 3, "x,y[,v] in metres and m/s")
     warnings: list[str] = []
     xy = rows[:, :2]
@@ -475,7 +475,7 @@ def import_boundaries(
     """
     stage = on_stage or (lambda: None)
     if not (spacing_m > 0 and math.isfinite(spacing_m)):
-        raise InputError(f"must be > 0, got {spacing_m}", "spacing_m")
+        raise InputError(f"must be a finite number > 0, got {spacing_m}", "spacing_m")
     warnings: list[str] = []
     paths = (left_path, right_path)
     ls, rs = _read_pair(left_path, right_path, crs, warnings)

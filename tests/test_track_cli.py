@@ -157,8 +157,11 @@ def test_raceline_options_checked_once_by_the_core_and_named_as_flags(cli, monke
 
     from av4ev_cli.cli import raceline_cmd
 
+    from av4ev_cli.cli import track_cmd
+
     src = inspect.getsource(raceline_cmd)
     assert "positive(" not in src and "must be a finite number" not in src
+    assert "positive(" not in inspect.getsource(track_cmd)  # --half-width, --spacing: the importers check them
     import av4ev_cli.raceline as rl
     from av4ev_cli.errors import InputError
 

@@ -18,7 +18,6 @@ from av4ev_cli.cli.options import (
     check_output,
     check_plot,
     parse_origin_opt,
-    positive,
 )
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.resources import open_track
@@ -242,13 +241,13 @@ def import_track(
         elif waypoints:
             if half_width is None:
                 raise InputError("--waypoints needs --half-width M (metres from the path to each edge)", "track import")
-            t, warnings = import_waypoints(waypoints, positive(half_width, "--half-width"), name, org)
+            t, warnings = import_waypoints(waypoints, half_width, name, org)
             t = replace(t, projection=proj)
         else:
             if not (left and right):
                 raise InputError("boundary import needs both --left FILE and --right FILE", "track import")
             with env.progress("finding the centre line between the two edges", total=IMPORT_STAGES) as bar:
-                t, warnings = import_boundaries(left, right, org, proj, positive(spacing, "--spacing"), name, crs=crs,
+                t, warnings = import_boundaries(left, right, org, proj, spacing, name, crs=crs,
                                                 on_stage=bar.advance)
         if reverse:
             t = t.reversed()
