@@ -135,6 +135,15 @@ def test_write_track_on_shipped_track_writes_a_local_copy(cli, tmp_path):
     assert SHIPPED_GP.read_bytes() == before
 
 
+def test_write_track_from_the_source_checkout_refuses_to_write_the_shipped_file(cli, no_solve):
+    repo = Path(__file__).resolve().parents[1]
+    if (repo / "tracks").resolve() != SHIPPED_GP.parent.resolve():
+        pytest.skip("installed package: the shipped tracks are not the checkout's")
+    before = SHIPPED_GP.read_bytes()
+    line = _one_line(cli("optimize-raceline", "purdue-gp", "--write-track", cwd=repo), 2)
+    assert "shipped track and is never written" in line and SHIPPED_GP.read_bytes() == before
+
+
 def test_the_installed_package_is_never_an_output(cli, tmp_path):
     import av4ev_cli
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from enum import StrEnum
 from pathlib import Path
 
@@ -80,6 +81,9 @@ def optimize_raceline(
         check_updatable(t.path)
         if is_shipped_file(t.path):  # never written: the updated copy goes to ./tracks/
             track_file = (env.cwd or Path.cwd()) / "tracks" / f"{t.path.stem}.yaml"
+            if os.path.realpath(track_file) == os.path.realpath(t.path):  # the source checkout's own tracks/
+                raise InputError(f"{t.path} is a shipped track and is never written; copy it and pass the copy, "
+                                 "or run from a folder whose ./tracks/ should get the updated copy", "--write-track")
             check_output(track_file, "--write-track", inputs=inputs, force=force, make_folder=True)
         else:
             track_file = check_output(t.path, "--write-track", update=True)
