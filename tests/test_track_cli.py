@@ -155,9 +155,7 @@ def test_raceline_options_checked_once_by_the_core_and_named_as_flags(cli, monke
     """raceline_cmd has no copies of the core's checks; the core's parameter names become the flags."""
     import inspect
 
-    from av4ev_cli.cli import raceline_cmd
-
-    from av4ev_cli.cli import track_cmd
+    from av4ev_cli.cli import raceline_cmd, track_cmd
 
     src = inspect.getsource(raceline_cmd)
     assert "positive(" not in src and "must be a finite number" not in src
