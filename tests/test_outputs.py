@@ -124,6 +124,7 @@ def test_write_track_on_shipped_track_writes_a_local_copy(cli, tmp_path):
     assert res.code == 0, res.err
     copy = tmp_path / "tracks" / "purdue-gp.yaml"
     assert res.json()["track_file"] == str(copy)
+    assert f"purdue-gp is a shipped track, which is never written: the race line goes to a copy, {copy}" in res.err
     assert SHIPPED_GP.read_bytes() == before
     assert load_track(copy).raceline is not None
     # the copy differs from the shipped file only in its raceline: block

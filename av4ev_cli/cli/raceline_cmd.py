@@ -85,6 +85,8 @@ def optimize_raceline(
                 raise InputError(f"{t.path} is a shipped track and is never written; copy it and pass the copy, "
                                  "or run from a folder whose ./tracks/ should get the updated copy", "--write-track")
             check_output(track_file, "--write-track", inputs=inputs, force=force, make_folder=True)
+            env.info(f"{t.path.stem} is a shipped track, which is never written: the race line goes to a copy, "
+                     f"{track_file}")
         else:
             track_file = check_output(t.path, "--write-track", update=True)
     if output is not None:
