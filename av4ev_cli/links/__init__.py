@@ -1,0 +1,1 @@
+"""The kart's wires: one protocol module each (MCS serial link, CAN bus and its DBC)."""
