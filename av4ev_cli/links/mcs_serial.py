@@ -207,7 +207,7 @@ class CommandDecoder(_Decoder):
 
     length = COMMAND_LEN
 
-    def feed(self, data: bytes) -> list[Command]:  # type: ignore[override]
+    def feed(self, data: bytes) -> list[Command]:
         return super().feed(data)
 
     def _parse(self, frame: bytes) -> Command | None:
@@ -224,7 +224,7 @@ class ReportDecoder(_Decoder):
 
     length = REPORT_LEN
 
-    def feed(self, data: bytes) -> list[Report]:  # type: ignore[override]
+    def feed(self, data: bytes) -> list[Report]:
         return super().feed(data)
 
     def _parse(self, frame: bytes) -> Report | None:
