@@ -1,0 +1,286 @@
+"""Opening CAN buses (python-can), reading recorded logs by suffix, writing logs by suffix.
+
+* :func:`open_bus`: interface/channel/bitrate as python-can names them, plus a sample point for
+  the interfaces that take a bit timing (slcan, pcan: an 8 MHz clock). The kart's bxCAN uses 1 us
+  quanta, segments 11 and 8, SJW 1: a 60% sample point at 50 kbit/s.
+* :func:`read_log`: .asc, .blf, .log (candump), .trc, .csv through python-can's readers and the
+  .mcap this tool writes (one JSON channel per message).
+* :func:`open_writer`: the same formats for writing; .mcap through the one MCAP logger.
+
+CAN frames in MCAP (topic ``/can/<MessageName>``, ``/can/raw/0x123`` for unknown IDs,
+``/can/error`` for error frames): ``{"id", "extended", "dlc", "data" (hex), "error_frame",
+"signals" (decoded, or null), "malformed"}``.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from av4ev_cli.errors import InputError, WorkFailed
+
+READ_SUFFIXES = (".asc", ".blf", ".log", ".trc", ".csv", ".mcap")
+WRITE_SUFFIXES = READ_SUFFIXES
+F_CLOCK_HZ = 8_000_000  # the clock python-can's slcan and pcan bit timings are given in
+TIMING_INTERFACES = ("slcan", "pcan")
+FIRMWARE_SAMPLE_POINT_PCT = 60.0
+PTY_SLEEP_S = 0.05  # a pty needs no settle time; a real adapter gets python-can's default
+CAN_TOPIC = "/can/"
+
+FRAME_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "properties": {
+        "id": {"type": "integer"}, "extended": {"type": "boolean"}, "dlc": {"type": "integer"},
+        "data": {"type": "string", "description": "payload, hex"}, "error_frame": {"type": "boolean"},
+        "signals": {"type": ["object", "null"]}, "malformed": {"type": "boolean"},
+    },
+}
+
+
+def bit_timing(bitrate: int, sample_point_pct: float) -> Any:
+    """A python-can BitTiming on an 8 MHz clock with the sample point nearest ``sample_point_pct`` and SJW 1."""
+    import can
+
+    if not 50.0 <= sample_point_pct < 100.0:
+        raise InputError(f"must be a percentage from 50 to below 100, got {sample_point_pct}", "sample_point")
+    try:
+        t = can.BitTiming.from_sample_point(f_clock=F_CLOCK_HZ, bitrate=bitrate, sample_point=sample_point_pct)
+        return can.BitTiming(f_clock=F_CLOCK_HZ, brp=t.brp, tseg1=t.tseg1, tseg2=t.tseg2, sjw=1)
+    except ValueError as exc:
+        raise InputError(f"no bit timing for {bitrate} bit/s at {sample_point_pct}%: {exc}", "sample_point") from None
+
+
+def _is_pty(channel: str) -> bool:
+    try:
+        return os.path.realpath(channel.split("@")[0]).startswith("/dev/pts/")
+    except (OSError, ValueError):
+        return False
+
+
+def open_bus(interface: str, channel: str | None, bitrate: int = 50000, sample_point_pct: float | None = None,
+             receive_own_messages: bool = False) -> Any:
+    """Open a python-can bus. InputError (one line) for a bad interface, channel or timing."""
+    import can
+
+    valid = sorted(can.VALID_INTERFACES)
+    if interface not in valid:
+        raise InputError(f"expected one of {', '.join(valid)}, got {interface!r}", "interface")
+    if bitrate <= 0:
+        raise InputError(f"must be > 0, got {bitrate}", "bitrate")
+    kwargs: dict[str, Any] = {"interface": interface, "bitrate": bitrate}
+    if interface == "virtual":
+        kwargs["channel"] = channel or "av4ev"
+        kwargs["receive_own_messages"] = receive_own_messages
+    else:
+        if not channel:
+            raise InputError(f"the {interface} interface needs a channel (a device or port)", "channel")
+        kwargs["channel"] = channel
+    if sample_point_pct is not None and interface != "virtual":
+        if interface not in TIMING_INTERFACES:
+            hint = (f"; set it with: ip link set {channel} type can bitrate {bitrate} sample-point "
+                    f"{sample_point_pct / 100:.3f}" if interface == "socketcan" else "")
+            raise InputError(f"the {interface} interface takes no sample point through python-can{hint}", "sample_point")
+        kwargs["timing"] = bit_timing(bitrate, sample_point_pct)
+        del kwargs["bitrate"]
+    if interface == "slcan" and channel and _is_pty(channel):
+        kwargs["sleep_after_open"] = PTY_SLEEP_S
+    try:
+        return can.Bus(**kwargs)
+    except can.CanInterfaceNotImplementedError as exc:
+        raise InputError(f"interface not available here: {exc}", "interface") from None
+    except (can.CanError, OSError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot open {interface} channel {channel}: {_one_line(exc)}", "channel") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+@dataclass
+class ReplayStats:
+    """What a replay met: frames read and why it stopped early (a torn tail, an unreadable line)."""
+
+    frames: int = 0
+    stopped: str | None = None
+
+
+def _check_suffix(path: Path, suffixes: tuple[str, ...], where: str) -> str:
+    suffix = path.suffix.lower()
+    if suffix not in suffixes:
+        raise InputError(f"unknown log format {suffix or '(no suffix)'}; expected one of {', '.join(suffixes)}", where)
+    return suffix
+
+
+def read_log(path: Path | str, stats: ReplayStats | None = None, realtime: bool = False,
+             where: str = "replay") -> Iterator[Any]:
+    """can.Message objects of a recorded log in file order (paced by their timestamps with ``realtime``).
+
+    A file that cannot be opened or is not the format of its suffix raises InputError before
+    the first frame; a problem later (a log cut short) ends the replay with ``stats.stopped``.
+    """
+    p = Path(path)
+    label = f"{where} {p}"
+    suffix = _check_suffix(p, READ_SUFFIXES, label)
+    if not p.is_file():
+        raise InputError("file not found" if not p.exists() else "is not a file", label)
+    st = stats if stats is not None else ReplayStats()
+    frames = _mcap_frames(p, label) if suffix == ".mcap" else _can_frames(p, label)
+    first = True
+    t0_log = t0_wall = 0.0
+    while True:
+        try:
+            msg = next(frames)
+        except StopIteration:
+            return
+        except InputError:
+            raise
+        except Exception as exc:  # python-can readers raise many kinds on a bad line or record
+            if first:
+                raise InputError(f"not a readable {suffix} log: {_one_line(exc)}", label) from None
+            st.stopped = f"unreadable after {st.frames} frames: {_one_line(exc)}"
+            return
+        if realtime:
+            if first:
+                t0_log, t0_wall = msg.timestamp, time.monotonic()
+            else:
+                delay = (msg.timestamp - t0_log) - (time.monotonic() - t0_wall)
+                if delay > 0:
+                    time.sleep(delay)
+        first = False
+        st.frames += 1
+        yield msg
+
+
+def _can_frames(p: Path, label: str) -> Iterator[Any]:
+    import can
+
+    try:
+        reader = can.LogReader(str(p))
+    except Exception as exc:
+        raise InputError(f"cannot open as a {p.suffix} log: {_one_line(exc)}", label) from None
+    try:
+        yield from reader
+    finally:
+        reader.stop()
+
+
+def _mcap_frames(p: Path, label: str) -> Iterator[Any]:
+    import can
+
+    from av4ev_cli.log.mcap_log import read_mcap
+
+    for m in read_mcap(p, prefix=CAN_TOPIC, where=label):
+        d = m.payload
+        try:
+            data = bytes.fromhex(str(d.get("data", "")))
+            yield can.Message(timestamp=m.log_time_ns / 1e9, arbitration_id=int(d.get("id", 0)),
+                              is_extended_id=bool(d.get("extended", False)), is_error_frame=bool(d.get("error_frame")),
+                              dlc=len(data), data=data, check=False)
+        except (TypeError, ValueError):
+            continue  # a message this tool did not write
+
+
+def frame_topic(name: str | None, frame_id: int, error_frame: bool) -> str:
+    """The MCAP topic of a frame: /can/NAME, /can/raw/0x123 for unknown IDs, /can/error."""
+    if error_frame:
+        return CAN_TOPIC + "error"
+    return CAN_TOPIC + (name if name else f"raw/0x{frame_id:03X}")
+
+
+class McapFrameWriter:
+    """A python-can style listener that writes each frame as JSON to the one MCAP logger."""
+
+    def __init__(self, path: Path, decode: Any = None) -> None:
+        from av4ev_cli.log.mcap_log import McapLog
+
+        self._log = McapLog(path, profile="av4ev-can")
+        self._decode = decode  # BusSpec or None
+        self._names = {fid: s.name for fid, s in decode.by_id.items()} if decode is not None else {}
+        self._lock = threading.Lock()  # frames come from the Notifier thread, sync() from the drawing one
+
+    def on_message_received(self, msg: Any) -> None:
+        with self._lock:
+            self._write(msg)
+
+    def _write(self, msg: Any) -> None:
+        data = bytes(msg.data)
+        fid = int(msg.arbitration_id)
+        err = bool(msg.is_error_frame)
+        signals = None if err or self._decode is None else self._decode.decode(fid, data)
+        known = fid in self._names and not err
+        topic = frame_topic(self._names.get(fid) if known else None, fid, err)
+        self._log.write(topic, {"id": fid, "extended": bool(msg.is_extended_id), "dlc": len(data), "data": data.hex(),
+                                "error_frame": err, "signals": signals, "malformed": known and signals is None},
+                        log_time_ns=int(msg.timestamp * 1e9), schema_name="av4ev.CanFrame", schema=FRAME_SCHEMA)
+
+    def __call__(self, msg: Any) -> None:
+        self.on_message_received(msg)
+
+    def sync(self) -> None:
+        with self._lock:
+            self._log.maybe_sync()
+
+    def stop(self) -> None:
+        with self._lock:
+            self._log.close()
+
+
+class CanLogWriter:
+    """One python-can writer chosen by suffix, synced to disk at least every second."""
+
+    def __init__(self, path: Path, sync_s: float = 1.0) -> None:
+        import can
+
+        self.path = path
+        try:
+            self._w = can.Logger(str(path))
+        except Exception as exc:
+            raise WorkFailed(f"cannot write {path}: {_one_line(exc)}") from None
+        self._sync_s = sync_s
+        self._last = time.monotonic()
+        self._lock = threading.Lock()  # frames come from the Notifier thread, sync() from the drawing one
+
+    def on_message_received(self, msg: Any) -> None:
+        with self._lock:
+            self._w.on_message_received(msg)
+
+    def __call__(self, msg: Any) -> None:
+        self.on_message_received(msg)
+
+    def sync(self) -> None:
+        with self._lock:
+            self._sync()
+
+    def _sync(self) -> None:
+        now = time.monotonic()
+        if now - self._last < self._sync_s:
+            return
+        self._last = now
+        w = self._w
+        flush = getattr(w, "_flush", None)  # BLF: compress the pending container and write it
+        try:
+            if callable(flush):
+                flush()
+            f = getattr(w, "file", None)
+            if f is not None:
+                f.flush()
+                os.fsync(f.fileno())
+        except (OSError, ValueError):
+            pass
+
+    def stop(self) -> None:
+        with self._lock:
+            self._w.stop()
+
+
+def open_writer(path: Path | str, decode: Any = None, where: str = "log") -> McapFrameWriter | CanLogWriter:
+    """A writer for ``path`` by its suffix (the caller has run files.check_output on it)."""
+    p = Path(path)
+    suffix = _check_suffix(p, WRITE_SUFFIXES, f"{where} {p}")
+    return McapFrameWriter(p, decode) if suffix == ".mcap" else CanLogWriter(p)

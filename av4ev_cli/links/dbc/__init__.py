@@ -1,0 +1,128 @@
+"""The kart's CAN database: ``av4ev.dbc`` shipped here, loaded through cantools.
+
+:class:`BusSpec` is what the monitor, the self-test and the emulator need from a DBC: per frame ID
+the message name, its sender, its length, its expected rate (``GenMsgCycleTime``) and a decoder.
+Decoding and encoding go through cantools only; results are cached by (ID, payload) because
+a bus repeats the same few payloads (a feedback byte has 256 values at most).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from av4ev_cli.errors import InputError
+
+SHIPPED_DBC = Path(__file__).resolve().parent / "av4ev.dbc"
+DECODE_CACHE_MAX = 65536
+
+# The shipped database's IDs, by role (the firmware's table).
+MCS_COMMAND_ID = 0x100
+TBWS_FEEDBACK_ID = 0x101
+EBS_FEEDBACK_ID = 0x102
+SBWS_RW_FEEDBACK_ID = 0x103
+SBWS_HW_FEEDBACK_ID = 0x104
+
+
+@dataclass(frozen=True)
+class MessageSpec:
+    """One DBC message: ID, name, sender node, length in bytes, expected rate in Hz (None: not cyclic)."""
+
+    frame_id: int
+    name: str
+    sender: str
+    dlc: int
+    expected_hz: float | None
+    units: dict[str, str]
+    message: Any  # cantools.database.can.Message
+
+    @property
+    def period_s(self) -> float | None:
+        return None if not self.expected_hz else 1.0 / self.expected_hz
+
+
+class BusSpec:
+    """A loaded DBC: messages by ID, decoding with a cache, encoding by name."""
+
+    def __init__(self, db: Any, source: str) -> None:
+        self.db = db
+        self.source = source
+        self.by_id: dict[int, MessageSpec] = {}
+        for m in db.messages:
+            if m.is_extended_frame:
+                continue
+            hz = 1000.0 / m.cycle_time if m.cycle_time else None
+            self.by_id[m.frame_id] = MessageSpec(
+                m.frame_id, m.name, m.senders[0] if m.senders else "", m.length, hz,
+                {s.name: s.unit or "" for s in m.signals}, m)
+        self.by_name = {s.name: s for s in self.by_id.values()}
+        self._cache: dict[tuple[int, bytes], dict[str, float | int | str] | None] = {}
+
+    @property
+    def bitrate(self) -> int | None:
+        """The ``Baudrate`` attribute of the database, if it has one."""
+        try:
+            return int(self.db.dbc.attributes["Baudrate"].value)
+        except (AttributeError, KeyError, TypeError, ValueError):
+            return None
+
+    def senders(self) -> dict[str, list[MessageSpec]]:
+        """Cyclic messages by sending node (the nodes ``--check`` expects to hear)."""
+        out: dict[str, list[MessageSpec]] = {}
+        for spec in self.by_id.values():
+            if spec.expected_hz:
+                out.setdefault(spec.sender or spec.name, []).append(spec)
+        return out
+
+    def decode(self, frame_id: int, data: bytes) -> dict[str, float | int | str] | None:
+        """Physical signal values of a frame; None for an unknown ID or a length the DBC does not have.
+
+        A payload that does not fit its message is never half-decoded.
+        """
+        key = (frame_id, bytes(data))
+        try:
+            return self._cache[key]
+        except KeyError:
+            pass
+        spec = self.by_id.get(frame_id)
+        out: dict[str, float | int | str] | None = None
+        if spec is not None and len(data) == spec.dlc:
+            try:
+                out = dict(spec.message.decode(key[1], decode_choices=False))
+            except Exception:  # cantools raises several kinds on odd payloads; an undecodable frame is raw
+                out = None
+        if len(self._cache) >= DECODE_CACHE_MAX:
+            self._cache.clear()
+        self._cache[key] = out
+        return out
+
+    def encode(self, name_or_id: str | int, signals: dict[str, float]) -> bytes:
+        """The payload from physical values, unused bits zero as the firmware sends them (cantools; values out of the DBC range raise InputError)."""
+        spec = self.by_id.get(name_or_id) if isinstance(name_or_id, int) else self.by_name.get(name_or_id)
+        if spec is None:
+            raise InputError(f"no such message in {self.source}", str(name_or_id))
+        try:
+            return bytes(spec.message.encode(signals, padding=False))
+        except Exception as exc:  # cantools' EncodeError and friends
+            raise InputError(f"cannot encode {signals}: {exc}", spec.name) from None
+
+
+def load_dbc(path: Path | str | None = None, where: str = "dbc") -> BusSpec:
+    """Load a DBC file (default: the shipped av4ev.dbc). InputError with one line if it cannot be read."""
+    import cantools
+
+    p = Path(path) if path is not None else SHIPPED_DBC
+    if not p.is_file():
+        raise InputError("file not found" if not p.exists() else "is not a file", f"{where} {p}")
+    try:
+        db = cantools.database.load_file(str(p), database_format="dbc", strict=True)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read: {exc}", f"{where} {p}") from None
+    except Exception as exc:  # cantools/textparser raise their own parse errors
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"not a valid DBC file: {first}", f"{where} {p}") from None
+    spec = BusSpec(db, str(p))
+    if not spec.by_id:
+        raise InputError("has no messages with 11-bit IDs", f"{where} {p}")
+    return spec
