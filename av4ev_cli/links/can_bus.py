@@ -284,3 +284,18 @@ def open_writer(path: Path | str, decode: Any = None, where: str = "log") -> Mca
     p = Path(path)
     suffix = _check_suffix(p, WRITE_SUFFIXES, f"{where} {p}")
     return McapFrameWriter(p, decode) if suffix == ".mcap" else CanLogWriter(p)
+
+
+def parse_frame_id(text: str, where: str, names: dict[str, int] | None = None) -> int:
+    """An 11-bit frame ID from ``0x101``, ``257`` or a message name in ``names``."""
+    t = text.strip()
+    if names and t in names:
+        return names[t]
+    try:
+        fid = int(t, 0)
+    except ValueError:
+        known = f" or a message name ({', '.join(sorted(names))})" if names else ""
+        raise InputError(f"expected a frame ID like 0x101{known}, got {text!r}", where) from None
+    if not 0 <= fid <= 0x7FF:
+        raise InputError(f"expected an 11-bit frame ID (0x000-0x7FF), got {text!r}", where)
+    return fid

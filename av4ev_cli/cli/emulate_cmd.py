@@ -1,0 +1,96 @@
+"""``av4ev emulate``: a software kart (MCS serial on a pty, SLCAN adapter on a pty) for rehearsals and tests."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import typer
+
+from av4ev_cli.cli.env import get_env
+from av4ev_cli.cli.options import JSON, positive
+from av4ev_cli.errors import InputError
+
+
+def emulate(
+    mcs_link: Path = typer.Option(None, "--mcs-link", metavar="PATH", help="Also make a symlink PATH to the MCS serial pty."),
+    slcan_link: Path = typer.Option(None, "--slcan-link", metavar="PATH", help="Also make a symlink PATH to the SLCAN adapter pty."),
+    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file whose actuators block drives the plant."),
+    silence: list[str] = typer.Option(None, "--silence", metavar="ID", help="Kill the subsystem sending this frame ID (0x101 or a name); repeatable."),
+    error_frames: float = typer.Option(0.0, "--error-frames", metavar="RATE", help="Inject error frames per second on the in-process bus (SLCAN does not carry them)."),
+    corrupt_serial: float = typer.Option(0.0, "--corrupt-serial", metavar="P", help="Corrupt this fraction (0..1) of the serial bytes the MCS sends."),
+    duration: float = typer.Option(None, "--duration", metavar="S", help="Stop after S seconds (default: run until Ctrl-C or SIGTERM)."),
+    channel: str = typer.Option(None, "--channel", help="Name of the in-process python-can virtual bus (default: a unique name)."),
+    seed: int = typer.Option(None, "--seed", help="Seed of the fault injector (corrupt bytes)."),
+    json_out: bool = JSON,
+) -> int:
+    """Run a software kart: the MCS on a serial pty and the CAN bus on an SLCAN pty.
+
+    Like the firmware, the MCS keeps acting on the last command when the laptop goes silent
+    (there is no serial timeout). On the real kart the remote kill switch is the safety net.
+
+    Examples:
+      av4ev emulate --mcs-link /tmp/mcs --slcan-link /tmp/slcan
+      av4ev can-monitor --interface slcan --channel /tmp/slcan --check
+    """
+    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+    from av4ev_cli.files import check_output
+    from av4ev_cli.links.can_bus import parse_frame_id
+    from av4ev_cli.links.dbc import load_dbc
+    from av4ev_cli.plant import PlantParams
+    from av4ev_cli.resources import open_vehicle
+
+    env = get_env()
+    if error_frames < 0 or error_frames != error_frames or error_frames > 10000:
+        raise InputError(f"must be from 0 to 10000 per second, got {error_frames}", "--error-frames")
+    if not 0.0 <= corrupt_serial <= 1.0:
+        raise InputError(f"must be a fraction from 0 to 1, got {corrupt_serial}", "--corrupt-serial")
+    if duration is not None:
+        positive(duration, "--duration")
+    dbc = load_dbc()
+    names = {s.name: fid for fid, s in dbc.by_id.items()}
+    silenced = frozenset(parse_frame_id(s, "--silence", names) for s in (silence or []))
+    links = [(p, opt) for p, opt in ((mcs_link, "--mcs-link"), (slcan_link, "--slcan-link")) if p is not None]
+    for p, opt in links:
+        if p.is_symlink() or p.exists():
+            raise InputError("exists; refusing to replace it (choose another path or delete it)", f"{opt} {p}")
+        check_output(p, where=f"{opt} {p}")
+    params = PlantParams.from_vehicle(open_vehicle(vehicle, env.search("calibrations")))
+    emu = Emulator(EmulatorConfig(params=params, channel=channel or "", silence=silenced, error_frames_hz=error_frames,
+                                  corrupt_serial=corrupt_serial, seed=seed), dbc)
+    made: list[tuple[Path, str]] = []
+    try:
+        emu.start()
+        for (p, opt), port in zip(links, [emu.mcs_port if o == "--mcs-link" else emu.slcan_port for _, o in links]):
+            assert port is not None
+            try:
+                os.symlink(port, p)
+            except OSError as exc:
+                raise InputError(f"cannot make the link: {exc.strerror or exc}", f"{opt} {p}") from None
+            made.append((p, port))
+        if json_out:
+            env.print_json({"mcs_port": emu.mcs_port, "slcan_port": emu.slcan_port, "virtual_channel": emu.channel,
+                            "mcs_link": str(mcs_link) if mcs_link else None,
+                            "slcan_link": str(slcan_link) if slcan_link else None})
+        else:
+            env.info(f"MCS serial port (115200 8N1): {emu.mcs_port}" + (f"  -> {mcs_link}" if mcs_link else ""))
+            env.info(f"SLCAN adapter (50 kbit/s bus): {emu.slcan_port}" + (f"  -> {slcan_link}" if slcan_link else ""))
+            if silenced:
+                env.info("silenced: " + ", ".join(f"0x{f:03X}" for f in sorted(silenced)))
+            env.info("running; Ctrl-C stops")
+        started = time.monotonic()
+        emu.run(duration_s=duration)
+    finally:
+        emu.close()
+        for p, port in made:
+            try:
+                if p.is_symlink() and os.readlink(p) == port:
+                    p.unlink()
+            except OSError:
+                pass
+    if not json_out:
+        st = emu.stats
+        env.info(f"stopped after {time.monotonic() - started:.1f} s: {st.commands} serial commands, "
+                 f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames")
+    return 0

@@ -1,0 +1,288 @@
+"""The software kart: an MCS on a serial pty, the subsystems on a CAN bus, and an SLCAN adapter pty.
+
+One loop (a few ms per tick) runs everything, as the firmware's ECUs would:
+
+* the MCS reads the laptop's 25-byte commands (links/mcs_serial), keeps acting on the last one
+  (there is no serial timeout: the remote kill switch is the safety net), turns it into 0x100
+  at 20 Hz through the speed law (plant.mcs_command) with the speed it hears on 0x101, and
+  sends ``info`` (measured) at 20 Hz and ``cmmd`` (desired) at 10 Hz over serial;
+* the subsystems act on the last 0x100 they heard (from the MCS, or from a laptop on the
+  SLCAN adapter in ``--direct`` self-tests), step the one plant (plant.py) and send their
+  feedback 0x101-0x104 at 5 Hz, quantised as the firmware does;
+* faults: silence IDs, error frames at a rate (in-process bus only), corrupt serial bytes.
+
+The CAN bus is python-can's virtual bus in this process; the SLCAN adapter bridges it to a pty.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import threading
+import time
+import tty
+import uuid
+from dataclasses import dataclass, field
+from typing import Any
+
+from av4ev_cli.emulate.slcan import SlcanAdapter
+from av4ev_cli.links import mcs_serial
+from av4ev_cli.links.dbc import (
+    EBS_FEEDBACK_ID,
+    MCS_COMMAND_ID,
+    SBWS_HW_FEEDBACK_ID,
+    SBWS_RW_FEEDBACK_ID,
+    TBWS_FEEDBACK_ID,
+    BusSpec,
+)
+from av4ev_cli.plant import ActuatorCommand, PlantParams, PlantState, clamp, mcs_command, step
+
+TICK_S = 0.002
+COMMAND_PERIOD_S = 0.05  # 0x100: the firmware's timer gives 20 Hz
+FEEDBACK_PERIOD_S = 0.2  # 0x101-0x104: 5 Hz
+INFO_PERIOD_S = 0.05  # serial "info", ~20 Hz
+CMMD_PERIOD_S = 0.1  # serial "cmmd", 10 Hz
+FEEDBACK_IDS = (TBWS_FEEDBACK_ID, EBS_FEEDBACK_ID, SBWS_RW_FEEDBACK_ID, SBWS_HW_FEEDBACK_ID)
+# SocketCAN error classes (linux/can/error.h), the convention python-can's error frames follow
+ERR_CRTL, ERR_PROT, ERR_ACK, ERR_BUSOFF = 0x04, 0x08, 0x20, 0x40
+CRTL_RX_PASSIVE, CRTL_TX_PASSIVE = 0x10, 0x20
+_ERROR_CYCLE = ((ERR_ACK, 0), (ERR_PROT, 0), (ERR_CRTL, CRTL_TX_PASSIVE), (ERR_BUSOFF, 0))
+
+
+@dataclass
+class EmulatorConfig:
+    """What to emulate; rates in Hz, probabilities 0..1."""
+
+    params: PlantParams = field(default_factory=PlantParams)
+    channel: str = ""  # python-can virtual channel; "" makes a unique one
+    mcs_pty: bool = True
+    slcan_pty: bool = True
+    silence: frozenset[int] = frozenset()
+    error_frames_hz: float = 0.0
+    corrupt_serial: float = 0.0
+    seed: int | None = None
+
+
+@dataclass
+class EmulatorStats:
+    commands: int = 0  # serial commands decoded
+    frames_sent: dict[int, int] = field(default_factory=dict)
+    error_frames: int = 0
+    serial_bytes_out: int = 0
+    serial_bytes_corrupted: int = 0
+    serial_bytes_dropped: int = 0  # the pty was full (no one reading)
+
+
+def _open_pty() -> tuple[int, int, str]:
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    return master, slave, os.ttyname(slave)
+
+
+class Emulator:
+    """The kart. ``start()``, then ``tick()`` repeatedly (or ``run()``), then ``close()``."""
+
+    def __init__(self, cfg: EmulatorConfig, dbc: BusSpec) -> None:
+        self.cfg = cfg
+        self.dbc = dbc
+        self.channel = cfg.channel or f"av4ev-emulate-{uuid.uuid4().hex[:8]}"
+        self.stats = EmulatorStats()
+        self.state = PlantState()
+        self.command = mcs_serial.Command(0.0, 0.0)  # the MCS's last serial command
+        self.actuators = ActuatorCommand()  # the subsystems' last 0x100
+        self.v_meas_mps = 0.0  # what the MCS last heard on 0x101
+        self.steer_meas_deg = 0.0  # and on 0x103
+        self._decoder = mcs_serial.CommandDecoder()
+        self._reports = mcs_serial.ReportEncoder(stale=True)
+        self._rng = random.Random(cfg.seed)
+        self._fds: list[int] = []
+        self.mcs_port: str | None = None
+        self.slcan_port: str | None = None
+        self._mcs_fd: int | None = None
+        self.slcan: SlcanAdapter | None = None
+        self._buses: list[Any] = []
+        self._t0 = 0.0
+        self._next: dict[str, float] = {}
+        self._closed = False
+
+    # --- life cycle ---------------------------------------------------------
+    def start(self) -> None:
+        import can
+
+        def bus() -> Any:
+            b = can.Bus(interface="virtual", channel=self.channel, receive_own_messages=False)
+            self._buses.append(b)
+            return b
+
+        self.mcs_bus, self.nodes_bus = bus(), bus()
+        if self.cfg.mcs_pty:
+            master, slave, self.mcs_port = _open_pty()
+            self._mcs_fd = master
+            self._fds += [master, slave]
+        if self.cfg.slcan_pty:
+            master, slave, self.slcan_port = _open_pty()
+            self._fds += [master, slave]
+            self.slcan = SlcanAdapter(master, bus(), bus_bitrate=self.dbc.bitrate or 50000)
+        self._t0 = time.monotonic()
+        t = self._t0
+        # independent ECUs: the feedback nodes start at different phases
+        self._next = {"cmd": t, "info": t + 0.01, "cmmd": t + 0.03, "err": t}
+        for i, fid in enumerate(FEEDBACK_IDS):
+            self._next[f"fb{fid}"] = t + 0.013 * (i + 1)
+        self._last_step = t
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for b in self._buses:
+            try:
+                b.shutdown()
+            except Exception:
+                pass
+        for fd in self._fds:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
+        """Tick until ``stop`` is set or ``duration_s`` has passed (KeyboardInterrupt passes through)."""
+        end = None if duration_s is None else time.monotonic() + duration_s
+        while not (stop is not None and stop.is_set()) and (end is None or time.monotonic() < end):
+            self.tick()
+            time.sleep(TICK_S)
+
+    # --- one tick ------------------------------------------------------------
+    def tick(self, now: float | None = None) -> None:
+        now = time.monotonic() if now is None else now
+        self._read_serial()
+        self._mcs_hears()
+        self._nodes_hear()
+        dt = now - self._last_step
+        if dt > 0:
+            self.state = step(self.state, self.actuators, min(dt, 0.1), self.cfg.params)
+            self._last_step = now
+        if self._due("cmd", now, COMMAND_PERIOD_S):
+            self._send_command()
+        for fid in FEEDBACK_IDS:
+            if self._due(f"fb{fid}", now, FEEDBACK_PERIOD_S):
+                self._send_feedback(fid)
+        if self._due("info", now, INFO_PERIOD_S):
+            self._report("info")
+        if self._due("cmmd", now, CMMD_PERIOD_S):
+            self._report("cmmd")
+        if self.cfg.error_frames_hz > 0 and self._due("err", now, 1.0 / self.cfg.error_frames_hz):
+            self._send_error_frame()
+        if self.slcan is not None:
+            self.slcan.poll()
+
+    def _due(self, key: str, now: float, period: float) -> bool:
+        t = self._next[key]
+        if now < t:
+            return False
+        self._next[key] = t + period if now - t < period else now + period  # no burst after a stall
+        return True
+
+    # --- the MCS ------------------------------------------------------------
+    def _read_serial(self) -> None:
+        if self._mcs_fd is None:
+            return
+        while True:
+            try:
+                data = os.read(self._mcs_fd, 4096)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # EIO: the laptop side is closed
+                return
+            if not data:
+                return
+            for cmd in self._decoder.feed(data):
+                self.command = cmd
+                self.stats.commands += 1
+
+    def _mcs_hears(self) -> None:
+        while (msg := self.mcs_bus.recv(0.0)) is not None:
+            if msg.is_error_frame:
+                continue
+            sig = self.dbc.decode(msg.arbitration_id, bytes(msg.data))
+            if sig is None:
+                continue
+            if msg.arbitration_id == TBWS_FEEDBACK_ID:
+                self.v_meas_mps = float(sig["Speed"])
+            elif msg.arbitration_id == SBWS_RW_FEEDBACK_ID:
+                self.steer_meas_deg = float(sig["SteerShaftAngle"])
+
+    def _send_command(self) -> None:
+        if MCS_COMMAND_ID in self.cfg.silence:
+            return
+        c = mcs_command(self.command.steer_deg, self.command.speed_mps, self.v_meas_mps, self.cfg.params)
+        signals = {"SteerCmd": math.floor(clamp(c.steer_deg, -55, 55) + 55) - 55, "BrakeCmd": int(c.brake_psi),
+                   "ThrottleCmd": int(round(100 * c.throttle)), "Direction": 1 if c.forward else 0}
+        self._send(self.mcs_bus, MCS_COMMAND_ID, signals)
+
+    def _report(self, kind: mcs_serial.ReportKind) -> None:
+        if self._mcs_fd is None:
+            return
+        if kind == "info":
+            steer_rad, speed = math.radians(self.steer_meas_deg), self.v_meas_mps
+        else:
+            steer_rad, speed = math.radians(self.command.steer_deg), self.command.speed_mps
+        data = bytearray(self._reports.encode(steer_rad, speed, kind))
+        p = self.cfg.corrupt_serial
+        if p > 0:
+            for i in range(len(data)):
+                if self._rng.random() < p:
+                    data[i] = self._rng.randrange(256)
+                    self.stats.serial_bytes_corrupted += 1
+        try:
+            n = os.write(self._mcs_fd, bytes(data))
+            self.stats.serial_bytes_out += n
+            self.stats.serial_bytes_dropped += len(data) - n
+        except (BlockingIOError, InterruptedError, OSError):
+            self.stats.serial_bytes_dropped += len(data)
+
+    # --- the subsystems ---------------------------------------------------------
+    def _nodes_hear(self) -> None:
+        while (msg := self.nodes_bus.recv(0.0)) is not None:
+            if msg.is_error_frame or msg.arbitration_id != MCS_COMMAND_ID:
+                continue
+            sig = self.dbc.decode(MCS_COMMAND_ID, bytes(msg.data))
+            if sig is None:
+                continue  # a wrong length: the ECUs ignore it
+            self.actuators = ActuatorCommand(steer_deg=float(sig["SteerCmd"]), brake_psi=float(sig["BrakeCmd"]),
+                                             throttle=float(sig["ThrottleCmd"]) / 100.0,
+                                             forward=int(sig["Direction"]) == 1)
+
+    def _send_feedback(self, fid: int) -> None:
+        if fid in self.cfg.silence:
+            return
+        s = self.state
+        if fid == TBWS_FEEDBACK_ID:
+            signals: dict[str, float] = {"Speed": min(255, int(abs(s.speed_mps) * 10)) / 10}
+        elif fid == EBS_FEEDBACK_ID:
+            signals = {"BrakePressure": min(255, int(s.brake_psi))}
+        elif fid == SBWS_RW_FEEDBACK_ID:
+            signals = {"SteerShaftAngle": int(clamp(s.steer_deg, -55, 55) + 55) - 55}  # (int)(deg + 55)
+        else:
+            signals = {"HandWheelAngle": 55 - int(clamp(-s.steer_deg + 55, 0, 110))}  # byte = -deg + 55
+        self._send(self.nodes_bus, fid, signals)
+
+    def _send(self, bus: Any, fid: int, signals: dict[str, float]) -> None:
+        import can
+
+        data = self.dbc.encode(fid, signals)
+        bus.send(can.Message(arbitration_id=fid, is_extended_id=False, data=data))
+        self.stats.frames_sent[fid] = self.stats.frames_sent.get(fid, 0) + 1
+
+    def _send_error_frame(self) -> None:
+        import can
+
+        cls, ctrl = _ERROR_CYCLE[self.stats.error_frames % len(_ERROR_CYCLE)]
+        data = bytearray(8)
+        data[1] = ctrl
+        self.nodes_bus.send(can.Message(arbitration_id=cls, is_error_frame=True, is_extended_id=False, dlc=8,
+                                        data=bytes(data)))
+        self.stats.error_frames += 1
