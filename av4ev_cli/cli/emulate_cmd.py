@@ -62,7 +62,8 @@ def emulate(
     made: list[tuple[Path, str]] = []
     try:
         emu.start()
-        for (p, opt), port in zip(links, [emu.mcs_port if o == "--mcs-link" else emu.slcan_port for _, o in links]):
+        for p, opt in links:
+            port = emu.mcs_port if opt == "--mcs-link" else emu.slcan_port
             assert port is not None
             try:
                 os.symlink(port, p)

@@ -16,6 +16,7 @@ The CAN bus is python-can's virtual bus in this process; the SLCAN adapter bridg
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import random
@@ -23,6 +24,7 @@ import threading
 import time
 import tty
 import uuid
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -138,15 +140,11 @@ class Emulator:
             return
         self._closed = True
         for b in self._buses:
-            try:
+            with contextlib.suppress(Exception):
                 b.shutdown()
-            except Exception:
-                pass
         for fd in self._fds:
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
 
     def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
         """Tick until ``stop`` is set or ``duration_s`` has passed (KeyboardInterrupt passes through)."""
@@ -270,7 +268,7 @@ class Emulator:
             signals = {"HandWheelAngle": 55 - int(clamp(-s.steer_deg + 55, 0, 110))}  # byte = -deg + 55
         self._send(self.nodes_bus, fid, signals)
 
-    def _send(self, bus: Any, fid: int, signals: dict[str, float]) -> None:
+    def _send(self, bus: Any, fid: int, signals: Mapping[str, float]) -> None:
         import can
 
         data = self.dbc.encode(fid, signals)

@@ -8,6 +8,7 @@ a bus repeats the same few payloads (a feedback byte has 256 values at most).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -97,7 +98,7 @@ class BusSpec:
         self._cache[key] = out
         return out
 
-    def encode(self, name_or_id: str | int, signals: dict[str, float]) -> bytes:
+    def encode(self, name_or_id: str | int, signals: Mapping[str, float]) -> bytes:
         """The payload from physical values, unused bits zero as the firmware sends them (cantools; values out of the DBC range raise InputError)."""
         spec = self.by_id.get(name_or_id) if isinstance(name_or_id, int) else self.by_name.get(name_or_id)
         if spec is None:
