@@ -90,11 +90,40 @@ def open_bus(interface: str, channel: str | None, bitrate: int = 50000, sample_p
     if interface == "slcan" and channel and _is_pty(channel):
         kwargs["sleep_after_open"] = PTY_SLEEP_S
     try:
+        if interface == "slcan":
+            del kwargs["interface"]
+            return _robust_slcan()(**kwargs)
         return can.Bus(**kwargs)
     except can.CanInterfaceNotImplementedError as exc:
         raise InputError(f"interface not available here: {exc}", "interface") from None
     except (can.CanError, OSError, ValueError, TypeError) as exc:
         raise InputError(f"cannot open {interface} channel {channel}: {_one_line(exc)}", "channel") from None
+
+
+def _robust_slcan() -> Any:
+    """python-can's slcan bus, made to survive bytes that are not ASCII on the line.
+
+    python-can keeps such bytes in its line buffer and then fails on every later read; here the
+    line is thrown away (the error still reaches the Notifier, which counts it as dropped).
+    """
+    from can.interfaces.slcan import slcanBus
+
+    class RobustSlcanBus(slcanBus):
+        def _read(self, timeout: float | None) -> str | None:
+            try:
+                return super()._read(timeout)
+            except can_errors() as exc:
+                if isinstance(exc.__cause__, UnicodeDecodeError):
+                    self._buffer.clear()
+                raise
+
+    return RobustSlcanBus
+
+
+def can_errors() -> type[Exception]:
+    import can
+
+    return can.CanOperationError
 
 
 def _one_line(exc: BaseException) -> str:

@@ -228,11 +228,9 @@ class BusStats:
         ts = e.times
         i = bisect.bisect_right(ts, cut)
         n = len(ts) - i
-        if i == 0 and n >= 2 and now > ts[0]:
-            # heard for less than the window: frames per elapsed time since the first one
-            rate = (n - 1) / (now - ts[0])
-        else:
-            rate = n / span if span > 0 else 0.0
+        # heard for less than the window: frames per elapsed time since the first one
+        partial = i == 0 and n >= 2 and now > ts[0]
+        rate = (n - 1) / (now - ts[0]) if partial else (n / span if span > 0 else 0.0)
         jitter = None
         if n >= 3:
             win = ts[max(0, i - 1):]

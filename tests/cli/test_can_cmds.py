@@ -1,0 +1,252 @@
+"""can-monitor and emulate as commands: two processes over a pty, in-process virtual bus, replays, bad input."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tty
+from pathlib import Path
+
+import can
+import pytest
+
+from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+from av4ev_cli.links.can_bus import open_writer
+from av4ev_cli.links.dbc import SHIPPED_DBC, load_dbc
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _env():
+    return dict(os.environ, PYTHONPATH=str(REPO), AV4EV_CONFIG_DIR="/nonexistent-av4ev-config")
+
+
+@pytest.fixture
+def kart_thread():
+    made = []
+
+    def _start(**kw):
+        emu = Emulator(EmulatorConfig(**kw), load_dbc())
+        emu.start()
+        stop = threading.Event()
+        th = threading.Thread(target=emu.run, args=(stop,), daemon=True)
+        th.start()
+        made.append((emu, stop, th))
+        return emu
+
+    yield _start
+    for emu, stop, th in made:
+        stop.set()
+        th.join(5)
+        emu.close()
+
+
+def test_two_processes_emulate_and_check_over_slcan(tmp_path):
+    link = tmp_path / "slcan"
+    emu = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "emulate", "--json", "--slcan-link", str(link),
+                            "--duration", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    try:
+        ready = json.loads(emu.stdout.readline())
+        assert ready["slcan_port"].startswith("/dev/pts/") and ready["mcs_port"].startswith("/dev/pts/")
+        assert os.readlink(link) == ready["slcan_port"]
+        mon = subprocess.run([sys.executable, "-m", "av4ev_cli", "can-monitor", "--interface", "slcan", "--channel",
+                              str(link), "--check", "--json"], capture_output=True, text=True, env=_env(), timeout=30)
+        assert mon.returncode == 0, mon.stderr + mon.stdout
+        j = json.loads(mon.stdout)
+        assert j["check"] == {"ok": True, "problems": []}
+        rates = {m["id"]: m["rate_hz"] for m in j["messages"]}
+        assert abs(rates[0x100] - 20) < 6 and all(abs(rates[i] - 5) < 1.5 for i in range(0x101, 0x105))
+        assert j["dropped"] == 0 and j["bus_load_pct"] > 0
+    finally:
+        emu.send_signal(signal.SIGTERM)
+        out, err = emu.communicate(timeout=10)
+    assert emu.returncode == 143, err
+    assert not link.exists() and not link.is_symlink()  # the link is removed on the way out
+
+
+def test_check_names_a_silent_node_and_counts_error_frames(cli, kart_thread):
+    emu = kart_thread(silence=frozenset({0x102}), error_frames_hz=40.0)
+    r = cli("can-monitor", "--interface", "virtual", "--channel", emu.channel, "--check", "--json", "--duration", "1.2")
+    assert r.code == 1, r.err
+    j = r.json()
+    assert j["check"]["ok"] is False
+    assert len(j["check"]["problems"]) == 1 and "EBS: 0x102 EBS_Feedback silent" in j["check"]["problems"][0]
+    assert sum(j["error_frames"].values()) >= 30
+    assert set(j["error_frames"]) <= {"ack", "protocol", "error_passive", "bus_off"}
+    ebs = next(m for m in j["messages"] if m["id"] == 0x102)
+    assert ebs["count"] == 0 and ebs["stale"] is True
+
+
+def test_full_load_every_frame_counted(cli):
+    """1 Mbit/s frame rates: 12,600 4-byte frames in one second, every one counted."""
+    channel = f"full-load-{os.getpid()}"
+    n = 12600
+    sender = can.Bus(interface="virtual", channel=channel)
+    result = {}
+
+    def monitor():
+        result["r"] = cli("can-monitor", "--interface", "virtual", "--channel", channel, "--bitrate", "1000000",
+                          "--duration", "2.5", "--json")
+
+    th = threading.Thread(target=monitor)
+    th.start()
+    time.sleep(0.4)
+    t0 = time.monotonic()
+    for i in range(n):
+        sender.send(can.Message(arbitration_id=0x100 + i % 7, is_extended_id=False, data=bytes([i % 110, 0, 0, 1])))
+        if i % 126 == 125:  # 126 frames per 10 ms
+            delay = t0 + (i + 1) / n - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+    th.join(10)
+    sender.shutdown()
+    r = result["r"]
+    assert r.code == 0, r.err
+    j = r.json()
+    assert j["frames"] == n and j["dropped"] == 0
+    counts = {m["id"]: m["count"] for m in j["messages"]}
+    assert counts[0x105] == n // 7 and counts[0x106] == n // 7  # unknown IDs are counted, never dropped
+    assert sum(counts.values()) == n
+
+
+def _mixed_frames():
+    out = []
+    t = 50.0
+    for i in range(200):
+        out.append(can.Message(timestamp=t + i * 0.01, arbitration_id=0x100 + i % 5, is_extended_id=False,
+                               data=bytes([55 + i % 10, 0, 0, 1])))
+    out += [can.Message(timestamp=t + 2.1, arbitration_id=0x101, is_extended_id=False, data=b""),  # DLC 0
+            can.Message(timestamp=t + 2.2, arbitration_id=0x103, is_extended_id=False, data=bytes(8)),  # DLC 8
+            can.Message(timestamp=t + 2.3, arbitration_id=0x321, is_extended_id=False, data=bytes([1, 2])),
+            can.Message(timestamp=t + 2.4, arbitration_id=0x1234567, is_extended_id=True, data=bytes([9]))]
+    return out
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".blf", ".log", ".trc", ".csv", ".mcap"])
+def test_replay_of_every_format_with_malformed_frames(cli, tmp_path, suffix):
+    path = tmp_path / f"run{suffix}"
+    w = open_writer(path, load_dbc())
+    for m in _mixed_frames():
+        w.on_message_received(m)
+    w.stop()
+    r = cli("can-monitor", "--replay", path, "--json")
+    assert r.code == 0, r.err
+    j = r.json()
+    assert j["frames"] == 204 and j["malformed"] == 2
+    by = {(m["id"], m["extended"]): m for m in j["messages"]}
+    assert by[(0x101, False)]["count"] == 41 and by[(0x101, False)]["malformed"] == 1
+    assert by[(0x101, False)]["last"] is not None  # the last well-formed frame
+    assert by[(0x103, False)]["raw"] == "00" * 8
+    assert by[(0x321, False)]["raw"] == "0102" and by[(0x321, False)]["name"] is None
+    assert by[(0x1234567, True)]["count"] == 1
+    assert by[(0x100, False)]["rate_hz"] == pytest.approx(39 / 2.4, rel=0.02)  # 40 frames, then 0.45 s of others
+
+
+def test_replay_check_and_log_to_mcap_then_replay_that(cli, tmp_path):
+    src = tmp_path / "a.blf"
+    w = open_writer(src)
+    for m in _mixed_frames()[:200]:
+        w.on_message_received(m)
+    w.stop()
+    out = tmp_path / "copy.mcap"
+    r = cli("can-monitor", "--replay", src, "--log", out, "--check", "--json")
+    j = r.json()
+    assert j["check"]["ok"] is False  # 20 Hz of every ID is far from 5 Hz for the feedback IDs
+    assert r.code == 1
+    r2 = cli("can-monitor", "--replay", out, "--json")
+    assert r2.code == 0 and r2.json()["frames"] == 200
+    assert cli("can-monitor", "--replay", src, "--log", out).code == 2  # never clobbered without --force
+    assert cli("can-monitor", "--replay", src, "--log", out, "--force", "--json").code == 0
+
+
+def test_garbage_on_the_slcan_line_never_crashes(cli):
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    stop = threading.Event()
+
+    def device():
+        junk = [b"tXYZ4000000\r", b"t10\r", b"\xff\xfe\xfd\r", b"t1014\r", b"t101412\r", b"hello\r"]
+        i = 0
+        while not stop.is_set():
+            with contextlib.suppress(BlockingIOError):
+                os.read(master, 1024)  # whatever the monitor sends
+            os.write(master, b"t101414000000\r" + junk[i % len(junk)])
+            i += 1
+            time.sleep(0.01)
+
+    os.set_blocking(master, False)
+    th = threading.Thread(target=device, daemon=True)
+    th.start()
+    try:
+        r = cli("can-monitor", "--interface", "slcan", "--channel", path, "--duration", "1", "--json")
+    finally:
+        stop.set()
+        th.join(2)
+        os.close(master)
+        os.close(slave)
+    assert r.code == 0, r.err
+    j = r.json()
+    tb = next(m for m in j["messages"] if m["id"] == 0x101)
+    assert tb["count"] >= 30 and tb["last"] == {"Speed": 2.0}
+    assert j["dropped"] >= 5 or j["malformed"] >= 5
+
+
+def test_other_teams_dbc(cli, tmp_path):
+    other = tmp_path / "team.dbc"
+    other.write_text(SHIPPED_DBC.read_text().replace("BO_ 258 EBS_Feedback", "BO_ 512 BrakeStatus")
+                     .replace("BO_ 258 200", "BO_ 512 100").replace("CM_ SG_ 258", "CM_ SG_ 512"))
+    log = tmp_path / "x.log"
+    w = open_writer(log)
+    for i in range(30):
+        w.on_message_received(can.Message(timestamp=i * 0.1, arbitration_id=0x200, is_extended_id=False,
+                                          data=bytes([99, 0, 0, 0])))
+    w.stop()
+    j = cli("can-monitor", "--replay", log, "--dbc", other, "--json").json()
+    m = next(m for m in j["messages"] if m["id"] == 0x200)
+    assert m["name"] == "BrakeStatus" and m["last"] == {"BrakePressure": 99} and m["expected_hz"] == 10.0
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    ([], "give a bus"),
+    (["--interface", "virtual", "--replay", "x.blf"], "give a bus"),
+    (["--replay", "missing.blf"], "file not found"),
+    (["--replay", "x.txt"], "unknown log format"),
+    (["--interface", "nonsense"], "--interface: expected one of"),
+    (["--interface", "socketcan", "--channel", "can0", "--sample-point", "60"], "ip link set can0"),
+    (["--interface", "slcan", "--channel", "/nonexistent/tty"], "--channel: cannot open"),
+    (["--interface", "virtual", "--bitrate", "0"], "--bitrate"),
+    (["--interface", "virtual", "--dbc", "missing.dbc"], "--dbc missing.dbc: file not found"),
+    (["--interface", "virtual", "--log", "out.xyz"], "unknown log format"),
+    (["--interface", "virtual", "--realtime"], "--realtime goes with --replay"),
+])
+def test_bad_input_is_one_line_and_exit_2(cli, tmp_path, args, needle):
+    r = cli("can-monitor", *args)
+    assert r.code == 2, r.err
+    assert needle in r.err and "Traceback" not in r.err
+
+
+def test_not_a_log_file(cli, tmp_path):
+    p = tmp_path / "bad.asc"
+    p.write_bytes(bytes(range(256)) * 4)
+    r = cli("can-monitor", "--replay", p, "--json")
+    assert r.code in (0, 2) and "Traceback" not in r.err
+    p2 = tmp_path / "bad.mcap"
+    p2.write_text("nope")
+    assert cli("can-monitor", "--replay", p2).code == 2
+
+
+def test_emulate_bad_options(cli, tmp_path):
+    assert cli("emulate", "--corrupt-serial", "2").code == 2
+    assert cli("emulate", "--silence", "0x999").code == 2
+    assert cli("emulate", "--silence", "NoSuchMessage").code == 2
+    existing = tmp_path / "taken"
+    existing.write_text("mine")
+    r = cli("emulate", "--mcs-link", existing, "--duration", "0.1")
+    assert r.code == 2 and existing.read_text() == "mine"
