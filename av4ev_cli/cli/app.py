@@ -51,6 +51,7 @@ app.command("optimize-raceline")(raceline_cmd.optimize_raceline)
 app.command("record-waypoints")(record_cmd.record_waypoints)
 app.command("emulate")(emulate_cmd.emulate)
 app.command("can-monitor")(can_cmd.can_monitor)
+app.command("can-selftest")(can_cmd.can_selftest)
 
 
 # Options that take an optional value (``--gpsd [HOST:PORT]``): click has no such

@@ -10,7 +10,7 @@ import typer
 
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import InputError, WorkFailed
 
 BUS_FLAGS = {"interface": "--interface", "channel": "--channel", "bitrate": "--bitrate",
              "sample_point": "--sample-point"}
@@ -175,3 +175,121 @@ def _table(snap: Any, spec: Any, bitrate: int) -> Any:
                   f"{r.expected_hz:g}" if r.expected_hz else "", "" if r.jitter_ms is None else f"{r.jitter_ms:.1f}",
                   "never" if r.age_s is None else f"{r.age_s:.1f}", sig, style=style)
     return Group(head, t)
+
+
+def can_selftest(
+    port: str = typer.Option(None, "--port", metavar="DEVICE", help="Serial port of the MCS (USB-TTL), e.g. /dev/ttyUSB0 (the default path)."),
+    baud: int = typer.Option(115200, "--baud", help="Serial baud rate of the MCS link."),
+    direct: bool = typer.Option(False, "--direct", help="Bench without the MCS: send 0x100 from the laptop (refused if another 0x100 sender is heard)."),
+    interface: str = typer.Option(None, "--interface", help=INTERFACE_HELP + " (listens; sends only with --direct)"),
+    channel: str = typer.Option(None, "--channel", help="python-can channel of the CAN adapter."),
+    bitrate: int = typer.Option(50000, "--bitrate", help="Bus bitrate in bit/s (the kart: 50000)."),
+    sample_point: float = typer.Option(None, "--sample-point", metavar="PCT", help="Sample point in % for slcan/pcan (the firmware: 60)."),
+    dbc: Path = typer.Option(None, "--dbc", metavar="FILE", help="Another DBC instead of the shipped av4ev.dbc."),
+    steer: float = typer.Option(20.0, "--steer", metavar="DEG", help="Steering sweep amplitude, shaft degrees (max 55)."),
+    brake: float = typer.Option(50.0, "--brake", metavar="PSI", help="Brake step with --direct (max 150); also left applied at the end."),
+    throttle: bool = typer.Option(False, "--throttle", help="Also test the drive: driven wheels OFF THE GROUND."),
+    speed: float = typer.Option(1.0, "--speed", metavar="MPS", help="Speed asked with --throttle over serial."),
+    throttle_pct: float = typer.Option(10.0, "--throttle-pct", metavar="PCT", help="Throttle with --throttle and --direct."),
+    hold: float = typer.Option(1.5, "--hold", metavar="S", help="Seconds at each step (also the time allowed to get there)."),
+    tolerance: float = typer.Option(3.0, "--tolerance", metavar="DEG", help="Steering feedback within this of the command."),
+    yes: bool = typer.Option(False, "--yes", "-y", help="Do not ask for confirmation."),
+    json_out: bool = JSON,
+) -> int:
+    """Actuator self-test with the kart on a stand; always ends in neutral.
+
+    By default commands go through the MCS over serial (the autonomous path) and a CAN adapter only
+    listens. --direct sends 0x100 itself, for a bench where the MCS is unplugged.
+
+    Examples:
+      av4ev can-selftest --port /dev/ttyUSB0 --interface slcan --channel /dev/ttyACM0
+      av4ev can-selftest --direct --interface socketcan --channel can0 --brake 60
+    """
+    import can
+
+    from av4ev_cli.links.can_bus import open_bus
+    from av4ev_cli.links.dbc import load_dbc
+    from av4ev_cli.links.selftest import Feedback, SelftestConfig, other_sender, run_direct, run_serial
+
+    env = get_env()
+    if direct and port is not None:
+        raise InputError("--direct sends on CAN; it takes no --port", "can-selftest")
+    if not direct and port is None:
+        raise InputError("give --port (the MCS serial link) or --direct with a CAN adapter", "can-selftest")
+    if direct and interface is None:
+        raise InputError("--direct needs a CAN adapter (--interface, --channel)", "can-selftest")
+    if channel is not None and interface is None:
+        raise InputError("--channel goes with --interface", "can-selftest")
+    for value, flag, hi in ((steer, "--steer", 55.0), (brake, "--brake", 150.0), (throttle_pct, "--throttle-pct", 100.0),
+                            (speed, "--speed", 5.0)):
+        if not 0.0 < value <= hi:
+            raise InputError(f"must be > 0 and at most {hi:g}, got {value}", flag)
+    positive(hold, "--hold")
+    positive(tolerance, "--tolerance")
+    positive(baud, "--baud")
+    spec = load_dbc(dbc, "--dbc")
+    cfg = SelftestConfig(steer_deg=steer, hold_s=hold, tol_deg=tolerance, throttle=throttle, speed_mps=speed,
+                         throttle_pct=throttle_pct, brake_psi=brake)
+    what = (f"send 0x100 from this laptop: steering ±{steer:g} deg, brake {brake:g} psi"
+            + (f", throttle {throttle_pct:g} %" if throttle else ", throttle 0") if direct else
+            f"drive the MCS over {port}: steering ±{steer:g} deg" + (f", speed {speed:g} m/s" if throttle else ""))
+    if not yes:
+        _confirm(env, f"The kart must be on a stand{' with the driven wheels off the ground' if throttle else ''}. "
+                 f"This will {what}.")
+    bus = None
+    notifier = None
+    ser = None
+    fb = Feedback(spec)
+    say = env.info if not json_out else (lambda s: None)
+    try:
+        if interface is not None:
+            with as_flags(BUS_FLAGS):
+                bus = open_bus(interface, channel, bitrate, sample_point)
+            notifier = can.Notifier(bus, [fb], timeout=0.05)
+        if direct:
+            if other_sender(fb, cfg.listen_s):
+                raise WorkFailed("another node sends 0x100 (the MCS?): two senders of one ID corrupt the bus. "
+                                 "Unplug the MCS for --direct, or use the serial path (--port)")
+            results = run_direct(bus, fb, spec, cfg, say)
+        else:
+            ser = _open_serial(port, baud)
+            results = run_serial(ser, fb if bus is not None else None, spec, cfg, say)
+    finally:
+        if notifier is not None:
+            notifier.stop(timeout=1.0)
+        if bus is not None:
+            bus.shutdown()
+        if ser is not None:
+            ser.close()
+    failed = [r for r in results if r.result == "fail"]
+    if json_out:
+        env.print_json({"mode": "direct" if direct else "serial", "ok": not failed,
+                        "subsystems": [r.as_json() for r in results],
+                        "ended": "neutral: steer 0, throttle 0, brake applied" if direct
+                        else "neutral: steer 0, speed 0 (no brake at standstill)"})
+    else:
+        for r in results:
+            colour = {"pass": "green", "fail": "red"}.get(r.result, "yellow")
+            env.console.print(f"[{colour}]{r.result:7}[/{colour}] {r.name}: {r.detail}", markup=True, highlight=False)
+        env.info("ended in neutral: " + ("steer 0, throttle 0, brake applied" if direct
+                                         else "steer 0, speed 0 (no brake at standstill)"))
+    return 1 if failed else 0
+
+
+def _confirm(env: Environment, text: str) -> None:
+    import sys
+
+    if not sys.stdin.isatty():
+        raise InputError("asks for confirmation at a terminal; give --yes to run without asking", "can-selftest")
+    answer = env.console.input(f"{text}\nType yes to go on: ")
+    if answer.strip().lower() not in ("y", "yes"):
+        raise typer.Exit(1)
+
+
+def _open_serial(port: str, baud: int) -> Any:
+    import serial
+
+    try:
+        return serial.Serial(port, baud, timeout=0)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise InputError(f"cannot open: {exc}", f"--port {port}") from None

@@ -250,3 +250,84 @@ def test_emulate_bad_options(cli, tmp_path):
     existing.write_text("mine")
     r = cli("emulate", "--mcs-link", existing, "--duration", "0.1")
     assert r.code == 2 and existing.read_text() == "mine"
+
+
+# --- can-selftest against the emulator ---------------------------------------------------------
+
+
+def test_selftest_serial_path_passes_and_ends_in_neutral(cli, kart_thread):
+    emu = kart_thread()
+    r = cli("can-selftest", "--port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel, "--yes",
+            "--hold", "0.5", "--json")
+    assert r.code == 0, r.err + r.out
+    j = r.json()
+    res = {s["name"]: s["result"] for s in j["subsystems"]}
+    assert res == {"mcs-serial": "pass", "steering": "pass", "throttle": "skipped", "brake": "skipped",
+                   "feedback": "pass"}
+    assert "--direct" in next(s["detail"] for s in j["subsystems"] if s["name"] == "brake")
+    assert emu.command.steer_deg == 0.0 and emu.command.speed_mps == 0.0  # neutral
+
+
+def test_selftest_direct_refuses_with_the_mcs_on_the_bus(cli, kart_thread):
+    emu = kart_thread()
+    r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.3")
+    assert r.code == 1 and "another node sends 0x100" in r.err
+    assert emu.slcan is not None
+
+
+def test_selftest_direct_on_a_bench_without_the_mcs(cli, kart_thread):
+    emu = kart_thread(silence=frozenset({0x100}))
+    r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.5",
+            "--brake", "60", "--json")
+    assert r.code == 0, r.err + r.out
+    res = {s["name"]: s["result"] for s in r.json()["subsystems"]}
+    assert res == {"steering": "pass", "hand wheel": "pass", "brake": "pass", "throttle": "skipped", "feedback": "pass"}
+    time.sleep(0.1)
+    a = emu.actuators
+    assert (a.steer_deg, a.throttle, a.brake_psi) == (0.0, 0.0, 60.0)  # neutral with the brake applied
+
+
+def test_selftest_fails_a_dead_steering_node(cli, kart_thread):
+    emu = kart_thread(silence=frozenset({0x103}))
+    r = cli("can-selftest", "--port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel, "--yes",
+            "--hold", "0.4", "--json")
+    assert r.code == 1
+    res = {s["name"]: s for s in r.json()["subsystems"]}
+    assert res["steering"]["result"] == "fail" and res["feedback"]["result"] == "fail"
+    assert "0x103" in res["feedback"]["detail"]
+
+
+def test_selftest_ctrl_c_still_ends_in_neutral(kart_thread):
+    import serial
+
+    from av4ev_cli.links.selftest import SelftestConfig, run_serial
+
+    emu = kart_thread()
+    ser = serial.Serial(emu.mcs_port, 115200, timeout=0)
+    steps = []
+
+    def say(text):
+        steps.append(text)
+        if len(steps) == 3:  # during the sweep, at -20 deg
+            raise KeyboardInterrupt
+
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_serial(ser, None, load_dbc(), SelftestConfig(hold_s=0.3), say)
+    finally:
+        ser.close()
+    time.sleep(0.05)
+    assert emu.command.steer_deg == 0.0 and emu.command.speed_mps == 0.0
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    ([], "give --port"),
+    (["--direct"], "needs a CAN adapter"),
+    (["--direct", "--port", "/dev/null", "--interface", "virtual"], "takes no --port"),
+    (["--port", "/nonexistent/tty", "--yes"], "--port /nonexistent/tty: cannot open"),
+    (["--port", "/dev/null", "--steer", "80", "--yes"], "--steer"),
+    (["--port", "/dev/null"], "give --yes"),
+])
+def test_selftest_bad_input(cli, args, needle):
+    r = cli("can-selftest", *args)
+    assert r.code == 2 and needle in r.err, r.err
