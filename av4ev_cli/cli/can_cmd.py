@@ -10,7 +10,7 @@ import typer
 
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, InputError, WorkFailed
 
 BUS_FLAGS = {"interface": "--interface", "channel": "--channel", "bitrate": "--bitrate",
              "sample_point": "--sample-point"}
@@ -41,7 +41,7 @@ def can_monitor(
     """
     from av4ev_cli.files import check_output
     from av4ev_cli.links.can_bus import WRITE_SUFFIXES, ReplayStats, open_bus, open_writer, read_log
-    from av4ev_cli.links.can_monitor import run_live, run_replay
+    from av4ev_cli.links.can_monitor import INTERRUPTED, TERMINATED, run_live, run_replay
     from av4ev_cli.links.can_stats import BusStats, health_check
     from av4ev_cli.links.dbc import load_dbc
 
@@ -95,14 +95,14 @@ def can_monitor(
     result: dict[str, Any] = {"source": source, "ended": end.reason, **snap.as_json()}
     if log is not None:
         result["log"] = str(log)
-    code = 0
+    code = {INTERRUPTED: EXIT_SIGINT, TERMINATED: EXIT_SIGTERM}.get(end.reason, 0)
     if end.replay_stopped:
         env.warn(f"the replay stopped early: {end.replay_stopped}")
         result["replay_stopped"] = end.replay_stopped
     if check:
         res = health_check(snap, spec)
         result["check"] = {"ok": res.ok, "problems": res.problems}
-        code = 0 if res.ok else 1
+        code = code or (0 if res.ok else 1)
     if json_out:
         env.print_json(result)
     else:

@@ -29,6 +29,7 @@ WRITE_SUFFIXES = READ_SUFFIXES
 F_CLOCK_HZ = 8_000_000  # the clock python-can's slcan and pcan bit timings are given in
 TIMING_INTERFACES = ("slcan", "pcan")
 FIRMWARE_SAMPLE_POINT_PCT = 60.0
+LOG_SYNC_S = 0.5  # a killed monitor loses at most this (plus one drawing tick) of its --log
 PTY_SLEEP_S = 0.05  # a pty needs no settle time; a real adapter gets python-can's default
 CAN_TOPIC = "/can/"
 
@@ -225,10 +226,10 @@ def frame_topic(name: str | None, frame_id: int, error_frame: bool) -> str:
 class McapFrameWriter:
     """A python-can style listener that writes each frame as JSON to the one MCAP logger."""
 
-    def __init__(self, path: Path, decode: Any = None) -> None:
+    def __init__(self, path: Path, decode: Any = None, sync_s: float = LOG_SYNC_S) -> None:
         from av4ev_cli.log.mcap_log import McapLog
 
-        self._log = McapLog(path, profile="av4ev-can")
+        self._log = McapLog(path, profile="av4ev-can", sync_s=sync_s)
         self._decode = decode  # BusSpec or None
         self._names = {fid: s.name for fid, s in decode.by_id.items()} if decode is not None else {}
         self._lock = threading.Lock()  # frames come from the Notifier thread, sync() from the drawing one
@@ -261,9 +262,9 @@ class McapFrameWriter:
 
 
 class CanLogWriter:
-    """One python-can writer chosen by suffix, synced to disk at least every second."""
+    """One python-can writer chosen by suffix, synced to disk every ``sync_s`` (at each drawing tick after that)."""
 
-    def __init__(self, path: Path, sync_s: float = 1.0) -> None:
+    def __init__(self, path: Path, sync_s: float = LOG_SYNC_S) -> None:
         import can
 
         self.path = path
@@ -308,11 +309,12 @@ class CanLogWriter:
             self._w.stop()
 
 
-def open_writer(path: Path | str, decode: Any = None, where: str = "log") -> McapFrameWriter | CanLogWriter:
+def open_writer(path: Path | str, decode: Any = None, where: str = "log",
+                sync_s: float = LOG_SYNC_S) -> McapFrameWriter | CanLogWriter:
     """A writer for ``path`` by its suffix (the caller has run files.check_output on it)."""
     p = Path(path)
     suffix = _check_suffix(p, WRITE_SUFFIXES, f"{where} {p}")
-    return McapFrameWriter(p, decode) if suffix == ".mcap" else CanLogWriter(p)
+    return McapFrameWriter(p, decode, sync_s) if suffix == ".mcap" else CanLogWriter(p, sync_s)
 
 
 def parse_frame_id(text: str, where: str, names: dict[str, int] | None = None) -> int:

@@ -16,17 +16,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from av4ev_cli.errors import WorkFailed
+from av4ev_cli.errors import Terminated, WorkFailed
 from av4ev_cli.links.can_stats import BusStats, Snapshot
 
 TICK_S = 0.2  # drawing at 5 Hz
+INTERRUPTED, TERMINATED = "interrupted (Ctrl-C)", "terminated (SIGTERM)"
 BATCH = 2048  # replay frames counted per lock
 
 
 @dataclass
 class RunEnd:
     snapshot: Snapshot
-    reason: str  # "duration", "replay ended", "stopped"
+    reason: str  # "duration", "replay ended", "stopped", "interrupted (Ctrl-C)", "terminated (SIGTERM)"
     replay_stopped: str | None = None  # why a replay ended early (a torn log)
 
 
@@ -85,6 +86,10 @@ def run_live(bus: Any, stats: BusStats, duration_s: float | None, on_tick: Calla
                 writer.sync()
             if on_tick is not None:
                 on_tick(stats.snapshot(time.time()))
+    except KeyboardInterrupt:
+        reason = INTERRUPTED
+    except Terminated:
+        reason = TERMINATED
     finally:
         notifier.stop(timeout=1.0)
     _check_writer(listener, log_path)
@@ -100,8 +105,25 @@ def run_replay(frames: Iterable[Any], stats: BusStats, duration_s: float | None 
     """
     it = iter(frames)
     t_end = None if duration_s is None else time.monotonic() + duration_s
-    next_tick = time.monotonic() + tick_s
     reason = "replay ended"
+    try:
+        _replay_loop(it, stats, t_end, on_tick, writer, log_path, tick_s, batch_size)
+    except _Duration:
+        reason = "duration"
+    except KeyboardInterrupt:
+        reason = INTERRUPTED
+    except Terminated:
+        reason = TERMINATED
+    return RunEnd(stats.snapshot(), reason, getattr(replay_stats, "stopped", None))
+
+
+class _Duration(Exception):
+    pass
+
+
+def _replay_loop(it: Any, stats: BusStats, t_end: float | None, on_tick: Callable[[Snapshot], None] | None,
+                 writer: Any, log_path: Path | None, tick_s: float, batch_size: int) -> None:
+    next_tick = time.monotonic() + tick_s
     while True:
         batch = list(itertools.islice(it, batch_size))
         if not batch:
@@ -118,6 +140,4 @@ def run_replay(frames: Iterable[Any], stats: BusStats, duration_s: float | None 
             next_tick = now_m + tick_s
             on_tick(stats.snapshot())
         if t_end is not None and now_m >= t_end:
-            reason = "duration"
-            break
-    return RunEnd(stats.snapshot(), reason, getattr(replay_stats, "stopped", None))
+            raise _Duration

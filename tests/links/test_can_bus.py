@@ -79,3 +79,17 @@ def test_realtime_replay_is_paced(tmp_path):
     t = time.monotonic()
     assert len(list(read_log(path, realtime=True))) == 3
     assert time.monotonic() - t >= 0.18
+
+
+@pytest.mark.parametrize("suffix", READ_SUFFIXES)
+def test_a_killed_logger_leaves_what_it_synced(tmp_path, suffix):
+    """What a kill -9 leaves: everything up to the last sync (every 0.5 s in the monitor) is readable."""
+    path = tmp_path / f"k{suffix}"
+    w = open_writer(path, load_dbc(), sync_s=0.0)
+    sent = _frames()
+    for m in sent:
+        w.on_message_received(m)
+    w.sync()
+    got = list(read_log(path))  # no stop(): the header of a .blf is never finished
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in sent]
+    w.stop()
