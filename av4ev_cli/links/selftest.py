@@ -224,6 +224,12 @@ def run_direct(bus: Any, fb: Feedback, dbc: BusSpec, cfg: SelftestConfig,
         except can.CanError as exc:
             raise WorkFailed(f"cannot send 0x100: {exc}") from None
 
+    others = fb.count(MCS_COMMAND_ID)  # our own frames are not received back
+
+    def watch() -> None:
+        if fb.count(MCS_COMMAND_ID) > others:
+            raise WorkFailed("another node started sending 0x100 during the test (the MCS?); stopped")
+
     results: list[SubsystemResult] = []
     try:
         samples: list[tuple[float, float | None]] = []
@@ -231,7 +237,7 @@ def run_direct(bus: Any, fb: Feedback, dbc: BusSpec, cfg: SelftestConfig,
         for target in (0.0, cfg.steer_deg, -cfg.steer_deg, 0.0):
             say(f"steer {target:+.0f} deg")
             cmd["SteerCmd"] = round(target)
-            _hold(cfg.hold_s, DIRECT_PERIOD_S, send)
+            _hold(cfg.hold_s, DIRECT_PERIOD_S, send, watch)
             samples.append((target, fb.get(SBWS_RW_FEEDBACK_ID, "SteerShaftAngle")))
             hw.append((target, fb.get(SBWS_HW_FEEDBACK_ID, "HandWheelAngle")))
         results.append(_steer_check("steering", samples, cfg.tol_deg))
@@ -239,7 +245,7 @@ def run_direct(bus: Any, fb: Feedback, dbc: BusSpec, cfg: SelftestConfig,
         say(f"brake {cfg.brake_psi:g} psi")
         p0 = fb.get(EBS_FEEDBACK_ID, "BrakePressure")
         cmd["BrakeCmd"] = round(cfg.brake_psi)
-        _hold(cfg.hold_s, DIRECT_PERIOD_S, send)
+        _hold(cfg.hold_s, DIRECT_PERIOD_S, send, watch)
         p1 = fb.get(EBS_FEEDBACK_ID, "BrakePressure")
         ok = p0 is not None and p1 is not None and p1 >= p0 + 0.5 * cfg.brake_psi
         results.append(SubsystemResult("brake", "pass" if ok else "fail",
@@ -249,7 +255,7 @@ def run_direct(bus: Any, fb: Feedback, dbc: BusSpec, cfg: SelftestConfig,
         if cfg.throttle:
             say(f"throttle {cfg.throttle_pct:g} % (driven wheels must be off the ground)")
             cmd["ThrottleCmd"] = round(cfg.throttle_pct)
-            _hold(max(2.0, cfg.hold_s), DIRECT_PERIOD_S, send)
+            _hold(max(2.0, cfg.hold_s), DIRECT_PERIOD_S, send, watch)
             v = fb.get(TBWS_FEEDBACK_ID, "Speed")
             cmd["ThrottleCmd"] = 0.0
             ok = v is not None and v > 0.05

@@ -56,7 +56,7 @@ def test_two_processes_emulate_and_check_over_slcan(tmp_path):
         assert ready["slcan_port"].startswith("/dev/pts/") and ready["mcs_port"].startswith("/dev/pts/")
         assert os.readlink(link) == ready["slcan_port"]
         mon = subprocess.run([sys.executable, "-m", "av4ev_cli", "can-monitor", "--interface", "slcan", "--channel",
-                              str(link), "--check", "--json"], capture_output=True, text=True, env=_env(), timeout=30)
+                              str(link), "--check", "--json", "--duration", "1.4"], capture_output=True, text=True, env=_env(), timeout=30)
         assert mon.returncode == 0, mon.stderr + mon.stdout
         j = json.loads(mon.stdout)
         assert j["check"] == {"ok": True, "problems": []}
@@ -92,7 +92,7 @@ def test_full_load_every_frame_counted(cli):
 
     def monitor():
         result["r"] = cli("can-monitor", "--interface", "virtual", "--channel", channel, "--bitrate", "1000000",
-                          "--duration", "2.5", "--json")
+                          "--duration", "2.0", "--json")
 
     th = threading.Thread(target=monitor)
     th.start()
@@ -331,3 +331,12 @@ def test_selftest_ctrl_c_still_ends_in_neutral(kart_thread):
 def test_selftest_bad_input(cli, args, needle):
     r = cli("can-selftest", *args)
     assert r.code == 2 and needle in r.err, r.err
+
+
+def test_selftest_direct_stops_when_the_mcs_comes_back(cli, kart_thread):
+    emu = kart_thread(silence=frozenset({0x100}))
+    timer = threading.Timer(1.0, lambda: setattr(emu.cfg, "silence", frozenset()))  # the MCS is plugged back in
+    timer.start()
+    r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.5")
+    timer.join()
+    assert r.code == 1 and "started sending 0x100" in r.err

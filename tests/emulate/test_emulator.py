@@ -52,7 +52,7 @@ def test_serial_commands_become_0x100_by_the_speed_law_and_are_kept_when_silent(
         dec = mcs_serial.ReportDecoder()
         reports = dec.feed(ser.read(10000))
         kinds = [r.kind for r in reports]
-        assert 2.5 <= kinds.count("info") / max(1, kinds.count("cmmd")) <= 3 * 1.5 or kinds.count("info") >= 20
+        assert kinds.count("info") >= 25 and 1.6 <= kinds.count("info") / kinds.count("cmmd") <= 2.4  # 20 Hz, 10 Hz
         cm = [r for r in reports if r.kind == "cmmd"][-1]
         assert cm.steer_rad == pytest.approx(math.radians(-20), abs=0.006) and cm.speed_mps == 2.0
         assert dec.stats.corrupt == 0
