@@ -40,7 +40,7 @@ def can_monitor(
       av4ev can-monitor --replay run.blf --json
     """
     from av4ev_cli.files import check_output
-    from av4ev_cli.links.can_bus import WRITE_SUFFIXES, ReplayStats, open_bus, open_writer, read_log
+    from av4ev_cli.links.can_bus import WRITE_SUFFIXES, ReplayStats, close_bus, open_bus, open_writer, read_log
     from av4ev_cli.links.can_monitor import INTERRUPTED, TERMINATED, run_live, run_replay
     from av4ev_cli.links.can_stats import BusStats, health_check
     from av4ev_cli.links.dbc import load_dbc
@@ -86,7 +86,7 @@ def can_monitor(
                     writer = open_writer(log, spec, "--log")
                 end = run_live(bus, stats, duration, live.tick, writer, log)
             finally:
-                bus.shutdown()
+                close_bus(bus)
     finally:
         live.stop()
         if writer is not None:
@@ -207,7 +207,7 @@ def can_selftest(
     """
     import can
 
-    from av4ev_cli.links.can_bus import open_bus
+    from av4ev_cli.links.can_bus import close_bus, open_bus
     from av4ev_cli.links.dbc import load_dbc
     from av4ev_cli.links.selftest import Feedback, SelftestConfig, other_sender, run_direct, run_serial
 
@@ -258,7 +258,7 @@ def can_selftest(
         if notifier is not None:
             notifier.stop(timeout=1.0)
         if bus is not None:
-            bus.shutdown()
+            close_bus(bus)
         if ser is not None:
             ser.close()
     failed = [r for r in results if r.result == "fail"]

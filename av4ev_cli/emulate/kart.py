@@ -17,9 +17,13 @@ The CAN bus is python-can's virtual bus in this process; the SLCAN adapter bridg
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import functools
 import math
 import os
 import random
+import struct
+import termios
 import threading
 import time
 import tty
@@ -76,6 +80,26 @@ class EmulatorStats:
     serial_bytes_dropped: int = 0  # the pty was full (no one reading)
 
 
+MAX_BACKLOG = 700  # bytes waiting unread on a pty (~20 reports): older ones are thrown away
+
+
+def drop_backlog(slave_fd: int, limit: int = MAX_BACKLOG) -> int:
+    """Throw away what no one has read from a pty once more than ``limit`` bytes wait; returns bytes dropped.
+
+    A UART with no reader loses its bytes; without this a late client would first read
+    seconds-old reports.
+    """
+    try:
+        n = struct.unpack("i", fcntl.ioctl(slave_fd, termios.FIONREAD, b"\0\0\0\0"))[0]
+    except OSError:
+        return 0
+    if n <= limit:
+        return 0
+    with contextlib.suppress(OSError, termios.error):
+        termios.tcflush(slave_fd, termios.TCIFLUSH)
+    return n
+
+
 def _open_pty() -> tuple[int, int, str]:
     master, slave = os.openpty()
     tty.setraw(slave)
@@ -103,6 +127,7 @@ class Emulator:
         self.mcs_port: str | None = None
         self.slcan_port: str | None = None
         self._mcs_fd: int | None = None
+        self._mcs_slave: int | None = None
         self.slcan: SlcanAdapter | None = None
         self._buses: list[Any] = []
         self._t0 = 0.0
@@ -121,12 +146,13 @@ class Emulator:
         self.mcs_bus, self.nodes_bus = bus(), bus()
         if self.cfg.mcs_pty:
             master, slave, self.mcs_port = _open_pty()
-            self._mcs_fd = master
+            self._mcs_fd, self._mcs_slave = master, slave
             self._fds += [master, slave]
         if self.cfg.slcan_pty:
             master, slave, self.slcan_port = _open_pty()
             self._fds += [master, slave]
-            self.slcan = SlcanAdapter(master, bus(), bus_bitrate=self.dbc.bitrate or 50000)
+            self.slcan = SlcanAdapter(master, bus(), bus_bitrate=self.dbc.bitrate or 50000,
+                                      flush=functools.partial(drop_backlog, slave))
         self._t0 = time.monotonic()
         t = self._t0
         # independent ECUs: the feedback nodes start at different phases
@@ -235,6 +261,8 @@ class Emulator:
                 if self._rng.random() < p:
                     data[i] = self._rng.randrange(256)
                     self.stats.serial_bytes_corrupted += 1
+        if self._mcs_slave is not None:
+            self.stats.serial_bytes_dropped += drop_backlog(self._mcs_slave)
         try:
             n = os.write(self._mcs_fd, bytes(data))
             self.stats.serial_bytes_out += n

@@ -16,6 +16,7 @@ Garbage is answered with BEL and counted, never raised. SLCAN carries no error f
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,8 +39,10 @@ class SlcanStats:
 class SlcanAdapter:
     """One adapter: ``master_fd`` is the pty side the adapter owns, ``bus`` a python-can bus it bridges to."""
 
-    def __init__(self, master_fd: int, bus: Any, bus_bitrate: int = 50000) -> None:
+    def __init__(self, master_fd: int, bus: Any, bus_bitrate: int = 50000,
+                 flush: Callable[[], int] | None = None) -> None:
         self.fd = master_fd
+        self._flush = flush  # drops what no one read from the pty (see kart.drop_backlog)
         self.bus = bus
         self.bus_bitrate = bus_bitrate
         self.bitrate: int | None = None
@@ -169,6 +172,8 @@ class SlcanAdapter:
             if msg.is_error_frame or not self.in_sync:
                 self.stats.dropped_out += 1
                 continue
+            if self._flush is not None and self._flush():
+                self.stats.dropped_out += 1
             if self._reply(encode_frame(msg)):
                 self.stats.frames_out += 1
             else:

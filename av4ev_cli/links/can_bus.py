@@ -330,3 +330,11 @@ def parse_frame_id(text: str, where: str, names: dict[str, int] | None = None) -
     if not 0 <= fid <= 0x7FF:
         raise InputError(f"expected an 11-bit frame ID (0x000-0x7FF), got {text!r}", where)
     return fid
+
+
+def close_bus(bus: Any) -> None:
+    """Shut a bus down; a device that is already gone (its close command fails) is not an error."""
+    import contextlib
+
+    with contextlib.suppress(Exception):
+        bus.shutdown()

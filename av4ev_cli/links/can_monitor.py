@@ -22,6 +22,8 @@ from av4ev_cli.links.can_stats import BusStats, Snapshot
 TICK_S = 0.2  # drawing at 5 Hz
 INTERRUPTED, TERMINATED = "interrupted (Ctrl-C)", "terminated (SIGTERM)"
 BATCH = 2048  # replay frames counted per lock
+GIVE_UP_ERRORS = 100  # consecutive reception errors (no good frame between): the interface is gone
+ERROR_PAUSE_S = 0.02  # after a few errors in a row, do not spin on a dead device
 
 
 @dataclass
@@ -51,7 +53,10 @@ class _Listener:
         self.on_message_received(msg)
 
     def on_error(self, exc: Exception) -> bool:
-        return self.stats.on_error(exc)
+        handled = self.stats.on_error(exc)
+        if self.stats.consecutive_errors > 10:
+            time.sleep(ERROR_PAUSE_S)
+        return handled
 
     def stop(self) -> None:
         pass
@@ -82,6 +87,8 @@ def run_live(bus: Any, stats: BusStats, duration_s: float | None, on_tick: Calla
                 break
             time.sleep(tick_s if t_end is None else max(0.0, min(tick_s, t_end - now_m)))
             _check_writer(listener, log_path)
+            if stats.consecutive_errors >= GIVE_UP_ERRORS:
+                raise WorkFailed(f"the CAN interface keeps failing ({stats.last_error}); stopped")
             if writer is not None:
                 writer.sync()
             if on_tick is not None:

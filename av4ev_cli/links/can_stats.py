@@ -136,6 +136,8 @@ class BusStats:
         self.dropped = 0
         self.error_frames: dict[str, int] = {}
         self.read_errors: list[str] = []
+        self.consecutive_errors = 0  # reception errors since the last good frame
+        self.last_error = ""
         self._entries: dict[int, _Entry] = {}
         self._load: list[tuple[float, int, int]] = []  # (t, bits, worst bits) per frame
         self._lock = threading.Lock()
@@ -153,6 +155,7 @@ class BusStats:
         if self.start_time is None:
             self.start_time = t
         self.last_time = t
+        self.consecutive_errors = 0
         if msg.is_error_frame:
             for c in error_classes(msg):
                 self.error_frames[c] = self.error_frames.get(c, 0) + 1
@@ -194,8 +197,10 @@ class BusStats:
         """A reception error (an unparseable SLCAN line, a device hiccup): counted as dropped, never raised."""
         with self._lock:
             self.dropped += 1
+            self.consecutive_errors += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
             if len(self.read_errors) < 20:
-                self.read_errors.append(f"{type(exc).__name__}: {exc}")
+                self.read_errors.append(self.last_error)
         return True
 
     # --- a few times per second: everything else ------------------------------------
