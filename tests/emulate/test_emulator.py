@@ -19,13 +19,16 @@ from av4ev_cli.links.dbc import load_dbc
 SPEC = load_dbc()
 
 
-def collect(bus, seconds):
+def collect(bus, seconds, ser=None, serial_bytes=None):
+    """Frames from ``bus`` for ``seconds``; also reads ``ser`` into the bytearray ``serial_bytes``."""
     out = []
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         m = bus.recv(0.01)
         if m is not None:
             out.append(m)
+        if ser is not None:
+            serial_bytes += ser.read(4096)
     return out
 
 
@@ -39,7 +42,8 @@ def test_serial_commands_become_0x100_by_the_speed_law_and_are_kept_when_silent(
     ser = serial.Serial(emu.mcs_port, 115200, timeout=0)
     try:
         ser.write(mcs_serial.encode_command(-20.0, 2.0))
-        frames = collect(mon, 1.5)  # then the laptop goes silent: the MCS keeps the command
+        got = bytearray()
+        frames = collect(mon, 1.5, ser, got)  # then the laptop goes silent: the MCS keeps the command
         cmd = last_signals(frames, 0x100)
         assert cmd["SteerCmd"] == -20 and cmd["Direction"] == 1 and cmd["BrakeCmd"] == 0
         # v_meas close to 2 m/s after 1.5 s: throttle ~ 0.15 * 0 + 0.15 * 2 = 30 %
@@ -50,7 +54,7 @@ def test_serial_commands_become_0x100_by_the_speed_law_and_are_kept_when_silent(
         n = {fid: sum(1 for f in frames if f.arbitration_id == fid) for fid in range(0x100, 0x105)}
         assert 26 <= n[0x100] <= 34 and all(6 <= n[f] <= 9 for f in range(0x101, 0x105))
         dec = mcs_serial.ReportDecoder()
-        reports = dec.feed(ser.read(10000))
+        reports = dec.feed(bytes(got))
         kinds = [r.kind for r in reports]
         assert kinds.count("info") >= 25 and 1.6 <= kinds.count("info") / kinds.count("cmmd") <= 2.4  # 20 Hz, 10 Hz
         cm = [r for r in reports if r.kind == "cmmd"][-1]
@@ -70,12 +74,13 @@ def test_silence_error_frames_and_serial_corruption(kart):
     mon = can.Bus(interface="virtual", channel=emu.channel)
     ser = serial.Serial(emu.mcs_port, 115200, timeout=0)
     try:
-        frames = collect(mon, 1.0)
+        got = bytearray()
+        frames = collect(mon, 1.0, ser, got)
         ids = {f.arbitration_id for f in frames if not f.is_error_frame}
         assert 0x102 not in ids and {0x100, 0x101, 0x103, 0x104} <= ids
         assert sum(f.is_error_frame for f in frames) >= 30
         dec = mcs_serial.ReportDecoder()
-        good = dec.feed(ser.read(10000))
+        good = dec.feed(bytes(got))
         assert good and (dec.stats.corrupt > 0 or dec.stats.skipped_bytes > 0)
         assert emu.stats.serial_bytes_corrupted > 0
     finally:
