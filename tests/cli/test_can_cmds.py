@@ -340,3 +340,27 @@ def test_selftest_direct_stops_when_the_mcs_comes_back(cli, kart_thread):
     r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.5")
     timer.join()
     assert r.code == 1 and "started sending 0x100" in r.err
+
+
+def test_an_unplugged_adapter_ends_the_monitor_with_exit_1(cli, monkeypatch):
+    from av4ev_cli.links import can_monitor
+
+    monkeypatch.setattr(can_monitor, "GIVE_UP_ERRORS", 10)
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    os.close(slave)
+
+    def device():
+        for _ in range(30):
+            with contextlib.suppress(OSError):
+                os.write(master, b"t101414000000\r")
+            time.sleep(0.01)
+        os.close(master)  # unplugged: the monitor's side reads EIO from now on
+
+    th = threading.Thread(target=device, daemon=True)
+    th.start()
+    r = cli("can-monitor", "--interface", "slcan", "--channel", path, "--duration", "8")
+    th.join(2)
+    assert r.code == 1, r.err
+    assert "keeps failing" in r.err and "Traceback" not in r.err
