@@ -63,7 +63,7 @@ def can_monitor(
 
         if log.suffix.lower() not in WRITE_SUFFIXES:
             raise InputError(f"unknown log format; expected one of {', '.join(WRITE_SUFFIXES)}", f"--log {log}")
-    live = _Live(env, spec, bitrate, enabled=env.is_terminal and not json_out)
+    live = _Live(env, spec, bitrate, enabled=env.is_terminal and not json_out, plain=not env.is_terminal and not json_out)
     writer = None
     rstats = ReplayStats()
     source = f"replay {replay}" if replay is not None else f"{interface} {channel or ''}".strip()
@@ -125,9 +125,13 @@ def _chain(first: Any, rest: Any) -> Any:
 class _Live:
     """The rich live table on stderr (a terminal only), redrawn at each tick."""
 
-    def __init__(self, env: Environment, spec: Any, bitrate: int, enabled: bool) -> None:
+    PLAIN_EVERY_S = 5.0
+
+    def __init__(self, env: Environment, spec: Any, bitrate: int, enabled: bool, plain: bool = False) -> None:
         self.env, self.spec, self.bitrate = env, spec, bitrate
         self._live: Any = None
+        self._plain = plain  # not a terminal: one status line every few seconds instead of the table
+        self._next_plain = time.monotonic() + self.PLAIN_EVERY_S
         if enabled:
             from rich.live import Live
 
@@ -137,6 +141,12 @@ class _Live:
     def tick(self, snap: Any) -> None:
         if self._live is not None:
             self._live.update(_table(snap, self.spec, self.bitrate), refresh=True)
+        elif self._plain and time.monotonic() >= self._next_plain:
+            self._next_plain = time.monotonic() + self.PLAIN_EVERY_S
+            stale = [r.name or f"0x{r.id:03X}" for r in snap.rows if r.stale]
+            self.env.info(f"{snap.elapsed_s:.0f} s: {snap.frames} frames, load {snap.bus_load_pct:.1f}%, "
+                          f"{sum(snap.error_frames.values())} error frames, {snap.dropped} dropped"
+                          + (f", silent: {', '.join(stale)}" if stale else ""))
 
     def stop(self) -> None:
         if self._live is not None:

@@ -364,3 +364,11 @@ def test_an_unplugged_adapter_ends_the_monitor_with_exit_1(cli, monkeypatch):
     th.join(2)
     assert r.code == 1, r.err
     assert "keeps failing" in r.err and "Traceback" not in r.err
+
+
+def test_selftest_serial_path_without_a_can_adapter_uses_the_mcs_info_lines(cli, kart_thread):
+    emu = kart_thread()
+    r = cli("can-selftest", "--port", emu.mcs_port, "--yes", "--hold", "0.5")
+    assert r.code == 0, r.err
+    assert "pass    steering (MCS info)" in r.err and "skipped brake" in r.err
+    assert "ended in neutral: steer 0, speed 0" in r.err
