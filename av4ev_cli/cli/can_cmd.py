@@ -59,10 +59,9 @@ def can_monitor(
         duration = DEFAULT_CHECK_S
     spec = load_dbc(dbc, "--dbc")
     if log is not None:
-        check_output(log, inputs=[replay, dbc], force=force, where=f"--log {log}")
-
         if log.suffix.lower() not in WRITE_SUFFIXES:
             raise InputError(f"unknown log format; expected one of {', '.join(WRITE_SUFFIXES)}", f"--log {log}")
+        check_output(log, inputs=[replay, dbc], force=force, where=f"--log {log}")
     live = _Live(env, spec, bitrate, enabled=env.is_terminal and not json_out, plain=not env.is_terminal and not json_out)
     writer = None
     rstats = ReplayStats()
