@@ -372,3 +372,29 @@ def test_selftest_serial_path_without_a_can_adapter_uses_the_mcs_info_lines(cli,
     assert r.code == 0, r.err
     assert "pass    steering (MCS info)" in r.err and "skipped brake" in r.err
     assert "ended in neutral: steer 0, speed 0" in r.err
+
+
+class _TtyInput:
+    def __init__(self, text):
+        import io
+
+        self._f = io.StringIO(text)
+
+    def isatty(self):
+        return True
+
+    def readline(self, *a):
+        return self._f.readline(*a)
+
+    def read(self, *a):
+        return self._f.read(*a)
+
+
+def test_selftest_asks_first_and_a_no_sends_nothing(cli, kart_thread, monkeypatch):
+    emu = kart_thread()
+    monkeypatch.setattr("sys.stdin", _TtyInput("no\n"))
+    r = cli("can-selftest", "--port", emu.mcs_port, "--hold", "0.2")
+    assert r.code == 1
+    assert "on a stand" in r.err and "steering ±20 deg" in r.err
+    time.sleep(0.1)
+    assert emu.stats.commands == 0  # nothing went to the MCS
