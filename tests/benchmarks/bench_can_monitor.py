@@ -44,6 +44,14 @@ def run_once(path: Path, spec) -> tuple[float, float, int, int]:
     return t_read, t_mon, n_read, len(ticks)
 
 
+def decode_every_frame(path: Path, spec) -> tuple[float, int]:
+    """What --log .mcap pays on top: cantools decoding of every frame, through the (ID, payload) cache."""
+    frames = list(can.BLFReader(str(path)))
+    t0 = time.perf_counter()
+    n = sum(1 for m in frames if spec.decode(m.arbitration_id, bytes(m.data)) is not None)
+    return time.perf_counter() - t0, n
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=300_000)
@@ -61,6 +69,8 @@ def main() -> None:
         print(f"python-can BLFReader alone:            {n / best_read:10,.0f} frames/s")
         print(f"can-monitor replay (read+count+decode): {n / best_mon:10,.0f} frames/s   "
               f"({best_mon:.2f} s, {ticks} draw ticks; target >= 90,000/s)")
+        t_dec, n_dec = min(decode_every_frame(path, spec) for _ in range(a.repeat))
+        print(f"decode every frame (cantools + cache):  {n_dec / t_dec:10,.0f} frames/s")
 
 
 if __name__ == "__main__":
