@@ -161,30 +161,33 @@ def read_log(path: Path | str, stats: ReplayStats | None = None, realtime: bool 
         raise InputError("file not found" if not p.exists() else "is not a file", label)
     st = stats if stats is not None else ReplayStats()
     frames = _mcap_frames(p, label) if suffix == ".mcap" else _can_frames(p, label)
-    first = True
-    t0_log = t0_wall = 0.0
-    while True:
-        try:
-            msg = next(frames)
-        except StopIteration:
+    try:
+        first = next(frames)
+    except StopIteration:
+        return
+    except InputError:
+        raise
+    except Exception as exc:  # python-can readers raise many kinds on a file that is not their format
+        raise InputError(f"not a readable {suffix} log: {_one_line(exc)}", label) from None
+    st.frames = 1
+    yield first
+    t0_log, t0_wall = first.timestamp, time.monotonic()
+    try:
+        if not realtime:
+            for msg in frames:  # the fast path: no per-frame work beyond the count
+                st.frames += 1
+                yield msg
             return
-        except InputError:
-            raise
-        except Exception as exc:  # python-can readers raise many kinds on a bad line or record
-            if first:
-                raise InputError(f"not a readable {suffix} log: {_one_line(exc)}", label) from None
-            st.stopped = f"unreadable after {st.frames} frames: {_one_line(exc)}"
-            return
-        if realtime:
-            if first:
-                t0_log, t0_wall = msg.timestamp, time.monotonic()
-            else:
-                delay = (msg.timestamp - t0_log) - (time.monotonic() - t0_wall)
-                if delay > 0:
-                    time.sleep(delay)
-        first = False
-        st.frames += 1
-        yield msg
+        for msg in frames:
+            delay = (msg.timestamp - t0_log) - (time.monotonic() - t0_wall)
+            if delay > 0:
+                time.sleep(delay)
+            st.frames += 1
+            yield msg
+    except InputError:
+        raise
+    except Exception as exc:  # a bad line or record later on (a log cut short): end the replay there
+        st.stopped = f"unreadable after {st.frames} frames: {_one_line(exc)}"
 
 
 def _can_frames(p: Path, label: str) -> Iterator[Any]:

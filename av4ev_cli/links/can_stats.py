@@ -23,8 +23,8 @@ from av4ev_cli.links.dbc import BusSpec
 WINDOW_S = 5.0  # sliding window of rates, jitter and bus load
 STALE_PERIODS = 3.0
 CHECK_TOLERANCE = 0.30
+MAX_KEPT = 200_000  # timestamps kept per ID between snapshots (snapshots trim to the window)
 EXT_FLAG = 1 << 29  # key of an extended ID: id | EXT_FLAG (never a DBC standard ID)
-TRIM_EVERY = 4096
 
 
 def frame_bits(dlc: int, extended: bool = False) -> int:
@@ -66,7 +66,9 @@ class _Entry:
     frame_id: int
     extended: bool
     dlc: int | None  # the DBC's length, None for unknown IDs
+    usual_dlc: int  # the DBC's length, or the first one seen: frames of other lengths go in ``odd``
     times: list[float] = field(default_factory=list)
+    odd: list[tuple[float, int]] = field(default_factory=list)  # (t, length) of frames not of usual_dlc
     count: int = 0
     malformed: int = 0
     last: Any = None  # last well-formed frame (or the last frame, for unknown IDs)
@@ -132,18 +134,27 @@ class BusStats:
         self.bitrate = bitrate
         self.window_s = window_s
         self.start_time = start_time  # None: the first frame's timestamp
-        self.frames = 0
         self.dropped = 0
         self.error_frames: dict[str, int] = {}
         self.read_errors: list[str] = []
-        self.consecutive_errors = 0  # reception errors since the last good frame
         self.last_error = ""
+        self._errors_in_row = 0
+        self._frames_at_error = -1
         self._entries: dict[int, _Entry] = {}
-        self._load: list[tuple[float, int, int]] = []  # (t, bits, worst bits) per frame
         self._lock = threading.Lock()
         self.last_time: float | None = None
         for fid, spec in dbc.by_id.items():
-            self._entries[fid] = _Entry(fid, fid, False, spec.dlc)
+            self._entries[fid] = _Entry(fid, fid, False, spec.dlc, spec.dlc)
+
+    @property
+    def frames(self) -> int:
+        """Data frames counted (every ID, malformed ones included)."""
+        return sum(e.count for e in self._entries.values())
+
+    @property
+    def consecutive_errors(self) -> int:
+        """Reception errors since the last good frame (a dead interface keeps failing)."""
+        return self._errors_in_row if self.frames == self._frames_at_error else 0
 
     # --- per frame: count only -------------------------------------------------
     def on_message(self, msg: Any) -> None:
@@ -155,28 +166,29 @@ class BusStats:
         if self.start_time is None:
             self.start_time = t
         self.last_time = t
-        self.consecutive_errors = 0
         if msg.is_error_frame:
             for c in error_classes(msg):
                 self.error_frames[c] = self.error_frames.get(c, 0) + 1
             return
-        self.frames += 1
-        ext = msg.is_extended_id
-        key = msg.arbitration_id | EXT_FLAG if ext else msg.arbitration_id
+        key = msg.arbitration_id | EXT_FLAG if msg.is_extended_id else msg.arbitration_id
         e = self._entries.get(key)
         if e is None:
-            e = self._entries[key] = _Entry(key, msg.arbitration_id, ext, None)
-        n = len(msg.data)
-        e.times.append(t)
+            e = self._entries[key] = _Entry(key, msg.arbitration_id, msg.is_extended_id, None, len(msg.data))
+        times = e.times
+        times.append(t)
         e.count += 1
-        if e.dlc is not None and n != e.dlc:
+        if len(times) > MAX_KEPT:  # nobody took a snapshot for a long while: bound the memory
+            self._trim(t)
+        n = len(msg.data)
+        if n == e.usual_dlc:
+            e.last = msg
+            return
+        e.odd.append((t, n))
+        if e.dlc is None:
+            e.last = msg
+        else:
             e.malformed += 1
             e.last_bad = msg
-        else:
-            e.last = msg
-        self._load.append((t, 47 + 8 * n if not ext else 67 + 8 * n, 55 + 10 * n))
-        if len(self._load) > TRIM_EVERY and self._load[0][0] < t - 2 * self.window_s:
-            self._trim(t)
 
     def count_many(self, msgs: Any) -> None:
         """Count an iterable of frames under one lock (replays)."""
@@ -186,18 +198,20 @@ class BusStats:
 
     def _trim(self, now: float) -> None:
         cut = now - self.window_s
-        i = bisect.bisect_left(self._load, (cut, -1, -1))
-        del self._load[:i]
         for e in self._entries.values():
             if len(e.times) > 2 and e.times[0] < cut:
                 j = bisect.bisect_left(e.times, cut)
                 del e.times[: max(0, j - 1)]  # keep one before the window for the first interval
+            if e.odd and e.odd[0][0] < cut:
+                del e.odd[: bisect.bisect_left(e.odd, (cut, -1))]
 
     def on_error(self, exc: Exception) -> bool:
         """A reception error (an unparseable SLCAN line, a device hiccup): counted as dropped, never raised."""
         with self._lock:
             self.dropped += 1
-            self.consecutive_errors += 1
+            frames = self.frames
+            self._errors_in_row = self._errors_in_row + 1 if frames == self._frames_at_error else 1
+            self._frames_at_error = frames
             self.last_error = f"{type(exc).__name__}: {exc}"
             if len(self.read_errors) < 20:
                 self.read_errors.append(self.last_error)
@@ -208,17 +222,22 @@ class BusStats:
         """The table now (``now`` in the frames' clock; default: the last frame's time)."""
         with self._lock:
             t_now = now if now is not None else (self.last_time if self.last_time is not None else 0.0)
-            if self._load:
-                self._trim(max(t_now, self._load[-1][0]))
+            if self.last_time is not None:
+                self._trim(max(t_now, self.last_time))
             start = self.start_time if self.start_time is not None else t_now
             elapsed = max(0.0, t_now - start)
             span = min(self.window_s, elapsed)
-            rows = [self._row(e, t_now, span) for e in self._entries.values()]
             cut = t_now - span
-            i = bisect.bisect_left(self._load, (cut, -1, -1))
-            recent = self._load[i:]
-            bits = sum(b for _, b, _ in recent)
-            worst = sum(w for _, _, w in recent)
+            rows = [self._row(e, t_now, span) for e in self._entries.values()]
+            bits = worst = 0
+            for e in self._entries.values():
+                n = len(e.times) - bisect.bisect_right(e.times, cut)
+                bits += n * frame_bits(e.usual_dlc, e.extended)
+                worst += n * worst_case_bits(e.usual_dlc)
+                for t, dlc in e.odd:
+                    if t > cut:
+                        bits += 8 * (dlc - e.usual_dlc)
+                        worst += 10 * (dlc - e.usual_dlc)
             errors = dict(self.error_frames)
             frames, dropped = self.frames, self.dropped
         rows.sort(key=lambda r: (r.extended, r.id))

@@ -106,3 +106,22 @@ def test_reception_errors_are_counted_as_dropped():
     st = BusStats(SPEC, 50000)
     assert st.on_error(ValueError("invalid literal for int() with base 16: 'XYZ'")) is True
     assert st.snapshot().dropped == 1 and st.read_errors
+
+
+def test_bus_load_counts_each_frame_by_its_own_length():
+    st = BusStats(SPEC, 50000)
+    frames = [msg(10.0 + i * 0.01, 0x101, bytes(4) if i % 2 else bytes(8)) for i in range(101)]  # 1 s
+    frames += [msg(10.0 + i * 0.01 + 0.005, 0x7AB, b"" if i % 2 else bytes(2)) for i in range(100)]  # unknown
+    st.count_many(frames)
+    snap = st.snapshot(11.0)
+    bits = sum(47 + 8 * len(f.data) for f in frames if f.timestamp > 10.0)
+    assert snap.bus_load_pct == pytest.approx(100 * bits / 50000, rel=1e-9)
+    worst = sum(55 + 10 * len(f.data) for f in frames if f.timestamp > 10.0)
+    assert snap.bus_load_worst_pct == pytest.approx(100 * worst / 50000, rel=1e-9)
+
+
+def test_memory_is_bounded_without_snapshots():
+    st = BusStats(SPEC, 1_000_000)
+    st.count_many(msg(i * 1e-4, 0x100, bytes(4)) for i in range(250_000))
+    assert st.frames == 250_000
+    assert len(st._entries[0x100].times) <= 200_001
