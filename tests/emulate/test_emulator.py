@@ -10,6 +10,8 @@ import tty
 import can
 import pytest
 import serial
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from av4ev_cli.emulate.slcan import SlcanAdapter
 from av4ev_cli.links import mcs_serial
@@ -148,3 +150,14 @@ def test_slcan_command_set_and_garbage():
     finally:
         os.close(master)
         os.close(slave)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=40))
+def test_fuzz_slcan_commands_never_raise(line):
+    fake = _FakeBus()
+    ad = SlcanAdapter(-1, fake)
+    ad.handle(b"O")
+    answer = ad.handle(line.replace(b"\r", b""))
+    assert answer in (b"\r", b"\a", b"z\r", b"Z\r") or answer[:1] in b"VvNF"
+    assert len(fake.sent) <= 1

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import can
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from av4ev_cli.links.can_stats import BusStats, error_classes, frame_bits, health_check, worst_case_bits
 from av4ev_cli.links.dbc import load_dbc
@@ -125,3 +127,20 @@ def test_memory_is_bounded_without_snapshots():
     st.count_many(msg(i * 1e-4, 0x100, bytes(4)) for i in range(250_000))
     assert st.frames == 250_000
     assert len(st._entries[0x100].times) <= 200_001
+
+_frames = st.builds(
+    lambda t, fid, ext, data, err: can.Message(timestamp=t, arbitration_id=fid & (0x1FFFFFFF if ext else 0x7FF),
+                                               is_extended_id=ext, data=data, is_error_frame=err, check=False),
+    st.floats(0, 100), st.integers(0, 0x1FFFFFFF), st.booleans(), st.binary(max_size=8), st.booleans())
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(_frames, max_size=60))
+def test_fuzz_any_frames_never_raise(frames):
+    st_ = BusStats(SPEC, 50000)
+    for f in sorted(frames, key=lambda m: m.timestamp):
+        st_.on_message(f)
+    snap = st_.snapshot()
+    assert snap.frames == sum(1 for f in frames if not f.is_error_frame)
+    assert snap.as_json()["frames"] == snap.frames
+    health_check(snap, SPEC)
