@@ -13,9 +13,11 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli import __version__
-from av4ev_cli.cli import (  # perception (issue 10)
+from av4ev_cli.cli import (
     bench_cmd,
     calibrate_cmd,
+    can_cmd,
+    emulate_cmd,
     perceive_cmd,
     raceline_cmd,
     record_cmd,
@@ -61,6 +63,9 @@ app.command("calibrate-bev")(calibrate_cmd.calibrate_bev)
 app.command("perceive")(perceive_cmd.perceive)
 app.command("tune-grass")(tune_cmd.tune_grass)
 app.add_typer(bench_cmd.app, name="bench")
+app.command("emulate")(emulate_cmd.emulate)
+app.command("can-monitor")(can_cmd.can_monitor)
+app.command("can-selftest")(can_cmd.can_selftest)
 
 
 # Options that take an optional value (``--gpsd [HOST:PORT]``): click has no such

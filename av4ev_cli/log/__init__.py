@@ -1,1 +1,1 @@
-"""Logs: the MCAP writer and reader, camera frames in them, and log summaries."""
+"""Logs: the one MCAP writer and reader (mcap_log.py), camera frames in them (images.py)."""

@@ -1,0 +1,304 @@
+"""``av4ev can-monitor`` (live table, logs, the pre-run health check) and ``av4ev can-selftest``."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from av4ev_cli.cli.env import Environment, get_env
+from av4ev_cli.cli.options import JSON, as_flags, positive
+from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, InputError, WorkFailed
+
+BUS_FLAGS = {"interface": "--interface", "channel": "--channel", "bitrate": "--bitrate",
+             "sample_point": "--sample-point"}
+INTERFACE_HELP = "python-can interface: socketcan, slcan, pcan, kvaser, virtual, ..."
+DEFAULT_CHECK_S = 2.0
+
+
+def can_monitor(
+    interface: str = typer.Option(None, "--interface", help=INTERFACE_HELP),
+    channel: str = typer.Option(None, "--channel", help="python-can channel: can0, /dev/ttyACM0, PCAN_USBBUS1, a pty ..."),
+    bitrate: int = typer.Option(50000, "--bitrate", help="Bus bitrate in bit/s (the kart: 50000)."),
+    sample_point: float = typer.Option(None, "--sample-point", metavar="PCT", help="Sample point in % for slcan/pcan (the firmware: 60)."),
+    replay: Path = typer.Option(None, "--replay", metavar="FILE", help="Read a recorded log: .asc .blf .log .trc .csv .mcap."),
+    realtime: bool = typer.Option(False, "--realtime", help="Replay at the recorded pace, not as fast as possible."),
+    dbc: Path = typer.Option(None, "--dbc", metavar="FILE", help="Another team's DBC instead of the shipped av4ev.dbc."),
+    log: Path = typer.Option(None, "--log", metavar="FILE", help="Record every frame: .asc .blf .log .trc .csv (python-can) or .mcap (JSON per message)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --log file."),
+    duration: float = typer.Option(None, "--duration", metavar="S", help=f"Stop after S seconds (--check: default {DEFAULT_CHECK_S:g})."),
+    check: bool = typer.Option(False, "--check", help="Health check: exit 0 only if every DBC sender is heard at its rate ±30%."),
+    json_out: bool = JSON,
+) -> int:
+    """Watch the kart's CAN bus: one row per ID with rate, jitter, decoded signals and age.
+
+    Examples:
+      av4ev can-monitor --interface socketcan --channel can0
+      av4ev can-monitor --interface slcan --channel /dev/ttyACM0 --sample-point 60 --check
+      av4ev can-monitor --replay run.blf --json
+    """
+    from av4ev_cli.files import check_output
+    from av4ev_cli.links.can_bus import WRITE_SUFFIXES, ReplayStats, close_bus, open_bus, open_writer, read_log
+    from av4ev_cli.links.can_monitor import INTERRUPTED, TERMINATED, run_live, run_replay
+    from av4ev_cli.links.can_stats import BusStats, health_check
+    from av4ev_cli.links.dbc import load_dbc
+
+    env = get_env()
+    if (replay is None) == (interface is None):
+        raise InputError("give a bus (--interface, --channel) or --replay FILE, one of them", "can-monitor")
+    if replay is not None and (channel is not None or sample_point is not None):
+        raise InputError("--channel and --sample-point go with --interface, not --replay", "can-monitor")
+    if realtime and replay is None:
+        raise InputError("--realtime goes with --replay", "can-monitor")
+    positive(bitrate, "--bitrate")
+    if duration is not None:
+        positive(duration, "--duration")
+    elif check and replay is None:
+        duration = DEFAULT_CHECK_S
+    spec = load_dbc(dbc, "--dbc")
+    if log is not None:
+        if log.suffix.lower() not in WRITE_SUFFIXES:
+            raise InputError(f"unknown log format; expected one of {', '.join(WRITE_SUFFIXES)}", f"--log {log}")
+        check_output(log, inputs=[replay, dbc], force=force, where=f"--log {log}")
+    live = _Live(env, spec, bitrate, enabled=env.is_terminal and not json_out, plain=not env.is_terminal and not json_out)
+    writer = None
+    rstats = ReplayStats()
+    source = f"replay {replay}" if replay is not None else f"{interface} {channel or ''}".strip()
+    try:
+        if replay is not None:
+            frames = read_log(replay, rstats, realtime=realtime, where="--replay")
+            first = next(frames, None)  # a file that is not a log fails here, before any output is made
+            stats = BusStats(spec, bitrate)
+            if log is not None:
+                writer = open_writer(log, spec, "--log")
+            all_frames: Any = frames if first is None else _chain(first, frames)
+            end = run_replay(all_frames, stats, duration, live.tick, writer, log, rstats,
+                             batch_size=1 if realtime else 2048)
+        else:
+            with as_flags(BUS_FLAGS):
+                bus = open_bus(interface, channel, bitrate, sample_point)
+            try:
+                stats = BusStats(spec, bitrate, start_time=time.time())
+                if log is not None:
+                    writer = open_writer(log, spec, "--log")
+                end = run_live(bus, stats, duration, live.tick, writer, log)
+            finally:
+                close_bus(bus)
+    finally:
+        live.stop()
+        if writer is not None:
+            writer.stop()
+    snap = end.snapshot
+    result: dict[str, Any] = {"source": source, "ended": end.reason, **snap.as_json()}
+    if log is not None:
+        result["log"] = str(log)
+    code = {INTERRUPTED: EXIT_SIGINT, TERMINATED: EXIT_SIGTERM}.get(end.reason, 0)
+    if end.replay_stopped:
+        env.warn(f"the replay stopped early: {end.replay_stopped}")
+        result["replay_stopped"] = end.replay_stopped
+    if check:
+        res = health_check(snap, spec)
+        result["check"] = {"ok": res.ok, "problems": res.problems}
+        code = code or (0 if res.ok else 1)
+    if json_out:
+        env.print_json(result)
+    else:
+        env.console.print(_table(snap, spec, bitrate))
+        if check:
+            if res.ok:
+                env.info(f"check passed: every sender heard at its rate (±30%) over {snap.elapsed_s:.1f} s")
+            else:
+                env.console.print("[red]check failed:[/red]", markup=True)
+                for p in res.problems:
+                    env.info(f"  {p}")
+    return code
+
+
+def _chain(first: Any, rest: Any) -> Any:
+    yield first
+    yield from rest
+
+
+class _Live:
+    """The rich live table on stderr (a terminal only), redrawn at each tick."""
+
+    PLAIN_EVERY_S = 5.0
+
+    def __init__(self, env: Environment, spec: Any, bitrate: int, enabled: bool, plain: bool = False) -> None:
+        self.env, self.spec, self.bitrate = env, spec, bitrate
+        self._live: Any = None
+        self._plain = plain  # not a terminal: one status line every few seconds instead of the table
+        self._next_plain = time.monotonic() + self.PLAIN_EVERY_S
+        if enabled:
+            from rich.live import Live
+
+            self._live = Live(console=env.console, auto_refresh=False, transient=False)
+            self._live.start()
+
+    def tick(self, snap: Any) -> None:
+        if self._live is not None:
+            self._live.update(_table(snap, self.spec, self.bitrate), refresh=True)
+        elif self._plain and time.monotonic() >= self._next_plain:
+            self._next_plain = time.monotonic() + self.PLAIN_EVERY_S
+            stale = [r.name or f"0x{r.id:03X}" for r in snap.rows if r.stale]
+            self.env.info(f"{snap.elapsed_s:.0f} s: {snap.frames} frames, load {snap.bus_load_pct:.1f}%, "
+                          f"{sum(snap.error_frames.values())} error frames, {snap.dropped} dropped"
+                          + (f", silent: {', '.join(stale)}" if stale else ""))
+
+    def stop(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.2f}".rstrip("0").rstrip(".") if abs(v) < 1e6 else f"{v:.3g}"
+    return str(v)
+
+
+def _table(snap: Any, spec: Any, bitrate: int) -> Any:
+    from rich.console import Group
+    from rich.table import Table
+    from rich.text import Text
+
+    errs = ", ".join(f"{k} {v}" for k, v in sorted(snap.error_frames.items())) or "none"
+    head = Text(f"bus load {snap.bus_load_pct:.1f}% (worst-case stuffing {snap.bus_load_worst_pct:.1f}%) at "
+                f"{bitrate} bit/s   frames {snap.frames}   dropped {snap.dropped}   malformed {snap.malformed}   "
+                f"error frames: {errs}")
+    t = Table(show_lines=False, header_style="bold")
+    for col in ("ID", "name", "sender", "count", "rate Hz", "expected", "jitter ms", "age s", "signals"):
+        t.add_column(col, justify="right" if col in ("count", "rate Hz", "expected", "jitter ms", "age s") else "left")
+    for r in snap.rows:
+        fid = f"0x{r.id:08X}" if r.extended else f"0x{r.id:03X}"
+        if r.last:
+            sig = "  ".join(f"{k} {_fmt(v)}{(' ' + r.units.get(k, '')) if r.units.get(k) else ''}" for k, v in r.last.items())
+        else:
+            sig = ""
+        if r.raw is not None:
+            sig = (sig + "  " if sig else "") + (f"malformed {r.malformed}, raw {r.raw}" if r.malformed else f"raw {r.raw}")
+        style = "red" if r.stale else ("yellow" if r.malformed else None)
+        t.add_row(fid, r.name or "(unknown)", r.sender or "", str(r.count), f"{r.rate_hz:.1f}",
+                  f"{r.expected_hz:g}" if r.expected_hz else "", "" if r.jitter_ms is None else f"{r.jitter_ms:.1f}",
+                  "never" if r.age_s is None else f"{r.age_s:.1f}", sig, style=style)
+    return Group(head, t)
+
+
+def can_selftest(
+    port: str = typer.Option(None, "--port", metavar="DEVICE", help="Serial port of the MCS (USB-TTL), e.g. /dev/ttyUSB0 (the default path)."),
+    baud: int = typer.Option(115200, "--baud", help="Serial baud rate of the MCS link."),
+    direct: bool = typer.Option(False, "--direct", help="Bench without the MCS: send 0x100 from the laptop (refused if another 0x100 sender is heard)."),
+    interface: str = typer.Option(None, "--interface", help=INTERFACE_HELP + " (listens; sends only with --direct)"),
+    channel: str = typer.Option(None, "--channel", help="python-can channel of the CAN adapter."),
+    bitrate: int = typer.Option(50000, "--bitrate", help="Bus bitrate in bit/s (the kart: 50000)."),
+    sample_point: float = typer.Option(None, "--sample-point", metavar="PCT", help="Sample point in % for slcan/pcan (the firmware: 60)."),
+    dbc: Path = typer.Option(None, "--dbc", metavar="FILE", help="Another DBC instead of the shipped av4ev.dbc."),
+    steer: float = typer.Option(20.0, "--steer", metavar="DEG", help="Steering sweep amplitude, shaft degrees (max 55)."),
+    brake: float = typer.Option(50.0, "--brake", metavar="PSI", help="Brake step with --direct (max 150); also left applied at the end."),
+    throttle: bool = typer.Option(False, "--throttle", help="Also test the drive: driven wheels OFF THE GROUND."),
+    speed: float = typer.Option(1.0, "--speed", metavar="MPS", help="Speed asked with --throttle over serial."),
+    throttle_pct: float = typer.Option(10.0, "--throttle-pct", metavar="PCT", help="Throttle with --throttle and --direct."),
+    hold: float = typer.Option(1.5, "--hold", metavar="S", help="Seconds at each step (also the time allowed to get there)."),
+    tolerance: float = typer.Option(3.0, "--tolerance", metavar="DEG", help="Steering feedback within this of the command."),
+    yes: bool = typer.Option(False, "--yes", "-y", help="Do not ask for confirmation."),
+    json_out: bool = JSON,
+) -> int:
+    """Actuator self-test with the kart on a stand; always ends in neutral.
+
+    By default commands go through the MCS over serial (the autonomous path) and a CAN adapter only
+    listens. --direct sends 0x100 itself, for a bench where the MCS is unplugged.
+
+    Examples:
+      av4ev can-selftest --port /dev/ttyUSB0 --interface slcan --channel /dev/ttyACM0
+      av4ev can-selftest --direct --interface socketcan --channel can0 --brake 60
+    """
+    import can
+
+    from av4ev_cli.links.can_bus import close_bus, open_bus
+    from av4ev_cli.links.dbc import load_dbc
+    from av4ev_cli.links.selftest import Feedback, SelftestConfig, other_sender, run_direct, run_serial
+
+    env = get_env()
+    if direct and port is not None:
+        raise InputError("--direct sends on CAN; it takes no --port", "can-selftest")
+    if not direct and port is None:
+        raise InputError("give --port (the MCS serial link) or --direct with a CAN adapter", "can-selftest")
+    if direct and interface is None:
+        raise InputError("--direct needs a CAN adapter (--interface, --channel)", "can-selftest")
+    if channel is not None and interface is None:
+        raise InputError("--channel goes with --interface", "can-selftest")
+    for value, flag, hi in ((steer, "--steer", 55.0), (brake, "--brake", 150.0), (throttle_pct, "--throttle-pct", 100.0),
+                            (speed, "--speed", 5.0)):
+        if not 0.0 < value <= hi:
+            raise InputError(f"must be > 0 and at most {hi:g}, got {value}", flag)
+    positive(hold, "--hold")
+    positive(tolerance, "--tolerance")
+    positive(baud, "--baud")
+    spec = load_dbc(dbc, "--dbc")
+    cfg = SelftestConfig(steer_deg=steer, hold_s=hold, tol_deg=tolerance, throttle=throttle, speed_mps=speed,
+                         throttle_pct=throttle_pct, brake_psi=brake)
+    what = (f"send 0x100 from this laptop: steering ±{steer:g} deg, brake {brake:g} psi"
+            + (f", throttle {throttle_pct:g} %" if throttle else ", throttle 0") if direct else
+            f"drive the MCS over {port}: steering ±{steer:g} deg" + (f", speed {speed:g} m/s" if throttle else ""))
+    if not yes:
+        _confirm(env, f"The kart must be on a stand{' with the driven wheels off the ground' if throttle else ''}. "
+                 f"This will {what}.")
+    bus = None
+    notifier = None
+    ser = None
+    fb = Feedback(spec)
+    say = env.info if not json_out else (lambda s: None)
+    try:
+        if interface is not None:
+            with as_flags(BUS_FLAGS):
+                bus = open_bus(interface, channel, bitrate, sample_point)
+            notifier = can.Notifier(bus, [fb], timeout=0.05)
+        if direct:
+            if other_sender(fb, cfg.listen_s):
+                raise WorkFailed("another node sends 0x100 (the MCS?): two senders of one ID corrupt the bus. "
+                                 "Unplug the MCS for --direct, or use the serial path (--port)")
+            results = run_direct(bus, fb, spec, cfg, say)
+        else:
+            ser = _open_serial(port, baud)
+            results = run_serial(ser, fb if bus is not None else None, spec, cfg, say)
+    finally:
+        if notifier is not None:
+            notifier.stop(timeout=1.0)
+        if bus is not None:
+            close_bus(bus)
+        if ser is not None:
+            ser.close()
+    failed = [r for r in results if r.result == "fail"]
+    if json_out:
+        env.print_json({"mode": "direct" if direct else "serial", "ok": not failed,
+                        "subsystems": [r.as_json() for r in results],
+                        "ended": "neutral: steer 0, throttle 0, brake applied" if direct
+                        else "neutral: steer 0, speed 0 (no brake at standstill)"})
+    else:
+        for r in results:
+            colour = {"pass": "green", "fail": "red"}.get(r.result, "yellow")
+            env.console.print(f"[{colour}]{r.result:7}[/{colour}] {r.name}: {r.detail}", markup=True, highlight=False)
+        env.info("ended in neutral: " + ("steer 0, throttle 0, brake applied" if direct
+                                         else "steer 0, speed 0 (no brake at standstill)"))
+    return 1 if failed else 0
+
+
+def _confirm(env: Environment, text: str) -> None:
+    import sys
+
+    if not sys.stdin.isatty():
+        raise InputError("asks for confirmation at a terminal; give --yes to run without asking", "can-selftest")
+    answer = env.console.input(f"{text}\nType yes to go on: ")
+    if answer.strip().lower() not in ("y", "yes"):
+        raise typer.Exit(1)
+
+
+def _open_serial(port: str, baud: int) -> Any:
+    import serial
+
+    try:
+        return serial.Serial(port, baud, timeout=0)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise InputError(f"cannot open: {exc}", f"--port {port}") from None
