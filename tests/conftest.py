@@ -53,7 +53,7 @@ def cli(tmp_path: Path):
     return _run
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def shared_data() -> Path:
     if not SHARED.is_dir():
         pytest.skip("../shared/data not found")

@@ -44,12 +44,8 @@ def straight_1080(shared_data_module):
 
 
 @pytest.fixture(scope="module")
-def shared_data_module():
-    from conftest import SHARED
-
-    if not SHARED.is_dir():
-        pytest.skip("../shared/data not found")
-    return SHARED
+def shared_data_module(shared_data):
+    return shared_data
 
 
 def test_straight_track_every_edge_ray_within_two_bev_pixels(straight_1080):
