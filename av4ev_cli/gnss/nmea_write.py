@@ -1,13 +1,12 @@
 """Write NMEA 0183 sentences (GGA, RMC, GST) with valid checksums, via pynmea2.
 
-Used by the simulated receiver and by tests that generate streams.
+Used by the receiver model in :mod:`av4ev_cli.gnss.sim`, the one simulator.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import math
-from collections.abc import Callable
 
 import pynmea2
 
@@ -78,33 +77,3 @@ def epoch(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, alt_m: f
         s = sigma_m / math.sqrt(2.0)
         lines.append(gst(t, s, s, 2.0 * s))
     return ("\r\n".join(lines) + "\r\n").encode("ascii")
-
-
-def loop_stream(lat0_deg: float = 40.4377, lon0_deg: float = -86.9444, radius_m: float = 20.0,
-                speed_mps: float = 3.0, rate_hz: float = 5.0, laps: float = 1.2,
-                quality: Callable[[int], FixQuality] | None = None,
-                offset_m: Callable[[int], tuple[float, float]] | None = None,
-                sigma_m: float | None = 0.01,
-                start: dt.datetime = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)) -> bytes:
-    """NMEA bytes of a receiver going round a circle (counter-clockwise, starting due east of the centre).
-
-    ``quality(i)`` and ``offset_m(i)`` (east, north metres added to epoch i) shape the
-    stream, e.g. RTK float stretches or jumps. Noise-free apart from those offsets;
-    for tests and benchmarks.
-    """
-    n = int(laps * 2 * math.pi * radius_m / speed_mps * rate_hz)
-    out = []
-    m_per_deg_lat = 111_132.0
-    m_per_deg_lon = 111_320.0 * math.cos(math.radians(lat0_deg))
-    for i in range(n):
-        a = speed_mps * i / rate_hz / radius_m
-        e, nn = radius_m * math.cos(a), radius_m * math.sin(a)
-        if offset_m is not None:
-            de, dn = offset_m(i)
-            e, nn = e + de, nn + dn
-        q = quality(i) if quality is not None else FixQuality.RTK_FIXED
-        t = start + dt.timedelta(seconds=i / rate_hz)
-        course = (math.degrees(-a)) % 360.0  # heading north at the start, turning left
-        out.append(epoch(t, lat0_deg + nn / m_per_deg_lat, lon0_deg + e / m_per_deg_lon, 180.0, q, speed_mps,
-                         course, sigma_m))
-    return b"".join(out)

@@ -13,8 +13,11 @@ Pipeline per fix (:meth:`Recorder.offer`):
 3. thinning: a point is added every ``spacing_m`` metres (or ``period_s`` seconds)
    while the kart moves faster than ``min_speed_mps``;
 4. loop closure (``auto_close``): once the path is ``min_length_m`` long and back
-   within ``close_radius_m`` of the first point, the point nearest the start ends
-   the lap, and :attr:`Recorder.done` turns true.
+   within ``close_radius_m`` of the first point, the lap ends when the distance to
+   the start stops falling: the kart moves away again, stands (slower than
+   ``min_speed_mps`` for :data:`CLOSE_STAND_S`), or the source goes quiet
+   (:data:`CLOSE_QUIET_S`, see :meth:`Recorder.source_quiet`). The point nearest the
+   start ends the lap, and :attr:`Recorder.done` turns true.
 """
 
 from __future__ import annotations
@@ -44,6 +47,8 @@ JOURNAL_VERSION = 1
 JUMP_SLACK_M = 1.0  # allowed beyond top speed x dt, plus 3 sigma of both fixes
 JUMP_REANCHOR = 5  # this many consecutive, mutually consistent "jumps" mean the earlier fix was wrong
 MIN_MOVE_M = 0.01  # period mode: points closer than this are not added
+CLOSE_STAND_S = 1.0  # while closing: standing this long (receiver time) ends the lap
+CLOSE_QUIET_S = 1.0  # while closing: no fix for this long (wall time) ends the lap
 REASONS = ("no_fix", "below_min_fix", "bad_value", "out_of_order", "jump")
 WHATS = ("centerline", "left", "right")
 
@@ -232,6 +237,21 @@ def read_journal(path: Path) -> tuple[dict[str, Any], list[Fix], int]:
     return header, fixes, bad
 
 
+@dataclass(frozen=True)
+class GatedFix:
+    """A fix that passed the gates: time and position are known, in the local frame (x east, y north, m)."""
+
+    fix: Fix
+    time_s: float
+    x_m: float
+    y_m: float
+    sigma_m: float  # horizontal 1-sigma, 0 when the source gives none
+
+    @property
+    def xy(self) -> tuple[float, float]:
+        return self.x_m, self.y_m
+
+
 class Recorder:
     """Gating, thinning and loop closure. Feed fixes with :meth:`offer`."""
 
@@ -244,33 +264,33 @@ class Recorder:
         self.fixes: list[Fix] = []  # every accepted fix, for the raw CSV
         self.points: list[tuple[float, float]] = []
         self.point_times: list[float] = []
-        self.length_m = 0.0
+        self.length_m = 0.0  # along the points
+        self.path_m = 0.0  # along the accepted fixes while moving (what was driven)
         self.closed = False
-        self._last: Fix | None = None
-        self._last_xy: tuple[float, float] | None = None
-        self._jumps: list[tuple[Fix, tuple[float, float]]] = []
+        self._last: GatedFix | None = None  # last accepted fix
+        self._jumps: list[GatedFix] = []
         self._closing_best: int | None = None  # index of the point nearest the start while closing
-        self._pending_xy: tuple[float, float] = (0.0, 0.0)  # local xy of the fix the gates just accepted
         self._path_xy: tuple[float, float] | None = None  # last accepted position on the path
         self._since_point_m = 0.0  # path length since the last point (spacing mode)
-        self._prev_xy_for_speed: tuple[float, float] | None = None
+        self._stand_since_s: float | None = None  # receiver time the kart stopped, while closing
 
     # --- gates ----------------------------------------------------------
     def offer(self, fix: Fix) -> str | None:
         """Gate one fix; returns the rejection reason or None when accepted."""
         self.stats.seen += 1
         self.stats.last = fix
-        reason = self._gate(fix)
-        if reason is not None:
-            self.stats.rejected[reason] += 1
-            return reason
+        gated = self._gate(fix)
+        if isinstance(gated, str):
+            self.stats.rejected[gated] += 1
+            return gated
+        prev, self._last = self._last, gated
         self.stats.accepted += 1
         self.fixes.append(fix)
         if self.journal is not None:
             self.journal.append(fix)
             self.journal.sync()
         if not self.done:
-            self._add_point(fix)
+            self._add_point(gated, prev)
         return None
 
     def tick(self) -> None:
@@ -278,94 +298,93 @@ class Recorder:
         if self.journal is not None:
             self.journal.sync()
 
-    def _xy(self, fix: Fix) -> tuple[float, float]:
+    def _xy(self, fix: Fix, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        alt = fix.alt_m or 0.0
         if self.origin is None:
-            self.origin = Origin(fix.lat_deg, fix.lon_deg, fix.alt_m or 0.0)
-        x, y, _ = geodetic_to_local(fix.lat_deg, fix.lon_deg, fix.alt_m or 0.0, self.origin, self.s.projection)
+            self.origin = Origin(lat_deg, lon_deg, alt)
+        x, y, _ = geodetic_to_local(lat_deg, lon_deg, alt, self.origin, self.s.projection)
         return float(x), float(y)
 
-    def _gate(self, fix: Fix) -> str | None:
-        if not fix.has_position or fix.quality == FixQuality.NONE:
+    def _gate(self, fix: Fix) -> GatedFix | str:
+        """The gated fix, or the reason it is rejected (one of REASONS)."""
+        lat, lon, t = fix.lat_deg, fix.lon_deg, fix.time_s
+        if lat is None or lon is None or not fix.has_position or fix.quality == FixQuality.NONE:
             return "no_fix"
         if fix.quality < self.min_quality:
             return "below_min_fix"
-        if fix.time_s is None or not math.isfinite(fix.time_s) or (
-                fix.alt_m is not None and not -1000.0 < fix.alt_m < 20000.0):
+        if t is None or not math.isfinite(t) or (fix.alt_m is not None and not -1000.0 < fix.alt_m < 20000.0):
             return "bad_value"
+        x, y = self._xy(fix, lat, lon)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return "bad_value"
+        sigma = fix.sigma_m if fix.sigma_m is not None and math.isfinite(fix.sigma_m) else 0.0
+        g = GatedFix(fix, t, x, y, sigma)
         prev = self._last
-        xy = self._xy(fix)
-        if not all(math.isfinite(v) for v in xy):
-            return "bad_value"
         if prev is not None:
-            dt_s = fix.time_s - prev.time_s
-            if dt_s <= 0:
+            if t - prev.time_s <= 0:
                 return "out_of_order"
-            d = math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
-            if d > self._allowed_m(prev, fix, dt_s):
-                if self._consistent_jumps(fix, xy):
-                    self._jumps.clear()  # the receiver really is elsewhere: follow it
-                else:
+            if _dist(g.xy, prev.xy) > self._allowed_m(prev, g):
+                if not self._consistent_jumps(g):
                     return "jump"
+                # else: the receiver really is elsewhere: follow it
         self._jumps.clear()
-        self._last, self._last_xy = fix, xy
-        self._pending_xy = xy
-        return None
+        return g
 
-    def _allowed_m(self, a: Fix, b: Fix, dt_s: float) -> float:
-        sig = (a.sigma_m or 0.0) + (b.sigma_m or 0.0)
-        return self.s.max_speed_mps * dt_s + JUMP_SLACK_M + 3.0 * sig
+    def _allowed_m(self, a: GatedFix, b: GatedFix) -> float:
+        return self.s.max_speed_mps * (b.time_s - a.time_s) + JUMP_SLACK_M + 3.0 * (a.sigma_m + b.sigma_m)
 
-    def _consistent_jumps(self, fix: Fix, xy: tuple[float, float]) -> bool:
+    def _consistent_jumps(self, g: GatedFix) -> bool:
         if self._jumps:
-            pf, pxy = self._jumps[-1]
-            dt_s = fix.time_s - pf.time_s
-            if dt_s <= 0 or math.hypot(xy[0] - pxy[0], xy[1] - pxy[1]) > self._allowed_m(pf, fix, dt_s):
+            p = self._jumps[-1]
+            if g.time_s - p.time_s <= 0 or _dist(g.xy, p.xy) > self._allowed_m(p, g):
                 self._jumps.clear()
-        self._jumps.append((fix, xy))
+        self._jumps.append(g)
         return len(self._jumps) >= JUMP_REANCHOR
 
     # --- thinning and closure -------------------------------------------------
-    def _add_point(self, fix: Fix) -> None:
-        xy = self._pending_xy
-        prev_fix = self.fixes[-2] if len(self.fixes) >= 2 else None
-        speed = fix.speed_mps
-        if speed is None and prev_fix is not None and self._prev_xy_for_speed is not None:
-            dt_s = fix.time_s - prev_fix.time_s
-            speed = math.hypot(xy[0] - self._prev_xy_for_speed[0], xy[1] - self._prev_xy_for_speed[1]) / dt_s \
-                if dt_s > 0 else None
-        self._prev_xy_for_speed = xy
+    def _speed_mps(self, g: GatedFix, prev: GatedFix | None) -> float | None:
+        """The receiver's speed, else the speed between the last two accepted fixes."""
+        if g.fix.speed_mps is not None:
+            return g.fix.speed_mps
+        if prev is None:
+            return None
+        return _dist(g.xy, prev.xy) / (g.time_s - prev.time_s)
+
+    def _add_point(self, g: GatedFix, prev: GatedFix | None) -> None:
+        xy, t = g.xy, g.time_s
+        speed = self._speed_mps(g, prev)
         self.stats.speed_mps = speed
         if not self.points:
-            self._append(xy, fix.time_s)
+            self._append(xy, t)
+            self._path_xy = xy
             return
         if speed is not None and speed < self.s.min_speed_mps:
             self.stats.stationary += 1
             self._path_xy = xy  # jitter while standing still is not path
+            self._standing(t)
             return
+        self._stand_since_s = None
+        p = self._path_xy if self._path_xy is not None else self.points[-1]
+        seg = _dist(xy, p)
+        self.path_m += seg
+        self._path_xy = xy
         if self.s.period_s is not None:
-            last = self.points[-1]
-            d = math.hypot(xy[0] - last[0], xy[1] - last[1])
-            if fix.time_s - self.point_times[-1] >= self.s.period_s and d >= MIN_MOVE_M:
-                self._append(xy, fix.time_s, d)
-                if self.s.auto_close:
-                    self._check_closure()
-            self._path_xy = xy
+            d = _dist(xy, self.points[-1])
+            if t - self.point_times[-1] >= self.s.period_s and d >= MIN_MOVE_M:
+                self._append(xy, t, d)
+                self._check_closure()
             return
         # spacing: points every spacing_m of arc length along the path of fixes (linear in between)
-        p = self._path_xy if self._path_xy is not None else self.points[-1]
-        seg = math.hypot(xy[0] - p[0], xy[1] - p[1])
+        spacing = self.s.spacing_m if self.s.spacing_m is not None else 0.5
         pos = 0.0  # distance along this segment already used
-        while seg > 0 and self._since_point_m + (seg - pos) >= self.s.spacing_m and not self.done:
-            pos += self.s.spacing_m - self._since_point_m
+        while seg > 0 and self._since_point_m + (seg - pos) >= spacing and not self.done:
+            pos += spacing - self._since_point_m
             a = pos / seg
             q = (p[0] + a * (xy[0] - p[0]), p[1] + a * (xy[1] - p[1]))
-            last = self.points[-1]
-            self._append(q, fix.time_s, math.hypot(q[0] - last[0], q[1] - last[1]))
+            self._append(q, t, _dist(q, self.points[-1]))
             self._since_point_m = 0.0
-            if self.s.auto_close:
-                self._check_closure()
+            self._check_closure()
         self._since_point_m += seg - pos
-        self._path_xy = xy
 
     def _append(self, xy: tuple[float, float], t: float, d: float = 0.0) -> None:
         self.points.append(xy)
@@ -373,10 +392,17 @@ class Recorder:
         self.length_m += d
 
     def _dist_to_start(self, i: int) -> float:
-        (x0, y0), (x, y) = self.points[0], self.points[i]
-        return math.hypot(x - x0, y - y0)
+        return _dist(self.points[i], self.points[0])
+
+    @property
+    def closing(self) -> bool:
+        """Back near the start after min_length_m: the lap ends when the distance stops falling."""
+        return self._closing_best is not None and not self.closed
 
     def _check_closure(self) -> None:
+        """After a new point: start closing, or close once the distance to the start stops falling."""
+        if not self.s.auto_close:
+            return
         i = len(self.points) - 1
         d = self._dist_to_start(i)
         if self._closing_best is None:
@@ -385,7 +411,21 @@ class Recorder:
             return
         if d < self._dist_to_start(self._closing_best):
             self._closing_best = i
-        elif d > self.s.close_radius_m or i - self._closing_best >= 3:
+        else:  # moving away again
+            self.finish_closure()
+
+    def _standing(self, t: float) -> None:
+        """A stationary fix: while closing, standing CLOSE_STAND_S ends the lap."""
+        if not self.closing:
+            return
+        if self._stand_since_s is None:
+            self._stand_since_s = t
+        elif t - self._stand_since_s >= CLOSE_STAND_S:
+            self.finish_closure()
+
+    def source_quiet(self) -> None:
+        """The source has sent no fix for CLOSE_QUIET_S: while closing, that ends the lap."""
+        if self.closing:
             self.finish_closure()
 
     def finish_closure(self) -> None:
@@ -486,6 +526,10 @@ def fixes_csv_text(fixes: list[Fix]) -> str:
 
 def write_fixes_csv(path: Path, fixes: list[Fix]) -> None:
     atomic_write_text(Path(path), fixes_csv_text(fixes))
+
+
+def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
 def beside(output: Path, suffix: str) -> Path:

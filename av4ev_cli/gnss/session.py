@@ -13,7 +13,7 @@ from typing import Any
 
 from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Terminated, WorkFailed
 from av4ev_cli.gnss.fix import Fix
-from av4ev_cli.gnss.recorder import REASONS, Journal, Recorder, RecorderSettings, beside, read_journal, write_fixes_csv
+from av4ev_cli.gnss.recorder import CLOSE_QUIET_S, REASONS, Journal, Recorder, RecorderSettings, beside, read_journal, write_fixes_csv
 from av4ev_cli.gnss.sources import Item, SourceEvent
 from av4ev_cli.track import save_track
 
@@ -33,17 +33,21 @@ def run(items: Iterator[Item], rec: Recorder, on_update: Callable[[Recorder], No
     """Feed every item of a source to ``rec`` until the source ends, the loop closes, time runs out,
     Ctrl-C or SIGTERM. The journal is synced on every item and tick; the source is closed."""
     ended, code, reconnects = "source ended", 0, 0
-    t0 = time.monotonic()
+    t0 = last_fix = time.monotonic()
     try:
         try:
             for item in items:
+                now = time.monotonic()
                 if isinstance(item, Fix):
-                    rec.offer(item)
+                    if rec.offer(item) is None:
+                        last_fix = now
                 else:
                     if isinstance(item, SourceEvent):
                         reconnects += item.kind == "reconnected"
                         on_event(item)
                     rec.tick()
+                if rec.closing and now - last_fix >= CLOSE_QUIET_S:
+                    rec.source_quiet()
                 on_update(rec)
                 if rec.done:
                     ended = "loop closed"

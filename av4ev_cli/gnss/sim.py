@@ -1,28 +1,64 @@
-"""A simulated RTK receiver driving round a track, emitting real NMEA bytes.
+"""The one GNSS simulator: a receiver model that turns a path in the local frame into real NMEA bytes.
 
-The kart starts standing on the start/finish line for a second, accelerates to
-``speed_mps`` and drives one lap plus ``overrun_m`` along the centre line with a
-slow lateral weave (the driver), then stops sending. Positions carry RTK noise:
-fixed solutions with ~1 cm white noise and a slowly drifting bias, and one RTK
-float episode per lap with ~15 cm noise. The bytes go through the same NMEA
-parser as a real receiver's.
+:func:`nmea_stream` is the sensor model: positions in the local ENU frame (x east, y north,
+metres about an origin) go through :mod:`av4ev_cli.geo` to WGS84 and out as GGA/RMC/GST
+sentences with valid checksums, one epoch at a time. Everything that simulates a receiver
+uses it: :func:`simulate` (``record-waypoints --sim``: the kart starts standing on the
+start/finish line for a second, accelerates to ``speed_mps`` and drives one lap plus
+``overrun_m`` along the centre line with a slow lateral weave, with RTK noise: fixed
+solutions with ~1 cm white noise and a slowly drifting bias, and one RTK float episode per
+lap with ~15 cm noise), :func:`loop_stream` (a noise-free circle, for tests and benchmarks)
+and, later, the driving simulator's GNSS sensor.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.geo import local_to_geodetic
+from av4ev_cli.geo import Origin, Projection, local_to_geodetic
 from av4ev_cli.gnss import nmea_write
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.polyline import loop
 from av4ev_cli.track import Track
+
+SIM_START = dt.datetime(2024, 6, 1, 14, 0, 0, tzinfo=dt.UTC)
+LOOP_START = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)
+
+
+def nmea_stream(t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, origin: Origin, *,
+                projection: Projection = "enu", z_m: np.ndarray | float = 0.0,
+                speed_mps: np.ndarray | float = 0.0, course_deg: np.ndarray | float = 0.0,
+                quality: np.ndarray | FixQuality = FixQuality.RTK_FIXED, sigma_m: np.ndarray | float | None = 0.01,
+                sats: np.ndarray | int = 12, hdop: np.ndarray | float = 0.7,
+                start: dt.datetime = SIM_START) -> Iterator[tuple[float, bytes]]:
+    """Yield (t_s, NMEA bytes) per epoch of a receiver at local (x_m, y_m, z_m) about ``origin``.
+
+    Arrays broadcast against ``t_s`` (seconds since ``start``); ``course_deg`` is from north,
+    clockwise; ``quality`` is a FixQuality per epoch; ``sigma_m`` (horizontal 1-sigma) None
+    writes no GST. The truth given is what the receiver reports: add noise before.
+    """
+    t = np.asarray(t_s, dtype=float)
+    n = t.shape[0]
+
+    def each(v: object) -> np.ndarray:
+        return np.broadcast_to(np.asarray(v), (n,))
+
+    lat, lon, alt = local_to_geodetic(each(x_m).astype(float), each(y_m).astype(float), each(z_m).astype(float),
+                                      origin, projection)
+    sp, co, q, sa, hd = each(speed_mps), each(course_deg), each(quality), each(sats), each(hdop)
+    sig = None if sigma_m is None else each(sigma_m)
+    for i in range(n):
+        when = start + dt.timedelta(seconds=round(float(t[i]), 3))
+        yield float(t[i]), nmea_write.epoch(when, float(lat[i]), float(lon[i]), float(alt[i]), FixQuality(int(q[i])),
+                                            float(sp[i]), float(co[i]) % 360.0,
+                                            None if sig is None else float(sig[i]), sats=int(sa[i]),
+                                            hdop=float(hd[i]))
 
 
 @dataclass(frozen=True)
@@ -41,16 +77,12 @@ class SimSettings:
     seed: int = 0
 
 
-SIM_START = dt.datetime(2024, 6, 1, 14, 0, 0, tzinfo=dt.UTC)
-
-
 def simulate(track: Track, settings: SimSettings = SimSettings(),
              start: dt.datetime = SIM_START) -> Iterator[tuple[float, bytes]]:
     """Yield (seconds since start, NMEA bytes of one epoch) for one lap plus the overrun."""
     origin = track.require_origin("the simulated receiver")
     rng = np.random.default_rng(settings.seed)
-    xy = track.xy_m
-    pts = loop(xy, track.closed)
+    pts = loop(track.xy_m, track.closed)
     seg = track.segment_lengths_m
     s_pts = np.concatenate([[0.0], np.cumsum(seg)])
     lap = float(s_pts[-1])
@@ -58,31 +90,61 @@ def simulate(track: Track, settings: SimSettings = SimSettings(),
         raise InputError("track has zero length", str(track.path or track.name))
     total = lap + settings.overrun_m if track.closed else lap
     dt_s = 1.0 / settings.rate_hz
-    float_start = 0.4 * lap
-    bias = np.zeros(2)
+    # the drive along the centre line: arc length s and speed v per epoch
+    ts, ss, vs = [], [], []
     t = s = v = 0.0
-    float_until = -1.0
     while s <= total:
         if t >= settings.stand_s:
             v = min(settings.speed_mps, v + settings.accel_mps2 * dt_s)
-        u = s % lap if track.closed else min(s, lap)
-        x = float(np.interp(u, s_pts, pts[:, 0]))
-        y = float(np.interp(u, s_pts, pts[:, 1]))
-        k = min(int(np.searchsorted(s_pts, u, side="right")) - 1, len(seg) - 1)
-        tx, ty = (pts[k + 1] - pts[k]) / max(seg[k], 1e-9)
-        weave = settings.weave_m * math.sin(2 * math.pi * s / 37.0) * math.sin(2 * math.pi * s / 113.0)
-        x, y = x - ty * weave, y + tx * weave
-        if float_until < 0 and s >= float_start:
-            float_until = t + settings.float_s
-        is_float = float_until > 0 and t < float_until
-        quality = FixQuality.RTK_FLOAT if is_float else FixQuality.RTK_FIXED
-        sigma = settings.sigma_float_m if is_float else settings.sigma_fixed_m
-        bias = bias * 0.99 + rng.normal(0.0, 0.002 if not is_float else 0.02, 2)
-        nx, ny = bias + rng.normal(0.0, sigma / math.sqrt(2.0), 2)
-        lat, lon, alt = local_to_geodetic(x + nx, y + ny, 1.0, origin, track.projection)
-        course = math.degrees(math.atan2(tx, ty)) % 360.0  # from north, clockwise
-        when = start + dt.timedelta(seconds=round(t, 3))
-        yield t, nmea_write.epoch(when, float(lat), float(lon), float(alt), quality, v, course, sigma,
-                                  sats=18 if not is_float else 11, hdop=0.6 if not is_float else 1.1)
+        ts.append(t)
+        ss.append(s)
+        vs.append(v)
         s += v * dt_s
         t += dt_s
+    t_arr, s_arr = np.asarray(ts), np.asarray(ss)
+    u = s_arr % lap if track.closed else np.minimum(s_arr, lap)
+    x = np.interp(u, s_pts, pts[:, 0])
+    y = np.interp(u, s_pts, pts[:, 1])
+    k = np.minimum(np.searchsorted(s_pts, u, side="right") - 1, len(seg) - 1)
+    tangent = (pts[k + 1] - pts[k]) / np.maximum(seg[k], 1e-9)[:, None]
+    weave = settings.weave_m * np.sin(2 * np.pi * s_arr / 37.0) * np.sin(2 * np.pi * s_arr / 113.0)
+    x, y = x - tangent[:, 1] * weave, y + tangent[:, 0] * weave
+    # one RTK float episode of float_s seconds from 40 % of the lap on
+    reach = np.nonzero(s_arr >= 0.4 * lap)[0]
+    is_float = np.zeros(len(t_arr), dtype=bool)
+    if len(reach):
+        t_float = t_arr[reach[0]]
+        is_float = (t_arr >= t_float) & (t_arr < t_float + settings.float_s)
+    sigma = np.where(is_float, settings.sigma_float_m, settings.sigma_fixed_m)
+    noise = np.empty((len(t_arr), 2))
+    bias = np.zeros(2)
+    for i in range(len(t_arr)):  # a slowly drifting bias plus white noise (sequential: AR(1))
+        bias = bias * 0.99 + rng.normal(0.0, 0.02 if is_float[i] else 0.002, 2)
+        noise[i] = bias + rng.normal(0.0, sigma[i] / math.sqrt(2.0), 2)
+    course = np.degrees(np.arctan2(tangent[:, 0], tangent[:, 1])) % 360.0  # from north, clockwise
+    quality = np.where(is_float, int(FixQuality.RTK_FLOAT), int(FixQuality.RTK_FIXED))
+    yield from nmea_stream(t_arr, x + noise[:, 0], y + noise[:, 1], origin, projection=track.projection,
+                           z_m=1.0, speed_mps=np.asarray(vs), course_deg=course, quality=quality, sigma_m=sigma,
+                           sats=np.where(is_float, 11, 18), hdop=np.where(is_float, 1.1, 0.6), start=start)
+
+
+def loop_stream(lat0_deg: float = 40.4377, lon0_deg: float = -86.9444, radius_m: float = 20.0,
+                speed_mps: float = 3.0, rate_hz: float = 5.0, laps: float = 1.2,
+                quality: Callable[[int], FixQuality] | None = None,
+                offset_m: Callable[[int], tuple[float, float]] | None = None,
+                sigma_m: float | None = 0.01, start: dt.datetime = LOOP_START) -> bytes:
+    """NMEA bytes of a receiver going round a circle about (lat0, lon0, 180 m), counter-clockwise,
+    starting due east of the centre; noise-free. ``quality(i)`` and ``offset_m(i)`` (east, north
+    metres added to epoch i) shape the stream, e.g. RTK float stretches or jumps."""
+    n = int(laps * 2 * math.pi * radius_m / speed_mps * rate_hz)
+    i = np.arange(n)
+    a = speed_mps * i / rate_hz / radius_m
+    x, y = radius_m * np.cos(a), radius_m * np.sin(a)
+    if offset_m is not None:
+        off = np.asarray([offset_m(int(k)) for k in i], dtype=float).reshape(n, 2)
+        x, y = x + off[:, 0], y + off[:, 1]
+    q = np.asarray([quality(int(k)) if quality is not None else FixQuality.RTK_FIXED for k in i], dtype=int)
+    course = np.degrees(-a) % 360.0  # heading north at the start, turning left
+    return b"".join(e for _, e in nmea_stream(i / rate_hz, x, y, Origin(lat0_deg, lon0_deg, 180.0),
+                                              speed_mps=speed_mps, course_deg=course, quality=q, sigma_m=sigma_m,
+                                              start=start))

@@ -14,8 +14,8 @@ import pytest
 
 from av4ev_cli.geo import Origin
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.nmea_write import loop_stream
 from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings
+from av4ev_cli.gnss.sim import loop_stream
 from av4ev_cli.track import Track, load_track, save_track
 
 CAPTURES = ["ublox-zed-f9p_hpg1.11.log", "telit-he910.log", "skytraq-dgps.log", "bundg_zeus_9.log", "haicom-305N.log"]

@@ -7,7 +7,8 @@ import pytest
 
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import NmeaStreamParser, parse_bytes
-from av4ev_cli.gnss.nmea_write import epoch, gga, loop_stream
+from av4ev_cli.gnss.nmea_write import epoch, gga
+from av4ev_cli.gnss.sim import loop_stream
 
 T = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)
 

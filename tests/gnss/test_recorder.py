@@ -8,8 +8,8 @@ import pytest
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.nmea_write import loop_stream
 from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings, fixes_csv_text, read_journal
+from av4ev_cli.gnss.sim import loop_stream
 from av4ev_cli.track import load_track, save_track
 
 Q = FixQuality

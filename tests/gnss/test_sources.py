@@ -5,16 +5,17 @@ import os
 import socket
 import threading
 import time
-import tty
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _pty_receiver import FakeReceiver, fds_on, wait_for
+
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.nmea_write import loop_stream
+from av4ev_cli.gnss.sim import loop_stream
 from av4ev_cli.gnss.sources import fix_from_tpv, parse_host_port
 from av4ev_cli.track import load_track
 
@@ -303,65 +304,9 @@ def test_bad_bag_is_input_error(cli, tmp_path, content):
 
 
 # --- serial port (a pty) ----------------------------------------------------------------------
-class FakeReceiver:
-    """A pty whose slave is the 'serial port', reached through a symlink like /dev/serial/by-id/...
-
-    ``unplug()`` closes the master (reads on the slave fail like a USB receiver pulled out);
-    ``replug()`` makes a new pty and points the symlink at it.
-    """
-
-    def __init__(self, link: Path):
-        self.link = link
-        self._new()
-
-    def _new(self):
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        if self.link.is_symlink():
-            self.link.unlink()
-        self.link.symlink_to(os.ttyname(self.slave))
-
-    def write(self, data: bytes, pause_s: float = 0.004):
-        for i in range(0, len(data), 512):
-            os.write(self.master, data[i:i + 512])
-            time.sleep(pause_s)
-
-    def unplug(self):
-        os.close(self.master)
-        os.close(self.slave)
-
-    def replug(self):
-        self._new()
-
-    def close(self):
-        for fd in (self.master, self.slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-
-def _fds_on(tty_name: str) -> int:
-    """How many descriptors of this process are open on ``tty_name`` (ours plus the recorder's)."""
-    n = 0
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            n += os.readlink(f"/proc/self/fd/{fd}") == tty_name
-        except OSError:
-            pass
-    return n
-
-
-def _wait_for(cond, timeout_s: float = 10.0):
-    end = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < end, "timed out"
-        time.sleep(0.01)
-
-
 def _feeder(rcv: FakeReceiver, data: bytes, unplug_at: int | None):
     name = os.ttyname(rcv.slave)
-    _wait_for(lambda: _fds_on(name) >= 2)  # the command has opened the port...
+    wait_for(lambda: fds_on(name) >= 2)  # the command has opened the port...
     time.sleep(0.1)  # ...and flushed its input (pyserial does on open)
     if unplug_at is None:
         rcv.write(data)
@@ -369,10 +314,10 @@ def _feeder(rcv: FakeReceiver, data: bytes, unplug_at: int | None):
     rcv.write(data[:unplug_at])
     time.sleep(0.1)
     rcv.unplug()
-    _wait_for(lambda: _fds_on(name) == 0)  # the command saw the loss and closed the port
+    wait_for(lambda: fds_on(name) == 0)  # the command saw the loss and closed the port
     rcv.replug()
     name = os.ttyname(rcv.slave)
-    _wait_for(lambda: _fds_on(name) >= 2)  # reopened after the first backoff
+    wait_for(lambda: fds_on(name) >= 2)  # reopened after the first backoff
     time.sleep(0.1)
     rcv.write(data[unplug_at:])
 
