@@ -11,12 +11,13 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import JSON, one_of, parse_origin_opt, positive, writable
+from av4ev_cli.cli.options import JSON, one_of, parse_origin_opt, positive
 from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.files import OutputExists
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import session, sources
 from av4ev_cli.gnss.nmea import NmeaStreamParser
-from av4ev_cli.gnss.recorder import WHATS, Journal, Recorder, RecorderSettings, beside, journal_exists
+from av4ev_cli.gnss.recorder import WHATS, Journal, Recorder, RecorderSettings
 from av4ev_cli.resources import open_track, open_vehicle
 
 MIN_FIX_CHOICES = ("rtk-fixed", "rtk-float", "dgps", "gps")
@@ -56,6 +57,7 @@ def record_waypoints(
     min_speed: float = typer.Option(None, "--min-speed", metavar="MPS", help="No points while slower than this (standing still) (default 0.3)."),
     realtime: bool = typer.Option(False, "--realtime", help="Replay --nmea-file, --bag and --sim at receiver speed, not as fast as possible."),
     max_duration: float = typer.Option(None, "--max-duration", metavar="S", help="Stop after this many seconds of wall time."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing track (and its .fixes.csv)."),
     json_out: bool = JSON,
 ) -> int:
     """Record a track (centre line or an edge) from GNSS while the kart goes round.
@@ -75,7 +77,11 @@ def record_waypoints(
                          f"(got {', '.join(chosen) or 'none'})", "record-waypoints")
     if topic is not None and bag is None:
         raise InputError("--topic goes with --bag", "record-waypoints")
-    writable(output, "-o")
+    inputs = [p for p in (nmea_file, bag, recover) if p is not None]
+    try:
+        session.check_outputs(output, inputs, force, recovering=recover)
+    except OutputExists as exc:
+        raise InputError("exists; refusing to replace it (give --force to replace it)", str(exc.path)) from None
     if spacing is not None and period is not None:
         raise InputError("give --spacing or --period, not both", "record-waypoints")
     if max_duration is not None:
@@ -92,13 +98,10 @@ def record_waypoints(
     if "max_speed_mps" not in overrides:  # --max-speed or --vehicle given: the kart file is not needed
         overrides["max_speed_mps"] = _default_max_speed(env)
     settings = replace(RecorderSettings(), **overrides)
-    journal_path = beside(output, ".journal")
-    if journal_path.exists():  # before opening the receiver
-        raise journal_exists(journal_path)
     parser = NmeaStreamParser()
     label, items = _open_source(env, parser, port, baud, nmea_file, gpsd_on, gpsd_server, bag, topic, sim_on,
                                 sim_track, realtime)
-    journal = Journal(journal_path, {"output": str(output), "source": label, "settings": settings.to_dict(),
+    journal = Journal(session.journal_for(output), {"output": str(output), "source": label, "settings": settings.to_dict(),
                                      "started_unix_s": time.time()})
     rec = Recorder(settings, journal)
     live = _Live(env)
@@ -188,6 +191,10 @@ def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int
                  + (f"; raw fixes in {summary['fixes_csv']}" if summary["fixes_csv"] else ""))
     if json_out:
         env.print_json(summary)
+    if code == 1:
+        raise WorkFailed(summary["ended"] + (f"; no track written: {summary['no_track_reason']}"
+                                             if not summary["output"] else f"; wrote {summary['output']} from "
+                                             "the fixes so far"))
     if code:
         return code
     if not summary["output"]:

@@ -22,6 +22,7 @@ Pipeline per fix (:meth:`Recorder.offer`):
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -35,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.files import atomic_write_text, fsync_dir
 from av4ev_cli.geo import PROJECTIONS, Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
@@ -44,6 +45,7 @@ from av4ev_cli.track import Track, repeated_points
 
 SYNC_S = 0.25  # journal fsync period (the promise is one second)
 JOURNAL_VERSION = 1
+JOURNAL_BUFFER_BYTES = 65536  # the journal is also written whenever this much is pending
 JUMP_SLACK_M = 1.0  # allowed beyond top speed x dt, plus 3 sigma of both fixes
 JUMP_REANCHOR = 5  # this many consecutive, mutually consistent "jumps" mean the earlier fix was wrong
 MIN_MOVE_M = 0.01  # period mode: points closer than this are not added
@@ -157,53 +159,89 @@ def journal_exists(path: Path) -> InputError:
                       f"--recover {path} -o TRACK.yaml, or delete it", str(path))
 
 
+class JournalFailed(WorkFailed):
+    """The journal could not be written (disk full, device gone): recording stops (exit 1)."""
+
+
 class Journal:
     """Append-only JSON-lines file of accepted fixes; line 1 is a header with the settings.
 
-    ``append`` buffers; ``sync`` flushes and fsyncs when the oldest unsynced fix is
+    ``append`` buffers; ``sync`` writes and fsyncs when the oldest unsynced fix is
     :data:`SYNC_S` old (call it on every fix and every idle tick), so a fix is on
-    disk within one second of being accepted even after ``kill -9``.
+    disk within one second of being accepted even after ``kill -9``. A failed write
+    raises :class:`JournalFailed` once; what was written before stays readable (at
+    worst its last line is torn, which :func:`read_journal` skips).
     """
 
     def __init__(self, path: Path, header: dict[str, Any]) -> None:
         self.path = Path(path)
         try:
-            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # less the umask
         except FileExistsError:
             raise journal_exists(self.path) from None
         except OSError as exc:
             raise InputError(f"cannot create journal: {exc.strerror}", str(self.path)) from None
-        self._f = os.fdopen(fd, "w", encoding="utf-8")
-        self._f.write(json.dumps({"av4ev_journal": JOURNAL_VERSION, **header}) + "\n")
-        self._dirty_since: float | None = None
-        self._hard_sync()
+        self._fd: int | None = fd
+        self._pending: list[bytes] = [(json.dumps({"av4ev_journal": JOURNAL_VERSION, **header}) + "\n").encode()]
+        self._pending_bytes = 0
+        self._dirty_since: float | None = time.monotonic()
+        self.failed: str | None = None  # why writing stopped
+        try:
+            self._hard_sync()
+        except JournalFailed:
+            self.close(remove=True)  # a header-only journal would only block the next run
+            raise
         fsync_dir(self.path.parent)
 
     def append(self, fix: Fix) -> None:
-        self._f.write(json.dumps(fix_to_record(fix, time.time()), allow_nan=False) + "\n")
+        if self._fd is None:
+            return
+        line = (json.dumps(fix_to_record(fix, time.time()), allow_nan=False) + "\n").encode()
+        self._pending.append(line)
+        self._pending_bytes += len(line)
         if self._dirty_since is None:
             self._dirty_since = time.monotonic()
+        if self._pending_bytes >= JOURNAL_BUFFER_BYTES:  # a fast replay: write as it goes, not all at the end
+            self._hard_sync()
 
     def sync(self, force: bool = False) -> None:
-        if self._dirty_since is None or self._f.closed:
+        if self._dirty_since is None or self._fd is None:
             return
         if force or time.monotonic() - self._dirty_since >= SYNC_S:
             self._hard_sync()
 
     def _hard_sync(self) -> None:
-        self._f.flush()
-        os.fsync(self._f.fileno())
-        self._dirty_since = None
+        fd = self._fd
+        if fd is None:
+            return
+        data, self._pending, self._pending_bytes, self._dirty_since = b"".join(self._pending), [], 0, None
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        except OSError as exc:
+            self.failed = exc.strerror or str(exc)
+            self._close_fd()
+            raise JournalFailed(f"cannot write the journal {self.path}: {self.failed}") from None
+
+    def _close_fd(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = None
 
     def close(self, remove: bool) -> None:
-        if not self._f.closed:
+        """Write what is pending (unless writing failed before) and close; ``remove`` deletes the file."""
+        try:
             self._hard_sync()
-            self._f.close()
+        except JournalFailed:
+            if not remove:
+                raise
+        self._close_fd()
         if remove:
-            try:
+            with contextlib.suppress(FileNotFoundError):
                 self.path.unlink()
-            except FileNotFoundError:
-                pass
             fsync_dir(self.path.parent)
 
 
@@ -323,9 +361,8 @@ class Recorder:
         if prev is not None:
             if t - prev.time_s <= 0:
                 return "out_of_order"
-            if _dist(g.xy, prev.xy) > self._allowed_m(prev, g):
-                if not self._consistent_jumps(g):
-                    return "jump"
+            if _dist(g.xy, prev.xy) > self._allowed_m(prev, g) and not self._consistent_jumps(g):
+                return "jump"
                 # else: the receiver really is elsewhere: follow it
         self._jumps.clear()
         return g

@@ -5,17 +5,30 @@ The CLI picks the source and renders; everything that decides what ends up on di
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Terminated, WorkFailed
+from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, InputError, Terminated
+from av4ev_cli.files import WriteFailed, check_output, write_together
 from av4ev_cli.gnss.fix import Fix
-from av4ev_cli.gnss.recorder import CLOSE_QUIET_S, REASONS, Journal, Recorder, RecorderSettings, beside, read_journal, write_fixes_csv
+from av4ev_cli.gnss.recorder import (
+    CLOSE_QUIET_S,
+    REASONS,
+    Journal,
+    JournalFailed,
+    Recorder,
+    RecorderSettings,
+    beside,
+    fixes_csv_text,
+    journal_exists,
+    read_journal,
+)
 from av4ev_cli.gnss.sources import Item, SourceEvent
-from av4ev_cli.track import save_track
+from av4ev_cli.track import track_to_yaml
 
 
 @dataclass(frozen=True)
@@ -31,7 +44,8 @@ class RunEnd:
 def run(items: Iterator[Item], rec: Recorder, on_update: Callable[[Recorder], None],
         on_event: Callable[[SourceEvent], None], max_duration_s: float | None = None) -> RunEnd:
     """Feed every item of a source to ``rec`` until the source ends, the loop closes, time runs out,
-    Ctrl-C or SIGTERM. The journal is synced on every item and tick; the source is closed."""
+    Ctrl-C, SIGTERM or the journal cannot be written (exit code 1). The journal is synced on every
+    item and tick; the source is closed."""
     ended, code, reconnects = "source ended", 0, 0
     t0 = last_fix = time.monotonic()
     try:
@@ -64,6 +78,8 @@ def run(items: Iterator[Item], rec: Recorder, on_update: Callable[[Recorder], No
         ended, code = "interrupted (Ctrl-C)", EXIT_SIGINT
     except Terminated:
         ended, code = "terminated (SIGTERM)", EXIT_SIGTERM
+    except JournalFailed as exc:
+        ended, code = f"stopped: {exc}", 1
     rec.finish()
     return RunEnd(ended, code, reconnects, time.monotonic() - t0)
 
@@ -73,35 +89,85 @@ def fixes_csv_path(output: Path) -> Path:
     return output.with_suffix(".fixes.csv")
 
 
-def write_outputs(rec: Recorder, output: Path, label: str, journal: Journal | None, end: RunEnd) -> dict[str, Any]:
-    """Write the track (if the points make one) and the raw CSV atomically, then remove the journal.
+def journal_for(output: Path) -> Path:
+    """``tracks/x.yaml`` -> ``tracks/x.yaml.journal``."""
+    return beside(output, ".journal")
 
-    Returns the summary (the ``--json`` object). A write error is WorkFailed and keeps the journal.
+
+def check_outputs(output: Path, inputs: list[Path], force: bool, recovering: Path | None = None) -> None:
+    """Before any work: the track, its ``.fixes.csv`` and its journal may be written.
+
+    None of them may be the same file as an input (``recovering``, the journal being rebuilt, may be
+    the journal beside ``output``); an existing track or CSV needs ``force``; a live run refuses to
+    start while a journal of an earlier run is beside ``output``. InputError (exit 2) otherwise.
+    """
+    csv_path, j_path = fixes_csv_path(output), journal_for(output)
+    for derived in (csv_path, j_path):
+        for inp in inputs:
+            if derived == j_path and recovering is not None and _same(inp, recovering):
+                continue
+            if _same(derived, inp):
+                raise InputError(f"would write {derived}, which is the input {inp}; choose another output",
+                                 str(output))
+    check_output(output, inputs=inputs, force=force)
+    check_output(csv_path, inputs=inputs, force=force)
+    if recovering is None:
+        if j_path.exists() or j_path.is_symlink():  # before opening the receiver
+            raise journal_exists(j_path)
+        check_output(j_path, inputs=inputs)
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return os.path.realpath(a) == os.path.realpath(b) or (a.exists() and b.exists() and a.samefile(b))
+    except OSError:
+        return False
+
+
+def write_outputs(rec: Recorder, output: Path, label: str, journal: Journal | None, end: RunEnd,
+                  no_data_reason: str | None = None) -> dict[str, Any]:
+    """Write the track (if the points make one) and the raw CSV together, then remove the journal.
+
+    A run that makes no track writes the CSV alone, and only where no earlier track or CSV is
+    (a failed run leaves an earlier pair as it was; its fixes then stay in the journal). A write
+    that fails leaves the earlier files and the journal as they were; the summary says why.
+    ``no_data_reason`` explains an empty run better than the recorder can (no valid NMEA).
+    Returns the summary (the ``--json`` object).
     """
     csv_path = fixes_csv_path(output)
     reason = rec.no_track_reason()
-    target = output if reason is None else csv_path
-    try:
-        if reason is None:
-            save_track(rec.build_track(output.stem, f"recorded by av4ev record-waypoints from {label}, "
-                                                    f"min fix {rec.s.min_fix}, {rec.s.what}", output), output)
-        if rec.fixes:
-            target = csv_path
-            write_fixes_csv(csv_path, rec.fixes)
-    except OSError as exc:  # disk full, read-only: the journal stays for --recover
+    if reason is not None and not rec.fixes and no_data_reason is not None:
+        reason = no_data_reason
+    files: list[tuple[Path, bytes]] = []
+    csv_bytes = fixes_csv_text(rec.fixes).encode() if rec.fixes else b""
+    if reason is None:
+        track = rec.build_track(output.stem, f"recorded by av4ev record-waypoints from {label}, "
+                                             f"min fix {rec.s.min_fix}, {rec.s.what}", output)
+        files = [(output, track_to_yaml(track).encode()), (csv_path, csv_bytes)]
+    elif rec.fixes and not (output.exists() or csv_path.exists()):
+        files = [(csv_path, csv_bytes)]
+    elif rec.fixes:
         kept = f"; the fixes are kept in {journal.path}" if journal is not None else ""
-        raise WorkFailed(f"cannot write {target}: {exc.strerror or exc}{kept}") from None
+        reason += f"; the earlier {output} and {csv_path} were left as they were{kept}"
+    written = False
+    try:
+        write_together(files)
+        written = True
+    except WriteFailed as exc:  # disk full, read-only: the journal stays for --recover
+        kept = f"; the fixes are kept in {journal.path}" if journal is not None else ""
+        reason = f"{exc}{kept}"
+    track_written = written and reason is None
     if journal is not None:
-        journal.close(remove=True)  # everything is in the track file and the CSV now
-    written = reason is None
+        # everything is in the track file and the CSV now (or there was nothing to keep)
+        journal.close(remove=(written and bool(files)) or not rec.fixes)
     ts = [f.time_s for f in rec.fixes if f.time_s is not None]
     return {
-        "output": str(output) if written else None, "n_points": len(rec.points) if written else 0,
-        "length_m": round(rec.loop_length_m, 3) if written else 0.0, "closed": rec.closed and written,
+        "output": str(output) if track_written else None, "n_points": len(rec.points) if track_written else 0,
+        "length_m": round(rec.loop_length_m, 3) if track_written else 0.0, "closed": rec.closed and track_written,
         "accepted_fixes": rec.stats.accepted, "rejected": {r: rec.stats.rejected.get(r, 0) for r in REASONS},
         "stationary_fixes": rec.stats.stationary, "source": label,
         "duration_s": round(ts[-1] - ts[0], 3) if len(ts) > 1 else 0.0, "wall_time_s": round(end.wall_s, 3),
-        "fixes_csv": str(csv_path) if rec.fixes else None, "what": rec.s.what, "min_fix": rec.s.min_fix,
+        "fixes_csv": str(csv_path) if written and files else None, "what": rec.s.what, "min_fix": rec.s.min_fix,
         "origin": None if rec.origin is None else {"lat": rec.origin.lat_deg, "lon": rec.origin.lon_deg,
                                                    "alt": rec.origin.alt_m},
         "ended": end.ended, "no_track_reason": reason, "reconnects": end.reconnects,
@@ -122,7 +188,7 @@ def recover(journal_path: Path, output: Path, overrides: dict[str, Any]) -> dict
     rec.finish()
     label = f"recover {journal_path} (from {header.get('source', '?')})"
     summary = write_outputs(rec, output, label, None, RunEnd("recovered", 0, 0, 0.0))
-    removed = summary["output"] is not None and journal_path.resolve() == beside(output, ".journal").resolve()
+    removed = summary["output"] is not None and journal_path.resolve() == journal_for(output).resolve()
     if removed:
         journal_path.unlink(missing_ok=True)
     return {**summary, "journal_lines_bad": bad, "journal_removed": removed, "stream": None}

@@ -10,6 +10,7 @@ goes away is retried with backoff and reported as events.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import math
@@ -18,10 +19,11 @@ import time
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import Fix, quality_from_gpsd, quality_from_navsatfix, quality_from_sigma
+from av4ev_cli.gnss.inputs import read_input_bytes
 from av4ev_cli.gnss.nmea import NmeaStreamParser
 
 TICK_S = 0.1  # live sources yield an idle tick at least this often
@@ -39,7 +41,7 @@ class SourceEvent:
     message: str
 
 
-Item = Union[Fix, SourceEvent, None]
+Item = Fix | SourceEvent | None
 
 
 def _sleep(seconds: float) -> Iterator[None]:
@@ -69,21 +71,20 @@ def _paced(items: Iterator[Item], realtime: bool) -> Iterator[Item]:
 
 
 # --- NMEA file -------------------------------------------------------------
+MAX_NMEA_FILE_BYTES = 1 << 30  # 1 GiB: hours of 20 Hz NMEA mixed with binary
+
+
 def nmea_file(path: Path, parser: NmeaStreamParser, realtime: bool = False) -> Iterator[Item]:
-    """Fixes of a captured NMEA stream (any bytes: binary and comments are skipped)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("file not found" if not path.exists() else "is not a file", f"--nmea-file {path}")
-    try:
-        f = path.open("rb")
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", f"--nmea-file {path}") from None
+    """Fixes of a captured NMEA stream (any bytes: binary and comments are skipped).
+
+    The file is read whole here, so a file that cannot be read fails before the recording starts.
+    """
+    data = read_input_bytes(path, "an NMEA capture", MAX_NMEA_FILE_BYTES)
 
     def gen() -> Iterator[Item]:
-        with f:
-            while chunk := f.read(CHUNK_BYTES):
-                yield from parser.feed(chunk)
-            yield from parser.flush()
+        for i in range(0, len(data), CHUNK_BYTES):
+            yield from parser.feed(data[i:i + CHUNK_BYTES])
+        yield from parser.flush()
 
     return _paced(gen(), realtime)
 
@@ -136,10 +137,8 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser,
 
 
 def _close(port: Any) -> None:
-    try:
+    with contextlib.suppress(Exception):
         port.close()
-    except Exception:
-        pass
 
 
 def _reconnect(open_link: Callable[[], Any], errors: tuple[type[BaseException], ...], failures: int,

@@ -14,7 +14,7 @@ import pytest
 
 from av4ev_cli.geo import Origin
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings
+from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings, read_journal
 from av4ev_cli.gnss.sim import loop_stream
 from av4ev_cli.track import Track, load_track, save_track
 
@@ -173,7 +173,7 @@ def test_recover_from_journal(cli, tmp_path):
     rec = Recorder(settings, j)
     for f in parse_bytes(loop_stream(laps=1.3, radius_m=15.0))[0]:
         rec.offer(f)
-    j._f.flush()  # as after kill -9: no close, journal left behind
+    j.sync(force=True)  # as after kill -9: no close, journal left behind
     r = cli("record-waypoints", "--recover", j.path, "-o", out, "--json")
     assert r.code == 0, r.err
     s = r.json()
@@ -310,3 +310,139 @@ def test_live_view_on_a_terminal(tmp_path):
     for label in ("fix", "satellites", "accuracy", "points", "distance", "speed", "rejected"):
         assert label in text
     assert "rtk-fixed" in text and "\x1b[" in text  # drawn with terminal control codes
+
+
+# --- outputs: never an input, never replaced by accident, written together (issue 8) ----------------
+def _stray(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp") or p.name.startswith(".av4ev"))
+
+
+def _capture(tmp_path: Path, shared_data: Path) -> Path:
+    cap = tmp_path / "cap.log"
+    cap.write_bytes((shared_data / "nmea" / "bundg_zeus_9.log").read_bytes())
+    return cap
+
+
+@pytest.mark.parametrize("args,out", [
+    (["--nmea-file", "cap.log", "--min-fix", "gps"], "cap.log"),
+    (["--nmea-file", "cap.log", "--min-fix", "gps"], "link.yaml"),  # a link to the input counts too
+    (["--nmea-file", "cap.fixes.csv", "--min-fix", "gps"], "cap.yaml"),  # the derived CSV would replace it
+    (["--nmea-file", "o.yaml.journal", "--min-fix", "gps"], "o.yaml"),  # so would the journal
+])
+def test_output_that_is_an_input_is_refused(cli, tmp_path, shared_data, args, out):
+    cap = _capture(tmp_path, shared_data)
+    (tmp_path / "link.yaml").symlink_to(cap)
+    for name in ("cap.fixes.csv", "o.yaml.journal"):
+        (tmp_path / name).write_bytes(cap.read_bytes())
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    r = cli("record-waypoints", *args[:1], tmp_path / args[1], *args[2:], "-o", tmp_path / out)
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1, r.err
+    assert "input" in r.err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+    assert _stray(tmp_path) == []
+
+
+def test_recover_onto_its_own_journal_is_refused(cli, tmp_path):
+    j = Journal(tmp_path / "J.journal", {"settings": RecorderSettings().to_dict()})
+    rec = Recorder(RecorderSettings(), j)
+    for f in parse_bytes(loop_stream(laps=0.5))[0]:
+        rec.offer(f)
+    j.close(remove=False)
+    before = j.path.read_bytes()
+    r = cli("record-waypoints", "--recover", j.path, "-o", j.path)
+    assert r.code == 2 and "same file as the input" in r.err
+    assert j.path.read_bytes() == before and not (tmp_path / "J.fixes.csv").exists()
+
+
+def test_existing_output_needs_force(cli, tmp_path):
+    trk = circle_track(tmp_path / "circle.yaml")
+    out, csv = tmp_path / "o.yaml", tmp_path / "o.fixes.csv"
+    assert cli("record-waypoints", "--sim", trk, "-o", out).code == 0
+    pair = out.read_bytes(), csv.read_bytes()
+    r = cli("record-waypoints", "--sim", trk, "--spacing", "1", "-o", out)
+    assert r.code == 2 and "exists" in r.err and "--force" in r.err and str(out) in r.err
+    assert (out.read_bytes(), csv.read_bytes()) == pair
+    csv.unlink()  # the CSV alone is an output too
+    csv.write_text("mine\n")
+    r = cli("record-waypoints", "--sim", trk, "-o", tmp_path / "o.yaml", "--force")
+    assert r.code == 0, r.err
+    r = cli("record-waypoints", "--sim", trk, "--spacing", "1", "-o", out, "--force")
+    assert r.code == 0 and np.median(load_track(out).segment_lengths_m) == pytest.approx(1.0, abs=0.02)
+    csv2 = tmp_path / "p.fixes.csv"
+    csv2.write_text("mine\n")
+    r = cli("record-waypoints", "--sim", trk, "-o", tmp_path / "p.yaml")
+    assert r.code == 2 and str(csv2) in r.err and csv2.read_text() == "mine\n"
+
+
+def test_failed_run_leaves_the_earlier_pair(cli, tmp_path, shared_data):
+    trk = circle_track(tmp_path / "circle.yaml")
+    out, csv = tmp_path / "o.yaml", tmp_path / "o.fixes.csv"
+    assert cli("record-waypoints", "--sim", trk, "-o", out).code == 0
+    pair = out.read_bytes(), csv.read_bytes()
+    # the ZED-F9P capture stands still: no track; its fixes must not replace the earlier track's CSV
+    r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / CAPTURES[0], "--min-fix", "gps", "--force",
+            "-o", out, "--json")
+    assert r.code == 1 and "left as they were" in r.err
+    assert (out.read_bytes(), csv.read_bytes()) == pair
+    s = r.json()
+    assert s["output"] is None and s["fixes_csv"] is None
+    _, fixes, _ = read_journal(tmp_path / "o.yaml.journal")  # the 655 fixes are kept in the journal
+    assert len(fixes) == 655 and _stray(tmp_path) == []
+
+
+def test_nmea_file_that_cannot_be_read(cli, tmp_path):
+    out = tmp_path / "o.yaml"
+    r = cli("record-waypoints", "--nmea-file", "/proc/self/mem", "-o", out)
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "Input/output error" in r.err, r.err
+    assert not (tmp_path / "o.yaml.journal").exists() and list(tmp_path.iterdir()) == []
+    r = cli("record-waypoints", "--sim", circle_track(tmp_path / "circle.yaml"), "-o", out)  # nothing blocks it
+    assert r.code == 0, r.err
+
+
+def _limited(limit_bytes: int):
+    """preexec_fn: files larger than ``limit_bytes`` cannot be written (EFBIG), as on a full disk."""
+    import resource
+
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return apply
+
+
+def test_journal_write_failure_stops_cleanly(tmp_path):
+    # purdue-gp: a 210 kB journal; it cannot grow past 100 kB, the track and CSV of the fixes so far can be written
+    env = {**os.environ, "AV4EV_CONFIG_DIR": str(tmp_path / "cfg")}
+    p = subprocess.run([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--sim", "-o", "o.yaml", "--json"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60,
+                       preexec_fn=_limited(100_000))
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" not in p.stderr and p.stderr.strip().splitlines()[-1].startswith("error: stopped: cannot "
+                                                                                         "write the journal")
+    s = json.loads(p.stdout)
+    assert s["ended"].startswith("stopped: cannot write the journal") and "File too large" in s["ended"]
+    assert s["output"] == "o.yaml" and 300 < s["accepted_fixes"] < 1100
+    assert load_track(tmp_path / "o.yaml").n_points == s["n_points"]
+    assert len((tmp_path / "o.fixes.csv").read_text().splitlines()) == s["accepted_fixes"] + 1
+    assert not (tmp_path / "o.yaml.journal").exists() and _stray(tmp_path) == []
+
+
+def test_full_disk_keeps_a_recoverable_journal(cli, tmp_path):
+    # a real 64 kB tmpfs (needs root to mount): the journal fills it, then the track cannot be written either
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        r = cli("record-waypoints", "--sim", "-o", disk / "o.yaml", "--json")
+        assert r.code == 1 and "Traceback" not in r.err
+        assert r.err.strip().splitlines()[-1].startswith("error: stopped: cannot write the journal")
+        s = r.json()
+        assert "No space left on device" in s["ended"] and s["output"] is None
+        assert "kept in" in s["no_track_reason"] and _stray(disk) == []
+        assert sorted(p.name for p in disk.iterdir()) == ["o.yaml.journal"]
+        r2 = cli("record-waypoints", "--recover", disk / "o.yaml.journal", "-o", tmp_path / "back.yaml", "--json")
+        assert r2.code == 0, r2.err
+        assert 100 < r2.json()["accepted_fixes"] <= s["accepted_fixes"] and r2.json()["journal_lines_bad"] <= 1
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)

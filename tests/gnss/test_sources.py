@@ -251,7 +251,7 @@ def test_bag_several_topics_needs_topic(cli, tmp_path):
     assert r.code == 2 and "--topic" in r.err and "/a/fix" in r.err
     r = cli("record-waypoints", "--bag", bag, "--topic", "/b/fix", "-o", tmp_path / "b.yaml", "--json")
     assert r.code == 0 and r.json()["source"].endswith("topic /b/fix")
-    r = cli("record-waypoints", "--bag", bag, "--topic", "/c", "-o", tmp_path / "b.yaml")
+    r = cli("record-waypoints", "--bag", bag, "--topic", "/c", "-o", tmp_path / "c.yaml")
     assert r.code == 2 and "no NavSatFix" in r.err
 
 
@@ -291,7 +291,7 @@ def test_bag_cut_short_is_read_up_to_the_cut(cli, tmp_path):
     assert 0.5 * n < s["accepted_fixes"] < 0.9 * n and "no index" in r.err and "damage" in r.err
     assert s["duration_s"] == pytest.approx((s["accepted_fixes"] - 1) * 0.2, abs=0.01)  # in order, no gaps
     cut.write_bytes(data[:len(data) // 100])  # cut inside the first chunk: nothing to read
-    r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "c.yaml")
+    r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "d.yaml")
     assert r.code == 2 and "not a readable MCAP file (damaged before its first message" in r.err
 
 
