@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -11,21 +12,32 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import JSON, one_of, parse_origin_opt, positive
+from av4ev_cli.cli.options import JSON, as_flags, parse_origin_opt, positive
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.files import OutputExists
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import session, sources
-from av4ev_cli.gnss.nmea import NmeaStreamParser
-from av4ev_cli.gnss.recorder import WHATS, Journal, Recorder, RecorderSettings
+from av4ev_cli.gnss.recorder import Journal, Recorder
+from av4ev_cli.gnss.settings import MinFix, RecorderSettings, What, default
 from av4ev_cli.resources import open_track, open_vehicle
 
-MIN_FIX_CHOICES = ("rtk-fixed", "rtk-float", "dgps", "gps")
 SPEED_MARGIN = 1.5  # jump gate: vehicle top speed x this
 DEFAULT_TOP_SPEED_MPS = 5.0  # when no vehicle file can be found
 PLAIN_EVERY_S = 5.0
 # ``--gpsd [HOST:PORT]`` and ``--sim [TRACK]``: the CLI turns ``--gpsd X`` into ``--gpsd-server X``.
 OPTIONAL_VALUES = {"--gpsd": "--gpsd-server", "--sim": "--sim-track"}
+# the core's parameter names -> the flags the user typed (``--gpsd X`` arrives as --gpsd-server X)
+FLAGS = {"port": "--port", "baud": "--baud", "server": "--gpsd", "bag": "--bag", "topic": "--topic",
+         "min_fix": "--min-fix", "spacing_m": "--spacing", "period_s": "--period", "what": "--what",
+         "half_width_m": "--half-width", "origin": "--origin", "projection": "--projection",
+         "auto_close": "--auto-close", "min_length_m": "--min-length", "close_radius_m": "--close-radius",
+         "max_speed_mps": "--max-speed", "min_speed_mps": "--min-speed"}
+
+
+def _d(name: str) -> str:
+    """`` (default X)`` for a help text, from RecorderSettings (the only place defaults live)."""
+    v = default(name)
+    return f" (default {v.value if isinstance(v, Enum) else f'{v:g}'})"
 
 
 def record_waypoints(
@@ -42,19 +54,19 @@ def record_waypoints(
                                   help="Track the simulator drives, implies --sim (default purdue-gp)."),
     recover: Path = typer.Option(None, "--recover", metavar="JOURNAL", help="Build the track from a journal left by a killed run."),
     output: Path = typer.Option(..., "-o", "--output", help="Track YAML to write, e.g. tracks/NAME.yaml.", dir_okay=False),
-    min_fix: str = typer.Option(None, "--min-fix", help="Worst fix accepted: rtk-fixed, rtk-float, dgps or gps (default rtk-float)."),
-    spacing: float = typer.Option(None, "--spacing", metavar="M", help="Metres between points (default 0.5)."),
+    min_fix: MinFix = typer.Option(None, "--min-fix", case_sensitive=False, help="Worst fix accepted" + _d("min_fix") + "."),
+    spacing: float = typer.Option(None, "--spacing", metavar="M", help="Metres between points" + _d("spacing_m") + "."),
     period: float = typer.Option(None, "--period", metavar="S", help="Seconds between points, instead of --spacing."),
-    what: str = typer.Option(None, "--what", help="What is driven: centerline, left or right (edge) (default centerline)."),
-    half_width: float = typer.Option(None, "--half-width", metavar="M", help="Half track width stored with the centre line (default 1.8)."),
+    what: What = typer.Option(None, "--what", case_sensitive=False, help="What is driven: the centre line or an edge" + _d("what") + "."),
+    half_width: float = typer.Option(None, "--half-width", metavar="M", help="Half track width stored with the centre line" + _d("half_width_m") + "."),
     origin: str = typer.Option(None, "--origin", metavar="LAT,LON[,ALT]", help="Origin of the local frame (default the first accepted fix)."),
-    projection: str = typer.Option(None, "--projection", help="enu or equirectangular (default enu)."),
+    projection: str = typer.Option(None, "--projection", metavar="|".join(PROJECTIONS), help=f"{' or '.join(PROJECTIONS)} (default {default('projection')})."),
     auto_close: bool = typer.Option(None, "--auto-close/--no-auto-close", help="Stop and close the loop when back at the start."),
-    min_length: float = typer.Option(None, "--min-length", metavar="M", help="Path length before the loop may close (default 50)."),
-    close_radius: float = typer.Option(None, "--close-radius", metavar="M", help="How near the start closes the loop (default 3)."),
+    min_length: float = typer.Option(None, "--min-length", metavar="M", help="Path length before the loop may close" + _d("min_length_m") + "."),
+    close_radius: float = typer.Option(None, "--close-radius", metavar="M", help="How near the start closes the loop" + _d("close_radius_m") + "."),
     vehicle: str = typer.Option(None, "--vehicle", help="Vehicle file whose top speed bounds jumps (default av4ev-gokart)."),
-    max_speed: float = typer.Option(None, "--max-speed", metavar="MPS", help="Reject jumps faster than this (default vehicle top speed x 1.5)."),
-    min_speed: float = typer.Option(None, "--min-speed", metavar="MPS", help="No points while slower than this (standing still) (default 0.3)."),
+    max_speed: float = typer.Option(None, "--max-speed", metavar="MPS", help=f"Reject jumps faster than this (default vehicle top speed x {SPEED_MARGIN:g})."),
+    min_speed: float = typer.Option(None, "--min-speed", metavar="MPS", help="No points while slower than this (standing still)" + _d("min_speed_mps") + "."),
     realtime: bool = typer.Option(False, "--realtime", help="Replay --nmea-file, --bag and --sim at receiver speed, not as fast as possible."),
     max_duration: float = typer.Option(None, "--max-duration", metavar="S", help="Stop after this many seconds of wall time."),
     force: bool = typer.Option(False, "--force", help="Replace an existing track (and its .fixes.csv)."),
@@ -68,88 +80,105 @@ def record_waypoints(
       av4ev record-waypoints --recover tracks/purdue.yaml.journal -o tracks/purdue.yaml
     """
     env = get_env()
-    gpsd_on = gpsd_flag or gpsd_server is not None
-    sim_on = sim or sim_track is not None
-    chosen = [n for n, on in (("--port", port is not None), ("--nmea-file", nmea_file is not None), ("--gpsd", gpsd_on),
-                              ("--bag", bag is not None), ("--sim", sim_on), ("--recover", recover is not None)) if on]
-    if len(chosen) != 1:
-        raise InputError("give exactly one source: --port, --nmea-file, --gpsd, --bag, --sim or --recover "
-                         f"(got {', '.join(chosen) or 'none'})", "record-waypoints")
-    if topic is not None and bag is None:
-        raise InputError("--topic goes with --bag", "record-waypoints")
-    inputs = [p for p in (nmea_file, bag, recover) if p is not None]
-    try:
-        session.check_outputs(output, inputs, force, recovering=recover)
-    except OutputExists as exc:
-        raise InputError("exists; refusing to replace it (give --force to replace it)", str(exc.path)) from None
-    if spacing is not None and period is not None:
-        raise InputError("give --spacing or --period, not both", "record-waypoints")
-    if max_duration is not None:
-        positive(max_duration, "--max-duration")
-    overrides = _overrides(min_fix, spacing, period, what, half_width, origin, projection, auto_close, min_length,
-                           close_radius, max_speed, min_speed, vehicle, env)
-    if recover is not None:
-        summary = session.recover(recover, output, overrides)
-        if summary["journal_lines_bad"]:
-            env.warn(f"{summary['journal_lines_bad']} unreadable journal line(s) skipped "
-                     "(a torn last line after kill -9 is normal)")
-        return _report(env, summary, json_out, 0)
+    src = _SourceArgs(port, baud, nmea_file, gpsd_server if gpsd_server is not None else (
+        sources.GPSD_DEFAULT if gpsd_flag else None), bag, topic, sim_track or ("purdue-gp" if sim else None),
+                      recover, realtime)
+    with as_flags(FLAGS):
+        src.check()
+        if spacing is not None and period is not None:
+            raise InputError("give --spacing or --period, not both", "record-waypoints")
+        if max_duration is not None:
+            positive(max_duration, "--max-duration")
+        try:
+            session.check_outputs(output, src.inputs, force, recovering=recover)
+        except OutputExists as exc:
+            raise InputError("exists; refusing to replace it (give --force to replace it)", str(exc.path)) from None
+        given = {k: v for k, v in (
+            ("min_fix", min_fix), ("what", what), ("half_width_m", half_width), ("projection", projection),
+            ("auto_close", auto_close), ("min_length_m", min_length), ("close_radius_m", close_radius),
+            ("max_speed_mps", max_speed), ("min_speed_mps", min_speed), ("origin", parse_origin_opt(origin)))
+            if v is not None}
+        if spacing is not None or period is not None:
+            given.update(spacing_m=spacing, period_s=period)
+        if max_speed is None and vehicle is not None:
+            given["max_speed_mps"] = open_vehicle(vehicle, env.search("calibrations")).max_speed_mps * SPEED_MARGIN
+        if recover is not None:
+            RecorderSettings().updated(**given)  # the values given are checked before the journal is read
+            return _recovered(env, session.recover(recover, output, given), json_out)
+        if "max_speed_mps" not in given:  # --max-speed or --vehicle given: the kart file is not needed
+            given["max_speed_mps"] = _default_max_speed(env)
+        settings = RecorderSettings().updated(**given)
+        source = src.open(env)
+    return _record(env, source, settings, output, max_duration, json_out)
 
-    if "max_speed_mps" not in overrides:  # --max-speed or --vehicle given: the kart file is not needed
-        overrides["max_speed_mps"] = _default_max_speed(env)
-    settings = replace(RecorderSettings(), **overrides)
-    parser = NmeaStreamParser()
-    label, items = _open_source(env, parser, port, baud, nmea_file, gpsd_on, gpsd_server, bag, topic, sim_on,
-                                sim_track, realtime)
-    journal = Journal(session.journal_for(output), {"output": str(output), "source": label, "settings": settings.to_dict(),
-                                     "started_unix_s": time.time()})
+
+@dataclass(frozen=True)
+class _SourceArgs:
+    """The source options as given: exactly one source must be set."""
+
+    port: str | None
+    baud: int
+    nmea_file: Path | None
+    gpsd: str | None  # HOST:PORT
+    bag: Path | None
+    topic: str | None
+    sim_track: str | None
+    recover: Path | None
+    realtime: bool
+
+    @property
+    def inputs(self) -> list[Path]:
+        return [p for p in (self.nmea_file, self.bag, self.recover) if p is not None]
+
+    def check(self) -> None:
+        chosen = [n for n, v in (("--port", self.port), ("--nmea-file", self.nmea_file), ("--gpsd", self.gpsd),
+                                 ("--bag", self.bag), ("--sim", self.sim_track), ("--recover", self.recover))
+                  if v is not None]
+        if len(chosen) != 1:
+            raise InputError("give exactly one source: --port, --nmea-file, --gpsd, --bag, --sim or --recover "
+                             f"(got {', '.join(chosen) or 'none'})", "record-waypoints")
+        if self.topic is not None and self.bag is None:
+            raise InputError("--topic goes with --bag", "record-waypoints")
+
+    def open(self, env: Environment) -> sources.Source:
+        if self.port is not None:
+            return sources.serial_port(self.port, self.baud)
+        if self.nmea_file is not None:
+            return sources.nmea_file(self.nmea_file, realtime=self.realtime)
+        if self.gpsd is not None:
+            return sources.gpsd(self.gpsd)
+        if self.bag is not None:
+            return sources.bag(self.bag, self.topic, self.realtime)
+        name = self.sim_track or "purdue-gp"
+        return sources.simulator(open_track(name, env.search("tracks")), realtime=self.realtime, name=name)
+
+
+def _record(env: Environment, source: sources.Source, settings: RecorderSettings, output: Path,
+            max_duration: float | None, json_out: bool) -> int:
+    """Run a live recording to ``output`` and report it."""
+    journal = Journal(session.journal_for(output), {"output": str(output), "source": source.label,
+                                                    "settings": settings.to_dict(), "started_unix_s": time.time()})
     rec = Recorder(settings, journal)
     live = _Live(env)
     try:
-        end = session.run(items, rec, live.update, live.event, max_duration)
+        end = session.run(source, rec, live.update, live.event, max_duration)
     finally:
         live.stop()
-    summary = session.write_outputs(rec, output, label, journal, end)
-    summary["stream"] = None if bag is not None or gpsd_on else parser.stats.as_dict()  # NMEA sources only
+    stats = source.parser.stats if source.parser is not None else None
+    summary = session.write_outputs(rec, output, source.label, journal, end,
+                                    no_data_reason=stats.no_valid_nmea() if stats is not None else None)
+    summary["stream"] = stats.as_dict() if stats is not None else None  # NMEA sources only
     return _report(env, summary, json_out, end.exit_code)
 
 
-def _overrides(min_fix: str | None, spacing: float | None, period: float | None, what: str | None,
-               half_width: float | None, origin: str | None, projection: str | None, auto_close: bool | None,
-               min_length: float | None, close_radius: float | None, max_speed: float | None,
-               min_speed: float | None, vehicle: str | None, env: Environment) -> dict[str, Any]:
-    """The settings given on the command line (validated), by RecorderSettings field."""
-    o: dict[str, Any] = {}
-    if min_fix is not None:
-        o["min_fix"] = one_of(min_fix.strip().lower(), MIN_FIX_CHOICES, "--min-fix")
-    if spacing is not None:
-        o["spacing_m"], o["period_s"] = positive(spacing, "--spacing"), None
-    if period is not None:
-        o["period_s"], o["spacing_m"] = positive(period, "--period"), None
-    if what is not None:
-        o["what"] = one_of(what, WHATS, "--what")
-    if half_width is not None:
-        o["half_width_m"] = positive(half_width, "--half-width")
-    org = parse_origin_opt(origin)
-    if org is not None:
-        o["origin"] = (org.lat_deg, org.lon_deg, org.alt_m)
-    if projection is not None:
-        o["projection"] = one_of(projection, PROJECTIONS, "--projection")
-    if auto_close is not None:
-        o["auto_close"] = auto_close
-    if min_length is not None:
-        o["min_length_m"] = positive(min_length, "--min-length")
-    if close_radius is not None:
-        o["close_radius_m"] = positive(close_radius, "--close-radius")
-    if max_speed is not None:
-        o["max_speed_mps"] = positive(max_speed, "--max-speed")
-    elif vehicle is not None:
-        o["max_speed_mps"] = open_vehicle(vehicle, env.search("calibrations")).max_speed_mps * SPEED_MARGIN
-    if min_speed is not None:
-        if not (min_speed >= 0 and min_speed != float("inf")):
-            raise InputError(f"must be a finite number >= 0, got {min_speed}", "--min-speed")
-        o["min_speed_mps"] = min_speed
-    return o
+def _recovered(env: Environment, summary: dict[str, Any], json_out: bool) -> int:
+    damaged = summary["journal_lines_bad"] - summary["journal_last_line_torn"]
+    if summary["journal_last_line_torn"]:
+        env.warn("the journal's last line was cut short and skipped (normal after kill -9)")
+    if damaged:
+        env.warn(f"{damaged} unreadable line(s) before the end of the journal skipped: the journal is "
+                 "damaged, and the fixes on those lines are lost")
+    return _report(env, summary, json_out, 0)
 
 
 def _default_max_speed(env: Environment) -> float:
@@ -157,27 +186,6 @@ def _default_max_speed(env: Environment) -> float:
         return open_vehicle("av4ev-gokart", env.search("calibrations")).max_speed_mps * SPEED_MARGIN
     except InputError:
         return DEFAULT_TOP_SPEED_MPS * SPEED_MARGIN
-
-
-def _open_source(env: Environment, parser: NmeaStreamParser, port: str | None, baud: int, nmea_file: Path | None,
-                 gpsd_on: bool, gpsd_server: str | None, bag: Path | None, topic: str | None, sim_on: bool,
-                 sim_track: str | None, realtime: bool) -> tuple[str, Any]:
-    if port is not None:
-        if baud <= 0:
-            raise InputError(f"must be > 0, got {baud}", "--baud")
-        return f"serial {port} @ {baud} baud", sources.serial_port(port, baud, parser)
-    if nmea_file is not None:
-        return f"nmea-file {nmea_file}", sources.nmea_file(nmea_file, parser, realtime)
-    if gpsd_on:
-        server = gpsd_server or sources.GPSD_DEFAULT
-        host, p = sources.parse_host_port(server)
-        return f"gpsd {host}:{p}", sources.gpsd(server)
-    if bag is not None:
-        items = sources.bag(bag, topic, realtime)
-        return f"bag {bag}" + (f" topic {topic}" if topic else ""), items
-    name = sim_track or "purdue-gp"
-    track = open_track(name, env.search("tracks"))
-    return f"sim {name}", sources.simulator(track, parser, realtime)
 
 
 def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int) -> int:

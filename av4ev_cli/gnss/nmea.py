@@ -44,12 +44,23 @@ class ParserStats:
     comments: int = 0
     skipped_bytes: int = 0  # bytes outside any sentence (binary, noise, truncated lines)
     epochs: int = 0
+    bytes_in: int = 0  # bytes fed
+
+    def no_valid_nmea(self) -> str | None:
+        """Why the stream gave no fix at all (None once it gave one): what was found instead."""
+        if self.epochs:
+            return None
+        if not self.bytes_in:
+            return "no valid NMEA was found: the input was empty"
+        return (f"no valid NMEA was found in {self.bytes_in} bytes: {self.sentences} sentence(s), "
+                f"{self.bad_checksum} with a bad checksum, {self.unparsable} unparsable, {self.other} of other "
+                f"types; {self.skipped_bytes} bytes skipped outside sentences")
 
     def as_dict(self) -> dict[str, int]:
         return {"sentences": self.sentences, "gga": self.used["GGA"], "rmc": self.used["RMC"],
                 "gst": self.used["GST"], "other": self.other, "bad_checksum": self.bad_checksum,
                 "unparsable": self.unparsable, "comments": self.comments,
-                "skipped_bytes": self.skipped_bytes, "epochs": self.epochs}
+                "skipped_bytes": self.skipped_bytes, "epochs": self.epochs, "bytes": self.bytes_in}
 
 
 def _f(text: object) -> float | None:
@@ -127,6 +138,7 @@ class NmeaStreamParser:
         """Parse a chunk of bytes; yields fixes of the epochs it completes."""
         if not chunk:
             return
+        self.stats.bytes_in += len(chunk)
         data = self._buf + bytes(chunk)
         ends = list(_LINE_END.finditer(data))
         if ends:

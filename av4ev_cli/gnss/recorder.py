@@ -30,7 +30,7 @@ import math
 import os
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,8 +38,11 @@ import numpy as np
 
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.files import atomic_write_text, fsync_dir
-from av4ev_cli.geo import PROJECTIONS, Origin, geodetic_to_local
+from av4ev_cli.geo import Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
+from av4ev_cli.gnss.inputs import read_input_bytes
+from av4ev_cli.gnss.settings import MinFix as MinFix  # re-exported
+from av4ev_cli.gnss.settings import RecorderSettings, What
 from av4ev_cli.polyline import left_normals
 from av4ev_cli.track import Track, repeated_points
 
@@ -49,69 +52,11 @@ JOURNAL_BUFFER_BYTES = 65536  # the journal is also written whenever this much i
 JUMP_SLACK_M = 1.0  # allowed beyond top speed x dt, plus 3 sigma of both fixes
 JUMP_REANCHOR = 5  # this many consecutive, mutually consistent "jumps" mean the earlier fix was wrong
 MIN_MOVE_M = 0.01  # period mode: points closer than this are not added
+MOVED_M = 3.0  # less path than this while moving is jitter, not a drive ("did not move")
 CLOSE_STAND_S = 1.0  # while closing: standing this long (receiver time) ends the lap
 CLOSE_QUIET_S = 1.0  # while closing: no fix for this long (wall time) ends the lap
 REASONS = ("no_fix", "below_min_fix", "bad_value", "out_of_order", "jump")
-WHATS = ("centerline", "left", "right")
-
-
-@dataclass(frozen=True)
-class RecorderSettings:
-    """Options of a recording (lengths in metres, speeds in m/s, times in seconds)."""
-
-    min_fix: str = "rtk-float"
-    spacing_m: float | None = 0.5  # None when recording by period
-    period_s: float | None = None
-    what: str = "centerline"
-    half_width_m: float = 1.8
-    origin: tuple[float, float, float] | None = None  # lat_deg, lon_deg, alt_m; None: first accepted fix
-    projection: str = "enu"
-    auto_close: bool = False
-    min_length_m: float = 50.0
-    close_radius_m: float = 3.0
-    max_speed_mps: float = 7.5  # kart top speed with a margin
-    min_speed_mps: float = 0.3
-
-    def __post_init__(self) -> None:
-        """ValueError unless every field is of its type and in range (journal headers are input too)."""
-        FixQuality.parse(self.min_fix)
-        if (self.spacing_m is None) == (self.period_s is None):
-            raise ValueError("exactly one of spacing_m and period_s")
-        for name in ("spacing_m", "period_s", "half_width_m", "min_length_m", "close_radius_m", "max_speed_mps"):
-            v = getattr(self, name)
-            if v is not None and not (_is_number(v) and 0 < v < math.inf):
-                raise ValueError(name)
-        if not (_is_number(self.min_speed_mps) and 0 <= self.min_speed_mps < math.inf):
-            raise ValueError("min_speed_mps")
-        if self.what not in WHATS or self.projection not in PROJECTIONS or not isinstance(self.auto_close, bool):
-            raise ValueError("what, projection or auto_close")
-        if self.origin is not None:
-            lat, lon, alt = self.origin
-            if not (all(_is_number(v) for v in self.origin) and -90 <= lat <= 90 and -180 <= lon <= 180):
-                raise ValueError("origin")
-
-    @property
-    def min_quality(self) -> FixQuality:
-        return FixQuality.parse(self.min_fix)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["origin"] = list(self.origin) if self.origin is not None else None
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], where: str) -> RecorderSettings:
-        try:
-            known = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
-            if known.get("origin") is not None:
-                known["origin"] = tuple(float(v) for v in known["origin"])
-            return cls(**known)
-        except (TypeError, ValueError, KeyError):
-            raise InputError("journal header has invalid settings", where) from None
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+WHATS = tuple(w.value for w in What)
 
 
 @dataclass
@@ -245,16 +190,27 @@ class Journal:
             fsync_dir(self.path.parent)
 
 
-def read_journal(path: Path) -> tuple[dict[str, Any], list[Fix], int]:
-    """(header, fixes, bad_lines) of a journal; a torn last line (kill -9) is skipped."""
+@dataclass(frozen=True)
+class JournalContents:
+    """What :func:`read_journal` found: the header, the fixes, and the lines it had to skip."""
+
+    header: dict[str, Any]
+    fixes: list[Fix]
+    bad_lines: int  # unreadable lines before the last one: the journal was damaged
+    torn_last: bool  # the last line was cut short (normal after kill -9)
+
+
+MAX_JOURNAL_BYTES = 1 << 30
+
+
+def read_journal(path: Path) -> JournalContents:
+    """The contents of a journal; InputError (``where`` = the path) if it is not one.
+
+    Only the last line can be torn by a kill; an unreadable line before it is damage, counted apart.
+    """
     path = Path(path)
-    where = f"--recover {path}"
-    if not path.is_file():
-        raise InputError("file not found" if not path.exists() else "is not a file", where)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", where) from None
+    where = str(path)
+    raw = read_input_bytes(path, "a record-waypoints journal", MAX_JOURNAL_BYTES)
     lines = raw.split(b"\n")
     try:
         header = json.loads(lines[0])
@@ -262,17 +218,18 @@ def read_journal(path: Path) -> tuple[dict[str, Any], list[Fix], int]:
         header = None
     if not isinstance(header, dict) or header.get("av4ev_journal") != JOURNAL_VERSION:
         raise InputError("not an av4ev record-waypoints journal (bad first line)", where)
+    body = [ln for ln in lines[1:] if ln.strip()]
     fixes: list[Fix] = []
-    bad = 0
-    for line in lines[1:]:
-        if not line.strip():
-            continue
+    bad, torn = 0, False
+    for i, line in enumerate(body):
         try:
-            rec = json.loads(line)
-            fixes.append(fix_from_record(rec))
+            fixes.append(fix_from_record(json.loads(line)))
         except (ValueError, TypeError, KeyError, AttributeError, RecursionError):
-            bad += 1
-    return header, fixes, bad
+            if i == len(body) - 1 and not raw.endswith(b"\n"):
+                torn = True
+            else:
+                bad += 1
+    return JournalContents(header, fixes, bad, torn)
 
 
 @dataclass(frozen=True)
@@ -297,7 +254,7 @@ class Recorder:
         self.s = settings
         self.journal = journal
         self.min_quality = settings.min_quality
-        self.origin: Origin | None = Origin(*settings.origin) if settings.origin is not None else None
+        self.origin: Origin | None = settings.origin
         self.stats = RecorderStats()
         self.fixes: list[Fix] = []  # every accepted fix, for the raw CSV
         self.points: list[tuple[float, float]] = []
@@ -502,11 +459,16 @@ class Recorder:
         """Why no track can be built (None if it can)."""
         if not self.fixes:
             return "no fix passed the gates"
-        if len(self.points) < 3:
+        if len(self.points) >= 3:
+            return None
+        if self.path_m < MOVED_M:
             return (f"the receiver did not move ({self.stats.accepted} accepted fixes, {len(self.points)} "
-                    f"point(s); a track needs 3 points, {self.s.spacing_m or 0:g} m apart while moving faster "
-                    f"than {self.s.min_speed_mps:g} m/s)")
-        return None
+                    f"point(s); a track needs 3 points, made while moving faster than "
+                    f"{self.s.min_speed_mps:g} m/s)")
+        rule = (f"{self.s.spacing_m:g} m apart" if self.s.spacing_m is not None
+                else f"{self.s.period_s:g} s apart")
+        return (f"the path is {self.path_m:.1f} m long, which made {len(self.points)} point(s) {rule}; "
+                "a track needs 3 (record with a smaller spacing or period)")
 
     def build_track(self, name: str, source: str, path: Path | None = None) -> Track:
         """The Track of the points so far (see :func:`build_track`)."""

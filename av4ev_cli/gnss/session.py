@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -174,21 +174,21 @@ def write_outputs(rec: Recorder, output: Path, label: str, journal: Journal | No
     }
 
 
-def recover(journal_path: Path, output: Path, overrides: dict[str, Any]) -> dict[str, Any]:
+def recover(journal: Path, output: Path, overrides: dict[str, Any]) -> dict[str, Any]:
     """Rebuild the track of a killed run from its journal (settings from its header, ``overrides`` on top).
 
     The journal is removed when the track was written and it is the one beside ``output``.
     """
-    header, fixes, bad = read_journal(journal_path)
-    raw = header.get("settings") if isinstance(header.get("settings"), dict) else {}
-    settings = replace(RecorderSettings.from_dict(raw, f"--recover {journal_path}"), **overrides)
+    got = read_journal(journal)
+    settings = RecorderSettings.from_dict(got.header.get("settings"), str(journal)).updated(**overrides)
     rec = Recorder(settings)
-    for f in fixes:
+    for f in got.fixes:
         rec.offer(f)
     rec.finish()
-    label = f"recover {journal_path} (from {header.get('source', '?')})"
+    label = f"recover {journal} (from {got.header.get('source', '?')})"
     summary = write_outputs(rec, output, label, None, RunEnd("recovered", 0, 0, 0.0))
-    removed = summary["output"] is not None and journal_path.resolve() == journal_for(output).resolve()
+    removed = summary["output"] is not None and _same(journal, journal_for(output))
     if removed:
-        journal_path.unlink(missing_ok=True)
-    return {**summary, "journal_lines_bad": bad, "journal_removed": removed, "stream": None}
+        journal.unlink(missing_ok=True)
+    return {**summary, "journal_lines_bad": got.bad_lines + got.torn_last, "journal_last_line_torn": got.torn_last,
+            "journal_removed": removed, "stream": None}

@@ -17,6 +17,7 @@ import datetime as dt
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -123,7 +124,8 @@ def simulate(track: Track, settings: SimSettings = SimSettings(),
         noise[i] = bias + rng.normal(0.0, sigma[i] / math.sqrt(2.0), 2)
     course = np.degrees(np.arctan2(tangent[:, 0], tangent[:, 1])) % 360.0  # from north, clockwise
     quality = np.where(is_float, int(FixQuality.RTK_FLOAT), int(FixQuality.RTK_FIXED))
-    yield from nmea_stream(t_arr, x + noise[:, 0], y + noise[:, 1], origin, projection=track.projection,
+    yield from nmea_stream(t_arr, x + noise[:, 0], y + noise[:, 1], origin,
+                           projection=cast(Projection, track.projection),
                            z_m=1.0, speed_mps=np.asarray(vs), course_deg=course, quality=quality, sigma_m=sigma,
                            sats=np.where(is_float, 11, 18), hdop=np.where(is_float, 1.1, 0.6), start=start)
 

@@ -195,23 +195,90 @@ def test_recover_to_other_file_keeps_journal(cli, tmp_path):
     assert np.allclose(load_track(tmp_path / "b.yaml").segment_lengths_m[:-1], 1.0, atol=0.01)
 
 
-@pytest.mark.parametrize("content", [b"", b"\x7fELF\x02\x01" + bytes(range(256)) * 40])
-def test_nmea_file_without_nmea_fails_cleanly(cli, tmp_path, content):
+def _bad_checksums() -> bytes:
+    good = loop_stream(laps=0.2)
+    return b"".join(ln[:-2] + (b"00" if ln[-2:] != b"00" else b"11") + b"\r\n"
+                    for ln in good.split(b"\r\n") if ln)
+
+
+@pytest.mark.parametrize("content,needle", [
+    (b"", "no valid NMEA was found: the input was empty"),
+    (b"\x7fELF\x02\x01" + bytes(range(256)) * 40, "no valid NMEA was found in 10246 bytes: "),
+    (_bad_checksums(), "no valid NMEA was found in "),
+])
+def test_nmea_file_without_nmea_fails_cleanly(cli, tmp_path, content, needle):
     f = tmp_path / "x.nmea"
     f.write_bytes(content)
     r = cli("record-waypoints", "--nmea-file", f, "-o", tmp_path / "o.yaml", "--json")
-    assert r.code == 1 and r.json()["accepted_fixes"] == 0 and r.json()["stream"]["epochs"] == 0
-    assert r.err.strip().splitlines()[-1] == "error: no track written: no fix passed the gates"
+    s = r.json()
+    assert r.code == 1 and s["accepted_fixes"] == 0 and s["stream"]["epochs"] == 0
+    last = r.err.strip().splitlines()[-1]
+    assert last.startswith("error: no track written: " + needle) and "passed the gates" not in last
+    st = s["stream"]
+    if content:
+        assert f"{st['bad_checksum']} with a bad checksum" in last and f"{st['skipped_bytes']} bytes skipped" in last
+    if content.startswith(b"$"):
+        assert st["bad_checksum"] == st["sentences"] > 100 and st["bytes"] == len(content)
     assert not (tmp_path / "o.yaml.journal").exists() and not (tmp_path / "o.yaml").exists()
 
 
-@pytest.mark.parametrize("settings", ['{"spacing_m": "x"}', '{"spacing_m": 0.5, "period_s": 2}',
-                                      '{"origin": [1, 2]}', '{"what": "middle"}', '{"min_speed_mps": -1}'])
-def test_recover_bad_settings_header(cli, tmp_path, settings):
+@pytest.mark.parametrize("settings,field", [
+    ('{"spacing_m": "x"}', "spacing_m: must be a number"), ('{"spacing_m": -3}', "spacing_m: must be > 0, got -3"),
+    ('{"spacing_m": 0.5, "period_s": 2}', "give exactly one of spacing_m and period_s"),
+    ('{"origin": [1]}', "origin: "), ('{"what": "middle"}', "what: "),
+    ('{"min_speed_mps": -1}', "min_speed_mps: must be >= 0, got -1")])
+def test_recover_bad_settings_header(cli, tmp_path, settings, field):
     p = tmp_path / "s.journal"
     p.write_text(f'{{"av4ev_journal": 1, "settings": {settings}}}\n')
     r = cli("record-waypoints", "--recover", p, "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and "journal header has invalid settings" in r.err and len(r.err.strip().splitlines()) == 1
+    assert r.code == 2 and "journal header has invalid settings: " + field in r.err, r.err
+    assert len(r.err.strip().splitlines()) == 1
+
+
+def _journal_with(tmp_path: Path, garbage_at: int | None, torn: bool) -> Path:
+    j = Journal(tmp_path / "g.yaml.journal", {"settings": RecorderSettings().to_dict()})
+    for f in parse_bytes(loop_stream(laps=0.5))[0]:
+        j.append(f)
+    j.close(remove=False)
+    lines = j.path.read_bytes().split(b"\n")
+    if garbage_at is not None:
+        lines[garbage_at] = b"\x00\x00 garbage {"
+    data = b"\n".join(lines)
+    if torn:
+        data += b'{"t": 12.0, "lat": 4'
+    j.path.write_bytes(data)
+    return j.path
+
+
+def test_recover_torn_last_line_is_normal(cli, tmp_path):
+    r = cli("record-waypoints", "--recover", _journal_with(tmp_path, None, torn=True), "-o", tmp_path / "g.yaml",
+            "--json")
+    assert r.code == 0 and "cut short" in r.err and "damaged" not in r.err
+    assert r.json()["journal_last_line_torn"] and r.json()["journal_lines_bad"] == 1
+
+
+def test_recover_garbage_in_the_middle_is_damage(cli, tmp_path):
+    r = cli("record-waypoints", "--recover", _journal_with(tmp_path, 20, torn=False), "-o", tmp_path / "g.yaml",
+            "--json")
+    assert r.code == 0 and "1 unreadable line(s) before the end of the journal" in r.err
+    assert "kill -9" not in r.err and "cut short" not in r.err
+    assert not r.json()["journal_last_line_torn"] and r.json()["journal_lines_bad"] == 1
+
+
+def test_spacing_longer_than_the_drive(cli, tmp_path):
+    # the simulated lap of purdue-gp is 451 m: at 1000 m spacing it makes one point, but it did move
+    r = cli("record-waypoints", "--sim", "--spacing", "1000", "-o", tmp_path / "o.yaml", "--json")
+    assert r.code == 1
+    reason = r.json()["no_track_reason"]
+    assert "did not move" not in reason and "1000 m apart" in reason and "smaller spacing" in reason
+    assert 440 < float(reason.split("the path is ")[1].split(" m")[0]) < 480
+
+
+def test_gpsd_errors_name_the_option_the_user_typed(cli, tmp_path):
+    r = cli("record-waypoints", "--gpsd", "127.0.0.1:1", "-o", tmp_path / "g.yaml")
+    assert r.code == 2 and "--gpsd" in r.err and "--gpsd-server" not in r.err and "127.0.0.1:1" in r.err
+    r = cli("record-waypoints", "--gpsd", "127.0.0.1:99999", "-o", tmp_path / "g.yaml")
+    assert r.code == 2 and r.err.startswith("error: --gpsd: ") and "--gpsd-server" not in r.err
 
 
 def test_recover_garbage(cli, tmp_path):
@@ -386,8 +453,8 @@ def test_failed_run_leaves_the_earlier_pair(cli, tmp_path, shared_data):
     assert (out.read_bytes(), csv.read_bytes()) == pair
     s = r.json()
     assert s["output"] is None and s["fixes_csv"] is None
-    _, fixes, _ = read_journal(tmp_path / "o.yaml.journal")  # the 655 fixes are kept in the journal
-    assert len(fixes) == 655 and _stray(tmp_path) == []
+    kept = read_journal(tmp_path / "o.yaml.journal")  # the 655 fixes are kept in the journal
+    assert len(kept.fixes) == 655 and _stray(tmp_path) == []
 
 
 def test_nmea_file_that_cannot_be_read(cli, tmp_path):

@@ -105,8 +105,9 @@ def test_journal_round_trip_and_torn_line(tmp_path):
     j.close(remove=False)
     with open(j.path, "a") as fh:
         fh.write('{"t": 12.0, "lat": 4')  # torn by kill -9
-    header, back, bad = read_journal(j.path)
-    assert bad == 1 and len(back) == len(fixes)
+    got = read_journal(j.path)
+    header, back = got.header, got.fixes
+    assert got.torn_last and got.bad_lines == 0 and len(back) == len(fixes)
     assert [(f.lat_deg, f.lon_deg, f.quality) for f in back] == [(f.lat_deg, f.lon_deg, f.quality) for f in fixes]
     assert RecorderSettings.from_dict(header["settings"], "x") == RecorderSettings()
     with pytest.raises(InputError, match="earlier run"):

@@ -141,7 +141,7 @@ def test_gpsd_that_closes_at_once_backs_off_longer_each_time(monkeypatch):
 
     threading.Thread(target=serve, daemon=True).start()
     delays = []
-    monkeypatch.setattr(sources, "_sleep", lambda seconds: delays.append(seconds) or iter(()))
+    monkeypatch.setattr(sources.base, "sleep_ticks", lambda seconds: delays.append(seconds) or iter(()))
     events, fixes = [], []
     items = sources.gpsd(f"127.0.0.1:{srv.getsockname()[1]}")
     for item in items:

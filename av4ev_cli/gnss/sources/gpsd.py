@@ -1,0 +1,151 @@
+"""gpsd's JSON protocol: ``?WATCH`` and TPV (position, mode, status, speed, track, eph) plus SKY reports."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import math
+import socket
+from collections.abc import Iterator
+from typing import Any
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.gnss.fix import Fix, quality_from_gpsd
+from av4ev_cli.gnss.sources.base import (
+    CHUNK_BYTES,
+    TICK_S,
+    Item,
+    Source,
+    SourceEvent,
+    close_quietly,
+    finite_or_none,
+    reconnect,
+)
+
+GPSD_DEFAULT = "127.0.0.1:2947"
+MAX_GPSD_LINE = 1 << 20
+
+
+def parse_host_port(text: str, where: str = "server") -> tuple[str, int]:
+    """``HOST[:PORT]`` (IPv6 as ``[::1]:2947``) -> (host, port); default port 2947."""
+    text = (text or "").strip()
+    host, port = text, "2947"
+    if text.startswith("["):
+        end = text.find("]")
+        if end < 0:
+            raise InputError(f"expected HOST:PORT, got {text!r}", where)
+        host, rest = text[1:end], text[end + 1:]
+        if rest:
+            if not rest.startswith(":"):
+                raise InputError(f"expected HOST:PORT, got {text!r}", where)
+            port = rest[1:]
+    elif text.count(":") == 1:
+        host, port = text.split(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"expected HOST:PORT with a port 1-65535, got {text!r}", where)
+    return host, int(port)
+
+
+def _num(obj: dict, key: str) -> float | None:
+    return finite_or_none(obj.get(key))
+
+
+def _iso_time(text: Any) -> float | None:
+    if not isinstance(text, str) or not text:
+        return None
+    try:
+        t = dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        return None
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=dt.UTC)
+    return t.timestamp()
+
+
+def fix_from_tpv(tpv: dict, sky: dict | None = None) -> Fix:
+    """A gpsd TPV report (plus the latest SKY for satellites/HDOP) -> Fix."""
+    mode, status = _num(tpv, "mode"), _num(tpv, "status")
+    quality = quality_from_gpsd(int(mode) if mode is not None else None,
+                                int(status) if status is not None else None)
+    sigma, epx, epy = _num(tpv, "eph"), _num(tpv, "epx"), _num(tpv, "epy")
+    if sigma is None and epx is not None and epy is not None:
+        sigma = math.hypot(epx, epy)
+    sats = hdop = None
+    if sky:
+        hdop = _num(sky, "hdop")
+        used = _num(sky, "uSat")
+        if used is None and isinstance(sky.get("satellites"), list):
+            used = float(sum(1 for s in sky["satellites"] if isinstance(s, dict) and s.get("used")))
+        sats = int(used) if used is not None else None
+    alt = _num(tpv, "altHAE")
+    if alt is None:
+        alt = _num(tpv, "alt")
+    t = tpv.get("time")
+    return Fix(time_s=_iso_time(t), lat_deg=_num(tpv, "lat"), lon_deg=_num(tpv, "lon"), alt_m=alt,
+               quality=quality, sats=sats, hdop=hdop, sigma_m=sigma, speed_mps=_num(tpv, "speed"),
+               course_deg=_num(tpv, "track"), utc=t if isinstance(t, str) else None)
+
+
+WATCH = b'?WATCH={"enable":true,"json":true}\n'
+
+
+def gpsd(server: str = GPSD_DEFAULT) -> Source:
+    """TPV reports from gpsd's JSON protocol at ``server`` (HOST[:PORT]); reconnects with backoff if
+    gpsd goes away. InputError (``server``) if the address is bad or gpsd cannot be reached at first."""
+    host, port = parse_host_port(server)
+
+    def connect() -> socket.socket:
+        sock = socket.create_connection((host, port), timeout=2.0)
+        sock.settimeout(TICK_S)
+        sock.sendall(WATCH)
+        return sock
+
+    try:
+        sock = connect()
+    except OSError as exc:
+        raise InputError(f"cannot connect to gpsd at {host}:{port}: {exc.strerror or exc}", "server") from None
+
+    def gen() -> Iterator[Item]:
+        nonlocal sock
+        sky: dict | None = None
+        buf = b""
+        failures = 0
+        try:
+            while True:
+                try:
+                    data = sock.recv(CHUNK_BYTES)
+                    if not data:
+                        raise ConnectionError("gpsd closed the connection")
+                except TimeoutError:
+                    yield None
+                    continue
+                except OSError as exc:
+                    close_quietly(sock)
+                    buf = b""
+                    yield SourceEvent("disconnected", f"gpsd {host}:{port} lost ({exc}); reconnecting")
+                    sock = yield from reconnect(connect, (OSError,), failures, f"gpsd {host}:{port}")
+                    failures += 1
+                    continue
+                buf += data
+                *lines, buf = buf.split(b"\n")
+                if len(buf) > MAX_GPSD_LINE:
+                    buf = b""
+                for line in lines:
+                    try:
+                        obj = json.loads(line)
+                    except (ValueError, RecursionError):
+                        continue
+                    if not isinstance(obj, dict):
+                        continue
+                    cls = obj.get("class")
+                    if cls == "SKY":
+                        sky = obj
+                    elif cls == "TPV":
+                        failures = 0
+                        yield fix_from_tpv(obj, sky)
+                    elif cls == "ERROR":
+                        yield SourceEvent("note", f"gpsd: {obj.get('message', '')}")
+        finally:
+            close_quietly(sock)
+
+    return Source(f"gpsd {host}:{port}", gen())
