@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -17,7 +19,7 @@ from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.files import OutputExists
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import session, sources
-from av4ev_cli.gnss.recorder import Journal, Recorder
+from av4ev_cli.gnss.recorder import Journal, JournalExists, Recorder
 from av4ev_cli.gnss.settings import MinFix, RecorderSettings, What, default
 from av4ev_cli.resources import open_track, open_vehicle
 
@@ -89,10 +91,8 @@ def record_waypoints(
             raise InputError("give --spacing or --period, not both", "record-waypoints")
         if max_duration is not None:
             positive(max_duration, "--max-duration")
-        try:
+        with _output_hints():
             session.check_outputs(output, src.inputs, force, recovering=recover)
-        except OutputExists as exc:
-            raise InputError("exists; refusing to replace it (give --force to replace it)", str(exc.path)) from None
         given = {k: v for k, v in (
             ("min_fix", min_fix), ("what", what), ("half_width_m", half_width), ("projection", projection),
             ("auto_close", auto_close), ("min_length_m", min_length), ("close_radius_m", close_radius),
@@ -156,8 +156,9 @@ class _SourceArgs:
 def _record(env: Environment, source: sources.Source, settings: RecorderSettings, output: Path,
             max_duration: float | None, json_out: bool) -> int:
     """Run a live recording to ``output`` and report it."""
-    journal = Journal(session.journal_for(output), {"output": str(output), "source": source.label,
-                                                    "settings": settings.to_dict(), "started_unix_s": time.time()})
+    with _output_hints():
+        journal = Journal(session.journal_for(output), {"output": str(output), "source": source.label,
+                                                        "settings": settings.to_dict(), "started_unix_s": time.time()})
     rec = Recorder(settings, journal)
     live = _Live(env)
     try:
@@ -179,6 +180,18 @@ def _recovered(env: Environment, summary: dict[str, Any], json_out: bool) -> int
         env.warn(f"{damaged} unreadable line(s) before the end of the journal skipped: the journal is "
                  "damaged, and the fixes on those lines are lost")
     return _report(env, summary, json_out, 0)
+
+
+@contextlib.contextmanager
+def _output_hints() -> Iterator[None]:
+    """Add the command line that helps to the core's output refusals."""
+    try:
+        yield
+    except OutputExists as exc:
+        raise InputError("exists; refusing to replace it (give --force to replace it)", str(exc.path)) from None
+    except JournalExists as exc:
+        raise InputError(f"a journal from an earlier run is here: build its track with --recover {exc.path} "
+                         "-o TRACK.yaml, or delete it", str(exc.path)) from None
 
 
 def _default_max_speed(env: Environment) -> float:

@@ -98,10 +98,17 @@ def fix_from_record(rec: dict[str, Any]) -> Fix:
                utc=rec.get("utc") if isinstance(rec.get("utc"), str) else None)
 
 
+class JournalExists(InputError):
+    """A journal of an earlier run is in the way: it must be recovered or deleted, never overwritten (exit 2)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        super().__init__("a journal from an earlier run is here: rebuild its track from it, or delete it", str(path))
+
+
 def journal_exists(path: Path) -> InputError:
-    """The error for a journal left by an earlier run (it must be recovered or deleted, never overwritten)."""
-    return InputError("a journal from an earlier run is here: build its track with "
-                      f"--recover {path} -o TRACK.yaml, or delete it", str(path))
+    """The error for a journal left by an earlier run."""
+    return JournalExists(path)
 
 
 class JournalFailed(WorkFailed):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 import tty
@@ -40,20 +41,16 @@ class FakeReceiver:
 
     def close(self):
         for fd in (self.master, self.slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
 
 
 def fds_on(tty_name: str) -> int:
     """How many descriptors of this process are open on ``tty_name`` (ours plus the recorder's)."""
     n = 0
     for fd in os.listdir("/proc/self/fd"):
-        try:
+        with contextlib.suppress(OSError):
             n += os.readlink(f"/proc/self/fd/{fd}") == tty_name
-        except OSError:
-            pass
     return n
 
 

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from av4ev_cli.gnss.fix import FixQuality
-from av4ev_cli.gnss.nmea import NmeaStreamParser
+from av4ev_cli.gnss.nmea import NmeaStreamParser, parse_bytes
 from av4ev_cli.gnss.nmea_write import epoch
 from av4ev_cli.gnss.recorder import Recorder, RecorderSettings
 
@@ -16,6 +16,9 @@ T0 = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)
 GOOD = [epoch(T0 + dt.timedelta(seconds=i * 0.2), 40.4377 + i * 1e-6, -86.9444, 180.0, FixQuality.RTK_FIXED,
               speed_mps=1.0, sigma_m=0.02) for i in range(40)]
 LINES = [ln + b"\r\n" for e in GOOD for ln in e.split(b"\r\n") if ln]
+LINES_SET = frozenset(LINES)
+GGA_POSITION = {ln: (round(f.lat_deg, 9), round(f.lon_deg, 9))
+                for ln in LINES if ln[3:6] == b"GGA" for f in parse_bytes(ln)[0]}
 
 
 def _mutate(line: bytes, how: int, rnd: random.Random) -> bytes:
@@ -52,7 +55,7 @@ def _check(fixes):
        chunk=st.integers(1, 600))
 def test_mutated_streams_never_crash(seed, hows, chunk):
     rnd = random.Random(seed)
-    data = b"".join(_mutate(line, how, rnd) for line, how in zip(LINES, hows + [5] * len(LINES)))
+    data = b"".join(_mutate(line, how, rnd) for line, how in zip(LINES, hows + [5] * len(LINES), strict=False))
     p = NmeaStreamParser()
     rec = Recorder(RecorderSettings(min_fix="gps"))
     fixes = []
@@ -64,7 +67,13 @@ def test_mutated_streams_never_crash(seed, hows, chunk):
         assert rec.offer(f) in (None, "no_fix", "below_min_fix", "bad_value", "out_of_order", "jump")
     assert rec.stats.accepted + sum(rec.stats.rejected.values()) == len(fixes)
     rec.finish()
-    rec.no_track_reason()
+    reason = rec.no_track_reason()
+    if len(rec.points) >= 3:
+        assert reason is None
+    elif rec.stats.accepted == 0:
+        assert reason == "no fix passed the gates"
+    else:  # a few fixes of a stream moving at 1 m/s: too short a path for three points
+        assert reason is not None and ("did not move" in reason or "a track needs 3" in reason)
 
 
 @settings(max_examples=100, deadline=None)
@@ -86,3 +95,10 @@ def test_interleaved_garbage_keeps_good_sentences(lines):
     fixes = list(p.feed(b"\n".join(lines))) + list(p.flush())
     _check(fixes)
     assert p.stats.bad_checksum + p.stats.unparsable + sum(p.stats.used.values()) + p.stats.other == p.stats.sentences
+    good = [ln for ln in lines if ln in LINES_SET]
+    for kind in (b"GGA", b"RMC", b"GST"):  # every good sentence was parsed...
+        assert p.stats.used[kind.decode()] >= sum(ln[3:6] == kind for ln in good)
+    positions = {(round(f.lat_deg, 9), round(f.lon_deg, 9)) for f in fixes if f.lat_deg is not None}
+    for ln in good:  # ...and every good GGA's position came out as a fix
+        if ln[3:6] == b"GGA":
+            assert GGA_POSITION[ln] in positions

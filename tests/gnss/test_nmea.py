@@ -23,7 +23,7 @@ def test_zed_f9p_mixed_ubx(shared_data):
     assert all(f.quality is FixQuality.GPS and f.has_position for f in fixes)
     assert st.skipped_bytes > 1_000_000  # the UBX binary
     assert all(-45.88 < f.lat_deg < -45.87 and 170.49 < f.lon_deg < 170.51 for f in fixes)
-    assert all(f.sats == 12 or f.sats is not None for f in fixes)
+    assert all(f.sats == 12 for f in fixes)
     assert fixes[0].utc.startswith("2019-04-12T") and fixes[0].speed_mps is not None
 
 

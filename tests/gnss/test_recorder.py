@@ -1,6 +1,8 @@
 """Recorder: fix gating on generated RTK streams, thinning, loop closure, journal, track building."""
 
 import math
+import os
+import time
 
 import numpy as np
 import pytest
@@ -114,18 +116,25 @@ def test_journal_round_trip_and_torn_line(tmp_path):
         Journal(j.path, {})
 
 
-def test_journal_is_synced_within_a_second(tmp_path):
-    j = Journal(tmp_path / "a.journal", {})
+def test_journal_is_fsynced_within_a_second(tmp_path, monkeypatch):
+    synced = []  # (fd, inode) of every fsync
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append((fd, os.fstat(fd).st_ino)) or real_fsync(fd))
+    path = tmp_path / "a.journal"
+    j = Journal(path, {})
+    inode = path.stat().st_ino
+    assert (j._fd, inode) in synced  # the header is on disk before recording starts
+    synced.clear()
     rec = Recorder(RecorderSettings(), j)
-    f = parse_bytes(loop_stream(laps=0.01))[0][0]
-    rec.offer(f)
-    import time
+    rec.offer(parse_bytes(loop_stream(laps=0.01))[0][0])
+    assert not [s for s in synced if s[1] == inode]  # buffered: not every fix costs an fsync
     time.sleep(0.3)
     rec.tick()
-    # read through a separate descriptor: the bytes are in the file, not in our buffer
-    assert len((tmp_path / "a.journal").read_text().splitlines()) == 2
+    assert [s for s in synced if s[1] == inode], "no fsync of the journal within SYNC_S"
+    # read through a separate descriptor: the bytes are in the file
+    assert len(path.read_text().splitlines()) == 2
     j.close(remove=True)
-    assert not (tmp_path / "a.journal").exists()
+    assert not path.exists()
 
 
 def test_not_a_journal(tmp_path):

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _pty_receiver import FakeReceiver, fds_on, wait_for
 
 from av4ev_cli.errors import InputError
