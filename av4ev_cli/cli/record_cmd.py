@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.markup import escape
@@ -18,10 +18,12 @@ from av4ev_cli.cli.options import JSON, as_flags, parse_origin_opt, positive
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.files import OutputExists
 from av4ev_cli.geo import PROJECTIONS
-from av4ev_cli.gnss import session, sources
-from av4ev_cli.gnss.recorder import Journal, JournalExists, Recorder
+from av4ev_cli.gnss import sources
 from av4ev_cli.gnss.settings import MinFix, RecorderSettings, What, default
 from av4ev_cli.resources import open_track, open_vehicle
+
+if TYPE_CHECKING:
+    from av4ev_cli.gnss.recorder import Recorder
 
 SPEED_MARGIN = 1.5  # jump gate: vehicle top speed x this
 DEFAULT_TOP_SPEED_MPS = 5.0  # when no vehicle file can be found
@@ -81,6 +83,8 @@ def record_waypoints(
       av4ev record-waypoints --nmea-file capture.nmea --min-fix gps -o tracks/test.yaml
       av4ev record-waypoints --recover tracks/purdue.yaml.journal -o tracks/purdue.yaml
     """
+    from av4ev_cli.gnss import session  # the recorder and its numpy/scipy only when recording
+
     env = get_env()
     src = _SourceArgs(port, baud, nmea_file, gpsd_server if gpsd_server is not None else (
         sources.GPSD_DEFAULT if gpsd_flag else None), bag, topic, sim_track or ("purdue-gp" if sim else None),
@@ -156,6 +160,9 @@ class _SourceArgs:
 def _record(env: Environment, source: sources.Source, settings: RecorderSettings, output: Path,
             max_duration: float | None, json_out: bool) -> int:
     """Run a live recording to ``output`` and report it."""
+    from av4ev_cli.gnss import session
+    from av4ev_cli.gnss.recorder import Journal, Recorder
+
     with _output_hints():
         journal = Journal(session.journal_for(output), {"output": str(output), "source": source.label,
                                                         "settings": settings.to_dict(), "started_unix_s": time.time()})
@@ -185,6 +192,8 @@ def _recovered(env: Environment, summary: dict[str, Any], json_out: bool) -> int
 @contextlib.contextmanager
 def _output_hints() -> Iterator[None]:
     """Add the command line that helps to the core's output refusals."""
+    from av4ev_cli.gnss.recorder import JournalExists
+
     try:
         yield
     except OutputExists as exc:

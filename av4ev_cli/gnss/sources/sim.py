@@ -5,10 +5,13 @@ from __future__ import annotations
 import datetime as dt
 import time
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 from av4ev_cli.gnss.nmea import NmeaStreamParser
 from av4ev_cli.gnss.sources.base import Item, Source, sleep_ticks
-from av4ev_cli.track import Track
+
+if TYPE_CHECKING:
+    from av4ev_cli.track import Track
 
 
 def simulator(track: Track, parser: NmeaStreamParser | None = None, realtime: bool = False,
