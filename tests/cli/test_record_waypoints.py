@@ -513,3 +513,9 @@ def test_full_disk_keeps_a_recoverable_journal(cli, tmp_path):
         assert 100 < r2.json()["accepted_fixes"] <= s["accepted_fixes"] and r2.json()["journal_lines_bad"] <= 1
     finally:
         subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_output_that_is_a_device_is_refused(cli, tmp_path):
+    r = cli("record-waypoints", "--sim", "-o", "/dev/full")
+    assert r.code == 2 and "not a regular file" in r.err and len(r.err.strip().splitlines()) == 1
+    assert Path("/dev/full").is_char_device()
