@@ -23,16 +23,24 @@ def _hms(t: dt.datetime) -> str:
     return t.strftime("%H%M%S.") + f"{t.microsecond // 10000:02d}"
 
 
-def _lat(lat_deg: float) -> tuple[str, str]:
-    a = abs(lat_deg)
+def _dm(value_deg: float) -> tuple[int, float]:
+    """|value| as whole degrees and minutes rounded to the 8 decimals written (59.999999999 carries over)."""
+    a = abs(value_deg)
     d = int(a)
-    return f"{d:02d}{(a - d) * 60:011.8f}", "N" if lat_deg >= 0 else "S"
+    m = round((a - d) * 60.0, 8)
+    if m >= 60.0:
+        d, m = d + 1, 0.0
+    return d, m
+
+
+def _lat(lat_deg: float) -> tuple[str, str]:
+    d, m = _dm(lat_deg)
+    return f"{d:02d}{m:011.8f}", "N" if lat_deg >= 0 else "S"
 
 
 def _lon(lon_deg: float) -> tuple[str, str]:
-    a = abs(lon_deg)
-    d = int(a)
-    return f"{d:03d}{(a - d) * 60:011.8f}", "E" if lon_deg >= 0 else "W"
+    d, m = _dm(lon_deg)
+    return f"{d:03d}{m:011.8f}", "E" if lon_deg >= 0 else "W"
 
 
 def gga(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, alt_m: float, quality: FixQuality,

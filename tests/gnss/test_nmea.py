@@ -99,3 +99,11 @@ def test_midnight_rollover_keeps_time_monotonic():
 def test_loop_stream_parses_every_epoch():
     fixes, st = parse_bytes(loop_stream(laps=0.5))
     assert len(fixes) == st.used["GGA"] and st.bad_checksum == 0 and len(fixes) > 50
+
+
+@pytest.mark.parametrize("lat,lon", [(39.99999999999998, -86.0), (40.0, -86.99999999999997), (-0.0, 0.0),
+                                     (-33.999999999999, 151.0000000000001)])
+def test_written_positions_never_have_60_minutes(lat, lon):
+    fixes, _ = parse_bytes(epoch(T, lat, lon, 10.0, FixQuality.RTK_FIXED))
+    assert len(fixes) == 1 and fixes[0].lat_deg == pytest.approx(lat, abs=1e-9)
+    assert fixes[0].lon_deg == pytest.approx(lon, abs=1e-9)

@@ -168,3 +168,55 @@ def test_raw_csv():
     row = lines[1].split(",")
     assert row[5] == "rtk-fixed" and float(row[6]) == pytest.approx(0.02, abs=1e-3)
     assert float(row[2]) == pytest.approx(fixes[0].lat_deg, abs=1e-9)
+
+
+def _lap_then(past_start_m: float, stand_s: float, r_m: float = 10.0, v_mps: float = 3.0, rate_hz: float = 10.0):
+    """Fixes of one counter-clockwise lap ending on the start, ``past_start_m`` more, then standing ``stand_s``."""
+    from av4ev_cli.geo import Origin
+    from av4ev_cli.gnss.sim import nmea_stream
+
+    a_end = 2 * math.pi + past_start_m / r_m
+    n_move = int(round(a_end * r_m / v_mps * rate_hz)) + 1
+    a = np.concatenate([np.linspace(0.0, a_end, n_move), np.full(int(stand_s * rate_hz), a_end)])
+    speed = np.where(np.arange(len(a)) < n_move, v_mps, 0.0)
+    data = b"".join(e for _, e in nmea_stream(np.arange(len(a)) / rate_hz, r_m * np.cos(a), r_m * np.sin(a),
+                                              Origin(40.0, -86.0, 180.0), speed_mps=speed,
+                                              course_deg=np.degrees(-a)))
+    return parse_bytes(data)[0], n_move
+
+
+def _feed_until_done(rec: Recorder, fixes) -> int:
+    for i, f in enumerate(fixes):
+        rec.offer(f)
+        if rec.done:
+            return i + 1
+    return len(fixes)
+
+
+def test_closing_ends_when_the_distance_rises():
+    fixes, n_move = _lap_then(past_start_m=1.2, stand_s=3.0)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=40.0))
+    used = _feed_until_done(rec, fixes)
+    assert rec.closed and used <= n_move  # before the kart stopped
+    assert math.hypot(*np.subtract(rec.points[-1], rec.points[0])) < 0.75
+
+
+def test_closing_ends_after_standing_one_second_of_receiver_time():
+    fixes, n_move = _lap_then(past_start_m=0.0, stand_s=3.0)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=40.0))
+    used = _feed_until_done(rec, fixes)
+    assert rec.closed and used - n_move == 11  # the stop, then ten more fixes at 10 Hz: 1.0 s standing
+    assert rec.stats.stationary == 11
+
+
+def test_quiet_source_closes_only_while_closing():
+    fixes, n_move = _lap_then(past_start_m=0.0, stand_s=0.0)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=40.0))
+    half = len(fixes) // 2
+    _feed_until_done(rec, fixes[:half])
+    rec.source_quiet()  # half a lap: not back at the start, nothing to close
+    assert not rec.closing and not rec.closed
+    _feed_until_done(rec, fixes[half:])
+    assert rec.closing and not rec.closed  # back at the start, the distance still falling
+    rec.source_quiet()
+    assert rec.closed and rec.loop_length_m == pytest.approx(2 * math.pi * 10.0, rel=0.01)
