@@ -86,9 +86,9 @@ def record_waypoints(
     from av4ev_cli.gnss import session  # the recorder and its numpy/scipy only when recording
 
     env = get_env()
-    src = _SourceArgs(port, baud, nmea_file, gpsd_server if gpsd_server is not None else (
-        sources.GPSD_DEFAULT if gpsd_flag else None), bag, topic, sim_track or ("purdue-gp" if sim else None),
-                      recover, realtime)
+    gpsd_at = gpsd_server if gpsd_server is not None else sources.GPSD_DEFAULT if gpsd_flag else None
+    sim_name = sim_track if sim_track is not None else "purdue-gp" if sim else None
+    src = _SourceArgs(port, baud, nmea_file, gpsd_at, bag, topic, sim_name, recover, realtime)
     with as_flags(FLAGS):
         src.check()
         if spacing is not None and period is not None:
