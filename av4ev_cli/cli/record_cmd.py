@@ -112,8 +112,7 @@ def record_waypoints(
         if "max_speed_mps" not in given:  # --max-speed or --vehicle given: the kart file is not needed
             given["max_speed_mps"] = _default_max_speed(env)
         settings = RecorderSettings().updated(**given)
-        source = src.open(env)
-    return _record(env, source, settings, output, max_duration, json_out)
+        return _record(env, src.open(env), settings, output, max_duration, json_out)
 
 
 @dataclass(frozen=True)
@@ -170,6 +169,10 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
     live = _Live(env)
     try:
         end = session.run(source, rec, live.update, live.event, max_duration)
+    except BaseException:
+        if not rec.fixes:  # a journal without fixes would only block the next run
+            journal.close(remove=True)
+        raise
     finally:
         live.stop()
     stats = source.parser.stats if source.parser is not None else None

@@ -519,3 +519,19 @@ def test_output_that_is_a_device_is_refused(cli, tmp_path):
     r = cli("record-waypoints", "--sim", "-o", "/dev/full")
     assert r.code == 2 and "not a regular file" in r.err and len(r.err.strip().splitlines()) == 1
     assert Path("/dev/full").is_char_device()
+
+
+def test_source_failing_before_any_fix_leaves_no_journal(cli, tmp_path, monkeypatch):
+    from av4ev_cli.errors import InputError
+    from av4ev_cli.gnss import sources
+
+    def failing(*args, **kwargs):
+        def gen():
+            yield None
+            raise InputError("the receiver sent something impossible", "port")
+        return sources.Source("serial test", gen())
+
+    monkeypatch.setattr(sources, "serial_port", failing)
+    r = cli("record-waypoints", "--port", "/dev/ttyFAKE", "-o", tmp_path / "o.yaml")
+    assert r.code == 2 and r.err.startswith("error: --port: the receiver sent something impossible")
+    assert list(tmp_path.iterdir()) == []  # no journal to block the next run
