@@ -20,6 +20,7 @@ from av4ev_cli.files import OutputExists
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import sources
 from av4ev_cli.gnss.settings import MinFix, RecorderSettings, What, default
+from av4ev_cli.gnss.sources.gpsd import GPSD_DEFAULT
 from av4ev_cli.resources import open_track, open_vehicle
 
 if TYPE_CHECKING:
@@ -50,7 +51,7 @@ def record_waypoints(
     nmea_file: Path = typer.Option(None, "--nmea-file", metavar="FILE", help="Replay a captured NMEA stream."),
     gpsd_flag: bool = typer.Option(False, "--gpsd", help="Read fixes from gpsd (see --gpsd-server)."),
     gpsd_server: str = typer.Option(None, "--gpsd-server", metavar="HOST:PORT",
-                                    help=f"gpsd address, implies --gpsd (default {sources.GPSD_DEFAULT})."),
+                                    help=f"gpsd address, implies --gpsd (default {GPSD_DEFAULT})."),
     bag: Path = typer.Option(None, "--bag", metavar="FILE.mcap", help="ROS 2 / Foxglove MCAP with NavSatFix or LocationFix."),
     topic: str = typer.Option(None, "--topic", help="Topic in --bag (needed when it has several GNSS topics)."),
     sim: bool = typer.Option(False, "--sim", help="Simulated RTK receiver driving one lap (see --sim-track)."),
@@ -86,7 +87,7 @@ def record_waypoints(
     from av4ev_cli.gnss import session  # the recorder and its numpy/scipy only when recording
 
     env = get_env()
-    gpsd_at = gpsd_server if gpsd_server is not None else sources.GPSD_DEFAULT if gpsd_flag else None
+    gpsd_at = gpsd_server if gpsd_server is not None else GPSD_DEFAULT if gpsd_flag else None
     sim_name = sim_track if sim_track is not None else "purdue-gp" if sim else None
     src = _SourceArgs(port, baud, nmea_file, gpsd_at, bag, topic, sim_name, recover, realtime)
     with as_flags(FLAGS):

@@ -15,10 +15,12 @@ import math
 import time
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from av4ev_cli.gnss.fix import Fix
-from av4ev_cli.gnss.nmea import NmeaStreamParser
+
+if TYPE_CHECKING:
+    from av4ev_cli.gnss.nmea import NmeaStreamParser
 
 TICK_S = 0.1  # live sources yield an idle tick at least this often
 CHUNK_BYTES = 65536

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from av4ev_cli.gnss.inputs import read_input_bytes
-from av4ev_cli.gnss.nmea import NmeaStreamParser
 from av4ev_cli.gnss.sources.base import CHUNK_BYTES, Item, Source, paced
+
+if TYPE_CHECKING:
+    from av4ev_cli.gnss.nmea import NmeaStreamParser
 
 MAX_NMEA_FILE_BYTES = 1 << 30  # 1 GiB: hours of 20 Hz NMEA mixed with binary
 
@@ -18,6 +21,8 @@ def nmea_file(path: Path, parser: NmeaStreamParser | None = None, realtime: bool
     The file is read whole here, so a file that cannot be read fails before the recording starts.
     """
     data = read_input_bytes(path, "an NMEA capture", MAX_NMEA_FILE_BYTES)
+    from av4ev_cli.gnss.nmea import NmeaStreamParser  # pynmea2 when a source opens
+
     nmea = parser if parser is not None else NmeaStreamParser()
 
     def gen() -> Iterator[Item]:

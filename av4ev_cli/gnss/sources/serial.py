@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.gnss.nmea import NmeaStreamParser
 from av4ev_cli.gnss.sources.base import CHUNK_BYTES, TICK_S, Item, Source, SourceEvent, close_quietly, reconnect
+
+if TYPE_CHECKING:
+    from av4ev_cli.gnss.nmea import NmeaStreamParser
 
 
 def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
@@ -21,6 +23,8 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
 
     if baud <= 0:
         raise InputError(f"must be > 0, got {baud}", "baud")
+    from av4ev_cli.gnss.nmea import NmeaStreamParser  # pynmea2 when a source opens
+
     nmea = parser if parser is not None else NmeaStreamParser()
     open_port = opener or (lambda: serial.Serial(device, baud, timeout=TICK_S))
     errors = (serial.SerialException, OSError, ValueError)

@@ -7,10 +7,10 @@ import time
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
-from av4ev_cli.gnss.nmea import NmeaStreamParser
 from av4ev_cli.gnss.sources.base import Item, Source, sleep_ticks
 
 if TYPE_CHECKING:
+    from av4ev_cli.gnss.nmea import NmeaStreamParser
     from av4ev_cli.track import Track
 
 
@@ -21,6 +21,8 @@ def simulator(track: Track, parser: NmeaStreamParser | None = None, realtime: bo
 
     start = dt.datetime.now(dt.UTC) if realtime else SIM_START
     track.require_origin("the simulated receiver")
+    from av4ev_cli.gnss.nmea import NmeaStreamParser  # pynmea2 when a source opens
+
     nmea = parser if parser is not None else NmeaStreamParser()
 
     def gen() -> Iterator[Item]:
