@@ -1,14 +1,14 @@
 """The one GNSS simulator: a receiver model that turns a path in the local frame into real NMEA bytes.
 
-:func:`nmea_stream` is the sensor model: positions in the local ENU frame (x east, y north,
-metres about an origin) go through :mod:`av4ev_cli.geo` to WGS84 and out as GGA/RMC/GST
-sentences with valid checksums, one epoch at a time. Everything that simulates a receiver
-uses it: :func:`simulate` (``record-waypoints --sim``: the kart starts standing on the
-start/finish line for a second, accelerates to ``speed_mps`` and drives one lap plus
-``overrun_m`` along the centre line with a slow lateral weave, with RTK noise: fixed
-solutions with ~1 cm white noise and a slowly drifting bias, and one RTK float episode per
-lap with ~15 cm noise), :func:`loop_stream` (a noise-free circle, for tests and benchmarks)
-and, later, the driving simulator's GNSS sensor.
+:func:`nmea_stream` writes what a receiver reports: positions in the local ENU frame (x east,
+y north, metres about an origin) go through :mod:`av4ev_cli.geo` to WGS84 and out as
+GGA/RMC/GST sentences with valid checksums, one epoch at a time. :class:`GnssSensor` is the
+receiver model on top of it: RTK noise with a drifting bias, and RTK float epochs. Everything
+that simulates a receiver goes through them: :func:`simulate` (``record-waypoints --sim``: the
+kart stands on the start/finish line for a second, accelerates to ``speed_mps`` and drives one
+lap plus ``overrun_m`` along the centre line with a slow lateral weave, ~1 cm RTK-fixed noise
+and one RTK float episode of ~15 cm), :func:`loop_stream` (a noise-free circle, for tests and
+benchmarks) and the driving simulator's GNSS sensor.
 """
 
 from __future__ import annotations
@@ -78,11 +78,57 @@ class SimSettings:
     seed: int = 0
 
 
+@dataclass(frozen=True)
+class RtkNoise:
+    """RTK position noise: white noise of ``sigma`` (1-sigma, horizontal, metres) on a bias that
+    drifts as ``bias = decay * bias + N(0, step)`` per epoch."""
+
+    sigma_fixed_m: float = 0.01
+    sigma_float_m: float = 0.15
+    bias_step_fixed_m: float = 0.002
+    bias_step_float_m: float = 0.02
+    bias_decay: float = 0.99
+
+
+class GnssSensor:
+    """The simulated RTK receiver: true positions in the local frame in, NMEA bytes out.
+
+    Its noise state (the drifting bias) is kept between calls, so a simulation loop can feed it
+    one epoch at a time; ``is_float`` marks RTK float epochs (more noise, quality rtk-float).
+    """
+
+    def __init__(self, origin: Origin, projection: Projection = "enu", noise: RtkNoise = RtkNoise(),
+                 seed: int = 0, start: dt.datetime = SIM_START) -> None:
+        self.origin, self.projection, self.noise, self.start = origin, projection, noise, start
+        self._rng = np.random.default_rng(seed)
+        self._bias = np.zeros(2)
+
+    def epochs(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, *, speed_mps: np.ndarray | float,
+               course_deg: np.ndarray | float, is_float: np.ndarray | bool = False,
+               z_m: float = 1.0) -> Iterator[tuple[float, bytes]]:
+        """(t_s, NMEA bytes) per epoch of the receiver at the true (x_m, y_m) at ``t_s`` seconds since start."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        flt = np.broadcast_to(np.asarray(is_float, dtype=bool), t.shape)
+        n = self.noise
+        sigma = np.where(flt, n.sigma_float_m, n.sigma_fixed_m)
+        off = np.empty((len(t), 2))
+        for i in range(len(t)):  # sequential: the bias is a random walk with decay (AR(1))
+            step = n.bias_step_float_m if flt[i] else n.bias_step_fixed_m
+            self._bias = self._bias * n.bias_decay + self._rng.normal(0.0, step, 2)
+            off[i] = self._bias + self._rng.normal(0.0, sigma[i] / math.sqrt(2.0), 2)
+        yield from nmea_stream(t, np.asarray(x_m, dtype=float) + off[:, 0], np.asarray(y_m, dtype=float) + off[:, 1],
+                               self.origin, projection=self.projection, z_m=z_m, speed_mps=speed_mps,
+                               course_deg=course_deg,
+                               quality=np.where(flt, int(FixQuality.RTK_FLOAT), int(FixQuality.RTK_FIXED)),
+                               sigma_m=sigma, sats=np.where(flt, 11, 18), hdop=np.where(flt, 1.1, 0.6),
+                               start=self.start)
+
+
 def simulate(track: Track, settings: SimSettings = SimSettings(),
              start: dt.datetime = SIM_START) -> Iterator[tuple[float, bytes]]:
-    """Yield (seconds since start, NMEA bytes of one epoch) for one lap plus the overrun."""
+    """Yield (seconds since start, NMEA bytes of one epoch) for one lap plus the overrun, through
+    :class:`GnssSensor`."""
     origin = track.require_origin("the simulated receiver")
-    rng = np.random.default_rng(settings.seed)
     pts = loop(track.xy_m, track.closed)
     seg = track.segment_lengths_m
     s_pts = np.concatenate([[0.0], np.cumsum(seg)])
@@ -116,18 +162,10 @@ def simulate(track: Track, settings: SimSettings = SimSettings(),
     if len(reach):
         t_float = t_arr[reach[0]]
         is_float = (t_arr >= t_float) & (t_arr < t_float + settings.float_s)
-    sigma = np.where(is_float, settings.sigma_float_m, settings.sigma_fixed_m)
-    noise = np.empty((len(t_arr), 2))
-    bias = np.zeros(2)
-    for i in range(len(t_arr)):  # a slowly drifting bias plus white noise (sequential: AR(1))
-        bias = bias * 0.99 + rng.normal(0.0, 0.02 if is_float[i] else 0.002, 2)
-        noise[i] = bias + rng.normal(0.0, sigma[i] / math.sqrt(2.0), 2)
     course = np.degrees(np.arctan2(tangent[:, 0], tangent[:, 1])) % 360.0  # from north, clockwise
-    quality = np.where(is_float, int(FixQuality.RTK_FLOAT), int(FixQuality.RTK_FIXED))
-    yield from nmea_stream(t_arr, x + noise[:, 0], y + noise[:, 1], origin,
-                           projection=cast(Projection, track.projection),
-                           z_m=1.0, speed_mps=np.asarray(vs), course_deg=course, quality=quality, sigma_m=sigma,
-                           sats=np.where(is_float, 11, 18), hdop=np.where(is_float, 1.1, 0.6), start=start)
+    sensor = GnssSensor(origin, cast(Projection, track.projection),
+                        RtkNoise(settings.sigma_fixed_m, settings.sigma_float_m), settings.seed, start)
+    yield from sensor.epochs(t_arr, x, y, speed_mps=np.asarray(vs), course_deg=course, is_float=is_float)
 
 
 def loop_stream(lat0_deg: float = 40.4377, lon0_deg: float = -86.9444, radius_m: float = 20.0,

@@ -107,3 +107,25 @@ def test_written_positions_never_have_60_minutes(lat, lon):
     fixes, _ = parse_bytes(epoch(T, lat, lon, 10.0, FixQuality.RTK_FIXED))
     assert len(fixes) == 1 and fixes[0].lat_deg == pytest.approx(lat, abs=1e-9)
     assert fixes[0].lon_deg == pytest.approx(lon, abs=1e-9)
+
+
+def test_gnss_sensor_keeps_its_noise_state_between_calls():
+    import numpy as np
+
+    from av4ev_cli.geo import Origin, geodetic_to_local
+    from av4ev_cli.gnss.sim import GnssSensor
+
+    origin = Origin(40.4377, -86.9444, 180.0)
+    t = np.arange(400) / 10.0
+    x, y = 2.0 * t, np.zeros_like(t)
+    whole = list(GnssSensor(origin, seed=3).epochs(t, x, y, speed_mps=2.0, course_deg=90.0))
+    one_by_one = GnssSensor(origin, seed=3)  # as a simulation loop calls it, one epoch per step
+    steps = [e for i in range(len(t)) for e in one_by_one.epochs(t[i:i + 1], x[i:i + 1], y[i:i + 1],
+                                                                  speed_mps=2.0, course_deg=90.0)]
+    assert steps == whole
+    fixes, st = parse_bytes(b"".join(e for _, e in whole))
+    assert len(fixes) == 400 and st.bad_checksum == 0 and all(f.quality is FixQuality.RTK_FIXED for f in fixes)
+    ex, ey, _ = geodetic_to_local(np.array([f.lat_deg for f in fixes]), np.array([f.lon_deg for f in fixes]),
+                                  np.array([f.alt_m for f in fixes]), origin)
+    err = np.hypot(ex - x, ey - y)
+    assert 0.002 < np.median(err) < 0.05 and err.max() < 0.2  # centimetre RTK noise, nothing wild
