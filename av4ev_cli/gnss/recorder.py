@@ -37,12 +37,11 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import InputError, WorkFailed
-from av4ev_cli.files import atomic_write_text, fsync_dir
+from av4ev_cli.files import fsync_dir
 from av4ev_cli.geo import Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.gnss.inputs import read_input_bytes
-from av4ev_cli.gnss.settings import MinFix as MinFix  # re-exported
-from av4ev_cli.gnss.settings import RecorderSettings, What
+from av4ev_cli.gnss.settings import RecorderSettings as RecorderSettings  # also imported from here
 from av4ev_cli.polyline import left_normals
 from av4ev_cli.track import Track, repeated_points
 
@@ -56,7 +55,6 @@ MOVED_M = 3.0  # less path than this while moving is jitter, not a drive ("did n
 CLOSE_STAND_S = 1.0  # while closing: standing this long (receiver time) ends the lap
 CLOSE_QUIET_S = 1.0  # while closing: no fix for this long (wall time) ends the lap
 REASONS = ("no_fix", "below_min_fix", "bad_value", "out_of_order", "jump")
-WHATS = tuple(w.value for w in What)
 
 
 @dataclass
@@ -528,10 +526,6 @@ def fixes_csv_text(fixes: list[Fix]) -> str:
                     f.quality.label, c(f.sigma_m, ".4f"), c(f.sats), c(f.hdop, ".2f"), c(f.speed_mps, ".3f"),
                     c(f.course_deg, ".2f")])
     return buf.getvalue()
-
-
-def write_fixes_csv(path: Path, fixes: list[Fix]) -> None:
-    atomic_write_text(Path(path), fixes_csv_text(fixes))
 
 
 def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:
