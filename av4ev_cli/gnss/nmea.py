@@ -139,13 +139,13 @@ class NmeaStreamParser:
         if not chunk:
             return
         self.stats.bytes_in += len(chunk)
-        data = self._buf + bytes(chunk)
-        ends = list(_LINE_END.finditer(data))
-        if ends:
-            cut = ends[-1].end()
-            body, self._buf = data[:cut], data[cut:]
+        chunk = bytes(chunk)
+        # the pending bytes hold no line end, so only the new chunk is searched (small reads stay linear)
+        cut = max(chunk.rfind(b"\n"), chunk.rfind(b"\r")) + 1
+        if cut:
+            body, self._buf = self._buf + chunk[:cut], chunk[cut:]
         else:
-            body, self._buf = b"", data
+            body, self._buf = b"", self._buf + chunk
         if len(self._buf) > MAX_PENDING_BYTES:  # a "line" that never ends: keep only a possible sentence start
             keep = self._buf[-(MAX_SENTENCE_CHARS + 4):]
             self.stats.skipped_bytes += len(self._buf) - len(keep)
