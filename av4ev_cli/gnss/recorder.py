@@ -246,6 +246,7 @@ class GatedFix:
     x_m: float
     y_m: float
     sigma_m: float  # horizontal 1-sigma, 0 when the source gives none
+    jumped: bool = False  # the receiver was followed to where it jumped (see JUMP_REANCHOR)
 
     @property
     def xy(self) -> tuple[float, float]:
@@ -323,11 +324,30 @@ class Recorder:
         if prev is not None:
             if t - prev.time_s <= 0:
                 return "out_of_order"
-            if _dist(g.xy, prev.xy) > self._allowed_m(prev, g) and not self._consistent_jumps(g):
-                return "jump"
-                # else: the receiver really is elsewhere: follow it
+            if _dist(g.xy, prev.xy) > self._allowed_m(prev, g):
+                if not self._consistent_jumps(g):
+                    return "jump"
+                g = self._follow_jump(g, lat, lon)  # the receiver really is elsewhere
         self._jumps.clear()
         return g
+
+    def _follow_jump(self, g: GatedFix, lat: float, lon: float) -> GatedFix:
+        """The fix that re-anchors the path after a consistent jump.
+
+        If nothing but the first point was recorded, that first fix was the outlier: recording
+        starts again here (and so does the origin, unless it was given). Otherwise the jump is a
+        gap in the path: it is not filled with points.
+        """
+        if len(self.points) <= 1:
+            self.points.clear()
+            self.point_times.clear()
+            self.length_m = self.path_m = self._since_point_m = 0.0
+            self._closing_best = self._path_xy = None
+            if self.s.origin is None:
+                self.origin = None
+                x, y = self._xy(g.fix, lat, lon)
+                return GatedFix(g.fix, g.time_s, x, y, g.sigma_m, jumped=True)
+        return GatedFix(g.fix, g.time_s, g.x_m, g.y_m, g.sigma_m, jumped=True)
 
     def _allowed_m(self, a: GatedFix, b: GatedFix) -> float:
         return self.s.max_speed_mps * (b.time_s - a.time_s) + JUMP_SLACK_M + 3.0 * (a.sigma_m + b.sigma_m)
@@ -356,6 +376,9 @@ class Recorder:
         if not self.points:
             self._append(xy, t)
             self._path_xy = xy
+            return
+        if g.jumped:  # a gap: the path goes on from here, nothing is drawn across it
+            self._path_xy, self._since_point_m = xy, 0.0
             return
         if speed is not None and speed < self.s.min_speed_mps:
             self.stats.stationary += 1

@@ -1,5 +1,6 @@
 """Recorder: fix gating on generated RTK streams, thinning, loop closure, journal, track building."""
 
+import dataclasses
 import math
 import os
 import time
@@ -67,6 +68,28 @@ def test_persistent_jump_is_followed():
     rec = _run(data)
     assert rec.stats.rejected["jump"] == 4
     assert rec.stats.accepted == len(parse_bytes(data)[0]) - 4
+    pts = np.asarray(rec.points)
+    centre = pts[0] - (20.0, 0.0)
+    off = np.minimum(np.abs(np.hypot(*(pts - centre).T) - 20.0),
+                     np.abs(np.hypot(*(pts - centre - (30.0, 0.0)).T) - 20.0))
+    assert np.all(off < 0.1)  # on the circle or on the moved one: nothing drawn across the jump
+
+
+def test_outlier_first_fix_restarts_the_recording():
+    # a receiver glitch at the start (latitude 0, thousands of km away) must not anchor the track,
+    # nor be joined to the real path by millions of points
+    fixes = parse_bytes(loop_stream(laps=1.3))[0]
+    glitch = dataclasses.replace(fixes[0], lat_deg=0.0, time_s=fixes[0].time_s - 0.2)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=50.0))
+    for f in [glitch, *fixes]:
+        rec.offer(f)
+        if rec.done:
+            break
+    assert rec.stats.rejected["jump"] == 4 and rec.origin is not None
+    assert rec.origin.lat_deg == pytest.approx(40.4377, abs=1e-4)  # the real first fix, not latitude 0
+    assert rec.origin.lon_deg == pytest.approx(-86.9444, abs=1e-3)
+    assert rec.closed and rec.loop_length_m == pytest.approx(2 * math.pi * 20.0, rel=0.01)
+    assert len(rec.points) < 300
 
 
 def test_spacing_is_arc_length():
