@@ -13,12 +13,16 @@ Pipeline per fix (:meth:`Recorder.offer`):
 3. thinning: a point is added every ``spacing_m`` metres (or ``period_s`` seconds)
    while the kart moves faster than ``min_speed_mps``;
 4. loop closure (``auto_close``): once the path is ``min_length_m`` long and back
-   within ``close_radius_m`` of the first point, the point nearest the start ends
-   the lap, and :attr:`Recorder.done` turns true.
+   within ``close_radius_m`` of the first point, the lap ends when the distance to
+   the start stops falling: the kart moves away again, stands (slower than
+   ``min_speed_mps`` for :data:`CLOSE_STAND_S`), or the source goes quiet
+   (:data:`CLOSE_QUIET_S`, see :meth:`Recorder.source_quiet`). The point nearest the
+   start ends the lap, and :attr:`Recorder.done` turns true.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -26,85 +30,31 @@ import math
 import os
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from av4ev_cli.errors import InputError
-from av4ev_cli.files import atomic_write_text, fsync_dir
-from av4ev_cli.geo import PROJECTIONS, Origin, geodetic_to_local
+from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.files import fsync_dir
+from av4ev_cli.geo import Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
+from av4ev_cli.gnss.inputs import read_input_bytes
+from av4ev_cli.gnss.settings import RecorderSettings as RecorderSettings  # also imported from here
 from av4ev_cli.polyline import left_normals
 from av4ev_cli.track import Track, repeated_points
 
 SYNC_S = 0.25  # journal fsync period (the promise is one second)
 JOURNAL_VERSION = 1
+JOURNAL_BUFFER_BYTES = 65536  # the journal is also written whenever this much is pending
 JUMP_SLACK_M = 1.0  # allowed beyond top speed x dt, plus 3 sigma of both fixes
 JUMP_REANCHOR = 5  # this many consecutive, mutually consistent "jumps" mean the earlier fix was wrong
 MIN_MOVE_M = 0.01  # period mode: points closer than this are not added
+MOVED_M = 3.0  # less path than this while moving is jitter, not a drive ("did not move")
+CLOSE_STAND_S = 1.0  # while closing: standing this long (receiver time) ends the lap
+CLOSE_QUIET_S = 1.0  # while closing: no fix for this long (wall time) ends the lap
 REASONS = ("no_fix", "below_min_fix", "bad_value", "out_of_order", "jump")
-WHATS = ("centerline", "left", "right")
-
-
-@dataclass(frozen=True)
-class RecorderSettings:
-    """Options of a recording (lengths in metres, speeds in m/s, times in seconds)."""
-
-    min_fix: str = "rtk-float"
-    spacing_m: float | None = 0.5  # None when recording by period
-    period_s: float | None = None
-    what: str = "centerline"
-    half_width_m: float = 1.8
-    origin: tuple[float, float, float] | None = None  # lat_deg, lon_deg, alt_m; None: first accepted fix
-    projection: str = "enu"
-    auto_close: bool = False
-    min_length_m: float = 50.0
-    close_radius_m: float = 3.0
-    max_speed_mps: float = 7.5  # kart top speed with a margin
-    min_speed_mps: float = 0.3
-
-    def __post_init__(self) -> None:
-        """ValueError unless every field is of its type and in range (journal headers are input too)."""
-        FixQuality.parse(self.min_fix)
-        if (self.spacing_m is None) == (self.period_s is None):
-            raise ValueError("exactly one of spacing_m and period_s")
-        for name in ("spacing_m", "period_s", "half_width_m", "min_length_m", "close_radius_m", "max_speed_mps"):
-            v = getattr(self, name)
-            if v is not None and not (_is_number(v) and 0 < v < math.inf):
-                raise ValueError(name)
-        if not (_is_number(self.min_speed_mps) and 0 <= self.min_speed_mps < math.inf):
-            raise ValueError("min_speed_mps")
-        if self.what not in WHATS or self.projection not in PROJECTIONS or not isinstance(self.auto_close, bool):
-            raise ValueError("what, projection or auto_close")
-        if self.origin is not None:
-            lat, lon, alt = self.origin
-            if not (all(_is_number(v) for v in self.origin) and -90 <= lat <= 90 and -180 <= lon <= 180):
-                raise ValueError("origin")
-
-    @property
-    def min_quality(self) -> FixQuality:
-        return FixQuality.parse(self.min_fix)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["origin"] = list(self.origin) if self.origin is not None else None
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], where: str) -> RecorderSettings:
-        try:
-            known = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
-            if known.get("origin") is not None:
-                known["origin"] = tuple(float(v) for v in known["origin"])
-            return cls(**known)
-        except (TypeError, ValueError, KeyError):
-            raise InputError("journal header has invalid settings", where) from None
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 @dataclass
@@ -146,72 +96,126 @@ def fix_from_record(rec: dict[str, Any]) -> Fix:
                utc=rec.get("utc") if isinstance(rec.get("utc"), str) else None)
 
 
+class JournalExists(InputError):
+    """A journal of an earlier run is in the way: it must be recovered or deleted, never overwritten (exit 2)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        super().__init__("a journal from an earlier run is here: rebuild its track from it, or delete it", str(path))
+
+
 def journal_exists(path: Path) -> InputError:
-    """The error for a journal left by an earlier run (it must be recovered or deleted, never overwritten)."""
-    return InputError("a journal from an earlier run is here: build its track with "
-                      f"--recover {path} -o TRACK.yaml, or delete it", str(path))
+    """The error for a journal left by an earlier run."""
+    return JournalExists(path)
+
+
+class JournalFailed(WorkFailed):
+    """The journal could not be written (disk full, device gone): recording stops (exit 1)."""
 
 
 class Journal:
     """Append-only JSON-lines file of accepted fixes; line 1 is a header with the settings.
 
-    ``append`` buffers; ``sync`` flushes and fsyncs when the oldest unsynced fix is
+    ``append`` buffers; ``sync`` writes and fsyncs when the oldest unsynced fix is
     :data:`SYNC_S` old (call it on every fix and every idle tick), so a fix is on
-    disk within one second of being accepted even after ``kill -9``.
+    disk within one second of being accepted even after ``kill -9``. A failed write
+    raises :class:`JournalFailed` once; what was written before stays readable (at
+    worst its last line is torn, which :func:`read_journal` skips).
     """
 
     def __init__(self, path: Path, header: dict[str, Any]) -> None:
         self.path = Path(path)
         try:
-            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # less the umask
         except FileExistsError:
             raise journal_exists(self.path) from None
         except OSError as exc:
             raise InputError(f"cannot create journal: {exc.strerror}", str(self.path)) from None
-        self._f = os.fdopen(fd, "w", encoding="utf-8")
-        self._f.write(json.dumps({"av4ev_journal": JOURNAL_VERSION, **header}) + "\n")
-        self._dirty_since: float | None = None
-        self._hard_sync()
+        self._fd: int | None = fd
+        self._pending: list[bytes] = [(json.dumps({"av4ev_journal": JOURNAL_VERSION, **header}) + "\n").encode()]
+        self._pending_bytes = 0
+        self._dirty_since: float | None = time.monotonic()
+        self.failed: str | None = None  # why writing stopped
+        try:
+            self._hard_sync()
+        except JournalFailed:
+            self.close(remove=True)  # a header-only journal would only block the next run
+            raise
         fsync_dir(self.path.parent)
 
     def append(self, fix: Fix) -> None:
-        self._f.write(json.dumps(fix_to_record(fix, time.time()), allow_nan=False) + "\n")
+        if self._fd is None:
+            return
+        line = (json.dumps(fix_to_record(fix, time.time()), allow_nan=False) + "\n").encode()
+        self._pending.append(line)
+        self._pending_bytes += len(line)
         if self._dirty_since is None:
             self._dirty_since = time.monotonic()
+        if self._pending_bytes >= JOURNAL_BUFFER_BYTES:  # a fast replay: write as it goes, not all at the end
+            self._hard_sync()
 
     def sync(self, force: bool = False) -> None:
-        if self._dirty_since is None or self._f.closed:
+        if self._dirty_since is None or self._fd is None:
             return
         if force or time.monotonic() - self._dirty_since >= SYNC_S:
             self._hard_sync()
 
     def _hard_sync(self) -> None:
-        self._f.flush()
-        os.fsync(self._f.fileno())
-        self._dirty_since = None
+        fd = self._fd
+        if fd is None:
+            return
+        data, self._pending, self._pending_bytes, self._dirty_since = b"".join(self._pending), [], 0, None
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        except OSError as exc:
+            self.failed = exc.strerror or str(exc)
+            self._close_fd()
+            raise JournalFailed(f"cannot write the journal {self.path}: {self.failed}") from None
+
+    def _close_fd(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = None
 
     def close(self, remove: bool) -> None:
-        if not self._f.closed:
+        """Write what is pending (unless writing failed before) and close; ``remove`` deletes the file."""
+        try:
             self._hard_sync()
-            self._f.close()
+        except JournalFailed:
+            if not remove:
+                raise
+        self._close_fd()
         if remove:
-            try:
+            with contextlib.suppress(FileNotFoundError):
                 self.path.unlink()
-            except FileNotFoundError:
-                pass
             fsync_dir(self.path.parent)
 
 
-def read_journal(path: Path) -> tuple[dict[str, Any], list[Fix], int]:
-    """(header, fixes, bad_lines) of a journal; a torn last line (kill -9) is skipped."""
+@dataclass(frozen=True)
+class JournalContents:
+    """What :func:`read_journal` found: the header, the fixes, and the lines it had to skip."""
+
+    header: dict[str, Any]
+    fixes: list[Fix]
+    bad_lines: int  # unreadable lines before the last one: the journal was damaged
+    torn_last: bool  # the last line was cut short (normal after kill -9)
+
+
+MAX_JOURNAL_BYTES = 1 << 30
+
+
+def read_journal(path: Path) -> JournalContents:
+    """The contents of a journal; InputError (``where`` = the path) if it is not one.
+
+    Only the last line can be torn by a kill; an unreadable line before it is damage, counted apart.
+    """
     path = Path(path)
-    where = f"--recover {path}"
-    if not path.is_file():
-        raise InputError("file not found" if not path.exists() else "is not a file", where)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", where) from None
+    where = str(path)
+    raw = read_input_bytes(path, "a record-waypoints journal", MAX_JOURNAL_BYTES)
     lines = raw.split(b"\n")
     try:
         header = json.loads(lines[0])
@@ -219,17 +223,34 @@ def read_journal(path: Path) -> tuple[dict[str, Any], list[Fix], int]:
         header = None
     if not isinstance(header, dict) or header.get("av4ev_journal") != JOURNAL_VERSION:
         raise InputError("not an av4ev record-waypoints journal (bad first line)", where)
+    body = [ln for ln in lines[1:] if ln.strip()]
     fixes: list[Fix] = []
-    bad = 0
-    for line in lines[1:]:
-        if not line.strip():
-            continue
+    bad, torn = 0, False
+    for i, line in enumerate(body):
         try:
-            rec = json.loads(line)
-            fixes.append(fix_from_record(rec))
+            fixes.append(fix_from_record(json.loads(line)))
         except (ValueError, TypeError, KeyError, AttributeError, RecursionError):
-            bad += 1
-    return header, fixes, bad
+            if i == len(body) - 1 and not raw.endswith(b"\n"):
+                torn = True
+            else:
+                bad += 1
+    return JournalContents(header, fixes, bad, torn)
+
+
+@dataclass(frozen=True)
+class GatedFix:
+    """A fix that passed the gates: time and position are known, in the local frame (x east, y north, m)."""
+
+    fix: Fix
+    time_s: float
+    x_m: float
+    y_m: float
+    sigma_m: float  # horizontal 1-sigma, 0 when the source gives none
+    jumped: bool = False  # the receiver was followed to where it jumped (see JUMP_REANCHOR)
+
+    @property
+    def xy(self) -> tuple[float, float]:
+        return self.x_m, self.y_m
 
 
 class Recorder:
@@ -239,38 +260,38 @@ class Recorder:
         self.s = settings
         self.journal = journal
         self.min_quality = settings.min_quality
-        self.origin: Origin | None = Origin(*settings.origin) if settings.origin is not None else None
+        self.origin: Origin | None = settings.origin
         self.stats = RecorderStats()
         self.fixes: list[Fix] = []  # every accepted fix, for the raw CSV
         self.points: list[tuple[float, float]] = []
         self.point_times: list[float] = []
-        self.length_m = 0.0
+        self.length_m = 0.0  # along the points
+        self.path_m = 0.0  # along the accepted fixes while moving (what was driven)
         self.closed = False
-        self._last: Fix | None = None
-        self._last_xy: tuple[float, float] | None = None
-        self._jumps: list[tuple[Fix, tuple[float, float]]] = []
+        self._last: GatedFix | None = None  # last accepted fix
+        self._jumps: list[GatedFix] = []
         self._closing_best: int | None = None  # index of the point nearest the start while closing
-        self._pending_xy: tuple[float, float] = (0.0, 0.0)  # local xy of the fix the gates just accepted
         self._path_xy: tuple[float, float] | None = None  # last accepted position on the path
         self._since_point_m = 0.0  # path length since the last point (spacing mode)
-        self._prev_xy_for_speed: tuple[float, float] | None = None
+        self._stand_since_s: float | None = None  # receiver time the kart stopped, while closing
 
     # --- gates ----------------------------------------------------------
     def offer(self, fix: Fix) -> str | None:
         """Gate one fix; returns the rejection reason or None when accepted."""
         self.stats.seen += 1
         self.stats.last = fix
-        reason = self._gate(fix)
-        if reason is not None:
-            self.stats.rejected[reason] += 1
-            return reason
+        gated = self._gate(fix)
+        if isinstance(gated, str):
+            self.stats.rejected[gated] += 1
+            return gated
+        prev, self._last = self._last, gated
         self.stats.accepted += 1
         self.fixes.append(fix)
         if self.journal is not None:
             self.journal.append(fix)
             self.journal.sync()
         if not self.done:
-            self._add_point(fix)
+            self._add_point(gated, prev)
         return None
 
     def tick(self) -> None:
@@ -278,94 +299,114 @@ class Recorder:
         if self.journal is not None:
             self.journal.sync()
 
-    def _xy(self, fix: Fix) -> tuple[float, float]:
+    def _xy(self, fix: Fix, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        alt = fix.alt_m or 0.0
         if self.origin is None:
-            self.origin = Origin(fix.lat_deg, fix.lon_deg, fix.alt_m or 0.0)
-        x, y, _ = geodetic_to_local(fix.lat_deg, fix.lon_deg, fix.alt_m or 0.0, self.origin, self.s.projection)
+            self.origin = Origin(lat_deg, lon_deg, alt)
+        x, y, _ = geodetic_to_local(lat_deg, lon_deg, alt, self.origin, self.s.projection)
         return float(x), float(y)
 
-    def _gate(self, fix: Fix) -> str | None:
-        if not fix.has_position or fix.quality == FixQuality.NONE:
+    def _gate(self, fix: Fix) -> GatedFix | str:
+        """The gated fix, or the reason it is rejected (one of REASONS)."""
+        lat, lon, t = fix.lat_deg, fix.lon_deg, fix.time_s
+        if lat is None or lon is None or not fix.has_position or fix.quality == FixQuality.NONE:
             return "no_fix"
         if fix.quality < self.min_quality:
             return "below_min_fix"
-        if fix.time_s is None or not math.isfinite(fix.time_s) or (
-                fix.alt_m is not None and not -1000.0 < fix.alt_m < 20000.0):
+        if t is None or not math.isfinite(t) or (fix.alt_m is not None and not -1000.0 < fix.alt_m < 20000.0):
             return "bad_value"
+        x, y = self._xy(fix, lat, lon)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return "bad_value"
+        sigma = fix.sigma_m if fix.sigma_m is not None and math.isfinite(fix.sigma_m) else 0.0
+        g = GatedFix(fix, t, x, y, sigma)
         prev = self._last
-        xy = self._xy(fix)
-        if not all(math.isfinite(v) for v in xy):
-            return "bad_value"
         if prev is not None:
-            dt_s = fix.time_s - prev.time_s
-            if dt_s <= 0:
+            if t - prev.time_s <= 0:
                 return "out_of_order"
-            d = math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
-            if d > self._allowed_m(prev, fix, dt_s):
-                if self._consistent_jumps(fix, xy):
-                    self._jumps.clear()  # the receiver really is elsewhere: follow it
-                else:
+            if _dist(g.xy, prev.xy) > self._allowed_m(prev, g):
+                if not self._consistent_jumps(g):
                     return "jump"
+                g = self._follow_jump(g, lat, lon)  # the receiver really is elsewhere
         self._jumps.clear()
-        self._last, self._last_xy = fix, xy
-        self._pending_xy = xy
-        return None
+        return g
 
-    def _allowed_m(self, a: Fix, b: Fix, dt_s: float) -> float:
-        sig = (a.sigma_m or 0.0) + (b.sigma_m or 0.0)
-        return self.s.max_speed_mps * dt_s + JUMP_SLACK_M + 3.0 * sig
+    def _follow_jump(self, g: GatedFix, lat: float, lon: float) -> GatedFix:
+        """The fix that re-anchors the path after a consistent jump.
 
-    def _consistent_jumps(self, fix: Fix, xy: tuple[float, float]) -> bool:
+        If nothing but the first point was recorded, that first fix was the outlier: recording
+        starts again here (and so does the origin, unless it was given). Otherwise the jump is a
+        gap in the path: it is not filled with points.
+        """
+        if len(self.points) <= 1:
+            self.points.clear()
+            self.point_times.clear()
+            self.length_m = self.path_m = self._since_point_m = 0.0
+            self._closing_best = self._path_xy = None
+            if self.s.origin is None:
+                self.origin = None
+                x, y = self._xy(g.fix, lat, lon)
+                return GatedFix(g.fix, g.time_s, x, y, g.sigma_m, jumped=True)
+        return GatedFix(g.fix, g.time_s, g.x_m, g.y_m, g.sigma_m, jumped=True)
+
+    def _allowed_m(self, a: GatedFix, b: GatedFix) -> float:
+        return self.s.max_speed_mps * (b.time_s - a.time_s) + JUMP_SLACK_M + 3.0 * (a.sigma_m + b.sigma_m)
+
+    def _consistent_jumps(self, g: GatedFix) -> bool:
         if self._jumps:
-            pf, pxy = self._jumps[-1]
-            dt_s = fix.time_s - pf.time_s
-            if dt_s <= 0 or math.hypot(xy[0] - pxy[0], xy[1] - pxy[1]) > self._allowed_m(pf, fix, dt_s):
+            p = self._jumps[-1]
+            if g.time_s - p.time_s <= 0 or _dist(g.xy, p.xy) > self._allowed_m(p, g):
                 self._jumps.clear()
-        self._jumps.append((fix, xy))
+        self._jumps.append(g)
         return len(self._jumps) >= JUMP_REANCHOR
 
     # --- thinning and closure -------------------------------------------------
-    def _add_point(self, fix: Fix) -> None:
-        xy = self._pending_xy
-        prev_fix = self.fixes[-2] if len(self.fixes) >= 2 else None
-        speed = fix.speed_mps
-        if speed is None and prev_fix is not None and self._prev_xy_for_speed is not None:
-            dt_s = fix.time_s - prev_fix.time_s
-            speed = math.hypot(xy[0] - self._prev_xy_for_speed[0], xy[1] - self._prev_xy_for_speed[1]) / dt_s \
-                if dt_s > 0 else None
-        self._prev_xy_for_speed = xy
+    def _speed_mps(self, g: GatedFix, prev: GatedFix | None) -> float | None:
+        """The receiver's speed, else the speed between the last two accepted fixes."""
+        if g.fix.speed_mps is not None:
+            return g.fix.speed_mps
+        if prev is None:
+            return None
+        return _dist(g.xy, prev.xy) / (g.time_s - prev.time_s)
+
+    def _add_point(self, g: GatedFix, prev: GatedFix | None) -> None:
+        xy, t = g.xy, g.time_s
+        speed = self._speed_mps(g, prev)
         self.stats.speed_mps = speed
         if not self.points:
-            self._append(xy, fix.time_s)
+            self._append(xy, t)
+            self._path_xy = xy
+            return
+        if g.jumped:  # a gap: the path goes on from here, nothing is drawn across it
+            self._path_xy, self._since_point_m = xy, 0.0
             return
         if speed is not None and speed < self.s.min_speed_mps:
             self.stats.stationary += 1
             self._path_xy = xy  # jitter while standing still is not path
+            self._standing(t)
             return
+        self._stand_since_s = None
+        p = self._path_xy if self._path_xy is not None else self.points[-1]
+        seg = _dist(xy, p)
+        self.path_m += seg
+        self._path_xy = xy
         if self.s.period_s is not None:
-            last = self.points[-1]
-            d = math.hypot(xy[0] - last[0], xy[1] - last[1])
-            if fix.time_s - self.point_times[-1] >= self.s.period_s and d >= MIN_MOVE_M:
-                self._append(xy, fix.time_s, d)
-                if self.s.auto_close:
-                    self._check_closure()
-            self._path_xy = xy
+            d = _dist(xy, self.points[-1])
+            if t - self.point_times[-1] >= self.s.period_s and d >= MIN_MOVE_M:
+                self._append(xy, t, d)
+                self._check_closure()
             return
         # spacing: points every spacing_m of arc length along the path of fixes (linear in between)
-        p = self._path_xy if self._path_xy is not None else self.points[-1]
-        seg = math.hypot(xy[0] - p[0], xy[1] - p[1])
+        spacing = self.s.spacing_m if self.s.spacing_m is not None else 0.5
         pos = 0.0  # distance along this segment already used
-        while seg > 0 and self._since_point_m + (seg - pos) >= self.s.spacing_m and not self.done:
-            pos += self.s.spacing_m - self._since_point_m
+        while seg > 0 and self._since_point_m + (seg - pos) >= spacing and not self.done:
+            pos += spacing - self._since_point_m
             a = pos / seg
             q = (p[0] + a * (xy[0] - p[0]), p[1] + a * (xy[1] - p[1]))
-            last = self.points[-1]
-            self._append(q, fix.time_s, math.hypot(q[0] - last[0], q[1] - last[1]))
+            self._append(q, t, _dist(q, self.points[-1]))
             self._since_point_m = 0.0
-            if self.s.auto_close:
-                self._check_closure()
+            self._check_closure()
         self._since_point_m += seg - pos
-        self._path_xy = xy
 
     def _append(self, xy: tuple[float, float], t: float, d: float = 0.0) -> None:
         self.points.append(xy)
@@ -373,10 +414,17 @@ class Recorder:
         self.length_m += d
 
     def _dist_to_start(self, i: int) -> float:
-        (x0, y0), (x, y) = self.points[0], self.points[i]
-        return math.hypot(x - x0, y - y0)
+        return _dist(self.points[i], self.points[0])
+
+    @property
+    def closing(self) -> bool:
+        """Back near the start after min_length_m: the lap ends when the distance stops falling."""
+        return self._closing_best is not None and not self.closed
 
     def _check_closure(self) -> None:
+        """After a new point: start closing, or close once the distance to the start stops falling."""
+        if not self.s.auto_close:
+            return
         i = len(self.points) - 1
         d = self._dist_to_start(i)
         if self._closing_best is None:
@@ -385,7 +433,21 @@ class Recorder:
             return
         if d < self._dist_to_start(self._closing_best):
             self._closing_best = i
-        elif d > self.s.close_radius_m or i - self._closing_best >= 3:
+        else:  # moving away again
+            self.finish_closure()
+
+    def _standing(self, t: float) -> None:
+        """A stationary fix: while closing, standing CLOSE_STAND_S ends the lap."""
+        if not self.closing:
+            return
+        if self._stand_since_s is None:
+            self._stand_since_s = t
+        elif t - self._stand_since_s >= CLOSE_STAND_S:
+            self.finish_closure()
+
+    def source_quiet(self) -> None:
+        """The source has sent no fix for CLOSE_QUIET_S: while closing, that ends the lap."""
+        if self.closing:
             self.finish_closure()
 
     def finish_closure(self) -> None:
@@ -425,11 +487,16 @@ class Recorder:
         """Why no track can be built (None if it can)."""
         if not self.fixes:
             return "no fix passed the gates"
-        if len(self.points) < 3:
+        if len(self.points) >= 3:
+            return None
+        if self.path_m < MOVED_M:
             return (f"the receiver did not move ({self.stats.accepted} accepted fixes, {len(self.points)} "
-                    f"point(s); a track needs 3 points, {self.s.spacing_m or 0:g} m apart while moving faster "
-                    f"than {self.s.min_speed_mps:g} m/s)")
-        return None
+                    f"point(s); a track needs 3 points, made while moving faster than "
+                    f"{self.s.min_speed_mps:g} m/s)")
+        rule = (f"{self.s.spacing_m:g} m apart" if self.s.spacing_m is not None
+                else f"{self.s.period_s:g} s apart")
+        return (f"the path is {self.path_m:.1f} m long, which made {len(self.points)} point(s) {rule}; "
+                "a track needs 3 (record with a smaller spacing or period)")
 
     def build_track(self, name: str, source: str, path: Path | None = None) -> Track:
         """The Track of the points so far (see :func:`build_track`)."""
@@ -484,8 +551,8 @@ def fixes_csv_text(fixes: list[Fix]) -> str:
     return buf.getvalue()
 
 
-def write_fixes_csv(path: Path, fixes: list[Fix]) -> None:
-    atomic_write_text(Path(path), fixes_csv_text(fixes))
+def _dist(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
 def beside(output: Path, suffix: str) -> Path:

@@ -14,8 +14,8 @@ import pytest
 
 from av4ev_cli.geo import Origin
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.nmea_write import loop_stream
-from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings
+from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings, read_journal
+from av4ev_cli.gnss.sim import loop_stream
 from av4ev_cli.track import Track, load_track, save_track
 
 CAPTURES = ["ublox-zed-f9p_hpg1.11.log", "telit-he910.log", "skytraq-dgps.log", "bundg_zeus_9.log", "haicom-305N.log"]
@@ -173,7 +173,7 @@ def test_recover_from_journal(cli, tmp_path):
     rec = Recorder(settings, j)
     for f in parse_bytes(loop_stream(laps=1.3, radius_m=15.0))[0]:
         rec.offer(f)
-    j._f.flush()  # as after kill -9: no close, journal left behind
+    j.sync(force=True)  # as after kill -9: no close, journal left behind
     r = cli("record-waypoints", "--recover", j.path, "-o", out, "--json")
     assert r.code == 0, r.err
     s = r.json()
@@ -195,23 +195,90 @@ def test_recover_to_other_file_keeps_journal(cli, tmp_path):
     assert np.allclose(load_track(tmp_path / "b.yaml").segment_lengths_m[:-1], 1.0, atol=0.01)
 
 
-@pytest.mark.parametrize("content", [b"", b"\x7fELF\x02\x01" + bytes(range(256)) * 40])
-def test_nmea_file_without_nmea_fails_cleanly(cli, tmp_path, content):
+def _bad_checksums() -> bytes:
+    good = loop_stream(laps=0.2)
+    return b"".join(ln[:-2] + (b"00" if ln[-2:] != b"00" else b"11") + b"\r\n"
+                    for ln in good.split(b"\r\n") if ln)
+
+
+@pytest.mark.parametrize("content,needle", [
+    (b"", "no valid NMEA was found: the input was empty"),
+    (b"\x7fELF\x02\x01" + bytes(range(256)) * 40, "no valid NMEA was found in 10246 bytes: "),
+    (_bad_checksums(), "no valid NMEA was found in "),
+])
+def test_nmea_file_without_nmea_fails_cleanly(cli, tmp_path, content, needle):
     f = tmp_path / "x.nmea"
     f.write_bytes(content)
     r = cli("record-waypoints", "--nmea-file", f, "-o", tmp_path / "o.yaml", "--json")
-    assert r.code == 1 and r.json()["accepted_fixes"] == 0 and r.json()["stream"]["epochs"] == 0
-    assert r.err.strip().splitlines()[-1] == "error: no track written: no fix passed the gates"
+    s = r.json()
+    assert r.code == 1 and s["accepted_fixes"] == 0 and s["stream"]["epochs"] == 0
+    last = r.err.strip().splitlines()[-1]
+    assert last.startswith("error: no track written: " + needle) and "passed the gates" not in last
+    st = s["stream"]
+    if content:
+        assert f"{st['bad_checksum']} with a bad checksum" in last and f"{st['skipped_bytes']} bytes skipped" in last
+    if content.startswith(b"$"):
+        assert st["bad_checksum"] == st["sentences"] > 100 and st["bytes"] == len(content)
     assert not (tmp_path / "o.yaml.journal").exists() and not (tmp_path / "o.yaml").exists()
 
 
-@pytest.mark.parametrize("settings", ['{"spacing_m": "x"}', '{"spacing_m": 0.5, "period_s": 2}',
-                                      '{"origin": [1, 2]}', '{"what": "middle"}', '{"min_speed_mps": -1}'])
-def test_recover_bad_settings_header(cli, tmp_path, settings):
+@pytest.mark.parametrize("settings,field", [
+    ('{"spacing_m": "x"}', "spacing_m: must be a number"), ('{"spacing_m": -3}', "spacing_m: must be > 0, got -3"),
+    ('{"spacing_m": 0.5, "period_s": 2}', "give exactly one of spacing_m and period_s"),
+    ('{"origin": [1]}', "origin: "), ('{"what": "middle"}', "what: "),
+    ('{"min_speed_mps": -1}', "min_speed_mps: must be >= 0, got -1")])
+def test_recover_bad_settings_header(cli, tmp_path, settings, field):
     p = tmp_path / "s.journal"
     p.write_text(f'{{"av4ev_journal": 1, "settings": {settings}}}\n')
     r = cli("record-waypoints", "--recover", p, "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and "journal header has invalid settings" in r.err and len(r.err.strip().splitlines()) == 1
+    assert r.code == 2 and "journal header has invalid settings: " + field in r.err, r.err
+    assert len(r.err.strip().splitlines()) == 1
+
+
+def _journal_with(tmp_path: Path, garbage_at: int | None, torn: bool) -> Path:
+    j = Journal(tmp_path / "g.yaml.journal", {"settings": RecorderSettings().to_dict()})
+    for f in parse_bytes(loop_stream(laps=0.5))[0]:
+        j.append(f)
+    j.close(remove=False)
+    lines = j.path.read_bytes().split(b"\n")
+    if garbage_at is not None:
+        lines[garbage_at] = b"\x00\x00 garbage {"
+    data = b"\n".join(lines)
+    if torn:
+        data += b'{"t": 12.0, "lat": 4'
+    j.path.write_bytes(data)
+    return j.path
+
+
+def test_recover_torn_last_line_is_normal(cli, tmp_path):
+    r = cli("record-waypoints", "--recover", _journal_with(tmp_path, None, torn=True), "-o", tmp_path / "g.yaml",
+            "--json")
+    assert r.code == 0 and "cut short" in r.err and "damaged" not in r.err
+    assert r.json()["journal_last_line_torn"] and r.json()["journal_lines_bad"] == 1
+
+
+def test_recover_garbage_in_the_middle_is_damage(cli, tmp_path):
+    r = cli("record-waypoints", "--recover", _journal_with(tmp_path, 20, torn=False), "-o", tmp_path / "g.yaml",
+            "--json")
+    assert r.code == 0 and "1 unreadable line(s) before the end of the journal" in r.err
+    assert "kill -9" not in r.err and "cut short" not in r.err
+    assert not r.json()["journal_last_line_torn"] and r.json()["journal_lines_bad"] == 1
+
+
+def test_spacing_longer_than_the_drive(cli, tmp_path):
+    # the simulated lap of purdue-gp is 451 m: at 1000 m spacing it makes one point, but it did move
+    r = cli("record-waypoints", "--sim", "--spacing", "1000", "-o", tmp_path / "o.yaml", "--json")
+    assert r.code == 1
+    reason = r.json()["no_track_reason"]
+    assert "did not move" not in reason and "1000 m apart" in reason and "smaller spacing" in reason
+    assert 440 < float(reason.split("the path is ")[1].split(" m")[0]) < 480
+
+
+def test_gpsd_errors_name_the_option_the_user_typed(cli, tmp_path):
+    r = cli("record-waypoints", "--gpsd", "127.0.0.1:1", "-o", tmp_path / "g.yaml")
+    assert r.code == 2 and "--gpsd" in r.err and "--gpsd-server" not in r.err and "127.0.0.1:1" in r.err
+    r = cli("record-waypoints", "--gpsd", "127.0.0.1:99999", "-o", tmp_path / "g.yaml")
+    assert r.code == 2 and r.err.startswith("error: --gpsd: ") and "--gpsd-server" not in r.err
 
 
 def test_recover_garbage(cli, tmp_path):
@@ -310,3 +377,161 @@ def test_live_view_on_a_terminal(tmp_path):
     for label in ("fix", "satellites", "accuracy", "points", "distance", "speed", "rejected"):
         assert label in text
     assert "rtk-fixed" in text and "\x1b[" in text  # drawn with terminal control codes
+
+
+# --- outputs: never an input, never replaced by accident, written together (issue 8) ----------------
+def _stray(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp") or p.name.startswith(".av4ev"))
+
+
+def _capture(tmp_path: Path, shared_data: Path) -> Path:
+    cap = tmp_path / "cap.log"
+    cap.write_bytes((shared_data / "nmea" / "bundg_zeus_9.log").read_bytes())
+    return cap
+
+
+@pytest.mark.parametrize("args,out", [
+    (["--nmea-file", "cap.log", "--min-fix", "gps"], "cap.log"),
+    (["--nmea-file", "cap.log", "--min-fix", "gps"], "link.yaml"),  # a link to the input counts too
+    (["--nmea-file", "cap.fixes.csv", "--min-fix", "gps"], "cap.yaml"),  # the derived CSV would replace it
+    (["--nmea-file", "o.yaml.journal", "--min-fix", "gps"], "o.yaml"),  # so would the journal
+])
+def test_output_that_is_an_input_is_refused(cli, tmp_path, shared_data, args, out):
+    cap = _capture(tmp_path, shared_data)
+    (tmp_path / "link.yaml").symlink_to(cap)
+    for name in ("cap.fixes.csv", "o.yaml.journal"):
+        (tmp_path / name).write_bytes(cap.read_bytes())
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    r = cli("record-waypoints", *args[:1], tmp_path / args[1], *args[2:], "-o", tmp_path / out)
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1, r.err
+    assert "input" in r.err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+    assert _stray(tmp_path) == []
+
+
+def test_recover_onto_its_own_journal_is_refused(cli, tmp_path):
+    j = Journal(tmp_path / "J.journal", {"settings": RecorderSettings().to_dict()})
+    rec = Recorder(RecorderSettings(), j)
+    for f in parse_bytes(loop_stream(laps=0.5))[0]:
+        rec.offer(f)
+    j.close(remove=False)
+    before = j.path.read_bytes()
+    r = cli("record-waypoints", "--recover", j.path, "-o", j.path)
+    assert r.code == 2 and "same file as the input" in r.err
+    assert j.path.read_bytes() == before and not (tmp_path / "J.fixes.csv").exists()
+
+
+def test_existing_output_needs_force(cli, tmp_path):
+    trk = circle_track(tmp_path / "circle.yaml")
+    out, csv = tmp_path / "o.yaml", tmp_path / "o.fixes.csv"
+    assert cli("record-waypoints", "--sim", trk, "-o", out).code == 0
+    pair = out.read_bytes(), csv.read_bytes()
+    r = cli("record-waypoints", "--sim", trk, "--spacing", "1", "-o", out)
+    assert r.code == 2 and "exists" in r.err and "--force" in r.err and str(out) in r.err
+    assert (out.read_bytes(), csv.read_bytes()) == pair
+    csv.unlink()  # the CSV alone is an output too
+    csv.write_text("mine\n")
+    r = cli("record-waypoints", "--sim", trk, "-o", tmp_path / "o.yaml", "--force")
+    assert r.code == 0, r.err
+    r = cli("record-waypoints", "--sim", trk, "--spacing", "1", "-o", out, "--force")
+    assert r.code == 0 and np.median(load_track(out).segment_lengths_m) == pytest.approx(1.0, abs=0.02)
+    csv2 = tmp_path / "p.fixes.csv"
+    csv2.write_text("mine\n")
+    r = cli("record-waypoints", "--sim", trk, "-o", tmp_path / "p.yaml")
+    assert r.code == 2 and str(csv2) in r.err and csv2.read_text() == "mine\n"
+
+
+def test_failed_run_leaves_the_earlier_pair(cli, tmp_path, shared_data):
+    trk = circle_track(tmp_path / "circle.yaml")
+    out, csv = tmp_path / "o.yaml", tmp_path / "o.fixes.csv"
+    assert cli("record-waypoints", "--sim", trk, "-o", out).code == 0
+    pair = out.read_bytes(), csv.read_bytes()
+    # the ZED-F9P capture stands still: no track; its fixes must not replace the earlier track's CSV
+    r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / CAPTURES[0], "--min-fix", "gps", "--force",
+            "-o", out, "--json")
+    assert r.code == 1 and "left as they were" in r.err
+    assert (out.read_bytes(), csv.read_bytes()) == pair
+    s = r.json()
+    assert s["output"] is None and s["fixes_csv"] is None
+    kept = read_journal(tmp_path / "o.yaml.journal")  # the 655 fixes are kept in the journal
+    assert len(kept.fixes) == 655 and _stray(tmp_path) == []
+
+
+def test_nmea_file_that_cannot_be_read(cli, tmp_path):
+    out = tmp_path / "o.yaml"
+    r = cli("record-waypoints", "--nmea-file", "/proc/self/mem", "-o", out)
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "Input/output error" in r.err, r.err
+    assert not (tmp_path / "o.yaml.journal").exists() and list(tmp_path.iterdir()) == []
+    r = cli("record-waypoints", "--sim", circle_track(tmp_path / "circle.yaml"), "-o", out)  # nothing blocks it
+    assert r.code == 0, r.err
+
+
+def _limited(limit_bytes: int):
+    """preexec_fn: files larger than ``limit_bytes`` cannot be written (EFBIG), as on a full disk."""
+    import resource
+
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return apply
+
+
+def test_journal_write_failure_stops_cleanly(tmp_path):
+    # purdue-gp: a 210 kB journal; it cannot grow past 100 kB, the track and CSV of the fixes so far can be written
+    env = {**os.environ, "AV4EV_CONFIG_DIR": str(tmp_path / "cfg")}
+    p = subprocess.run([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--sim", "-o", "o.yaml", "--json"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60,
+                       preexec_fn=_limited(100_000))
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" not in p.stderr and p.stderr.strip().splitlines()[-1].startswith("error: stopped: cannot "
+                                                                                         "write the journal")
+    s = json.loads(p.stdout)
+    assert s["ended"].startswith("stopped: cannot write the journal") and "File too large" in s["ended"]
+    assert s["output"] == "o.yaml" and 300 < s["accepted_fixes"] < 1100
+    assert load_track(tmp_path / "o.yaml").n_points == s["n_points"]
+    assert len((tmp_path / "o.fixes.csv").read_text().splitlines()) == s["accepted_fixes"] + 1
+    assert not (tmp_path / "o.yaml.journal").exists() and _stray(tmp_path) == []
+
+
+def test_full_disk_keeps_a_recoverable_journal(cli, tmp_path):
+    # a real 64 kB tmpfs (needs root to mount): the journal fills it, then the track cannot be written either
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        r = cli("record-waypoints", "--sim", "-o", disk / "o.yaml", "--json")
+        assert r.code == 1 and "Traceback" not in r.err
+        assert r.err.strip().splitlines()[-1].startswith("error: stopped: cannot write the journal")
+        s = r.json()
+        assert "No space left on device" in s["ended"] and s["output"] is None
+        assert "kept in" in s["no_track_reason"] and _stray(disk) == []
+        assert sorted(p.name for p in disk.iterdir()) == ["o.yaml.journal"]
+        r2 = cli("record-waypoints", "--recover", disk / "o.yaml.journal", "-o", tmp_path / "back.yaml", "--json")
+        assert r2.code == 0, r2.err
+        assert 100 < r2.json()["accepted_fixes"] <= s["accepted_fixes"] and r2.json()["journal_lines_bad"] <= 1
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_output_that_is_a_device_is_refused(cli, tmp_path):
+    r = cli("record-waypoints", "--sim", "-o", "/dev/full")
+    assert r.code == 2 and "not a regular file" in r.err and len(r.err.strip().splitlines()) == 1
+    assert Path("/dev/full").is_char_device()
+
+
+def test_source_failing_before_any_fix_leaves_no_journal(cli, tmp_path, monkeypatch):
+    from av4ev_cli.errors import InputError
+    from av4ev_cli.gnss import sources
+
+    def failing(*args, **kwargs):
+        def gen():
+            yield None
+            raise InputError("the receiver sent something impossible", "port")
+        return sources.Source("serial test", gen())
+
+    monkeypatch.setattr(sources, "serial_port", failing)
+    r = cli("record-waypoints", "--port", "/dev/ttyFAKE", "-o", tmp_path / "o.yaml")
+    assert r.code == 2 and r.err.startswith("error: --port: the receiver sent something impossible")
+    assert list(tmp_path.iterdir()) == []  # no journal to block the next run

@@ -7,7 +7,8 @@ import pytest
 
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import NmeaStreamParser, parse_bytes
-from av4ev_cli.gnss.nmea_write import epoch, gga, loop_stream
+from av4ev_cli.gnss.nmea_write import epoch, gga
+from av4ev_cli.gnss.sim import loop_stream
 
 T = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)
 
@@ -22,7 +23,7 @@ def test_zed_f9p_mixed_ubx(shared_data):
     assert all(f.quality is FixQuality.GPS and f.has_position for f in fixes)
     assert st.skipped_bytes > 1_000_000  # the UBX binary
     assert all(-45.88 < f.lat_deg < -45.87 and 170.49 < f.lon_deg < 170.51 for f in fixes)
-    assert all(f.sats == 12 or f.sats is not None for f in fixes)
+    assert all(f.sats == 12 for f in fixes)
     assert fixes[0].utc.startswith("2019-04-12T") and fixes[0].speed_mps is not None
 
 
@@ -98,3 +99,33 @@ def test_midnight_rollover_keeps_time_monotonic():
 def test_loop_stream_parses_every_epoch():
     fixes, st = parse_bytes(loop_stream(laps=0.5))
     assert len(fixes) == st.used["GGA"] and st.bad_checksum == 0 and len(fixes) > 50
+
+
+@pytest.mark.parametrize("lat,lon", [(39.99999999999998, -86.0), (40.0, -86.99999999999997), (-0.0, 0.0),
+                                     (-33.999999999999, 151.0000000000001)])
+def test_written_positions_never_have_60_minutes(lat, lon):
+    fixes, _ = parse_bytes(epoch(T, lat, lon, 10.0, FixQuality.RTK_FIXED))
+    assert len(fixes) == 1 and fixes[0].lat_deg == pytest.approx(lat, abs=1e-9)
+    assert fixes[0].lon_deg == pytest.approx(lon, abs=1e-9)
+
+
+def test_gnss_sensor_keeps_its_noise_state_between_calls():
+    import numpy as np
+
+    from av4ev_cli.geo import Origin, geodetic_to_local
+    from av4ev_cli.gnss.sim import GnssSensor
+
+    origin = Origin(40.4377, -86.9444, 180.0)
+    t = np.arange(400) / 10.0
+    x, y = 2.0 * t, np.zeros_like(t)
+    whole = list(GnssSensor(origin, seed=3).epochs(t, x, y, speed_mps=2.0, course_deg=90.0))
+    one_by_one = GnssSensor(origin, seed=3)  # as a simulation loop calls it, one epoch per step
+    steps = [e for i in range(len(t)) for e in one_by_one.epochs(t[i:i + 1], x[i:i + 1], y[i:i + 1],
+                                                                  speed_mps=2.0, course_deg=90.0)]
+    assert steps == whole
+    fixes, st = parse_bytes(b"".join(e for _, e in whole))
+    assert len(fixes) == 400 and st.bad_checksum == 0 and all(f.quality is FixQuality.RTK_FIXED for f in fixes)
+    ex, ey, _ = geodetic_to_local(np.array([f.lat_deg for f in fixes]), np.array([f.lon_deg for f in fixes]),
+                                  np.array([f.alt_m for f in fixes]), origin)
+    err = np.hypot(ex - x, ey - y)
+    assert 0.002 < np.median(err) < 0.05 and err.max() < 0.2  # centimetre RTK noise, nothing wild

@@ -1,6 +1,9 @@
 """Recorder: fix gating on generated RTK streams, thinning, loop closure, journal, track building."""
 
+import dataclasses
 import math
+import os
+import time
 
 import numpy as np
 import pytest
@@ -8,8 +11,8 @@ import pytest
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.nmea_write import loop_stream
 from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings, fixes_csv_text, read_journal
+from av4ev_cli.gnss.sim import loop_stream
 from av4ev_cli.track import load_track, save_track
 
 Q = FixQuality
@@ -65,6 +68,28 @@ def test_persistent_jump_is_followed():
     rec = _run(data)
     assert rec.stats.rejected["jump"] == 4
     assert rec.stats.accepted == len(parse_bytes(data)[0]) - 4
+    pts = np.asarray(rec.points)
+    centre = pts[0] - (20.0, 0.0)
+    off = np.minimum(np.abs(np.hypot(*(pts - centre).T) - 20.0),
+                     np.abs(np.hypot(*(pts - centre - (30.0, 0.0)).T) - 20.0))
+    assert np.all(off < 0.1)  # on the circle or on the moved one: nothing drawn across the jump
+
+
+def test_outlier_first_fix_restarts_the_recording():
+    # a receiver glitch at the start (latitude 0, thousands of km away) must not anchor the track,
+    # nor be joined to the real path by millions of points
+    fixes = parse_bytes(loop_stream(laps=1.3))[0]
+    glitch = dataclasses.replace(fixes[0], lat_deg=0.0, time_s=fixes[0].time_s - 0.2)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=50.0))
+    for f in [glitch, *fixes]:
+        rec.offer(f)
+        if rec.done:
+            break
+    assert rec.stats.rejected["jump"] == 4 and rec.origin is not None
+    assert rec.origin.lat_deg == pytest.approx(40.4377, abs=1e-4)  # the real first fix, not latitude 0
+    assert rec.origin.lon_deg == pytest.approx(-86.9444, abs=1e-3)
+    assert rec.closed and rec.loop_length_m == pytest.approx(2 * math.pi * 20.0, rel=0.01)
+    assert len(rec.points) < 300
 
 
 def test_spacing_is_arc_length():
@@ -105,26 +130,34 @@ def test_journal_round_trip_and_torn_line(tmp_path):
     j.close(remove=False)
     with open(j.path, "a") as fh:
         fh.write('{"t": 12.0, "lat": 4')  # torn by kill -9
-    header, back, bad = read_journal(j.path)
-    assert bad == 1 and len(back) == len(fixes)
+    got = read_journal(j.path)
+    header, back = got.header, got.fixes
+    assert got.torn_last and got.bad_lines == 0 and len(back) == len(fixes)
     assert [(f.lat_deg, f.lon_deg, f.quality) for f in back] == [(f.lat_deg, f.lon_deg, f.quality) for f in fixes]
     assert RecorderSettings.from_dict(header["settings"], "x") == RecorderSettings()
     with pytest.raises(InputError, match="earlier run"):
         Journal(j.path, {})
 
 
-def test_journal_is_synced_within_a_second(tmp_path):
-    j = Journal(tmp_path / "a.journal", {})
+def test_journal_is_fsynced_within_a_second(tmp_path, monkeypatch):
+    synced = []  # (fd, inode) of every fsync
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append((fd, os.fstat(fd).st_ino)) or real_fsync(fd))
+    path = tmp_path / "a.journal"
+    j = Journal(path, {})
+    inode = path.stat().st_ino
+    assert (j._fd, inode) in synced  # the header is on disk before recording starts
+    synced.clear()
     rec = Recorder(RecorderSettings(), j)
-    f = parse_bytes(loop_stream(laps=0.01))[0][0]
-    rec.offer(f)
-    import time
+    rec.offer(parse_bytes(loop_stream(laps=0.01))[0][0])
+    assert not [s for s in synced if s[1] == inode]  # buffered: not every fix costs an fsync
     time.sleep(0.3)
     rec.tick()
-    # read through a separate descriptor: the bytes are in the file, not in our buffer
-    assert len((tmp_path / "a.journal").read_text().splitlines()) == 2
+    assert [s for s in synced if s[1] == inode], "no fsync of the journal within SYNC_S"
+    # read through a separate descriptor: the bytes are in the file
+    assert len(path.read_text().splitlines()) == 2
     j.close(remove=True)
-    assert not (tmp_path / "a.journal").exists()
+    assert not path.exists()
 
 
 def test_not_a_journal(tmp_path):
@@ -158,3 +191,55 @@ def test_raw_csv():
     row = lines[1].split(",")
     assert row[5] == "rtk-fixed" and float(row[6]) == pytest.approx(0.02, abs=1e-3)
     assert float(row[2]) == pytest.approx(fixes[0].lat_deg, abs=1e-9)
+
+
+def _lap_then(past_start_m: float, stand_s: float, r_m: float = 10.0, v_mps: float = 3.0, rate_hz: float = 10.0):
+    """Fixes of one counter-clockwise lap ending on the start, ``past_start_m`` more, then standing ``stand_s``."""
+    from av4ev_cli.geo import Origin
+    from av4ev_cli.gnss.sim import nmea_stream
+
+    a_end = 2 * math.pi + past_start_m / r_m
+    n_move = int(round(a_end * r_m / v_mps * rate_hz)) + 1
+    a = np.concatenate([np.linspace(0.0, a_end, n_move), np.full(int(stand_s * rate_hz), a_end)])
+    speed = np.where(np.arange(len(a)) < n_move, v_mps, 0.0)
+    data = b"".join(e for _, e in nmea_stream(np.arange(len(a)) / rate_hz, r_m * np.cos(a), r_m * np.sin(a),
+                                              Origin(40.0, -86.0, 180.0), speed_mps=speed,
+                                              course_deg=np.degrees(-a)))
+    return parse_bytes(data)[0], n_move
+
+
+def _feed_until_done(rec: Recorder, fixes) -> int:
+    for i, f in enumerate(fixes):
+        rec.offer(f)
+        if rec.done:
+            return i + 1
+    return len(fixes)
+
+
+def test_closing_ends_when_the_distance_rises():
+    fixes, n_move = _lap_then(past_start_m=1.2, stand_s=3.0)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=40.0))
+    used = _feed_until_done(rec, fixes)
+    assert rec.closed and used <= n_move  # before the kart stopped
+    assert math.hypot(*np.subtract(rec.points[-1], rec.points[0])) < 0.75
+
+
+def test_closing_ends_after_standing_one_second_of_receiver_time():
+    fixes, n_move = _lap_then(past_start_m=0.0, stand_s=3.0)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=40.0))
+    used = _feed_until_done(rec, fixes)
+    assert rec.closed and used - n_move == 11  # the stop, then ten more fixes at 10 Hz: 1.0 s standing
+    assert rec.stats.stationary == 11
+
+
+def test_quiet_source_closes_only_while_closing():
+    fixes, n_move = _lap_then(past_start_m=0.0, stand_s=0.0)
+    rec = Recorder(RecorderSettings(auto_close=True, min_length_m=40.0))
+    half = len(fixes) // 2
+    _feed_until_done(rec, fixes[:half])
+    rec.source_quiet()  # half a lap: not back at the start, nothing to close
+    assert not rec.closing and not rec.closed
+    _feed_until_done(rec, fixes[half:])
+    assert rec.closing and not rec.closed  # back at the start, the distance still falling
+    rec.source_quiet()
+    assert rec.closed and rec.loop_length_m == pytest.approx(2 * math.pi * 10.0, rel=0.01)

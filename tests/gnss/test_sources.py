@@ -5,16 +5,16 @@ import os
 import socket
 import threading
 import time
-import tty
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _pty_receiver import FakeReceiver, fds_on, wait_for
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.nmea_write import loop_stream
+from av4ev_cli.gnss.sim import loop_stream
 from av4ev_cli.gnss.sources import fix_from_tpv, parse_host_port
 from av4ev_cli.track import load_track
 
@@ -140,7 +140,7 @@ def test_gpsd_that_closes_at_once_backs_off_longer_each_time(monkeypatch):
 
     threading.Thread(target=serve, daemon=True).start()
     delays = []
-    monkeypatch.setattr(sources, "_sleep", lambda seconds: delays.append(seconds) or iter(()))
+    monkeypatch.setattr(sources.base, "sleep_ticks", lambda seconds: delays.append(seconds) or iter(()))
     events, fixes = [], []
     items = sources.gpsd(f"127.0.0.1:{srv.getsockname()[1]}")
     for item in items:
@@ -250,7 +250,7 @@ def test_bag_several_topics_needs_topic(cli, tmp_path):
     assert r.code == 2 and "--topic" in r.err and "/a/fix" in r.err
     r = cli("record-waypoints", "--bag", bag, "--topic", "/b/fix", "-o", tmp_path / "b.yaml", "--json")
     assert r.code == 0 and r.json()["source"].endswith("topic /b/fix")
-    r = cli("record-waypoints", "--bag", bag, "--topic", "/c", "-o", tmp_path / "b.yaml")
+    r = cli("record-waypoints", "--bag", bag, "--topic", "/c", "-o", tmp_path / "c.yaml")
     assert r.code == 2 and "no NavSatFix" in r.err
 
 
@@ -290,7 +290,7 @@ def test_bag_cut_short_is_read_up_to_the_cut(cli, tmp_path):
     assert 0.5 * n < s["accepted_fixes"] < 0.9 * n and "no index" in r.err and "damage" in r.err
     assert s["duration_s"] == pytest.approx((s["accepted_fixes"] - 1) * 0.2, abs=0.01)  # in order, no gaps
     cut.write_bytes(data[:len(data) // 100])  # cut inside the first chunk: nothing to read
-    r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "c.yaml")
+    r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "d.yaml")
     assert r.code == 2 and "not a readable MCAP file (damaged before its first message" in r.err
 
 
@@ -303,65 +303,9 @@ def test_bad_bag_is_input_error(cli, tmp_path, content):
 
 
 # --- serial port (a pty) ----------------------------------------------------------------------
-class FakeReceiver:
-    """A pty whose slave is the 'serial port', reached through a symlink like /dev/serial/by-id/...
-
-    ``unplug()`` closes the master (reads on the slave fail like a USB receiver pulled out);
-    ``replug()`` makes a new pty and points the symlink at it.
-    """
-
-    def __init__(self, link: Path):
-        self.link = link
-        self._new()
-
-    def _new(self):
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        if self.link.is_symlink():
-            self.link.unlink()
-        self.link.symlink_to(os.ttyname(self.slave))
-
-    def write(self, data: bytes, pause_s: float = 0.004):
-        for i in range(0, len(data), 512):
-            os.write(self.master, data[i:i + 512])
-            time.sleep(pause_s)
-
-    def unplug(self):
-        os.close(self.master)
-        os.close(self.slave)
-
-    def replug(self):
-        self._new()
-
-    def close(self):
-        for fd in (self.master, self.slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-
-def _fds_on(tty_name: str) -> int:
-    """How many descriptors of this process are open on ``tty_name`` (ours plus the recorder's)."""
-    n = 0
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            n += os.readlink(f"/proc/self/fd/{fd}") == tty_name
-        except OSError:
-            pass
-    return n
-
-
-def _wait_for(cond, timeout_s: float = 10.0):
-    end = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < end, "timed out"
-        time.sleep(0.01)
-
-
 def _feeder(rcv: FakeReceiver, data: bytes, unplug_at: int | None):
     name = os.ttyname(rcv.slave)
-    _wait_for(lambda: _fds_on(name) >= 2)  # the command has opened the port...
+    wait_for(lambda: fds_on(name) >= 2)  # the command has opened the port...
     time.sleep(0.1)  # ...and flushed its input (pyserial does on open)
     if unplug_at is None:
         rcv.write(data)
@@ -369,10 +313,10 @@ def _feeder(rcv: FakeReceiver, data: bytes, unplug_at: int | None):
     rcv.write(data[:unplug_at])
     time.sleep(0.1)
     rcv.unplug()
-    _wait_for(lambda: _fds_on(name) == 0)  # the command saw the loss and closed the port
+    wait_for(lambda: fds_on(name) == 0)  # the command saw the loss and closed the port
     rcv.replug()
     name = os.ttyname(rcv.slave)
-    _wait_for(lambda: _fds_on(name) >= 2)  # reopened after the first backoff
+    wait_for(lambda: fds_on(name) >= 2)  # reopened after the first backoff
     time.sleep(0.1)
     rcv.write(data[unplug_at:])
 
