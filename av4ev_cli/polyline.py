@@ -7,7 +7,6 @@ Left normal = unit tangent rotated +90 degrees.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 
 def loop(a: np.ndarray, closed: bool) -> np.ndarray:
@@ -22,10 +21,7 @@ def segment_lengths(xy: np.ndarray, closed: bool) -> np.ndarray:
 
 def unit_tangents(xy: np.ndarray, closed: bool) -> np.ndarray:
     """Unit tangents of a polyline by central differences (one-sided at open ends)."""
-    if closed:
-        d = np.roll(xy, -1, axis=0) - np.roll(xy, 1, axis=0)
-    else:
-        d = np.gradient(xy, axis=0)
+    d = np.roll(xy, -1, axis=0) - np.roll(xy, 1, axis=0) if closed else np.gradient(xy, axis=0)
     n = np.hypot(d[:, 0], d[:, 1])
     n[n == 0] = 1.0
     return d / n[:, None]
@@ -42,6 +38,7 @@ def signed_area(xy: np.ndarray) -> float:
     x, y = xy[:, 0], xy[:, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
+
 def points_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Even-odd rule point-in-polygon, vectorised over points."""
     x, y = pts[:, 0][:, None], pts[:, 1][:, None]
@@ -52,6 +49,7 @@ def points_in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
         xint = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
     return (crosses & (x < xint)).sum(axis=1) % 2 == 1
 
+
 def resample_polyline(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray:
     """Evenly spaced points along a polyline (linear), about ``step_m`` apart."""
     pts = loop(xy, closed)
@@ -59,6 +57,7 @@ def resample_polyline(xy: np.ndarray, step_m: float, closed: bool) -> np.ndarray
     n = max(int(round(s[-1] / step_m)), 3)
     t = np.linspace(0.0, s[-1], n, endpoint=not closed)
     return np.column_stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])])
+
 
 def moving_average(xy: np.ndarray, window: int, closed: bool) -> np.ndarray:
     """Moving average over ``window`` points (periodic if closed, shrinking at open ends)."""
@@ -77,6 +76,7 @@ def moving_average(xy: np.ndarray, window: int, closed: bool) -> np.ndarray:
     out = (cs[hi] - cs[lo]) / (hi - lo)[:, None]
     out[0], out[-1] = xy[0], xy[-1]
     return out
+
 
 def ray_distances(origins: np.ndarray, dirs: np.ndarray, poly: np.ndarray, closed: bool) -> np.ndarray:
     """Distance along each ray (origin + t*dir, t > 0) to the nearest crossing of a polyline.
@@ -120,55 +120,154 @@ def _densify(poly: np.ndarray, closed: bool, max_seg_m: float) -> tuple[np.ndarr
     return out, cum / total
 
 
+class PointGrid:
+    """Points (M, 2) bucketed in square cells of ``cell_m`` (sorted by cell), for neighbour searches.
+
+    numpy only: a sorted array of cell keys and ``searchsorted``, no tree.
+    """
+
+    def __init__(self, pts_m: np.ndarray, cell_m: float) -> None:
+        self.pts = np.asarray(pts_m, dtype=float)
+        self.cell = float(cell_m)
+        self.low = self.pts.min(axis=0)
+        ij = np.floor((self.pts - self.low) / self.cell).astype(np.int64)
+        self.size = ij.max(axis=0) + 1  # cells along x and y
+        key = ij[:, 0] * self.size[1] + ij[:, 1]
+        self.index = np.argsort(key, kind="stable")
+        self.keys = key[self.index]
+
+    def block(self, q_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All (query, point) index pairs with the point in the 3 x 3 cells around the query's cell.
+
+        Every point within ``cell_m`` of a query is among them.
+        """
+        qij = np.floor((np.asarray(q_m, dtype=float) - self.low) / self.cell).astype(np.int64)
+        los, his = [], []
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                ix, iy = qij[:, 0] + dx, qij[:, 1] + dy
+                inside = (ix >= 0) & (ix < self.size[0]) & (iy >= 0) & (iy < self.size[1])
+                key = np.where(inside, ix * self.size[1] + iy, -1)
+                lo = np.searchsorted(self.keys, key, side="left")
+                hi = np.where(inside, np.searchsorted(self.keys, key, side="right"), lo)
+                los.append(lo)
+                his.append(hi)
+        lo, hi = np.stack(los, axis=1).ravel(), np.stack(his, axis=1).ravel()
+        counts = hi - lo
+        q = np.repeat(np.arange(len(qij)).repeat(9), counts)
+        start = np.repeat(np.cumsum(counts) - counts, counts)
+        pos = np.repeat(lo, counts) + (np.arange(int(counts.sum())) - start)
+        return q, self.index[pos]
+
+    def pairs_within(self, radius_m: float) -> np.ndarray:
+        """Index pairs (K, 2), i < j, of the points at most ``radius_m`` apart (the grid's cell >= radius),
+        sorted."""
+        i, j = self.block(self.pts)
+        keep = i < j
+        i, j = i[keep], j[keep]
+        d = self.pts[i] - self.pts[j]
+        near = np.einsum("ij,ij->i", d, d) <= radius_m * radius_m
+        pairs = np.column_stack([i[near], j[near]])
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def pairs_within(pts_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """Index pairs (K, 2), i < j, sorted, of the points (M, 2) at most ``radius_m`` apart. O(M) for an even line."""
+    pts = np.asarray(pts_m, dtype=float)
+    if len(pts) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    return PointGrid(pts, max(float(radius_m), 1e-9)).pairs_within(radius_m)
+
+
 class EdgeDistance:
-    """Distance (m) from points to one polyline: nearest vertex of a finely divided copy (k-d tree,
-    built once), then the exact distance to the two segments beside that vertex."""
+    """Exact distance (m) from points to one polyline, built once for many queries (numpy only).
 
-    def __init__(self, poly_m: np.ndarray, closed: bool, max_seg_m: float = 0.25) -> None:
-        self.fine, self.frac = _densify(np.asarray(poly_m, float), closed, max_seg_m)
+    The polyline is divided into segments of at most ``max_seg_m`` (same shape) bucketed by
+    their midpoints in grids of doubling cell size. A query's nearest segment is settled in
+    the first grid where it lies within one cell less half a segment (every segment that
+    comes closer has its midpoint in the 3 x 3 block around the query); queries beyond every
+    grid are searched against all segments.
+    """
+
+    CHUNK = 4096  # queries at a time (bounds the candidate arrays)
+
+    def __init__(self, poly_m: np.ndarray, closed: bool, max_seg_m: float = 1.0) -> None:
+        pts, frac = _densify(np.asarray(poly_m, float), closed, max_seg_m)
         self.closed = closed
-        self.tree = cKDTree(self.fine)
+        self.a = pts if closed else pts[:-1]
+        self.ab = (np.roll(pts, -1, axis=0) if closed else pts[1:]) - self.a
+        df = (np.roll(frac, -1) - frac) % 1.0 if closed else np.diff(frac)
+        self.frac = (frac[: len(self.a)] + 0.5 * df) % 1.0 if closed else frac[:-1] + 0.5 * df  # of each midpoint
+        self.half = 0.5 * float(np.hypot(self.ab[:, 0], self.ab[:, 1]).max())
+        mid = self.a + 0.5 * self.ab
+        extent = float(np.ptp(mid, axis=0).max())
+        cell = max(4.0 * max_seg_m, 4.0 * self.half)
+        self.grids = [PointGrid(mid, cell)]
+        while cell <= extent:
+            cell *= 2.0
+            self.grids.append(PointGrid(mid, cell))
 
-    def _on_branch(self, points_m: np.ndarray, frac: np.ndarray, window: float, k: int) -> np.ndarray:
-        """Index of the nearest fine vertex within ``window`` lap fraction of each point, -1 if none in the k nearest."""
-        _, jj = self.tree.query(points_m, k=k)
-        jj = jj.reshape(len(points_m), -1)
-        df = np.abs(self.frac[jj] - frac[:, None])
-        df = np.minimum(df, 1.0 - df) if self.closed else df
-        ok = df <= window
-        first = np.argmax(ok, axis=1)  # nearest candidate on this branch (k-d results are sorted)
-        return np.where(ok.any(axis=1), jj[np.arange(len(jj)), first], -1)
+    def _dist(self, q_m: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """Distance from points ``q_m`` (K, 2) to segments ``seg`` (K,)."""
+        a, ab = self.a[seg], self.ab[seg]
+        t = np.einsum("ij,ij->i", q_m - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+        foot = a + ab * np.clip(t, 0.0, 1.0)[:, None]
+        return np.hypot(*(foot - q_m).T)
+
+    def _accept(self, qfrac: np.ndarray | None, qi: np.ndarray, seg: np.ndarray, window: float) -> np.ndarray:
+        if qfrac is None:
+            return np.ones(len(qi), dtype=bool)
+        df = np.abs(self.frac[seg] - qfrac[qi])
+        return (np.minimum(df, 1.0 - df) if self.closed else df) <= window
+
+    def _block_min(self, grid: PointGrid, q_m: np.ndarray, qfrac: np.ndarray | None, window: float) -> np.ndarray:
+        """Smallest distance to an accepted segment with its midpoint in the 3 x 3 block (inf if none)."""
+        qi, seg = grid.block(q_m)
+        ok = self._accept(qfrac, qi, seg, window)
+        qi, seg = qi[ok], seg[ok]
+        out = np.full(len(q_m), np.inf)
+        if qi.size:
+            counts = np.bincount(qi, minlength=len(q_m))  # candidates come grouped by query, in order
+            has = counts > 0
+            out[has] = np.minimum.reduceat(self._dist(q_m[qi], seg), (np.cumsum(counts) - counts)[has])
+        return out
+
+    def _nearest(self, q_m: np.ndarray, qfrac: np.ndarray | None, window: float) -> np.ndarray:
+        best = np.full(len(q_m), np.inf)
+        todo = np.arange(len(q_m))
+        bound = np.zeros(len(q_m))  # an accepted segment is this close: smaller grids cannot settle it
+        for grid in self.grids:
+            now = todo[bound[todo] <= grid.cell]
+            if now.size == 0:
+                continue
+            d = np.concatenate([self._block_min(grid, q_m[now[lo : lo + self.CHUNK]],
+                                                None if qfrac is None else qfrac[now[lo : lo + self.CHUNK]], window)
+                                for lo in range(0, now.size, self.CHUNK)])
+            done = d <= grid.cell - self.half
+            best[now[done]] = d[done]
+            bound[now] = np.where(np.isfinite(d), d + self.half, bound[now])
+            todo = np.setdiff1d(todo, now[done], assume_unique=True)
+            if todo.size == 0:
+                return best
+        all_seg = np.arange(len(self.a))
+        for i in todo:  # far outside every grid: all segments
+            qi = np.full(len(all_seg), i)
+            ok = self._accept(qfrac, qi, all_seg, window)
+            if ok.any():
+                best[i] = float(self._dist(np.repeat(q_m[i : i + 1], int(ok.sum()), axis=0), all_seg[ok]).min())
+        return best
 
     def __call__(self, points_m: np.ndarray, frac: np.ndarray | None = None, window: float = 0.125) -> np.ndarray:
         """Distances; with ``frac`` (lap fraction of each point) only edge parts within ``window`` of it
         count, so the other branch of a figure-of-eight is not an edge."""
-        fine, n = self.fine, len(self.fine)
-        if frac is None or self.frac is None:
-            _, j = self.tree.query(points_m)
-        else:
-            points_m = np.asarray(points_m, float)
-            frac = np.asarray(frac, float)
-            j = self._on_branch(points_m, frac, window, min(16, n))
-            far = j < 0  # no candidate of this branch among the nearest 16: look further (near a crossing)
-            if far.any():
-                j_far = self._on_branch(points_m[far], frac[far], window, min(400, n))
-                _, j0 = self.tree.query(points_m[far][j_far < 0])
-                j_far[j_far < 0] = j0
-                j[far] = j_far
-        best = np.full(len(points_m), np.inf)
-        for off in (-1, 0):  # segment before and after the nearest vertex
-            a_i = j + off
-            if self.closed:
-                a_i, b_i = a_i % n, (a_i + 1) % n
-            else:
-                a_i = np.clip(a_i, 0, n - 2)
-                b_i = a_i + 1
-            a, b = fine[a_i], fine[b_i]
-            ab = b - a
-            t = np.einsum("ij,ij->i", points_m - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
-            t = np.clip(t, 0.0, 1.0)
-            best = np.minimum(best, np.hypot(*(a + ab * t[:, None] - points_m).T))
-        return best
+        points_m = np.asarray(points_m, float)
+        if frac is None:
+            return self._nearest(points_m, None, window)
+        d = self._nearest(points_m, np.asarray(frac, float), window)
+        off = ~np.isfinite(d)  # no part of the edge on this branch at all: the whole edge
+        if off.any():
+            d[off] = self._nearest(points_m[off], None, window)
+        return d
 
 
 def distance_to_polyline(points_m: np.ndarray, poly_m: np.ndarray, closed: bool) -> np.ndarray:

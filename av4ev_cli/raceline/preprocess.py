@@ -14,12 +14,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import splev, splprep
-from scipy.spatial import cKDTree
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.polyline import loop, segment_lengths, unit_tangents
-from av4ev_cli.raceline.spline import curvature_jumps
+from av4ev_cli.polyline import loop, pairs_within, segment_lengths, unit_tangents
+from av4ev_cli.raceline.spline import curvature_jumps, fit_param_spline
 from av4ev_cli.track import Track
 
 MIN_INPUT_POINTS = 10  # fewer than this cannot describe a track
@@ -115,7 +113,7 @@ def _crossings(xy_m: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, 
     a, b = pts[:-1], pts[1:]
     seg = np.hypot(*(b - a).T)
     none = np.zeros(0, dtype=int)
-    pairs = cKDTree(0.5 * (a + b)).query_pairs(float(seg.max()) + 1e-9, output_type="ndarray")
+    pairs = pairs_within(0.5 * (a + b), float(seg.max()) + 1e-9)
     if len(pairs) == 0:
         return a, b, seg, none, none
     i, j = pairs[:, 0], pairs[:, 1]
@@ -238,10 +236,10 @@ def prepare(track: Track, step_m: float) -> Reference:
     d = np.hypot(*np.diff(pts, axis=0).T)
     u = np.concatenate([[0.0], np.cumsum(d)])
     m = len(pts)
-    tck, _ = splprep([pts[:, 0], pts[:, 1]], u=u, s=m * sigma**2, per=1 if closed else 0, k=3, quiet=2)
+    fit = fit_param_spline(u, pts, closed, s=m * sigma**2)
     # arc length of the smoothing spline on a fine grid, then even nodes in arc length
     uf = np.linspace(u[0], u[-1], 10 * m + 1)
-    fx, fy = splev(uf, tck)
+    fx, fy = fit(uf).T
     sf = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(fx), np.diff(fy)))])
     length = float(sf[-1])
     n = max(MIN_NODES, int(round(length / step_m)))
@@ -253,8 +251,8 @@ def prepare(track: Track, step_m: float) -> Reference:
         s_nodes = np.linspace(0.0, length, n)
         h = length / (n - 1)
     u_nodes = np.interp(s_nodes, sf, uf)
-    x, y = splev(u_nodes, tck)
-    dx, dy = splev(u_nodes, tck, der=1)
+    x, y = fit(u_nodes).T
+    dx, dy = fit(u_nodes, der=1).T
     nrm = np.hypot(dx, dy)
     normals = np.column_stack([-dy / nrm, dx / nrm])
     wr_in = np.append(track.w_right_m, track.w_right_m[0]) if closed else track.w_right_m

@@ -20,6 +20,7 @@ it does not ring where the curvature jumps (a straight meeting an arc).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -227,3 +228,138 @@ def node_curvature(xy_m: np.ndarray, spline_kappa_radpm: np.ndarray, closed: boo
     split = np.full(n if closed else n - 1, 0.5)
     split[jumps.seg] = jumps.frac
     return kappa, split
+
+
+# --- a cubic spline through (or near) points at uneven parameter values: the centre line's fit ----------------
+
+SMOOTH_REL_TOL = 1e-3  # the smoothing spline's residual sum of squares meets its target within this fraction
+SMOOTH_MAX_EVALS = 80
+
+
+@dataclass(frozen=True)
+class ParamSpline:
+    """Cubic spline ``f(u)`` (D columns) by its knots ``u``, values ``y`` and second derivatives ``m`` there.
+
+    Closed: ``y[-1] == y[0]`` and the spline is periodic, period ``u[-1] - u[0]``.
+    """
+
+    u: np.ndarray  # (K,) increasing knots (chord length of the input, metres)
+    y: np.ndarray  # (K, D)
+    m: np.ndarray  # (K, D)
+    closed: bool
+
+    def __call__(self, uq: np.ndarray, der: int = 0) -> np.ndarray:
+        """Values (der 0) or first derivatives (der 1) at ``uq`` (Q,), shape (Q, D)."""
+        u, y, m = self.u, self.y, self.m
+        uq = np.asarray(uq, dtype=float)
+        if self.closed:
+            uq = u[0] + np.mod(uq - u[0], u[-1] - u[0])
+        i = np.clip(np.searchsorted(u, uq, side="right") - 1, 0, len(u) - 2)
+        h = (u[i + 1] - u[i])[:, None]
+        b = ((uq - u[i])[:, None]) / h
+        a = 1.0 - b
+        if der == 0:
+            return a * y[i] + b * y[i + 1] + ((a**3 - a) * m[i] + (b**3 - b) * m[i + 1]) * h**2 / 6.0
+        if der == 1:
+            return (y[i + 1] - y[i]) / h + ((1.0 - 3.0 * a**2) * m[i] + (3.0 * b**2 - 1.0) * m[i + 1]) * h / 6.0
+        raise ValueError("der must be 0 or 1")
+
+
+def _qr_maps(h: np.ndarray, closed: bool) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Green and Silverman's Q (K x J) and R (J x J) for knot gaps ``h``: ``R gamma = Q^T y`` interpolates.
+
+    Closed: J = K = the distinct knots, indices wrap. Open: J = K - 2 interior knots (natural ends).
+    """
+    if closed:
+        k = len(h)
+        hm, hi = np.roll(h, 1), h  # gap before and after knot j
+        j = np.arange(k)
+        q = sp.csr_matrix((np.concatenate([1 / hm, -1 / hm - 1 / hi, 1 / hi]),
+                           (np.concatenate([(j - 1) % k, j, (j + 1) % k]), np.tile(j, 3))), shape=(k, k))
+        r = sp.csr_matrix((np.concatenate([(hm + hi) / 3, hi / 6, hi / 6]),
+                           (np.concatenate([j, j, (j + 1) % k]), np.concatenate([j, (j + 1) % k, j]))), shape=(k, k))
+        return q, r
+    k = len(h) + 1
+    j = np.arange(1, k - 1)  # interior knots
+    col = j - 1
+    hm, hi = h[j - 1], h[j]
+    q = sp.csr_matrix((np.concatenate([1 / hm, -1 / hm - 1 / hi, 1 / hi]),
+                       (np.concatenate([j - 1, j, j + 1]), np.tile(col, 3))), shape=(k, k - 2))
+    off = h[1:-1] / 6
+    r = sp.diags([off, (hm + hi) / 3, off], [-1, 0, 1], shape=(k - 2, k - 2), format="csr")
+    return q, r
+
+
+def _not_a_knot_m(u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Second derivatives (K, D) at the knots of the open interpolating spline with not-a-knot ends."""
+    h = np.diff(u)
+    k = len(u)
+    q, r = _qr_maps(h, False)
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    vals: list[np.ndarray] = []
+    rc = r.tocoo()  # interior rows 1..K-2 in the unknowns m_1..m_(K-2), plus their natural-end terms
+    rows.append(rc.row + 1)
+    cols.append(rc.col + 1)
+    vals.append(rc.data)
+    rows.append(np.array([1, k - 2]))
+    cols.append(np.array([0, k - 1]))
+    vals.append(np.array([h[0] / 6, h[-1] / 6]))
+    # third derivative continuous at knots 1 and K-2
+    rows.append(np.array([0, 0, 0, k - 1, k - 1, k - 1]))
+    cols.append(np.array([0, 1, 2, k - 3, k - 2, k - 1]))
+    vals.append(np.array([h[1], -(h[0] + h[1]), h[0], h[-1], -(h[-2] + h[-1]), h[-2]]))
+    a = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(k, k))
+    rhs = np.zeros_like(y)
+    rhs[1:-1] = q.T @ y
+    return splu(a).solve(np.ascontiguousarray(rhs))
+
+
+def fit_param_spline(u: np.ndarray, y: np.ndarray, closed: bool, s: float = 0.0) -> ParamSpline:
+    """Cubic spline through (``s`` = 0) or near the points ``y`` (K, D) at knots ``u`` (K,).
+
+    Interpolating: periodic when closed (``y[-1] == y[0]``), not-a-knot ends when open
+    (the splines FITPACK's ``splprep(s=0)`` makes). Smoothing (``s`` > 0): Reinsch's
+    spline, the smoothest (least ``integral f''^2``) with a residual sum of squares of
+    ``s`` over all columns, knots at every point (natural ends when open).
+    """
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    h = np.diff(u)
+    if s <= 0.0:
+        if not closed:
+            return ParamSpline(u, y, _not_a_knot_m(u, y), False)
+        q, r = _qr_maps(h, True)
+        g = splu(r.tocsc()).solve(np.ascontiguousarray(q.T @ y[:-1]))
+        return ParamSpline(u, y, np.vstack([g, g[:1]]), True)
+    yy = y[:-1] if closed else y
+    q, r = _qr_maps(h, closed)
+    qty = q.T @ yy
+    qtq = (q.T @ q).tocsc()
+    rc = r.tocsc()
+
+    def fit(alpha: float) -> tuple[float, np.ndarray, np.ndarray]:
+        gamma = splu((rc + alpha * qtq).tocsc()).solve(np.ascontiguousarray(qty))
+        resid = alpha * (q @ gamma)
+        return float(np.sum(resid**2)), yy - resid, gamma
+
+    target = float(s)
+    lo_a, hi_a = None, None
+    log_a = 3.0 * math.log(float(np.mean(h)))
+    rss, g, gamma = fit(math.exp(log_a))
+    for _ in range(SMOOTH_MAX_EVALS):
+        if abs(rss - target) <= SMOOTH_REL_TOL * target:
+            break
+        if rss < target:
+            lo_a = log_a
+        else:
+            hi_a = log_a
+        if lo_a is not None and hi_a is not None:
+            log_a = 0.5 * (lo_a + hi_a)
+        else:  # bracket the target first (the residual grows with alpha)
+            log_a += 2.0 if hi_a is None else -2.0
+        rss, g, gamma = fit(math.exp(log_a))
+    if closed:
+        return ParamSpline(u, np.vstack([g, g[:1]]), np.vstack([gamma, gamma[:1]]), True)
+    zero = np.zeros((1, y.shape[1]))
+    return ParamSpline(u, g, np.vstack([zero, gamma, zero]), False)
