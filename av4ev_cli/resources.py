@@ -83,10 +83,11 @@ class SearchPath:
 def open_track(ref: str | Path, search: SearchPath):
     """Load a track by name, YAML path, or TUM racetrack-database CSV path."""
     from av4ev_cli.track import load_track
-    from av4ev_cli.track_import import import_tum_csv
 
     text = str(ref)
     if text.lower().endswith((".csv", ".txt")):
+        from av4ev_cli.track_import import import_tum_csv  # scipy: only for CSV input
+
         p = Path(text).expanduser()
         if not p.is_file():
             raise InputError("file not found", text)

@@ -2,64 +2,61 @@
 
 Exit codes (docs/cli.md): 0 done, 1 the work failed, 2 bad usage or input,
 130 after Ctrl-C, 143 after SIGTERM.
+
+Commands are registered lazily (:data:`COMMANDS`): a command's module, and the
+libraries it needs, are imported only when that command runs or shows its own
+help, so ``av4ev --help`` and ``--version`` stay instant.
 """
 
 from __future__ import annotations
 
+import contextlib
+import importlib
+import os
 import signal
 import sys
+from typing import Any
 
 import typer
-from rich.markup import escape
+from typer.core import TyperCommand, TyperGroup
 
 from av4ev_cli import __version__
-from av4ev_cli.cli import raceline_cmd, record_cmd, track_cmd
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Av4evError, Terminated
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+HELP_NAMES = ["-h", "--help"]
 
-app = typer.Typer(
-    name="av4ev",
-    help="Track-day toolkit for the AV4EV autonomous electric go-kart.\n\n"
-    "Example: av4ev track show purdue-gp",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-    rich_markup_mode="rich",
-    context_settings={"help_option_names": ["-h", "--help"]},
-)
-
-
-def _version(value: bool) -> None:
-    if value:
-        get_env().out.write(f"av4ev {__version__}\n")
-        raise typer.Exit()
-
-
-@app.callback()
-def _root(
-    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
-) -> None:
-    """Track-day toolkit for the AV4EV autonomous electric go-kart."""
-
-
-# --- commands: one module each -------------------------------------------
-app.add_typer(track_cmd.app, name="track")
-# (further commands register here)
-app.command("optimize-raceline")(raceline_cmd.optimize_raceline)
-app.command("record-waypoints")(record_cmd.record_waypoints)
-
+# name -> (module, attribute: a typer.Typer or a command function, one-line help for `av4ev --help`).
+# tests/cli/test_app.py checks the one-line help against the command's own docstring.
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "track": ("av4ev_cli.cli.track_cmd", "app", "List, show and import track files."),
+    "optimize-raceline": ("av4ev_cli.cli.raceline_cmd", "optimize_raceline",
+                          "Optimise a minimum-curvature race line and its speed profile; report the lap time."),
+    "record-waypoints": ("av4ev_cli.cli.record_cmd", "record_waypoints",
+                         "Record a track (centre line or an edge) from GNSS while the kart goes round."),
+    # (further commands register here)
+}
 
 # Options that take an optional value (``--gpsd [HOST:PORT]``): click has no such
 # thing, so ``--gpsd X`` is rewritten to the command's value option (``--gpsd-server X``)
 # before parsing. A following word that starts with "-" is the next option, not a value.
-OPTIONAL_VALUES: dict[str, dict[str, str]] = {"record-waypoints": record_cmd.OPTIONAL_VALUES}
+# command -> module whose OPTIONAL_VALUES maps each such flag to its value option.
+OPTIONAL_VALUES: dict[str, str] = {"record-waypoints": "av4ev_cli.cli.record_cmd"}
+
+_debug = {"on": False}  # set by --debug / AV4EV_DEBUG=1 (the root callback) before a command runs
+
+
+def optional_values(command: str) -> dict[str, str]:
+    """The ``--flag -> --value-option`` table of ``command`` (empty if it has none)."""
+    module = OPTIONAL_VALUES.get(command)
+    return dict(importlib.import_module(module).OPTIONAL_VALUES) if module else {}
 
 
 def expand_optional_values(argv: list[str]) -> list[str]:
     """``--flag VALUE`` / ``--flag=VALUE`` to ``--value-option VALUE`` for OPTIONAL_VALUES."""
-    table = next((OPTIONAL_VALUES[a] for a in argv if a in OPTIONAL_VALUES), None)
+    command = next((a for a in argv if a in OPTIONAL_VALUES), None)
+    table = optional_values(command) if command else {}
     if not table:
         return argv
     out: list[str] = []
@@ -78,34 +75,163 @@ def expand_optional_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _tidy_help(cmd: Any, optional: dict[str, str]) -> None:
+    """Flags show no ``<bool>`` placeholder; an optional-value flag shows ``[VALUE]`` of its value option."""
+    help_opt = cmd.get_help_option(cmd.context_class(cmd, help_option_names=HELP_NAMES))
+    params = [*cmd.params, *([help_opt] if help_opt is not None else [])]
+    metavars = {o: p.metavar for p in params for o in p.opts}
+    for p in params:
+        if getattr(p, "is_flag", False) and p.metavar is None:
+            value_opt = next((optional[o] for o in p.opts if o in optional), None)
+            p.metavar = f"[{metavars.get(value_opt) or 'VALUE'}]" if value_opt else ""
+    for sub in getattr(cmd, "commands", {}).values():
+        _tidy_help(sub, optional)
+
+
+def _load(name: str) -> Any:
+    """The click command of ``name``, built as if registered on the root app."""
+    module, attr, _ = COMMANDS[name]
+    obj = getattr(importlib.import_module(module), attr)
+    holder = typer.Typer(rich_markup_mode="rich", add_completion=False)
+    if isinstance(obj, typer.Typer):
+        holder.add_typer(obj, name=name)
+    else:
+        holder.command(name)(obj)
+    holder.callback()(lambda: None)  # a group, so the command keeps its name
+    cmd = typer.main.get_command(holder).commands[name]  # type: ignore[attr-defined]
+    _tidy_help(cmd, optional_values(name))
+    return cmd
+
+
+class LazyGroup(TyperGroup):
+    """The root group: commands of :data:`COMMANDS` are imported when first used.
+
+    While the root's help (or a completion of command names) is formed, a command
+    not yet imported is listed from its one-line help in the table.
+    """
+
+    _listing = False
+
+    def list_commands(self, ctx: Any) -> list[str]:
+        return sorted(set(self.commands) | set(COMMANDS))
+
+    def get_command(self, ctx: Any, cmd_name: str) -> Any:
+        if cmd_name in self.commands:
+            return self.commands[cmd_name]
+        if cmd_name not in COMMANDS:
+            return None
+        if self._listing:
+            short = COMMANDS[cmd_name][2]
+            return TyperCommand(cmd_name, help=short, short_help=short)
+        cmd = self.commands[cmd_name] = _load(cmd_name)
+        return cmd
+
+    def format_help(self, ctx: Any, formatter: Any) -> Any:
+        self._listing = True
+        try:
+            return super().format_help(ctx, formatter)
+        finally:
+            self._listing = False
+
+    def shell_complete(self, ctx: Any, incomplete: str) -> Any:
+        self._listing = True
+        try:
+            return super().shell_complete(ctx, incomplete)
+        finally:
+            self._listing = False
+
+
+app = typer.Typer(
+    name="av4ev",
+    cls=LazyGroup,
+    help="Track-day toolkit for the AV4EV autonomous electric go-kart.\n\n"
+    "Example: av4ev track show purdue-gp",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=True,
+    rich_markup_mode="rich",
+    context_settings={"help_option_names": HELP_NAMES},
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        get_env().out.write(f"av4ev {__version__}\n")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
+    debug: bool = typer.Option(False, "--debug", envvar="AV4EV_DEBUG",
+                               help="Print the full traceback of an unexpected error (or set AV4EV_DEBUG=1)."),
+) -> None:
+    """Track-day toolkit for the AV4EV autonomous electric go-kart."""
+    _debug["on"] = debug
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated()
+
+
+def _say_error(message: str) -> None:
+    from rich.markup import escape
+
+    get_env().console.print(f"[red]error:[/red] {escape(message)}", markup=True, highlight=False, soft_wrap=True)
+
+
+def _with_force_hint(exc: Av4evError) -> str:
+    """The message, with how to replace an existing output when the command layer has not said it."""
+    text = str(exc)
+    from av4ev_cli.files import OutputExists
+
+    if isinstance(exc, OutputExists) and "--force" not in text:
+        text += " (add --force to replace it)"
+    return text
+
+
+def _unexpected(exc: Exception) -> int:
+    """An error no code raised on purpose: one line and a hint, or the traceback with --debug."""
+    if _debug["on"] or os.environ.get("AV4EV_DEBUG", "").strip().lower() in ("1", "true", "yes", "on"):
+        import traceback
+
+        get_env().err_stream.write("".join(traceback.format_exception(exc)))
+    else:
+        _say_error(f"unexpected {type(exc).__name__}: {exc} (a bug; rerun with --debug for the traceback)")
+    return EXIT_FAILED
+
+
+def _run(args: list[str]) -> int:
+    try:
+        cmd = typer.main.get_command(app)
+        _tidy_help(cmd, {})
+        rv = cmd.main(args=args, prog_name="av4ev", standalone_mode=False)
+        return int(rv) if isinstance(rv, int) else EXIT_OK
+    except typer.Exit as exc:
+        return int(exc.exit_code)
+    except typer.TyperException as exc:  # usage errors: one line, exit 2
+        if type(exc).__name__ == "NoArgsIsHelpError":  # `av4ev`, `av4ev track`: the help was printed, that is all
+            return EXIT_OK
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        _say_error(f"{exc.format_message()}{hint}")
+        code = int(getattr(exc, "exit_code", EXIT_USAGE))
+        return EXIT_USAGE if code == 2 else code
+    except typer.Abort:
+        return EXIT_SIGINT
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``av4ev`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
     env = get_env()
+    _debug["on"] = False
     old = None
-    try:
+    with contextlib.suppress(ValueError):  # not the main thread
         old = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread
-        pass
     try:
-        args = expand_optional_values(list(sys.argv[1:] if argv is None else argv))
-        rv = app(args=args, prog_name="av4ev", standalone_mode=False)
-        return int(rv) if isinstance(rv, int) else EXIT_OK
-    except typer.Exit as exc:
-        return int(exc.exit_code)
-    except typer.TyperException as exc:  # usage errors: one line, exit 2
-        ctx = getattr(exc, "ctx", None)
-        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
-        env.console.print(f"[red]error:[/red] {escape(exc.format_message())}{escape(hint)}",
-                          markup=True, highlight=False, soft_wrap=True)
-        return EXIT_USAGE if exc.exit_code == 2 else int(exc.exit_code)
-    except typer.Abort:
-        return EXIT_SIGINT
+        return _run(expand_optional_values(list(sys.argv[1:] if argv is None else argv)))
     except Av4evError as exc:
-        env.console.print(f"[red]error:[/red] {escape(str(exc))}", markup=True, highlight=False, soft_wrap=True)
+        _say_error(_with_force_hint(exc))
         return exc.exit_code
     except KeyboardInterrupt:
         env.console.print("interrupted", markup=False)
@@ -115,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_SIGTERM
     except BrokenPipeError:
         return EXIT_FAILED
+    except Exception as exc:  # noqa: BLE001 - the last resort: one line, not a traceback
+        return _unexpected(exc)
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)

@@ -14,13 +14,14 @@ import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import typer
-from rich.console import Console
-from rich.markup import escape
 
 from av4ev_cli.resources import Kind, SearchPath
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 
 def _default_config_dir() -> Path:
@@ -58,6 +59,8 @@ class Environment:
     @property
     def console(self) -> Console:
         """Rich console on stderr for everything meant for people."""
+        from rich.console import Console  # imported when first needed: --version stays instant
+
         return Console(file=self.err_stream, force_terminal=self.is_terminal or None, highlight=False,
                        soft_wrap=not self.is_terminal)
 
@@ -70,6 +73,8 @@ class Environment:
         self.out.flush()
 
     def warn(self, message: str) -> None:
+        from rich.markup import escape
+
         self.console.print(f"[yellow]warning:[/yellow] {escape(message)}", markup=True, highlight=False)
 
     def info(self, message: str) -> None:

@@ -1,6 +1,26 @@
-"""The av4ev entry point: version, help, usage errors, optional-value options."""
+"""The av4ev entry point: version, help, usage errors, optional-value options, lazy commands, --debug."""
 
-from av4ev_cli.cli.app import expand_optional_values
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from av4ev_cli.cli import app as app_mod
+from av4ev_cli.cli.app import COMMANDS, expand_optional_values
+
+REPO = Path(__file__).resolve().parents[2]
+HEAVY = ("numpy", "scipy", "matplotlib", "cv2", "osqp", "can", "cantools", "mcap", "foxglove", "pymap3d", "pyproj",
+         "serial")
+
+
+def _python(code: str, **env: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
+                          env=dict(os.environ, PYTHONPATH=str(REPO), **env), timeout=60)
 
 
 def test_version_and_help(cli, capsys):
@@ -10,9 +30,30 @@ def test_version_and_help(cli, capsys):
     r = cli("--help")  # typer prints help on the process's stdout
     out = capsys.readouterr().out
     assert r.code == 0 and "track" in out and "optimize-raceline" in out and "record-waypoints" in out
+    assert "--install-completion" in out and "--debug" in out
     for cmd in (["track", "show"], ["track", "import"], ["track", "list"], ["optimize-raceline"], ["record-waypoints"]):
         r = cli(*cmd, "--help")
         assert r.code == 0 and "Example" in capsys.readouterr().out, cmd
+
+
+@pytest.mark.parametrize("args", [[], ["track"]])
+def test_no_subcommand_prints_the_help_alone(cli, capsys, args):
+    r = cli(*args)
+    out = capsys.readouterr().out
+    assert r.code == 0 and "Usage: av4ev" in out and "Commands" in out
+    assert "error" not in r.err and not r.err.strip(), r.err
+
+
+def test_help_shows_no_bool_placeholder_and_optional_values(cli, capsys):
+    seen = ""
+    for cmd in ([], ["track", "show"], ["track", "import"], ["optimize-raceline"], ["record-waypoints"]):
+        assert cli(*cmd, "--help").code == 0
+        out = capsys.readouterr().out
+        assert "<bool>" not in out, cmd
+        seen += out
+    rows = [ln.split() for ln in seen.splitlines() if ln.startswith("│")]
+    assert ["│", "--gpsd", "[HOST:PORT]"] in [r[:3] for r in rows]
+    assert ["│", "--sim", "[TRACK]"] in [r[:3] for r in rows]
 
 
 def test_usage_errors_are_one_line_exit_2(cli):
@@ -33,3 +74,73 @@ def test_optional_values_rewrite():
     assert f(["record-waypoints", "-o", "x", "--sim", "monza"]) == ["record-waypoints", "-o", "x", "--sim-track", "monza"]
     assert f(["record-waypoints", "-o", "x", "--sim"]) == ["record-waypoints", "-o", "x", "--sim"]
     assert f(["track", "show", "--sim", "x"]) == ["track", "show", "--sim", "x"]  # other commands untouched
+
+
+def _boom(exc: BaseException):
+    def raise_it(*args, **kwargs):
+        raise exc
+
+    return raise_it
+
+
+def test_unexpected_error_is_one_line_with_a_hint(cli, monkeypatch):
+    import av4ev_cli.cli.track_cmd as track_cmd
+
+    monkeypatch.delenv("AV4EV_DEBUG", raising=False)
+    monkeypatch.setattr(track_cmd, "open_track", _boom(ZeroDivisionError("division by zero")))
+    r = cli("track", "show", "purdue-gp")
+    lines = [ln for ln in r.err.splitlines() if ln.strip()]
+    assert r.code == 1 and len(lines) == 1 and "Traceback" not in r.err
+    assert "ZeroDivisionError: division by zero" in lines[0] and "--debug" in lines[0]
+
+
+def test_debug_prints_the_traceback(cli, monkeypatch):
+    import av4ev_cli.cli.track_cmd as track_cmd
+
+    monkeypatch.delenv("AV4EV_DEBUG", raising=False)
+    monkeypatch.setattr(track_cmd, "open_track", _boom(ZeroDivisionError("division by zero")))
+    r = cli("--debug", "track", "show", "purdue-gp")
+    assert r.code == 1 and "Traceback (most recent call last)" in r.err and "ZeroDivisionError" in r.err
+    r = cli("track", "show", "purdue-gp")  # --debug does not stick to the next run
+    assert "Traceback" not in r.err
+    monkeypatch.setenv("AV4EV_DEBUG", "1")
+    r = cli("track", "show", "purdue-gp")
+    assert r.code == 1 and "Traceback (most recent call last)" in r.err
+
+
+def test_output_exists_gets_the_force_hint_once(cli, monkeypatch, tmp_path):
+    import av4ev_cli.cli.track_cmd as track_cmd
+    from av4ev_cli.files import OutputExists
+
+    monkeypatch.setattr(track_cmd, "open_track", _boom(OutputExists(tmp_path / "x.yaml")))
+    r = cli("track", "show", "purdue-gp")
+    assert r.code == 2 and r.err.count("--force") == 1 and "(add --force to replace it)" in r.err
+    said = OutputExists(tmp_path / "x.yaml")
+    said.args = (f"{tmp_path / 'x.yaml'}: exists; add --force to replace it",)
+    monkeypatch.setattr(track_cmd, "open_track", _boom(said))
+    r = cli("track", "show", "purdue-gp")
+    assert r.code == 2 and r.err.count("--force") == 1
+
+
+def test_short_help_table_matches_the_commands():
+    for name, (_, _, short) in COMMANDS.items():
+        cmd = app_mod._load(name)
+        assert cmd.help.strip().splitlines()[0].strip() == short, name
+
+
+def test_importing_the_app_loads_no_heavy_library():
+    code = ("import json, sys; import av4ev_cli.cli.app; from av4ev_cli.cli.app import main; "
+            "main(['--help']); main(['--version']); "
+            f"print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in {HEAVY!r} or "
+            "m.startswith('av4ev_cli.cli.') and m.endswith('_cmd'))))")
+    r = _python(code)
+    assert r.returncode == 0, r.stderr
+    loaded = json.loads(r.stdout.strip().splitlines()[-1])
+    assert loaded == [], loaded
+
+
+def test_shell_completion_answers(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "av4ev_cli"], capture_output=True, text=True, cwd=tmp_path, timeout=60,
+                       env=dict(os.environ, PYTHONPATH=str(REPO), _AV4EV_COMPLETE="complete_bash",
+                                COMP_WORDS="av4ev tr", COMP_CWORD="1"))
+    assert r.returncode == 0 and r.stdout.split() == ["track"], (r.stdout, r.stderr)
