@@ -27,6 +27,7 @@ from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
 from av4ev_cli.raceline.preprocess import (
     Reference,
     alpha_bounds,
+    check_input,
     crosses_itself,
     default_step_m,
     prepare,
@@ -39,10 +40,11 @@ from av4ev_cli.vehicle import Vehicle
 
 DEFAULT_METHOD = "mincurv-iter"
 DEFAULT_MARGIN_M = 0.3
-MAX_NODES = 200_000  # a 1 GB-ish problem; finer steps are refused, not attempted
+MAX_NODES = 40_000  # about a minute of solving here (Spa at 0.25 m: 28,000 nodes, 55 s); finer is refused
+MIN_STEP_FRACTION = 20.0  # the step may be as fine as 1/20 of the median spacing of the input points
 
 __all__ = ["DEFAULT_MARGIN_M", "DEFAULT_METHOD", "METHODS", "RacelineResult", "default_step_m", "line_metrics",
-           "optimize"]
+           "node_step_m", "optimize"]
 
 
 @dataclass
@@ -130,6 +132,7 @@ class RacelineResult:
             "ipm_iterations": self.stats.ipm_iterations,
             "osqp_iterations": self.stats.osqp_iterations,
             "osqp_checked": self.stats.osqp_checked,
+            "osqp_unconfirmed": self.stats.osqp_unconfirmed,
             "ipm_failed": self.stats.ipm_failed,
             "solve_time_s": round(self.solve_time_s, 4),
             "stage_times_s": {k: round(v, 4) for k, v in self.times_s.items()},
@@ -139,42 +142,71 @@ class RacelineResult:
         }
 
 
+def _check_params(method: str, margin_m: float, max_speed_mps: float | None, step_m: float | None) -> None:
+    """InputError naming the parameter (``method``, ``margin_m``, ``max_speed_mps``, ``step_m``) that is bad."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", "method")
+    if not (margin_m >= 0 and math.isfinite(margin_m)):
+        raise InputError(f"must be a finite number >= 0, got {margin_m}", "margin_m")
+    if max_speed_mps is not None and not (math.isfinite(max_speed_mps) and max_speed_mps > 0):
+        raise InputError(f"must be a finite number > 0, got {max_speed_mps}", "max_speed_mps")
+    if step_m is not None and not (math.isfinite(step_m) and step_m > 0):
+        raise InputError(f"must be a finite number > 0, got {step_m}", "step_m")
+
+
+def node_step_m(track: Track, step_m: float | None) -> float:
+    """The node spacing to use: ``step_m`` or the default, refused (InputError on ``step_m``) if the track
+    cannot support it.
+
+    Too coarse: fewer than 20 nodes. Too fine: below ``1 / MIN_STEP_FRACTION`` of the
+    median input spacing (detail the input does not have), or more than ``MAX_NODES``
+    nodes (about a minute of solving).
+    """
+    step = default_step_m(track.length_m) if step_m is None else float(step_m)
+    length = track.length_m
+    if step > length / 20:
+        raise InputError(f"step {step:g} m is too coarse for a {length:.0f} m track (at most {length / 20:.1f} m)",
+                         "step_m")
+    spacing = float(np.median(segment_lengths(track.xy_m, track.closed)))
+    finest = max(spacing / MIN_STEP_FRACTION, length / MAX_NODES)
+    if step < finest * (1 - 1e-9):
+        why = (f"the input points are {spacing:.3g} m apart (median), and a step below 1/{MIN_STEP_FRACTION:g} of "
+               "that adds no detail" if finest > length / MAX_NODES else
+               f"{length / step:.0f} nodes, at most {MAX_NODES} (over a minute of solving)")
+        raise InputError(f"step {step:g} m is too fine for this {length:.0f} m track: {why}; use at least "
+                         f"{math.ceil(finest * 1000) / 1000:g} m", "step_m")
+    return step
+
+
+def _offset_bounds(track: Track, ref: Reference, half_m: float, margin_m: float
+                   ) -> tuple[np.ndarray, np.ndarray, EdgeDistance, EdgeDistance, np.ndarray | None]:
+    """Offset bounds that keep the vehicle ``margin_m`` inside both edges; the edge distances and the
+    nodes' lap fractions (a figure-of-eight: only the edges of the same branch count) for the final check."""
+    where = str(track.path) if track.path else track.name
+    lo, hi = alpha_bounds(ref, half_m, margin_m, where)
+    left, right = track.edges()
+    d_left, d_right = EdgeDistance(left, track.closed), EdgeDistance(right, track.closed)
+    frac = ref.s_m / ref.length_m if crosses_itself(ref.xy_m, ref.closed) else None  # within 1/8 lap
+    lo, hi = tighten_bounds(ref, lo, hi, d_left, d_right, half_m + margin_m, where, frac=frac)
+    return lo, hi, d_left, d_right, frac
+
+
 def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method: str = DEFAULT_METHOD,
              margin_m: float = DEFAULT_MARGIN_M, max_speed_mps: float | None = None) -> RacelineResult:
     """Minimum-curvature race line of ``track`` for ``vehicle``, with its speed profile.
 
     ``step_m``: node spacing (default from the track length); ``margin_m``: kept
     clear between the vehicle's side and the edge; ``max_speed_mps``: cap below
-    the vehicle's own. InputError on bad input, WorkFailed if the solver fails.
+    the vehicle's own. InputError on bad input (naming the parameter), WorkFailed
+    if the solver fails.
     """
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", "--method")
-    if not (margin_m >= 0 and math.isfinite(margin_m)):
-        raise InputError(f"must be a finite number >= 0, got {margin_m}", "--margin")
-    if max_speed_mps is not None and not (math.isfinite(max_speed_mps) and max_speed_mps > 0):
-        raise InputError(f"must be a finite number > 0, got {max_speed_mps}", "--max-speed")
-    if step_m is not None and not (math.isfinite(step_m) and step_m > 0):
-        raise InputError(f"must be a finite number > 0, got {step_m}", "--step")
+    _check_params(method, margin_m, max_speed_mps, step_m)
     v_max = vehicle.max_speed_mps if max_speed_mps is None else min(float(max_speed_mps), vehicle.max_speed_mps)
-    times: dict[str, float] = {}
     t0 = time.perf_counter()
-    step = default_step_m(track.length_m) if step_m is None else float(step_m)
-    if step > track.length_m / 20:
-        raise InputError(f"step {step:g} m is too coarse for a {track.length_m:.0f} m track "
-                         f"(at most {track.length_m / 20:.1f} m)", "--step")
-    if track.length_m / step > MAX_NODES:
-        raise InputError(f"step {step:g} m is too fine for a {track.length_m:.0f} m track: "
-                         f"{track.length_m / step:.3g} nodes, at most {MAX_NODES} "
-                         f"(use at least {track.length_m / MAX_NODES:.3g} m)", "--step")
-    ref = prepare(track, step)
+    check_input(track)  # too few points, gaps, kinks: said before anything about the step
+    ref = prepare(track, node_step_m(track, step_m))
     half = vehicle.width_m / 2
-    where = str(track.path) if track.path else track.name
-    lo, hi = alpha_bounds(ref, half, margin_m, where)
-    left, right = track.edges()
-    d_left, d_right = EdgeDistance(left, track.closed), EdgeDistance(right, track.closed)
-    # a figure-of-eight: only the edges of the same branch count (lap fraction within 1/8)
-    frac = ref.s_m / ref.length_m if crosses_itself(ref.xy_m, ref.closed) else None
-    lo, hi = tighten_bounds(ref, lo, hi, d_left, d_right, half + margin_m, where, frac=frac)
+    lo, hi, d_left, d_right, frac = _offset_bounds(track, ref, half, margin_m)
     t1 = time.perf_counter()
     alpha, stats = solve_alpha(ref, lo, hi, method)
     t2 = time.perf_counter()
@@ -182,7 +214,7 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     line = line_metrics(xy, ref.step_m, ref.closed, vehicle, v_max)
     t3 = time.perf_counter()
     centre = line_metrics(ref.xy_m, ref.step_m, ref.closed, vehicle, v_max)
-    times.update(preprocess_s=t1 - t0, qp_s=t2 - t1, velocity_s=t3 - t2)
+    times = {"preprocess_s": t1 - t0, "qp_s": t2 - t1, "velocity_s": t3 - t2}
     dist = np.minimum(d_left(xy, frac), d_right(xy, frac))
     return RacelineResult(track, ref, alpha, line, centre, method, float(margin_m), half, float(v_max),
                           float(dist.min() - half), stats, times)

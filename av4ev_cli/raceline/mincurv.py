@@ -34,14 +34,13 @@ they are narrower than that.
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import osqp
 import scipy.sparse as sp
 
-from av4ev_cli.errors import WorkFailed
+from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.raceline.ipm import MIN_RESIDUAL, BoxLSQ
 from av4ev_cli.raceline.preprocess import Reference
 from av4ev_cli.raceline.spline import BSplineMaps, bspline_maps, curvature, spline_derivatives
@@ -50,31 +49,32 @@ METHODS = ("mincurv", "mincurv-iter")
 OSQP_SETTINGS = {  # on the QP scaled to objective 1/2 at its start, so the tolerances are relative
     "eps_abs": 1e-6,
     "eps_rel": 1e-6,
-    "max_iter": 100000,
+    "max_iter": 100000,  # in all, when OSQP solves a QP alone (the interior-point method failed)
     "check_termination": 5,
     "polishing": False,
     "verbose": False,
 }
+OSQP_SLICE_S = 0.2  # OSQP's C code runs at most this long per call: Ctrl-C and SIGTERM are handled in between
 CONFIRM_ITER = 25  # OSQP confirms the interior-point solution if it stops within this many iterations ...
 CONFIRM_TOL_M = 1e-3  # ... with every offset alpha within this of the interior-point one
+CONFIRM_MAX_ITER = 200  # a confirmation that has not ended by then does not confirm (it is reported, not ground at)
 ACTIVE_TOL_M = 1e-6  # a bound this close counts as active when the multipliers are handed to OSQP
 MAX_ITER = 25  # Gauss-Newton iterations of mincurv-iter
 REL_TOL = 5e-4  # stop when the true objective improves by less than this (relative)
 MIN_WIDTH_M = 1e-4  # offset ranges narrower than this are widened to it (the interior-point method needs room)
+_OSQP_SIGINT, _OSQP_TIME_LIMIT = 10, 8  # OSQP's status values (osqp.SolverStatus)
 
 
 @dataclass
 class QPStats:
-    """What the solver did: QPs, interior-point and OSQP iterations, seconds, objective history."""
+    """What the solver did: QPs, interior-point and OSQP iterations (all reported in the summary)."""
 
     iterations: int = 0  # QPs solved (Gauss-Newton steps)
     ipm_iterations: int = 0
     osqp_iterations: int = 0
     osqp_checked: int = 0  # QPs whose interior-point solution OSQP confirmed
+    osqp_unconfirmed: int = 0  # QPs OSQP did not confirm within CONFIRM_MAX_ITER (the interior-point one was kept)
     ipm_failed: int = 0  # QPs the interior-point method did not solve (OSQP solved them alone)
-    ipm_s: float = 0.0
-    osqp_s: float = 0.0
-    objective: list[float] = field(default_factory=list)
 
 
 def race_nodes(ref: Reference, alpha_m: np.ndarray) -> np.ndarray:
@@ -158,30 +158,52 @@ class _Problem:
 
 
 def _osqp(J: sp.csr_matrix, k: np.ndarray, prob: _Problem, lo: np.ndarray, hi: np.ndarray,
-          warm: tuple[np.ndarray, np.ndarray] | None, stats: QPStats):
+          warm: tuple[np.ndarray, np.ndarray] | None, stats: QPStats, max_iter: int | None = None) -> Any:
     """OSQP on the same QP, ``1/2 d^T P d + q^T d`` with ``P = s^2 J^T J``, ``q = -s^2 J^T k``, [E; F] rows.
 
     ``s`` scales the objective to 1/2 at the start (``warm``'s primal, else 0),
     as the interior-point method does, so OSQP's tolerances are relative;
-    ``warm``'s multipliers are those of the unscaled QP. None if OSQP refuses
-    the problem (non-finite data).
+    ``warm``'s multipliers are those of the unscaled QP. At most ``max_iter``
+    iterations (default ``OSQP_SETTINGS``), run in slices of ``OSQP_SLICE_S``
+    (:func:`_run_sliced`). None if OSQP refuses the problem (non-finite data).
     """
-    t0 = time.perf_counter()
+    import osqp  # only when a QP is solved: `av4ev --help` and the other commands do not load it
+
+    budget = int(OSQP_SETTINGS["max_iter"]) if max_iter is None else max_iter
     d0 = np.zeros(J.shape[1]) if warm is None else warm[0]
     s2 = 1.0 / max(float(np.linalg.norm(J @ d0 - k)), MIN_RESIDUAL) ** 2
     A = sp.vstack([prob.E, prob.F], format="csc")
     solver = osqp.OSQP()
+    settings = {**OSQP_SETTINGS, "max_iter": budget, "time_limit": OSQP_SLICE_S}
     try:
         solver.setup(sp.triu(J.T @ J, format="csc") * s2, -(J.T @ k) * s2, A,
-                     np.concatenate([prob.zeros, lo]), np.concatenate([prob.zeros, hi]), **OSQP_SETTINGS)
+                     np.concatenate([prob.zeros, lo]), np.concatenate([prob.zeros, hi]), **settings)
     except ValueError:
         return None
     if warm is not None:
         solver.warm_start(x=warm[0], y=warm[1] * s2)
-    res = solver.solve(raise_error=False)
-    stats.osqp_s += time.perf_counter() - t0
-    stats.osqp_iterations += int(res.info.iter)
-    return res
+    return _run_sliced(solver, budget, stats)
+
+
+def _run_sliced(solver: Any, budget: int, stats: QPStats) -> Any:
+    """Run OSQP until it ends or ``budget`` iterations, one time slice per call, continuing warm.
+
+    OSQP catches Ctrl-C itself (status 'interrupted') and Python's SIGTERM handler
+    waits until the C code returns; between slices both take effect at once.
+    ``res.info.iter`` of the answer is the total of all slices.
+    """
+    done = 0
+    while True:
+        res = solver.solve(raise_error=False)
+        done += int(res.info.iter)
+        stats.osqp_iterations += int(res.info.iter)
+        status = int(res.info.status_val)
+        if status == _OSQP_SIGINT:
+            raise KeyboardInterrupt
+        if status != _OSQP_TIME_LIMIT or done >= budget:
+            res.info.iter = done
+            return res
+        solver.update_settings(max_iter=budget - done)
 
 
 def _qp_objective(prob: _Problem, J: sp.csr_matrix, k: np.ndarray, alpha_m: np.ndarray) -> float:
@@ -196,46 +218,61 @@ def _solve_qp(prob: _Problem, J: sp.csr_matrix, k: np.ndarray, lo: np.ndarray, h
     The interior-point solution goes to OSQP as a warm start, with the
     multipliers of inactive bounds set to zero (at the optimum that is OSQP's
     fixed point). It is confirmed when OSQP stops at once (``CONFIRM_ITER``)
-    with the same offsets (``CONFIRM_TOL_M``); otherwise OSQP runs on and
-    whichever answer has the lower QP objective is kept. If the interior-point
-    method fails, OSQP solves the QP alone, started from its best iterate.
+    with the same offsets (``CONFIRM_TOL_M``); a confirmation gets at most
+    ``CONFIRM_MAX_ITER`` iterations, and of the two answers the one with the
+    lower QP objective is kept. If the interior-point method fails, OSQP solves
+    the QP alone, started from its best iterate.
     """
-    t0 = time.perf_counter()
     hi = np.maximum(hi, lo + MIN_WIDTH_M)
     ipm = BoxLSQ(J, prob.E, prob.F, prob.order).solve(k, lo, hi, d0)
-    stats.ipm_s += time.perf_counter() - t0
     stats.ipm_iterations += ipm.iterations
-    finite = bool(np.all(np.isfinite(ipm.x)))
-    alpha_ipm = np.clip(prob.alpha(ipm.x), lo, hi) if finite else None
-    if ipm.converged:
-        a = prob.alpha(ipm.x)
-        active = (a - lo < ACTIVE_TOL_M) | (hi - a < ACTIVE_TOL_M)
-        warm = (ipm.x, np.concatenate([ipm.nu, np.where(active, ipm.z_hi - ipm.z_lo, 0.0)]))
-    else:
+    if not ipm.converged:
         stats.ipm_failed += 1
-        warm = (ipm.x, np.zeros(prob.E.shape[0] + prob.F.shape[0])) if finite else None
-    res = _osqp(J, k, prob, lo, hi, warm, stats)
-    status = "" if res is None else str(res.info.status).lower()
-    ok = status in ("solved", "solved inaccurate") and res.x is not None and bool(np.all(np.isfinite(res.x)))
-    alpha_osqp = np.clip(prob.alpha(np.asarray(res.x)), lo, hi) if ok else None
-    if ipm.converged and alpha_osqp is not None and status == "solved" and res.info.iter <= CONFIRM_ITER \
+        return _osqp_alone(prob, J, k, lo, hi, ipm, stats)
+    alpha_ipm = np.clip(prob.alpha(ipm.x), lo, hi)
+    a = prob.alpha(ipm.x)
+    active = (a - lo < ACTIVE_TOL_M) | (hi - a < ACTIVE_TOL_M)
+    warm = (ipm.x, np.concatenate([ipm.nu, np.where(active, ipm.z_hi - ipm.z_lo, 0.0)]))
+    res = _osqp(J, k, prob, lo, hi, warm, stats, max_iter=CONFIRM_MAX_ITER)
+    alpha_osqp = _osqp_alpha(prob, res, lo, hi)
+    if alpha_osqp is not None and str(res.info.status).lower() == "solved" and res.info.iter <= CONFIRM_ITER \
             and float(np.abs(alpha_osqp - alpha_ipm).max()) <= CONFIRM_TOL_M:
         stats.osqp_checked += 1
         return alpha_ipm
-    candidates = [a for a in (alpha_ipm if ipm.converged else None, alpha_osqp) if a is not None]
-    if not candidates:
+    stats.osqp_unconfirmed += 1
+    if alpha_osqp is None:
+        return alpha_ipm
+    return min((alpha_ipm, alpha_osqp), key=lambda al: _qp_objective(prob, J, k, al))
+
+
+def _osqp_alpha(prob: _Problem, res: Any, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """OSQP's offsets if it solved the QP (accurately or not), else None."""
+    status = "" if res is None else str(res.info.status).lower()
+    if status not in ("solved", "solved inaccurate") or res.x is None or not bool(np.all(np.isfinite(res.x))):
+        return None
+    return np.clip(prob.alpha(np.asarray(res.x)), lo, hi)
+
+
+def _osqp_alone(prob: _Problem, J: sp.csr_matrix, k: np.ndarray, lo: np.ndarray, hi: np.ndarray, ipm: Any,
+                stats: QPStats) -> np.ndarray:
+    """OSQP solves the QP the interior-point method could not, started from its best iterate."""
+    finite = bool(np.all(np.isfinite(ipm.x)))
+    warm = (ipm.x, np.zeros(prob.E.shape[0] + prob.F.shape[0])) if finite else None
+    res = _osqp(J, k, prob, lo, hi, warm, stats)
+    alpha = _osqp_alpha(prob, res, lo, hi)
+    if alpha is None:
         why = "refused the problem (non-finite data)" if res is None else \
             f"ended '{res.info.status}' after {res.info.iter} iterations"
         raise WorkFailed(f"race line QP not solved: the interior-point method did not converge and OSQP {why} "
-                         "(try a larger --step or a smaller --margin)")
-    return min(candidates, key=lambda a: _qp_objective(prob, J, k, a))
+                         "(try a coarser step or a smaller margin)")
+    return alpha
 
 
 def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "mincurv-iter",
                 max_iter: int = MAX_ITER) -> tuple[np.ndarray, QPStats]:
     """Offsets ``alpha`` (metres along the left normals) of the minimum-curvature line."""
     if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}")
+        raise InputError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", "method")
     prob = _Problem.build(ref)
     stats = QPStats()
     alpha_c = np.clip(np.zeros(len(lo)), lo, hi)
@@ -244,7 +281,6 @@ def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "m
     alpha = _solve_qp(prob, J, k, lo, hi, d0, stats)
     stats.iterations = 1
     f = true_objective(ref, alpha)
-    stats.objective.append(f)
     if method == "mincurv":
         return alpha, stats
     f_c = true_objective(ref, alpha_c)
@@ -266,7 +302,6 @@ def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "m
         alpha = alpha + t * step
         improvement = (f - f_new) / f
         f = f_new
-        stats.objective.append(f)
         if improvement < REL_TOL:
             break
     return alpha, stats

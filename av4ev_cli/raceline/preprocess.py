@@ -69,7 +69,7 @@ def _where_s(s_m: float) -> str:
     return f"s = {s_m:.1f} m"
 
 
-def _check_input(track: Track) -> None:
+def check_input(track: Track) -> None:
     """Too few points, big gaps or sharp kinks in the input centre line."""
     xy = track.xy_m
     where = str(track.path) if track.path else track.name
@@ -218,7 +218,7 @@ def prepare(track: Track, step_m: float) -> Reference:
 
     InputError if the centre line is too sparse, kinked or crosses itself.
     """
-    _check_input(track)
+    check_input(track)
     where = str(track.path) if track.path else track.name
     xy = track.xy_m
     closed = track.closed
