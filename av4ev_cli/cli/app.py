@@ -103,6 +103,10 @@ def _load(name: str) -> Any:
     return cmd
 
 
+class _Interrupted(Exception):
+    """Ctrl-C inside a command, carried past typer (which would end it silently with 130)."""
+
+
 class LazyGroup(TyperGroup):
     """The root group: commands of :data:`COMMANDS` are imported when first used.
 
@@ -125,6 +129,12 @@ class LazyGroup(TyperGroup):
             return TyperCommand(cmd_name, help=short, short_help=short)
         cmd = self.commands[cmd_name] = _load(cmd_name)
         return cmd
+
+    def invoke(self, ctx: Any) -> Any:
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:  # typer would turn it into a silent exit 130
+            raise _Interrupted() from exc
 
     def format_help(self, ctx: Any, formatter: Any) -> Any:
         self._listing = True
@@ -217,7 +227,7 @@ def _run(args: list[str]) -> int:
         _say_error(f"{exc.format_message()}{hint}")
         code = int(getattr(exc, "exit_code", EXIT_USAGE))
         return EXIT_USAGE if code == 2 else code
-    except typer.Abort:
+    except typer.Abort:  # end of input at a prompt
         return EXIT_SIGINT
 
 
@@ -233,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     except Av4evError as exc:
         _say_error(_with_force_hint(exc))
         return exc.exit_code
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, _Interrupted):
         env.console.print("interrupted", markup=False)
         return EXIT_SIGINT
     except Terminated:

@@ -34,6 +34,11 @@ they are narrower than that.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,10 +56,13 @@ OSQP_SETTINGS = {  # on the QP scaled to objective 1/2 at its start, so the tole
     "eps_rel": 1e-6,
     "max_iter": 100000,  # in all, when OSQP solves a QP alone (the interior-point method failed)
     "check_termination": 5,
+    "adaptive_rho_interval": 25,  # fixed (not timed): runs are repeatable, and slices of whole intervals ...
     "polishing": False,
     "verbose": False,
 }
-OSQP_SLICE_S = 0.2  # OSQP's C code runs at most this long per call: Ctrl-C and SIGTERM are handled in between
+OSQP_SLICE_S = 0.2  # OSQP's C code runs about this long per call: Ctrl-C and SIGTERM are handled in between
+OSQP_FIRST_SLICE_ITER = 50  # iterations of the first call (and the fewest of any), before its speed is known
+# ... continue exactly as one call would: slices are whole multiples of the rho interval
 CONFIRM_ITER = 25  # OSQP confirms the interior-point solution if it stops within this many iterations ...
 CONFIRM_TOL_M = 1e-3  # ... with every offset alpha within this of the interior-point one
 CONFIRM_MAX_ITER = 200  # a confirmation that has not ended by then does not confirm (it is reported, not ground at)
@@ -62,7 +70,7 @@ ACTIVE_TOL_M = 1e-6  # a bound this close counts as active when the multipliers 
 MAX_ITER = 25  # Gauss-Newton iterations of mincurv-iter
 REL_TOL = 5e-4  # stop when the true objective improves by less than this (relative)
 MIN_WIDTH_M = 1e-4  # offset ranges narrower than this are widened to it (the interior-point method needs room)
-_OSQP_SIGINT, _OSQP_TIME_LIMIT = 10, 8  # OSQP's status values (osqp.SolverStatus)
+_OSQP_SOLVED_INACCURATE, _OSQP_MAX_ITER, _OSQP_SIGINT = 2, 7, 10  # OSQP's status values (osqp.SolverStatus)
 
 
 @dataclass
@@ -174,7 +182,7 @@ def _osqp(J: sp.csr_matrix, k: np.ndarray, prob: _Problem, lo: np.ndarray, hi: n
     s2 = 1.0 / max(float(np.linalg.norm(J @ d0 - k)), MIN_RESIDUAL) ** 2
     A = sp.vstack([prob.E, prob.F], format="csc")
     solver = osqp.OSQP()
-    settings = {**OSQP_SETTINGS, "max_iter": budget, "time_limit": OSQP_SLICE_S}
+    settings = {**OSQP_SETTINGS, "max_iter": budget}
     try:
         solver.setup(sp.triu(J.T @ J, format="csc") * s2, -(J.T @ k) * s2, A,
                      np.concatenate([prob.zeros, lo]), np.concatenate([prob.zeros, hi]), **settings)
@@ -186,24 +194,57 @@ def _osqp(J: sp.csr_matrix, k: np.ndarray, prob: _Problem, lo: np.ndarray, hi: n
 
 
 def _run_sliced(solver: Any, budget: int, stats: QPStats) -> Any:
-    """Run OSQP until it ends or ``budget`` iterations, one time slice per call, continuing warm.
+    """Run OSQP until it ends or ``budget`` iterations, in slices of about ``OSQP_SLICE_S``, continuing warm.
 
-    OSQP catches Ctrl-C itself (status 'interrupted') and Python's SIGTERM handler
-    waits until the C code returns; between slices both take effect at once.
-    ``res.info.iter`` of the answer is the total of all slices.
+    Each call to OSQP's C code gets an iteration cap sized from the last slice's
+    speed, so the code returns often: OSQP catches Ctrl-C itself (status
+    'interrupted', raised here as KeyboardInterrupt) and Python's SIGTERM handler
+    runs when the C code returns. OSQP continues from its own iterate, so the
+    answer is the one a single call would give. ``res.info.iter`` is the total.
+    (OSQP's ``time_limit`` is not used: a run stopped by it continues differently.)
     """
-    done = 0
+    done, chunk = 0, OSQP_FIRST_SLICE_ITER
     while True:
-        res = solver.solve(raise_error=False)
-        done += int(res.info.iter)
-        stats.osqp_iterations += int(res.info.iter)
+        n = min(chunk, budget - done)
+        solver.update_settings(max_iter=n)
+        t0 = time.perf_counter()
+        with _c_stdout_silenced():  # OSQP's C code prints "Solver interrupted" on Ctrl-C; stdout carries data only
+            res = solver.solve(raise_error=False)
+        took = time.perf_counter() - t0
+        it = int(res.info.iter)
+        done += it
+        stats.osqp_iterations += it
         status = int(res.info.status_val)
         if status == _OSQP_SIGINT:
             raise KeyboardInterrupt
-        if status != _OSQP_TIME_LIMIT or done >= budget:
+        # at its iteration cap OSQP says 'solved inaccurate' if the loose tolerances hold: a slice's cap is not the end
+        sliced_off = status in (_OSQP_MAX_ITER, _OSQP_SOLVED_INACCURATE) and it >= n
+        if not sliced_off or done >= budget:
             res.info.iter = done
             return res
-        solver.update_settings(max_iter=budget - done)
+        step = int(OSQP_SETTINGS["adaptive_rho_interval"])
+        chunk = max(int(OSQP_SLICE_S * it / max(took, 1e-6)) // step * step, OSQP_FIRST_SLICE_ITER)
+
+
+@contextlib.contextmanager
+def _c_stdout_silenced() -> Iterator[None]:
+    """File descriptor 1 goes to /dev/null while the block runs (what C code prints there is dropped)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no real stdout: nothing to protect
+        yield
+        return
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 1)
+        finally:
+            os.close(devnull)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _qp_objective(prob: _Problem, J: sp.csr_matrix, k: np.ndarray, alpha_m: np.ndarray) -> float:

@@ -8,6 +8,7 @@ import pytest
 import scipy.sparse as sp
 from _helpers import check_inside, stadium_xy, vehicle
 
+from av4ev_cli.errors import InputError
 from av4ev_cli.raceline import ipm, mincurv, optimize
 from av4ev_cli.raceline.banded import BandPattern
 from av4ev_cli.raceline.preprocess import alpha_bounds, prepare
@@ -80,16 +81,72 @@ def test_osqp_confirms_every_qp_on_the_shipped_track():
     assert st.osqp_iterations <= 10 * st.iterations  # warm-started at the optimum, OSQP stops at once
 
 
+def _purdue() -> Track:
+    return load_track(shipped_dir("tracks") / "purdue-gp.yaml")
+
+
 def test_osqp_takes_over_when_the_interior_point_method_fails(monkeypatch):
-    prob, J, k, lo, hi, d0 = _purdue_qp()
-    exact = mincurv._solve_qp(prob, J, k, lo, hi, d0, mincurv.QPStats())
+    exact = optimize(_purdue(), vehicle(width_m=1.1), 1.0, "mincurv", 0.3)
     monkeypatch.setattr(ipm, "MAX_ITER", 2)
-    stats = mincurv.QPStats()
-    alpha = mincurv._solve_qp(prob, J, k, lo, hi, d0, stats)
-    assert stats.ipm_failed == 1 and stats.osqp_checked == 0 and stats.osqp_iterations > 25
-    assert np.all(alpha >= lo) and np.all(alpha <= hi)
-    f_exact = mincurv._qp_objective(prob, J, k, exact)
-    assert f_exact <= mincurv._qp_objective(prob, J, k, alpha) <= f_exact * 1.02
+    res = optimize(_purdue(), vehicle(width_m=1.1), 1.0, "mincurv", 0.3)
+    st = res.stats
+    assert st.ipm_failed == 1 and st.osqp_checked == 0 and st.osqp_iterations > 25
+    check_inside(_purdue(), res.line.xy_m, 0.55, 1e-3)
+    f_exact = mincurv.true_objective(exact.ref, exact.alpha_m)
+    assert f_exact * 0.98 <= mincurv.true_objective(res.ref, res.alpha_m) <= f_exact * 1.02
+
+
+def test_osqp_in_slices_gives_the_answer_of_one_call(monkeypatch):
+    """OSQP runs in short slices (so signals are handled); continuing warm, it ends where one call would."""
+    monkeypatch.setattr(ipm, "MAX_ITER", 2)
+    monkeypatch.setattr(mincurv, "OSQP_FIRST_SLICE_ITER", 10**6)
+    one = optimize(_purdue(), vehicle(width_m=1.1), 1.0, "mincurv", 0.3)
+    monkeypatch.setattr(mincurv, "OSQP_FIRST_SLICE_ITER", 50)
+    monkeypatch.setattr(mincurv, "OSQP_SLICE_S", 1e-9)  # every slice 50 iterations
+    sliced = optimize(_purdue(), vehicle(width_m=1.1), 1.0, "mincurv", 0.3)
+    assert sliced.stats.osqp_iterations == one.stats.osqp_iterations > 90
+    np.testing.assert_allclose(sliced.alpha_m, one.alpha_m, atol=1e-9)
+
+
+def test_a_confirmation_that_does_not_end_is_reported_not_ground_at(monkeypatch):
+    normal = optimize(_purdue(), vehicle(width_m=1.1), 1.0, "mincurv-iter", 0.3)
+    monkeypatch.setattr(mincurv, "CONFIRM_ITER", 0)  # no OSQP run can confirm now
+    monkeypatch.setattr(mincurv, "CONFIRM_MAX_ITER", 40)
+    res = optimize(_purdue(), vehicle(width_m=1.1), 1.0, "mincurv-iter", 0.3)
+    st = res.stats
+    assert st.osqp_checked == 0 and st.osqp_unconfirmed == st.iterations >= 2
+    assert st.osqp_iterations <= 40 * st.iterations
+    assert res.summary()["osqp_unconfirmed"] == st.iterations
+    f = mincurv.true_objective(normal.ref, normal.alpha_m)
+    assert mincurv.true_objective(res.ref, res.alpha_m) == pytest.approx(f, rel=1e-3)
+
+
+@pytest.mark.parametrize("step_m,why", [(0.02, "1/20"), (0.049, "1/20")])
+def test_a_step_finer_than_the_input_is_refused(step_m, why):
+    with pytest.raises(InputError, match="too fine") as err:
+        optimize(_purdue(), vehicle(width_m=1.1), step_m, "mincurv", 0.3)
+    assert err.value.where == "step_m" and why in str(err.value) and "0.05 m" in str(err.value)
+    assert optimize(_purdue(), vehicle(width_m=1.1), 3.0, "mincurv", 0.3).ref.step_m == pytest.approx(3.0, rel=0.01)
+
+
+def test_a_step_that_would_take_too_long_is_refused():
+    n = 100_000  # a 2 km circle surveyed every 0.13 m: 0.02 m would pass the spacing rule, not the node count
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    xy = np.column_stack([318.0 * np.cos(th), 318.0 * np.sin(th)])
+    tr = Track("dense", xy, np.full(n, 5.0), np.full(n, 5.0), True)
+    with pytest.raises(InputError, match="too fine") as err:
+        optimize(tr, vehicle(width_m=1.0), 0.02, "mincurv", 0.3)
+    assert err.value.where == "step_m" and "nodes, at most" in str(err.value)
+
+
+@pytest.mark.parametrize("kwargs,where", [({"method": "fast"}, "method"), ({"margin_m": -1.0}, "margin_m"),
+                                          ({"max_speed_mps": 0.0}, "max_speed_mps"), ({"step_m": float("nan")},
+                                                                                      "step_m")])
+def test_bad_parameters_are_named(kwargs, where):
+    args = {"step_m": 3.0, "method": "mincurv", "margin_m": 0.3, "max_speed_mps": None, **kwargs}
+    with pytest.raises(InputError) as err:
+        optimize(_purdue(), vehicle(width_m=1.1), **args)
+    assert err.value.where == where and "--" not in str(err.value)
 
 
 def test_open_track_has_no_wraparound_and_solves():
@@ -110,10 +167,12 @@ def _big_circle(radius_m: float, step_m: float) -> Track:
 
 
 def test_osqp_alone_is_not_fooled_by_a_flat_objective(monkeypatch):
-    """A 2 km circle: the QP objective is tiny and flat; OSQP alone must still reach the inner edge."""
-    tr = _big_circle(2000.0, 2.0)
+    """A 2 km circle: the QP objective is tiny and flat; OSQP alone must still reach the inner edge.
+
+    (4 m steps: 1 s. Without the objective's scaling OSQP stops at the centre line after 5 iterations.)"""
+    tr = _big_circle(2000.0, 4.0)
     monkeypatch.setattr(ipm, "MAX_ITER", 2)
-    res = optimize(tr, vehicle(width_m=1.0), 2.0, "mincurv", 0.3)
+    res = optimize(tr, vehicle(width_m=1.0), 4.0, "mincurv", 0.3)
     assert res.stats.ipm_failed == 1
     assert np.abs(res.alpha_m - (5.0 - 0.8)).max() < 0.01  # one-shot optimum: the inner (left) edge
 
