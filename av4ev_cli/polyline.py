@@ -232,7 +232,7 @@ class EdgeDistance:
             out[has] = np.minimum.reduceat(self._dist(q_m[qi], seg), (np.cumsum(counts) - counts)[has])
         return out
 
-    def _nearest(self, q_m: np.ndarray, qfrac: np.ndarray | None, window: float) -> np.ndarray:
+    def _nearest(self, q_m: np.ndarray, qfrac: np.ndarray | None, window: float, cap_m: float) -> np.ndarray:
         best = np.full(len(q_m), np.inf)
         todo = np.arange(len(q_m))
         bound = np.zeros(len(q_m))  # an accepted segment is this close: smaller grids cannot settle it
@@ -245,6 +245,9 @@ class EdgeDistance:
                                 for lo in range(0, now.size, self.CHUNK)])
             done = d <= grid.cell - self.half
             best[now[done]] = d[done]
+            if grid.cell - self.half >= cap_m:  # farther than the cap: only "at least this far" is needed
+                best[now[~done]] = grid.cell - self.half
+                done[:] = True
             bound[now] = np.where(np.isfinite(d), d + self.half, bound[now])
             todo = np.setdiff1d(todo, now[done], assume_unique=True)
             if todo.size == 0:
@@ -257,16 +260,18 @@ class EdgeDistance:
                 best[i] = float(self._dist(np.repeat(q_m[i : i + 1], int(ok.sum()), axis=0), all_seg[ok]).min())
         return best
 
-    def __call__(self, points_m: np.ndarray, frac: np.ndarray | None = None, window: float = 0.125) -> np.ndarray:
+    def __call__(self, points_m: np.ndarray, frac: np.ndarray | None = None, window: float = 0.125,
+                 cap_m: float = np.inf) -> np.ndarray:
         """Distances; with ``frac`` (lap fraction of each point) only edge parts within ``window`` of it
-        count, so the other branch of a figure-of-eight is not an edge."""
+        count, so the other branch of a figure-of-eight is not an edge. Distances of ``cap_m`` or more
+        may come back as any value >= ``cap_m`` (a cheaper search, when only near points matter)."""
         points_m = np.asarray(points_m, float)
         if frac is None:
-            return self._nearest(points_m, None, window)
-        d = self._nearest(points_m, np.asarray(frac, float), window)
+            return self._nearest(points_m, None, window, cap_m)
+        d = self._nearest(points_m, np.asarray(frac, float), window, cap_m)
         off = ~np.isfinite(d)  # no part of the edge on this branch at all: the whole edge
         if off.any():
-            d[off] = self._nearest(points_m[off], None, window)
+            d[off] = self._nearest(points_m[off], None, window, cap_m)
         return d
 
 

@@ -215,6 +215,16 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     t3 = time.perf_counter()
     centre = line_metrics(ref.xy_m, ref.step_m, ref.closed, vehicle, v_max)
     times = {"preprocess_s": t1 - t0, "qp_s": t2 - t1, "velocity_s": t3 - t2}
-    dist = np.minimum(d_left(xy, frac), d_right(xy, frac))
     return RacelineResult(track, ref, alpha, line, centre, method, float(margin_m), half, float(v_max),
-                          float(dist.min() - half), stats, times)
+                          _min_clearance_m(xy, d_left, d_right, frac, half + margin_m) - half, stats, times)
+
+
+def _min_clearance_m(xy_m: np.ndarray, d_left: EdgeDistance, d_right: EdgeDistance, frac: np.ndarray | None,
+                     near_m: float) -> float:
+    """Smallest distance (m) from the points to either edge, searched cheaply up to about ``near_m``."""
+    cap = 2.0 * near_m + 1.0
+    d = float(np.minimum(d_left(xy_m, frac, cap_m=cap), d_right(xy_m, frac, cap_m=cap)).min())
+    if d >= cap:  # nowhere near an edge: the exact figure
+        d = float(np.minimum(d_left(xy_m, frac), d_right(xy_m, frac)).min())
+    return d
+

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from av4ev_cli.raceline.banded import BandPattern
+from av4ev_cli.raceline.banded import BandedFactor, BandPattern
 
 MAX_ITER = 80
 TOL = 1e-10  # on the residuals, relative to the size of the terms they sum
@@ -68,7 +68,10 @@ class BoxLSQ:
             for c in range(int(counts.max())):
                 rows_i = np.flatnonzero(counts > max(a, c))
                 ia, ic = indptr[rows_i] + a, indptr[rows_i] + c
-                rr.append(ind[ia]); cc.append(ind[ic]); vv.append(dat[ia] * dat[ic]); who.append(rows_i)
+                rr.append(ind[ia])
+                cc.append(ind[ic])
+                vv.append(dat[ia] * dat[ic])
+                who.append(rows_i)
         fr, fc, fv, fwho = (np.concatenate(v) for v in (rr, cc, vv, who))
         base_r = order[np.concatenate([H.row, Ec.row + n, Ec.col])]
         base_c = order[np.concatenate([H.col, Ec.col, Ec.row + n])]
@@ -110,95 +113,151 @@ class BoxLSQ:
               ) -> IPMResult:
         """Minimise from ``x0`` (need not be feasible). Never raises on non-convergence; see ``converged``."""
         max_iter = MAX_ITER if max_iter is None else max_iter
-        J, E, F = self.J, self.E, self.F
-        n, me = self.n, self.me
-        scale = 1.0 / max(float(np.linalg.norm(J @ x0 - k)), MIN_RESIDUAL)  # objective ~1/2 at x0
-        Js_k = k * scale
-        g = -(J.T @ Js_k) * scale  # gradient of the scaled objective at 0
-        Hs = self.H * scale**2
+        scale = 1.0 / max(float(np.linalg.norm(self.J @ x0 - k)), MIN_RESIDUAL)  # objective ~1/2 at x0
         ab0, corner0 = self._base(scale**2)
-        width = np.maximum(hi - lo, 0.0)
-        x = x0.astype(float).copy()
-        nu = np.zeros(me)
-        w = F @ x
-        push = np.minimum(np.clip(0.05 * width, 1e-4, 0.5), 0.25 * width)  # start strictly inside the box
-        s_l = np.maximum(w - lo, push)
-        s_u = np.maximum(hi - w, push)
-        z_l = np.full(self.m, 1e-2)
-        z_u = np.full(self.m, 1e-2)
-        p_norm = 1.0 + float(np.abs(np.concatenate([lo, hi])).max())
-        ordered = np.empty(n + me)
-        order = self.order
-        best: tuple[float, tuple] | None = None
+        sp_ = _Scaled(self.H * scale**2, -(self.J.T @ (k * scale)) * scale, lo, hi,
+                      1.0 + float(np.abs(np.concatenate([lo, hi])).max()))
+        st = self._start(x0, lo, hi)
+        best: tuple[float, _Iterate] | None = None
         since_best = 0
         steps = 0
-
-        def kkt_solve(fac, r1: np.ndarray, r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            ordered[order] = np.concatenate([r1, r2])  # unknown i goes to banded position order[i]
-            sol = fac.solve(ordered)[order]
-            return sol[:n], sol[n:]
-
         for steps in range(max_iter + 1):
-            w = F @ x
-            hx, enu, fz = Hs @ x, E.T @ nu, F.T @ (z_l - z_u)
-            r_d = hx + g + enu - fz
-            r_p = E @ x
-            r_sl = w - lo - s_l
-            r_su = hi - w - s_u
-            mu = float((s_l @ z_l + s_u @ z_u) / (2 * self.m))
-            d_norm = 1.0 + max(float(np.abs(g).max()), float(np.abs(hx).max()), float(np.abs(enu).max()),
-                               float(np.abs(fz).max()))
-            err = max(float(np.abs(r_d).max()) / d_norm,
-                      max(float(np.abs(r_p).max()), float(np.abs(r_sl).max()), float(np.abs(r_su).max())) / p_norm,
-                      mu / MU_TOL * TOL)
-            if not np.isfinite(err):
+            res = self._residuals(st, sp_)
+            if not np.isfinite(res.err):
                 break
-            if best is None or err < best[0]:
-                best, since_best = (err, (x.copy(), nu.copy(), z_l.copy(), z_u.copy())), 0
+            if best is None or res.err < best[0]:
+                best, since_best = (res.err, st.copy()), 0
             else:
                 since_best += 1
-            if err <= TOL or since_best >= STALL_ITER or steps == max_iter:
+            if res.err <= TOL or since_best >= STALL_ITER or steps == max_iter:
                 break
-            sig_l, sig_u = z_l / s_l, z_u / s_u
+            sig_l, sig_u = st.z_l / st.s_l, st.z_u / st.s_u
             try:
                 fac = self.pattern.factor(*self._with_sigma(ab0, corner0, sig_l + sig_u))
             except np.linalg.LinAlgError:
                 break
-
-            def direction(r_cl: np.ndarray, r_cu: np.ndarray):
-                rhs = -r_d - F.T @ (r_cl / s_l + sig_l * r_sl - r_cu / s_u - sig_u * r_su)
-                dx, dnu = kkt_solve(fac, rhs, -r_p)
-                fdx = F @ dx
-                ds_l = fdx + r_sl
-                ds_u = -fdx + r_su
-                dz_l = -(r_cl + z_l * ds_l) / s_l
-                dz_u = -(r_cu + z_u * ds_u) / s_u
-                return dx, dnu, ds_l, ds_u, dz_l, dz_u
-
-            def max_step(d: tuple) -> float:
-                """Longest step keeping slacks and multipliers >= 0 (may exceed 1)."""
-                t = np.inf
-                for v, dv in ((s_l, d[2]), (s_u, d[3]), (z_l, d[4]), (z_u, d[5])):
-                    neg = dv < 0
-                    if neg.any():
-                        t = min(t, float(np.min(-v[neg] / dv[neg])))
-                return t
-
-            aff = direction(s_l * z_l, s_u * z_u)
-            t_aff = min(1.0, max_step(aff))
-            mu_aff = float(((s_l + t_aff * aff[2]) @ (z_l + t_aff * aff[4])
-                            + (s_u + t_aff * aff[3]) @ (z_u + t_aff * aff[5])) / (2 * self.m))
-            centring = (mu_aff / mu) ** 3 if mu > 0 else 0.0
-            d = direction(s_l * z_l + aff[2] * aff[4] - centring * mu, s_u * z_u + aff[3] * aff[5] - centring * mu)
-            t = min(1.0, STEP_FRACTION * max_step(d))
-            x += t * d[0]
-            nu += t * d[1]
-            s_l += t * d[2]
-            s_u += t * d[3]
-            z_l += t * d[4]
-            z_u += t * d[5]
+            t, d = self._newton_step(fac, st, res, sig_l, sig_u)
+            st.advance(t, d)
         if best is None:
-            return IPMResult(x, nu, z_l, z_u, steps, False)
-        err, (x, nu, z_l, z_u) = best
+            return IPMResult(st.x, st.nu, st.z_l, st.z_u, steps, False)
+        err, b = best
         s2 = scale**2  # multipliers of the unscaled problem
-        return IPMResult(x, nu / s2, z_l / s2, z_u / s2, steps, bool(err <= ACCEPT * TOL))
+        return IPMResult(b.x, b.nu / s2, b.z_l / s2, b.z_u / s2, steps, bool(err <= ACCEPT * TOL))
+
+    def _start(self, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> _Iterate:
+        """``x0`` with slacks pushed strictly inside the box and small multipliers."""
+        width = np.maximum(hi - lo, 0.0)
+        x = x0.astype(float).copy()
+        w = self.F @ x
+        push = np.minimum(np.clip(0.05 * width, 1e-4, 0.5), 0.25 * width)
+        return _Iterate(x, np.zeros(self.me), np.maximum(w - lo, push), np.maximum(hi - w, push),
+                        np.full(self.m, 1e-2), np.full(self.m, 1e-2))
+
+    def _residuals(self, st: _Iterate, sp_: _Scaled) -> _Residuals:
+        """KKT residuals of ``st`` and its error (relative to the size of the terms, and the mean complementarity)."""
+        w = self.F @ st.x
+        hx, enu, fz = sp_.H @ st.x, self.E.T @ st.nu, self.F.T @ (st.z_l - st.z_u)
+        r_d = hx + sp_.g + enu - fz
+        r_p = self.E @ st.x
+        r_sl = w - sp_.lo - st.s_l
+        r_su = sp_.hi - w - st.s_u
+        mu = float((st.s_l @ st.z_l + st.s_u @ st.z_u) / (2 * self.m))
+        d_norm = 1.0 + max(float(np.abs(sp_.g).max()), float(np.abs(hx).max()), float(np.abs(enu).max()),
+                           float(np.abs(fz).max()))
+        err = max(float(np.abs(r_d).max()) / d_norm,
+                  max(float(np.abs(r_p).max()), float(np.abs(r_sl).max()), float(np.abs(r_su).max())) / sp_.p_norm,
+                  mu / MU_TOL * TOL)
+        return _Residuals(r_d, r_p, r_sl, r_su, mu, err)
+
+    def _newton_step(self, fac: BandedFactor, st: _Iterate, res: _Residuals, sig_l: np.ndarray, sig_u: np.ndarray
+                     ) -> tuple[float, _Direction]:
+        """Mehrotra's predictor-corrector: the step length and direction."""
+        aff = self._direction(fac, st, res, sig_l, sig_u, st.s_l * st.z_l, st.s_u * st.z_u)
+        t_aff = min(1.0, aff.max_step(st))
+        mu_aff = float(((st.s_l + t_aff * aff.s_l) @ (st.z_l + t_aff * aff.z_l)
+                        + (st.s_u + t_aff * aff.s_u) @ (st.z_u + t_aff * aff.z_u)) / (2 * self.m))
+        mu = res.mu
+        centring = (mu_aff / mu) ** 3 if mu > 0 else 0.0
+        d = self._direction(fac, st, res, sig_l, sig_u, st.s_l * st.z_l + aff.s_l * aff.z_l - centring * mu,
+                            st.s_u * st.z_u + aff.s_u * aff.z_u - centring * mu)
+        return min(1.0, STEP_FRACTION * d.max_step(st)), d
+
+    def _direction(self, fac: BandedFactor, st: _Iterate, res: _Residuals, sig_l: np.ndarray, sig_u: np.ndarray,
+                   r_cl: np.ndarray, r_cu: np.ndarray) -> _Direction:
+        """Newton direction for the complementarity targets ``r_cl``, ``r_cu`` (one banded solve)."""
+        F = self.F
+        rhs = -res.r_d - F.T @ (r_cl / st.s_l + sig_l * res.r_sl - r_cu / st.s_u - sig_u * res.r_su)
+        ordered = np.empty(self.n + self.me)
+        ordered[self.order] = np.concatenate([rhs, -res.r_p])  # unknown i goes to banded position order[i]
+        sol = fac.solve(ordered)[self.order]
+        dx, dnu = sol[: self.n], sol[self.n :]
+        fdx = F @ dx
+        ds_l = fdx + res.r_sl
+        ds_u = -fdx + res.r_su
+        dz_l = -(r_cl + st.z_l * ds_l) / st.s_l
+        dz_u = -(r_cu + st.z_u * ds_u) / st.s_u
+        return _Direction(dx, dnu, ds_l, ds_u, dz_l, dz_u)
+
+
+@dataclass
+class _Scaled:
+    """The objective of one solve, scaled to 1/2 at its start, and its bounds."""
+
+    H: sp.csr_matrix
+    g: np.ndarray  # gradient at 0
+    lo: np.ndarray
+    hi: np.ndarray
+    p_norm: float  # size of the primal terms
+
+
+@dataclass
+class _Iterate:
+    """Primal, equality multipliers, slacks and bound multipliers of the interior-point method."""
+
+    x: np.ndarray
+    nu: np.ndarray
+    s_l: np.ndarray
+    s_u: np.ndarray
+    z_l: np.ndarray
+    z_u: np.ndarray
+
+    def copy(self) -> _Iterate:
+        return _Iterate(self.x.copy(), self.nu.copy(), self.s_l.copy(), self.s_u.copy(), self.z_l.copy(),
+                        self.z_u.copy())
+
+    def advance(self, t: float, d: _Direction) -> None:
+        self.x += t * d.x
+        self.nu += t * d.nu
+        self.s_l += t * d.s_l
+        self.s_u += t * d.s_u
+        self.z_l += t * d.z_l
+        self.z_u += t * d.z_u
+
+
+@dataclass
+class _Direction:
+    x: np.ndarray
+    nu: np.ndarray
+    s_l: np.ndarray
+    s_u: np.ndarray
+    z_l: np.ndarray
+    z_u: np.ndarray
+
+    def max_step(self, st: _Iterate) -> float:
+        """Longest step keeping slacks and multipliers >= 0 (may exceed 1)."""
+        t = np.inf
+        for v, dv in ((st.s_l, self.s_l), (st.s_u, self.s_u), (st.z_l, self.z_l), (st.z_u, self.z_u)):
+            neg = dv < 0
+            if neg.any():
+                t = min(t, float(np.min(-v[neg] / dv[neg])))
+        return t
+
+
+@dataclass
+class _Residuals:
+    r_d: np.ndarray  # dual
+    r_p: np.ndarray  # equalities
+    r_sl: np.ndarray  # lower slacks
+    r_su: np.ndarray  # upper slacks
+    mu: float  # mean complementarity
+    err: float  # KKT error

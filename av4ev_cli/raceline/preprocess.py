@@ -297,15 +297,16 @@ def tighten_bounds(ref: Reference, lo: np.ndarray, hi: np.ndarray, d_left, d_rig
     Offsets along the normal are not distances: where a corner is tighter than
     the track is wide, the inner edge folds and a point ``w - keep`` along the
     normal can be closer than ``keep`` to another part of that edge.
-    ``d_left``/``d_right`` map points (K, 2) and their lap fractions ``frac``
-    (None: whole edge) to their distance from each edge.
+    ``d_left``/``d_right`` (:class:`~av4ev_cli.polyline.EdgeDistance`) map points (K, 2) and their lap
+    fractions ``frac`` (None: whole edge) to their distance from each edge.
     """
     lo, hi = lo.copy(), hi.copy()
     for _ in range(rounds):
         changed = False
         for bound, sign in ((hi, -1.0), (lo, 1.0)):
             pts = ref.xy_m + ref.normals * bound[:, None]
-            d = np.minimum(d_left(pts, frac), d_right(pts, frac))
+            cap = keep_m + 1.0  # only points closer than keep_m matter
+            d = np.minimum(d_left(pts, frac, cap_m=cap), d_right(pts, frac, cap_m=cap))
             short = d < keep_m - 1e-4
             if short.any():
                 bound[short] += sign * (keep_m - d[short] + 2e-3)
