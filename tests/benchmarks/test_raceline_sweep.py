@@ -8,10 +8,12 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "raceline"))
+TESTS = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(TESTS), str(TESTS / "raceline")]
+from conftest import SHARED  # noqa: E402  (../shared/data beside the repository, as every test finds it)
 from test_tracks import check_tum_track  # noqa: E402
 
-TRACKS = sorted(p.stem for p in Path("/work/shared/data/tum-racetrack-database/tracks").glob("*.csv"))
+TRACKS = sorted(p.stem for p in (SHARED / "tum-racetrack-database" / "tracks").glob("*.csv"))
 
 
 @pytest.mark.parametrize("name", TRACKS or ["Monza"])

@@ -69,7 +69,7 @@ def test_smooth_curve_is_second_order(even_arc):
         assert np.all(split == 0.5)  # smooth: no jumps found
         errors.append(np.abs(kappa - k).max())
     assert errors[0] < 5e-4  # 1/30 .. 1/120 at ~2 m
-    for coarse, fine in zip(errors, errors[1:]):
+    for coarse, fine in zip(errors[:-1], errors[1:], strict=True):
         assert coarse / fine == pytest.approx(4.0, rel=0.1)
 
 
