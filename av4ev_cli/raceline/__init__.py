@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -192,13 +193,15 @@ def _offset_bounds(track: Track, ref: Reference, half_m: float, margin_m: float
 
 
 def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method: str = DEFAULT_METHOD,
-             margin_m: float = DEFAULT_MARGIN_M, max_speed_mps: float | None = None) -> RacelineResult:
+             margin_m: float = DEFAULT_MARGIN_M, max_speed_mps: float | None = None,
+             progress: Callable[[int, int], None] | None = None) -> RacelineResult:
     """Minimum-curvature race line of ``track`` for ``vehicle``, with its speed profile.
 
     ``step_m``: node spacing (default from the track length); ``margin_m``: kept
     clear between the vehicle's side and the edge; ``max_speed_mps``: cap below
-    the vehicle's own. InputError on bad input (naming the parameter), WorkFailed
-    if the solver fails.
+    the vehicle's own; ``progress(qps_done, qps_at_most)``: called after each QP
+    (:meth:`Environment.progress <av4ev_cli.cli.env.Environment.progress>` can show it).
+    InputError on bad input (naming the parameter), WorkFailed if the solver fails.
     """
     _check_params(method, margin_m, max_speed_mps, step_m)
     v_max = vehicle.max_speed_mps if max_speed_mps is None else min(float(max_speed_mps), vehicle.max_speed_mps)
@@ -208,7 +211,7 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     half = vehicle.width_m / 2
     lo, hi, d_left, d_right, frac = _offset_bounds(track, ref, half, margin_m)
     t1 = time.perf_counter()
-    alpha, stats = solve_alpha(ref, lo, hi, method)
+    alpha, stats = solve_alpha(ref, lo, hi, method, progress=progress)
     t2 = time.perf_counter()
     xy = race_nodes(ref, alpha)
     line = line_metrics(xy, ref.step_m, ref.closed, vehicle, v_max)

@@ -38,7 +38,7 @@ import contextlib
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -310,8 +310,18 @@ def _osqp_alone(prob: _Problem, J: sp.csr_matrix, k: np.ndarray, lo: np.ndarray,
 
 
 def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "mincurv-iter",
-                max_iter: int = MAX_ITER) -> tuple[np.ndarray, QPStats]:
-    """Offsets ``alpha`` (metres along the left normals) of the minimum-curvature line."""
+                max_iter: int = MAX_ITER, progress: Callable[[int, int], None] | None = None
+                ) -> tuple[np.ndarray, QPStats]:
+    """Offsets ``alpha`` (metres along the left normals) of the minimum-curvature line.
+
+    ``progress(qps_done, qps_at_most)`` is called after each QP (a progress bar for long solves).
+    """
+    at_most = 1 if method == "mincurv" else max_iter
+
+    def done_one() -> None:
+        if progress is not None:
+            progress(stats.iterations, at_most)
+
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}", "method")
     prob = _Problem.build(ref)
@@ -321,6 +331,7 @@ def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "m
     J, k = prob.linearise(d0, full=False)
     alpha = _solve_qp(prob, J, k, lo, hi, d0, stats)
     stats.iterations = 1
+    done_one()
     f = true_objective(ref, alpha)
     if method == "mincurv":
         return alpha, stats
@@ -332,6 +343,7 @@ def solve_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str = "m
         J, k = prob.linearise(d0, full=True)
         step = _solve_qp(prob, J, k, lo, hi, d0, stats) - alpha
         stats.iterations += 1
+        done_one()
         t, f_new = 1.0, np.inf
         while t > 1e-3:  # backtracking on the true objective (the box is convex)
             f_new = true_objective(ref, alpha + t * step)

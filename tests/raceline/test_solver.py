@@ -204,3 +204,12 @@ def test_bounds_with_no_room_and_straight_lines(closed):
     for method in ("mincurv", "mincurv-iter"):
         res = optimize(tr, vehicle(width_m=1.0), 1.0, method, 0.3)
         check_inside(tr, res.line.xy_m, 0.5, 1e-3)
+
+
+def test_progress_is_reported_after_each_qp():
+    calls: list[tuple[int, int]] = []
+    res = optimize(_purdue(), vehicle(width_m=1.1), 2.0, "mincurv-iter", 0.3, progress=lambda d, n: calls.append((d, n)))
+    assert calls == [(i + 1, mincurv.MAX_ITER) for i in range(res.stats.iterations)]
+    calls.clear()
+    optimize(_purdue(), vehicle(width_m=1.1), 2.0, "mincurv", 0.3, progress=lambda d, n: calls.append((d, n)))
+    assert calls == [(1, 1)]
