@@ -207,7 +207,8 @@ def _unexpected(exc: Exception) -> int:
 
         get_env().err_stream.write("".join(traceback.format_exception(exc)))
     else:
-        _say_error(f"unexpected {type(exc).__name__}: {exc} (a bug; rerun with --debug for the traceback)")
+        _say_error(f"unexpected {type(exc).__name__}: {exc} (a bug; rerun as 'av4ev --debug ...' or with "
+                   "AV4EV_DEBUG=1 for the traceback)")
     return EXIT_FAILED
 
 
