@@ -55,24 +55,32 @@ def optional_values(command: str) -> dict[str, str]:
 
 def expand_optional_values(argv: list[str]) -> list[str]:
     """``--flag VALUE`` / ``--flag=VALUE`` to ``--value-option VALUE`` for OPTIONAL_VALUES."""
+    return _expand(argv)[0]
+
+
+def _expand(argv: list[str]) -> tuple[list[str], dict[str, str]]:
+    """The rewritten arguments, and ``{value option: flag the user typed}`` for each rewrite made."""
     command = next((a for a in argv if a in OPTIONAL_VALUES), None)
     table = optional_values(command) if command else {}
     if not table:
-        return argv
+        return argv, {}
     out: list[str] = []
+    typed: dict[str, str] = {}
     i = 0
     while i < len(argv):
         arg = argv[i]
         name, eq, value = arg.partition("=")
         if name in table and eq:
             out += [table[name], value]
+            typed[table[name]] = name
         elif arg in table and i + 1 < len(argv) and not argv[i + 1].startswith("-"):
             out += [table[arg], argv[i + 1]]
+            typed[table[arg]] = arg
             i += 1
         else:
             out.append(arg)
         i += 1
-    return out
+    return out, {v: f for v, f in typed.items() if v not in argv}  # not if the user typed the value option too
 
 
 def _tidy_help(cmd: Any, optional: dict[str, str]) -> None:
@@ -184,8 +192,15 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated()
 
 
+_typed: dict[str, str] = {}  # value option -> the optional-value flag the user typed (this run)
+
+
 def _say_error(message: str) -> None:
+    """``error: message`` on stderr, naming options as the user typed them."""
     from rich.markup import escape
+
+    for value_opt, flag in _typed.items():
+        message = message.replace(value_opt, flag)
 
     get_env().console.print(f"[red]error:[/red] {escape(message)}", markup=True, highlight=False, soft_wrap=True)
 
@@ -240,7 +255,10 @@ def main(argv: list[str] | None = None) -> int:
     with contextlib.suppress(ValueError):  # not the main thread
         old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return _run(expand_optional_values(list(sys.argv[1:] if argv is None else argv)))
+        args, typed = _expand(list(sys.argv[1:] if argv is None else argv))
+        _typed.clear()
+        _typed.update(typed)
+        return _run(args)
     except Av4evError as exc:
         _say_error(_with_force_hint(exc))
         return exc.exit_code
