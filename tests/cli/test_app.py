@@ -153,3 +153,18 @@ def test_shell_completion_answers(tmp_path):
                        env=dict(os.environ, PYTHONPATH=str(REPO), _AV4EV_COMPLETE="complete_bash",
                                 COMP_WORDS="av4ev tr", COMP_CWORD="1"))
     assert r.returncode == 0 and r.stdout.split() == ["track"], (r.stdout, r.stderr)
+
+
+def test_commands_import_only_what_they_use(tmp_path):
+    """track show: no scipy, no OSQP; optimize-raceline: the solver's scipy parts, not interpolate/spatial."""
+    code = ("import json, sys; from av4ev_cli.cli.app import main; rc = [main(['track', 'show', 'purdue-gp', '--json'])]; "
+            "shown = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'osqp', 'matplotlib')); "
+            "rc.append(main(['optimize-raceline', 'purdue-gp', '--step', '3', '--json'])); "
+            "opt = sorted(m for m in sys.modules if m.startswith(('scipy.interpolate', 'scipy.spatial', 'scipy.optimize', "
+            "'scipy.ndimage', 'matplotlib', 'pyproj'))); "
+            "print(json.dumps([rc, shown, opt, 'osqp' in sys.modules]))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(REPO), AV4EV_CONFIG_DIR=str(tmp_path / "cfg")))
+    assert r.returncode == 0, r.stderr
+    rc, shown, opt, osqp_loaded = json.loads(r.stdout.strip().splitlines()[-1])
+    assert rc == [0, 0] and shown == [] and opt == [] and osqp_loaded
