@@ -30,7 +30,7 @@ HELP_NAMES = ["-h", "--help"]
 # name -> (module, attribute: a typer.Typer or a command function, one-line help for `av4ev --help`).
 # tests/cli/test_app.py checks the one-line help against the command's own docstring.
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "track": ("av4ev_cli.cli.track_cmd", "app", "List, show and import track files."),
+    "track": ("av4ev_cli.cli.track_cmd", "app", "List, show, check and import track files."),
     "optimize-raceline": ("av4ev_cli.cli.raceline_cmd", "optimize_raceline",
                           "Optimise a minimum-curvature race line and its speed profile; report the lap time."),
     "record-waypoints": ("av4ev_cli.cli.record_cmd", "record_waypoints",

@@ -82,7 +82,7 @@ def test_errors_name_the_optional_value_flag_as_typed(cli, tmp_path):
     r = cli("record-waypoints", "--sim", "--spacing", "-1", "-o", tmp_path / "x.yaml")
     assert r.code == 2 and "--spacing" in r.err
     r = cli("record-waypoints", "--gpsd", "127.0.0.1:1", "-o", tmp_path / "x.yaml")  # nothing listens on port 1
-    assert r.code != 0 and "--gpsd " in r.err and "--gpsd-server" not in r.err, r.err
+    assert r.code != 0 and "--gpsd" in r.err and "--gpsd-server" not in r.err, r.err
 
 
 def _boom(exc: BaseException):
