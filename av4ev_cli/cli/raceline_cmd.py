@@ -20,7 +20,8 @@ def optimize_raceline(
     vehicle: str = typer.Option(DEFAULT_VEHICLE, "--vehicle", help="Vehicle file name or path (width, limits)."),
     step: float = typer.Option(None, "--step", metavar="M",
                                help="Node spacing in metres (default from the track length: ~1 m kart, 3 m F1)."),
-    method: str = typer.Option("mincurv-iter", "--method", help="mincurv (Heilmeier, one linearisation) or "
+    method: str = typer.Option("fastest", "--method", help="fastest (least lap time: a search between curvature "
+                               "and length), shortest, mincurv (Heilmeier, one linearisation) or "
                                "mincurv-iter (re-linearised until the true curvature stops improving)."),
     margin: float = typer.Option(0.3, "--margin", metavar="M",
                                  help="Clearance between the vehicle's side and the track edge, metres."),

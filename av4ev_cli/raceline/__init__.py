@@ -24,7 +24,9 @@ import numpy as np
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.polyline import EdgeDistance, segment_lengths
-from av4ev_cli.raceline.mincurv import METHODS, QPStats, race_nodes, solve_alpha
+from av4ev_cli.raceline.fastest import SEARCH_METHODS, SearchResult, search_alpha
+from av4ev_cli.raceline.mincurv import METHODS as MINCURV_METHODS
+from av4ev_cli.raceline.mincurv import QPStats, race_nodes, solve_alpha
 from av4ev_cli.raceline.preprocess import (
     Reference,
     alpha_bounds,
@@ -39,7 +41,8 @@ from av4ev_cli.raceline.velocity import lap_time_s, velocity_profile
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import Vehicle
 
-DEFAULT_METHOD = "mincurv-iter"
+METHODS = ("fastest", *MINCURV_METHODS, "shortest")  # fastest, shortest: raceline/fastest.py
+DEFAULT_METHOD = "fastest"
 DEFAULT_MARGIN_M = 0.3
 MAX_NODES = 40_000  # about a minute of solving here (Spa at 0.25 m: 28,000 nodes, 55 s); finer is refused
 MIN_STEP_FRACTION = 20.0  # the step may be as fine as 1/20 of the median spacing of the input points
@@ -101,6 +104,7 @@ class RacelineResult:
     min_margin_m: float  # smallest distance to either boundary, less half the vehicle width
     stats: QPStats
     times_s: dict[str, float] = field(default_factory=dict)
+    search: SearchResult | None = None  # shortest/fastest: what was selected and tried
 
     @property
     def solve_time_s(self) -> float:
@@ -140,6 +144,7 @@ class RacelineResult:
             "centerline_length_m": round(cl.length_m, 3),
             "centerline_lap_time_s": round(cl.lap_time_s, 4),
             "centerline_kappa_sq_integral": round(cl.kappa_sq_integral, 6),
+            **(self.search.summary() if self.search is not None else {}),
         }
 
 
@@ -211,7 +216,14 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     half = vehicle.width_m / 2
     lo, hi, d_left, d_right, frac = _offset_bounds(track, ref, half, margin_m)
     t1 = time.perf_counter()
-    alpha, stats = solve_alpha(ref, lo, hi, method, progress=progress)
+    search = None
+    if method in SEARCH_METHODS:
+        def evaluate(a: np.ndarray) -> tuple[float, float]:
+            m = line_metrics(race_nodes(ref, a), ref.step_m, ref.closed, vehicle, v_max)
+            return m.lap_time_s, m.length_m
+        alpha, stats, search = search_alpha(ref, lo, hi, method, evaluate, progress=progress)
+    else:
+        alpha, stats = solve_alpha(ref, lo, hi, method, progress=progress)
     t2 = time.perf_counter()
     xy = race_nodes(ref, alpha)
     line = line_metrics(xy, ref.step_m, ref.closed, vehicle, v_max)
@@ -219,7 +231,8 @@ def optimize(track: Track, vehicle: Vehicle, step_m: float | None = None, method
     centre = line_metrics(ref.xy_m, ref.step_m, ref.closed, vehicle, v_max)
     times = {"preprocess_s": t1 - t0, "qp_s": t2 - t1, "velocity_s": t3 - t2}
     return RacelineResult(track, ref, alpha, line, centre, method, float(margin_m), half, float(v_max),
-                          _min_clearance_m(xy, d_left, d_right, frac, half + margin_m) - half, stats, times)
+                          _min_clearance_m(xy, d_left, d_right, frac, half + margin_m) - half, stats, times,
+                          search)
 
 
 def _min_clearance_m(xy_m: np.ndarray, d_left: EdgeDistance, d_right: EdgeDistance, frac: np.ndarray | None,

@@ -37,7 +37,7 @@ def test_json_summary_on_shipped_track(cli):
     assert res.code == 0, res.err
     js = res.json()
     assert set(js) >= KEYS
-    assert js["method"] == "mincurv-iter" and js["iterations"] >= 2
+    assert js["method"] == "fastest" and js["iterations"] >= 2
     assert 400 < js["length_m"] < 470
     assert js["min_margin_m"] > 0.29
     assert js["lap_time_s"] < js["centerline_lap_time_s"]
@@ -119,7 +119,7 @@ def _circle(n: int, r: float = 30.0) -> np.ndarray:
     (["--step", "1e-9"], "too fine"),
     (["--margin", "-1"], "--margin"),
     (["--max-speed", "-3"], "--max-speed"),
-    (["--method", "fastest"], "--method"),
+    (["--method", "fast"], "--method"),
     (["--format", "xml"], "--format"),
     (["--vehicle", "no-such-kart"], "no-such-kart"),
     (["-o", "/nonexistent-dir/x.csv"], "does not exist"),
