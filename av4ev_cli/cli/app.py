@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
                           "Optimise a minimum-curvature race line and its speed profile; report the lap time."),
     "record-waypoints": ("av4ev_cli.cli.record_cmd", "record_waypoints",
                          "Record a track (centre line or an edge) from GNSS while the kart goes round."),
+    "raceline": ("av4ev_cli.cli.raceline_compare_cmd", "app", "Race-line tools: compare lines from any tool on a track."),
     # (further commands register here)
 }
 

@@ -1,0 +1,106 @@
+"""``av4ev raceline compare``: line files of three formats, figures against the optimiser's, sectors, exit 1 off track."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _helpers import circle_track, vehicle
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.raceline import optimize
+from av4ev_cli.raceline.compare import compare_lines, read_line
+from av4ev_cli.raceline.export import tum_table, write_av4ev_csv, write_tum_csv
+from av4ev_cli.resources import shipped_dir
+from av4ev_cli.track import load_track
+from av4ev_cli.vehicle import load_vehicle
+
+KART = load_vehicle(shipped_dir("calibrations") / "av4ev-gokart.yaml")
+
+
+@pytest.fixture(scope="module")
+def purdue_lines(tmp_path_factory):
+    """The optimiser's mincurv line of purdue-gp in both export formats, and the result itself."""
+    folder = tmp_path_factory.mktemp("lines")
+    tr = load_track(shipped_dir("tracks") / "purdue-gp.yaml")
+    res = optimize(tr, KART, None, "mincurv", 0.3)
+    ln = res.line
+    tum, xyv = folder / "mincurv.csv", folder / "mincurv_xyv.csv"
+    write_tum_csv(tum, tum_table(ln.s_m, ln.xy_m, ln.yaw_rad, ln.kappa_radpm, ln.v_mps, ln.ax_mps2, ln.length_m,
+                                 True))
+    write_av4ev_csv(xyv, ln.xy_m, ln.v_mps, True)
+    return tr, res, tum, xyv
+
+
+def test_reads_the_three_formats(purdue_lines, tmp_path):
+    tr, res, tum, xyv = purdue_lines
+    a, b = read_line(tum), read_line(xyv)
+    assert a.shape == b.shape == (len(res.line.xy_m) + 1, 2)  # the closing point repeated
+    assert np.abs(a - b).max() < 1e-3
+    tumdb = tmp_path / "line.csv"
+    tumdb.write_text("# x_m,y_m\n" + "\n".join(f"{x:.6f},{y:.6f}" for x, y in res.line.xy_m) + "\n")
+    assert np.abs(read_line(tumdb) - res.line.xy_m).max() < 1e-5
+
+
+@pytest.mark.parametrize("text, where", [("1,2\n3,x\n", ":2"), ("# x_m,y_m\n1,2,3\n", ":2"), ("", "no points"),
+                                         ("1,2\n3,4,5\n", "different numbers")])
+def test_bad_line_files_name_the_place(tmp_path, text, where):
+    f = tmp_path / "bad.csv"
+    f.write_text(text)
+    with pytest.raises(InputError, match=where):
+        read_line(f)
+
+
+def test_figures_agree_with_the_optimiser(purdue_lines):
+    tr, res, tum, xyv = purdue_lines
+    cmp = compare_lines(tr, [("tum", read_line(tum)), ("xyv", read_line(xyv))], KART)
+    for rep in cmp.lines:
+        m = rep.metrics
+        assert m.lap_time_s == pytest.approx(res.line.lap_time_s, rel=2e-3)
+        assert m.length_m == pytest.approx(res.line.length_m, rel=1e-3)
+        assert m.kappa_sq_integral == pytest.approx(res.line.kappa_sq_integral, rel=0.03)
+        assert sum(rep.sector_times_s) == pytest.approx(m.lap_time_s, rel=1e-9)
+        assert all(t > 0.2 * m.lap_time_s for t in rep.sector_times_s)
+        for margin in (rep.margin_left_m, rep.margin_right_m):
+            assert 0.28 < margin < 0.4  # 0.3 m asked of the optimiser, on resampled points
+        assert rep.outside_at is None
+    assert cmp.centerline.metrics.lap_time_s == pytest.approx(res.centerline.lap_time_s, rel=1e-3)
+
+
+def test_circle_sectors_are_thirds_and_margins_exact():
+    tr = circle_track(50.0, 5.0)
+    veh = vehicle(width_m=1.0, a_mps2=5.0, v_max_mps=20.0)
+    th = np.linspace(0, 2 * np.pi, 300, endpoint=False) + 0.3  # starts away from the start line
+    inner = np.column_stack([46.0 * np.cos(th), 46.0 * np.sin(th)])
+    cmp = compare_lines(tr, [("inner", inner)], veh)
+    rep = cmp.lines[0]
+    lap = rep.metrics.lap_time_s
+    assert lap == pytest.approx(2 * np.pi * np.sqrt(46.0 / 5.0), rel=5e-3)
+    assert rep.sector_times_s == pytest.approx([lap / 3] * 3, rel=2e-3)
+    assert rep.margin_left_m == pytest.approx(1.0 - 0.5, abs=0.01)  # the inner edge is left (counter-clockwise)
+    assert rep.margin_right_m == pytest.approx(9.0 - 0.5, abs=0.01)
+
+
+def test_command_json_plot_and_off_track_exit_1(cli, purdue_lines, tmp_path):
+    tr, res, tum, xyv = purdue_lines
+    png = tmp_path / "cmp.png"
+    out = cli("raceline", "compare", "purdue-gp", tum, xyv, "--plot", png, "--json")
+    assert out.code == 0, out.err
+    js = out.json()
+    assert [ln["name"] for ln in js["lines"]] == [str(tum), str(xyv)]
+    assert js["leaves_track"] == [] and js["plot"] == str(png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    again = cli("raceline", "compare", "purdue-gp", tum, "--plot", png)
+    assert again.code == 2 and "--force" in again.err  # an existing plot is not replaced unasked
+    shifted = tmp_path / "shifted.csv"
+    write_av4ev_csv(shifted, res.line.xy_m + np.array([3.0, 0.0]), res.line.v_mps, True)
+    off = cli("raceline", "compare", "purdue-gp", tum, shifted, "--json")
+    assert off.code == 1
+    js = off.json()
+    assert js["leaves_track"] == [str(shifted)]
+    bad = next(ln for ln in js["lines"] if ln["name"] == str(shifted))
+    assert bad["leaves_track"] and bad["n_points_outside"] > 0 and bad["min_margin_left_m"] < 0
+    assert "leaves the track at s = " in off.err and "shifted.csv" in off.err
+    missing = cli("raceline", "compare", "purdue-gp", Path(tmp_path / "none.csv"))
+    assert missing.code == 2 and "none.csv" in missing.err and "Traceback" not in missing.err
