@@ -59,14 +59,15 @@ def compare(
     if json_out:
         env.print_json(summary)
     else:
-        table = Table("line", "lap s", "sectors s", "length m", "int k^2 ds", "max |k| 1/m", "margin L m",
-                      "margin R m", title=f"{t.name} under {veh.name}")
+        table = Table("line", "lap s", "sectors s", "length m", "int k^2", "max |k|", "margin L m @s", "margin R m @s",
+                      title=f"{t.name} under {veh.name}")
         for rep in [cmp.centerline, *cmp.lines]:
             d = rep.as_dict()
-            table.add_row(Path(d["name"]).name, f"{d['lap_time_s']:.3f}", " / ".join(f"{x:.2f}" for x in d["sector_times_s"]),
-                          f"{d['length_m']:.1f}", f"{d['kappa_sq_integral']:.4f}", f"{d['max_abs_kappa']:.4f}",
-                          f"{d['min_margin_left_m']:.3f} at s={d['min_margin_left_at']['centerline_s_m']:.0f}",
-                          f"{d['min_margin_right_m']:.3f} at s={d['min_margin_right_at']['centerline_s_m']:.0f}")
+            table.add_row(Path(d["name"]).name, f"{d['lap_time_s']:.3f}",
+                          " ".join(f"{x:.2f}" for x in d["sector_times_s"]), f"{d['length_m']:.1f}",
+                          f"{d['kappa_sq_integral']:.4f}", f"{d['max_abs_kappa']:.4f}",
+                          f"{d['min_margin_left_m']:.2f} @{d['min_margin_left_at']['centerline_s_m']:.0f}",
+                          f"{d['min_margin_right_m']:.2f} @{d['min_margin_right_at']['centerline_s_m']:.0f}")
         env.console.print(table)
         if plot is not None:
             env.info(f"wrote {plot}")

@@ -39,7 +39,8 @@ SHORTEST_REL_TOL = 1e-4  # stop when the length improves by less than this (rela
 GRID_LOGIT = (-1.0, 1.0)  # log10(w / (1 - w)) of the coarse grid (w = 0 and 1 are tried too)
 BRACKET = 1.5  # the golden-section search runs over the best grid logit +- this
 GOLDEN_ITER = 3  # golden-section steps
-SKIP_REFINE = 1e-3  # no golden-section steps when the best grid weight is this much (relative) above the best line
+SKIP_REFINE = 1e-3  # no grid when shortest and mincurv are this much (relative) above the best line, and no
+# golden-section steps when the best grid weight is
 Evaluate = Callable[[np.ndarray], tuple[float, float]]  # alpha -> (lap_time_s, length_m)
 
 
@@ -143,6 +144,11 @@ def shortest_alpha(comp: Compromise, stats: QPStats, done: Callable[[], None] | 
     return alpha
 
 
+def laps_of(tried: list[tuple[Candidate, np.ndarray]], names: tuple[str, ...]) -> list[float]:
+    """Lap times of the candidates called ``names``."""
+    return [c.lap_time_s for c, _ in tried if c.method in names]
+
+
 def _weight(logit: float) -> float:
     return 1.0 / (1.0 + 10.0 ** (-logit))
 
@@ -154,6 +160,11 @@ def search_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str, ev
     ``evaluate(alpha)`` gives the lap time and length of a line (the caller's vehicle and speed profile).
     """
     stats = QPStats()
+
+    def _best(tried: list[tuple[Candidate, np.ndarray]]) -> tuple[np.ndarray, QPStats, SearchResult]:
+        cand, alpha = min(tried, key=lambda t: t[0].lap_time_s)
+        return alpha, stats, SearchResult(cand.method, [c for c, _ in tried])
+
     at_most = SHORTEST_MAX_QPS if method == "shortest" else 25 + SHORTEST_MAX_QPS + len(GRID_LOGIT) + 2 + GOLDEN_ITER
 
     def done() -> None:
@@ -192,12 +203,13 @@ def search_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str, ev
 
     add("mincurv", comp.solve(1.0, stats), 1.0)
     done()
+    if min(laps_of(tried, ("shortest", "mincurv"))) > (1.0 + SKIP_REFINE) * min(c.lap_time_s for c, _ in tried):
+        return _best(tried)  # both ends of the compromise are well behind (race cars: mincurv-iter): no search
     for g in GRID_LOGIT:
         at(g)
     best = min(GRID_LOGIT, key=lambda g: laps[g])
     if laps[best] > (1.0 + SKIP_REFINE) * min(c.lap_time_s for c, _ in tried):
-        cand, alpha = min(tried, key=lambda t: t[0].lap_time_s)  # the family is not where the best line is
-        return alpha, stats, SearchResult(cand.method, [c for c, _ in tried])
+        return _best(tried)  # the family is not where the best line is
     a, b = best - BRACKET, best + BRACKET
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
     x1, x2 = b - ratio * (b - a), a + ratio * (b - a)
@@ -208,5 +220,4 @@ def search_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str, ev
         else:
             a, x1 = x1, x2
             x2 = a + ratio * (b - a)
-    cand, alpha = min(tried, key=lambda t: t[0].lap_time_s)
-    return alpha, stats, SearchResult(cand.method, [c for c, _ in tried])
+    return _best(tried)
