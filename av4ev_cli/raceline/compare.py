@@ -192,8 +192,9 @@ def _project(ref: Reference, xy: np.ndarray, s_line: np.ndarray, length_line: fl
 
 def _sector_times(s_c: np.ndarray, metrics: LineMetrics, ref: Reference) -> list[float]:
     """Times of equal thirds of the centre line from the start line (closed: wherever the line starts)."""
-    t = np.concatenate([[0.0], np.cumsum(2.0 * metrics.ds_m / (metrics.v_mps + (
-        np.roll(metrics.v_mps, -1) if ref.closed else metrics.v_mps[1:])))])
+    v = metrics.v_mps
+    v_sum = v + np.roll(v, -1) if ref.closed else v[:-1] + v[1:]
+    t = np.concatenate([[0.0], np.cumsum(2.0 * metrics.ds_m / np.maximum(v_sum, 1e-9))])
     L = ref.length_m
     if ref.closed:
         lap = float(t[-1])

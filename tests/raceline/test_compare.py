@@ -104,3 +104,19 @@ def test_command_json_plot_and_off_track_exit_1(cli, purdue_lines, tmp_path):
     assert "leaves the track at s = " in off.err and "shifted.csv" in off.err
     missing = cli("raceline", "compare", "purdue-gp", Path(tmp_path / "none.csv"))
     assert missing.code == 2 and "none.csv" in missing.err and "Traceback" not in missing.err
+
+
+def test_open_track_fastest_line_and_its_sectors():
+    from _helpers import stadium_xy
+
+    from av4ev_cli.track import Track
+
+    xy = stadium_xy(np.arange(0.0, 300.0, 1.0))
+    tr = Track("open", xy, np.full(len(xy), 5.0), np.full(len(xy), 5.0), False)
+    veh = vehicle()
+    res = optimize(tr, veh, 1.0, "fastest", 0.3)
+    assert res.line.lap_time_s <= min(c.lap_time_s for c in res.search.candidates)
+    rep = compare_lines(tr, [("fastest", res.line.xy_m)], veh).lines[0]
+    assert sum(rep.sector_times_s) == pytest.approx(rep.metrics.lap_time_s, rel=1e-9)
+    assert rep.metrics.lap_time_s == pytest.approx(res.line.lap_time_s, rel=5e-3)
+    assert rep.outside_at is None and min(rep.margin_left_m, rep.margin_right_m) > 0.29
