@@ -16,9 +16,10 @@ objective changes:
   number. One QP per weight: ``w = 1`` is ``mincurv``, ``w = 0`` the first
   shortest QP.
 * ``fastest`` minimises the lap time of the velocity profile: the centre line,
-  ``mincurv-iter``, ``shortest`` and a grid of weights are tried, then a
-  golden-section search on ``log(w / (1 - w))`` around the best weight; the
-  fastest of every line tried is kept, so it is never slower than any of them.
+  ``mincurv-iter``, ``shortest`` and ``mincurv`` are tried, then (unless both
+  ends of the compromise are well behind) a golden-section search on
+  ``log10(w / (1 - w))`` over ``BRACKET``; the fastest of every line tried is
+  kept, so it is never slower than any of them.
 """
 
 from __future__ import annotations
@@ -36,11 +37,9 @@ from av4ev_cli.raceline.preprocess import Reference
 SEARCH_METHODS = ("shortest", "fastest")
 SHORTEST_MAX_QPS = 1  # reweighting QPs of `shortest` at most (a second one shortens purdue-gp by 0.005 %)
 SHORTEST_REL_TOL = 1e-4  # stop when the length improves by less than this (relative)
-GRID_LOGIT = (-1.0, 1.0)  # log10(w / (1 - w)) of the coarse grid (w = 0 and 1 are tried too)
-BRACKET = 1.5  # the golden-section search runs over the best grid logit +- this
-GOLDEN_ITER = 3  # golden-section steps
-SKIP_REFINE = 1e-3  # no grid when shortest and mincurv are this much (relative) above the best line, and no
-# golden-section steps when the best grid weight is
+BRACKET = (-3.0, 1.0)  # log10(w / (1 - w)) of the golden-section search (w = 0 and 1 are tried before it)
+GOLDEN_ITER = 3  # golden-section steps (one more weight each, after the first two)
+SKIP_REFINE = 1e-3  # no search when shortest and mincurv are this much (relative) above the best line
 Evaluate = Callable[[np.ndarray], tuple[float, float]]  # alpha -> (lap_time_s, length_m)
 
 
@@ -165,7 +164,7 @@ def search_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str, ev
         cand, alpha = min(tried, key=lambda t: t[0].lap_time_s)
         return alpha, stats, SearchResult(cand.method, [c for c, _ in tried])
 
-    at_most = SHORTEST_MAX_QPS if method == "shortest" else 25 + SHORTEST_MAX_QPS + len(GRID_LOGIT) + 2 + GOLDEN_ITER
+    at_most = SHORTEST_MAX_QPS if method == "shortest" else 25 + SHORTEST_MAX_QPS + 2 + GOLDEN_ITER
 
     def done() -> None:
         if progress is not None:
@@ -205,12 +204,7 @@ def search_alpha(ref: Reference, lo: np.ndarray, hi: np.ndarray, method: str, ev
     done()
     if min(laps_of(tried, ("shortest", "mincurv"))) > (1.0 + SKIP_REFINE) * min(c.lap_time_s for c, _ in tried):
         return _best(tried)  # both ends of the compromise are well behind (race cars: mincurv-iter): no search
-    for g in GRID_LOGIT:
-        at(g)
-    best = min(GRID_LOGIT, key=lambda g: laps[g])
-    if laps[best] > (1.0 + SKIP_REFINE) * min(c.lap_time_s for c, _ in tried):
-        return _best(tried)  # the family is not where the best line is
-    a, b = best - BRACKET, best + BRACKET
+    a, b = BRACKET
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
     x1, x2 = b - ratio * (b - a), a + ratio * (b - a)
     for _ in range(GOLDEN_ITER):
