@@ -11,8 +11,10 @@ lines from different tools are judged alike. Recorded speeds are ignored.
 Margins are distances from the line's points to each edge polyline, less half
 the vehicle width (negative: the vehicle's side is over that edge). A line
 *leaves the track* where one of its points (the vehicle's centre) is outside
-the edges: outside the area between the two closed edge polygons, or, on an
-open or figure-of-eight track, beyond the edge along the centre line's normal.
+the edges: beyond the edge along the normal of the nearest centre-line node
+and, on a closed track that does not cross itself, also outside the area
+between the two closed edge polygons (both: where an inner edge computed from
+the widths folds in a hairpin, the polygon test alone is wrong).
 Sector times are for equal thirds of the centre line from the start line, the
 line's points placed by their projection on the centre line.
 
@@ -217,14 +219,15 @@ def _place(metrics: LineMetrics, s_c: np.ndarray, ref: Reference, i: int) -> Pla
 def _outside(track: Track, ref: Reference, xy: np.ndarray, j: np.ndarray, lateral: np.ndarray) -> np.ndarray:
     """True where a point is outside the edges (the vehicle's centre off the track)."""
     left, right = track.edges()
+    beyond = (lateral > ref.w_left_m[j] + OUTSIDE_TOL_M) | (lateral < -ref.w_right_m[j] - OUTSIDE_TOL_M)
     if track.closed and not crosses_itself(ref.xy_m, True):
         tol_ok = np.minimum(EdgeDistance(left, True)(xy), EdgeDistance(right, True)(xy)) <= OUTSIDE_TOL_M
         inside = np.empty(len(xy), dtype=bool)
         for k in range(0, len(xy), CHUNK):
             p = xy[k:k + CHUNK]
             inside[k:k + CHUNK] = points_in_polygon(p, left) != points_in_polygon(p, right)
-        return ~inside & ~tol_ok
-    return (lateral > ref.w_left_m[j] + OUTSIDE_TOL_M) | (lateral < -ref.w_right_m[j] - OUTSIDE_TOL_M)
+        return ~inside & ~tol_ok & beyond  # both: an inner edge that folds in a hairpin fools the polygon test
+    return beyond
 
 
 def report_line(name: str, xy_m: np.ndarray, track: Track, ref: Reference, vehicle: Vehicle, v_max_mps: float,

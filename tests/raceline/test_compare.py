@@ -120,3 +120,16 @@ def test_open_track_fastest_line_and_its_sectors():
     assert sum(rep.sector_times_s) == pytest.approx(rep.metrics.lap_time_s, rel=1e-9)
     assert rep.metrics.lap_time_s == pytest.approx(res.line.lap_time_s, rel=5e-3)
     assert rep.outside_at is None and min(rep.margin_left_m, rep.margin_right_m) > 0.29
+
+
+def test_tum_database_race_line_on_its_track(cli, shared_data):
+    db = shared_data / "tum-racetrack-database"
+    out = cli("raceline", "compare", db / "tracks" / "Monza.csv", db / "racelines" / "Monza.csv",
+              "--vehicle", "race-car", "--json")
+    assert out.code == 0, out.err
+    js = out.json()
+    line, centre = js["lines"][0], js["centerline"]
+    assert not line["leaves_track"] and js["leaves_track"] == []
+    assert line["lap_time_s"] < centre["lap_time_s"]
+    assert sum(line["sector_times_s"]) == pytest.approx(line["lap_time_s"], abs=1e-3)
+    assert line["kappa_sq_integral"] < centre["kappa_sq_integral"]
