@@ -122,7 +122,7 @@ def test_track_show_length_matches_the_docs(cli):
     assert f"{js['length_m']:.1f} m" in doc and "431.67" not in doc
 
 
-def test_choices_are_enums_listed_in_help(cli, capsys):
+def test_choices_are_enums_listed_in_help(cli, capsys, monkeypatch):
     from av4ev_cli.cli.options import Projection
     from av4ev_cli.cli.raceline_cmd import Format, Method
     from av4ev_cli.geo import PROJECTIONS
@@ -132,10 +132,11 @@ def test_choices_are_enums_listed_in_help(cli, capsys):
     assert tuple(m.value for m in Method) == tuple(METHODS)
     assert tuple(f.value for f in Format) == tuple(FORMATS)
     assert tuple(p.value for p in Projection) == PROJECTIONS
+    monkeypatch.setenv("COLUMNS", "200")  # wide enough that rich does not wrap a choice list
     assert cli("optimize-raceline", "--help").code == 0
     assert cli("track", "import", "--help").code == 0
     shown = capsys.readouterr().out
-    assert "mincurv|mincurv-iter" in shown and "tum|av4ev" in shown and "enu|equirectangular" in shown
+    assert "fastest|mincurv|mincurv-iter|shortest" in shown and "tum|av4ev" in shown and "enu|equirectangular" in shown
     res = cli("optimize-raceline", "purdue-gp", "--format", "xml")
     assert res.code == 2 and "--format" in res.err and "tum" in res.err
 

@@ -32,7 +32,7 @@ HELP_NAMES = ["-h", "--help"]
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "track": ("av4ev_cli.cli.track_cmd", "app", "List, show, check and import track files."),
     "optimize-raceline": ("av4ev_cli.cli.raceline_cmd", "optimize_raceline",
-                          "Optimise a minimum-curvature race line and its speed profile; report the lap time."),
+                          "Optimise a race line (the fastest lap by default) and its speed profile; report the lap time."),
     "record-waypoints": ("av4ev_cli.cli.record_cmd", "record_waypoints",
                          "Record a track (centre line or an edge) from GNSS while the kart goes round."),
     "calibrate-bev": ("av4ev_cli.cli.calibrate_cmd", "calibrate_bev",
@@ -48,6 +48,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "emulate": ("av4ev_cli.cli.emulate_cmd", "emulate",
                 "Run a software kart: the MCS on a serial pty and the CAN bus on an SLCAN pty."),
     "bench": ("av4ev_cli.cli.bench_cmd", "app", "Time a pipeline on this machine."),
+    "raceline": ("av4ev_cli.cli.raceline_compare_cmd", "app", "Race-line tools: compare lines from any tool on a track."),
     # (further commands register here)
 }
 

@@ -21,8 +21,10 @@ DEFAULT_VEHICLE = "av4ev-gokart"
 class Method(StrEnum):
     """``--method``: the names of av4ev_cli.raceline.METHODS (a test keeps them equal)."""
 
+    fastest = "fastest"
     mincurv = "mincurv"
     mincurv_iter = "mincurv-iter"
+    shortest = "shortest"
 
 
 class Format(StrEnum):
@@ -41,8 +43,10 @@ def optimize_raceline(
     vehicle: str = typer.Option(DEFAULT_VEHICLE, "--vehicle", help="Vehicle file name or path (width, limits)."),
     step: float = typer.Option(None, "--step", metavar="M",
                                help="Node spacing in metres (default from the track length: ~1 m kart, 3 m F1)."),
-    method: Method = typer.Option(Method.mincurv_iter, "--method", help="mincurv (Heilmeier, one linearisation) or "
-                                  "mincurv-iter (re-linearised until the true curvature stops improving)."),
+    method: Method = typer.Option(Method.fastest, "--method", help="fastest (least lap time: a search between "
+                                  "curvature and length, never slower than the others), shortest, mincurv (Heilmeier, "
+                                  "one linearisation) or mincurv-iter (re-linearised until the true curvature stops "
+                                  "improving)."),
     margin: float = typer.Option(0.3, "--margin", metavar="M",
                                  help="Clearance between the vehicle's side and the track edge, metres."),
     max_speed: float = typer.Option(None, "--max-speed", metavar="MPS",
@@ -58,7 +62,7 @@ def optimize_raceline(
     force: bool = FORCE,
     json_out: bool = JSON,
 ) -> None:
-    """Optimise a minimum-curvature race line and its speed profile; report the lap time.
+    """Optimise a race line (the fastest lap by default) and its speed profile; report the lap time.
 
     Examples:
       av4ev optimize-raceline purdue-gp -o raceline.csv --plot raceline.png
@@ -122,10 +126,14 @@ def optimize_raceline(
         ("speed", f"{summary['v_min_mps']:.2f}-{summary['v_max_reached_mps']:.2f} m/s "
                   f"(cap {summary['max_speed_mps']:g} m/s)"),
         ("iterations", f"{summary['iterations']} QP(s): {summary['ipm_iterations']} interior-point iterations, "
-                       f"OSQP confirmed {summary['osqp_checked']} ({summary['osqp_iterations']} iterations)"),
+                       f"OSQP confirmed {summary['osqp_checked']} ({summary['osqp_iterations']} iterations)"
+                       + (f", {summary['osqp_unconfirmed']} not confirmed" if summary.get("osqp_unconfirmed") else "")),
         ("solve time", f"{summary['solve_time_s']:.3f} s"),
     ):
         table.add_row(key, value)
+    if "selected" in summary:
+        tried = ", ".join(f"{c['method']} {c['lap_time_s']:.3f} s" for c in summary.get("candidates", []))
+        table.add_row("selected", f"{summary['selected']} (tried: {tried})")
     env.console.print(table)
     for key in ("output", "track_file", "plot"):
         if key in summary:
