@@ -1,0 +1,116 @@
+"""The drive config (YAML, ``configs/drive.yaml`` documents it): every parameter of the loop with its default.
+
+Read through :func:`av4ev_cli.config.load_model`; unknown keys are refused. Defaults are the issue's
+(the paper's values with its errata fixed). Command-line options override single values with
+:meth:`DriveConfig.with_overrides`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import Field
+
+from av4ev_cli.config import load_model, validate
+from av4ev_cli.schema import Finite, NonNeg, Positive, Strict
+
+PosInt = Annotated[int, Field(strict=True, gt=0)]
+
+
+class EkfConfig(Strict):
+    """EKF [x, y, yaw]: process noise per step of ``dt0_s`` (scaled by dt / dt0_s) and the 99 % gates."""
+
+    q_diag: tuple[NonNeg, NonNeg, NonNeg] = (0.1, 0.1, 0.1)  # m^2, m^2, rad^2 per dt0_s
+    dt0_s: Positive = 0.02
+    p0_diag: tuple[Positive, Positive, Positive] = (1.0, 1.0, 0.1)  # initial covariance
+    gnss_sigma_fixed_m: Positive = 0.02  # per axis, RTK fixed
+    gnss_sigma_float_m: Positive = 0.2
+    gnss_sigma_other_m: Positive = 1.5  # any other fix quality
+    heading_sigma_rad: Positive = 0.02
+    gate_position: Positive = 9.21  # chi^2, 2 dof, 99 %
+    gate_heading: Positive = 6.63  # chi^2, 1 dof, 99 %
+    reset_after_rejects: PosInt = 20  # this many position rejects in a row: re-initialise on the fix
+
+
+class PursuitConfig(Strict):
+    """Adaptive pure pursuit: lookahead L = lmin + (v / vmax)(lmax - lmin), clipped."""
+
+    rate_hz: Positive = 50.0
+    lmin_m: Positive = 2.0
+    lmax_m: Positive = 5.0
+    vmax_mps: Positive = 5.0
+    kp: Finite = 2.0
+    kd: Finite = 1.0
+    dgamma_filter_s: NonNeg = 0.1  # first-order low-pass on d(gamma)/dt (0: raw difference)
+    search_m: Positive = 30.0  # forward search window from the last index
+
+
+class FtgConfig(Strict):
+    """Follow-the-gap on the 361-ray scan; v = vmax - (|delta| / deltamax)(vmax - vmin), clipped."""
+
+    eps_m: Positive = 2.5
+    vmin_mps: Positive = 2.0
+    vmax_mps: Positive = 5.0
+    deltamax_rad: Positive = 1.0
+    min_gap_rays: PosInt = 1
+
+
+class SafetyConfig(Strict):
+    """Watchdog ages (s), deadlines, resume time, geofence margin, stop repeats on exit."""
+
+    gnss_max_age_s: Positive = 0.5
+    camera_max_age_s: Positive = 0.3
+    mcs_max_age_s: Positive = 0.5
+    missed_deadlines: PosInt = 5
+    resume_after_s: Positive = 1.0
+    geofence_margin_m: NonNeg = 1.0
+    stop_repeats: PosInt = 5
+
+
+class SimConfig(Strict):
+    """Simulator sensor models and the kart footprint (estimates, marked so)."""
+
+    gnss_rate_hz: Positive = 10.0
+    gnss_sigma_m: NonNeg = 0.02  # RTK fixed, per axis
+    gnss_float_sigma_m: NonNeg = 0.15
+    imu_rate_hz: Positive = 100.0
+    imu_yaw_sigma_rad: NonNeg = 0.005
+    imu_rate_sigma_radps: NonNeg = 0.01
+    imu_rate_bias_radps: Finite = 0.002
+    wheel_sigma_mps: NonNeg = 0.03
+    mcs_rate_hz: Positive = 20.0
+    camera_width_px: PosInt = 640
+    camera_height_px: PosInt = 360
+    camera_fps: Positive = 30.0
+    camera_noise_sigma: NonNeg = 3.0
+    image_log_hz: Positive = 2.0  # decimated CompressedImage rate in the log
+    rear_overhang_m: NonNeg = 0.35  # footprint behind the rear axle (estimate, not measured)
+    start_offset_m: Finite = 1.0  # start this far past the start/finish line along the race line
+
+
+class DriveConfig(Strict):
+    """The whole drive config."""
+
+    max_speed_mps: Positive | None = None  # hard cap applied last (None: the vehicle's)
+    ekf: EkfConfig = EkfConfig()
+    pursuit: PursuitConfig = PursuitConfig()
+    ftg: FtgConfig = FtgConfig()
+    safety: SafetyConfig = SafetyConfig()
+    sim: SimConfig = SimConfig()
+
+    def with_overrides(self, values: dict[str, Any], where: str = "config") -> DriveConfig:
+        """A copy with dotted keys set (``{"pursuit.kp": 1.5}``), validated again."""
+        data = self.model_dump()
+        for key, value in values.items():
+            node = data
+            parts = key.split(".")
+            for p in parts[:-1]:
+                node = node.setdefault(p, {})
+            node[parts[-1]] = value
+        return validate(DriveConfig, data, where)
+
+
+def load_drive_config(path: Path | None) -> DriveConfig:
+    """The config file at ``path`` (validated), or the defaults."""
+    return DriveConfig() if path is None else load_model(DriveConfig, Path(path))

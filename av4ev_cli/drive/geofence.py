@@ -1,0 +1,79 @@
+"""Where a point is on the track: nearest centre-line point, arc length, signed lateral offset.
+
+Used by the geofence (a localised position more than a margin outside the edges stops the kart),
+the off-track count (a footprint corner outside an edge) and the lap counter. Lateral offset is
+positive to the left of the driving direction; the edges are the widths' (w_left_m, w_right_m).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from av4ev_cli.track import Track
+
+
+class TrackFrame:
+    """A KD-tree over the centre line with its normals and widths."""
+
+    def __init__(self, track: Track) -> None:
+        from scipy.spatial import cKDTree
+
+        self.track = track
+        self.xy = track.xy_m
+        self.normals = track.normals_left
+        self.w_left = track.w_left_m
+        self.w_right = track.w_right_m
+        self.s = track.s_m
+        self.length_m = track.length_m
+        self._tree = cKDTree(self.xy)
+
+    def locate(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(index (K,), lateral offset (K,) m, left +) of points (K, 2)."""
+        p = np.asarray(pts, dtype=float).reshape(-1, 2)
+        _, i = self._tree.query(p)
+        lat = np.einsum("ij,ij->i", p - self.xy[i], self.normals[i])
+        return i, lat
+
+    def outside_m(self, pts: np.ndarray) -> np.ndarray:
+        """How far each point is beyond the nearer edge (m; <= 0 inside)."""
+        i, lat = self.locate(pts)
+        return np.maximum(lat - self.w_left[i], -lat - self.w_right[i])
+
+
+def footprint(x_m: float, y_m: float, yaw_rad: float, length_m: float, width_m: float,
+              rear_overhang_m: float) -> np.ndarray:
+    """The 4 corners (4, 2) of the kart's rectangle; the pose is the rear-axle centre."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    xs = np.array([length_m - rear_overhang_m, length_m - rear_overhang_m, -rear_overhang_m, -rear_overhang_m])
+    ys = np.array([width_m / 2, -width_m / 2, -width_m / 2, width_m / 2])
+    return np.column_stack([x_m + c * xs - s * ys, y_m + s * xs + c * ys])
+
+
+@dataclass
+class OffTrackCounter:
+    """Counts the times any footprint corner goes from all inside to outside an edge."""
+
+    frame: TrackFrame
+    events: int = 0
+    outside: bool = False
+    max_outside_m: float = 0.0
+
+    def __call__(self, corners: np.ndarray) -> bool:
+        return self.feed(float(self.frame.outside_m(corners).max()))
+
+    def feed(self, d: float) -> bool:
+        """The largest outside distance (m) of the corners this tick; True while off the track."""
+        now = d > 0.0
+        if now and not self.outside:
+            self.events += 1
+        self.outside = now
+        self.max_outside_m = max(self.max_outside_m, d)
+        return now
+
+
+def geofence_breached(frame: TrackFrame, x_m: float, y_m: float, margin_m: float) -> bool:
+    """True if (x, y) lies more than ``margin_m`` outside the track edges."""
+    return bool(frame.outside_m(np.array([[x_m, y_m]]))[0] > margin_m)

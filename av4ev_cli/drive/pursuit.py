@@ -1,0 +1,184 @@
+"""Adaptive pure pursuit on a race line (the paper's, errata fixed).
+
+* Lookahead L = lmin + (v / vmax)(lmax - lmin), clipped to [lmin, lmax].
+* The lookahead point is the first point of the race line at distance >= L from the rear axle,
+  searched forward from the last index (wrapping on a closed line), interpolated on its segment.
+* gamma = 2 y / L^2 with y the point's signed lateral offset in the vehicle frame (left +).
+* delta = kp * gamma + kd * d(gamma)/dt is the steering-shaft angle (rad), clipped to the
+  shaft limit; the MCS takes it in degrees. The road wheels turn delta / steering_ratio.
+* The target speed is the race line's profile at the lookahead point, capped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from av4ev_cli.drive.config import PursuitConfig
+from av4ev_cli.errors import InputError
+from av4ev_cli.polyline import segment_lengths
+
+
+@dataclass(frozen=True, eq=False)
+class RaceLine:
+    """A race line: points (N, 2) in driving order, speeds (N,), closed or not."""
+
+    xy_m: np.ndarray
+    v_mps: np.ndarray
+    closed: bool = True
+
+    @classmethod
+    def from_xyv(cls, xyv: np.ndarray, closed: bool, where: str = "raceline") -> RaceLine:
+        a = np.asarray(xyv, dtype=float)
+        if a.ndim != 2 or a.shape[1] != 3 or len(a) < 3:
+            raise InputError(f"expected at least 3 rows of x, y, v, got shape {a.shape}", where)
+        if not np.isfinite(a).all():
+            raise InputError("race line has non-finite values", where)
+        if (a[:, 2] < 0).any():
+            raise InputError("race line speeds must be >= 0", where)
+        if closed and len(a) > 3 and math.hypot(*(a[-1, :2] - a[0, :2])) < 1e-6:
+            a = a[:-1]
+        keep = np.concatenate([[True], np.hypot(*np.diff(a[:, :2], axis=0).T) > 1e-6])
+        a = a[keep]
+        return cls(a[:, :2].copy(), a[:, 2].copy(), closed)
+
+    @property
+    def n(self) -> int:
+        return len(self.xy_m)
+
+    @property
+    def ds_m(self) -> np.ndarray:
+        return segment_lengths(self.xy_m, self.closed)
+
+    @property
+    def length_m(self) -> float:
+        return float(self.ds_m.sum())
+
+    def lap_time_s(self, cap_mps: float | None = None) -> float:
+        """Profile lap time (s): each segment at the mean of its end speeds, capped."""
+        v = self.v_mps if cap_mps is None else np.minimum(self.v_mps, cap_mps)
+        v2 = np.roll(v, -1) if self.closed else v[1:]
+        v1 = v if self.closed else v[:-1]
+        vm = np.maximum(0.5 * (v1 + v2), 1e-3)
+        return float(np.sum(self.ds_m / vm))
+
+    def nearest(self, x_m: float, y_m: float) -> int:
+        return int(np.argmin(np.hypot(self.xy_m[:, 0] - x_m, self.xy_m[:, 1] - y_m)))
+
+
+def read_raceline_csv(path: Path, closed: bool = True) -> RaceLine:
+    """A TUM trajectory CSV (``s; x; y; psi; kappa; vx; ax``) or the original ``x,y,v`` CSV."""
+    where = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("file not found", where) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read as text: {exc}", where) from None
+    rows = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not rows:
+        raise InputError("no data rows, expected a TUM (s;x;y;psi;kappa;vx;ax) or x,y,v race line CSV", where)
+    tum = ";" in rows[0]
+    try:
+        data = np.array([[float(v) for v in r.split(";" if tum else ",")] for r in rows], dtype=float)
+    except ValueError:
+        raise InputError("not numbers, expected a TUM (s;x;y;psi;kappa;vx;ax) or x,y,v race line CSV", where) from None
+    if data.ndim != 2 or data.shape[1] != (7 if tum else 3):
+        raise InputError(f"expected {'7 ;-separated' if tum else '3 ,-separated'} columns per row", where)
+    xyv = data[:, [1, 2, 5]] if tum else data
+    return RaceLine.from_xyv(xyv, closed, where)
+
+
+@dataclass(frozen=True)
+class PursuitOutput:
+    """One step: shaft angle (rad), target speed (m/s), lookahead point and index, gamma (1/m)."""
+
+    shaft_rad: float
+    speed_mps: float
+    lookahead_m: float
+    target_xy: tuple[float, float]
+    target_index: int
+    gamma_1pm: float
+
+
+@dataclass
+class Pursuit:
+    """Adaptive pure pursuit over ``line``; call with the pose, speed and time each control tick."""
+
+    line: RaceLine
+    cfg: PursuitConfig = field(default_factory=PursuitConfig)
+    max_shaft_rad: float = math.radians(55.0)
+    speed_cap_mps: float = math.inf
+    last_index: int | None = None
+    _last_gamma: float | None = None
+    _last_t: float = 0.0
+    _dgdt: float = 0.0
+
+    def __post_init__(self) -> None:
+        ds = self.line.ds_m
+        self._window = int(min(self.line.n, max(8, math.ceil(self.cfg.search_m / max(float(ds.mean()), 1e-3)))))
+
+    def lookahead_m(self, v_mps: float) -> float:
+        c = self.cfg
+        frac = min(max(abs(v_mps) / c.vmax_mps, 0.0), 1.0)
+        return c.lmin_m + frac * (c.lmax_m - c.lmin_m)
+
+    def _indices(self, start: int) -> np.ndarray:
+        idx = start + np.arange(self._window)
+        if self.line.closed:
+            return idx % self.line.n
+        return np.minimum(idx, self.line.n - 1)
+
+    def target(self, x_m: float, y_m: float, lookahead: float) -> tuple[int, np.ndarray]:
+        """(index of the segment end, point) of the lookahead point, searching forward."""
+        xy = self.line.xy_m
+        if self.last_index is None:
+            self.last_index = self.line.nearest(x_m, y_m)
+        idx = self._indices(self.last_index)
+        d = np.hypot(xy[idx, 0] - x_m, xy[idx, 1] - y_m)
+        near = int(np.argmin(d[: max(2, len(d) // 2)]))
+        if d[near] > lookahead + 5.0:  # lost (far off the line): start again from the nearest point
+            self.last_index = self.line.nearest(x_m, y_m)
+            idx = self._indices(self.last_index)
+            d = np.hypot(xy[idx, 0] - x_m, xy[idx, 1] - y_m)
+            near = int(np.argmin(d[: max(2, len(d) // 2)]))
+        self.last_index = int(idx[near])
+        beyond = np.nonzero(d[near:] >= lookahead)[0]
+        if len(beyond) == 0:
+            j = len(d) - 1
+            return int(idx[j]), xy[idx[j]].copy()
+        j = near + int(beyond[0])
+        if j == near:
+            return int(idx[j]), xy[idx[j]].copy()
+        a, b = xy[idx[j - 1]], xy[idx[j]]
+        # the point on segment a-b at distance `lookahead` from the kart (circle intersection)
+        f = b - a
+        g = a - np.array([x_m, y_m])
+        qa, qb, qc = float(f @ f), 2.0 * float(f @ g), float(g @ g) - lookahead**2
+        disc = max(qb * qb - 4 * qa * qc, 0.0)
+        t = (-qb + math.sqrt(disc)) / (2 * qa) if qa > 0 else 1.0
+        t = min(max(t, 0.0), 1.0)
+        return int(idx[j]), a + t * f
+
+    def __call__(self, x_m: float, y_m: float, yaw_rad: float, v_mps: float, t_s: float) -> PursuitOutput:
+        L = self.lookahead_m(v_mps)  # noqa: N806 - the paper's name
+        j, p = self.target(x_m, y_m, L)
+        dx, dy = float(p[0] - x_m), float(p[1] - y_m)
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        lat = -s * dx + c * dy  # signed, left +
+        dist2 = max(dx * dx + dy * dy, 1e-6)
+        gamma = 2.0 * lat / dist2
+        if self._last_gamma is not None and t_s > self._last_t:
+            dt = t_s - self._last_t
+            raw = (gamma - self._last_gamma) / dt
+            tau = self.cfg.dgamma_filter_s
+            a = 1.0 if tau <= 0 else 1.0 - math.exp(-dt / tau)
+            self._dgdt += a * (raw - self._dgdt)
+        self._last_gamma, self._last_t = gamma, t_s
+        delta = self.cfg.kp * gamma + self.cfg.kd * self._dgdt
+        delta = min(max(delta, -self.max_shaft_rad), self.max_shaft_rad)
+        speed = min(float(self.line.v_mps[j]), self.speed_cap_mps)
+        return PursuitOutput(delta, speed, math.sqrt(dist2), (float(p[0]), float(p[1])), j, gamma)

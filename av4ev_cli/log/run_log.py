@@ -1,0 +1,179 @@
+"""The drive's log: an MCAP file written with the Foxglove SDK (typed protobuf channels + JSON channels).
+
+Typed channels (``foxglove.messages``, protobuf): ``/gnss/fix`` LocationFix, ``/ekf/pose`` PoseInFrame,
+``/tf`` FrameTransform (map -> base_link), ``/perception/scan`` LaserScan, ``/camera/image/compressed``
+CompressedImage (JPEG, decimated), ``/scene`` SceneUpdate (edges and race line once, the
+lookahead point). JSON channels: ``/drive/command``, ``/mcs/feedback``, ``/drive/watchdog``,
+``/drive/timing``, ``/sim/truth``. Metadata record ``av4ev`` (version, seed, mode, ...) and
+attachments (the track, vehicle, calibration and config files) make the run repeatable.
+
+Chunks are small and flushed at least every ``flush_s`` wall seconds, so ``kill -9`` loses about a
+second. Log times are ``t0_ns`` plus the loop's seconds. The caller checks the output path with
+:func:`av4ev_cli.files.check_output` first; a log is a stream, not an atomic write.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from av4ev_cli.errors import WorkFailed
+
+MAP_FRAME, BASE_FRAME = "map", "base_link"
+JSON_TOPICS = ("/drive/command", "/mcs/feedback", "/drive/watchdog", "/drive/timing", "/sim/truth")
+
+
+def _quat_yaw(yaw_rad: float) -> Any:
+    from foxglove.messages import Quaternion
+
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw_rad / 2.0), w=math.cos(yaw_rad / 2.0))
+
+
+class RunLog:
+    """One run's MCAP file; every ``t_s`` is seconds on the loop's clock."""
+
+    def __init__(self, path: Path | str, metadata: dict[str, str], attachments: Sequence[tuple[str, str, bytes]] = (),
+                 t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0) -> None:
+        import foxglove
+        from foxglove import channels as ch
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+        self.path = Path(path)
+        self.t0_ns = time.time_ns() if t0_ns is None else int(t0_ns)
+        self.ctx = foxglove.Context()
+        opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=256 * 1024, profile="")
+        try:
+            self.writer = foxglove.open_mcap(str(self.path), allow_overwrite=True, context=self.ctx,
+                                             writer_options=opts)
+        except Exception as exc:  # foxglove raises its own error types
+            raise WorkFailed(f"could not open the log {self.path}: {exc}") from None
+        c = self.ctx
+        self.fix = ch.LocationFixChannel("/gnss/fix", context=c)
+        self.pose_ch = ch.PoseInFrameChannel("/ekf/pose", context=c)
+        self.tf = ch.FrameTransformChannel("/tf", context=c)
+        self.scan_ch = ch.LaserScanChannel("/perception/scan", context=c)
+        self.image_ch = ch.CompressedImageChannel("/camera/image/compressed", context=c)
+        self.scene_ch = ch.SceneUpdateChannel("/scene", context=c)
+        self.json = {t: foxglove.Channel(t, schema={"type": "object"}, context=c) for t in JSON_TOPICS}
+        self.writer.write_metadata("av4ev", {k: str(v) for k, v in metadata.items()})
+        for name, media, data in attachments:
+            self.writer.attach(log_time=self.t0_ns, create_time=self.t0_ns, name=name, media_type=media, data=data)
+        self.image_period_s = 1.0 / image_hz if image_hz > 0 else math.inf
+        self._last_image = -math.inf
+        self._flush_s = flush_s
+        self._last_flush = time.monotonic()
+        self.closed = False
+
+    # --- helpers --------------------------------------------------------------
+    def ns(self, t_s: float) -> int:
+        return self.t0_ns + int(round(t_s * 1e9))
+
+    def _ts(self, t_s: float) -> Any:
+        from foxglove.messages import Timestamp
+
+        n = self.ns(t_s)
+        return Timestamp(sec=n // 1_000_000_000, nsec=n % 1_000_000_000)
+
+    def maybe_flush(self) -> None:
+        now = time.monotonic()
+        if now - self._last_flush >= self._flush_s:
+            self.writer.flush()
+            self._last_flush = now
+
+    # --- typed channels ---------------------------------------------------------
+    def gnss(self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float, sigma_m: float) -> None:
+        from foxglove.messages import LocationFix, LocationFixPositionCovarianceType
+
+        var = sigma_m * sigma_m if math.isfinite(sigma_m) else 0.0
+        self.fix.log(LocationFix(timestamp=self._ts(t_s), frame_id="gnss", latitude=lat_deg, longitude=lon_deg,
+                                 altitude=alt_m, position_covariance=[var, 0, 0, 0, var, 0, 0, 0, 4 * var],
+                                 position_covariance_type=LocationFixPositionCovarianceType.DiagonalKnown),
+                     log_time=self.ns(t_s))
+
+    def pose(self, t_s: float, x_m: float, y_m: float, yaw_rad: float) -> None:
+        from foxglove.messages import FrameTransform, Pose, PoseInFrame, Vector3
+
+        q = _quat_yaw(yaw_rad)
+        ts, ns = self._ts(t_s), self.ns(t_s)
+        self.pose_ch.log(PoseInFrame(timestamp=ts, frame_id=MAP_FRAME,
+                                     pose=Pose(position=Vector3(x=x_m, y=y_m, z=0.0), orientation=q)), log_time=ns)
+        self.tf.log(FrameTransform(timestamp=ts, parent_frame_id=MAP_FRAME, child_frame_id=BASE_FRAME,
+                                   translation=Vector3(x=x_m, y=y_m, z=0.0), rotation=q), log_time=ns)
+
+    def scan(self, t_s: float, angles_rad: np.ndarray, ranges_m: np.ndarray, offset_xy_m: tuple[float, float]) -> None:
+        from foxglove.messages import LaserScan, Pose, Vector3
+
+        r = np.where(np.isfinite(ranges_m), ranges_m, 0.0)
+        self.scan_ch.log(LaserScan(timestamp=self._ts(t_s), frame_id=BASE_FRAME,
+                                   pose=Pose(position=Vector3(x=offset_xy_m[0], y=offset_xy_m[1], z=0.0),
+                                             orientation=_quat_yaw(0.0)),
+                                   start_angle=float(angles_rad[0]), end_angle=float(angles_rad[-1]),
+                                   ranges=[float(v) for v in r], intensities=[]), log_time=self.ns(t_s))
+
+    def image(self, t_s: float, bgr: np.ndarray, force: bool = False) -> bool:
+        """A JPEG of the frame, at most ``image_hz`` a second unless ``force`` (logs every frame)."""
+        if not force and t_s - self._last_image < self.image_period_s:
+            return False
+        import cv2
+        from foxglove.messages import CompressedImage
+
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 80])
+        if not ok:
+            return False
+        self._last_image = t_s
+        self.image_ch.log(CompressedImage(timestamp=self._ts(t_s), frame_id="camera", data=buf.tobytes(),
+                                          format="jpeg"), log_time=self.ns(t_s))
+        return True
+
+    def scene_static(self, t_s: float, lines: dict[str, tuple[np.ndarray, tuple[float, float, float]]]) -> None:
+        """Polylines (closed loops) drawn once: name -> ((N, 2) points, rgb)."""
+        from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity, SceneUpdate
+
+        prims = [LinePrimitive(type=LinePrimitiveLineType.LineLoop, thickness=2.0, scale_invariant=True,
+                               points=[Point3(x=float(x), y=float(y), z=0.0) for x, y in pts],
+                               color=Color(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0))
+                 for pts, rgb in lines.values()]
+        self.scene_ch.log(SceneUpdate(entities=[SceneEntity(timestamp=self._ts(t_s), frame_id=MAP_FRAME, id="track",
+                                                            lines=prims)]), log_time=self.ns(t_s))
+
+    def lookahead(self, t_s: float, x_m: float, y_m: float) -> None:
+        from foxglove.messages import Color, Duration, Pose, SceneEntity, SceneUpdate, SpherePrimitive, Vector3
+
+        sphere = SpherePrimitive(pose=Pose(position=Vector3(x=x_m, y=y_m, z=0.2), orientation=_quat_yaw(0.0)),
+                                 size=Vector3(x=0.4, y=0.4, z=0.4), color=Color(r=1.0, g=0.3, b=0.1, a=1.0))
+        self.scene_ch.log(SceneUpdate(entities=[SceneEntity(timestamp=self._ts(t_s), frame_id=MAP_FRAME,
+                                                            id="lookahead", lifetime=Duration(sec=1, nsec=0),
+                                                            spheres=[sphere])]), log_time=self.ns(t_s))
+
+    # --- JSON channels ------------------------------------------------------------
+    def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
+        """A JSON message on one of :data:`JSON_TOPICS` (NaN becomes null)."""
+        self.json[topic].log(_finite({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.writer.close()
+        except Exception as exc:
+            raise WorkFailed(f"could not finish the log {self.path}: {exc}") from None
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.floating):
+        return _finite(float(obj))
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj

@@ -1,0 +1,112 @@
+"""The simulator as a drive backend: ``advance(t)`` runs the kart to t and returns the sensor samples
+taken on the way, in time order; ``send`` is the serial command to the simulated MCS.
+
+Rates: GNSS ``gnss_rate_hz``, IMU ``imu_rate_hz``, MCS feedback ``mcs_rate_hz``, camera
+``camera_fps`` (only when the mode needs it). Times are whole microseconds, so runs repeat exactly
+for a seed. Faults (:mod:`av4ev_cli.sim.faults`) remove or spoil samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from av4ev_cli.drive.config import SimConfig
+from av4ev_cli.sim.camera import SimCamera
+from av4ev_cli.sim.faults import Faults
+from av4ev_cli.sim.kart import KartState, SimKart
+from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample, SensorModels
+from av4ev_cli.vehicle import Vehicle
+
+US = 1_000_000
+MAX_STEP_US = 5_000  # physics sub-step
+
+
+@dataclass
+class _Clock:
+    period_us: int
+    next_us: int = 0
+
+
+class SimBackend:
+    """A simulated kart with its sensors."""
+
+    name = "sim"
+
+    def __init__(self, vehicle: Vehicle, start: KartState, cfg: SimConfig, seed: int, faults: Faults,
+                 camera: SimCamera | None = None) -> None:
+        self.vehicle = vehicle
+        self.kart = SimKart(vehicle, start)
+        self.cfg = cfg
+        self.sensors = SensorModels(cfg, seed)
+        self.faults = faults
+        self.camera = camera
+        self.t_us = 0
+        self.clocks = {"imu": _Clock(round(US / cfg.imu_rate_hz)), "gnss": _Clock(round(US / cfg.gnss_rate_hz)),
+                       "mcs": _Clock(round(US / cfg.mcs_rate_hz))}
+        if camera is not None:
+            self.clocks["camera"] = _Clock(round(US / cfg.camera_fps))
+        self.lever = (vehicle.gnss.antenna_x_m, vehicle.gnss.antenna_y_m)
+        self.sent = 0
+        self.started = False
+
+    @property
+    def t_s(self) -> float:
+        return self.t_us / US
+
+    def truth(self) -> KartState:
+        return self.kart.state
+
+    def send(self, steer_deg: float, speed_mps: float) -> None:
+        self.kart.command(steer_deg, speed_mps)
+        self.sent += 1
+
+    def _physics_to(self, t_us: int) -> None:
+        while self.t_us < t_us:
+            d = min(MAX_STEP_US, t_us - self.t_us)
+            self.kart.step(d / US)
+            self.t_us += d
+
+    def advance(self, t_s: float) -> list[Sample]:
+        """Run to ``t_s`` (s); the samples taken in (previous t, t_s] (at 0 too on the first call)."""
+        end = round(t_s * US)
+        out: list[Sample] = []
+        while True:
+            name, clock = min(self.clocks.items(), key=lambda kv: (kv[1].next_us, kv[0]))
+            if clock.next_us > end:
+                break
+            self._physics_to(clock.next_us)
+            s = self._sample(name, clock.next_us / US)
+            if s is not None:
+                out.append(s)
+            clock.next_us += clock.period_us
+        self._physics_to(end)
+        return out
+
+    def _sample(self, name: str, t: float) -> Sample | None:
+        st = self.kart.state
+        f = self.faults
+        nan = f.active("sensor-nan", t)
+        if name == "gnss":
+            if f.active("gnss-dropout", t):
+                return None
+            c, s = math.cos(st.yaw_rad), math.sin(st.yaw_rad)
+            ax, ay = self.lever
+            fix = self.sensors.gnss(t, st.x_m + ax * c - ay * s, st.y_m + ax * s + ay * c)
+            return GnssFix(t, math.nan, math.nan, fix.sigma_m, fix.quality) if nan else fix
+        if name == "imu":
+            imu = self.sensors.imu(t, st.yaw_rad, self.kart.yaw_rate_radps, f.imu_bias_rad(t))
+            return ImuSample(t, math.nan, math.nan) if nan else imu
+        if name == "mcs":
+            if f.active("mcs-silent", t):
+                return None
+            v = math.nan if nan else self.sensors.wheel(st.speed_mps)
+            return McsFeedback(t, v, st.plant.steer_deg)
+        if name == "camera" and self.camera is not None:
+            if f.active("camera-freeze", t):
+                return None
+            return CameraFrame(t, self.camera.frame(st.x_m, st.y_m, st.yaw_rad))
+        return None
+
+    def close(self) -> None:
+        pass
