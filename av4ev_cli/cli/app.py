@@ -13,7 +13,7 @@ import typer
 from rich.markup import escape
 
 from av4ev_cli import __version__
-from av4ev_cli.cli import emulate_cmd, raceline_cmd, record_cmd, track_cmd
+from av4ev_cli.cli import drive_cmd, emulate_cmd, log_cmd, raceline_cmd, record_cmd, track_cmd
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Av4evError, Terminated
 
@@ -50,6 +50,8 @@ app.add_typer(track_cmd.app, name="track")
 app.command("optimize-raceline")(raceline_cmd.optimize_raceline)
 app.command("record-waypoints")(record_cmd.record_waypoints)
 app.command("emulate")(emulate_cmd.emulate)
+app.command("drive")(drive_cmd.drive)
+app.add_typer(log_cmd.app, name="log")
 
 
 # Options that take an optional value (``--gpsd [HOST:PORT]``): click has no such

@@ -25,7 +25,13 @@ import numpy as np
 from av4ev_cli.errors import WorkFailed
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
-JSON_TOPICS = ("/drive/command", "/mcs/feedback", "/drive/watchdog", "/drive/timing", "/sim/truth")
+JSON_TOPICS = {  # topic -> schema name (JSON Schema, "json" encoding)
+    "/drive/command": "av4ev.DriveCommand",
+    "/mcs/feedback": "av4ev.McsFeedback",
+    "/drive/watchdog": "av4ev.WatchdogEvent",
+    "/drive/timing": "av4ev.LoopTiming",
+    "/sim/truth": "av4ev.SimTruth",
+}
 
 
 def _quat_yaw(yaw_rad: float) -> Any:
@@ -59,7 +65,9 @@ class RunLog:
         self.scan_ch = ch.LaserScanChannel("/perception/scan", context=c)
         self.image_ch = ch.CompressedImageChannel("/camera/image/compressed", context=c)
         self.scene_ch = ch.SceneUpdateChannel("/scene", context=c)
-        self.json = {t: foxglove.Channel(t, schema={"type": "object"}, context=c) for t in JSON_TOPICS}
+        self.json = {t: foxglove.Channel(t, schema=foxglove.Schema(name=n, encoding="jsonschema",
+                                                                  data=b'{"type": "object"}'),
+                                         message_encoding="json", context=c) for t, n in JSON_TOPICS.items()}
         self.writer.write_metadata("av4ev", {k: str(v) for k, v in metadata.items()})
         for name, media, data in attachments:
             self.writer.attach(log_time=self.t0_ns, create_time=self.t0_ns, name=name, media_type=media, data=data)

@@ -1,0 +1,169 @@
+"""``av4ev drive``: the driving loop, pursuit or reactive, on the simulated kart (default), logged to MCAP."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+from pathlib import Path
+
+import typer
+
+from av4ev_cli.cli.env import get_env
+from av4ev_cli.cli.options import JSON, PLOT, as_flags, one_of, positive
+from av4ev_cli.errors import InputError
+
+BACKENDS = ("sim", "kart", "replay")
+
+
+def drive(
+    mode: str = typer.Option(..., "--mode", help="pursuit (follow the race line on GNSS + IMU) or reactive "
+                             "(follow the gap in the camera's grass scan)."),
+    track: str = typer.Option("purdue-gp", "--track", help="Track name or YAML file."),
+    raceline: Path = typer.Option(None, "--raceline", metavar="CSV", dir_okay=False,
+                                  help="Race line CSV (TUM from optimize-raceline, or x,y,v). Default: the track's "
+                                       "race line, else optimised now."),
+    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file name or path."),
+    calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path (reactive)."),
+    config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML (docs/drive.md); "
+                                "options below override it."),
+    backend: str = typer.Option("sim", "--backend", help="sim (default), kart (the real kart), replay."),
+    input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
+    laps: int = typer.Option(3, "--laps", min=1, help="Stop after this many laps."),
+    duration: float = typer.Option(None, "--duration", metavar="S", help="Stop after S seconds instead of laps."),
+    max_speed: float = typer.Option(None, "--max-speed", metavar="MPS",
+                                    help="Hard speed cap, applied after every controller (default: the vehicle's)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the simulator's noise (runs repeat exactly)."),
+    realtime: bool = typer.Option(False, "--realtime", help="Run the simulator at wall-clock speed."),
+    log: Path = typer.Option(None, "--log", metavar="FILE.mcap", dir_okay=False,
+                             help="MCAP log to write (default: runs/<timestamp>.mcap)."),
+    log_raw: bool = typer.Option(False, "--log-raw", help="Log every camera frame (not decimated)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --log or --plot file."),
+    plot: Path = PLOT,
+    sim_fault: list[str] = typer.Option(None, "--sim-fault", metavar="SPEC",
+                                        help="Inject a fault: gnss-dropout@T:D, camera-freeze@T:D, imu-bias@T:RAD, "
+                                             "mcs-silent@T:D, sensor-nan@T:D (seconds). Repeatable."),
+    json_out: bool = JSON,
+) -> int:
+    """Drive the kart round the track: pursuit or reactive, on the simulator unless --backend kart.
+
+    Every run writes an MCAP log (open it in Foxglove). Stops (speed 0, steering held) when a
+    sensor the mode needs goes stale, the loop misses deadlines, or the kart leaves the geofence.
+
+    Examples:
+      av4ev drive --mode reactive
+      av4ev drive --mode pursuit --laps 1 --plot run.png --json
+      av4ev drive --mode pursuit --sim-fault gnss-dropout@20:2
+    """
+    env = get_env()
+    one_of(mode, ("pursuit", "reactive"), "--mode")
+    one_of(backend, BACKENDS, "--backend")
+    if backend != "sim":
+        raise InputError(f"the {backend} back end is not available yet; this build drives the simulator only "
+                         "(--backend sim)", "--backend")
+    if input_ is not None:
+        raise InputError("only with --backend replay", "--input")
+    if duration is not None:
+        positive(duration, "--duration")
+    if max_speed is not None:
+        positive(max_speed, "--max-speed")
+
+    import av4ev_cli
+    from av4ev_cli.drive.config import load_drive_config
+    from av4ev_cli.drive.loop import DriveSetup, run
+    from av4ev_cli.drive.setup import race_line_for, sim_backend
+    from av4ev_cli.files import check_output
+    from av4ev_cli.perception.calibration import load_calibration
+    from av4ev_cli.resources import open_track, open_vehicle
+    from av4ev_cli.sim.faults import Faults, parse_fault
+
+    faults = Faults(tuple(parse_fault(s, "--sim-fault") for s in (sim_fault or [])))
+    cfg = load_drive_config(config)
+    t = open_track(track, env.search("tracks"))
+    veh = open_vehicle(vehicle, env.search("calibrations"))
+    cal_path = env.search("calibrations").resolve(calibration, "calibration")
+    cal = load_calibration(cal_path)
+    cap = min(v for v in (max_speed, cfg.max_speed_mps, veh.max_speed_mps) if v is not None)
+    inputs = [t.path, raceline, config, cal_path]
+    cwd = env.cwd or Path.cwd()
+    if log is None:
+        stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
+        log = cwd / "runs" / f"{stamp}-{mode}.mcap"
+        check_output(log, inputs=inputs, force=force, make_folder=True, where=f"--log {log}")
+    else:
+        check_output(log, inputs=inputs, force=force, where=f"--log {log}")
+    if plot is not None:
+        check_output(plot, inputs=[*inputs, log], force=force, where=f"--plot {plot}")
+
+    with env.status("preparing the race line..."), as_flags({"max_speed_mps": "--max-speed"}):
+        line, source = race_line_for(t, veh, raceline, cap)
+    be, perception = sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
+    setup = DriveSetup(mode, t, line, veh, cfg, laps=laps, duration_s=duration, max_speed_mps=cap,
+                       perception=perception, realtime=realtime, log_raw=log_raw)
+    from av4ev_cli.log.run_log import RunLog
+
+    meta = {"av4ev_version": av4ev_cli.__version__, "seed": str(seed), "mode": mode, "backend": backend,
+            "track": t.name, "raceline_source": source, "vehicle": veh.name, "calibration": cal.name,
+            "max_speed_mps": str(cap), "laps": str(laps), "duration_s": str(duration),
+            "sim_faults": ",".join(sim_fault or []), "config_json": json.dumps(cfg.model_dump())}
+    attachments = [(f"{kind}/{p.name}", "application/yaml", p.read_bytes())
+                   for kind, p in (("track", t.path), ("vehicle", veh_path(env, vehicle)), ("calibration", cal_path),
+                                   ("config", config)) if p is not None and Path(p).is_file()]
+    if raceline is not None:
+        attachments.append((f"raceline/{Path(raceline).name}", "text/csv", Path(raceline).read_bytes()))
+    geo = None
+    if t.origin is not None:
+        from av4ev_cli.geo import local_to_geodetic
+
+        origin, proj = t.origin, t.projection
+
+        def geo(x: float, y: float) -> tuple[float, float, float]:
+            lat, lon, alt = local_to_geodetic(x, y, 1.0, origin, proj)
+            return float(lat), float(lon), float(alt)
+
+    rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz)
+    try:
+        with env.status(f"driving {mode} on the simulator ({laps} laps)..." if duration is None else
+                        f"driving {mode} on the simulator for {duration:g} s..."):
+            result = run(setup, be, rl, geo)
+    finally:
+        rl.close()
+    summary = result.summary
+    summary["raceline_source"] = source
+    summary["seed"] = seed
+    summary["log_path"] = str(log)
+    if plot is not None:
+        from av4ev_cli.drive.plot import plot_run
+
+        plot_run(result, t, line, plot)
+        summary["plot"] = str(plot)
+    if json_out:
+        env.print_json(summary)
+        return 0
+    _print_summary(env, summary)
+    return 0
+
+
+def veh_path(env, vehicle: str) -> Path | None:
+    try:
+        return env.search("calibrations").resolve(vehicle, "vehicle file")
+    except InputError:
+        return None
+
+
+def _print_summary(env, s: dict) -> None:
+    from rich.table import Table
+
+    table = Table(show_header=False, title=f"drive {s['mode']} ({s['backend']}), ended: {s['ended']}")
+    laps = ", ".join(f"{v:.2f}" for v in s["lap_times_s"]) or "-"
+    rows = [
+        ("laps", f"{s['laps_completed']}: {laps} s (race line profile {s['raceline_lap_time_s']:.2f} s)"),
+        ("sectors", "; ".join(" / ".join(f"{v:.2f}" for v in lap) for lap in s["sector_times_s"]) or "-"),
+        ("off-track events", str(s["off_track_events"])),
+        ("cross-track error", f"RMS {s['rms_cross_track_error_m']} m, max {s['max_cross_track_error_m']} m"),
+        ("stops", ", ".join(f"{x['reason']} at {x['t_s']:.2f} s" for x in s["stops"]) or "none"),
+        ("speed", f"{s['sim_speed_factor']}x real time, loop p99 {s['loop_latency_p99_ms']} ms"),
+        ("log", s["log_path"]),
+    ]
+    for k, v in rows:
+        table.add_row(k, v)
+    env.console.print(table)
