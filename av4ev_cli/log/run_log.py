@@ -116,7 +116,7 @@ class RunLog:
     def scan(self, t_s: float, angles_rad: np.ndarray, ranges_m: np.ndarray, offset_xy_m: tuple[float, float]) -> None:
         from foxglove.messages import LaserScan, Pose, Vector3
 
-        r = np.where(np.isfinite(ranges_m), ranges_m, 0.0)
+        r = np.asarray(ranges_m, dtype=float)  # NaN: the ray never entered the camera's view (not drawn)
         self.scan_ch.log(LaserScan(timestamp=self._ts(t_s), frame_id=BASE_FRAME,
                                    pose=Pose(position=Vector3(x=offset_xy_m[0], y=offset_xy_m[1], z=0.0),
                                              orientation=_quat_yaw(0.0)),

@@ -1,0 +1,137 @@
+"""``av4ev drive`` on the simulator (short runs) and ``av4ev log info``: summary, log, faults, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from av4ev_cli.cli.app import main  # noqa: F401 - the CLI under test (via the cli fixture)
+
+
+def _typed(path):
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    out: dict[str, list] = {}
+    with open(path, "rb") as f:
+        r = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, ch, msg, dec in r.iter_decoded_messages(topics=["/gnss/fix", "/ekf/pose", "/tf", "/scene",
+                                                                "/perception/scan", "/camera/image/compressed"]):
+            out.setdefault(ch.topic, []).append(dec)
+        for _, ch, msg in r.iter_messages(topics=["/sim/truth", "/drive/command", "/drive/watchdog"]):
+            out.setdefault(ch.topic, []).append(json.loads(msg.data))
+        meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+        att = [a.name for a in r.iter_attachments()]
+    return out, meta, att
+
+
+def test_pursuit_summary_and_log(cli, tmp_path):
+    log = tmp_path / "p.mcap"
+    r = cli("drive", "--mode", "pursuit", "--duration", "6", "--log", log, "--seed", "2", "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    for key in ("mode", "backend", "laps_completed", "lap_times_s", "off_track_events", "max_cross_track_error_m",
+                "rms_cross_track_error_m", "stops", "sim_speed_factor", "loop_latency_p99_ms", "log_path",
+                "footprint_m", "sector_times_s"):
+        assert key in s
+    assert (s["mode"], s["backend"], s["stops"], s["off_track_events"]) == ("pursuit", "sim", [], 0)
+    assert s["footprint_m"]["rear_overhang_m"] > 0
+    assert s["rms_cross_track_error_m"] < 0.15  # the first straight
+    assert s["sim_time_s"] == pytest.approx(6.0)
+    assert s["log_path"] == str(log)
+    msgs, meta, att = _typed(log)
+    assert len(msgs["/gnss/fix"]) == 61 and 40.43 < msgs["/gnss/fix"][5].latitude < 40.45
+    assert len(msgs["/ekf/pose"]) == len(msgs["/tf"]) == 301
+    assert msgs["/tf"][0].child_frame_id == "base_link"
+    assert msgs["/scene"][0].entities[0].lines  # edges and race line
+    assert msgs["/sim/truth"][-1]["speed_mps"] > 4.0
+    assert meta["av4ev"]["seed"] == "2" and meta["av4ev"]["mode"] == "pursuit"
+    assert json.loads(meta["av4ev"]["config_json"])["pursuit"]["kp"] == 2.0
+    assert {"track/purdue-gp.yaml", "vehicle/av4ev-gokart.yaml", "calibration/oakd-bev.yaml"} <= set(att)
+    again = cli("drive", "--mode", "pursuit", "--duration", "6", "--log", log, "--seed", "2", "--json")
+    assert again.code == 2 and "exists" in again.err  # never clobbered without --force
+    info = cli("log", "info", log, "--json")
+    assert info.code == 0
+    i = info.json()
+    assert i["complete"] and not i["recovered"] and i["duration_s"] == pytest.approx(6.0, abs=0.05)
+    topics = {c["topic"]: c for c in i["channels"]}
+    assert topics["/gnss/fix"]["schema"] == "foxglove.LocationFix" and topics["/gnss/fix"]["messages"] == 61
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[: log.stat().st_size - 2000])
+    c = cli("log", "info", cut, "--json").json()
+    assert c["recovered"] and not c["complete"]
+    bad = tmp_path / "x.mcap"
+    bad.write_text("hello")
+    assert cli("log", "info", bad).code == 2
+
+
+def test_gnss_dropout_stops_within_half_a_second_and_drives_on(cli, tmp_path):
+    log = tmp_path / "d.mcap"
+    r = cli("drive", "--mode", "pursuit", "--duration", "9", "--sim-fault", "gnss-dropout@4:2", "--log", log,
+            "--json")
+    assert r.code == 0, r.err
+    stops = r.json()["stops"]
+    assert len(stops) == 1 and stops[0]["reason"] == "gnss-stale"
+    # the last fix is at 3.9 s, stale from 4.4 s: the stop goes out within 0.5 s of that
+    assert 4.4 <= stops[0]["t_s"] <= 4.9
+    msgs, _, _ = _typed(log)
+    cmds = msgs["/drive/command"]
+    stop_cmds = [c for c in cmds if 4.4 <= c["t_s"] < 6.0]
+    assert stop_cmds and all(c["speed_mps"] == 0.0 for c in stop_cmds)
+    held = {c["steer_deg"] for c in stop_cmds}
+    assert len(held) == 1  # steering held
+    assert any(c["speed_mps"] > 0 for c in cmds if c["t_s"] > 7.2)  # fresh for 1 s: drives on
+    assert [w["event"] for w in msgs["/drive/watchdog"]] == ["stop", "resume"]
+
+
+def test_reactive_short_run_and_camera_freeze(cli, tmp_path):
+    r = cli("drive", "--mode", "reactive", "--duration", "3", "--log", tmp_path / "r.mcap", "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["mode"] == "reactive" and s["off_track_events"] == 0 and s["stops"] == []
+    msgs, _, _ = _typed(tmp_path / "r.mcap")
+    assert len(msgs["/perception/scan"]) in (91, 92) and len(msgs["/perception/scan"][0].ranges) == 361
+    assert 5 <= len(msgs["/camera/image/compressed"]) <= 8  # decimated to 2 Hz
+    assert msgs["/camera/image/compressed"][0].format == "jpeg"
+    f = cli("drive", "--mode", "reactive", "--duration", "3", "--sim-fault", "camera-freeze@1:1", "--log",
+            tmp_path / "f.mcap", "--json")
+    stops = f.json()["stops"]
+    assert stops and stops[0]["reason"] == "camera-stale" and 1.2 < stops[0]["t_s"] <= 1.5
+
+
+def test_plot_and_max_speed(cli, tmp_path):
+    png = tmp_path / "run.png"
+    r = cli("drive", "--mode", "pursuit", "--duration", "5", "--max-speed", "2", "--plot", png,
+            "--log", tmp_path / "a.mcap", "--json")
+    assert r.code == 0, r.err
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    msgs, _, _ = _typed(tmp_path / "a.mcap")
+    assert max(c["speed_mps"] for c in msgs["/drive/command"]) <= 2.0
+    assert max(t["speed_mps"] for t in msgs["/sim/truth"]) <= 2.1
+
+
+@pytest.mark.parametrize("args, where", [
+    (["--mode", "fast"], "--mode"),
+    (["--mode", "pursuit", "--backend", "kart"], "--backend"),
+    (["--mode", "pursuit", "--sim-fault", "gnss-dropout@x"], "--sim-fault"),
+    (["--mode", "pursuit", "--max-speed", "-1"], "--max-speed"),
+    (["--mode", "pursuit", "--raceline", "missing.csv"], "missing.csv"),
+    (["--mode", "pursuit", "--track", "nowhere"], "nowhere"),
+])
+def test_bad_input_is_one_line_exit_2(cli, args, where):
+    r = cli("drive", *args, "--duration", "1")
+    assert r.code == 2
+    assert where in r.err and "Traceback" not in r.err
+    assert len([ln for ln in r.err.splitlines() if ln.strip()]) == 1
+
+
+def test_config_file_is_used(cli, tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("max_speed_mps: 1.5\n")
+    r = cli("drive", "--mode", "pursuit", "--duration", "3", "--config", cfg, "--log", tmp_path / "c.mcap", "--json")
+    assert r.code == 0, r.err
+    assert r.json()["max_speed_mps"] == 1.5
+    cfg.write_text("pursuit: {kq: 1}\n")
+    bad = cli("drive", "--mode", "pursuit", "--duration", "3", "--config", cfg)
+    assert bad.code == 2 and "pursuit.kq" in bad.err
