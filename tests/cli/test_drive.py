@@ -16,7 +16,7 @@ def _typed(path):
     out: dict[str, list] = {}
     with open(path, "rb") as f:
         r = make_reader(f, decoder_factories=[DecoderFactory()])
-        for _, ch, msg, dec in r.iter_decoded_messages(topics=["/gnss/fix", "/ekf/pose", "/tf", "/scene",
+        for _, ch, _msg, dec in r.iter_decoded_messages(topics=["/gnss/fix", "/ekf/pose", "/tf", "/scene",
                                                                 "/perception/scan", "/camera/image/compressed"]):
             out.setdefault(ch.topic, []).append(dec)
         for _, ch, msg in r.iter_messages(topics=["/sim/truth", "/drive/command", "/drive/watchdog"]):
