@@ -37,6 +37,9 @@ def drive(
     log: Path = typer.Option(None, "--log", metavar="FILE.mcap", dir_okay=False,
                              help="MCAP log to write (default: runs/<timestamp>.mcap)."),
     log_raw: bool = typer.Option(False, "--log-raw", help="Log every camera frame (not decimated)."),
+    foxglove: str = typer.Option(None, "--foxglove", metavar="[HOST:]PORT",
+                                 help="Also serve the log's channels live to Foxglove (WebSocket; host default "
+                                      "127.0.0.1, e.g. 8765)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing --log or --plot file."),
     plot: Path = PLOT,
     sim_fault: list[str] = typer.Option(None, "--sim-fault", metavar="SPEC",
@@ -64,6 +67,7 @@ def drive(
         raise InputError("only with --backend replay", "--input")
     if duration is not None:
         positive(duration, "--duration")
+    serve = None if foxglove is None else parse_host_port(foxglove, "--foxglove")
     if max_speed is not None:
         positive(max_speed, "--max-speed")
 
@@ -122,6 +126,9 @@ def drive(
 
     rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz)
     try:
+        if serve is not None:
+            port = rl.serve(*serve)
+            env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
         with env.status(f"driving {mode} on the simulator ({laps} laps)..." if duration is None else
                         f"driving {mode} on the simulator for {duration:g} s..."):
             result = run(setup, be, rl, geo)
@@ -141,6 +148,19 @@ def drive(
         return 0
     _print_summary(env, summary)
     return 0
+
+
+def parse_host_port(text: str, where: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` -> (host, port); the host defaults to 127.0.0.1, port 0 picks a free one."""
+    host, sep, port_text = text.rpartition(":")
+    host = host if sep else "127.0.0.1"
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise InputError(f"expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765, got {text!r}", where) from None
+    if not 0 <= port <= 65535 or not host:
+        raise InputError(f"expected [HOST:]PORT with a port from 0 to 65535, got {text!r}", where)
+    return host, port
 
 
 def veh_path(env, vehicle: str) -> Path | None:

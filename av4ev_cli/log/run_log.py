@@ -76,6 +76,17 @@ class RunLog:
         self._flush_s = flush_s
         self._last_flush = time.monotonic()
         self.closed = False
+        self.server: Any = None
+
+    def serve(self, host: str, port: int) -> int:
+        """Serve the same channels live over the Foxglove WebSocket protocol; returns the port bound."""
+        import foxglove
+
+        try:
+            self.server = foxglove.start_server(name="av4ev drive", host=host, port=port, context=self.ctx)
+        except Exception as exc:
+            raise WorkFailed(f"could not start the Foxglove server on {host}:{port}: {exc}") from None
+        return int(self.server.port)
 
     # --- helpers --------------------------------------------------------------
     def ns(self, t_s: float) -> int:
@@ -167,6 +178,9 @@ class RunLog:
         if self.closed:
             return
         self.closed = True
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
         try:
             self.writer.close()
         except Exception as exc:

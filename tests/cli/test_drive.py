@@ -135,3 +135,61 @@ def test_config_file_is_used(cli, tmp_path):
     cfg.write_text("pursuit: {kq: 1}\n")
     bad = cli("drive", "--mode", "pursuit", "--duration", "3", "--config", cfg)
     assert bad.code == 2 and "pursuit.kq" in bad.err
+
+
+def test_foxglove_live_server_serves_the_channels(tmp_path):
+    """A WebSocket client (subprotocol foxglove.sdk.v1) subscribes to /drive/command and receives messages."""
+    import asyncio
+    import socket
+    import threading
+
+    import websockets
+
+    from tests.conftest import run_cli
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    result: dict = {}
+    th = threading.Thread(target=lambda: result.setdefault("r", run_cli(
+        ["drive", "--mode", "pursuit", "--duration", "2.5", "--realtime", "--foxglove", f"127.0.0.1:{port}",
+         "--log", str(tmp_path / "live.mcap"), "--json"], cwd=tmp_path)))
+    th.start()
+
+    async def client() -> list[bytes]:
+        for _ in range(100):
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
+                break
+            except OSError:
+                await asyncio.sleep(0.05)
+        else:
+            raise AssertionError("server did not come up")
+        got: list[bytes] = []
+        async with ws:
+            while len(got) < 3:
+                m = await asyncio.wait_for(ws.recv(), 5)
+                if isinstance(m, str):
+                    d = json.loads(m)
+                    if d.get("op") == "advertise":
+                        ids = {c["topic"]: c["id"] for c in d["channels"]}
+                        assert {"/gnss/fix", "/ekf/pose", "/scene", "/tf"} <= set(ids)
+                        await ws.send(json.dumps({"op": "subscribe",
+                                                  "subscriptions": [{"id": 7, "channelId": ids["/drive/command"]}]}))
+                else:
+                    got.append(bytes(m))
+        return got
+
+    try:
+        got = asyncio.run(client())
+    finally:
+        th.join(30)
+    assert result["r"].code == 0, result["r"].err
+    for m in got:  # opcode 1 (message data), subscription id 7, then the JSON payload
+        assert m[0] == 1 and int.from_bytes(m[1:5], "little") == 7
+        assert "speed_mps" in json.loads(m[13:])
+
+
+def test_foxglove_bad_address(cli):
+    r = cli("drive", "--mode", "pursuit", "--foxglove", "host:port")
+    assert r.code == 2 and "--foxglove" in r.err
