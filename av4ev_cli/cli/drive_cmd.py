@@ -129,9 +129,8 @@ def drive(
         if serve is not None:
             port = rl.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
-        with env.status(f"driving {mode} on the simulator ({laps} laps)..." if duration is None else
-                        f"driving {mode} on the simulator for {duration:g} s..."):
-            result = run(setup, be, rl, geo)
+        with LiveView(env, mode, enabled=env.is_terminal and not json_out) as view:
+            result = run(setup, be, rl, geo, status=view.update)
     finally:
         rl.close()
     summary = result.summary
@@ -148,6 +147,46 @@ def drive(
         return 0
     _print_summary(env, summary)
     return 0
+
+
+class LiveView:
+    """The live rich view on stderr (terminal only): mode, lap and sector times, speed, steer, ages, warnings."""
+
+    def __init__(self, env, mode: str, enabled: bool) -> None:
+        self.env, self.mode, self.enabled = env, mode, enabled
+        self._live = None
+        self._last = 0.0
+
+    def __enter__(self) -> LiveView:
+        if self.enabled:
+            from rich.live import Live
+
+            self._live = Live(console=self.env.console, refresh_per_second=4, transient=True)
+            self._live.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._live is not None:
+            self._live.__exit__(None, None, None)
+
+    def update(self, st: dict) -> None:
+        import time
+
+        if self._live is None or time.monotonic() - self._last < 0.25:
+            return
+        self._last = time.monotonic()
+        from rich.table import Table
+
+        tb = Table(show_header=False, title=f"av4ev drive {self.mode} -- simulator (no arming; Ctrl-C stops)")
+        laps = ", ".join(f"{v:.2f}" for v in st["lap_times_s"]) or "-"
+        tb.add_row("time", f"{st['t_s']:.1f} s   lap {min(st['lap'], st['laps'])}/{st['laps']}   laps {laps} s")
+        tb.add_row("sectors", " / ".join(f"{v:.2f}" for v in st["sectors_s"]) or "-")
+        tb.add_row("speed", f"{st['speed_mps']:.2f} m/s (cmd {st['cmd_speed_mps']:.2f})   steer {st['steer_deg']:+.1f} deg")
+        tb.add_row("sensor ages", "  ".join(f"{k} {v * 1e3:.0f} ms" for k, v in st["ages_s"].items()))
+        tb.add_row("loop", f"{st['latency_ms']:.2f} ms   XTE {st['xte_m']:.2f} m   off-track {st['off_track']}")
+        warn = "STOPPED: " + ", ".join(st["causes"]) if st["stopped"] else "-"
+        tb.add_row("warnings", f"[red]{warn}[/red]" if st["stopped"] else warn)
+        self._live.update(tb)
 
 
 def parse_host_port(text: str, where: str) -> tuple[str, int]:

@@ -82,8 +82,12 @@ class _CrossTrack:
 
 
 def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, float], tuple] | None = None,
-        should_stop: Callable[[], bool] | None = None) -> RunResult:
-    """Drive until ``laps`` laps, ``duration_s``, a latched stop at standstill, or an exception."""
+        should_stop: Callable[[], bool] | None = None,
+        status: Callable[[dict[str, Any]], None] | None = None) -> RunResult:
+    """Drive until ``laps`` laps, ``duration_s``, a latched stop at standstill, or an exception.
+
+    ``status`` (the live view) gets a small dict of the loop's state every 10 ticks.
+    """
     cfg, veh, mode = setup.cfg, setup.vehicle, setup.mode
     reactive = mode == "reactive"
     rate = backend.cfg.camera_fps if reactive else cfg.pursuit.rate_hz
@@ -229,6 +233,12 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                     if target is not None:
                         log.lookahead(t, target[0], target[1])
                 log.maybe_flush()
+            if status is not None and k % 10 == 0:
+                status({"t_s": t, "lap": laps.laps + 1, "laps": setup.laps, "lap_times_s": laps.lap_times_s,
+                        "sectors_s": laps.sector_times_s[-1] if laps.sector_times_s else [],
+                        "speed_mps": tv, "steer_deg": cmd.steer_deg, "cmd_speed_mps": cmd.speed_mps,
+                        "ages_s": {s_: dog.age_s(s_, t) for s_ in needs}, "latency_ms": lat_s * 1e3,
+                        "stopped": stopped, "causes": causes, "xte_m": e, "off_track": off.events})
             # --- end of run
             if lap_done and setup.duration_s is None and laps.laps >= setup.laps:
                 ended = "laps"
