@@ -36,7 +36,8 @@ def drive(
     realtime: bool = typer.Option(False, "--realtime", help="Run the simulator at wall-clock speed."),
     log: Path = typer.Option(None, "--log", metavar="FILE.mcap", dir_okay=False,
                              help="MCAP log to write (default: runs/<timestamp>.mcap)."),
-    log_raw: bool = typer.Option(False, "--log-raw", help="Log every camera frame (not decimated)."),
+    log_raw: bool = typer.Option(False, "--log-raw", help="Log every input at full rate (IMU, GNSS, every camera "
+                                 "frame uncompressed), so --backend replay can rerun the run exactly."),
     foxglove: str = typer.Option(None, "--foxglove", metavar="[HOST:]PORT",
                                  help="Also serve the log's channels live to Foxglove (WebSocket; host default "
                                       "127.0.0.1, e.g. 8765)."),
@@ -47,7 +48,7 @@ def drive(
                                              "mcs-silent@T:D, sensor-nan@T:D (seconds). Repeatable."),
     json_out: bool = JSON,
 ) -> int:
-    """Drive the kart round the track: pursuit or reactive, on the simulator unless --backend kart.
+    """Drive the kart round the track: pursuit or reactive, on the simulator (or replay a --log-raw log).
 
     Every run writes an MCAP log (open it in Foxglove). Stops (speed 0, steering held) when a
     sensor the mode needs goes stale, the loop misses deadlines, or the kart leaves the geofence.
@@ -56,14 +57,17 @@ def drive(
       av4ev drive --mode reactive
       av4ev drive --mode pursuit --laps 1 --plot run.png --json
       av4ev drive --mode pursuit --sim-fault gnss-dropout@20:2
+      av4ev drive --mode pursuit --backend replay --input runs/raw.mcap --log again.mcap
     """
     env = get_env()
     one_of(mode, ("pursuit", "reactive"), "--mode")
     one_of(backend, BACKENDS, "--backend")
-    if backend != "sim":
-        raise InputError(f"the {backend} back end is not available yet; this build drives the simulator only "
-                         "(--backend sim)", "--backend")
-    if input_ is not None:
+    if backend == "kart":
+        raise InputError("the kart back end is not available yet; this build drives the simulator "
+                         "(--backend sim) or replays a log (--backend replay)", "--backend")
+    if backend == "replay" and input_ is None:
+        raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw)", "--input")
+    if backend != "replay" and input_ is not None:
         raise InputError("only with --backend replay", "--input")
     if duration is not None:
         positive(duration, "--duration")
@@ -81,13 +85,21 @@ def drive(
     from av4ev_cli.sim.faults import Faults, parse_fault
 
     faults = Faults(tuple(parse_fault(s, "--sim-fault") for s in (sim_fault or [])))
-    cfg = load_drive_config(config)
+    samples = None
+    if backend == "replay":
+        from av4ev_cli.drive.replay import read_raw_log, recorded_config
+
+        samples, rec_meta = read_raw_log(input_)
+        cfg = load_drive_config(config) if config is not None else (recorded_config(rec_meta) or
+                                                                    load_drive_config(None))
+    else:
+        cfg = load_drive_config(config)
     t = open_track(track, env.search("tracks"))
     veh = open_vehicle(vehicle, env.search("calibrations"))
     cal_path = env.search("calibrations").resolve(calibration, "calibration")
     cal = load_calibration(cal_path)
     cap = min(v for v in (max_speed, cfg.max_speed_mps, veh.max_speed_mps) if v is not None)
-    inputs = [t.path, raceline, config, cal_path]
+    inputs = [t.path, raceline, config, cal_path, input_]
     cwd = env.cwd or Path.cwd()
     if log is None:
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
@@ -100,7 +112,14 @@ def drive(
 
     with env.status("preparing the race line..."), as_flags({"max_speed_mps": "--max-speed"}):
         line, source = race_line_for(t, veh, raceline, cap)
-    be, perception = sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
+    if samples is not None:
+        from av4ev_cli.drive.replay import ReplayBackend
+        from av4ev_cli.perception.pipeline import Perception
+
+        be = ReplayBackend(samples, cfg.sim)
+        perception = Perception(cal, cfg.sim.camera_width_px, cfg.sim.camera_height_px) if mode == "reactive" else None
+    else:
+        be, perception = sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
     setup = DriveSetup(mode, t, line, veh, cfg, laps=laps, duration_s=duration, max_speed_mps=cap,
                        perception=perception, realtime=realtime, log_raw=log_raw)
     from av4ev_cli.log.run_log import RunLog
@@ -124,12 +143,14 @@ def drive(
             lat, lon, alt = local_to_geodetic(x, y, 1.0, origin, proj)
             return float(lat), float(lon), float(alt)
 
-    rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz)
+    if input_ is not None:
+        meta["replay_of"] = str(input_)
+    rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw)
     try:
         if serve is not None:
             port = rl.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
-        with LiveView(env, mode, enabled=env.is_terminal and not json_out) as view:
+        with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out) as view:
             result = run(setup, be, rl, geo, status=view.update)
     finally:
         rl.close()
@@ -152,8 +173,8 @@ def drive(
 class LiveView:
     """The live rich view on stderr (terminal only): mode, lap and sector times, speed, steer, ages, warnings."""
 
-    def __init__(self, env, mode: str, enabled: bool) -> None:
-        self.env, self.mode, self.enabled = env, mode, enabled
+    def __init__(self, env, mode: str, backend: str, enabled: bool) -> None:
+        self.env, self.mode, self.backend, self.enabled = env, mode, backend, enabled
         self._live = None
         self._last = 0.0
 
@@ -177,7 +198,7 @@ class LiveView:
         self._last = time.monotonic()
         from rich.table import Table
 
-        tb = Table(show_header=False, title=f"av4ev drive {self.mode} -- simulator (no arming; Ctrl-C stops)")
+        tb = Table(show_header=False, title=f"av4ev drive {self.mode} -- {self.backend} (no arming; Ctrl-C stops)")
         laps = ", ".join(f"{v:.2f}" for v in st["lap_times_s"]) or "-"
         tb.add_row("time", f"{st['t_s']:.1f} s   lap {min(st['lap'], st['laps'])}/{st['laps']}   laps {laps} s")
         tb.add_row("sectors", " / ".join(f"{v:.2f}" for v in st["sectors_s"]) or "-")

@@ -112,9 +112,16 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     scan = None
     gnss_ok_t = -math.inf
     sent_steer = 0.0
-    t_limit = setup.duration_s if setup.duration_s is not None else (
-        setup.laps * 2.0 * setup.raceline.lap_time_s(setup.max_speed_mps) + 60.0)
+    # a replay ends with its log; otherwise --duration, or a generous bound on the laps asked for
+    end_s = getattr(backend, "end_s", None)
+    if end_s is not None:
+        t_limit = float(end_s) if setup.duration_s is None else min(float(end_s), setup.duration_s)
+    elif setup.duration_s is not None:
+        t_limit = setup.duration_s
+    else:
+        t_limit = setup.laps * 2.0 * setup.raceline.lap_time_s(setup.max_speed_mps) + 60.0
     standstill_since: float | None = None
+    raw = setup.log_raw and log is not None
     wall0 = time.perf_counter()
     k = 0
     t = 0.0
@@ -138,6 +145,8 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                     ekf.predict_to(smp.t_s)
                     ekf.set_inputs(omega_radps=smp.yaw_rate_radps)
                     ekf.update_heading(smp.t_s, smp.yaw_rad, cfg.ekf.heading_sigma_rad)
+                    if raw:
+                        log.record("/raw/imu", smp.t_s, {"yaw_rad": smp.yaw_rad, "yaw_rate_radps": smp.yaw_rate_radps})
                 elif isinstance(smp, McsFeedback):
                     if math.isfinite(smp.speed_mps):
                         ekf.predict_to(smp.t_s)
@@ -146,6 +155,9 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                     if log is not None:
                         log.record("/mcs/feedback", smp.t_s, {"speed_mps": smp.speed_mps, "steer_deg": smp.steer_deg})
                 elif isinstance(smp, GnssFix):
+                    if raw:
+                        log.record("/raw/gnss", smp.t_s, {"x_m": smp.x_m, "y_m": smp.y_m, "sigma_m": smp.sigma_m,
+                                                          "quality": smp.quality})
                     if math.isfinite(smp.x_m) and math.isfinite(smp.y_m):
                         sigma = _gnss_sigma(cfg, smp)
                         if ekf.update_position(smp.t_s, smp.x_m, smp.y_m, sigma, lever):
@@ -157,6 +169,8 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                 elif isinstance(smp, CameraFrame) and smp.t_s > last_frame_t:
                     new_frame = smp
                     last_frame_t = smp.t_s
+                    if raw:
+                        log.raw_image(smp.t_s, smp.image)
                     dog.seen("camera", smp.t_s)
             ekf.predict_to(t)
             x, y, yaw = ekf.pose
@@ -181,7 +195,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                     if log is not None:
                         off_xy = setup.perception.cal.reference_offset_m
                         log.scan(new_frame.t_s, scan.angles_rad, scan.ranges_m, off_xy)
-                        log.image(new_frame.t_s, new_frame.image, force=setup.log_raw)
+                        log.image(new_frame.t_s, new_frame.image)
             elif localised:
                 out = pursuit(x, y, yaw, ekf.v_mps, t)
                 last = Command(math.degrees(out.shaft_rad), out.speed_mps)
@@ -244,7 +258,8 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                 ended = "laps"
                 break
             if t >= t_limit:
-                ended = "duration" if setup.duration_s is not None else "time-limit"
+                ended = "end-of-log" if end_s is not None and t >= end_s else (
+                    "duration" if setup.duration_s is not None else "time-limit")
                 break
             if "geofence" in dog.latched and abs(tv) < 0.05:
                 standstill_since = t if standstill_since is None else standstill_since

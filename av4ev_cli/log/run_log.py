@@ -32,6 +32,8 @@ JSON_TOPICS = {  # topic -> schema name (JSON Schema, "json" encoding)
     "/drive/timing": "av4ev.LoopTiming",
     "/sim/truth": "av4ev.SimTruth",
 }
+RAW_TOPICS = {"/raw/imu": "av4ev.RawImu", "/raw/gnss": "av4ev.RawGnss"}  # --log-raw only
+RAW_IMAGE_TOPIC = "/camera/image/raw"
 
 
 def _quat_yaw(yaw_rad: float) -> Any:
@@ -44,7 +46,7 @@ class RunLog:
     """One run's MCAP file; every ``t_s`` is seconds on the loop's clock."""
 
     def __init__(self, path: Path | str, metadata: dict[str, str], attachments: Sequence[tuple[str, str, bytes]] = (),
-                 t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0) -> None:
+                 t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0, raw: bool = False) -> None:
         import foxglove
         from foxglove import channels as ch
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
@@ -67,8 +69,10 @@ class RunLog:
         self.scene_ch = ch.SceneUpdateChannel("/scene", context=c)
         self.json = {t: foxglove.Channel(t, schema=foxglove.Schema(name=n, encoding="jsonschema",
                                                                   data=b'{"type": "object"}'),
-                                         message_encoding="json", context=c) for t, n in JSON_TOPICS.items()}
-        self.writer.write_metadata("av4ev", {k: str(v) for k, v in metadata.items()})
+                                         message_encoding="json", context=c)
+                     for t, n in (JSON_TOPICS | (RAW_TOPICS if raw else {})).items()}
+        self.raw_image_ch = ch.RawImageChannel(RAW_IMAGE_TOPIC, context=c) if raw else None
+        self.writer.write_metadata("av4ev", {**{k: str(v) for k, v in metadata.items()}, "t0_ns": str(self.t0_ns)})
         for name, media, data in attachments:
             self.writer.attach(log_time=self.t0_ns, create_time=self.t0_ns, name=name, media_type=media, data=data)
         self.image_period_s = 1.0 / image_hz if image_hz > 0 else math.inf
@@ -149,6 +153,17 @@ class RunLog:
                                           format="jpeg"), log_time=self.ns(t_s))
         return True
 
+    def raw_image(self, t_s: float, bgr: np.ndarray) -> None:
+        """Every frame, uncompressed (``--log-raw``), so a replay sees exactly what perception saw."""
+        from foxglove.messages import RawImage
+
+        if self.raw_image_ch is None:
+            return
+        h, w = bgr.shape[:2]
+        self.raw_image_ch.log(RawImage(timestamp=self._ts(t_s), frame_id="camera", width=w, height=h,
+                                       encoding="bgr8", step=3 * w, data=np.ascontiguousarray(bgr).tobytes()),
+                              log_time=self.ns(t_s))
+
     def scene_static(self, t_s: float, lines: dict[str, tuple[np.ndarray, tuple[float, float, float]]]) -> None:
         """Polylines (closed loops) drawn once: name -> ((N, 2) points, rgb)."""
         from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity, SceneUpdate
@@ -171,7 +186,7 @@ class RunLog:
 
     # --- JSON channels ------------------------------------------------------------
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
-        """A JSON message on one of :data:`JSON_TOPICS` (NaN becomes null)."""
+        """A JSON message on one of :data:`JSON_TOPICS` (or :data:`RAW_TOPICS`); NaN becomes null."""
         self.json[topic].log(_finite({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
 
     def close(self) -> None:

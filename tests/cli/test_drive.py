@@ -114,6 +114,7 @@ def test_plot_and_max_speed(cli, tmp_path):
 @pytest.mark.parametrize("args, where", [
     (["--mode", "fast"], "--mode"),
     (["--mode", "pursuit", "--backend", "kart"], "--backend"),
+    (["--mode", "pursuit", "--input", "x.mcap"], "--input"),
     (["--mode", "pursuit", "--sim-fault", "gnss-dropout@x"], "--sim-fault"),
     (["--mode", "pursuit", "--max-speed", "-1"], "--max-speed"),
     (["--mode", "pursuit", "--raceline", "missing.csv"], "missing.csv"),
@@ -193,3 +194,38 @@ def test_foxglove_live_server_serves_the_channels(tmp_path):
 def test_foxglove_bad_address(cli):
     r = cli("drive", "--mode", "pursuit", "--foxglove", "host:port")
     assert r.code == 2 and "--foxglove" in r.err
+
+
+def _commands(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/drive/command"])]
+
+
+@pytest.mark.parametrize("mode, secs", [("pursuit", "4"), ("reactive", "1")])
+def test_replay_of_a_raw_log_recomputes_the_same_commands(cli, tmp_path, mode, secs):
+    raw, again = tmp_path / "raw.mcap", tmp_path / "again.mcap"
+    r = cli("drive", "--mode", mode, "--duration", secs, "--log-raw", "--log", raw, "--seed", "5", "--json")
+    assert r.code == 0, r.err
+    p = cli("drive", "--mode", mode, "--backend", "replay", "--input", raw, "--log", again, "--json")
+    assert p.code == 0, p.err
+    s = p.json()
+    assert s["backend"] == "replay" and s["ended"] == "end-of-log"
+    a, b = _commands(raw), _commands(again)
+    assert len(a) == len(b) > 20
+    assert a == b  # the EKF, perception and the controllers saw exactly the same inputs
+    info = cli("log", "info", again, "--json").json()
+    assert info["metadata"]["av4ev"]["replay_of"] == str(raw)
+
+
+def test_replay_needs_a_raw_log(cli, tmp_path):
+    assert cli("drive", "--mode", "pursuit", "--backend", "replay").code == 2
+    plain = tmp_path / "plain.mcap"
+    assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log", plain).code == 0
+    r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", plain, "--log", tmp_path / "x.mcap")
+    assert r.code == 2 and "--log-raw" in r.err
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 50)
+    r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", junk, "--log", tmp_path / "y.mcap")
+    assert r.code == 2 and "Traceback" not in r.err
