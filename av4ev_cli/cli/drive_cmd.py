@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 import json
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -175,7 +176,7 @@ class LiveView:
 
     def __init__(self, env, mode: str, backend: str, enabled: bool) -> None:
         self.env, self.mode, self.backend, self.enabled = env, mode, backend, enabled
-        self._live = None
+        self._live: Any = None
         self._last = 0.0
 
     def __enter__(self) -> LiveView:
