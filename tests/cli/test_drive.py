@@ -229,3 +229,13 @@ def test_replay_needs_a_raw_log(cli, tmp_path):
     junk.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 50)
     r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", junk, "--log", tmp_path / "y.mcap")
     assert r.code == 2 and "Traceback" not in r.err
+
+
+def test_heading_fault_ends_at_the_geofence(cli, tmp_path):
+    """A 1 rad IMU heading error steers the kart off the track; the geofence stops it for good."""
+    r = cli("drive", "--mode", "pursuit", "--duration", "30", "--sim-fault", "imu-bias@2:1.0",
+            "--log", tmp_path / "g.mcap", "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["stops"][0]["reason"] == "geofence" and s["ended"] == "geofence"
+    assert s["off_track_events"] >= 1 and s["sim_time_s"] < 30
