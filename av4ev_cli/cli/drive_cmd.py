@@ -29,6 +29,12 @@ def drive(
                                 "options below override it."),
     backend: str = typer.Option("sim", "--backend", help="sim (default), kart (the real kart), replay."),
     input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
+    mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE",
+                                 help="MCS serial port (--backend kart), e.g. /dev/ttyUSB0 or av4ev emulate's pty."),
+    camera: str = typer.Option(None, "--camera", metavar="INDEX|URL|FILE",
+                               help="Camera for --backend kart: a device index, a stream URL or a video file."),
+    arm: bool = typer.Option(False, "--arm", help="Arm at once, without asking (--backend kart; the emulator, "
+                             "or the kart on stands). Otherwise the operator types ARM."),
     laps: int = typer.Option(3, "--laps", min=1, help="Stop after this many laps."),
     duration: float = typer.Option(None, "--duration", metavar="S", help="Stop after S seconds instead of laps."),
     max_speed: float = typer.Option(None, "--max-speed", metavar="MPS",
@@ -64,8 +70,17 @@ def drive(
     one_of(mode, ("pursuit", "reactive"), "--mode")
     one_of(backend, BACKENDS, "--backend")
     if backend == "kart":
-        raise InputError("the kart back end is not available yet; this build drives the simulator "
-                         "(--backend sim) or replays a log (--backend replay)", "--backend")
+        if mode != "reactive":
+            raise InputError("pursuit on the kart needs a heading source (the BNO055 IMU or a dual-antenna GNSS), "
+                             "which this build does not read yet; use --mode reactive", "--backend kart")
+        if mcs_port is None or camera is None:
+            raise InputError("--backend kart needs --mcs-port DEVICE and --camera INDEX|URL|FILE", "--backend kart")
+        if sim_fault:
+            raise InputError("faults are injected in the simulator only", "--sim-fault")
+        if not arm and not env.is_terminal:
+            raise InputError("the kart is armed by the operator on a terminal (type ARM), or with --arm", "--arm")
+    elif mcs_port is not None or camera is not None or arm:
+        raise InputError("only with --backend kart", "--mcs-port/--camera/--arm")
     if backend == "replay" and input_ is None:
         raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw)", "--input")
     if backend != "replay" and input_ is not None:
@@ -113,7 +128,18 @@ def drive(
 
     with env.status("preparing the race line..."), as_flags({"max_speed_mps": "--max-speed"}):
         line, source = race_line_for(t, veh, raceline, cap)
-    if samples is not None:
+    be: Any
+    perception: Any
+    if backend == "kart":
+        from av4ev_cli.drive.kart import KartBackend
+        from av4ev_cli.perception.pipeline import Perception
+
+        with as_flags({"mcs_port": "--mcs-port", "camera": "--camera"}):
+            be = KartBackend(mcs_port, camera, cfg.sim)
+        cam = be.camera
+        assert cam is not None
+        perception = Perception(cal, cam.width or cfg.sim.camera_width_px, cam.height or cfg.sim.camera_height_px)
+    elif samples is not None:
         from av4ev_cli.drive.replay import ReplayBackend
         from av4ev_cli.perception.pipeline import Perception
 
@@ -148,13 +174,19 @@ def drive(
         meta["replay_of"] = str(input_)
     rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw)
     try:
+        if backend == "kart":
+            _arm(env, be, arm)
         if serve is not None:
             port = rl.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
         with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out) as view:
             result = run(setup, be, rl, geo, status=view.update)
     finally:
-        rl.close()
+        try:
+            if hasattr(be, "close"):
+                be.close()  # the loop has sent its stops; close the MCS link and the camera
+        finally:
+            rl.close()
     summary = result.summary
     summary["raceline_source"] = source
     summary["seed"] = seed
@@ -169,6 +201,18 @@ def drive(
         return 0
     _print_summary(env, summary)
     return 0
+
+
+def _arm(env, be, at_once: bool) -> None:
+    """Nothing goes to the MCS until the operator arms (or --arm)."""
+    if not at_once:
+        env.console.print("[bold]The kart will drive.[/bold] Kill switch in hand? Type ARM and press Enter "
+                          "(anything else aborts): ", end="", markup=True)
+        answer = input()
+        if answer.strip() != "ARM":
+            raise InputError("not armed; nothing was sent to the kart", "--backend kart")
+    be.arm()
+    env.info("armed")
 
 
 class LiveView:

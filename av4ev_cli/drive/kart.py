@@ -1,0 +1,193 @@
+"""``--backend kart``: the real kart (or ``av4ev emulate``) -- the MCS over its serial link and a camera.
+
+* MCS: the 25-byte command goes out over pyserial (:mod:`av4ev_cli.links.mcs_serial`); a reader
+  thread decodes the 35-byte reports and hands on the ``info`` ones (measured speed and steer) as
+  MCS feedback, timestamped when they arrive.
+* Camera: ``cv2.VideoCapture`` (a device index, a URL or a file) read in a grab thread that stamps
+  each frame when it is grabbed, so the watchdog sees real ages. A file is played at its own rate.
+* Nothing is written to the MCS until :meth:`KartBackend.arm`; :meth:`close` stops the threads and
+  closes the port (the loop has already sent its stop commands).
+
+Only the reactive mode runs on the kart so far: pursuit needs a heading source (the BNO055 IMU or a
+dual-antenna GNSS), which is not written yet. Times are seconds since :meth:`start`, wall clock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections import deque
+from typing import Any
+
+from av4ev_cli.drive.config import SimConfig
+from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.links import mcs_serial
+from av4ev_cli.sim.sensors import CameraFrame, McsFeedback, Sample
+
+
+class McsLink:
+    """The laptop end of the MCS serial link."""
+
+    def __init__(self, device: str, on_report: Any, baud: int = mcs_serial.BAUD) -> None:
+        import serial
+
+        try:
+            self.port = serial.Serial(device, baud, timeout=0.05, write_timeout=0.2)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise InputError(f"cannot open the MCS serial port: {exc}", "mcs_port") from None
+        self.decoder = mcs_serial.ReportDecoder()
+        self._on_report = on_report
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, name="mcs-reader", daemon=True)
+        self.sent = 0
+        self.write_errors = 0
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self.port.read(256)
+            except Exception:  # the port went away: the watchdog sees the feedback go stale
+                time.sleep(0.05)
+                continue
+            if data:
+                for rep in self.decoder.feed(data):
+                    self._on_report(rep)
+
+    def write(self, steer_deg: float, speed_mps: float) -> None:
+        steer = max(-mcs_serial.MAX_ABS_STEER_DEG, min(mcs_serial.MAX_ABS_STEER_DEG, steer_deg))
+        try:
+            self.port.write(mcs_serial.encode_command(steer, speed_mps))
+            self.sent += 1
+        except Exception:
+            self.write_errors += 1
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+        with contextlib.suppress(Exception):
+            self.port.flush()
+        self.port.close()
+
+
+class CameraGrab:
+    """A grab thread over ``cv2.VideoCapture``; keeps the newest frame with its grab time."""
+
+    def __init__(self, source: str, clock: Any) -> None:
+        import cv2
+
+        src: int | str = int(source) if source.isdigit() else source
+        self.cap = cv2.VideoCapture(src)
+        if not self.cap.isOpened():
+            raise InputError("cannot open the camera (a device index, a URL or a video file)", "camera")
+        fps = self.cap.get(cv2.CAP_PROP_FPS)
+        self.width = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        self.height = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        self.is_file = isinstance(src, str) and "://" not in src
+        self.period_s = 1.0 / fps if self.is_file and fps and fps > 0 else 0.0
+        self._clock = clock
+        self.latest: CameraFrame | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._grab, name="camera-grab", daemon=True)
+        self.frames = 0
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _grab(self) -> None:
+        next_t = self._clock()
+        while not self._stop.is_set():
+            if self.period_s:
+                wait = next_t - self._clock()
+                if wait > 0:
+                    time.sleep(wait)
+                next_t += self.period_s
+            ok, frame = self.cap.read()
+            if not ok:
+                if self.is_file:
+                    return  # end of the file: frames stop, the watchdog stops the kart
+                time.sleep(0.01)
+                continue
+            with self._lock:
+                self.latest = CameraFrame(self._clock(), frame)
+                self.frames += 1
+
+    def take(self) -> CameraFrame | None:
+        with self._lock:
+            f, self.latest = self.latest, None
+        return f
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+        self.cap.release()
+
+
+class KartBackend:
+    """The loop's back end on the kart: ``advance`` waits for wall-clock time ``t``; ``send`` writes
+    to the MCS once armed."""
+
+    name = "kart"
+
+    def __init__(self, mcs_port: str, camera: str | None, cfg: SimConfig) -> None:
+        self.cfg = cfg
+        self._t0 = time.monotonic()
+        self._feedback: deque[McsFeedback] = deque(maxlen=1000)
+        self.mcs = McsLink(mcs_port, self._on_report)
+        self.camera = CameraGrab(camera, self.clock) if camera is not None else None
+        self.armed = False
+        self.started = False
+
+    def clock(self) -> float:
+        return time.monotonic() - self._t0
+
+    def _on_report(self, rep: mcs_serial.Report) -> None:
+        if rep.kind == "info":
+            self._feedback.append(McsFeedback(self.clock(), rep.speed_mps, math.degrees(rep.steer_rad)))
+
+    def start(self) -> None:
+        self._t0 = time.monotonic()
+        self.mcs.start()
+        if self.camera is not None:
+            self.camera.start()
+        self.started = True
+
+    def arm(self) -> None:
+        self.armed = True
+
+    def advance(self, t_s: float) -> list[Sample]:
+        if not self.started:
+            self.start()
+        wait = t_s - self.clock()
+        if wait > 0:
+            time.sleep(wait)
+        out: list[Sample] = []
+        while self._feedback:
+            out.append(self._feedback.popleft())
+        if self.camera is not None:
+            f = self.camera.take()
+            if f is not None:
+                out.append(f)
+        out.sort(key=lambda s: s.t_s)
+        return out
+
+    def send(self, steer_deg: float, speed_mps: float) -> None:
+        if self.armed:
+            self.mcs.write(steer_deg, speed_mps)
+
+    def close(self) -> None:
+        errors = []
+        for part in (self.camera, self.mcs):
+            if part is None:
+                continue
+            try:
+                part.close()
+            except Exception as exc:
+                errors.append(str(exc))
+        if errors:
+            raise WorkFailed("closing the kart link: " + "; ".join(errors))
