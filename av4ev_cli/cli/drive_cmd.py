@@ -51,7 +51,7 @@ def drive(
     force: bool = typer.Option(False, "--force", help="Replace an existing --log or --plot file."),
     plot: Path = PLOT,
     sim_fault: list[str] = typer.Option(None, "--sim-fault", metavar="SPEC",
-                                        help="Inject a fault: gnss-dropout@T:D, camera-freeze@T:D, imu-bias@T:RAD, "
+                                        help="Inject a fault: gnss-dropout@T:D, gnss-float@T:D, camera-freeze@T:D, imu-bias@T:RAD, "
                                              "mcs-silent@T:D, sensor-nan@T:D (seconds). Repeatable."),
     json_out: bool = JSON,
 ) -> int:

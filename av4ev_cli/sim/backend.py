@@ -92,7 +92,8 @@ class SimBackend:
                 return None
             c, s = math.cos(st.yaw_rad), math.sin(st.yaw_rad)
             ax, ay = self.lever
-            fix = self.sensors.gnss(t, st.x_m + ax * c - ay * s, st.y_m + ax * s + ay * c)
+            fix = self.sensors.gnss(t, st.x_m + ax * c - ay * s, st.y_m + ax * s + ay * c,
+                                    is_float=f.active("gnss-float", t))
             return GnssFix(t, math.nan, math.nan, fix.sigma_m, fix.quality) if nan else fix
         if name == "imu":
             imu = self.sensors.imu(t, st.yaw_rad, self.kart.yaw_rate_radps, f.imu_bias_rad(t))

@@ -1,7 +1,8 @@
 """``--sim-fault`` specs: ``KIND@T:D`` (a fault from T for D seconds) or ``imu-bias@T:RAD``.
 
-Kinds: gnss-dropout, camera-freeze, mcs-silent, sensor-nan (GNSS, IMU and wheel speed give NaN),
-imu-bias (RAD added to the IMU yaw from T on).
+Kinds: gnss-dropout, gnss-float (RTK float: noisier fixes, reported as float), camera-freeze,
+mcs-silent, sensor-nan (GNSS, IMU and wheel speed give NaN), imu-bias (RAD added to the IMU yaw
+from T on).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 
 from av4ev_cli.errors import InputError
 
-KINDS = ("gnss-dropout", "camera-freeze", "imu-bias", "mcs-silent", "sensor-nan")
+KINDS = ("gnss-dropout", "gnss-float", "camera-freeze", "imu-bias", "mcs-silent", "sensor-nan")
 
 
 @dataclass(frozen=True)

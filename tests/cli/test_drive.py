@@ -239,3 +239,36 @@ def test_heading_fault_ends_at_the_geofence(cli, tmp_path):
     s = r.json()
     assert s["stops"][0]["reason"] == "geofence" and s["ended"] == "geofence"
     assert s["off_track_events"] >= 1 and s["sim_time_s"] < 30
+
+
+def test_kill_9_loses_about_a_second_of_log(tmp_path):
+    """Chunks are flushed every wall second: a killed run's log reads back to its last chunk."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import REPO
+
+    log = tmp_path / "killed.mcap"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    p = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "drive", "--mode", "pursuit", "--realtime",
+                          "--duration", "30", "--log", str(log), "--json"], env=env, cwd=tmp_path,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 150_000):
+            time.sleep(0.05)  # the attachments are written first (~110 kB)
+        time.sleep(3.2)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+    from tests.conftest import run_cli
+
+    r = run_cli(["log", "info", str(log), "--json"])
+    assert r.code == 0, r.err
+    i = r.json()
+    assert i["recovered"] and not i["complete"]
+    assert i["duration_s"] >= 1.5  # of about 3 s driven, at most about a second is lost
+    assert {c["topic"] for c in i["channels"] if c["messages"]} >= {"/gnss/fix", "/ekf/pose", "/drive/command"}

@@ -127,3 +127,16 @@ def test_backend_camera_frames_at_30_fps_and_freeze():
     ts = [s.t_s for s in out if isinstance(s, CameraFrame)]
     assert not any(0.5 <= t < 0.8 for t in ts)
     assert len(ts) == 31 - 9
+
+
+def test_gnss_float_episode_is_noisier_and_reported():
+    def fixes(faults: Faults):
+        be = SimBackend(VEH, KartState(0.0, 0.0, 0.0), SimConfig(), 1, faults)
+        return [s for s in be.advance(0.0) + be.advance(20.0) if isinstance(s, GnssFix)]
+
+    f = fixes(Faults((parse_fault("gnss-float@5:10"),)))
+    fl = [s for s in f if 5.0 <= s.t_s < 15.0]
+    fx = [s for s in f if s.t_s < 5.0 or s.t_s >= 15.0]
+    assert {s.quality for s in fl} == {"rtk-float"} and {s.quality for s in fx} == {"rtk-fixed"}
+    spread = lambda a: float(np.std([s.x_m for s in a]))  # noqa: E731 - the kart stands at x = 0.3 (antenna)
+    assert spread(fl) > 3 * spread(fx)
