@@ -225,14 +225,18 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             latencies.append(lat_s)
             dog.deadline(lat_s > period_us / 1e6)
             # --- metrics and log
-            off.feed(float(outside[:4].max()))
-            e = xte(tx, ty)
+            have_pose = truth is not None or localised  # the kart without GNSS has no pose to judge
+            e = math.nan
+            lap_done = False
+            if have_pose:
+                off.feed(float(outside[:4].max()))
+                e = xte(tx, ty)
+                lap_done = laps.update_s(t, float(frame.s[ti[5]]))
             trace.t_s.append(t)
-            trace.x_m.append(tx)
-            trace.y_m.append(ty)
+            trace.x_m.append(tx if have_pose else math.nan)
+            trace.y_m.append(ty if have_pose else math.nan)
             trace.speed_mps.append(tv)
             trace.xte_m.append(e)
-            lap_done = laps.update_s(t, float(frame.s[ti[5]]))
             if log is not None:
                 if ekf.initialised:
                     log.pose(t, x, y, yaw)
@@ -275,6 +279,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             backend.send(sent_steer, 0.0)
     wall = time.perf_counter() - wall0
     x_arr = np.asarray(trace.xte_m)
+    x_arr = x_arr[np.isfinite(x_arr)]
     summary = {
         "mode": mode,
         "backend": getattr(backend, "name", "sim"),

@@ -70,7 +70,7 @@ def main() -> None:
     a = ap.parse_args()
     if a.only in (None, "pursuit"):
         show("pursuit (defaults, kd 1.0)", drive("pursuit", a.laps))
-        show("pursuit (kd 0.0)", drive("pursuit", a.laps, overrides={"pursuit.kd": 0.0}))
+        show("pursuit (kd 0.02 s: 1.0 per 50 Hz tick)", drive("pursuit", a.laps, overrides={"pursuit.kd": 0.02}))
     if a.only in (None, "reactive"):
         show("reactive", drive("reactive", a.laps))
     if a.only in (None, "faults"):
