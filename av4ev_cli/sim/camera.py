@@ -89,7 +89,7 @@ class SimCamera:
         # a bank of noise frames drawn once (positive and negative parts, saturating adds)
         self._noise = None
         if noise_sigma > 0:
-            n = np.rint(self.rng.normal(0.0, noise_sigma, (6, height, width, 3)))
+            n = np.rint(self.rng.normal(0.0, noise_sigma, (6, height - self.row0, width, 3)))
             self._noise = [(np.clip(a, 0, 255).astype(np.uint8), np.clip(-a, 0, 255).astype(np.uint8)) for a in n]
 
     def frame(self, x_m: float, y_m: float, yaw_rad: float) -> np.ndarray:
@@ -108,6 +108,8 @@ class SimCamera:
             return buf.copy()
         k_n = int(self.rng.integers(len(self._noise)))
         pos, neg = self._noise[k_n]
-        img = cv2.add(buf, pos)
-        cv2.subtract(img, neg, dst=img)
+        img = buf.copy()
+        g = img[self.row0:]  # the sky rows stay clean (nothing looks at them)
+        cv2.add(g, pos, dst=g)
+        cv2.subtract(g, neg, dst=g)
         return img
