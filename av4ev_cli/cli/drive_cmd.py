@@ -179,8 +179,9 @@ def drive(
         if serve is not None:
             port = rl.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
-        with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out) as view:
-            result = run(setup, be, rl, geo, status=view.update)
+        with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out) as view, \
+                SpaceBar(enabled=env.is_terminal) as space:
+            result = run(setup, be, rl, geo, should_stop=space.pressed, status=view.update)
     finally:
         try:
             if hasattr(be, "close"):
@@ -215,6 +216,69 @@ def _arm(env, be, at_once: bool) -> None:
     env.info("armed")
 
 
+class SpaceBar:
+    """On a terminal, the space bar (or q) stops the kart at once: a thread reads single keys from stdin."""
+
+    def __init__(self, enabled: bool) -> None:
+        import sys
+        import threading
+
+        self.enabled = enabled and sys.stdin.isatty()
+        self._event = threading.Event()
+        self._done = threading.Event()
+        self._saved: Any = None
+        self._thread: Any = None
+
+    def pressed(self) -> bool:
+        return self._event.is_set()
+
+    def __enter__(self) -> SpaceBar:
+        if not self.enabled:
+            return self
+        import sys
+        import termios
+        import threading
+        import tty
+
+        fd = sys.stdin.fileno()
+        try:
+            self._saved = termios.tcgetattr(fd)
+            tty.setcbreak(fd)
+        except termios.error:
+            self.enabled = False
+            return self
+        self._thread = threading.Thread(target=self._read, args=(fd,), name="space-bar", daemon=True)
+        self._thread.start()
+        return self
+
+    def _read(self, fd: int) -> None:
+        import os
+        import select
+
+        while not self._done.is_set():
+            ready, _, _ = select.select([fd], [], [], 0.05)
+            if ready:
+                try:
+                    key = os.read(fd, 1)
+                except OSError:
+                    return
+                if key in (b" ", b"q", b"Q"):
+                    self._event.set()
+                    return
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.enabled:
+            return
+        import sys
+        import termios
+
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join(0.5)
+        if self._saved is not None:
+            termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
+
+
 class LiveView:
     """The live rich view on stderr (terminal only): mode, lap and sector times, speed, steer, ages, warnings."""
 
@@ -243,7 +307,7 @@ class LiveView:
         self._last = time.monotonic()
         from rich.table import Table
 
-        tb = Table(show_header=False, title=f"av4ev drive {self.mode} -- {self.backend} (no arming; Ctrl-C stops)")
+        tb = Table(show_header=False, title=f"av4ev drive {self.mode} -- {self.backend} (space or Ctrl-C stops)")
         laps = ", ".join(f"{v:.2f}" for v in st["lap_times_s"]) or "-"
         tb.add_row("time", f"{st['t_s']:.1f} s   lap {min(st['lap'], st['laps'])}/{st['laps']}   laps {laps} s")
         tb.add_row("sectors", " / ".join(f"{v:.2f}" for v in st["sectors_s"]) or "-")

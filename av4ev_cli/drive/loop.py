@@ -272,6 +272,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                     break
             if should_stop is not None and should_stop():
                 ended = "interrupted"
+                stops.append({"reason": "operator", "t_s": round(t, 3)})
                 break
             k += 1
     finally:

@@ -272,3 +272,57 @@ def test_kill_9_loses_about_a_second_of_log(tmp_path):
     assert i["recovered"] and not i["complete"]
     assert i["duration_s"] >= 1.5  # of about 3 s driven, at most about a second is lost
     assert {c["topic"] for c in i["channels"] if c["messages"]} >= {"/gnss/fix", "/ekf/pose", "/drive/command"}
+
+
+def test_space_bar_stops_at_once(tmp_path):
+    """On a terminal (a pty here), the space bar ends the run with an operator stop."""
+    import os
+    import pty
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import REPO
+
+    master, slave = pty.openpty()
+    log = tmp_path / "space.mcap"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "COLUMNS": "100"}
+    p = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "drive", "--mode", "pursuit", "--realtime",
+                          "--duration", "30", "--log", str(log)], env=env, cwd=tmp_path, stdin=slave, stdout=slave,
+                         stderr=slave, close_fds=True)
+    os.close(slave)
+    out = b""
+    try:
+        deadline = time.monotonic() + 25
+        while time.monotonic() < deadline and b"speed" not in out:  # the live view is up
+            try:
+                out += os.read(master, 4096)
+            except OSError:
+                break
+        time.sleep(1.0)
+        os.write(master, b" ")
+        code = p.wait(15)
+        while True:  # the rest of the output, up to EIO once the child has gone
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            out += chunk
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(5)
+        os.close(master)
+    assert code == 0
+    assert b"operator at" in out  # the summary names the stop
+    from tests.conftest import run_cli
+
+    with open(log, "rb") as f:
+        from mcap.reader import make_reader
+
+        cmds = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/drive/command"])]
+    assert cmds[-1]["t_s"] < 20  # ended long before --duration
+    info = run_cli(["log", "info", str(log), "--json"]).json()
+    assert info["complete"]
