@@ -260,7 +260,7 @@ def test_kill_9_loses_about_a_second_of_log(tmp_path):
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 150_000):
             time.sleep(0.05)  # the attachments are written first (~110 kB)
-        time.sleep(3.2)
+        time.sleep(2.5)
     finally:
         p.send_signal(signal.SIGKILL)
         p.wait(10)
@@ -270,7 +270,7 @@ def test_kill_9_loses_about_a_second_of_log(tmp_path):
     assert r.code == 0, r.err
     i = r.json()
     assert i["recovered"] and not i["complete"]
-    assert i["duration_s"] >= 1.5  # of about 3 s driven, at most about a second is lost
+    assert i["duration_s"] >= 1.0  # of about 2.5 s driven, at most about a second is lost
     assert {c["topic"] for c in i["channels"] if c["messages"]} >= {"/gnss/fix", "/ekf/pose", "/drive/command"}
 
 
