@@ -49,6 +49,7 @@ sim:                         # simulator (estimates)
   camera_height_px: 360
   camera_fps: 30.0
   camera_noise_sigma: 3.0
+  camera_latency_s: 0.05     # capture-to-loop delay of the simulated frames (stamped at capture)
   image_log_hz: 2.0          # CompressedImage rate in the log (every frame with --log-raw)
   rear_overhang_m: 0.35      # kart footprint behind the rear axle (estimated, not measured)
   start_offset_m: 1.0        # start on the race line this far past the start/finish line

@@ -84,6 +84,7 @@ class SimConfig(Strict):
     camera_height_px: PosInt = 360
     camera_fps: Positive = 30.0
     camera_noise_sigma: NonNeg = 3.0
+    camera_latency_s: NonNeg = 0.05  # frames reach the loop this long after capture (stamped at capture)
     image_log_hz: Positive = 2.0  # decimated CompressedImage rate in the log
     rear_overhang_m: NonNeg = 0.35  # footprint behind the rear axle (estimate, not measured)
     start_offset_m: Finite = 1.0  # start this far past the start/finish line along the race line

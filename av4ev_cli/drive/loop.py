@@ -170,7 +170,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                     new_frame = smp
                     last_frame_t = smp.t_s
                     if raw:
-                        log.raw_image(smp.t_s, smp.image)
+                        log.raw_image(smp.t_s, smp.image, received_s=t)
                     dog.seen("camera", smp.t_s)
             ekf.predict_to(t)
             x, y, yaw = ekf.pose

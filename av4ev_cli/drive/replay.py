@@ -27,8 +27,12 @@ def _num(v: Any) -> float:
     return float(v) if isinstance(v, (int, float)) else math.nan
 
 
-def read_raw_log(path: Path) -> tuple[list[Sample], dict[str, str]]:
-    """(samples in time order, the ``av4ev`` metadata) of a ``--log-raw`` log; InputError otherwise."""
+def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]]:
+    """((time the loop got it, sample) in that order, the ``av4ev`` metadata) of a ``--log-raw`` log.
+
+    A camera frame carries its capture time and reached the loop later (its log time); every other
+    sample reached the loop at its own time. InputError if the file is not such a log.
+    """
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
@@ -38,7 +42,7 @@ def read_raw_log(path: Path) -> tuple[list[Sample], dict[str, str]]:
         f = open(path, "rb")  # noqa: SIM115 - closed below
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror or exc}", where) from None
-    out: list[Sample] = []
+    out: list[tuple[float, Sample]] = []
     with f:
         if not f.read(8).startswith(b"\x89MCAP"):
             raise InputError("not an MCAP file (bad magic)", where)
@@ -52,23 +56,27 @@ def read_raw_log(path: Path) -> tuple[list[Sample], dict[str, str]]:
             for _, ch, msg in r.iter_messages(topics=["/raw/imu", "/raw/gnss", "/mcs/feedback"]):
                 d = json.loads(msg.data)
                 t = float(d["t_s"])
+                smp: Sample
                 if ch.topic == "/raw/imu":
-                    out.append(ImuSample(t, _num(d.get("yaw_rad")), _num(d.get("yaw_rate_radps"))))
+                    smp = ImuSample(t, _num(d.get("yaw_rad")), _num(d.get("yaw_rate_radps")))
                 elif ch.topic == "/raw/gnss":
-                    out.append(GnssFix(t, _num(d.get("x_m")), _num(d.get("y_m")), _num(d.get("sigma_m")),
-                                       str(d.get("quality", "gps"))))
+                    smp = GnssFix(t, _num(d.get("x_m")), _num(d.get("y_m")), _num(d.get("sigma_m")),
+                                  str(d.get("quality", "gps")))
                 else:
-                    out.append(McsFeedback(t, _num(d.get("speed_mps")), _num(d.get("steer_deg"))))
+                    smp = McsFeedback(t, _num(d.get("speed_mps")), _num(d.get("steer_deg")))
+                out.append((t, smp))
             for _, _, msg, img in r.iter_decoded_messages(topics=[RAW_IMAGE_TOPIC]):
                 a = np.frombuffer(img.data, np.uint8).reshape(img.height, img.step)[:, : 3 * img.width]
-                out.append(CameraFrame((msg.log_time - t0) / 1e9, a.reshape(img.height, img.width, 3).copy()))
+                stamp = img.timestamp.seconds * 1_000_000_000 + img.timestamp.nanos
+                frame = CameraFrame((stamp - t0) / 1e9, a.reshape(img.height, img.width, 3).copy())
+                out.append(((msg.log_time - t0) / 1e9, frame))
         except InputError:
             raise
         except (McapError, ValueError, KeyError, EOFError) as exc:
             raise InputError(f"cannot read the log: {type(exc).__name__}: {exc}", where) from None
-    if not any(isinstance(s, (ImuSample, GnssFix)) for s in out):
+    if not any(isinstance(s, (ImuSample, GnssFix)) for _, s in out):
         raise InputError("the log has no raw inputs; record it with av4ev drive --log-raw", where)
-    out.sort(key=lambda s: (s.t_s, _ORDER[type(s)]))
+    out.sort(key=lambda ts: (ts[0], _ORDER[type(ts[1])]))
     return out, meta
 
 
@@ -77,19 +85,19 @@ class ReplayBackend:
 
     name = "replay"
 
-    def __init__(self, samples: list[Sample], cfg: SimConfig) -> None:
+    def __init__(self, samples: list[tuple[float, Sample]], cfg: SimConfig) -> None:
         self.samples = samples
         self.cfg = cfg
         self.i = 0
         self.sent = 0
-        self.end_s = samples[-1].t_s if samples else 0.0
+        self.end_s = samples[-1][0] if samples else 0.0
 
     def advance(self, t_s: float) -> list[Sample]:
         j = self.i
         n = len(self.samples)
-        while j < n and self.samples[j].t_s <= t_s + 1e-9:
+        while j < n and self.samples[j][0] <= t_s + 1e-9:
             j += 1
-        out, self.i = self.samples[self.i:j], j
+        out, self.i = [s for _, s in self.samples[self.i:j]], j
         return out
 
     def send(self, steer_deg: float, speed_mps: float) -> None:

@@ -153,8 +153,11 @@ class RunLog:
                                           format="jpeg"), log_time=self.ns(t_s))
         return True
 
-    def raw_image(self, t_s: float, bgr: np.ndarray) -> None:
-        """Every frame, uncompressed (``--log-raw``), so a replay sees exactly what perception saw."""
+    def raw_image(self, t_s: float, bgr: np.ndarray, received_s: float | None = None) -> None:
+        """Every frame, uncompressed (``--log-raw``), so a replay sees exactly what perception saw.
+
+        The message timestamp is the capture time ``t_s``; the log time is when the loop got it.
+        """
         from foxglove.messages import RawImage
 
         if self.raw_image_ch is None:
@@ -162,7 +165,7 @@ class RunLog:
         h, w = bgr.shape[:2]
         self.raw_image_ch.log(RawImage(timestamp=self._ts(t_s), frame_id="camera", width=w, height=h,
                                        encoding="bgr8", step=3 * w, data=np.ascontiguousarray(bgr).tobytes()),
-                              log_time=self.ns(t_s))
+                              log_time=self.ns(t_s if received_s is None else received_s))
 
     def scene_static(self, t_s: float, lines: dict[str, tuple[np.ndarray, tuple[float, float, float]]]) -> None:
         """Polylines (closed loops) drawn once: name -> ((N, 2) points, rgb)."""

@@ -49,6 +49,8 @@ class SimBackend:
         self.lever = (vehicle.gnss.antenna_x_m, vehicle.gnss.antenna_y_m)
         self.sent = 0
         self.started = False
+        self._latency_us = round(cfg.camera_latency_s * US)
+        self._pending: list[tuple[int, CameraFrame]] = []  # (delivery time, frame) of frames in flight
 
     @property
     def t_s(self) -> float:
@@ -77,10 +79,16 @@ class SimBackend:
                 break
             self._physics_to(clock.next_us)
             s = self._sample(name, clock.next_us / US)
-            if s is not None:
+            if isinstance(s, CameraFrame) and self._latency_us > 0:
+                self._pending.append((clock.next_us + self._latency_us, s))
+            elif s is not None:
                 out.append(s)
             clock.next_us += clock.period_us
         self._physics_to(end)
+        if self._pending:
+            ready = [f for due, f in self._pending if due <= end]
+            self._pending = [(due, f) for due, f in self._pending if due > end]
+            out.extend(ready)
         return out
 
     def _sample(self, name: str, t: float) -> Sample | None:

@@ -91,7 +91,7 @@ def test_reactive_short_run_and_camera_freeze(cli, tmp_path):
     s = r.json()
     assert s["mode"] == "reactive" and s["off_track_events"] == 0 and s["stops"] == []
     msgs, _, _ = _typed(tmp_path / "r.mcap")
-    assert len(msgs["/perception/scan"]) in (91, 92) and len(msgs["/perception/scan"][0].ranges) == 361
+    assert 89 <= len(msgs["/perception/scan"]) <= 92 and len(msgs["/perception/scan"][0].ranges) == 361
     assert 5 <= len(msgs["/camera/image/compressed"]) <= 8  # decimated to 2 Hz
     assert msgs["/camera/image/compressed"][0].format == "jpeg"
     f = cli("drive", "--mode", "reactive", "--duration", "3", "--sim-fault", "camera-freeze@1:1", "--log",

@@ -121,12 +121,18 @@ def test_camera_sees_the_edges_through_the_real_pipeline():
 def test_backend_camera_frames_at_30_fps_and_freeze():
     cal = load_calibration(REPO / "calibrations" / "oakd-bev.yaml")
     cam = SimCamera(cal, straight_track(), 320, 180, 0.0, 0)
-    be = SimBackend(VEH, KartState(5.0, 0.0, 0.0), SimConfig(), 0, Faults((parse_fault("camera-freeze@0.5:0.3"),)),
-                    cam)
+    be = SimBackend(VEH, KartState(5.0, 0.0, 0.0), SimConfig(camera_latency_s=0.0), 0,
+                    Faults((parse_fault("camera-freeze@0.5:0.3"),)), cam)
     out = be.advance(0.0) + be.advance(1.0)
     ts = [s.t_s for s in out if isinstance(s, CameraFrame)]
     assert not any(0.5 <= t < 0.8 for t in ts)
     assert len(ts) == 31 - 9
+    # with a capture-to-loop latency, frames arrive later but keep their capture stamps
+    late = SimBackend(VEH, KartState(5.0, 0.0, 0.0), SimConfig(camera_latency_s=0.1), 0, Faults(), cam)
+    first = [s.t_s for s in late.advance(0.05) if isinstance(s, CameraFrame)]
+    assert first == []
+    got = [s.t_s for s in late.advance(0.1) if isinstance(s, CameraFrame)]
+    assert got == [0.0]
 
 
 def test_gnss_float_episode_is_noisier_and_reported():
