@@ -135,7 +135,7 @@ def drive(
         from av4ev_cli.perception.pipeline import Perception
 
         with as_flags({"mcs_port": "--mcs-port", "camera": "--camera"}):
-            be = KartBackend(mcs_port, camera, cfg.sim)
+            be = KartBackend(mcs_port, camera, cfg.sim, auto_rearm=arm)
         cam = be.camera
         assert cam is not None
         perception = Perception(cal, cam.width or cfg.sim.camera_width_px, cam.height or cfg.sim.camera_height_px)
@@ -180,7 +180,7 @@ def drive(
             port = rl.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
         with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out) as view, \
-                SpaceBar(enabled=env.is_terminal) as space:
+                SpaceBar(enabled=env.is_terminal, on_rearm=getattr(be, "arm", None)) as space:
             result = run(setup, be, rl, geo, should_stop=space.pressed, status=view.update)
     finally:
         try:
@@ -217,9 +217,12 @@ def _arm(env, be, at_once: bool) -> None:
 
 
 class SpaceBar:
-    """On a terminal, the space bar (or q) stops the kart at once: a thread reads single keys from stdin."""
+    """On a terminal, the space bar (or q) stops the kart at once: a thread reads single keys from stdin.
 
-    def __init__(self, enabled: bool) -> None:
+    On the kart, capital A re-arms after a safety stop (``on_rearm``).
+    """
+
+    def __init__(self, enabled: bool, on_rearm: Any = None) -> None:
         import sys
         import threading
 
@@ -228,6 +231,7 @@ class SpaceBar:
         self._done = threading.Event()
         self._saved: Any = None
         self._thread: Any = None
+        self._on_rearm = on_rearm
 
     def pressed(self) -> bool:
         return self._event.is_set()
@@ -265,6 +269,8 @@ class SpaceBar:
                 if key in (b" ", b"q", b"Q"):
                     self._event.set()
                     return
+                if key == b"A" and self._on_rearm is not None:
+                    self._on_rearm()
 
     def __exit__(self, *exc: object) -> None:
         if not self.enabled:
@@ -315,6 +321,8 @@ class LiveView:
         tb.add_row("sensor ages", "  ".join(f"{k} {v * 1e3:.0f} ms" for k, v in st["ages_s"].items()))
         tb.add_row("loop", f"{st['latency_ms']:.2f} ms   XTE {st['xte_m']:.2f} m   off-track {st['off_track']}")
         warn = "STOPPED: " + ", ".join(st["causes"]) if st["stopped"] else "-"
+        if "disarmed" in st["causes"]:
+            warn += " -- press A (shift-a) to arm again"
         tb.add_row("warnings", f"[red]{warn}[/red]" if st["stopped"] else warn)
         self._live.update(tb)
 

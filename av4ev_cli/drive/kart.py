@@ -134,13 +134,15 @@ class KartBackend:
 
     name = "kart"
 
-    def __init__(self, mcs_port: str, camera: str | None, cfg: SimConfig) -> None:
+    def __init__(self, mcs_port: str, camera: str | None, cfg: SimConfig, auto_rearm: bool = False) -> None:
         self.cfg = cfg
+        self.auto_rearm = auto_rearm  # --arm: the emulator or the kart on stands; else the operator re-arms
         self._t0 = time.monotonic()
         self._feedback: deque[McsFeedback] = deque(maxlen=1000)
         self.mcs = McsLink(mcs_port, self._on_report)
         self.camera = CameraGrab(camera, self.clock) if camera is not None else None
         self.armed = False
+        self.ever_armed = False
         self.started = False
 
     def clock(self) -> float:
@@ -158,7 +160,12 @@ class KartBackend:
         self.started = True
 
     def arm(self) -> None:
-        self.armed = True
+        self.armed = self.ever_armed = True
+
+    def disarm(self) -> None:
+        """After a safety stop: only stops go out until the operator arms again (unless auto_rearm)."""
+        if not self.auto_rearm:
+            self.armed = False
 
     def advance(self, t_s: float) -> list[Sample]:
         if not self.started:
@@ -177,8 +184,9 @@ class KartBackend:
         return out
 
     def send(self, steer_deg: float, speed_mps: float) -> None:
-        if self.armed:
-            self.mcs.write(steer_deg, speed_mps)
+        """Nothing before the first arming; once disarmed, only speed 0 (the steering as asked)."""
+        if self.ever_armed:
+            self.mcs.write(steer_deg, speed_mps if self.armed else 0.0)
 
     def close(self) -> None:
         errors = []

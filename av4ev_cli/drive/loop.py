@@ -209,6 +209,11 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             if no_gap and "no-gap" not in causes:
                 causes = [*causes, "no-gap"]
                 stopped = True
+            if stopped and causes and not was_stopped and hasattr(backend, "disarm"):
+                backend.disarm()  # the kart: resuming needs the operator to arm again
+            if not getattr(backend, "armed", True):
+                causes = [*causes, "disarmed"]
+                stopped = True
             cmd = stop_command(sent_steer) if stopped else last
             cmd = cap_speed(cmd, setup.max_speed_mps)  # the hard cap, last
             backend.send(cmd.steer_deg, cmd.speed_mps)

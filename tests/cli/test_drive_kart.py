@@ -84,3 +84,32 @@ def test_kart_needs_arming_and_reactive(cli, tmp_path):
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", str(tmp_path / "nope"),
             "--camera", "0", "--arm", "--log", tmp_path / "n.mcap")
     assert r.code == 2 and "--mcs-port" in r.err
+
+
+def test_nothing_before_arming_and_only_stops_once_disarmed(emulator):
+    import time
+
+    from av4ev_cli.drive.config import SimConfig
+    from av4ev_cli.drive.kart import KartBackend
+
+    be = KartBackend(emulator.mcs_port, None, SimConfig(), auto_rearm=False)
+    be.start()
+    try:
+        def heard(steer, speed):
+            be.send(steer, speed)
+            time.sleep(0.15)  # the emulator ticks at 100 Hz
+            return emulator.command
+
+        heard(10.0, 3.0)
+        assert emulator.stats.commands == 0  # not armed: nothing on the wire
+        be.arm()
+        assert heard(10.0, 3.0).speed_mps == pytest.approx(3.0)
+        be.disarm()  # a safety stop on the kart
+        c = heard(10.0, 3.0)
+        assert c.speed_mps == 0.0 and c.steer_deg == pytest.approx(10.0)
+        be.arm()
+        assert heard(-5.0, 2.0).speed_mps == pytest.approx(2.0)
+        samples = be.advance(be.clock())
+        assert any(s.__class__.__name__ == "McsFeedback" for s in samples)  # info reports came back
+    finally:
+        be.close()
