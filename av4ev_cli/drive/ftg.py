@@ -10,7 +10,6 @@ Angles: counter-clockwise from the heading (left +), radians.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,7 +60,3 @@ def follow_the_gap(ranges_m: np.ndarray, angles_rad: np.ndarray, cfg: FtgConfig,
     v = cfg.vmax_mps - abs(shaft) / cfg.deltamax_rad * (cfg.vmax_mps - cfg.vmin_mps)
     v = min(max(v, cfg.vmin_mps), cfg.vmax_mps)
     return GapOutput(shaft, v, True, a, b, mid)
-
-
-def shaft_deg(shaft_rad: float) -> float:
-    return math.degrees(shaft_rad)

@@ -109,7 +109,6 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     was_stopped = False
     no_gap = False
     last_frame_t = -math.inf
-    scan = None
     gnss_ok_t = -math.inf
     sent_steer = 0.0
     # a replay ends with its log; otherwise --duration, or a generous bound on the laps asked for
@@ -187,7 +186,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             target = None
             if reactive:
                 if new_frame is not None and setup.perception is not None:
-                    scan = setup.perception(new_frame.image)
+                    scan = setup.perception(new_frame.image)  # the ScanResult of this frame
                     g = follow_the_gap(scan.ranges_m, scan.angles_rad, cfg.ftg, veh.steering_ratio, max_shaft)
                     no_gap = not g.found
                     last = Command(math.degrees(g.shaft_rad) if g.found else sent_steer,

@@ -47,8 +47,7 @@ class SimBackend:
         if camera is not None:
             self.clocks["camera"] = _Clock(round(US / cfg.camera_fps))
         self.lever = (vehicle.gnss.antenna_x_m, vehicle.gnss.antenna_y_m)
-        self.sent = 0
-        self.started = False
+        self.sent = 0  # commands received (for tests and the summary)
         self._latency_us = round(cfg.camera_latency_s * US)
         self._pending: list[tuple[int, CameraFrame]] = []  # (delivery time, frame) of frames in flight
 
