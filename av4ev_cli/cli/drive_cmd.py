@@ -120,6 +120,10 @@ def drive(
     if log is None:
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
         log = cwd / "runs" / f"{stamp}-{mode}.mcap"
+        n = 2
+        while log.exists():  # two runs in the same second
+            log = cwd / "runs" / f"{stamp}-{mode}-{n}.mcap"
+            n += 1
         check_output(log, inputs=inputs, force=force, make_folder=True, where=f"--log {log}")
     else:
         check_output(log, inputs=inputs, force=force, where=f"--log {log}")

@@ -1,4 +1,4 @@
-"""The drive targets on the simulator as assertions (slow: 3-4 minutes). Not collected by default;
+"""The drive targets on the simulator as assertions (slow: a minute or more). Not collected by default;
 run with: pytest tests/benchmarks/test_drive_targets.py   (the figures: bench_drive.py)
 
 Pursuit runs with kd = 0.02 s (the paper's 1.0 per 50 Hz tick, docs/drive.md): with kd = 1.0 per

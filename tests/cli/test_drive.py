@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -326,3 +327,11 @@ def test_space_bar_stops_at_once(tmp_path):
     assert cmds[-1]["t_s"] < 20  # ended long before --duration
     info = run_cli(["log", "info", str(log), "--json"]).json()
     assert info["complete"]
+
+
+def test_default_log_names_do_not_collide(cli, tmp_path):
+    a = cli("drive", "--mode", "pursuit", "--duration", "0.5", "--json")
+    b = cli("drive", "--mode", "pursuit", "--duration", "0.5", "--json")
+    assert a.code == b.code == 0, a.err + b.err
+    pa, pb = Path(a.json()["log_path"]), Path(b.json()["log_path"])
+    assert pa != pb and pa.parent == pb.parent == tmp_path / "runs" and pa.is_file() and pb.is_file()
