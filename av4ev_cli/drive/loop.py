@@ -9,6 +9,7 @@ stop goes out ``safety.stop_repeats`` times.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -282,6 +283,10 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     finally:
         for _ in range(cfg.safety.stop_repeats):
             backend.send(sent_steer, 0.0)
+        if log is not None:
+            with contextlib.suppress(Exception):  # never mask the reason the loop is ending
+                log.record("/drive/watchdog", t, {"event": "exit", "stops_sent": cfg.safety.stop_repeats,
+                                                  "steer_deg": sent_steer})
     wall = time.perf_counter() - wall0
     x_arr = np.asarray(trace.xte_m)
     x_arr = x_arr[np.isfinite(x_arr)]

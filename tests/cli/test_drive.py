@@ -83,7 +83,7 @@ def test_gnss_dropout_stops_within_half_a_second_and_drives_on(cli, tmp_path):
     held = {c["steer_deg"] for c in stop_cmds}
     assert len(held) == 1  # steering held
     assert any(c["speed_mps"] > 0 for c in cmds if c["t_s"] > 7.2)  # fresh for 1 s: drives on
-    assert [w["event"] for w in msgs["/drive/watchdog"]] == ["stop", "resume"]
+    assert [w["event"] for w in msgs["/drive/watchdog"]] == ["stop", "resume", "exit"]
 
 
 def test_reactive_short_run_and_camera_freeze(cli, tmp_path):
@@ -335,3 +335,38 @@ def test_default_log_names_do_not_collide(cli, tmp_path):
     assert a.code == b.code == 0, a.err + b.err
     pa, pb = Path(a.json()["log_path"]), Path(b.json()["log_path"])
     assert pa != pb and pa.parent == pb.parent == tmp_path / "runs" and pa.is_file() and pb.is_file()
+
+
+def test_sigterm_stops_and_closes_the_log(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import REPO, run_cli
+
+    log = tmp_path / "term.mcap"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    p = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "drive", "--mode", "pursuit", "--realtime",
+                          "--duration", "30", "--log", str(log)], env=env, cwd=tmp_path,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 150_000):
+            time.sleep(0.05)
+        time.sleep(1.0)
+        p.send_signal(signal.SIGTERM)
+        code = p.wait(15)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(5)
+    assert code == 143
+    i = run_cli(["log", "info", str(log), "--json"]).json()
+    assert i["complete"]  # closed cleanly, after the stops went out
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as f:
+        events = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/drive/watchdog"])]
+    assert events[-1]["event"] == "exit" and events[-1]["stops_sent"] == 5
