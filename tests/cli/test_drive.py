@@ -146,8 +146,7 @@ def test_foxglove_live_server_serves_the_channels(tmp_path):
     import threading
 
     import websockets
-
-    from tests.conftest import run_cli
+    from conftest import run_cli
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -250,7 +249,7 @@ def test_kill_9_loses_about_a_second_of_log(tmp_path):
     import sys
     import time
 
-    from tests.conftest import REPO
+    from conftest import REPO
 
     log = tmp_path / "killed.mcap"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -265,7 +264,7 @@ def test_kill_9_loses_about_a_second_of_log(tmp_path):
     finally:
         p.send_signal(signal.SIGKILL)
         p.wait(10)
-    from tests.conftest import run_cli
+    from conftest import run_cli
 
     r = run_cli(["log", "info", str(log), "--json"])
     assert r.code == 0, r.err
@@ -283,7 +282,7 @@ def test_space_bar_stops_at_once(tmp_path):
     import sys
     import time
 
-    from tests.conftest import REPO
+    from conftest import REPO
 
     master, slave = pty.openpty()
     log = tmp_path / "space.mcap"
@@ -318,7 +317,7 @@ def test_space_bar_stops_at_once(tmp_path):
         os.close(master)
     assert code == 0
     assert b"operator at" in out  # the summary names the stop
-    from tests.conftest import run_cli
+    from conftest import run_cli
 
     with open(log, "rb") as f:
         from mcap.reader import make_reader
@@ -344,7 +343,7 @@ def test_sigterm_stops_and_closes_the_log(tmp_path):
     import sys
     import time
 
-    from tests.conftest import REPO, run_cli
+    from conftest import REPO, run_cli
 
     log = tmp_path / "term.mcap"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
