@@ -49,6 +49,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
                 "Run a software kart: the MCS on a serial pty and the CAN bus on an SLCAN pty."),
     "bench": ("av4ev_cli.cli.bench_cmd", "app", "Time a pipeline on this machine."),
     "raceline": ("av4ev_cli.cli.raceline_compare_cmd", "app", "Race-line tools: compare lines from any tool on a track."),
+    "drive": ("av4ev_cli.cli.drive_cmd", "drive",
+              "Drive the kart round the track: pursuit or reactive, on the simulator (or replay a --log-raw log)."),
+    "log": ("av4ev_cli.cli.log_cmd", "app", "Look into MCAP logs written by av4ev drive."),
     # (further commands register here)
 }
 

@@ -1,0 +1,370 @@
+"""``av4ev drive``: the driving loop, pursuit or reactive, on the simulated kart (default), logged to MCAP."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from av4ev_cli.cli.env import get_env
+from av4ev_cli.cli.options import JSON, PLOT, as_flags, one_of, positive
+from av4ev_cli.errors import InputError
+
+BACKENDS = ("sim", "kart", "replay")
+
+
+def drive(
+    mode: str = typer.Option(..., "--mode", help="pursuit (follow the race line on GNSS + IMU) or reactive "
+                             "(follow the gap in the camera's grass scan)."),
+    track: str = typer.Option("purdue-gp", "--track", help="Track name or YAML file."),
+    raceline: Path = typer.Option(None, "--raceline", metavar="CSV", dir_okay=False,
+                                  help="Race line CSV (TUM from optimize-raceline, or x,y,v). Default: the track's "
+                                       "race line, else optimised now."),
+    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file name or path."),
+    calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path (reactive)."),
+    config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML (docs/drive.md); "
+                                "options below override it."),
+    backend: str = typer.Option("sim", "--backend", help="sim (default), kart (the real kart), replay."),
+    input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
+    mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE",
+                                 help="MCS serial port (--backend kart), e.g. /dev/ttyUSB0 or av4ev emulate's pty."),
+    camera: str = typer.Option(None, "--camera", metavar="INDEX|URL|FILE",
+                               help="Camera for --backend kart: a device index, a stream URL or a video file."),
+    arm: bool = typer.Option(False, "--arm", help="Arm at once, without asking (--backend kart; the emulator, "
+                             "or the kart on stands). Otherwise the operator types ARM."),
+    laps: int = typer.Option(3, "--laps", min=1, help="Stop after this many laps."),
+    duration: float = typer.Option(None, "--duration", metavar="S", help="Stop after S seconds instead of laps."),
+    max_speed: float = typer.Option(None, "--max-speed", metavar="MPS",
+                                    help="Hard speed cap, applied after every controller (default: the vehicle's)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the simulator's noise (runs repeat exactly)."),
+    realtime: bool = typer.Option(False, "--realtime", help="Run the simulator at wall-clock speed."),
+    log: Path = typer.Option(None, "--log", metavar="FILE.mcap", dir_okay=False,
+                             help="MCAP log to write (default: runs/<timestamp>.mcap)."),
+    log_raw: bool = typer.Option(False, "--log-raw", help="Log every input at full rate (IMU, GNSS, every camera "
+                                 "frame uncompressed), so --backend replay can rerun the run exactly."),
+    foxglove: str = typer.Option(None, "--foxglove", metavar="[HOST:]PORT",
+                                 help="Also serve the log's channels live to Foxglove (WebSocket; host default "
+                                      "127.0.0.1, e.g. 8765)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --log or --plot file."),
+    plot: Path = PLOT,
+    sim_fault: list[str] = typer.Option(None, "--sim-fault", metavar="SPEC",
+                                        help="Inject a fault: gnss-dropout@T:D, gnss-float@T:D, camera-freeze@T:D, imu-bias@T:RAD, "
+                                             "mcs-silent@T:D, sensor-nan@T:D (seconds). Repeatable."),
+    json_out: bool = JSON,
+) -> int:
+    """Drive the kart round the track: pursuit or reactive, on the simulator (or replay a --log-raw log).
+
+    Every run writes an MCAP log (open it in Foxglove). Stops (speed 0, steering held) when a
+    sensor the mode needs goes stale, the loop misses deadlines, or the kart leaves the geofence.
+
+    Examples:
+      av4ev drive --mode reactive
+      av4ev drive --mode pursuit --laps 1 --plot run.png --json
+      av4ev drive --mode pursuit --sim-fault gnss-dropout@20:2
+      av4ev drive --mode pursuit --backend replay --input runs/raw.mcap --log again.mcap
+    """
+    env = get_env()
+    one_of(mode, ("pursuit", "reactive"), "--mode")
+    one_of(backend, BACKENDS, "--backend")
+    if backend == "kart":
+        if mode != "reactive":
+            raise InputError("pursuit on the kart needs a heading source (the BNO055 IMU or a dual-antenna GNSS), "
+                             "which this build does not read yet; use --mode reactive", "--backend kart")
+        if mcs_port is None or camera is None:
+            raise InputError("--backend kart needs --mcs-port DEVICE and --camera INDEX|URL|FILE", "--backend kart")
+        if sim_fault:
+            raise InputError("faults are injected in the simulator only", "--sim-fault")
+        if not arm and not env.is_terminal:
+            raise InputError("the kart is armed by the operator on a terminal (type ARM), or with --arm", "--arm")
+    elif mcs_port is not None or camera is not None or arm:
+        raise InputError("only with --backend kart", "--mcs-port/--camera/--arm")
+    if backend == "replay" and input_ is None:
+        raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw)", "--input")
+    if backend != "replay" and input_ is not None:
+        raise InputError("only with --backend replay", "--input")
+    if duration is not None:
+        positive(duration, "--duration")
+    serve = None if foxglove is None else parse_host_port(foxglove, "--foxglove")
+    if max_speed is not None:
+        positive(max_speed, "--max-speed")
+
+    import av4ev_cli
+    from av4ev_cli.drive.config import load_drive_config
+    from av4ev_cli.drive.loop import DriveSetup, run
+    from av4ev_cli.drive.setup import race_line_for, sim_backend
+    from av4ev_cli.files import check_output
+    from av4ev_cli.perception.calibration import load_calibration
+    from av4ev_cli.resources import open_track, open_vehicle
+    from av4ev_cli.sim.faults import Faults, parse_fault
+
+    faults = Faults(tuple(parse_fault(s, "--sim-fault") for s in (sim_fault or [])))
+    samples = None
+    if backend == "replay":
+        from av4ev_cli.drive.replay import read_raw_log, recorded_config
+
+        samples, rec_meta = read_raw_log(input_)
+        cfg = load_drive_config(config) if config is not None else (recorded_config(rec_meta) or
+                                                                    load_drive_config(None))
+    else:
+        cfg = load_drive_config(config)
+    t = open_track(track, env.search("tracks"))
+    veh = open_vehicle(vehicle, env.search("calibrations"))
+    cal_path = env.search("calibrations").resolve(calibration, "calibration")
+    cal = load_calibration(cal_path)
+    cap = min(v for v in (max_speed, cfg.max_speed_mps, veh.max_speed_mps) if v is not None)
+    inputs = [t.path, raceline, config, cal_path, input_]
+    cwd = env.cwd or Path.cwd()
+    if log is None:
+        stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
+        log = cwd / "runs" / f"{stamp}-{mode}.mcap"
+        n = 2
+        while log.exists():  # two runs in the same second
+            log = cwd / "runs" / f"{stamp}-{mode}-{n}.mcap"
+            n += 1
+        check_output(log, inputs=inputs, force=force, make_folder=True, where=f"--log {log}")
+    else:
+        check_output(log, inputs=inputs, force=force, where=f"--log {log}")
+    if plot is not None:
+        check_output(plot, inputs=[*inputs, log], force=force, where=f"--plot {plot}")
+
+    with env.status("preparing the race line..."), as_flags({"max_speed_mps": "--max-speed"}):
+        line, source = race_line_for(t, veh, raceline, cap)
+    be: Any
+    perception: Any
+    if backend == "kart":
+        from av4ev_cli.drive.kart import KartBackend
+        from av4ev_cli.perception.pipeline import Perception
+
+        with as_flags({"mcs_port": "--mcs-port", "camera": "--camera"}):
+            be = KartBackend(mcs_port, camera, cfg.sim, auto_rearm=arm)
+        cam = be.camera
+        assert cam is not None
+        perception = Perception(cal, cam.width or cfg.sim.camera_width_px, cam.height or cfg.sim.camera_height_px)
+    elif samples is not None:
+        from av4ev_cli.drive.replay import ReplayBackend
+        from av4ev_cli.perception.pipeline import Perception
+
+        be = ReplayBackend(samples, cfg.sim)
+        perception = Perception(cal, cfg.sim.camera_width_px, cfg.sim.camera_height_px) if mode == "reactive" else None
+    else:
+        be, perception = sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
+    setup = DriveSetup(mode, t, line, veh, cfg, laps=laps, duration_s=duration, max_speed_mps=cap,
+                       perception=perception, realtime=realtime, log_raw=log_raw)
+    from av4ev_cli.log.run_log import RunLog
+
+    meta = {"av4ev_version": av4ev_cli.__version__, "seed": str(seed), "mode": mode, "backend": backend,
+            "track": t.name, "raceline_source": source, "vehicle": veh.name, "calibration": cal.name,
+            "max_speed_mps": str(cap), "laps": str(laps), "duration_s": str(duration),
+            "sim_faults": ",".join(sim_fault or []), "config_json": json.dumps(cfg.model_dump())}
+    attachments = [(f"{kind}/{p.name}", "application/yaml", p.read_bytes())
+                   for kind, p in (("track", t.path), ("vehicle", veh_path(env, vehicle)), ("calibration", cal_path),
+                                   ("config", config)) if p is not None and Path(p).is_file()]
+    if raceline is not None:
+        attachments.append((f"raceline/{Path(raceline).name}", "text/csv", Path(raceline).read_bytes()))
+    geo = None
+    if t.origin is not None:
+        from av4ev_cli.geo import local_to_geodetic
+
+        origin, proj = t.origin, t.projection
+
+        def geo(x: float, y: float) -> tuple[float, float, float]:
+            lat, lon, alt = local_to_geodetic(x, y, 1.0, origin, proj)
+            return float(lat), float(lon), float(alt)
+
+    if input_ is not None:
+        meta["replay_of"] = str(input_)
+    rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw)
+    try:
+        if backend == "kart":
+            _arm(env, be, arm)
+        if serve is not None:
+            port = rl.serve(*serve)
+            env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
+        with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out) as view, \
+                SpaceBar(enabled=env.is_terminal, on_rearm=getattr(be, "arm", None)) as space:
+            result = run(setup, be, rl, geo, should_stop=space.pressed, status=view.update)
+    finally:
+        try:
+            if hasattr(be, "close"):
+                be.close()  # the loop has sent its stops; close the MCS link and the camera
+        finally:
+            rl.close()
+    summary = result.summary
+    summary["raceline_source"] = source
+    summary["seed"] = seed
+    summary["log_path"] = str(log)
+    if plot is not None:
+        from av4ev_cli.drive.plot import plot_run
+
+        plot_run(result, t, line, plot)
+        summary["plot"] = str(plot)
+    if json_out:
+        env.print_json(summary)
+        return 0
+    _print_summary(env, summary)
+    return 0
+
+
+def _arm(env, be, at_once: bool) -> None:
+    """Nothing goes to the MCS until the operator arms (or --arm)."""
+    if not at_once:
+        env.console.print("[bold]The kart will drive.[/bold] Kill switch in hand? Type ARM and press Enter "
+                          "(anything else aborts): ", end="", markup=True)
+        answer = input()
+        if answer.strip() != "ARM":
+            raise InputError("not armed; nothing was sent to the kart", "--backend kart")
+    be.arm()
+    env.info("armed")
+
+
+class SpaceBar:
+    """On a terminal, the space bar (or q) stops the kart at once: a thread reads single keys from stdin.
+
+    On the kart, capital A re-arms after a safety stop (``on_rearm``).
+    """
+
+    def __init__(self, enabled: bool, on_rearm: Any = None) -> None:
+        import sys
+        import threading
+
+        self.enabled = enabled and sys.stdin.isatty()
+        self._event = threading.Event()
+        self._done = threading.Event()
+        self._saved: Any = None
+        self._thread: Any = None
+        self._on_rearm = on_rearm
+
+    def pressed(self) -> bool:
+        return self._event.is_set()
+
+    def __enter__(self) -> SpaceBar:
+        if not self.enabled:
+            return self
+        import sys
+        import termios
+        import threading
+        import tty
+
+        fd = sys.stdin.fileno()
+        try:
+            self._saved = termios.tcgetattr(fd)
+            tty.setcbreak(fd)
+        except termios.error:
+            self.enabled = False
+            return self
+        self._thread = threading.Thread(target=self._read, args=(fd,), name="space-bar", daemon=True)
+        self._thread.start()
+        return self
+
+    def _read(self, fd: int) -> None:
+        import os
+        import select
+
+        while not self._done.is_set():
+            ready, _, _ = select.select([fd], [], [], 0.05)
+            if ready:
+                try:
+                    key = os.read(fd, 1)
+                except OSError:
+                    return
+                if key in (b" ", b"q", b"Q"):
+                    self._event.set()
+                    return
+                if key == b"A" and self._on_rearm is not None:
+                    self._on_rearm()
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.enabled:
+            return
+        import sys
+        import termios
+
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join(0.5)
+        if self._saved is not None:
+            termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
+
+
+class LiveView:
+    """The live rich view on stderr (terminal only): mode, lap and sector times, speed, steer, ages, warnings."""
+
+    def __init__(self, env, mode: str, backend: str, enabled: bool) -> None:
+        self.env, self.mode, self.backend, self.enabled = env, mode, backend, enabled
+        self._live: Any = None
+        self._last = 0.0
+
+    def __enter__(self) -> LiveView:
+        if self.enabled:
+            from rich.live import Live
+
+            self._live = Live(console=self.env.console, refresh_per_second=4, transient=True)
+            self._live.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._live is not None:
+            self._live.__exit__(None, None, None)
+
+    def update(self, st: dict) -> None:
+        import time
+
+        if self._live is None or time.monotonic() - self._last < 0.25:
+            return
+        self._last = time.monotonic()
+        from rich.table import Table
+
+        tb = Table(show_header=False, title=f"av4ev drive {self.mode} -- {self.backend} (space or Ctrl-C stops)")
+        laps = ", ".join(f"{v:.2f}" for v in st["lap_times_s"]) or "-"
+        tb.add_row("time", f"{st['t_s']:.1f} s   lap {min(st['lap'], st['laps'])}/{st['laps']}   laps {laps} s")
+        tb.add_row("sectors", " / ".join(f"{v:.2f}" for v in st["sectors_s"]) or "-")
+        tb.add_row("speed", f"{st['speed_mps']:.2f} m/s (cmd {st['cmd_speed_mps']:.2f})   steer {st['steer_deg']:+.1f} deg")
+        tb.add_row("sensor ages", "  ".join(f"{k} {v * 1e3:.0f} ms" for k, v in st["ages_s"].items()))
+        tb.add_row("loop", f"{st['latency_ms']:.2f} ms   XTE {st['xte_m']:.2f} m   off-track {st['off_track']}")
+        warn = "STOPPED: " + ", ".join(st["causes"]) if st["stopped"] else "-"
+        if "disarmed" in st["causes"]:
+            warn += " -- press A (shift-a) to arm again"
+        tb.add_row("warnings", f"[red]{warn}[/red]" if st["stopped"] else warn)
+        self._live.update(tb)
+
+
+def parse_host_port(text: str, where: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` -> (host, port); the host defaults to 127.0.0.1, port 0 picks a free one."""
+    host, sep, port_text = text.rpartition(":")
+    host = host if sep else "127.0.0.1"
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise InputError(f"expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765, got {text!r}", where) from None
+    if not 0 <= port <= 65535 or not host:
+        raise InputError(f"expected [HOST:]PORT with a port from 0 to 65535, got {text!r}", where)
+    return host, port
+
+
+def veh_path(env, vehicle: str) -> Path | None:
+    try:
+        return env.search("calibrations").resolve(vehicle, "vehicle file")
+    except InputError:
+        return None
+
+
+def _print_summary(env, s: dict) -> None:
+    from rich.table import Table
+
+    table = Table(show_header=False, title=f"drive {s['mode']} ({s['backend']}), ended: {s['ended']}")
+    laps = ", ".join(f"{v:.2f}" for v in s["lap_times_s"]) or "-"
+    rows = [
+        ("laps", f"{s['laps_completed']}: {laps} s (race line profile {s['raceline_lap_time_s']:.2f} s)"),
+        ("sectors", "; ".join(" / ".join(f"{v:.2f}" for v in lap) for lap in s["sector_times_s"]) or "-"),
+        ("off-track events", str(s["off_track_events"])),
+        ("cross-track error", f"RMS {s['rms_cross_track_error_m']} m, max {s['max_cross_track_error_m']} m"),
+        ("stops", ", ".join(f"{x['reason']} at {x['t_s']:.2f} s" for x in s["stops"]) or "none"),
+        ("speed", f"{s['sim_speed_factor']}x real time, loop p99 {s['loop_latency_p99_ms']} ms"),
+        ("log", s["log_path"]),
+    ]
+    for k, v in rows:
+        table.add_row(k, v)
+    env.console.print(table)
