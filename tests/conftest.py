@@ -58,3 +58,29 @@ def shared_data() -> Path:
     if not SHARED.is_dir():
         pytest.skip("../shared/data not found")
     return SHARED
+
+
+@pytest.fixture
+def kart():
+    """Start emulators (``kart(**EmulatorConfig fields)``) in threads of the test process; all are closed after."""
+    import threading
+
+    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+    from av4ev_cli.links.dbc import load_dbc
+
+    started: list[tuple[Emulator, threading.Event, threading.Thread]] = []
+
+    def _start(**kw) -> Emulator:
+        emu = Emulator(EmulatorConfig(**kw), load_dbc())
+        emu.start()
+        stop = threading.Event()
+        th = threading.Thread(target=emu.run, args=(stop,), daemon=True)
+        th.start()
+        started.append((emu, stop, th))
+        return emu
+
+    yield _start
+    for emu, stop, th in started:
+        stop.set()
+        th.join(5)
+        emu.close()
