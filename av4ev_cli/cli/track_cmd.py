@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
-from rich.table import Table
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import (
@@ -80,6 +79,8 @@ def list_tracks(json_out: bool = JSON) -> None:
     if json_out:
         env.print_json({"tracks": [{"name": n, "where": lbl, "path": str(p), "shadowed": sh} for lbl, n, p, sh in rows]})
         return
+    from rich.table import Table
+
     table = Table("name", "where", "path", title="tracks")
     for lbl, n, p, sh in rows:
         table.add_row(n + (" (hidden by an earlier one)" if sh else ""), lbl, str(p))
@@ -113,6 +114,8 @@ def show(
     if json_out:
         env.print_json(summary)
         return
+    from rich.table import Table
+
     table = Table(show_header=False, title=f"track {t.name}")
     o = summary["origin"]
     measured = summary["measured_boundaries"]
