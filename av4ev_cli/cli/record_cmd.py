@@ -232,7 +232,10 @@ def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int
     if code:
         return code
     if not summary["output"]:
-        raise WorkFailed(f"no track written: {summary['no_track_reason']}")
+        reason = f"no track written: {summary['no_track_reason']}"
+        if summary.get("stream") and str(summary["no_track_reason"]).startswith("no valid NMEA"):
+            raise InputError(reason)  # the input is not NMEA at all: bad input, exit 2
+        raise WorkFailed(reason)
     return 0
 
 

@@ -211,7 +211,7 @@ def test_nmea_file_without_nmea_fails_cleanly(cli, tmp_path, content, needle):
     f.write_bytes(content)
     r = cli("record-waypoints", "--nmea-file", f, "-o", tmp_path / "o.yaml", "--json")
     s = r.json()
-    assert r.code == 1 and s["accepted_fixes"] == 0 and s["stream"]["epochs"] == 0
+    assert r.code == 2 and s["accepted_fixes"] == 0 and s["stream"]["epochs"] == 0
     last = r.err.strip().splitlines()[-1]
     assert last.startswith("error: no track written: " + needle) and "passed the gates" not in last
     st = s["stream"]
