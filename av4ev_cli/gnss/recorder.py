@@ -37,10 +37,9 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import InputError, WorkFailed
-from av4ev_cli.files import fsync_dir
+from av4ev_cli.files import fsync_dir, read_input_bytes
 from av4ev_cli.geo import Origin, geodetic_to_local
 from av4ev_cli.gnss.fix import Fix, FixQuality
-from av4ev_cli.gnss.inputs import read_input_bytes
 from av4ev_cli.gnss.settings import RecorderSettings as RecorderSettings  # also imported from here
 from av4ev_cli.polyline import left_normals
 from av4ev_cli.track import Track, repeated_points

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from av4ev_cli.gnss.inputs import read_input_bytes
+from av4ev_cli.files import read_input_bytes
 from av4ev_cli.gnss.sources.base import CHUNK_BYTES, Item, Source, paced
 
 if TYPE_CHECKING:
