@@ -18,7 +18,7 @@ pursuit:                     # adaptive pure pursuit
   lmax_m: 5.0
   vmax_mps: 5.0
   kp: 2.0                    # shaft angle (rad) = kp * gamma + kd * d(gamma)/dt
-  kd: 1.0
+  kd: 0.02                   # s; the paper's Kd = 1.0 applied per 50 Hz tick (docs/drive.md)
   dgamma_filter_s: 0.1       # low-pass time constant of d(gamma)/dt (0: raw difference)
   search_m: 30.0             # forward search window from the last index
 ftg:                         # follow-the-gap on the 361-ray scan

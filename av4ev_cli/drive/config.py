@@ -41,7 +41,7 @@ class PursuitConfig(Strict):
     lmax_m: Positive = 5.0
     vmax_mps: Positive = 5.0
     kp: Finite = 2.0
-    kd: Finite = 1.0
+    kd: Finite = 0.02  # s: the paper's Kd = 1.0 per 50 Hz tick of gamma (docs/drive.md)
     dgamma_filter_s: NonNeg = 0.1  # first-order low-pass on d(gamma)/dt (0: raw difference)
     search_m: Positive = 30.0  # forward search window from the last index
 

@@ -69,8 +69,8 @@ def main() -> None:
     ap.add_argument("--only", choices=("pursuit", "reactive", "faults"))
     a = ap.parse_args()
     if a.only in (None, "pursuit"):
-        show("pursuit (defaults, kd 1.0)", drive("pursuit", a.laps))
-        show("pursuit (kd 0.02 s: 1.0 per 50 Hz tick)", drive("pursuit", a.laps, overrides={"pursuit.kd": 0.02}))
+        show("pursuit (defaults: kd 0.02 s, the paper's 1.0 per 50 Hz tick)", drive("pursuit", a.laps))
+        show("pursuit (kd 1.0 s, the paper's gain read per second)", drive("pursuit", a.laps, overrides={"pursuit.kd": 1.0}))
     if a.only in (None, "reactive"):
         show("reactive", drive("reactive", a.laps))
     if a.only in (None, "faults"):

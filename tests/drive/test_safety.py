@@ -106,7 +106,7 @@ def test_laps_and_sectors_on_a_ring():
 def test_config_defaults_file_and_overrides(tmp_path):
     cfg = DriveConfig()
     assert (cfg.pursuit.lmin_m, cfg.pursuit.lmax_m, cfg.pursuit.vmax_mps, cfg.pursuit.kp, cfg.pursuit.kd) == (
-        2.0, 5.0, 5.0, 2.0, 1.0)
+        2.0, 5.0, 5.0, 2.0, 0.02)
     assert (cfg.ftg.eps_m, cfg.ftg.vmin_mps, cfg.ftg.vmax_mps, cfg.ftg.deltamax_rad) == (2.5, 2.0, 5.0, 1.0)
     assert (cfg.ekf.gate_position, cfg.ekf.gate_heading, cfg.ekf.dt0_s) == (9.21, 6.63, 0.02)
     assert load_drive_config(REPO / "configs" / "drive.yaml") == cfg  # the shipped file is the defaults
