@@ -1,11 +1,11 @@
-"""A ROS 2 / Foxglove MCAP bag: ``sensor_msgs/msg/NavSatFix`` (CDR) or ``foxglove.LocationFix`` (JSON or CDR)."""
+"""A ROS 2 / Foxglove MCAP bag: ``sensor_msgs/msg/NavSatFix`` (CDR) or ``foxglove.LocationFix`` (protobuf as
+``av4ev drive`` writes it with the Foxglove SDK, JSON, or CDR), read through :mod:`av4ev_cli.log.mcap_read`."""
 
 from __future__ import annotations
 
 import datetime as dt
-import json
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,8 @@ def _get(obj: Any, key: str, default: Any = None) -> Any:
 def _stamp(obj: Any, log_time_ns: int) -> float:
     st = _get(obj, "header")
     st = _get(st, "stamp") if st is not None else _get(obj, "timestamp")
-    sec, nsec = _get(st, "sec"), _get(st, "nanosec", _get(st, "nsec", 0))
+    sec = _get(st, "sec", _get(st, "seconds"))  # ROS / JSON: sec; protobuf Timestamp: seconds, nanos
+    nsec = _get(st, "nanosec", _get(st, "nsec", _get(st, "nanos", 0)))
     if isinstance(sec, (int, float)) and isinstance(nsec, (int, float)) and (sec or nsec):
         return float(sec) + float(nsec) * 1e-9
     return log_time_ns * 1e-9
@@ -57,7 +58,7 @@ def fix_from_message(schema: str, msg: Any, log_time_ns: int) -> Fix:
 def _usable(ch: Any, sc: Any) -> bool:
     name = sc.name if sc else ""
     return (name == NAVSATFIX and ch.message_encoding == "cdr"
-            or name in LOCATIONFIX and ch.message_encoding in ("json", "cdr"))
+            or name in LOCATIONFIX and ch.message_encoding in ("json", "cdr", "protobuf"))
 
 
 def _read_index(f: Any, path: Path) -> tuple[dict[str, tuple[Any, Any]], list[tuple[Any, Any, Any]] | None,
@@ -69,25 +70,15 @@ def _read_index(f: Any, path: Path) -> tuple[dict[str, tuple[Any, Any]], list[tu
     scanned from the start up to the damage: its GNSS messages come back in log-time order,
     with a note saying how far the scan got.
     """
-    from mcap.reader import NonSeekingReader, make_reader
+    from av4ev_cli.log.mcap_read import Scan, summary_of
 
-    try:
-        summary = make_reader(f).get_summary()
-    except Exception:  # mcap raises its own errors (and struct/OS errors) for bad footers
-        summary = None
+    summary = summary_of(f)
     if summary is not None:
         return {ch.topic: (ch, summary.schemas.get(ch.schema_id)) for ch in summary.channels.values()}, None, None
-    f.seek(0)
-    channels: dict[str, tuple[Any, Any]] = {}
-    messages: list[tuple[Any, Any, Any]] = []
-    damage = None
-    try:
-        for sc, ch, m in NonSeekingReader(f).iter_messages(log_time_order=False):
-            channels.setdefault(ch.topic, (ch, sc))
-            if _usable(ch, sc):
-                messages.append((sc, ch, m))
-    except Exception as exc:
-        damage = str(exc) or type(exc).__name__
+    scan = Scan(f)
+    messages = list(scan.messages(lambda sc, ch: _usable(ch, sc)))
+    channels = {ch.topic: (ch, scan.schemas.get(ch.schema_id)) for ch in scan.channels.values()}
+    damage = scan.error
     if not channels:
         why = f"damaged before its first message: {damage}" if damage else "no messages"
         raise InputError(f"{path} is not a readable MCAP file ({why})", "bag")
@@ -105,37 +96,33 @@ def _choose_topics(channels: dict[str, tuple[Any, Any]], topic: str | None, path
                              f"{', '.join(sorted(channels)) or 'none'}", "topic")
         return [topic]
     if not usable:
-        raise InputError(f"no {NAVSATFIX} (CDR) or foxglove.LocationFix (JSON) channel in {path}", "bag")
+        raise InputError(f"no {NAVSATFIX} (CDR) or foxglove.LocationFix (protobuf or JSON) channel in {path}",
+                         "bag")
     if len(usable) > 1:
         raise InputError(f"{path} has several GNSS topics ({', '.join(usable)}): choose one", "topic")
     return usable
 
 
 def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Source:
-    """NavSatFix (CDR) or LocationFix (JSON or CDR) messages of an MCAP file, in log-time order.
+    """NavSatFix (CDR) or LocationFix (protobuf, JSON or CDR) messages of an MCAP file, in log-time order.
 
     InputError (``bag``, or ``topic`` when the topic is missing or must be chosen) before any item.
     """
     from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
+
+    from av4ev_cli.log.mcap_read import Decoders, one_line, open_log
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{'file not found' if not path.exists() else 'not a regular file'}: {path}", "bag")
-    try:
-        f = path.open("rb")
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror}", "bag") from None
+    f = open_log(path, "bag", prefix=f"{path}: ", not_mcap="not a readable MCAP file (bad magic)")
     try:
         channels, scanned, note = _read_index(f, path)
         chosen = _choose_topics(channels, topic, path)
+        decoders = Decoders()
     except BaseException:
         f.close()
         raise
-    ros2 = DecoderFactory()
 
     def gen() -> Iterator[Item]:
-        decoders: dict[int, Callable[[bytes], Any]] = {}
         with f:
             if note is not None:
                 yield SourceEvent("note", note)
@@ -145,22 +132,13 @@ def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Source:
                 else:
                     messages = iter([t for t in scanned if t[1].topic in chosen])
                 for sc, ch, m in messages:
-                    name = sc.name if sc else ""
                     try:
-                        if ch.message_encoding == "json":
-                            obj = json.loads(m.data)
-                        else:
-                            if ch.id not in decoders:
-                                dec = ros2.decoder_for(ch.message_encoding, sc)
-                                if dec is None:
-                                    raise ValueError(f"no decoder for {ch.message_encoding}")
-                                decoders[ch.id] = dec
-                            obj = decoders[ch.id](m.data)
-                    except Exception:
+                        obj = decoders.decode(sc, ch, m.data)
+                    except Exception:  # noqa: BLE001 - protobuf/CDR/JSON decoders raise their own errors
                         yield SourceEvent("note", f"undecodable message on {ch.topic} at {m.log_time} ns")
                         continue
-                    yield fix_from_message(name, obj, m.log_time)
-            except Exception as exc:  # a corrupt chunk: stop with what was read
-                yield SourceEvent("note", f"bag read stopped early: {exc}")
+                    yield fix_from_message(sc.name if sc else "", obj, m.log_time)
+            except Exception as exc:  # noqa: BLE001 - a corrupt chunk: stop with what was read
+                yield SourceEvent("note", f"bag read stopped early: {one_line(exc)}")
 
     return Source(f"bag {path}" + (f" topic {topic}" if topic else ""), paced(gen(), realtime))
