@@ -8,7 +8,6 @@ marker, a PNG without IEND), not an image, or an MCAP log without a CompressedIm
 from __future__ import annotations
 
 import glob
-import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,38 +75,45 @@ def read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray:
 
 
 def mcap_frames(path: Path, topic: str | None = None) -> Iterator[Frame]:
-    """The ``foxglove.CompressedImage`` messages of an MCAP log, decoded, in log order."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
+    """The ``foxglove.CompressedImage`` messages of an MCAP log, decoded, in log order.
+
+    Only CompressedImage channels are decoded (protobuf as ``av4ev drive`` writes them, or JSON
+    with base64 data), so a log's JSON and other typed channels are no obstacle. A log cut short
+    is read up to the damage; InputError when it holds no frame at all.
+    """
+    from av4ev_cli.log.mcap_read import Decoders, Tail, messages, one_line, open_log
 
     where = str(path)
+    tail = Tail()
     found = False
-    try:
-        with open(path, "rb") as fh:
-            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-            for schema, channel, message, decoded in reader.iter_decoded_messages(
-                    topics=[topic] if topic else None):
-                if schema is None or schema.name != COMPRESSED_IMAGE:
-                    continue
-                found = True
-                name = f"{path.name}#{channel.topic}@{message.log_time}"
-                yield Frame(name, decode_image(bytes(decoded.data), name))
-    except InputError:
-        raise
-    except FileNotFoundError:
-        raise InputError("file not found", where) from None
-    except (McapError, ValueError, EOFError, OSError, struct.error, KeyError, IndexError) as exc:
-        raise InputError(f"not a readable MCAP log ({_one_line(exc)})", where) from None
-    except Exception as exc:  # noqa: BLE001 - protobuf decode errors and the like: a bad log, one line
-        raise InputError(f"not a readable MCAP log ({_one_line(exc)})", where) from None
+    with open_log(path, where) as f:
+        decoders = Decoders()
+        for schema, channel, message in messages(f, accept=lambda sc, ch: sc is not None and sc.name == COMPRESSED_IMAGE,
+                                                 topics=[topic] if topic else None, tail=tail):
+            name = f"{path.name}#{channel.topic}@{message.log_time}"
+            try:
+                decoded = decoders.decode(schema, channel, message.data)
+                data = _image_bytes(decoded)
+            except Exception as exc:  # noqa: BLE001 - protobuf/JSON decode errors: a bad message, one line
+                raise InputError(f"not a readable CompressedImage message ({one_line(exc)})", name) from None
+            found = True
+            yield Frame(name, decode_image(data, name))
     if not found:
+        if tail.error:
+            raise InputError(f"not a readable MCAP log ({tail.error})", where)
         raise InputError(f"no {COMPRESSED_IMAGE} messages" + (f" on topic {topic}" if topic else ""), where)
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0] if text else ''}"[:200]
+def _image_bytes(decoded: object) -> bytes:
+    """The image bytes of a decoded CompressedImage: protobuf ``data`` bytes, or JSON base64 text."""
+    data = decoded.get("data") if isinstance(decoded, dict) else getattr(decoded, "data", None)
+    if isinstance(data, str):
+        import base64
+
+        return base64.b64decode(data, validate=True)
+    if not isinstance(data, (bytes, bytearray)):
+        raise ValueError("no image data")
+    return bytes(data)
 
 
 def expand_inputs(specs: list[str]) -> list[Path]:

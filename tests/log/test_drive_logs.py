@@ -70,3 +70,53 @@ def test_record_waypoints_reads_a_drive_log_cut_short(cli, tmp_path, centre_lap)
     r = cli("record-waypoints", "--bag", tiny, "-o", tmp_path / "t.yaml")
     assert r.code == 2 and "Traceback" not in r.err
     assert len(r.err.strip().splitlines()) == 1 and "--bag" in r.err and "not a readable MCAP file" in r.err
+
+
+# --- tune-grass on the camera frames of a reactive drive log ---------------------------------------
+@pytest.fixture(scope="module")
+def reactive_log(tmp_path_factory) -> Path:
+    """Ten simulated seconds of reactive driving, logged (JPEG frames at 2 Hz on /camera/image/compressed)."""
+    d = tmp_path_factory.mktemp("reactive")
+    log = d / "r.mcap"
+    r = run_cli(["drive", "--mode", "reactive", "--duration", "10", "--log", log, "--json"], cwd=d)
+    assert r.code == 0, r.err
+    return log
+
+
+def _shipped_tau() -> float:
+    from av4ev_cli.perception.calibration import load_calibration
+
+    return float(load_calibration(REPO / "calibrations" / "oakd-bev.yaml").tau)
+
+
+def test_tune_grass_reads_a_reactive_drive_log(cli, tmp_path, reactive_log):
+    info = cli("log", "info", reactive_log, "--json").json()
+    images = {c["topic"]: c for c in info["channels"]}["/camera/image/compressed"]
+    assert images["schema"] == "foxglove.CompressedImage" and images["message_encoding"] == "protobuf"
+    out = tmp_path / "copy.yaml"
+    r = cli("tune-grass", reactive_log, "--calibration", "oakd-bev", "-o", out, "--json")
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["frames"] == images["messages"] > 0 and s["method"] == "auto"
+    assert abs(s["tau"] - _shipped_tau()) <= 10.0, s["tau"]  # the rendered grass is the shipped calibration's
+    from av4ev_cli.perception.calibration import load_calibration
+
+    assert load_calibration(out).tau == pytest.approx(s["tau"])
+    one = cli("tune-grass", reactive_log, "--topic", "/camera/image/compressed", "--max-frames", "2", "--json")
+    assert one.code == 0 and one.json()["frames"] == 2
+    none = cli("tune-grass", reactive_log, "--topic", "/gnss/fix")
+    assert none.code == 2 and "no foxglove.CompressedImage messages on topic /gnss/fix" in none.err
+
+
+def test_tune_grass_reads_a_reactive_log_cut_short(cli, tmp_path, reactive_log):
+    data = reactive_log.read_bytes()
+    whole = cli("tune-grass", reactive_log, "--tau", "0", "--json").json()["frames"]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    r = cli("tune-grass", cut, "--json")
+    assert r.code == 0, r.err
+    assert 0 < r.json()["frames"] < whole
+    cut.write_bytes(data[:300])
+    r = cli("tune-grass", cut, "--json")
+    assert r.code == 2 and "Traceback" not in r.err and len(r.err.strip().splitlines()) == 1
+    assert "not a readable MCAP log" in r.err
