@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from av4ev_cli.errors import InputError
 from av4ev_cli.files import WriteFailed, fsync_dir
 
 SYNC_S = 1.0
@@ -140,51 +139,28 @@ def read_mcap(path: Path | str, topics: tuple[str, ...] | None = None, prefix: s
     """The JSON messages of an MCAP file in file order, optionally only ``topics`` or a topic ``prefix``.
 
     A file cut short (a killed writer) ends the iteration quietly with ``stats.truncated`` set;
-    a file that is not MCAP at all raises InputError.
+    a file that is not MCAP at all raises InputError. Read through :mod:`av4ev_cli.log.mcap_read`.
     """
-    from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
+    from av4ev_cli.log.mcap_read import Scan, open_log
 
     p = Path(path)
-    label = where or str(p)
     st = stats if stats is not None else ReadStats()
-    try:
-        f = open(p, "rb")  # noqa: SIM115 - closed in finally; the generator streams the file
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror or exc}", label) from None
-    try:
-        head = f.read(8)
-        if not head.startswith(b"\x89MCAP"):
-            raise InputError("not an MCAP file (bad magic)", label)
-        f.seek(0)
-        channels: dict[int, str] = {}
-        reader = StreamReader(f, skip_magic=False, validate_crcs=False)
-        records = reader.records
-        while True:
+
+    def take(_schema: Any, channel: Any) -> bool:
+        topic = channel.topic
+        return (topics is None or topic in topics) and (prefix is None or topic.startswith(prefix))
+
+    with open_log(p, where or str(p)) as f:
+        scan = Scan(f)
+        for _, channel, rec in scan.messages(take):
             try:
-                rec = next(records)
-            except StopIteration:
-                return
-            except Exception as exc:  # McapError, EndOfFile, struct errors: a torn tail after kill -9
-                st.truncated = f"{type(exc).__name__}: {exc}".strip(": ")
-                return
-            if isinstance(rec, Channel):
-                channels[rec.id] = rec.topic
-            elif isinstance(rec, Message):
-                topic = channels.get(rec.channel_id, "")
-                if topics is not None and topic not in topics:
-                    continue
-                if prefix is not None and not topic.startswith(prefix):
-                    continue
-                try:
-                    payload = json.loads(rec.data)
-                except (ValueError, UnicodeDecodeError):
-                    st.not_json += 1
-                    continue
-                if not isinstance(payload, dict):
-                    st.not_json += 1
-                    continue
-                st.messages += 1
-                yield LoggedMessage(topic, rec.log_time, payload)
-    finally:
-        f.close()
+                payload = json.loads(rec.data)
+            except (ValueError, UnicodeDecodeError):
+                st.not_json += 1
+                continue
+            if not isinstance(payload, dict):
+                st.not_json += 1
+                continue
+            st.messages += 1
+            yield LoggedMessage(channel.topic, rec.log_time, payload)
+        st.truncated = scan.error

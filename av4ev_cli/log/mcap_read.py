@@ -42,7 +42,7 @@ def open_log(path: Path | str, where: str, prefix: str = "",
     """
     p = Path(path)
     if not p.exists():
-        raise InputError(f"{prefix}file not found", where)
+        raise InputError(f"{prefix}cannot read: file not found", where)
     if not p.is_file():
         raise InputError(f"{prefix}not a regular file", where)
     try:

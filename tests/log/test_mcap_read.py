@@ -1,0 +1,100 @@
+"""The shared MCAP reader on a small log written with the Foxglove SDK (protobuf + JSON channels), whole and cut."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.log.mcap_read import Decoders, Scan, Tail, messages, open_log, summary_of
+
+N = 400
+
+
+def _write(path) -> None:
+    import foxglove
+    from foxglove.channels import LocationFixChannel
+    from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+    from foxglove.messages import LocationFix
+
+    ctx = foxglove.Context()
+    w = foxglove.open_mcap(str(path), allow_overwrite=True, context=ctx,
+                           writer_options=MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=4096))
+    fix = LocationFixChannel("/gnss/fix", context=ctx)
+    js = foxglove.Channel("/drive/command", schema=foxglove.Schema(name="av4ev.DriveCommand", encoding="jsonschema",
+                                                                    data=b'{"type": "object"}'),
+                          message_encoding="json", context=ctx)
+    for i in range(N):
+        t = 1_000_000_000 + i * 100_000_000
+        fix.log(LocationFix(latitude=40.0 + i * 1e-6, longitude=-86.9, altitude=170.0), log_time=t)
+        js.log({"i": i, "pad": "x" * 50}, log_time=t)
+    w.close()
+
+
+@pytest.fixture
+def log(tmp_path):
+    p = tmp_path / "a.mcap"
+    _write(p)
+    return p
+
+
+def test_whole_log_is_read_through_its_index(log):
+    with open_log(log, "log") as f:
+        assert summary_of(f) is not None and f.tell() == 0
+        tail = Tail()
+        dec = Decoders()
+        got = [(ch.topic, dec.decode(sc, ch, m.data)) for sc, ch, m in messages(f, tail=tail)]
+    assert tail.indexed and tail.error is None and len(got) == 2 * N
+    fixes = [d for t, d in got if t == "/gnss/fix"]
+    cmds = [d for t, d in got if t == "/drive/command"]
+    assert fixes[7].latitude == pytest.approx(40.000007) and [c["i"] for c in cmds] == list(range(N))
+
+
+def test_accept_and_topics_filter(log):
+    with open_log(log, "log") as f:
+        only = list(messages(f, accept=lambda sc, ch: sc.name == "foxglove.LocationFix"))
+        assert {ch.topic for _, ch, _ in only} == {"/gnss/fix"} and len(only) == N
+        assert list(messages(f, topics=["/nothing"])) == []
+
+
+def test_cut_log_is_scanned_to_the_damage(log, tmp_path):
+    data = log.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with open_log(cut, "log") as f:
+        assert summary_of(f) is None
+        tail = Tail()
+        got = list(messages(f, tail=tail))
+        assert not tail.indexed and tail.error and 0 < len(got) < 2 * N
+        times = [m.log_time for _, ch, m in got if ch.topic == "/drive/command"]
+        assert times == sorted(times)
+        scan = Scan(f, validate_crcs=True)
+        n = sum(1 for _ in scan.records())
+        assert n > 0 and scan.error and not scan.footer
+        assert {ch.topic for ch in scan.channels.values()} == {"/gnss/fix", "/drive/command"}
+
+
+def test_decoders_refuse_an_unknown_encoding(log):
+    with open_log(log, "log") as f:
+        sc, ch, m = next(iter(messages(f, topics=["/drive/command"])))
+    assert json.loads(m.data) == Decoders().decode(sc, ch, m.data)
+
+    class Odd:
+        id, topic, message_encoding = 99, "/odd", "flatbuffer"
+
+    with pytest.raises(ValueError, match="no decoder for flatbuffer"):
+        Decoders().decode(None, Odd(), b"")
+
+
+@pytest.mark.parametrize("content, expect", [(None, "cannot read: file not found"), (b"hello", "bad magic"),
+                                             (b"", "bad magic")])
+def test_open_log_refuses(tmp_path, content, expect):
+    p = tmp_path / "x.mcap"
+    if content is not None:
+        p.write_bytes(content)
+    with pytest.raises(InputError, match=expect) as exc:
+        open_log(p, "where")
+    assert exc.value.where == "where"
+    with pytest.raises(InputError, match="not a regular file"):
+        open_log(tmp_path, "where")
