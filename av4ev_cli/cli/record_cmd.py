@@ -52,7 +52,7 @@ def record_waypoints(
     gpsd_flag: bool = typer.Option(False, "--gpsd", help="Read fixes from gpsd (see --gpsd-server)."),
     gpsd_server: str = typer.Option(None, "--gpsd-server", metavar="HOST:PORT",
                                     help=f"gpsd address, implies --gpsd (default {GPSD_DEFAULT})."),
-    bag: Path = typer.Option(None, "--bag", metavar="FILE.mcap", help="ROS 2 / Foxglove MCAP with NavSatFix or LocationFix."),
+    bag: Path = typer.Option(None, "--bag", metavar="FILE.mcap", help="MCAP: an av4ev drive log, or a ROS 2 / Foxglove bag with NavSatFix or LocationFix."),
     topic: str = typer.Option(None, "--topic", help="Topic in --bag (needed when it has several GNSS topics)."),
     sim: bool = typer.Option(False, "--sim", help="Simulated RTK receiver driving one lap (see --sim-track)."),
     sim_track: str = typer.Option(None, "--sim-track", metavar="TRACK",

@@ -98,3 +98,31 @@ def test_open_log_refuses(tmp_path, content, expect):
     assert exc.value.where == "where"
     with pytest.raises(InputError, match="not a regular file"):
         open_log(tmp_path, "where")
+
+
+def test_json_compressed_images_are_read_too(tmp_path):
+    import base64
+
+    import cv2
+    import numpy as np
+    from mcap.writer import Writer
+
+    from av4ev_cli.log.images import mcap_frames
+
+    img = np.zeros((20, 30, 3), np.uint8)
+    img[:, :15] = (0, 200, 0)
+    png = cv2.imencode(".png", img)[1].tobytes()
+    p = tmp_path / "j.mcap"
+    with p.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("foxglove.CompressedImage", "jsonschema", b'{"type":"object"}')
+        cid = w.register_channel("/cam", "json", sid)
+        other = w.register_channel("/other", "json", w.register_schema("x.Other", "jsonschema", b"{}"))
+        for i in range(3):
+            w.add_message(other, log_time=i, data=b"not json at all", publish_time=i)
+            w.add_message(cid, log_time=i, publish_time=i,
+                          data=json.dumps({"format": "png", "data": base64.b64encode(png).decode()}).encode())
+        w.finish()
+    got = list(mcap_frames(p))
+    assert len(got) == 3 and (got[0].image == img).all() and got[0].name == "j.mcap#/cam@0"
