@@ -108,9 +108,8 @@ def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Source:
 
     InputError (``bag``, or ``topic`` when the topic is missing or must be chosen) before any item.
     """
-    from mcap.reader import make_reader
-
-    from av4ev_cli.log.mcap_read import Decoders, one_line, open_log
+    from av4ev_cli.log.mcap_read import Decoders, Tail, open_log
+    from av4ev_cli.log.mcap_read import messages as read_messages
 
     path = Path(path)
     f = open_log(path, "bag", prefix=f"{path}: ", not_mcap="not a readable MCAP file (bad magic)")
@@ -123,22 +122,22 @@ def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Source:
         raise
 
     def gen() -> Iterator[Item]:
+        tail = Tail()
         with f:
             if note is not None:
                 yield SourceEvent("note", note)
-            try:
-                if scanned is None:
-                    messages = make_reader(f).iter_messages(topics=chosen, log_time_order=True)
-                else:
-                    messages = iter([t for t in scanned if t[1].topic in chosen])
-                for sc, ch, m in messages:
-                    try:
-                        obj = decoders.decode(sc, ch, m.data)
-                    except Exception:  # noqa: BLE001 - protobuf/CDR/JSON decoders raise their own errors
-                        yield SourceEvent("note", f"undecodable message on {ch.topic} at {m.log_time} ns")
-                        continue
-                    yield fix_from_message(sc.name if sc else "", obj, m.log_time)
-            except Exception as exc:  # noqa: BLE001 - a corrupt chunk: stop with what was read
-                yield SourceEvent("note", f"bag read stopped early: {one_line(exc)}")
+            if scanned is None:  # through the index, in log-time order; a bad chunk ends it (tail.error)
+                messages: Iterator[tuple[Any, Any, Any]] = read_messages(f, topics=chosen, tail=tail)
+            else:
+                messages = iter([t for t in scanned if t[1].topic in chosen])
+            for sc, ch, m in messages:
+                try:
+                    obj = decoders.decode(sc, ch, m.data)
+                except Exception:  # noqa: BLE001 - protobuf/CDR/JSON decoders raise their own errors
+                    yield SourceEvent("note", f"undecodable message on {ch.topic} at {m.log_time} ns")
+                    continue
+                yield fix_from_message(sc.name if sc else "", obj, m.log_time)
+            if tail.error:
+                yield SourceEvent("note", f"bag read stopped early: {tail.error}")
 
     return Source(f"bag {path}" + (f" topic {topic}" if topic else ""), paced(gen(), realtime))
