@@ -24,11 +24,14 @@ actuators:   # shared by the simulator and the emulator (estimates, not measured
   steer_lag_s: 0.08             # steering-shaft first-order lag
   brake_build_up_s: 0.2         # brake-pressure time constant
   speed_lag_s: 0.5              # drivetrain speed time constant
-gnss:        # antenna lever arm from the rear-axle centre
+gnss:        # main antenna lever arm from the rear-axle centre (see docs/files.md)
   antenna_x_m: 0.3
-  antenna_y_m: 0.0
+  antenna_y_m: 0.45             # ESTIMATED: main antenna on the left rear side (half the track width)
   antenna_z_m: 1.1
-  heading_offset_deg: 0.0       # dual-antenna baseline yaw vs vehicle x
+  # dual-antenna baseline (main -> aux) yaw vs vehicle x, CCW, degrees. The antennas sit on both
+  # rear sides, so the baseline is lateral: main left, aux right -> -90. ESTIMATED from the build
+  # photos; if the main antenna is on the right, use +90 and antenna_y_m: -0.45.
+  heading_offset_deg: -90.0
 camera:      # OAK-D mounting
   x_m: 0.2
   y_m: 0.0

@@ -32,7 +32,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from av4ev_cli.emulate.bno055 import Bno055Emulator
 from av4ev_cli.emulate.slcan import SlcanAdapter
+from av4ev_cli.geo import Origin
 from av4ev_cli.links import mcs_serial
 from av4ev_cli.links.dbc import (
     EBS_FEEDBACK_ID,
@@ -49,6 +51,7 @@ COMMAND_PERIOD_S = 0.05  # 0x100: the firmware's timer gives 20 Hz
 FEEDBACK_PERIOD_S = 0.2  # 0x101-0x104: 5 Hz
 INFO_PERIOD_S = 0.05  # serial "info", ~20 Hz
 CMMD_PERIOD_S = 0.1  # serial "cmmd", 10 Hz
+GNSS_PERIOD_S = 0.1  # GGA/RMC/GST (+ HDT or HRP), 10 Hz
 FEEDBACK_IDS = (TBWS_FEEDBACK_ID, EBS_FEEDBACK_ID, SBWS_RW_FEEDBACK_ID, SBWS_HW_FEEDBACK_ID)
 # SocketCAN error classes (linux/can/error.h), the convention python-can's error frames follow
 ERR_CRTL, ERR_PROT, ERR_ACK, ERR_BUSOFF = 0x04, 0x08, 0x20, 0x40
@@ -68,6 +71,18 @@ class EmulatorConfig:
     error_frames_hz: float = 0.0
     corrupt_serial: float = 0.0
     seed: int | None = None
+    # the pose sensors (off by default): a GNSS receiver and a BNO055 IMU, each on its own pty
+    gnss_pty: bool = False
+    imu_pty: bool = False
+    origin: Origin | None = None  # WGS84 of the local frame's (0, 0); needed with gnss_pty
+    projection: str = "enu"
+    start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rear-axle x, y (m, ENU) and yaw (rad, CCW from east)
+    wheelbase_m: float = 1.04
+    steering_ratio: float = 2.0
+    antenna_m: tuple[float, float] = (0.0, 0.0)  # main antenna (x, y) in the vehicle frame
+    heading_offset_deg: float = 0.0  # dual-antenna baseline yaw vs vehicle x (the vehicle file's)
+    gnss_heading: str = "hdt"  # also send "hdt", "hrp" or "none"
+    imu_heading_offset_deg: float = 137.0  # the BNO055's arbitrary zero in IMU mode
 
 
 @dataclass
@@ -98,6 +113,23 @@ def drop_backlog(slave_fd: int, limit: int = MAX_BACKLOG) -> int:
     with contextlib.suppress(OSError, termios.error):
         termios.tcflush(slave_fd, termios.TCIFLUSH)
     return n
+
+
+def pose_sensors(track: Any, vehicle: Any, gnss: bool, imu: bool, gnss_heading: str = "hdt",
+                 imu_heading_offset_deg: float = 137.0) -> dict[str, Any]:
+    """EmulatorConfig fields for the GNSS and IMU ptys: the track's origin, the kart on its start line
+    (the first centre-line point, facing along the line) and the vehicle's geometry and antenna."""
+    xy = track.xy_m
+    yaw = math.atan2(float(xy[1, 1] - xy[0, 1]), float(xy[1, 0] - xy[0, 0]))
+    kw: dict[str, Any] = {"gnss_pty": gnss, "imu_pty": imu, "start_pose": (float(xy[0, 0]), float(xy[0, 1]), yaw),
+                          "wheelbase_m": vehicle.wheelbase_m, "steering_ratio": vehicle.steering_ratio,
+                          "antenna_m": (vehicle.gnss.antenna_x_m, vehicle.gnss.antenna_y_m),
+                          "heading_offset_deg": vehicle.gnss.heading_offset_deg, "gnss_heading": gnss_heading,
+                          "imu_heading_offset_deg": imu_heading_offset_deg}
+    if gnss:
+        kw["origin"] = track.require_origin("the emulated GNSS receiver")
+        kw["projection"] = track.projection
+    return kw
 
 
 def _open_pty() -> tuple[int, int, str]:
@@ -133,6 +165,18 @@ class Emulator:
         self._t0 = 0.0
         self._next: dict[str, float] = {}
         self._closed = False
+        x0, y0, yaw0 = cfg.start_pose
+        self.pose = [float(x0), float(y0), float(yaw0)]  # rear axle, local ENU (m, m, rad)
+        self.yaw_rate_radps = 0.0
+        self.gnss_port: str | None = None
+        self.imu_port: str | None = None
+        self.gnss_silent = False  # a receiver that stops talking (tests of the watchdog)
+        self.gnss_epochs = 0
+        self._gnss_fd: int | None = None
+        self._gnss_slave: int | None = None
+        self._gnss: Any = None
+        self._imu_fd: int | None = None
+        self.imu = Bno055Emulator(cfg.imu_heading_offset_deg)
 
     # --- life cycle ---------------------------------------------------------
     def start(self) -> None:
@@ -153,10 +197,26 @@ class Emulator:
             self._fds += [master, slave]
             self.slcan = SlcanAdapter(master, bus(), bus_bitrate=self.dbc.bitrate or 50000,
                                       flush=functools.partial(drop_backlog, slave))
+        if self.cfg.gnss_pty:
+            if self.cfg.origin is None:
+                raise ValueError("the emulated GNSS receiver needs the local frame's origin")
+            import datetime as dt
+
+            from av4ev_cli.gnss.sim import GnssSensor
+
+            master, slave, self.gnss_port = _open_pty()
+            self._gnss_fd, self._gnss_slave = master, slave
+            self._fds += [master, slave]
+            self._gnss = GnssSensor(self.cfg.origin, self.cfg.projection,  # type: ignore[arg-type]
+                                    seed=self.cfg.seed or 0, start=dt.datetime.now(dt.UTC))
+        if self.cfg.imu_pty:
+            master, slave, self.imu_port = _open_pty()
+            self._imu_fd = master
+            self._fds += [master, slave]
         self._t0 = time.monotonic()
         t = self._t0
         # independent ECUs: the feedback nodes start at different phases
-        self._next = {"cmd": t, "info": t + 0.01, "cmmd": t + 0.03, "err": t}
+        self._next = {"cmd": t, "info": t + 0.01, "cmmd": t + 0.03, "err": t, "gnss": t + 0.02}
         for i, fid in enumerate(FEEDBACK_IDS):
             self._next[f"fb{fid}"] = t + 0.013 * (i + 1)
         self._last_step = t
@@ -187,8 +247,13 @@ class Emulator:
         self._nodes_hear()
         dt = now - self._last_step
         if dt > 0:
+            before = self.state
             self.state = step(self.state, self.actuators, min(dt, 0.1), self.cfg.params)
+            self._move(before, min(dt, 0.1))
             self._last_step = now
+        self._serve_imu()
+        if self._gnss is not None and self._due("gnss", now, GNSS_PERIOD_S):
+            self._send_gnss(now)
         if self._due("cmd", now, COMMAND_PERIOD_S):
             self._send_command()
         for fid in FEEDBACK_IDS:
@@ -209,6 +274,58 @@ class Emulator:
             return False
         self._next[key] = t + period if now - t < period else now + period  # no burst after a stall
         return True
+
+    # --- the pose and its sensors --------------------------------------------
+    def _move(self, before: PlantState, dt_s: float) -> None:
+        """The rear axle along a kinematic bicycle with the mean speed and shaft angle over the step."""
+        v = 0.5 * (before.speed_mps + self.state.speed_mps)
+        wheel = math.radians(0.5 * (before.steer_deg + self.state.steer_deg)) / self.cfg.steering_ratio
+        w = v * math.tan(wheel) / self.cfg.wheelbase_m
+        x, y, yaw = self.pose
+        mid = yaw + 0.5 * w * dt_s
+        self.pose = [x + v * math.cos(mid) * dt_s, y + v * math.sin(mid) * dt_s,
+                     math.atan2(math.sin(yaw + w * dt_s), math.cos(yaw + w * dt_s))]
+        self.yaw_rate_radps = w
+
+    def _serve_imu(self) -> None:
+        if self._imu_fd is None:
+            return
+        self.imu.yaw_rad, self.imu.yaw_rate_radps = self.pose[2], self.yaw_rate_radps
+        try:
+            data = os.read(self._imu_fd, 4096)
+        except OSError:  # nothing waiting (EAGAIN), or the laptop side is closed (EIO)
+            return
+        answer = self.imu.feed(data)
+        if answer:
+            with contextlib.suppress(OSError):
+                os.write(self._imu_fd, answer)
+
+    def _send_gnss(self, now: float) -> None:
+        """One epoch of the receiver at the main antenna, with the dual-antenna heading."""
+        import numpy as np
+
+        from av4ev_cli.gnss import heading
+
+        if self.gnss_silent or self._gnss_fd is None:
+            return
+        x, y, yaw = self.pose
+        ax, ay = self.cfg.antenna_m
+        c, s = math.cos(yaw), math.sin(yaw)
+        speed = abs(self.state.speed_mps)
+        course = (90.0 - math.degrees(yaw)) % 360.0
+        _, data = next(iter(self._gnss.epochs(np.array([now - self._t0]), np.array([x + ax * c - ay * s]),
+                                              np.array([y + ax * s + ay * c]), speed_mps=speed,
+                                              course_deg=course)))
+        hd = heading.heading_from_yaw(yaw, self.cfg.heading_offset_deg)
+        if self.cfg.gnss_heading == "hdt":
+            data += (heading.hdt(hd) + "\r\n").encode("ascii")
+        elif self.cfg.gnss_heading == "hrp":
+            data += (heading.hrp(hd) + "\r\n").encode("ascii")
+        if self._gnss_slave is not None:
+            drop_backlog(self._gnss_slave, 4000)
+        with contextlib.suppress(OSError):
+            os.write(self._gnss_fd, data)
+            self.gnss_epochs += 1
 
     # --- the MCS ------------------------------------------------------------
     def _read_serial(self) -> None:
