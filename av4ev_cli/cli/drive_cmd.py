@@ -31,6 +31,15 @@ def drive(
     input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
     mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE",
                                  help="MCS serial port (--backend kart), e.g. /dev/ttyUSB0 or av4ev emulate's pty."),
+    gnss_port: str = typer.Option(None, "--gnss-port", metavar="DEVICE",
+                                  help="GNSS receiver's NMEA serial port (--backend kart, pursuit); its HDT or "
+                                       "Septentrio PSSN,HRP sentences give the dual-antenna heading."),
+    gnss_baud: int = typer.Option(115200, "--gnss-baud", metavar="BAUD", help="Baud rate of --gnss-port."),
+    gpsd_server: str = typer.Option(None, "--gpsd", metavar="HOST:PORT",
+                                    help="Read GNSS fixes from gpsd instead of --gnss-port (--backend kart, pursuit)."),
+    imu_port: str = typer.Option(None, "--imu-port", metavar="DEVICE",
+                                 help="BNO055 IMU UART (--backend kart, pursuit): heading and yaw rate, aligned "
+                                      "from the dual-antenna heading or the GNSS course."),
     camera: str = typer.Option(None, "--camera", metavar="INDEX|URL|FILE",
                                help="Camera for --backend kart: a device index, a stream URL or a video file."),
     arm: bool = typer.Option(False, "--arm", help="Arm at once, without asking (--backend kart; the emulator, "
@@ -65,22 +74,36 @@ def drive(
       av4ev drive --mode pursuit --laps 1 --plot run.png --json
       av4ev drive --mode pursuit --sim-fault gnss-dropout@20:2
       av4ev drive --mode pursuit --backend replay --input runs/raw.mcap --log again.mcap
+      av4ev drive --mode pursuit --backend kart --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --imu-port /dev/ttyUSB1
     """
     env = get_env()
     one_of(mode, ("pursuit", "reactive"), "--mode")
     one_of(backend, BACKENDS, "--backend")
+    pose_opts = {"--gnss-port": gnss_port, "--gpsd": gpsd_server, "--imu-port": imu_port}
     if backend == "kart":
-        if mode != "reactive":
-            raise InputError("pursuit on the kart needs a heading source (the BNO055 IMU or a dual-antenna GNSS), "
-                             "which this build does not read yet; use --mode reactive", "--backend kart")
-        if mcs_port is None or camera is None:
-            raise InputError("--backend kart needs --mcs-port DEVICE and --camera INDEX|URL|FILE", "--backend kart")
+        if mcs_port is None:
+            raise InputError("--backend kart needs --mcs-port DEVICE", "--backend kart")
+        if mode == "reactive":
+            if camera is None:
+                raise InputError("reactive on the kart needs --camera INDEX|URL|FILE", "--backend kart")
+            if any(v is not None for v in pose_opts.values()):
+                raise InputError("only with --mode pursuit", "--gnss-port/--gpsd/--imu-port")
+        else:
+            if (gnss_port is None) == (gpsd_server is None):
+                raise InputError("pursuit on the kart needs one GNSS source: --gnss-port DEVICE or --gpsd HOST:PORT",
+                                 "--backend kart")
+            if imu_port is None and gnss_port is None:
+                raise InputError("pursuit on the kart needs a heading: --imu-port DEVICE (BNO055), or a dual-antenna "
+                                 "receiver on --gnss-port (HDT or PSSN,HRP); gpsd does not pass those on",
+                                 "--backend kart")
+            if gnss_baud <= 0:
+                raise InputError(f"must be > 0, got {gnss_baud}", "--gnss-baud")
         if sim_fault:
             raise InputError("faults are injected in the simulator only", "--sim-fault")
         if not arm and not env.is_terminal:
             raise InputError("the kart is armed by the operator on a terminal (type ARM), or with --arm", "--arm")
-    elif mcs_port is not None or camera is not None or arm:
-        raise InputError("only with --backend kart", "--mcs-port/--camera/--arm")
+    elif mcs_port is not None or camera is not None or arm or any(v is not None for v in pose_opts.values()):
+        raise InputError("only with --backend kart", "--mcs-port/--camera/--arm/--gnss-port/--gpsd/--imu-port")
     if backend == "replay" and input_ is None:
         raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw)", "--input")
     if backend != "replay" and input_ is not None:
@@ -136,13 +159,23 @@ def drive(
     perception: Any
     if backend == "kart":
         from av4ev_cli.drive.kart import KartBackend
-        from av4ev_cli.perception.pipeline import Perception
+        from av4ev_cli.drive.kart_pose import PoseConfig
 
-        with as_flags({"mcs_port": "--mcs-port", "camera": "--camera"}):
-            be = KartBackend(mcs_port, camera, cfg.sim, auto_rearm=arm)
+        pose = None
+        if mode == "pursuit":
+            origin = t.require_origin("pursuit on the kart (GNSS fixes to the track's frame)")
+            pose = PoseConfig(origin, t.projection, veh.gnss.heading_offset_deg, gnss_port=gnss_port,
+                              gnss_baud=gnss_baud, gpsd=gpsd_server, imu_port=imu_port)
+        with as_flags({"mcs_port": "--mcs-port", "camera": "--camera", "port": "--gnss-port", "baud": "--gnss-baud",
+                       "server": "--gpsd", "imu_port": "--imu-port"}):
+            be = KartBackend(mcs_port, camera, cfg.sim, auto_rearm=arm, pose=pose)
         cam = be.camera
-        assert cam is not None
-        perception = Perception(cal, cam.width or cfg.sim.camera_width_px, cam.height or cfg.sim.camera_height_px)
+        perception = None
+        if mode == "reactive":
+            from av4ev_cli.perception.pipeline import Perception
+
+            assert cam is not None
+            perception = Perception(cal, cam.width or cfg.sim.camera_width_px, cam.height or cfg.sim.camera_height_px)
     elif samples is not None:
         from av4ev_cli.drive.replay import ReplayBackend
         from av4ev_cli.perception.pipeline import Perception

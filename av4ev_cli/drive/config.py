@@ -62,6 +62,7 @@ class SafetyConfig(Strict):
     gnss_max_age_s: Positive = 0.5
     camera_max_age_s: Positive = 0.3
     mcs_max_age_s: Positive = 0.5
+    heading_max_age_s: Positive = 0.5  # the kart's IMU / dual-antenna heading (pursuit on --backend kart)
     missed_deadlines: PosInt = 5
     resume_after_s: Positive = 1.0
     geofence_margin_m: NonNeg = 1.0

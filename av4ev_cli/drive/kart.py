@@ -8,8 +8,10 @@
 * Nothing is written to the MCS until :meth:`KartBackend.arm`; :meth:`close` stops the threads and
   closes the port (the loop has already sent its stop commands).
 
-Only the reactive mode runs on the kart so far: pursuit needs a heading source (the BNO055 IMU or a
-dual-antenna GNSS), which is not written yet. Times are seconds since :meth:`start`, wall clock.
+* Pose (pursuit): GNSS, dual-antenna heading and the BNO055 through :mod:`av4ev_cli.drive.kart_pose`;
+  the watchdog then also needs a fresh heading (``extra_needs``).
+
+Times are seconds since :meth:`start`, wall clock.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from collections import deque
 from typing import Any
 
 from av4ev_cli.drive.config import SimConfig
+from av4ev_cli.drive.kart_pose import PoseConfig, PoseSensors
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.links import mcs_serial
 from av4ev_cli.sim.sensors import CameraFrame, McsFeedback, Sample
@@ -68,7 +71,8 @@ class McsLink:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(1.0)
+        if self._thread.is_alive():
+            self._thread.join(1.0)
         with contextlib.suppress(Exception):
             self.port.flush()
         self.port.close()
@@ -124,7 +128,8 @@ class CameraGrab:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(1.0)
+        if self._thread.is_alive():
+            self._thread.join(1.0)
         self.cap.release()
 
 
@@ -134,13 +139,23 @@ class KartBackend:
 
     name = "kart"
 
-    def __init__(self, mcs_port: str, camera: str | None, cfg: SimConfig, auto_rearm: bool = False) -> None:
+    def __init__(self, mcs_port: str, camera: str | None, cfg: SimConfig, auto_rearm: bool = False,
+                 pose: PoseConfig | None = None) -> None:
         self.cfg = cfg
         self.auto_rearm = auto_rearm  # --arm: the emulator or the kart on stands; else the operator re-arms
         self._t0 = time.monotonic()
         self._feedback: deque[McsFeedback] = deque(maxlen=1000)
+        self.pose: PoseSensors | None = None
+        self.camera: CameraGrab | None = None
         self.mcs = McsLink(mcs_port, self._on_report)
-        self.camera = CameraGrab(camera, self.clock) if camera is not None else None
+        try:
+            self.camera = CameraGrab(camera, self.clock) if camera is not None else None
+            self.pose = PoseSensors(pose, self.clock) if pose is not None else None
+        except BaseException:
+            with contextlib.suppress(Exception):  # the opening error is the one to report
+                self.close()
+            raise
+        self.extra_needs: tuple[str, ...] = ("heading",) if pose is not None else ()
         self.armed = False
         self.ever_armed = False
         self.started = False
@@ -157,6 +172,8 @@ class KartBackend:
         self.mcs.start()
         if self.camera is not None:
             self.camera.start()
+        if self.pose is not None:
+            self.pose.start()
         self.started = True
 
     def arm(self) -> None:
@@ -180,6 +197,8 @@ class KartBackend:
             f = self.camera.take()
             if f is not None:
                 out.append(f)
+        if self.pose is not None:
+            out.extend(self.pose.take())
         out.sort(key=lambda s: s.t_s)
         return out
 
@@ -190,7 +209,7 @@ class KartBackend:
 
     def close(self) -> None:
         errors = []
-        for part in (self.camera, self.mcs):
+        for part in (self.pose, self.camera, self.mcs):
             if part is None:
                 continue
             try:

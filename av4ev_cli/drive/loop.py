@@ -96,7 +96,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     max_shaft = math.radians(veh.max_steer_shaft_deg)
     ekf = Ekf(cfg.ekf)
     pursuit = Pursuit(setup.raceline, cfg.pursuit, max_shaft, setup.max_speed_mps)
-    needs = ("camera", "mcs") if reactive else ("gnss", "mcs")
+    needs = ("camera", "mcs") if reactive else ("gnss", "mcs", *getattr(backend, "extra_needs", ()))
     dog = Watchdog(cfg.safety, needs)
     frame = TrackFrame(setup.track)
     laps = LapCounter(frame)
@@ -144,7 +144,8 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                 if isinstance(smp, ImuSample):
                     ekf.predict_to(smp.t_s)
                     ekf.set_inputs(omega_radps=smp.yaw_rate_radps)
-                    ekf.update_heading(smp.t_s, smp.yaw_rad, cfg.ekf.heading_sigma_rad)
+                    if ekf.update_heading(smp.t_s, smp.yaw_rad, cfg.ekf.heading_sigma_rad):
+                        dog.seen("heading", smp.t_s)
                     if raw:
                         log.record("/raw/imu", smp.t_s, {"yaw_rad": smp.yaw_rad, "yaw_rate_radps": smp.yaw_rate_radps})
                 elif isinstance(smp, McsFeedback):

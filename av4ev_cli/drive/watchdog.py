@@ -1,7 +1,8 @@
 """Safety: sensor ages, missed deadlines and latched causes decide whether the kart must stop.
 
 A stop is speed 0 with the steering held (:func:`stop_command`). The watchdog names every cause
-that holds at time t (``gnss-stale``, ``camera-stale``, ``mcs-stale``, ``deadlines``, and latched
+that holds at time t (``gnss-stale``, ``camera-stale``, ``mcs-stale``, ``heading-stale`` (the kart's IMU or
+dual-antenna heading), ``deadlines``, and latched
 ones such as ``geofence``); the kart resumes only after ``resume_after_s`` with no cause.
 Times are seconds on the loop's clock.
 """
@@ -13,7 +14,8 @@ from dataclasses import dataclass, field
 
 from av4ev_cli.drive.config import SafetyConfig
 
-SENSOR_LIMITS = {"gnss": "gnss_max_age_s", "camera": "camera_max_age_s", "mcs": "mcs_max_age_s"}
+SENSOR_LIMITS = {"gnss": "gnss_max_age_s", "camera": "camera_max_age_s", "mcs": "mcs_max_age_s",
+                 "heading": "heading_max_age_s"}
 
 
 @dataclass(frozen=True)

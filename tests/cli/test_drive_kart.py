@@ -77,8 +77,15 @@ def test_reactive_on_the_emulated_kart(cli, tmp_path, emulator):
 def test_kart_needs_arming_and_reactive(cli, tmp_path):
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0")
     assert r.code == 2 and "--arm" in r.err  # not a terminal and no --arm: nothing is sent
-    r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0", "--arm")
-    assert r.code == 2 and "heading source" in r.err
+    r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", "/dev/null", "--arm")
+    assert r.code == 2 and "--gnss-port DEVICE or --gpsd" in r.err
+    r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", "/dev/null", "--gpsd", "h:1", "--arm")
+    assert r.code == 2 and "needs a heading" in r.err
+    r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0",
+            "--imu-port", "/dev/null", "--arm")
+    assert r.code == 2 and "only with --mode pursuit" in r.err
+    r = cli("drive", "--mode", "pursuit", "--imu-port", "/dev/null")
+    assert r.code == 2 and "only with --backend kart" in r.err
     r = cli("drive", "--mode", "reactive", "--mcs-port", "/dev/null")
     assert r.code == 2 and "only with --backend kart" in r.err
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", str(tmp_path / "nope"),
@@ -113,3 +120,108 @@ def test_nothing_before_arming_and_only_stops_once_disarmed(emulator):
         assert any(s.__class__.__name__ == "McsFeedback" for s in samples)  # info reports came back
     finally:
         be.close()
+
+
+# --- pursuit on the emulated kart: GNSS and BNO055 on ptys ----------------------------------------
+
+
+@pytest.fixture
+def pose_kart():
+    from av4ev_cli.emulate.kart import pose_sensors
+    from av4ev_cli.track import load_track
+
+    veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
+    track = load_track(REPO / "tracks" / "purdue-gp.yaml")
+    kw = pose_sensors(track, veh, gnss=True, imu=True, imu_heading_offset_deg=222.0)
+    emu = Emulator(EmulatorConfig(params=PlantParams.from_vehicle(veh), slcan_pty=False, seed=3, **kw), load_dbc())
+    emu.start()
+    stop = threading.Event()
+    th = threading.Thread(target=emu.run, kwargs={"stop": stop}, daemon=True)
+    th.start()
+    yield emu
+    stop.set()
+    th.join(2)
+    emu.close()
+
+
+def _read(path: Path, topics: list[str]) -> list[tuple[str, float, dict]]:
+    with open(path, "rb") as f:
+        return [(c.topic, m.log_time / 1e9, json.loads(m.data)) for _, c, m in make_reader(f).iter_messages(
+            topics=topics)]
+
+
+def test_pursuit_on_the_emulated_kart_drives_and_stops_when_gnss_goes_silent(cli, tmp_path, pose_kart):
+    import math
+
+    emu = pose_kart
+    x0, y0, _ = emu.cfg.start_pose
+    silence = threading.Timer(4.0, lambda: setattr(emu, "gnss_silent", True))
+    silence.start()
+    try:
+        r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
+                emu.gnss_port, "--imu-port", emu.imu_port, "--arm", "--duration", "5.0", "--log-raw",
+                "--log", tmp_path / "p.mcap", "--json")
+    finally:
+        silence.cancel()
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["backend"] == "kart" and s["mode"] == "pursuit"
+    assert emu.stats.commands > 150  # 50 Hz for 5 s reached the emulated MCS
+    moved = math.hypot(emu.pose[0] - x0, emu.pose[1] - y0)
+    assert moved > 3.0  # the kart drove
+    reasons = [x["reason"] for x in s["stops"]]
+    assert "gnss-stale" in ",".join(reasons)
+    assert emu.command.speed_mps == 0.0  # the last thing the MCS heard is a stop
+    msgs = _read(tmp_path / "p.mcap", ["/raw/gnss", "/drive/command", "/drive/watchdog", "/raw/imu"])
+    cmds = [d for t, _, d in msgs if t == "/drive/command"]
+    assert max(c["speed_mps"] for c in cmds) > 1.0 and cmds[-1]["speed_mps"] == 0.0
+    stop_t = next(x["t_s"] for x in s["stops"] if "gnss-stale" in x["reason"])
+    last_fix = max(d["t_s"] for topic, _, d in msgs if topic == "/raw/gnss" and d["t_s"] < stop_t)
+    assert 0.5 < stop_t - last_fix < 0.6  # the stop goes out within a tick of the fix being 0.5 s old
+    print(json.dumps(s["stops"]), f"moved {moved:.1f} m, last fix {last_fix:.2f} s")
+    exits = [d for t, _, d in msgs if t == "/drive/watchdog" and d.get("event") == "exit"]
+    assert exits and exits[0]["stops_sent"] >= 3
+    assert len([1 for t, _, _ in msgs if t == "/raw/imu"]) > 100  # the BNO055 at 50 Hz
+    assert 3.0 < stop_t < 5.0
+
+
+def test_pursuit_on_the_kart_refuses_missing_ports_clearly(cli, tmp_path, pose_kart):
+    emu = pose_kart
+    r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
+            tmp_path / "nope", "--imu-port", emu.imu_port, "--arm", "--log", tmp_path / "a.mcap")
+    assert r.code == 2 and "--gnss-port" in r.err and "Traceback" not in r.err
+    r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
+            emu.gnss_port, "--imu-port", emu.mcs_port, "--arm", "--log", tmp_path / "b.mcap")
+    assert r.code == 2 and "--imu-port" in r.err  # the MCS is not a BNO055: no chip id answer
+    assert emu.stats.commands == 0  # nothing reached the MCS
+
+
+def test_kart_pose_aligns_the_imu_from_the_gnss_course_when_no_dual_antenna(pose_kart):
+    """No HDT: the BNO055 heading is aligned once the kart drives straight and fast enough."""
+    import math
+    import time
+
+    from av4ev_cli.drive.kart_pose import PoseConfig, PoseSensors
+
+    emu = pose_kart
+    emu.cfg = type(emu.cfg)(**{**emu.cfg.__dict__, "gnss_heading": "none"})
+    t0 = time.monotonic()
+    ps = PoseSensors(PoseConfig(emu.cfg.origin, emu.cfg.projection, emu.cfg.heading_offset_deg,
+                                gnss_port=emu.gnss_port, imu_port=emu.imu_port, course_fixes=3),
+                     lambda: time.monotonic() - t0)
+    ps.start()
+    try:
+        time.sleep(0.6)
+        assert ps.fixes >= 3 and not ps.heading_known and not ps.take()  # standing: nothing goes out
+        emu.command = type(emu.command)(0.0, 3.0)  # straight ahead at 3 m/s, as if the MCS heard it
+        end = time.monotonic() + 4.0
+        while not ps.heading_known and time.monotonic() < end:
+            time.sleep(0.05)
+        assert ps.aligned_by == "gnss-course"
+        time.sleep(0.3)
+        out = ps.take()
+    finally:
+        ps.close()
+    imu = [s for s in out if s.__class__.__name__ == "ImuSample"]
+    assert imu and any(s.__class__.__name__ == "GnssFix" for s in out)
+    assert math.remainder(imu[-1].yaw_rad - emu.pose[2], 2 * math.pi) == pytest.approx(0.0, abs=0.03)

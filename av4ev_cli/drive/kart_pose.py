@@ -1,0 +1,224 @@
+"""The kart's pose sensors for ``--backend kart --mode pursuit``: GNSS, dual-antenna heading, BNO055.
+
+* GNSS: one of the GNSS sources (:mod:`av4ev_cli.gnss.sources`: serial NMEA or gpsd) read in a
+  thread; each fix with a position becomes a :class:`GnssFix` of the main antenna in the track's
+  local ENU frame, stamped (loop clock, s) when it arrives.
+* Dual-antenna heading: on the serial port, the same bytes also go through
+  :class:`av4ev_cli.gnss.heading.HeadingParser` (HDT, Septentrio ``$PSSN,HRP``);
+  yaw = 90 deg - heading - ``heading_offset_deg``.
+* BNO055 (``imu_port``): yaw rate and relative yaw are trusted; its heading zero is arbitrary (IMU
+  mode) or magnetic, so it is aligned once: from the first dual-antenna heading, or else from the
+  GNSS course while driving straight (``course_min_speed_mps`` and ``|yaw rate| <
+  course_max_rate_radps`` over ``course_fixes`` fixes in a row). Before that no heading goes out.
+* Without a BNO055 the dual-antenna heading is the heading (its yaw rate from successive headings).
+
+Fixes are handed on only once a heading is known, so the EKF's first fix applies the lever arm
+with the right yaw. Everything is handed to the loop through :meth:`take` in time order.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from av4ev_cli.errors import InputError
+from av4ev_cli.geo import Origin, geodetic_to_local
+from av4ev_cli.gnss.fix import Fix, FixQuality
+from av4ev_cli.gnss.heading import HeadingParser, yaw_from_heading
+from av4ev_cli.sim.sensors import GnssFix, ImuSample, Sample
+
+QUALITY = {FixQuality.RTK_FIXED: "rtk-fixed", FixQuality.RTK_FLOAT: "rtk-float"}
+
+
+def wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """Where the pose sensors are and how the IMU is aligned."""
+
+    origin: Origin
+    projection: str = "enu"
+    heading_offset_deg: float = 0.0
+    gnss_port: str | None = None
+    gnss_baud: int = 115200
+    gpsd: str | None = None  # HOST:PORT
+    imu_port: str | None = None
+    imu_rate_hz: float = 50.0
+    course_min_speed_mps: float = 1.5
+    course_max_rate_radps: float = 0.05
+    course_fixes: int = 5
+
+
+class _Tee:
+    """A pyserial port whose reads also feed the heading parser."""
+
+    def __init__(self, port: Any, on_bytes: Callable[[bytes], None]) -> None:
+        self.port, self.on_bytes = port, on_bytes
+
+    def read(self, n: int) -> bytes:
+        data = self.port.read(n)
+        if data:
+            self.on_bytes(data)
+        return data
+
+    @property
+    def in_waiting(self) -> int:
+        return int(self.port.in_waiting)
+
+    def close(self) -> None:
+        self.port.close()
+
+
+class PoseSensors:
+    """GNSS + heading for the loop; ``start()``, ``take()`` each tick, ``close()``."""
+
+    def __init__(self, cfg: PoseConfig, clock: Callable[[], float]) -> None:
+        self.cfg, self.clock = cfg, clock
+        self._lock = threading.Lock()
+        self._out: deque[Sample] = deque(maxlen=5000)
+        self._stop = threading.Event()
+        self.heading_parser = HeadingParser()
+        self.align_rad: float | None = None  # IMU yaw = relative yaw + align_rad
+        self.aligned_by: str | None = None
+        self.fixes = 0
+        self.headings = 0
+        self._imu_rel: float | None = None
+        self._imu_rate = 0.0
+        self._straight = 0
+        self._last_head: tuple[float, float] | None = None
+        self._thread = threading.Thread(target=self._read_gnss, name="gnss", daemon=True)
+        self.source = self._open_gnss()
+        self.imu: Any = None
+        if cfg.imu_port is not None:
+            from av4ev_cli.links.bno055 import ImuReader
+
+            try:
+                self.imu = ImuReader(cfg.imu_port, clock, self._on_imu, rate_hz=cfg.imu_rate_hz)
+            except Exception as exc:
+                self.source.close()
+                raise InputError(f"cannot open the IMU serial port: {exc}", "imu_port") from None
+            try:
+                self.imu.check()
+            except ValueError as exc:
+                self.imu.close()
+                self.source.close()
+                raise InputError(str(exc), "imu_port") from None
+
+    @property
+    def heading_known(self) -> bool:
+        return self.align_rad is not None if self.imu is not None else self._last_head is not None
+
+    def _open_gnss(self) -> Any:
+        c = self.cfg
+        if c.gnss_port is not None:
+            import serial
+
+            from av4ev_cli.gnss.sources.serial import serial_port
+
+            def opener() -> Any:
+                return _Tee(serial.Serial(c.gnss_port, c.gnss_baud, timeout=0.05), self._on_bytes)
+
+            return serial_port(c.gnss_port, c.gnss_baud, opener=opener)
+        if c.gpsd is not None:
+            from av4ev_cli.gnss.sources.gpsd import gpsd
+
+            return gpsd(c.gpsd)
+        raise InputError("pursuit on the kart needs a GNSS source", "gnss_port")
+
+    def start(self) -> None:
+        self._thread.start()
+        if self.imu is not None:
+            self.imu.start()
+
+    # --- the threads ---------------------------------------------------------
+    def _put(self, s: Sample) -> None:
+        with self._lock:
+            self._out.append(s)
+
+    def _read_gnss(self) -> None:
+        try:
+            for item in self.source:  # live sources yield an idle tick at least every 0.1 s
+                if self._stop.is_set():
+                    return
+                if isinstance(item, Fix):
+                    self._on_fix(self.clock(), item)
+        except Exception:  # the source died: fixes stop and the watchdog stops the kart
+            return
+        finally:
+            self.source.close()  # in this thread: a running generator cannot be closed from another
+
+    def _on_bytes(self, data: bytes) -> None:
+        t = self.clock()
+        for h in self.heading_parser.feed(data):
+            self._on_dual_antenna(t, yaw_from_heading(h.heading_deg, self.cfg.heading_offset_deg))
+
+    def _on_dual_antenna(self, t: float, yaw: float) -> None:
+        self.headings += 1
+        if self.imu is not None:
+            with self._lock:
+                rel = self._imu_rel
+            if self.align_rad is None and rel is not None:
+                self.align_rad = wrap(yaw - rel)
+                self.aligned_by = "dual-antenna"
+            return
+        rate = 0.0
+        if self._last_head is not None and t > self._last_head[0]:
+            rate = wrap(yaw - self._last_head[1]) / (t - self._last_head[0])
+        self._last_head = (t, yaw)
+        self._put(ImuSample(t, yaw, rate))
+
+    def _on_imu(self, t: float, m: Any) -> None:
+        rel, rate = m.relative_yaw_rad, m.yaw_rate_radps
+        with self._lock:
+            self._imu_rel, self._imu_rate = rel, rate
+        if self.align_rad is not None:
+            self._put(ImuSample(t, wrap(rel + self.align_rad), rate))
+
+    def _on_fix(self, t: float, f: Fix) -> None:
+        if f.lat_deg is None or f.lon_deg is None or f.quality <= FixQuality.NONE:
+            return
+        x, y, _ = geodetic_to_local(f.lat_deg, f.lon_deg, 0.0, self.cfg.origin, self.cfg.projection)  # type: ignore[arg-type]
+        self.fixes += 1
+        if self.imu is not None and self.align_rad is None:
+            self._course_alignment(f)
+        if not self.heading_known:
+            return
+        sigma = f.sigma_m if f.sigma_m is not None and f.sigma_m > 0 else 0.02
+        self._put(GnssFix(t, float(x), float(y), sigma, QUALITY.get(f.quality, "gps")))
+
+    def _course_alignment(self, f: Fix) -> None:
+        """Driving straight and fast enough for ``course_fixes`` fixes: the course is the heading."""
+        c = self.cfg
+        with self._lock:
+            rel, rate = self._imu_rel, self._imu_rate
+        fast = f.speed_mps is not None and f.speed_mps >= c.course_min_speed_mps and f.course_deg is not None
+        if rel is None or not fast or abs(rate) > c.course_max_rate_radps:
+            self._straight = 0
+            return
+        self._straight += 1
+        if self._straight >= c.course_fixes:
+            assert f.course_deg is not None
+            self.align_rad = wrap(math.radians(90.0 - f.course_deg) - rel)
+            self.aligned_by = "gnss-course"
+
+    # --- the loop's side -------------------------------------------------------
+    def take(self) -> list[Sample]:
+        with self._lock:
+            out = list(self._out)
+            self._out.clear()
+        return out
+
+    def close(self) -> None:
+        self._stop.set()
+        if self.imu is not None:
+            self.imu.close()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        elif self._thread.ident is None:  # never started
+            self.source.close()
