@@ -31,6 +31,7 @@ safety:
   gnss_max_age_s: 0.5        # pursuit
   camera_max_age_s: 0.3      # reactive
   mcs_max_age_s: 0.5
+  heading_max_age_s: 0.5     # the kart's IMU or dual-antenna heading (pursuit, --backend kart)
   missed_deadlines: 5        # in a row
   resume_after_s: 1.0        # of fresh data
   geofence_margin_m: 1.0     # localised position this far outside the edges stops the kart
