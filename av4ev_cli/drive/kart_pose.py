@@ -12,7 +12,9 @@
   course_max_rate_radps`` over ``course_fixes`` fixes in a row). Before that no heading goes out.
 * Without a BNO055 the dual-antenna heading is the heading (its yaw rate from successive headings).
 
-Fixes are handed on only once a heading is known, so the EKF's first fix applies the lever arm
+A serial fix is stamped with the arrival of the epoch's last byte (the parser hands the epoch on
+once the line has been quiet for 10 ms); a gpsd fix when its report arrives. Fixes are handed on
+only once a heading is known, so the EKF's first fix applies the lever arm
 with the right yaw. Everything is handed to the loop through :meth:`take` in time order.
 """
 
@@ -56,14 +58,16 @@ class PoseConfig:
 
 
 class _Tee:
-    """A pyserial port whose reads also feed the heading parser."""
+    """A pyserial port whose reads also feed the heading parser; ``last_data_t`` is when bytes last came."""
 
-    def __init__(self, port: Any, on_bytes: Callable[[bytes], None]) -> None:
-        self.port, self.on_bytes = port, on_bytes
+    def __init__(self, port: Any, on_bytes: Callable[[bytes], None], clock: Callable[[], float]) -> None:
+        self.port, self.on_bytes, self.clock = port, on_bytes, clock
+        self.last_data_t: float | None = None
 
     def read(self, n: int) -> bytes:
         data = self.port.read(n)
         if data:
+            self.last_data_t = self.clock()
             self.on_bytes(data)
         return data
 
@@ -93,6 +97,7 @@ class PoseSensors:
         self._straight = 0
         self._last_head: tuple[float, float] | None = None
         self._thread = threading.Thread(target=self._read_gnss, name="gnss", daemon=True)
+        self._tee: _Tee | None = None
         self.source = self._open_gnss()
         self.imu: Any = None
         if cfg.imu_port is not None:
@@ -122,7 +127,9 @@ class PoseSensors:
             from av4ev_cli.gnss.sources.serial import serial_port
 
             def opener() -> Any:
-                return _Tee(serial.Serial(c.gnss_port, c.gnss_baud, timeout=0.05), self._on_bytes)
+                # a 10 ms read timeout: the parser hands an epoch on 10 ms after its last byte
+                self._tee = _Tee(serial.Serial(c.gnss_port, c.gnss_baud, timeout=0.01), self._on_bytes, self.clock)
+                return self._tee
 
             return serial_port(c.gnss_port, c.gnss_baud, opener=opener)
         if c.gpsd is not None:
@@ -147,7 +154,9 @@ class PoseSensors:
                 if self._stop.is_set():
                     return
                 if isinstance(item, Fix):
-                    self._on_fix(self.clock(), item)
+                    # serial: the epoch's last byte (the parser emits it once the line is quiet)
+                    tee_t = self._tee.last_data_t if self._tee is not None else None
+                    self._on_fix(tee_t if tee_t is not None else self.clock(), item)
         except Exception:  # the source died: fixes stop and the watchdog stops the kart
             return
         finally:

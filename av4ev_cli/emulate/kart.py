@@ -172,6 +172,7 @@ class Emulator:
         self.imu_port: str | None = None
         self.gnss_silent = False  # a receiver that stops talking (tests of the watchdog)
         self.gnss_epochs = 0
+        self.gnss_truth: tuple[float, float, float] | None = None  # rear-axle pose at the last epoch sent
         self._gnss_fd: int | None = None
         self._gnss_slave: int | None = None
         self._gnss: Any = None
@@ -326,6 +327,7 @@ class Emulator:
         with contextlib.suppress(OSError):
             os.write(self._gnss_fd, data)
             self.gnss_epochs += 1
+            self.gnss_truth = (x, y, yaw)
 
     # --- the MCS ------------------------------------------------------------
     def _read_serial(self) -> None:

@@ -155,7 +155,13 @@ def test_pursuit_on_the_emulated_kart_drives_and_stops_when_gnss_goes_silent(cli
 
     emu = pose_kart
     x0, y0, _ = emu.cfg.start_pose
-    silence = threading.Timer(4.0, lambda: setattr(emu, "gnss_silent", True))
+    truth: list = []
+
+    def go_silent() -> None:
+        emu.gnss_silent = True
+        truth.append(emu.gnss_truth)  # the rear axle when the last epoch went out
+
+    silence = threading.Timer(4.0, go_silent)
     silence.start()
     try:
         r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
@@ -166,6 +172,12 @@ def test_pursuit_on_the_emulated_kart_drives_and_stops_when_gnss_goes_silent(cli
     assert r.code == 0, r.err
     s = r.json()
     assert s["backend"] == "kart" and s["mode"] == "pursuit"
+    assert s["off_track_events"] == 0 and s["max_cross_track_error_m"] < 1.5
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with open(tmp_path / "p.mcap", "rb") as f:
+        poses = [(m.log_time, d.pose.position) for _, _, m, d in make_reader(
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/ekf/pose"])]
     assert emu.stats.commands > 150  # 50 Hz for 5 s reached the emulated MCS
     moved = math.hypot(emu.pose[0] - x0, emu.pose[1] - y0)
     assert moved > 3.0  # the kart drove
@@ -178,7 +190,12 @@ def test_pursuit_on_the_emulated_kart_drives_and_stops_when_gnss_goes_silent(cli
     stop_t = next(x["t_s"] for x in s["stops"] if "gnss-stale" in x["reason"])
     last_fix = max(d["t_s"] for topic, _, d in msgs if topic == "/raw/gnss" and d["t_s"] < stop_t)
     assert 0.5 < stop_t - last_fix < 0.6  # the stop goes out within a tick of the fix being 0.5 s old
-    print(json.dumps(s["stops"]), f"moved {moved:.1f} m, last fix {last_fix:.2f} s")
+    # the EKF (lever arm, heading convention, IMU alignment) puts the rear axle where the emulator had it
+    t_log = next(t for topic, t, d in msgs if topic == "/raw/gnss" and d["t_s"] == last_fix)
+    p = next(pos for t, pos in poses if t / 1e9 >= t_log)
+    err = math.hypot(p.x - truth[0][0], p.y - truth[0][1])
+    assert err < 0.25, err
+    print(json.dumps(s["stops"]), f"moved {moved:.1f} m, last fix {last_fix:.2f} s, EKF error {err:.3f} m")
     exits = [d for t, _, d in msgs if t == "/drive/watchdog" and d.get("event") == "exit"]
     assert exits and exits[0]["stops_sent"] >= 3
     assert len([1 for t, _, _ in msgs if t == "/raw/imu"]) > 100  # the BNO055 at 50 Hz

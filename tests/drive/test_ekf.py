@@ -103,3 +103,14 @@ def test_uninitialised_filter_starts_on_the_first_fix():
     f = Ekf(EkfConfig())
     assert f.update_position(1.0, 3.0, 4.0, 0.02)
     assert f.initialised and f.pose[:2] == pytest.approx((3.0, 4.0))
+
+
+def test_lateral_lever_arm_of_the_rear_side_antenna():
+    """The AV4EV's main antenna sits on a rear side (antenna_y_m != 0): the fix is beside the axle."""
+    for yaw, ant in ((0.0, (10.3, 0.45)), (math.pi / 2, (9.55, 0.3))):
+        f = make(x=10.0, y=0.0, yaw=yaw)
+        f.P = np.diag([1.0, 1.0, 1e-8])
+        for _ in range(20):
+            f.update_position(0.0, ant[0], ant[1], 0.02, lever_m=(0.3, 0.45))
+        assert f.pose[0] == pytest.approx(10.0, abs=0.01)
+        assert f.pose[1] == pytest.approx(0.0, abs=0.01)
