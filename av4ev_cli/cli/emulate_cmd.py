@@ -37,8 +37,10 @@ def emulate(
     seed: int = typer.Option(None, "--seed", help="Seed of the fault injector (corrupt bytes)."),
     json_out: bool = JSON,
 ) -> int:
-    """Run a software kart: the MCS on a serial pty and the CAN bus on an SLCAN pty (and, asked, a GNSS
-    receiver and a BNO055 IMU on their own ptys, reporting the kart's pose on --track).
+    """Run a software kart: the MCS on a serial pty and the CAN bus on an SLCAN pty.
+
+    With --gnss-link / --imu-link also a GNSS receiver and a BNO055 IMU on their own ptys,
+    reporting the kart's pose on --track.
 
     Like the firmware, the MCS keeps acting on the last command when the laptop goes silent
     (there is no serial timeout). On the real kart the remote kill switch is the safety net.
