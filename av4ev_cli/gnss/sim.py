@@ -90,6 +90,24 @@ class RtkNoise:
     bias_decay: float = 0.99
 
 
+class RtkError:
+    """The receiver's position error, one epoch at a time: ``bias = decay * bias + N(0, step)``, plus
+    white noise of ``sigma / sqrt(2)`` per axis (east, north, metres). The one GNSS error model: the
+    NMEA receiver below and the driving simulator's GNSS sensor (:mod:`av4ev_cli.sim.sensors`) use it."""
+
+    def __init__(self, noise: RtkNoise, rng: np.random.Generator) -> None:
+        self.noise, self.rng = noise, rng
+        self.bias = np.zeros(2)
+
+    def step(self, is_float: bool = False) -> tuple[np.ndarray, float]:
+        """(east, north) error (m) of the next epoch and its horizontal 1-sigma (m)."""
+        n = self.noise
+        sigma = n.sigma_float_m if is_float else n.sigma_fixed_m
+        self.bias = self.bias * n.bias_decay + self.rng.normal(0.0, n.bias_step_float_m if is_float else
+                                                                n.bias_step_fixed_m, 2)
+        return self.bias + self.rng.normal(0.0, sigma / math.sqrt(2.0), 2), sigma
+
+
 class GnssSensor:
     """The simulated RTK receiver: true positions in the local frame in, NMEA bytes out.
 
@@ -100,8 +118,7 @@ class GnssSensor:
     def __init__(self, origin: Origin, projection: Projection = "enu", noise: RtkNoise = RtkNoise(),
                  seed: int = 0, start: dt.datetime = SIM_START) -> None:
         self.origin, self.projection, self.noise, self.start = origin, projection, noise, start
-        self._rng = np.random.default_rng(seed)
-        self._bias = np.zeros(2)
+        self.error = RtkError(noise, np.random.default_rng(seed))
 
     def epochs(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, *, speed_mps: np.ndarray | float,
                course_deg: np.ndarray | float, is_float: np.ndarray | bool = False,
@@ -109,13 +126,10 @@ class GnssSensor:
         """(t_s, NMEA bytes) per epoch of the receiver at the true (x_m, y_m) at ``t_s`` seconds since start."""
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         flt = np.broadcast_to(np.asarray(is_float, dtype=bool), t.shape)
-        n = self.noise
-        sigma = np.where(flt, n.sigma_float_m, n.sigma_fixed_m)
+        sigma = np.empty(len(t))
         off = np.empty((len(t), 2))
         for i in range(len(t)):  # sequential: the bias is a random walk with decay (AR(1))
-            step = n.bias_step_float_m if flt[i] else n.bias_step_fixed_m
-            self._bias = self._bias * n.bias_decay + self._rng.normal(0.0, step, 2)
-            off[i] = self._bias + self._rng.normal(0.0, sigma[i] / math.sqrt(2.0), 2)
+            off[i], sigma[i] = self.error.step(bool(flt[i]))
         yield from nmea_stream(t, np.asarray(x_m, dtype=float) + off[:, 0], np.asarray(y_m, dtype=float) + off[:, 1],
                                self.origin, projection=self.projection, z_m=z_m, speed_mps=speed_mps,
                                course_deg=course_deg,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from av4ev_cli.drive.config import SimConfig
+from av4ev_cli.gnss.sim import RtkError, RtkNoise
 
 
 @dataclass(frozen=True)
@@ -53,12 +54,17 @@ class SensorModels:
         ss = np.random.SeedSequence(seed)
         g, i, w = (np.random.default_rng(s) for s in ss.spawn(3))
         self.cfg, self._g, self._i, self._w = cfg, g, i, w
-        self._bias = np.zeros(2)
+        # the one GNSS error model (gnss/sim.py), sized so each axis has cfg's sigma: a slowly wandering
+        # offset of ~sigma/2 (decay 0.98 per epoch) under white noise of sigma*sqrt(0.75)
+        s_fix, s_flt = cfg.gnss_sigma_m, cfg.gnss_float_sigma_m
+        self.gnss_error = RtkError(RtkNoise(sigma_fixed_m=s_fix * math.sqrt(1.5), sigma_float_m=s_flt * math.sqrt(1.5),
+                                            bias_step_fixed_m=0.1 * s_fix, bias_step_float_m=0.1 * s_flt,
+                                            bias_decay=0.98), g)
 
     def gnss(self, t_s: float, x_m: float, y_m: float, is_float: bool = False) -> GnssFix:
+        """A fix of the antenna at the true (x_m, y_m); ``sigma_m`` is the per-axis 1-sigma."""
+        n, _ = self.gnss_error.step(is_float)
         sigma = self.cfg.gnss_float_sigma_m if is_float else self.cfg.gnss_sigma_m
-        self._bias = 0.98 * self._bias + self._g.normal(0.0, 0.2 * sigma, 2)  # slowly wandering offset
-        n = self._bias * 0.5 + self._g.normal(0.0, sigma, 2) * math.sqrt(0.75)
         return GnssFix(t_s, x_m + float(n[0]), y_m + float(n[1]), max(sigma, 1e-3),
                        "rtk-float" if is_float else "rtk-fixed")
 
