@@ -26,9 +26,14 @@ def centre_lap(tmp_path_factory) -> Path:
     ref = load_track(PURDUE)
     rows = [f"{x:.4f},{y:.4f},5.0" for x, y in ref.xy_m]
     (d / "centre.csv").write_text("\n".join(rows) + "\n")
+    # The logged LocationFix is the main antenna's position, 0.45 m to the side on the shipped kart:
+    # put it over the rear axle so that the recorded path is the driven centre line itself.
+    kart = (REPO / "calibrations" / "av4ev-gokart.yaml").read_text()
+    assert "  antenna_y_m: 0.45 " in kart
+    (d / "kart.yaml").write_text(kart.replace("  antenna_y_m: 0.45 ", "  antenna_y_m: 0.0 "))
     log = d / "lap.mcap"
     r = run_cli(["drive", "--mode", "pursuit", "--raceline", d / "centre.csv", "--duration", "112", "--max-speed", "4",
-                 "--log", log, "--json"], cwd=d)
+                 "--vehicle", d / "kart.yaml", "--log", log, "--json"], cwd=d)
     assert r.code == 0, r.err
     assert r.json()["laps_completed"] == 1 and r.json()["off_track_events"] == 0
     return log
