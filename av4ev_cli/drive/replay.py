@@ -37,16 +37,11 @@ def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
 
+    from av4ev_cli.log.mcap_read import open_log
+
     where = str(path)
-    try:
-        f = open(path, "rb")  # noqa: SIM115 - closed below
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror or exc}", where) from None
     out: list[tuple[float, Sample]] = []
-    with f:
-        if not f.read(8).startswith(b"\x89MCAP"):
-            raise InputError("not an MCAP file (bad magic)", where)
-        f.seek(0)
+    with open_log(path, where) as f:
         try:
             r = make_reader(f, decoder_factories=[DecoderFactory()])
             meta = next((dict(m.metadata) for m in r.iter_metadata() if m.name == "av4ev"), None)
