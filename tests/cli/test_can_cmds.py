@@ -16,7 +16,6 @@ from pathlib import Path
 import can
 import pytest
 
-from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
 from av4ev_cli.links.can_bus import open_writer
 from av4ev_cli.links.dbc import SHIPPED_DBC, load_dbc
 
@@ -25,26 +24,6 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _env():
     return dict(os.environ, PYTHONPATH=str(REPO), AV4EV_CONFIG_DIR="/nonexistent-av4ev-config")
-
-
-@pytest.fixture
-def kart_thread():
-    made = []
-
-    def _start(**kw):
-        emu = Emulator(EmulatorConfig(**kw), load_dbc())
-        emu.start()
-        stop = threading.Event()
-        th = threading.Thread(target=emu.run, args=(stop,), daemon=True)
-        th.start()
-        made.append((emu, stop, th))
-        return emu
-
-    yield _start
-    for emu, stop, th in made:
-        stop.set()
-        th.join(5)
-        emu.close()
 
 
 def test_two_processes_emulate_and_check_over_slcan(tmp_path):
@@ -70,8 +49,8 @@ def test_two_processes_emulate_and_check_over_slcan(tmp_path):
     assert not link.exists() and not link.is_symlink()  # the link is removed on the way out
 
 
-def test_check_names_a_silent_node_and_counts_error_frames(cli, kart_thread):
-    emu = kart_thread(silence=frozenset({0x102}), error_frames_hz=40.0)
+def test_check_names_a_silent_node_and_counts_error_frames(cli, kart):
+    emu = kart(silence=frozenset({0x102}), error_frames_hz=40.0)
     r = cli("can-monitor", "--interface", "virtual", "--channel", emu.channel, "--check", "--json", "--duration", "1.2")
     assert r.code == 1, r.err
     j = r.json()
@@ -255,8 +234,8 @@ def test_emulate_bad_options(cli, tmp_path):
 # --- can-selftest against the emulator ---------------------------------------------------------
 
 
-def test_selftest_serial_path_passes_and_ends_in_neutral(cli, kart_thread):
-    emu = kart_thread()
+def test_selftest_serial_path_passes_and_ends_in_neutral(cli, kart):
+    emu = kart()
     r = cli("can-selftest", "--port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel, "--yes",
             "--hold", "0.5", "--json")
     assert r.code == 0, r.err + r.out
@@ -268,15 +247,15 @@ def test_selftest_serial_path_passes_and_ends_in_neutral(cli, kart_thread):
     assert emu.command.steer_deg == 0.0 and emu.command.speed_mps == 0.0  # neutral
 
 
-def test_selftest_direct_refuses_with_the_mcs_on_the_bus(cli, kart_thread):
-    emu = kart_thread()
+def test_selftest_direct_refuses_with_the_mcs_on_the_bus(cli, kart):
+    emu = kart()
     r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.3")
     assert r.code == 1 and "another node sends 0x100" in r.err
     assert emu.slcan is not None
 
 
-def test_selftest_direct_on_a_bench_without_the_mcs(cli, kart_thread):
-    emu = kart_thread(silence=frozenset({0x100}))
+def test_selftest_direct_on_a_bench_without_the_mcs(cli, kart):
+    emu = kart(silence=frozenset({0x100}))
     r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.5",
             "--brake", "60", "--json")
     assert r.code == 0, r.err + r.out
@@ -287,8 +266,8 @@ def test_selftest_direct_on_a_bench_without_the_mcs(cli, kart_thread):
     assert (a.steer_deg, a.throttle, a.brake_psi) == (0.0, 0.0, 60.0)  # neutral with the brake applied
 
 
-def test_selftest_fails_a_dead_steering_node(cli, kart_thread):
-    emu = kart_thread(silence=frozenset({0x103}))
+def test_selftest_fails_a_dead_steering_node(cli, kart):
+    emu = kart(silence=frozenset({0x103}))
     r = cli("can-selftest", "--port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel, "--yes",
             "--hold", "0.4", "--json")
     assert r.code == 1
@@ -297,12 +276,12 @@ def test_selftest_fails_a_dead_steering_node(cli, kart_thread):
     assert "0x103" in res["feedback"]["detail"]
 
 
-def test_selftest_ctrl_c_still_ends_in_neutral(kart_thread):
+def test_selftest_ctrl_c_still_ends_in_neutral(kart):
     import serial
 
     from av4ev_cli.links.selftest import SelftestConfig, run_serial
 
-    emu = kart_thread()
+    emu = kart()
     ser = serial.Serial(emu.mcs_port, 115200, timeout=0)
     steps = []
 
@@ -333,8 +312,8 @@ def test_selftest_bad_input(cli, args, needle):
     assert r.code == 2 and needle in r.err, r.err
 
 
-def test_selftest_direct_stops_when_the_mcs_comes_back(cli, kart_thread):
-    emu = kart_thread(silence=frozenset({0x100}))
+def test_selftest_direct_stops_when_the_mcs_comes_back(cli, kart):
+    emu = kart(silence=frozenset({0x100}))
     timer = threading.Timer(1.0, lambda: setattr(emu.cfg, "silence", frozenset()))  # the MCS is plugged back in
     timer.start()
     r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.5")
@@ -366,8 +345,8 @@ def test_an_unplugged_adapter_ends_the_monitor_with_exit_1(cli, monkeypatch):
     assert "keeps failing" in r.err and "Traceback" not in r.err
 
 
-def test_selftest_serial_path_without_a_can_adapter_uses_the_mcs_info_lines(cli, kart_thread):
-    emu = kart_thread()
+def test_selftest_serial_path_without_a_can_adapter_uses_the_mcs_info_lines(cli, kart):
+    emu = kart()
     r = cli("can-selftest", "--port", emu.mcs_port, "--yes", "--hold", "0.5")
     assert r.code == 0, r.err
     assert "pass    steering (MCS info)" in r.err and "skipped brake" in r.err
@@ -390,8 +369,8 @@ class _TtyInput:
         return self._f.read(*a)
 
 
-def test_selftest_asks_first_and_a_no_sends_nothing(cli, kart_thread, monkeypatch):
-    emu = kart_thread()
+def test_selftest_asks_first_and_a_no_sends_nothing(cli, kart, monkeypatch):
+    emu = kart()
     monkeypatch.setattr("sys.stdin", _TtyInput("no\n"))
     r = cli("can-selftest", "--port", emu.mcs_port, "--hold", "0.2")
     assert r.code == 1
