@@ -29,9 +29,10 @@ def plot_run(result: RunResult, track: Track, line: RaceLine, out: Path) -> None
     sc = ax.scatter(x, y, c=v, s=2, cmap="viridis", label="driven path")
     fig.colorbar(sc, ax=ax, label="speed [m/s]", shrink=0.7)
     s = result.summary
-    laps = ", ".join(f"{t:.2f}" for t in s["lap_times_s"]) or "none"
+    laps = ", ".join(f"{t:.2f}" for t in s["lap_times_s"])
     sectors = "; ".join("/".join(f"{v_:.1f}" for v_ in lap) for lap in s["sector_times_s"])
-    ax.set_title(f"{s['mode']} on {track.name}: laps {laps} s\nsectors {sectors}", fontsize=9)
+    title = f"{s['mode']} on {track.name}: " + (f"laps {laps} s\nsectors {sectors} s" if laps else "no lap completed")
+    ax.set_title(title, fontsize=9)
     ax.legend(loc="best", fontsize=7)
     a1 = fig.add_subplot(2, 2, 2)
     a1.plot(d, tr.xte_m, lw=0.8)
