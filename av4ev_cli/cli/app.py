@@ -41,6 +41,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
                    "Choose the grass threshold tau on the paper's 0.6 g - b scale and store it in a calibration."),
     "perceive": ("av4ev_cli.cli.perceive_cmd", "perceive",
                  "Run the paper's grass -> BEV -> 361-ray scan pipeline on one frame and show what the kart sees."),
+    "preflight": ("av4ev_cli.cli.preflight_cmd", "preflight",
+                  "Go/no-go before the kart moves: every device, file and the laptop checked at once."),
     "can-monitor": ("av4ev_cli.cli.can_cmd", "can_monitor",
                     "Watch the kart's CAN bus: one row per ID with rate, jitter, decoded signals and age."),
     "can-selftest": ("av4ev_cli.cli.can_cmd", "can_selftest",

@@ -26,6 +26,8 @@ def emulate(
                               "on its start line (with --gnss-link/--imu-link)."),
     gnss_heading: str = typer.Option("hdt", "--gnss-heading", help="Dual-antenna heading sentence: hdt, hrp "
                                      "(Septentrio $PSSN,HRP) or none."),
+    gnss_fix: str = typer.Option("fixed", "--gnss-fix", help="The emulated receiver's solution: fixed (RTK fixed), "
+                                 "float (RTK float) or none (no fix)."),
     imu_offset: float = typer.Option(137.0, "--imu-offset", metavar="DEG",
                                      help="The BNO055's arbitrary heading zero (IMU mode), degrees."),
     vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file whose actuators block drives the plant."),
@@ -70,6 +72,7 @@ def emulate(
     from av4ev_cli.cli.options import one_of
 
     one_of(gnss_heading, ("hdt", "hrp", "none"), "--gnss-heading")
+    one_of(gnss_fix, ("fixed", "float", "none"), "--gnss-fix")
     if not -360.0 <= imu_offset <= 360.0:
         raise InputError(f"must be from -360 to 360 degrees, got {imu_offset}", "--imu-offset")
     links = [(p, opt) for p, opt in ((mcs_link, "--mcs-link"), (slcan_link, "--slcan-link"),
@@ -89,7 +92,7 @@ def emulate(
         pose_kw = pose_sensors(t, veh, gnss=gnss_link is not None, imu=imu_link is not None,
                                gnss_heading=gnss_heading, imu_heading_offset_deg=imu_offset)
     emu = Emulator(EmulatorConfig(params=params, channel=channel or "", silence=silenced, error_frames_hz=error_frames,
-                                  corrupt_serial=corrupt_serial, seed=seed, **pose_kw), dbc)
+                                  corrupt_serial=corrupt_serial, seed=seed, gnss_fix=gnss_fix, **pose_kw), dbc)
     made: list[tuple[Path, str]] = []
     try:
         emu.start()

@@ -83,6 +83,7 @@ class EmulatorConfig:
     heading_offset_deg: float = 0.0  # dual-antenna baseline yaw vs vehicle x (the vehicle file's)
     gnss_heading: str = "hdt"  # also send "hdt", "hrp" or "none"
     imu_heading_offset_deg: float = 137.0  # the BNO055's arbitrary zero in IMU mode
+    gnss_fix: str = "fixed"  # the receiver's solution: "fixed" (RTK fixed), "float" (RTK float) or "none"
 
 
 @dataclass
@@ -314,9 +315,18 @@ class Emulator:
         c, s = math.cos(yaw), math.sin(yaw)
         speed = abs(self.state.speed_mps)
         course = (90.0 - math.degrees(yaw)) % 360.0
-        _, data = next(iter(self._gnss.epochs(np.array([now - self._t0]), np.array([x + ax * c - ay * s]),
-                                              np.array([y + ax * s + ay * c]), speed_mps=speed,
-                                              course_deg=course)))
+        if self.cfg.gnss_fix == "none":  # no solution: the empty GGA/RMC a receiver sends
+            import datetime as dt
+
+            from av4ev_cli.gnss import nmea_write
+            from av4ev_cli.gnss.fix import FixQuality
+
+            when = self._gnss.start + dt.timedelta(seconds=round(now - self._t0, 3))
+            data = nmea_write.epoch(when, None, None, 0.0, FixQuality.NONE, sats=4, hdop=9.9)
+        else:
+            _, data = next(iter(self._gnss.epochs(np.array([now - self._t0]), np.array([x + ax * c - ay * s]),
+                                                  np.array([y + ax * s + ay * c]), speed_mps=speed,
+                                                  course_deg=course, is_float=self.cfg.gnss_fix == "float")))
         hd = heading.heading_from_yaw(yaw, self.cfg.heading_offset_deg)
         if self.cfg.gnss_heading == "hdt":
             data += (heading.hdt(hd) + "\r\n").encode("ascii")

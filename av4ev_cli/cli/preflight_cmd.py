@@ -1,0 +1,173 @@
+"""``av4ev preflight``: the go/no-go before the kart moves."""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from av4ev_cli.cli.env import Environment, get_env
+from av4ev_cli.cli.options import JSON, as_flags, one_of, positive
+from av4ev_cli.errors import InputError
+
+FLAGS = {"mcs_port": "--mcs-port", "gnss_port": "--gnss-port", "gpsd": "--gpsd", "imu_port": "--imu-port",
+         "camera": "--camera", "interface": "--interface", "channel": "--channel", "bitrate": "--bitrate",
+         "sample_point": "--sample-point", "mode": "--mode", "duration_s": "--duration", "port": "--gnss-port",
+         "baud": "--gnss-baud", "server": "--gpsd"}
+COLOURS = {"PASS": "green", "WARN": "yellow", "FAIL": "red", "SKIP": "dim"}
+
+
+def preflight(
+    mode: str = typer.Option("pursuit", "--mode", help="pursuit (needs GNSS + the MCS link) or reactive (needs the "
+                             "camera + the MCS link): which devices are required."),
+    mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE", help="MCS serial port (USB-TTL); only neutral "
+                                 "(steer 0, speed 0) is sent."),
+    gnss_port: str = typer.Option(None, "--gnss-port", metavar="DEVICE", help="GNSS receiver's NMEA serial port "
+                                  "(its HDT or PSSN,HRP give the dual-antenna heading)."),
+    gnss_baud: int = typer.Option(115200, "--gnss-baud", metavar="BAUD", help="Baud rate of --gnss-port."),
+    gpsd_server: str = typer.Option(None, "--gpsd", metavar="HOST:PORT", help="GNSS fixes from gpsd instead of "
+                                    "--gnss-port."),
+    imu_port: str = typer.Option(None, "--imu-port", metavar="DEVICE", help="BNO055 IMU UART."),
+    camera: str = typer.Option(None, "--camera", metavar="INDEX|URL|FILE", help="Camera: a device index, a stream "
+                               "URL or a video file."),
+    interface: str = typer.Option(None, "--interface", help="python-can interface of the CAN adapter (listens only): "
+                                  "socketcan, slcan, pcan, virtual, ..."),
+    channel: str = typer.Option(None, "--channel", help="python-can channel: can0, /dev/ttyACM0, a pty ..."),
+    bitrate: int = typer.Option(50000, "--bitrate", help="Bus bitrate in bit/s (the kart: 50000)."),
+    sample_point: float = typer.Option(None, "--sample-point", metavar="PCT", help="Sample point in % for "
+                                       "slcan/pcan (the firmware: 60)."),
+    track: str = typer.Option("purdue-gp", "--track", help="Track name or YAML file (the kart must be on it)."),
+    raceline: Path = typer.Option(None, "--raceline", metavar="CSV", dir_okay=False, help="Race line CSV to check "
+                                  "(default: the track's own race line, if it has one)."),
+    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file name or path."),
+    calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path."),
+    config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML to check (default: the "
+                                "defaults)."),
+    min_fix: str = typer.Option("rtk-fixed", "--min-fix", help="Worst GNSS fix allowed: rtk-fixed, rtk-float, dgps, "
+                                "gps."),
+    duration: float = typer.Option(5.0, "--duration", metavar="S", help="Listen to every device for S seconds."),
+    kill_switch_tested: bool = typer.Option(False, "--kill-switch-tested", help="The operator tested the remote "
+                                            "kill switch today (otherwise asked at a terminal; without it: FAIL)."),
+    json_out: bool = JSON,
+) -> int:
+    """Go/no-go before the kart moves: every device, file and the laptop checked at once.
+
+    Listens to the MCS link, the CAN bus, the GNSS receiver, the IMU and the camera together for
+    --duration seconds, then prints one table (PASS / WARN / FAIL / SKIP) with what to do for each
+    failure. It never moves the kart: nothing is sent on CAN, and only neutral (steer 0, speed 0)
+    over the MCS link. Exit 0 when nothing fails, 1 when a check fails.
+
+    Examples:
+      av4ev preflight --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --imu-port /dev/ttyUSB1 \\
+          --interface socketcan --channel can0
+      av4ev preflight --mode reactive --mcs-port /dev/ttyUSB0 --camera 0 --kill-switch-tested --json
+    """
+    from av4ev_cli.drive.config import load_drive_config
+    from av4ev_cli.gnss.fix import FixQuality
+    from av4ev_cli.perception.calibration import load_calibration
+    from av4ev_cli.preflight import PreflightConfig, run_preflight
+    from av4ev_cli.resources import open_track, open_vehicle
+
+    env = get_env()
+    one_of(mode, ("pursuit", "reactive"), "--mode")
+    positive(duration, "--duration")
+    positive(bitrate, "--bitrate")
+    if gnss_port is not None and gpsd_server is not None:
+        raise InputError("give one GNSS source: --gnss-port or --gpsd", "preflight")
+    if channel is not None and interface is None:
+        raise InputError("--channel goes with --interface", "preflight")
+    try:
+        quality = FixQuality.parse(min_fix)
+    except ValueError:
+        raise InputError(f"expected rtk-fixed, rtk-float, dgps or gps, got {min_fix!r}", "--min-fix") from None
+    loaded: dict[str, Any] = {}
+    failed: dict[str, Exception] = {}
+
+    def keep(name: str, load: Any) -> Any:
+        """The loader, run once: later calls give the same object or raise the same error."""
+        def run() -> Any:
+            if name in failed:
+                raise failed[name]
+            if name not in loaded:
+                try:
+                    loaded[name] = load()
+                except Exception as exc:
+                    failed[name] = exc
+                    raise
+            return loaded[name]
+        return run
+
+    files = {"track": keep("track", lambda: open_track(track, env.search("tracks"))),
+             "vehicle": keep("vehicle", lambda: open_vehicle(vehicle, env.search("calibrations"))),
+             "calibration": keep("calibration", lambda: load_calibration(
+                 env.search("calibrations").resolve(calibration, "calibration"))),
+             "drive config": keep("config", lambda: load_drive_config(config))}
+    for load in files.values():  # loaded now, so the GNSS and race-line checks can use them
+        with contextlib.suppress(Exception):  # the files check reports it
+            load()
+    t, veh, cfg_drive = loaded.get("track"), loaded.get("vehicle"), loaded.get("config")
+    line = None
+    if t is not None:
+        files["race line file"] = keep("raceline", lambda: _race_line(t, raceline))
+        with contextlib.suppress(Exception):  # the files check reports it
+            line = files["race line file"]()
+        if raceline is None and t.raceline is None:
+            del files["race line file"]
+    cwd = env.cwd or Path.cwd()
+    confirmed = kill_switch_tested or (not json_out and _ask_kill_switch(env))
+    cfg = PreflightConfig(mode=mode, duration_s=duration, mcs_port=mcs_port, gnss_port=gnss_port, gnss_baud=gnss_baud,
+                          gpsd=gpsd_server, imu_port=imu_port, camera=camera, can_interface=interface,
+                          can_channel=channel, can_bitrate=bitrate, can_sample_point=sample_point,
+                          kill_switch_tested=confirmed, min_fix=quality, track=t, raceline=line, vehicle=veh,
+                          geofence_margin_m=cfg_drive.safety.geofence_margin_m if cfg_drive is not None else 1.0,
+                          files=files, log_dir=cwd / "runs")
+    if not json_out:
+        env.info(f"listening for {duration:g} s ...")
+    with as_flags(FLAGS):
+        res = run_preflight(cfg)
+    if json_out:
+        env.print_json({**res.as_json(), "kill_switch_tested": confirmed, "track": track})
+    else:
+        _print(env, res)
+    return 0 if res.ok else 1
+
+
+def _race_line(track: Any, path: Path | None) -> Any:
+    from av4ev_cli.drive.pursuit import RaceLine, read_raceline_csv
+
+    if path is not None:
+        return read_raceline_csv(Path(path), track.closed)
+    if track.raceline is not None:
+        return RaceLine.from_xyv(track.raceline, track.closed, "raceline")
+    return None
+
+
+def _ask_kill_switch(env: Environment) -> bool:
+    if not sys.stdin.isatty():
+        return False
+    answer = env.console.input("Was the remote kill switch tested today (kart on, pressed, the kart cut)? "
+                               "Type yes: ")
+    return answer.strip().lower() in ("y", "yes")
+
+
+def _print(env: Environment, res: Any) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
+    t = Table(header_style="bold", title=f"preflight ({res.mode}, {res.duration_s:g} s)")
+    for col in ("check", "value", "limit", "status"):
+        t.add_column(col)
+    for c in res.checks:
+        colour = COLOURS[c.status]
+        t.add_row(escape(c.name), escape(c.value), escape(c.limit), f"[{colour}]{c.status}[/{colour}]")
+    env.console.print(t)
+    for c in res.checks:
+        if c.status in ("FAIL", "WARN") and c.hint:
+            colour = COLOURS[c.status]
+            env.console.print(f"[{colour}]{c.status}[/{colour}] {escape(c.name)}: {escape(c.hint)}", markup=True)
+    bad = [c.name for c in res.checks if c.status == "FAIL"]
+    env.console.print("[green]GO[/green]: nothing failed" if not bad else
+                      f"[red]NO GO[/red]: {len(bad)} check(s) failed", markup=True)
