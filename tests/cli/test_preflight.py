@@ -1,0 +1,131 @@
+"""``av4ev preflight`` end to end against the software kart (``av4ev emulate`` in this process)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from av4ev_cli.emulate.kart import pose_sensors
+from av4ev_cli.track import load_track
+from av4ev_cli.vehicle import load_vehicle
+
+REPO = Path(__file__).resolve().parents[2]
+DURATION = "1.5"
+
+
+@pytest.fixture
+def sensors() -> dict:
+    track = load_track(REPO / "tracks" / "purdue-gp.yaml")
+    vehicle = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
+    return pose_sensors(track, vehicle, gnss=True, imu=True)
+
+
+def run(cli, emu, *extra: str, kill: bool = True) -> tuple[int, dict]:
+    args = ["preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--imu-port", emu.imu_port,
+            "--interface", "virtual", "--channel", emu.channel, "--duration", DURATION, "--json", *extra]
+    if kill:
+        args.append("--kill-switch-tested")
+    r = cli(*args)
+    assert r.code in (0, 1), r.err
+    return r.code, r.json()
+
+
+def by_status(out: dict, status: str) -> dict[str, dict]:
+    return {c["name"]: c for c in out["checks"] if c["status"] == status}
+
+
+def test_all_pass(cli, kart, sensors):
+    emu = kart(**sensors)
+    code, out = run(cli, emu)
+    assert code == 0 and out["ok"] is True, by_status(out, "FAIL")
+    assert not by_status(out, "FAIL") and not by_status(out, "WARN")
+    passed = by_status(out, "PASS")
+    for name in ("MCS info", "MCS corrupt frames", "MCS standing", "MCS neutral echo", "kill switch", "CAN senders",
+                 "CAN error frames", "CAN bus load", "GNSS fix", "GNSS rate", "GNSS on track", "GNSS heading",
+                 "IMU calibration", "IMU yaw rate", "track file", "vehicle file", "calibration file", "disk"):
+        assert name in passed, (name, out["checks"])
+    assert passed["GNSS fix"]["value"].startswith("rtk-fixed")
+    # the emulator's kart stands on the start line: the antenna is its lever arm (about 0.5 m) away
+    assert float(passed["GNSS start line"]["value"].split()[0]) < 1.0
+    assert set(out["checks"][0]) == {"name", "status", "value", "limit", "hint"}
+    # only neutral went to the MCS: the emulator's last command is steer 0, speed 0, and the kart stood still
+    assert emu.stats.commands > 5 and (emu.command.steer_deg, emu.command.speed_mps) == (0.0, 0.0)
+    assert emu.state.speed_mps == 0.0
+
+
+def test_silent_can_node_fails_only_the_can_check(cli, kart, sensors):
+    emu = kart(silence=frozenset({0x102}), **sensors)
+    code, out = run(cli, emu)
+    assert code == 1 and out["ok"] is False
+    assert out["failed"] == ["CAN senders"]
+    hint = by_status(out, "FAIL")["CAN senders"]["hint"]
+    assert "EBS: 0x102 EBS_Feedback silent (expected 5 Hz)" in hint and "ECU is off, unplugged or crashed" in hint
+    assert "0x101" not in hint and "0x103" not in hint
+
+
+def test_corrupt_serial_fails_the_mcs_check(cli, kart, sensors):
+    emu = kart(corrupt_serial=0.5, seed=1, **sensors)
+    code, out = run(cli, emu)
+    assert code == 1
+    failed = by_status(out, "FAIL")
+    assert "MCS corrupt frames" in failed and "USB-TTL" in failed["MCS corrupt frames"]["hint"]
+    assert all(name.startswith("MCS") for name in failed), failed  # nothing but the MCS link
+
+
+def test_gnss_float_fails_gnss_for_pursuit(cli, kart, sensors):
+    emu = kart(gnss_fix="float", **sensors)
+    code, out = run(cli, emu)
+    assert code == 1 and out["failed"] == ["GNSS fix"]
+    fix = by_status(out, "FAIL")["GNSS fix"]
+    assert fix["value"].startswith("rtk-float") and fix["limit"] == "≥ rtk-fixed" and "corrections" in fix["hint"]
+
+
+def test_gnss_float_allowed_with_min_fix(cli, kart, sensors):
+    emu = kart(gnss_fix="float", **sensors)
+    code, out = run(cli, emu, "--min-fix", "rtk-float")
+    assert code == 0 and by_status(out, "PASS")["GNSS fix"]["value"].startswith("rtk-float")
+
+
+def test_no_kill_switch_confirmation_fails(cli, kart, sensors):
+    emu = kart(**sensors)
+    code, out = run(cli, emu, kill=False)
+    assert code == 1 and out["failed"] == ["kill switch"]
+    assert "--kill-switch-tested" in by_status(out, "FAIL")["kill switch"]["hint"]
+    assert out["kill_switch_tested"] is False
+
+
+def test_required_device_missing_fails_and_others_skip(cli, kart):
+    emu = kart()
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--duration", "0.5", "--kill-switch-tested", "--json")
+    out = r.json()
+    assert r.code == 1
+    fails = by_status(out, "FAIL")
+    assert "GNSS" in fails and "--gnss-port" in fails["GNSS"]["hint"] and "GNSS heading" in fails
+    skipped = by_status(out, "SKIP")
+    assert "CAN" in skipped and "IMU" in skipped
+
+
+def test_table_with_one_hint_line_per_failure(cli, kart):
+    emu = kart(silence=frozenset({0x103}))
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel,
+            "--duration", "1.0")
+    assert r.code == 1
+    assert "CAN senders" in r.err and "NO GO" in r.err
+    hints = [ln for ln in r.err.splitlines() if ln.startswith("FAIL ")]
+    assert any(ln.startswith("FAIL CAN senders:") and "0x103" in ln for ln in hints)
+    assert any(ln.startswith("FAIL kill switch:") for ln in hints)
+    assert any(ln.startswith("FAIL GNSS:") for ln in hints)
+
+
+@pytest.mark.parametrize("args, where", [
+    (["--mode", "fast"], "--mode"),
+    (["--duration", "-1"], "--duration"),
+    (["--min-fix", "great"], "--min-fix"),
+    (["--mcs-port", "/nonexistent/tty"], "--mcs-port"),
+    (["--gnss-port", "/dev/null0", "--gpsd", "localhost:2947"], "preflight"),
+])
+def test_bad_usage_exits_2(cli, args, where):
+    r = cli("preflight", "--kill-switch-tested", "--duration", "0.2", *args)
+    assert r.code == 2, r.err
+    assert where in r.err and "Traceback" not in r.err
