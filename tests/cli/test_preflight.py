@@ -129,3 +129,34 @@ def test_bad_usage_exits_2(cli, args, where):
     r = cli("preflight", "--kill-switch-tested", "--duration", "0.2", *args)
     assert r.code == 2, r.err
     assert where in r.err and "Traceback" not in r.err
+
+
+def _video(path: Path, frame_of, n: int = 60) -> Path:
+    import cv2
+
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (160, 96))
+    for i in range(n):
+        w.write(frame_of(i))
+    w.release()
+    return path
+
+
+def test_reactive_camera_dark_and_frozen(cli, kart, tmp_path):
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    dark = _video(tmp_path / "dark.avi", lambda i: rng.integers(0, 8, (96, 160, 3), dtype=np.uint8))
+    frozen = _video(tmp_path / "frozen.avi", lambda i: np.full((96, 160, 3), 120, np.uint8))
+    emu = kart()
+    out = {}
+    for name, video in (("dark", dark), ("frozen", frozen)):
+        r = cli("preflight", "--mode", "reactive", "--mcs-port", emu.mcs_port, "--camera", video, "--duration", "1.0",
+                "--kill-switch-tested", "--json")
+        assert r.code == 1, r.err
+        out[name] = r.json()
+    assert out["dark"]["failed"] == ["camera exposure"]
+    assert "exposure" in by_status(out["dark"], "FAIL")["camera exposure"]["hint"]
+    assert "camera rate" in out["frozen"]["failed"] and "camera exposure" not in out["frozen"]["failed"]
+    assert "frozen" in by_status(out["frozen"], "FAIL")["camera rate"]["hint"]
+    # reactive needs no GNSS: not given is a SKIP there
+    assert "GNSS" in by_status(out["dark"], "SKIP")
