@@ -24,8 +24,9 @@ from av4ev_cli.preflight import checks as C
 from av4ev_cli.preflight.checks import Check
 
 REQUIRED = {"pursuit": frozenset({"gnss", "mcs"}), "reactive": frozenset({"camera", "mcs"})}
-# expected log rate of a drive (bytes/s): an estimate from the channels logged (docs/preflight.md)
-LOG_RATE_BPS = {"pursuit": 150e3, "reactive": 400e3}
+# expected log rate of a drive (bytes/s): twice what a simulated 30 s drive writes (15 and 103 kB/s,
+# docs/preflight.md); --log-raw writes far more
+LOG_RATE_BPS = {"pursuit": 30e3, "reactive": 200e3}
 
 
 @dataclass

@@ -83,7 +83,7 @@ def test_imu_calibration_and_yaw_rate():
 
 
 def test_laptop_disk_and_battery(tmp_path):
-    assert C.disk(int(10e9), 150e3).status == "PASS"  # 1100 min
+    assert C.disk(int(10e9), 150e3).status == "PASS"  # 1100 min at 150 kB/s
     assert C.disk(int(100e6), 150e3).status == "FAIL"  # 11 min
     bat = tmp_path / "BAT0"
     bat.mkdir()
