@@ -122,6 +122,7 @@ def preflight(
                           gpsd=gpsd_server, imu_port=imu_port, camera=camera, can_interface=interface,
                           can_channel=channel, can_bitrate=bitrate, can_sample_point=sample_point,
                           kill_switch_tested=confirmed, min_fix=quality, track=t, raceline=line, vehicle=veh,
+                          calibration=loaded.get("calibration"),
                           geofence_margin_m=cfg_drive.safety.geofence_margin_m if cfg_drive is not None else 1.0,
                           files=files, log_dir=cwd / "runs")
     if not json_out:

@@ -50,6 +50,7 @@ class PreflightConfig:
     track: Any = None  # a loaded Track (for the GNSS position checks and the race line)
     raceline: Any = None  # a RaceLine, or None
     vehicle: Any = None
+    calibration: Any = None  # a BevCalibration (the camera's perceive check)
     geofence_margin_m: float = 1.0
     files: dict[str, Callable[[], Any]] = field(default_factory=dict)
     log_dir: Path = Path(".")
@@ -122,7 +123,7 @@ def run_preflight(cfg: PreflightConfig) -> PreflightResult:
     if "camera" in listeners or "camera" in need:
         from av4ev_cli.preflight.camera import camera_checks
 
-        out += camera_checks(listeners.get("camera"), cfg.duration_s, "camera" in need)
+        out += camera_checks(listeners.get("camera"), cfg.duration_s, "camera" in need, cfg.calibration)
     out += files_checks(cfg)
     out += laptop_checks(cfg.log_dir, LOG_RATE_BPS[cfg.mode])
     return PreflightResult(out, cfg.mode, cfg.duration_s)

@@ -134,9 +134,12 @@ def test_bad_usage_exits_2(cli, args, where):
 def _video(path: Path, frame_of, n: int = 60) -> Path:
     import cv2
 
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (160, 96))
-    for i in range(n):
-        w.write(frame_of(i))
+    frames = [frame_of(i) for i in range(n)]
+    h, wid = frames[0].shape[:2]
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (wid, h))
+    assert w.isOpened()
+    for f in frames:
+        w.write(f)
     w.release()
     return path
 
@@ -145,8 +148,8 @@ def test_reactive_camera_dark_and_frozen(cli, kart, tmp_path):
     import numpy as np
 
     rng = np.random.default_rng(0)
-    dark = _video(tmp_path / "dark.avi", lambda i: rng.integers(0, 8, (96, 160, 3), dtype=np.uint8))
-    frozen = _video(tmp_path / "frozen.avi", lambda i: np.full((96, 160, 3), 120, np.uint8))
+    dark = _video(tmp_path / "dark.avi", lambda i: rng.integers(0, 8, (90, 160, 3), dtype=np.uint8))
+    frozen = _video(tmp_path / "frozen.avi", lambda i: np.full((90, 160, 3), 120, np.uint8))
     emu = kart()
     out = {}
     for name, video in (("dark", dark), ("frozen", frozen)):
@@ -154,9 +157,45 @@ def test_reactive_camera_dark_and_frozen(cli, kart, tmp_path):
                 "--kill-switch-tested", "--json")
         assert r.code == 1, r.err
         out[name] = r.json()
-    assert out["dark"]["failed"] == ["camera exposure"]
+    assert "camera exposure" in out["dark"]["failed"]
+    assert set(out["dark"]["failed"]) <= {"camera exposure", "camera perceive"}  # black frames show no grass
     assert "exposure" in by_status(out["dark"], "FAIL")["camera exposure"]["hint"]
     assert "camera rate" in out["frozen"]["failed"] and "camera exposure" not in out["frozen"]["failed"]
     assert "frozen" in by_status(out["frozen"], "FAIL")["camera rate"]["hint"]
     # reactive needs no GNSS: not given is a SKIP there
     assert "GNSS" in by_status(out["dark"], "SKIP")
+
+
+def test_reactive_rendered_camera_passes(cli, kart, tmp_path):
+    import math
+
+    from av4ev_cli.perception.calibration import load_calibration
+    from av4ev_cli.sim.camera import SimCamera
+
+    track = load_track(REPO / "tracks" / "purdue-gp.yaml")
+    cal = load_calibration(REPO / "calibrations" / "oakd-bev.yaml")
+    cam = SimCamera(cal, track, 640, 360, 2.0, 0)
+    (x0, y0), (x1, y1) = track.xy_m[0], track.xy_m[1]
+    yaw = math.atan2(y1 - y0, x1 - x0)
+    video = _video(tmp_path / "track.avi", lambda i: cam.frame(float(x0), float(y0), yaw), n=45)
+    emu = kart()
+    r = cli("preflight", "--mode", "reactive", "--mcs-port", emu.mcs_port, "--camera", video, "--duration", "1.0",
+            "--kill-switch-tested", "--json")
+    out = r.json()
+    assert r.code == 0, out["failed"]
+    passed = by_status(out, "PASS")
+    assert {"camera rate", "camera age", "camera exposure", "camera perceive"} <= set(passed), out["checks"]
+    assert "left" in passed["camera perceive"]["value"] and "right" in passed["camera perceive"]["value"]
+
+
+def test_camera_frame_not_of_the_calibration_fails_perceive(cli, kart, tmp_path):
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    square = _video(tmp_path / "square.avi", lambda i: rng.integers(60, 200, (96, 96, 3), dtype=np.uint8), n=45)
+    emu = kart()
+    r = cli("preflight", "--mode", "reactive", "--mcs-port", emu.mcs_port, "--camera", square, "--duration", "0.5",
+            "--kill-switch-tested", "--json")
+    assert r.code == 1, r.err
+    fail = by_status(r.json(), "FAIL")["camera perceive"]
+    assert "aspect ratio" in fail["hint"] and "--calibration" in fail["hint"]
