@@ -207,7 +207,7 @@ def gnss_rate(times_s: list[float], duration_s: float, required: bool) -> Check:
     lim = f"{GNSS_HZ:g} Hz ±{RATE_TOLERANCE:.0%}, gaps ≤ {GNSS_MAX_GAP_S:g} s"
     if len(times_s) < 2:
         return Check("GNSS rate", "FAIL" if required else "WARN", f"{len(times_s)} fixes", lim,
-                     "the receiver sends no fixes: check the port, its baud rate and that it outputs GGA/RMC")
+                     "no fixes with a position: check the port, its baud rate, that it outputs GGA/RMC, and the GNSS fix")
     rate = (len(times_s) - 1) / max(1e-9, times_s[-1] - times_s[0])
     gap = max(max(b - a for a, b in zip(times_s, times_s[1:], strict=False)), duration_s - times_s[-1], 0.0)
     ok = abs(rate - GNSS_HZ) <= RATE_TOLERANCE * GNSS_HZ and gap <= GNSS_MAX_GAP_S
