@@ -1,0 +1,617 @@
+"""NTRIP client: RTCM 3 corrections from a caster, forwarded frame by frame to the receiver.
+
+The request is plain HTTP (NTRIP 1 or 2, Basic auth, optional TLS); the RTCM framing and CRC check
+are pyrtcm's (``RTCMReader``): only whole frames with a good CRC are written to the output, bytes of
+bad frames are counted and dropped. For VRS mountpoints the receiver's own position goes back to the
+caster as GGA every ``gga_interval_s``. A dropped stream reconnects with backoff in a background
+thread. The password is given by the caller, kept only in this object, and scrubbed from every
+message (:func:`redact`); labels never hold it.
+
+pygnssutils' GNSSNTRIPClient is not used for the stream: it drops the RTCM bytes that arrive in the
+same read as the response header, debug-logs the Authorization header and reports errors only
+through a GUI callback; its mountpoint distance helper is used for the source table.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import datetime as dt
+import queue
+import socket
+import ssl
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+from urllib.parse import unquote
+
+from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.gnss.fix import Fix
+from av4ev_cli.gnss.sources.base import BACKOFF_S, SourceEvent
+
+DEFAULT_PORT = 2101
+GGA_INTERVAL_S = 10.0
+IDLE_TIMEOUT_S = 20.0  # a stream silent this long is taken as dropped
+CONNECT_TIMEOUT_S = 5.0
+POLL_S = 0.1  # socket read timeout: how often the reader checks stop and GGA
+MAX_HEADER_BYTES = 16384
+MAX_TABLE_BYTES = 4 << 20
+USER_AGENT = "NTRIP av4ev"
+
+
+class Writable(Protocol):
+    def write(self, data: bytes, /) -> Any: ...
+
+
+@dataclass(frozen=True)
+class NtripUrl:
+    """``ntrip://USER@HOST:PORT/MOUNTPOINT`` (``ntrips://`` for TLS), without a password."""
+
+    host: str
+    port: int
+    mountpoint: str
+    user: str
+    tls: bool = False
+    version: int = 2
+
+    @property
+    def label(self) -> str:
+        """The URL as shown to the user and stored in files (never a password)."""
+        scheme = "ntrips" if self.tls else "ntrip"
+        who = f"{self.user}@" if self.user else ""
+        return f"{scheme}://{who}{self.host}:{self.port}/{self.mountpoint} (NTRIP {self.version})"
+
+
+def parse_url(text: str, version: int = 2) -> NtripUrl:
+    """Parse an NTRIP URL. InputError (``url``) if malformed or if it holds a password (the text of a
+    URL with a password is never repeated)."""
+    if version not in (1, 2):
+        raise InputError(f"expected 1 or 2, got {version}", "version")
+    text = (text or "").strip()
+    scheme, sep, rest = text.partition("://")
+    if not sep or scheme.lower() not in ("ntrip", "ntrips"):
+        raise InputError(f"expected ntrip://USER@HOST:PORT/MOUNTPOINT or ntrips://..., got {text!r}", "url")
+    authority, slash, mount = rest.partition("/")
+    user = ""
+    if "@" in authority:
+        user, _, authority = authority.rpartition("@")
+        if ":" in user:
+            raise InputError("the URL holds a password; give only USER@ in it and the password apart "
+                             "(it is never taken from the command line)", "url")
+        user = unquote(user)
+    host, port = authority, str(DEFAULT_PORT)
+    if authority.startswith("["):
+        end = authority.find("]")
+        host, tail = authority[1:end] if end > 0 else "", authority[end + 1:] if end > 0 else ""
+        if tail.startswith(":"):
+            port = tail[1:]
+    elif ":" in authority:
+        host, _, port = authority.partition(":")
+    mount = unquote(mount.strip("/"))
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"expected HOST:PORT with a port 1-65535 in {text!r}", "url")
+    if not slash or not mount or "/" in mount:
+        raise InputError(f"no mountpoint in {text!r}: expected ntrip://USER@HOST:PORT/MOUNTPOINT "
+                         "(list them with 'av4ev ntrip sourcetable HOST:PORT')", "url")
+    return NtripUrl(host, int(port), mount, user, scheme.lower() == "ntrips", version)
+
+
+def redact(text: str, secret: str | None) -> str:
+    """``text`` with ``secret`` (and its Basic-auth forms) replaced by ``***``."""
+    if not secret:
+        return text
+    for s in (secret, base64.b64encode(secret.encode()).decode()):
+        text = text.replace(s, "***")
+    return text
+
+
+# --- source table ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Mountpoint:
+    """One ``STR`` line of a caster's source table (NTRIP 2 field order)."""
+
+    name: str
+    identifier: str
+    format: str
+    details: str
+    nav_system: str
+    country: str
+    lat_deg: float | None
+    lon_deg: float | None
+    nmea: bool  # the caster wants GGA from the client (VRS / network RTK)
+    fields: tuple[str, ...]  # every field after "STR"
+
+    def distance_km(self, lat_deg: float, lon_deg: float) -> float | None:
+        """Great-circle distance from (lat, lon) in km (pygnssutils' helper); None without a position."""
+        if self.lat_deg is None or self.lon_deg is None:
+            return None
+        from pygnssutils.helpers import get_mp_distance
+
+        d = get_mp_distance(lat_deg, lon_deg, list(self.fields))
+        return None if d is None else float(d)
+
+
+def _float(text: str) -> float | None:
+    try:
+        v = float(text)
+    except ValueError:
+        return None
+    return v if v == v and abs(v) != float("inf") else None
+
+
+def parse_sourcetable(text: str) -> list[Mountpoint]:
+    """The ``STR`` entries of a source table (other records and short lines are skipped)."""
+    out: list[Mountpoint] = []
+    for line in text.splitlines():
+        parts = line.strip().split(";")
+        if parts[0] != "STR" or len(parts) < 3:
+            continue
+        f = tuple(parts[1:]) + ("",) * max(0, 11 - len(parts[1:]))
+        lat, lon = _float(f[8]), _float(f[9])
+        if lat is not None and not -90 <= lat <= 90:
+            lat = None
+        if lon is not None:
+            lon = ((lon + 180.0) % 360.0) - 180.0  # some casters give 0-360 east
+        out.append(Mountpoint(f[0], f[1], f[2], f[3], f[5], f[7], lat, lon if lat is not None else None,
+                              f[10].strip() == "1", f))
+    return out
+
+
+# --- HTTP -----------------------------------------------------------------------------------------
+
+@dataclass
+class _Response:
+    status_line: str
+    code: int
+    headers: dict[str, str]
+    body_start: bytes
+
+    @property
+    def is_stream(self) -> bool:
+        return self.code == 200 and (self.status_line.upper().startswith("ICY")
+                                     or self.headers.get("content-type", "").startswith("gnss/data")
+                                     or ("content-type" not in self.headers
+                                         and not self.status_line.upper().startswith("SOURCETABLE")))
+
+    @property
+    def is_table(self) -> bool:
+        return self.status_line.upper().startswith("SOURCETABLE") or \
+            self.headers.get("content-type", "").startswith("gnss/sourcetable")
+
+    @property
+    def chunked(self) -> bool:
+        return "chunked" in self.headers.get("transfer-encoding", "").lower()
+
+
+def _connect(host: str, port: int, tls: bool, timeout_s: float) -> socket.socket:
+    sock = socket.create_connection((host, port), timeout=timeout_s)
+    if tls:
+        ctx = ssl.create_default_context()
+        sock = ctx.wrap_socket(sock, server_hostname=host)
+    return sock
+
+
+def _request(url: NtripUrl, path: str, password: str | None, gga: bytes | None) -> bytes:
+    lines = [f"GET /{path} HTTP/{'1.1' if url.version == 2 else '1.0'}", f"Host: {url.host}:{url.port}",
+             f"User-Agent: {USER_AGENT}"]
+    if url.version == 2:
+        lines.append("Ntrip-Version: Ntrip/2.0")
+        if gga:
+            lines.append("Ntrip-GGA: " + gga.decode("ascii").strip())
+    if url.user or password:
+        cred = base64.b64encode(f"{url.user}:{password or ''}".encode()).decode()
+        lines.append(f"Authorization: Basic {cred}")
+    lines += ["Accept: */*", "Connection: close"]
+    req = ("\r\n".join(lines) + "\r\n\r\n").encode()
+    if url.version == 1 and gga:
+        req += gga
+    return req
+
+
+def _read_response(sock: socket.socket) -> _Response:
+    buf = b""
+    while True:
+        if buf.startswith(b"ICY 200 OK\r\n") and len(buf) >= 14 and buf[12:14] != b"\r\n":
+            return _Response("ICY 200 OK", 200, {}, buf[12:])  # NTRIP 1 casters: no blank line
+        end = buf.find(b"\r\n\r\n")
+        if end >= 0:
+            break
+        if len(buf) > MAX_HEADER_BYTES:
+            raise ConnectionError("the caster's answer has no end of header")
+        data = sock.recv(4096)
+        if not data:
+            if buf:
+                break
+            raise ConnectionError("the caster closed the connection without an answer")
+        buf += data
+    head, body = (buf[:end], buf[end + 4:]) if end >= 0 else (buf, b"")
+    lines = head.decode("latin-1").split("\r\n")
+    parts = lines[0].split(" ", 2)
+    code = int(parts[1]) if len(parts) > 1 and parts[1].isdigit() else 0
+    headers = {}
+    for ln in lines[1:]:
+        k, sep, v = ln.partition(":")
+        if sep:
+            headers[k.strip().lower()] = v.strip()
+    return _Response(lines[0].strip(), code, headers, body)
+
+
+def _read_body(sock: socket.socket, start: bytes, limit: int = MAX_TABLE_BYTES) -> bytes:
+    body = start
+    while b"ENDSOURCETABLE" not in body and len(body) < limit:
+        try:
+            data = sock.recv(65536)
+        except OSError:
+            break
+        if not data:
+            break
+        body += data
+    return body
+
+
+def fetch_sourcetable(host: str, port: int = DEFAULT_PORT, tls: bool = False, version: int = 2,
+                      user: str = "", password: str | None = None,
+                      timeout_s: float = CONNECT_TIMEOUT_S) -> list[Mountpoint]:
+    """The caster's source table (``GET /``). InputError (``caster``) if it cannot be reached or answers
+    with something else; WorkFailed if it refuses the credentials."""
+    url = NtripUrl(host, port, "", user, tls, version)
+    try:
+        sock = _connect(host, port, tls, timeout_s)
+    except OSError as exc:
+        raise InputError(f"cannot connect to the caster at {host}:{port}: {exc.strerror or exc}", "caster") from None
+    try:
+        sock.sendall(_request(url, "", password, None))
+        resp = _read_response(sock)
+        body = _read_body(sock, resp.body_start)
+    except OSError as exc:
+        raise InputError(f"the caster at {host}:{port} did not answer: {exc}", "caster") from None
+    finally:
+        with contextlib.suppress(OSError):
+            sock.close()
+    if resp.code in (401, 403):
+        raise WorkFailed(redact(f"the caster at {host}:{port} refused: {resp.status_line}", password))
+    if resp.chunked:
+        body = _dechunk(body)[0]
+    if not resp.is_table and b"STR;" not in body:
+        raise InputError(f"the caster at {host}:{port} sent no source table: {resp.status_line!r}", "caster")
+    return parse_sourcetable(body.decode("utf-8", "replace"))
+
+
+def _dechunk(data: bytes) -> tuple[bytes, bytes]:
+    """HTTP chunked transfer coding: (the payload of the complete chunks, the incomplete rest)."""
+    out = bytearray()
+    pos = 0
+    while True:
+        eol = data.find(b"\r\n", pos)
+        if eol < 0:
+            return bytes(out), data[pos:]
+        size_text = data[pos:eol].split(b";")[0].strip()
+        try:
+            size = int(size_text, 16)
+        except ValueError:
+            raise ConnectionError("bad chunked encoding from the caster") from None
+        if size == 0:
+            return bytes(out), b""
+        if len(data) < eol + 2 + size + 2:
+            return bytes(out), data[pos:]
+        out += data[eol + 2:eol + 2 + size]
+        pos = eol + 2 + size + 2
+
+
+# --- the stream -----------------------------------------------------------------------------------
+
+@dataclass
+class NtripStats:
+    """Counters of the correction stream (read under the client's lock through ``snapshot``)."""
+
+    bytes_in: int = 0  # RTCM stream bytes received (after HTTP framing)
+    frames: int = 0  # good frames forwarded
+    by_type: Counter = field(default_factory=Counter)
+    bad_frames: int = 0  # frames with a bad CRC (or otherwise not RTCM 3), dropped
+    dropped_bytes: int = 0  # bytes received and not forwarded (bad frames, noise between frames)
+    bytes_out: int = 0
+    write_errors: int = 0
+    gga_sent: int = 0
+    connects: int = 0
+    last_frame_mono: float | None = None
+    started_mono: float = field(default_factory=time.monotonic)
+    rate_window: list[tuple[float, int]] = field(default_factory=list)
+
+
+class _Stop(Exception):
+    """Raised inside pyrtcm's read by the socket reader when the client stops (not caught by pyrtcm)."""
+
+
+class _Dropped(Exception):
+    """The stream ended or went silent: reconnect."""
+
+
+class _SocketStream:
+    """The ``read(n)`` pyrtcm's reader calls: blocks until n bytes, checking stop and GGA while waiting."""
+
+    def __init__(self, client: NtripClient, sock: socket.socket, start: bytes, chunked: bool) -> None:
+        self.c, self.sock, self.chunked = client, sock, chunked
+        self.raw = b""
+        self.buf = bytearray()
+        self._add(start)
+        self.consumed = 0
+
+    def _add(self, data: bytes) -> None:
+        if self.chunked:
+            payload, self.raw = _dechunk(self.raw + data)
+        else:
+            payload = data
+        self.buf += payload
+        self.c._received(len(payload))
+
+    def read(self, n: int) -> bytes:
+        last = time.monotonic()
+        while len(self.buf) < n:
+            if self.c._stop.is_set():
+                raise _Stop()
+            self.c._maybe_send_gga(self.sock)
+            try:
+                data = self.sock.recv(65536)
+            except TimeoutError:
+                if time.monotonic() - last > self.c.idle_timeout_s:
+                    raise _Dropped(f"no data for {self.c.idle_timeout_s:g} s") from None
+                continue
+            except OSError as exc:
+                raise _Dropped(str(exc)) from None
+            if not data:
+                raise _Dropped("the caster closed the stream")
+            last = time.monotonic()
+            self._add(data)
+        out = bytes(self.buf[:n])
+        del self.buf[:n]
+        self.consumed += n
+        return out
+
+
+class NtripClient:
+    """Corrections from ``url`` to ``output``; ``start()`` connects (errors raise there), then a thread streams.
+
+    ``position`` returns the latest fix (or None) for the GGA sent to the caster when the mountpoint
+    wants it (``send_gga`` None: as the source table says; True/False to force). ``events()`` drains
+    what the user should hear (drops, reconnects); ``snapshot()`` gives the counters.
+    """
+
+    def __init__(self, url: NtripUrl, password: str | None, output: Writable,
+                 position: Callable[[], Fix | None] = lambda: None, gga_interval_s: float = GGA_INTERVAL_S,
+                 send_gga: bool | None = None, idle_timeout_s: float = IDLE_TIMEOUT_S,
+                 backoff_s: tuple[float, ...] = BACKOFF_S) -> None:
+        if not gga_interval_s > 0:
+            raise InputError(f"must be > 0, got {gga_interval_s}", "gga_interval_s")
+        self.url, self._password, self.output = url, password, output
+        self.position, self.gga_interval_s, self.send_gga = position, gga_interval_s, send_gga
+        self.idle_timeout_s, self.backoff_s = idle_timeout_s, backoff_s
+        self.stats = NtripStats()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._events: queue.Queue[SourceEvent] = queue.Queue()
+        self._thread: threading.Thread | None = None
+        self._last_gga = -1e18
+        self.gga_wanted = bool(send_gga)
+
+    @property
+    def label(self) -> str:
+        return self.url.label
+
+    # --- connecting ---
+    def _gga_now(self) -> bytes | None:
+        fix = self.position()
+        if fix is None or not fix.has_position:
+            return None
+        from av4ev_cli.gnss.nmea_write import gga
+
+        assert fix.lat_deg is not None and fix.lon_deg is not None
+        text = gga(dt.datetime.now(dt.UTC), fix.lat_deg, fix.lon_deg, fix.alt_m or 0.0, fix.quality,
+                   fix.sats if fix.sats is not None else 12, fix.hdop if fix.hdop is not None else 1.0, talker="GP")
+        return (text + "\r\n").encode("ascii")
+
+    def _open(self) -> tuple[socket.socket, _Response]:
+        """Connect and ask for the mountpoint; OSError/ConnectionError if the caster cannot be reached."""
+        sock = _connect(self.url.host, self.url.port, self.url.tls, CONNECT_TIMEOUT_S)
+        try:
+            gga = self._gga_now() if self.gga_wanted else None
+            sock.sendall(_request(self.url, self.url.mountpoint, self._password, gga))
+            if gga:
+                self._last_gga = time.monotonic()
+                with self._lock:
+                    self.stats.gga_sent += 1
+            resp = _read_response(sock)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                sock.close()
+            raise
+        return sock, resp
+
+    def _refusal(self, sock: socket.socket, resp: _Response) -> Exception:
+        """The error for an answer that is not a stream (the socket is closed)."""
+        where = f"{self.url.host}:{self.url.port}"
+        try:
+            if resp.code in (401, 403):
+                said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace").strip()
+                answer = resp.status_line + (f" ({' '.join(said.split())[:200]})" if said else "")
+                return WorkFailed(redact(f"the caster at {where} refused user {self.url.user!r}: {answer}",
+                                         self._password))
+            if resp.is_table:
+                body = _read_body(sock, resp.body_start)
+                table = parse_sourcetable((_dechunk(body)[0] if resp.chunked else body).decode("utf-8", "replace"))
+            elif resp.code == 404:
+                table = fetch_sourcetable(self.url.host, self.url.port, self.url.tls, self.url.version,
+                                          self.url.user, self._password)
+            else:
+                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}", self._password))
+        finally:
+            with contextlib.suppress(OSError):
+                sock.close()
+        names = ", ".join(m.name for m in table) or "none"
+        return InputError(f"no mountpoint {self.url.mountpoint!r} at {where}; its source table has: {names}",
+                          "mountpoint")
+
+    def _mount_wants_gga(self) -> bool:
+        if self.send_gga is not None:
+            return self.send_gga
+        try:
+            table = fetch_sourcetable(self.url.host, self.url.port, self.url.tls, self.url.version,
+                                      self.url.user, self._password)
+        except (InputError, WorkFailed):
+            return True  # cannot tell: sending GGA does no harm to a single-base mountpoint
+        mp = next((m for m in table if m.name == self.url.mountpoint), None)
+        return True if mp is None else mp.nmea
+
+    def start(self) -> None:
+        """Connect once (InputError: unreachable, wrong mountpoint; WorkFailed: refused), then stream."""
+        self.gga_wanted = self._mount_wants_gga()
+        try:
+            sock, resp = self._open()
+        except (OSError, ConnectionError) as exc:
+            raise InputError(f"cannot connect to the caster at {self.url.host}:{self.url.port}: "
+                             f"{redact(str(exc), self._password)}", "url") from None
+        if not resp.is_stream:
+            raise self._refusal(sock, resp)
+        with self._lock:
+            self.stats.connects += 1
+        self._thread = threading.Thread(target=self._run, args=(sock, resp), name="ntrip", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def __enter__(self) -> NtripClient:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # --- streaming (thread) ---
+    def _event(self, kind: str, message: str) -> None:
+        self._events.put(SourceEvent(kind, redact(message, self._password)))
+
+    def events(self) -> list[SourceEvent]:
+        out = []
+        while True:
+            try:
+                out.append(self._events.get_nowait())
+            except queue.Empty:
+                return out
+
+    def _run(self, sock: socket.socket, resp: _Response) -> None:
+        failures = 0
+        while not self._stop.is_set():
+            got = self.stats.frames
+            try:
+                self._stream(sock, resp)
+                return  # stopped
+            except _Stop:
+                return
+            except _Dropped as exc:
+                why = str(exc)
+            finally:
+                with contextlib.suppress(OSError):
+                    sock.close()
+            if self.stats.frames > got:
+                failures = 0
+            self._event("disconnected", f"NTRIP {self.url.label} lost ({why}); reconnecting")
+            attempts = 0
+            while not self._stop.is_set():
+                if self._stop.wait(self.backoff_s[min(failures + attempts, len(self.backoff_s) - 1)]):
+                    return
+                attempts += 1
+                try:
+                    sock, resp = self._open()
+                except (OSError, ConnectionError):
+                    continue
+                if resp.is_stream:
+                    break
+                with contextlib.suppress(OSError):
+                    sock.close()
+                self._event("note", f"NTRIP caster answered {resp.status_line!r}; retrying")
+            else:
+                return
+            failures += 1
+            with self._lock:
+                self.stats.connects += 1
+            self._event("reconnected", f"NTRIP {self.url.label} back after {attempts} attempt(s)")
+
+    def _stream(self, sock: socket.socket, resp: _Response) -> None:
+        from pyrtcm import RTCMReader
+        from pyrtcm.rtcmtypes_core import ERR_LOG
+
+        sock.settimeout(POLL_S)
+        stream = _SocketStream(self, sock, resp.body_start, resp.chunked)
+
+        def bad(err: Exception) -> None:
+            with self._lock:
+                self.stats.bad_frames += 1
+
+        reader = RTCMReader(stream, quitonerror=ERR_LOG, errorhandler=bad)
+        while not self._stop.is_set():
+            before = stream.consumed
+            raw, parsed = reader.read()
+            if raw is None:
+                raise _Dropped("the caster closed the stream")
+            with self._lock:  # bytes read for this frame that are not the frame: bad frames, noise
+                self.stats.dropped_bytes += stream.consumed - before - len(raw)
+            self._forward(raw, getattr(parsed, "identity", None))
+
+    def _received(self, n: int) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self.stats.bytes_in += n
+            w = self.stats.rate_window
+            w.append((now, n))
+            while w and now - w[0][0] > 5.0:
+                w.pop(0)
+
+    def _forward(self, raw: bytes, identity: str | None) -> None:
+        try:
+            self.output.write(raw)
+            flush = getattr(self.output, "flush", None)
+            if flush is not None:
+                flush()
+            ok = True
+        except (OSError, ValueError):
+            ok = False
+        with self._lock:
+            self.stats.frames += 1
+            self.stats.by_type[str(identity or "?")] += 1
+            self.stats.last_frame_mono = time.monotonic()
+            if ok:
+                self.stats.bytes_out += len(raw)
+            else:
+                self.stats.write_errors += 1
+
+    def _maybe_send_gga(self, sock: socket.socket) -> None:
+        if not self.gga_wanted or time.monotonic() - self._last_gga < self.gga_interval_s:
+            return
+        gga = self._gga_now()
+        if gga is None:
+            return
+        self._last_gga = time.monotonic()
+        sock.sendall(gga)
+        with self._lock:
+            self.stats.gga_sent += 1
+
+    # --- reporting ---
+    def snapshot(self) -> dict[str, Any]:
+        """The counters as the ``ntrip`` object of ``--json``."""
+        now = time.monotonic()
+        with self._lock:
+            s = self.stats
+            w = s.rate_window
+            span = max(1.0, min(5.0, now - s.started_mono))
+            rate = sum(n for t, n in w if now - t <= 5.0) / span
+            return {"source": self.url.label, "connected_times": s.connects, "bytes_received": s.bytes_in,
+                    "bytes_per_s": round(rate, 1), "frames": s.frames, "by_type": dict(sorted(s.by_type.items())),
+                    "bad_crc_frames": s.bad_frames, "dropped_bytes": s.dropped_bytes, "bytes_forwarded": s.bytes_out, "write_errors": s.write_errors,
+                    "gga_sent": s.gga_sent, "gga_wanted": self.gga_wanted,
+                    "correction_age_s": None if s.last_frame_mono is None else round(now - s.last_frame_mono, 2)}
