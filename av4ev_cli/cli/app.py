@@ -52,6 +52,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "drive": ("av4ev_cli.cli.drive_cmd", "drive",
               "Drive the kart round the track: pursuit or reactive, on the simulator (or replay a --log-raw log)."),
     "log": ("av4ev_cli.cli.log_cmd", "app", "Look into MCAP logs written by av4ev drive."),
+    "ntrip": ("av4ev_cli.cli.ntrip_cmd", "app", "NTRIP caster tools."),
     # (further commands register here)
 }
 

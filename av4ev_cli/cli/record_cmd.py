@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -75,12 +75,20 @@ def record_waypoints(
     realtime: bool = typer.Option(False, "--realtime", help="Replay --nmea-file, --bag and --sim at receiver speed, not as fast as possible."),
     max_duration: float = typer.Option(None, "--max-duration", metavar="S", help="Stop after this many seconds of wall time."),
     force: bool = typer.Option(False, "--force", help="Replace an existing track (and its .fixes.csv)."),
+    ntrip_url: str = typer.Option(None, "--ntrip", metavar="URL",
+                                  help="RTK corrections from a caster: ntrip://USER@HOST:PORT/MOUNTPOINT (ntrips:// for TLS); "
+                                       "password from AV4EV_NTRIP_PASSWORD or a prompt."),
+    ntrip_version: int = typer.Option(2, "--ntrip-version", min=1, max=2, help="NTRIP protocol version, 1 or 2."),
+    rtcm_port: str = typer.Option(None, "--rtcm-port", metavar="DEVICE",
+                                  help="Serial device the corrections go to (default the --port receiver; needed with --gpsd)."),
+    gga_interval: float = typer.Option(10.0, "--gga-interval", metavar="S", help="Seconds between GGA sent to a VRS caster."),
     json_out: bool = JSON,
 ) -> int:
     """Record a track (centre line or an edge) from GNSS while the kart goes round.
 
     Examples:
       av4ev record-waypoints --port /dev/ttyUSB0 --auto-close -o tracks/purdue.yaml
+      av4ev record-waypoints --port /dev/ttyACM0 --ntrip ntrip://me@caster.example.org:2101/VRS -o tracks/purdue.yaml
       av4ev record-waypoints --nmea-file capture.nmea --min-fix gps -o tracks/test.yaml
       av4ev record-waypoints --recover tracks/purdue.yaml.journal -o tracks/purdue.yaml
     """
@@ -92,6 +100,7 @@ def record_waypoints(
     src = _SourceArgs(port, baud, nmea_file, gpsd_at, bag, topic, sim_name, recover, realtime)
     with as_flags(FLAGS):
         src.check()
+        ntrip_args = _ntrip_args(src, ntrip_url, ntrip_version, rtcm_port, gga_interval)
         if spacing is not None and period is not None:
             raise InputError("give --spacing or --period, not both", "record-waypoints")
         if max_duration is not None:
@@ -113,7 +122,9 @@ def record_waypoints(
         if "max_speed_mps" not in given:  # --max-speed or --vehicle given: the kart file is not needed
             given["max_speed_mps"] = _default_max_speed(env)
         settings = RecorderSettings().updated(**given)
-        return _record(env, src.open(env), settings, output, max_duration, json_out)
+        if ntrip_args is None:
+            return _record(env, src.open(env), settings, output, max_duration, json_out)
+        return _record_with_ntrip(env, src, ntrip_args, settings, output, max_duration, json_out)
 
 
 @dataclass(frozen=True)
@@ -157,9 +168,111 @@ class _SourceArgs:
         return sources.simulator(open_track(name, env.search("tracks")), realtime=self.realtime, name=name)
 
 
+@dataclass(frozen=True)
+class _NtripArgs:
+    url: Any  # gnss.ntrip.NtripUrl
+    password: str
+    rtcm_port: str | None
+    gga_interval_s: float
+
+
+def _ntrip_args(src: _SourceArgs, url: str | None, version: int, rtcm_port: str | None,
+                gga_interval: float) -> _NtripArgs | None:
+    """``--ntrip`` checked before any work (the password is asked for here, once)."""
+    if url is None:
+        if rtcm_port is not None:
+            raise InputError("--rtcm-port goes with --ntrip", "record-waypoints")
+        return None
+    from av4ev_cli.cli.ntrip_cmd import read_password
+    from av4ev_cli.gnss import ntrip
+
+    if src.port is None and src.gpsd is None:
+        raise InputError("--ntrip needs a live receiver: --port or --gpsd", "record-waypoints")
+    if src.gpsd is not None and rtcm_port is None:
+        raise InputError("with --gpsd, gpsd owns the receiver's port: give --rtcm-port DEVICE for the corrections",
+                         "--ntrip")
+    positive(gga_interval, "--gga-interval")
+    parsed = ntrip.parse_url(url, version)
+    return _NtripArgs(parsed, read_password(), rtcm_port, gga_interval)
+
+
+def _record_with_ntrip(env: Environment, src: _SourceArgs, args: _NtripArgs, settings: RecorderSettings,
+                       output: Path, max_duration: float | None, json_out: bool) -> int:
+    """Record while a caster's corrections go to the receiver (its --port, or --rtcm-port)."""
+    import serial
+
+    from av4ev_cli.cli.ntrip_cmd import NTRIP_FLAGS
+    from av4ev_cli.gnss import ntrip
+
+    latest: list[Any] = [None]
+    extra_port = None
+    if args.rtcm_port is not None and args.rtcm_port != src.port:
+        try:
+            extra_port = serial.Serial(args.rtcm_port, src.baud, timeout=0, write_timeout=1.0)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise InputError(f"cannot open {args.rtcm_port}: {exc}", "--rtcm-port") from None
+        out: Any = extra_port
+        source = src.open(env)
+    else:
+        assert src.port is not None
+        port_name, baud = src.port, src.baud
+        shared = ntrip.SharedPort(lambda: serial.Serial(port_name, baud, timeout=sources.TICK_S, write_timeout=1.0))
+        with as_flags(FLAGS):
+            source = sources.serial_port(src.port, src.baud, opener=shared.opener)
+        out = shared
+    client = ntrip.NtripClient(args.url, args.password, out, position=lambda: latest[0],
+                               gga_interval_s=args.gga_interval_s)
+    try:
+        with as_flags(NTRIP_FLAGS):
+            client.start()
+    except BaseException:
+        source.close()
+        if extra_port is not None:
+            extra_port.close()
+        raise
+
+    def items() -> Iterator[Any]:
+        from av4ev_cli.gnss.fix import Fix
+
+        try:
+            for item in source:
+                if isinstance(item, Fix):
+                    latest[0] = item
+                yield from client.events()
+                yield item
+        finally:
+            source.close()
+
+    label = f"{source.label}, corrections from {client.label}"
+    wrapped = sources.Source(label, items(), source.parser)
+    try:
+        return _record(env, wrapped, settings, output, max_duration, json_out, client, latest)
+    finally:
+        client.stop()
+        if extra_port is not None:
+            extra_port.close()
+
+
+def _ntrip_report(client: Any, latest: list[Any]) -> dict[str, Any]:
+    snap = client.snapshot()
+    fix = latest[0]
+    snap["receiver_diff_age_s"] = None if fix is None else fix.diff_age_s
+    return snap
+
+
+def _ntrip_rows(client: Any, latest: list[Any]) -> list[tuple[str, str]]:
+    s = _ntrip_report(client, latest)
+    types = " ".join(f"{k}×{v}" for k, v in s["by_type"].items()) or "-"
+    age = "-" if s["correction_age_s"] is None else f"{s['correction_age_s']:.1f} s"
+    rx = "-" if s["receiver_diff_age_s"] is None else f"{s['receiver_diff_age_s']:.1f} s"
+    return [("corrections", f"{s['bytes_per_s']:.0f} B/s, {s['frames']} frames, {s['bad_crc_frames']} bad CRC"),
+            ("RTCM types", types), ("correction age", age), ("receiver diff age", rx),
+            ("GGA sent", str(s["gga_sent"]))]
+
+
 def _record(env: Environment, source: sources.Source, settings: RecorderSettings, output: Path,
-            max_duration: float | None, json_out: bool) -> int:
-    """Run a live recording to ``output`` and report it."""
+            max_duration: float | None, json_out: bool, client: Any = None, latest: list[Any] | None = None) -> int:
+    """Run a live recording to ``output`` and report it (with the NTRIP counters when ``client`` is given)."""
     from av4ev_cli.gnss import session
     from av4ev_cli.gnss.recorder import Journal, Recorder
 
@@ -167,7 +280,7 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
         journal = Journal(session.journal_for(output), {"output": str(output), "source": source.label,
                                                         "settings": settings.to_dict(), "started_unix_s": time.time()})
     rec = Recorder(settings, journal)
-    live = _Live(env)
+    live = _Live(env, None if client is None else lambda: _ntrip_rows(client, latest or [None]))
     try:
         end = session.run(source, rec, live.update, live.event, max_duration)
     except BaseException:
@@ -180,6 +293,8 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
     summary = session.write_outputs(rec, output, source.label, journal, end,
                                     no_data_reason=stats.no_valid_nmea() if stats is not None else None)
     summary["stream"] = stats.as_dict() if stats is not None else None  # NMEA sources only
+    if client is not None:
+        summary["ntrip"] = _ntrip_report(client, latest or [None])
     return _report(env, summary, json_out, end.exit_code)
 
 
@@ -242,8 +357,9 @@ def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int
 class _Live:
     """Live status on stderr: a rich Live panel on a terminal, a plain line every few seconds otherwise."""
 
-    def __init__(self, env: Environment) -> None:
+    def __init__(self, env: Environment, extra: Callable[[], list[tuple[str, str]]] | None = None) -> None:
         self.env = env
+        self.extra = extra
         self._live = None
         self._last_draw = 0.0
         self._last_plain = time.monotonic()
@@ -269,13 +385,14 @@ class _Live:
                 self._live.update(self._table(rec))
         elif now - self._last_plain >= PLAIN_EVERY_S:
             self._last_plain = now
-            self.env.info(status_line(rec))
+            rows = status_fields(rec) + (self.extra() if self.extra is not None else [])
+            self.env.info(" | ".join(f"{k} {v}" for k, v in rows))
 
     def _table(self, rec: Recorder) -> Any:
         from rich.table import Table
 
         t = Table(show_header=False, title="record-waypoints", box=None)
-        for k, v in status_fields(rec):
+        for k, v in status_fields(rec) + (self.extra() if self.extra is not None else []):
             t.add_row(k, v)
         return t
 

@@ -129,6 +129,7 @@ class Fix:
     speed_mps: float | None = None
     course_deg: float | None = None
     utc: str | None = None  # ISO 8601 (or hh:mm:ss.sss without a date), for the CSV
+    diff_age_s: float | None = None  # age of the corrections the receiver used (GGA field 13, gpsd dgpsAge)
 
     @property
     def has_position(self) -> bool:

@@ -231,7 +231,7 @@ class NmeaStreamParser:
 
     def _build(self, ep: _Epoch) -> Fix | None:
         time_s, utc = self._time(ep)
-        lat = lon = alt = hdop = sigma = speed = course = None
+        lat = lon = alt = hdop = sigma = speed = course = diff_age = None
         sats = None
         quality = FixQuality.NONE
         if ep.gga is not None:
@@ -242,6 +242,7 @@ class NmeaStreamParser:
             sats = _i(_field(g, 6))
             hdop = _f(_field(g, 7))
             alt = _f(_field(g, 8))
+            diff_age = _f(_field(g, 12))
         if ep.rmc is not None:
             r = ep.rmc
             if ep.gga is None:  # RMC-only receivers: position and mode indicator
@@ -261,7 +262,8 @@ class NmeaStreamParser:
         if lat is None or lon is None:
             lat = lon = None
         return Fix(time_s=time_s, lat_deg=lat, lon_deg=lon, alt_m=alt, quality=quality, sats=sats, hdop=hdop,
-                   sigma_m=sigma, speed_mps=speed, course_deg=course, utc=utc)
+                   sigma_m=sigma, speed_mps=speed, course_deg=course, utc=utc,
+                   diff_age_s=diff_age if diff_age is not None and diff_age >= 0 else None)
 
 
 def _field(msg: pynmea2.NMEASentence, i: int) -> str:

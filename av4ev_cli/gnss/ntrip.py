@@ -579,7 +579,7 @@ class NtripClient:
             if flush is not None:
                 flush()
             ok = True
-        except (OSError, ValueError):
+        except Exception:  # noqa: BLE001 - a port gone (pyserial's SerialException, OSError): counted
             ok = False
         with self._lock:
             self.stats.frames += 1
@@ -615,3 +615,31 @@ class NtripClient:
                     "bad_crc_frames": s.bad_frames, "dropped_bytes": s.dropped_bytes, "bytes_forwarded": s.bytes_out, "write_errors": s.write_errors,
                     "gga_sent": s.gga_sent, "gga_wanted": self.gga_wanted,
                     "correction_age_s": None if s.last_frame_mono is None else round(now - s.last_frame_mono, 2)}
+
+
+class SharedPort:
+    """The receiver's serial port as the corrections' output while its source reads NMEA from it.
+
+    The source opens (and re-opens after an unplug) the port through :meth:`opener`, so the
+    corrections always go to the port object in use; while it is gone a write raises OSError.
+    """
+
+    def __init__(self, open_port: Callable[[], Any]) -> None:
+        self._open_port = open_port
+        self.port: Any = None
+
+    def opener(self) -> Any:
+        self.port = None
+        self.port = self._open_port()
+        return self.port
+
+    def write(self, data: bytes) -> int:
+        port = self.port
+        if port is None:
+            raise OSError("the receiver's port is not open")
+        return int(port.write(data) or 0)
+
+    def flush(self) -> None:
+        port = self.port
+        if port is not None:
+            port.flush()

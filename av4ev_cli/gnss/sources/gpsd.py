@@ -83,7 +83,7 @@ def fix_from_tpv(tpv: dict, sky: dict | None = None) -> Fix:
     t = tpv.get("time")
     return Fix(time_s=_iso_time(t), lat_deg=_num(tpv, "lat"), lon_deg=_num(tpv, "lon"), alt_m=alt,
                quality=quality, sats=sats, hdop=hdop, sigma_m=sigma, speed_mps=_num(tpv, "speed"),
-               course_deg=_num(tpv, "track"), utc=t if isinstance(t, str) else None)
+               course_deg=_num(tpv, "track"), utc=t if isinstance(t, str) else None, diff_age_s=_num(tpv, "dgpsAge"))
 
 
 WATCH = b'?WATCH={"enable":true,"json":true}\n'
