@@ -18,6 +18,7 @@ import base64
 import contextlib
 import datetime as dt
 import queue
+import re
 import socket
 import ssl
 import threading
@@ -40,6 +41,7 @@ POLL_S = 0.1  # socket read timeout: how often the reader checks stop and GGA
 MAX_HEADER_BYTES = 16384
 MAX_TABLE_BYTES = 4 << 20
 USER_AGENT = "NTRIP av4ev"
+_META_TYPE = re.compile(r"<RTCM\((\d+)")
 
 
 class Writable(Protocol):
@@ -311,7 +313,8 @@ class NtripStats:
     bytes_in: int = 0  # RTCM stream bytes received (after HTTP framing)
     frames: int = 0  # good frames forwarded
     by_type: Counter = field(default_factory=Counter)
-    bad_frames: int = 0  # frames with a bad CRC (or otherwise not RTCM 3), dropped
+    bad_frames: int = 0  # frames with a bad CRC, dropped
+    framing_errors: int = 0  # frame starts pyrtcm rejected (bad length), skipped
     dropped_bytes: int = 0  # bytes received and not forwarded (bad frames, noise between frames)
     bytes_out: int = 0
     write_errors: int = 0
@@ -544,24 +547,32 @@ class NtripClient:
 
     def _stream(self, sock: socket.socket, resp: _Response) -> None:
         from pyrtcm import RTCMReader
-        from pyrtcm.rtcmtypes_core import ERR_LOG
+        from pyrtcm.rtcmhelpers import calc_crc24q
+        from pyrtcm.rtcmtypes_core import ERR_LOG, PARSE_META
 
         sock.settimeout(POLL_S)
         stream = _SocketStream(self, sock, resp.body_start, resp.chunked)
 
-        def bad(err: Exception) -> None:
+        def bad(err: Exception) -> None:  # a frame header pyrtcm could not frame (e.g. length 0)
             with self._lock:
-                self.stats.bad_frames += 1
+                self.stats.framing_errors += 1
 
-        reader = RTCMReader(stream, quitonerror=ERR_LOG, errorhandler=bad)
+        # pyrtcm frames the stream (the type comes from its metadata parse); its CRC-24Q decides: a
+        # frame with a good CRC goes on even when pyrtcm cannot decode its payload (the receiver can)
+        reader = RTCMReader(stream, quitonerror=ERR_LOG, errorhandler=bad, parsed=PARSE_META)
         while not self._stop.is_set():
             before = stream.consumed
-            raw, parsed = reader.read()
+            raw, meta = reader.read()
             if raw is None:
                 raise _Dropped("the caster closed the stream")
-            with self._lock:  # bytes read for this frame that are not the frame: bad frames, noise
-                self.stats.dropped_bytes += stream.consumed - before - len(raw)
-            self._forward(raw, getattr(parsed, "identity", None))
+            crc_ok = calc_crc24q(raw) == 0
+            with self._lock:  # bytes read that are not a good frame: bad frames, noise between frames
+                self.stats.dropped_bytes += stream.consumed - before - (len(raw) if crc_ok else 0)
+                if not crc_ok:
+                    self.stats.bad_frames += 1
+            if crc_ok:
+                m = _META_TYPE.match(str(meta))
+                self._forward(raw, m.group(1) if m else None)
 
     def _received(self, n: int) -> None:
         now = time.monotonic()
@@ -612,7 +623,7 @@ class NtripClient:
             rate = sum(n for t, n in w if now - t <= 5.0) / span
             return {"source": self.url.label, "connected_times": s.connects, "bytes_received": s.bytes_in,
                     "bytes_per_s": round(rate, 1), "frames": s.frames, "by_type": dict(sorted(s.by_type.items())),
-                    "bad_crc_frames": s.bad_frames, "dropped_bytes": s.dropped_bytes, "bytes_forwarded": s.bytes_out, "write_errors": s.write_errors,
+                    "bad_crc_frames": s.bad_frames, "framing_errors": s.framing_errors, "dropped_bytes": s.dropped_bytes, "bytes_forwarded": s.bytes_out, "write_errors": s.write_errors,
                     "gga_sent": s.gga_sent, "gga_wanted": self.gga_wanted,
                     "correction_age_s": None if s.last_frame_mono is None else round(now - s.last_frame_mono, 2)}
 
