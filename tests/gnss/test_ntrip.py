@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import time
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import pynmea2
 import pytest
+from _caster import TABLE, Caster
 from pyrtcm import RTCMParseError, RTCMReader
 from pyrtcm.rtcmtypes_core import PARSE_NONE
 
@@ -17,8 +19,6 @@ from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.gnss import ntrip
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.gnss.nmea import parse_bytes
-
-from _caster import TABLE, Caster
 
 PW = "s3cret-Pw"
 CAPTURES = ["pygpsdata-NTRIP-USCL00CHL0.log", "pygpsdata-RTCM3.log", "pygpsdata-MIXED-RTCM3BADCRC.log",
@@ -68,10 +68,8 @@ class PtyReceiver:
     def close(self) -> None:
         self.port.close()
         for fd in (self.master, self.slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
 
 
 @pytest.fixture
@@ -262,4 +260,4 @@ def test_password_never_in_labels_events_or_counters(shared_data, rx):
     finally:
         caster.stop()
     assert events and PW not in text
-    assert any(f"Authorization: Basic" in r for r in caster.requests)  # the caster did get the credentials
+    assert any("Authorization: Basic" in r for r in caster.requests)  # the caster did get the credentials
