@@ -192,7 +192,10 @@ def _ntrip_args(src: _SourceArgs, url: str | None, version: int, rtcm_port: str 
         raise InputError("with --gpsd, gpsd owns the receiver's port: give --rtcm-port DEVICE for the corrections",
                          "--ntrip")
     positive(gga_interval, "--gga-interval")
-    parsed = ntrip.parse_url(url, version)
+    from av4ev_cli.cli.ntrip_cmd import NTRIP_FLAGS
+
+    with as_flags(NTRIP_FLAGS):
+        parsed = ntrip.parse_url(url, version)
     return _NtripArgs(parsed, read_password(), rtcm_port, gga_interval)
 
 

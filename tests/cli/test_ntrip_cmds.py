@@ -1,0 +1,201 @@
+"""``record-waypoints --ntrip`` and ``av4ev ntrip sourcetable`` against a local caster and a pty receiver."""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import select
+import sys
+import threading
+import time
+import tty
+from pathlib import Path
+
+import pynmea2
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gnss"))
+import contextlib
+
+from _caster import Caster  # noqa: E402
+from pyrtcm import RTCMParseError, RTCMReader  # noqa: E402
+from pyrtcm.rtcmtypes_core import PARSE_NONE  # noqa: E402
+
+PW = "s3cret-Pw"
+
+
+def good_frames(path: Path) -> bytes:
+    """The frames pyrtcm's own parse finds a good CRC in."""
+    out = b""
+    with path.open("rb") as f:
+        for raw, _ in RTCMReader(f, quitonerror=0, parsed=PARSE_NONE):
+            try:
+                RTCMReader.parse(raw)
+            except RTCMParseError:
+                continue
+            except Exception:  # noqa: BLE001 - payloads pyrtcm cannot decode are still good frames
+                pass
+            out += raw
+    return out
+
+
+class Receiver:
+    """A pty receiver: sends GGA (with differential age 1.3 s) + RMC at 10 Hz, keeps what it is sent."""
+
+    def __init__(self) -> None:
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.name = os.ttyname(self.slave)
+        self.got = bytearray()
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        t0 = dt.datetime(2026, 5, 1, 14, 0, 0)
+        i = 0
+        while not self._stop.is_set():
+            t = t0 + dt.timedelta(seconds=0.1 * i)
+            lat_min = 26.2 + i * 0.00003  # about 5.5 cm north per epoch: 0.55 m/s
+            hms = t.strftime("%H%M%S.") + f"{t.microsecond // 10000:02d}"
+            gga = pynmea2.GGA("GN", "GGA", (hms, f"40{lat_min:.6f}", "N", "08656.6800", "W", "4", "16", "0.6",
+                                            "190.0", "M", "-34.0", "M", "1.3", "0042"))
+            rmc = pynmea2.RMC("GN", "RMC", (hms, "A", f"40{lat_min:.6f}", "N", "08656.6800", "W", "1.07", "0.0",
+                                            t.strftime("%d%m%y"), "", "", "R"))
+            try:
+                os.write(self.master, f"{rmc}\r\n{gga}\r\n".encode())
+                r, _, _ = select.select([self.master], [], [], 0.1)
+                if r:
+                    self.got += os.read(self.master, 65536)
+            except OSError:
+                return
+            i += 1
+
+    def close(self) -> None:
+        self._stop.set()
+        self._t.join(2)
+        for fd in (self.master, self.slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+
+@pytest.fixture
+def receiver():
+    r = Receiver()
+    yield r
+    r.close()
+
+
+@pytest.fixture
+def capture(shared_data) -> Path:
+    p = shared_data / "rtcm" / "pygpsdata-MIXED-RTCM3BADCRC.log"
+    if not p.is_file():
+        pytest.skip(f"{p} not found")
+    return p
+
+
+@pytest.fixture
+def password(monkeypatch):
+    monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", PW)
+    return PW
+
+
+def no_password_in(tmp_path: Path, *texts: str) -> None:
+    for t in texts:
+        assert PW not in t
+    for f in tmp_path.rglob("*"):
+        if f.is_file():
+            assert PW.encode() not in f.read_bytes(), f
+
+
+def test_record_with_ntrip_forwards_good_frames_and_reports(cli, tmp_path, receiver, capture, password):
+    caster = Caster(capture.read_bytes())
+    try:
+        r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1",
+                "--gga-interval", "0.5", "--max-duration", "2", "--min-speed", "0", "-o", tmp_path / "t.yaml", "--json")
+    finally:
+        caster.stop()
+    assert r.code == 0, r.err
+    j = r.json()
+    n = j["ntrip"]
+    want = good_frames(capture)
+    assert bytes(receiver.got) == want  # the receiver's port got the good frames whole, the bad CRC dropped
+    assert n["frames"] == 6 and n["bad_crc_frames"] == 1 and n["bytes_forwarded"] == len(want)
+    assert n["by_type"] == {"1077": 1, "1087": 1, "1097": 1, "1127": 1, "1230": 1, "4072": 1}
+    assert n["bytes_received"] == capture.stat().st_size and n["bytes_per_s"] > 0
+    assert n["correction_age_s"] is not None and n["receiver_diff_age_s"] == 1.3
+    assert n["gga_sent"] >= 2 and caster.gga and "4026.2" in caster.gga[-1]  # the kart's own position
+    assert "corrections from ntrip://kart@127.0.0.1" in j["source"]
+    assert j["accepted_fixes"] > 5 and j["output"] == str(tmp_path / "t.yaml")
+    no_password_in(tmp_path, r.out, r.err)
+
+
+def test_wrong_mountpoint_exits_2_with_the_table(cli, tmp_path, receiver, password):
+    caster = Caster(b"")
+    try:
+        r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/NOPE",
+                "-o", tmp_path / "t.yaml")
+    finally:
+        caster.stop()
+    assert r.code == 2 and "NOPE" in r.err and "VRS1, BASE2" in r.err and "Traceback" not in r.err
+    assert not (tmp_path / "t.yaml.journal").exists()
+    no_password_in(tmp_path, r.out, r.err)
+
+
+def test_bad_credentials_exit_1_with_the_casters_answer(cli, tmp_path, receiver, monkeypatch):
+    monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", "not-" + PW)
+    caster = Caster(b"")
+    try:
+        r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1",
+                "-o", tmp_path / "t.yaml", "--json")
+    finally:
+        caster.stop()
+    assert r.code == 1 and "401 Unauthorized" in r.err and "bad user or password" in r.err
+    assert "not-" + PW not in r.err + r.out
+
+
+@pytest.mark.parametrize("extra, says", [
+    (["--gpsd"], "--rtcm-port"),
+    (["--nmea-file", "x.nmea"], "--ntrip needs a live receiver"),
+    (["--sim"], "--ntrip needs a live receiver"),
+])
+def test_ntrip_usage_errors(cli, tmp_path, password, extra, says):
+    (tmp_path / "x.nmea").write_text("")
+    extra = [str(tmp_path / e) if e.endswith(".nmea") else e for e in extra]
+    r = cli("record-waypoints", *extra, "--ntrip", "ntrip://kart@127.0.0.1:2101/VRS1", "-o", tmp_path / "t.yaml")
+    assert r.code == 2 and says in r.err
+
+
+def test_password_in_url_refused_without_echo(cli, tmp_path, receiver, password):
+    r = cli("record-waypoints", "--port", receiver.name, "--ntrip", "ntrip://kart:hunter22@127.0.0.1:2101/VRS1",
+            "-o", tmp_path / "t.yaml")
+    assert r.code == 2 and "--ntrip" in r.err and "hunter22" not in r.err
+
+
+def test_no_password_and_no_terminal_is_exit_2(cli, tmp_path, receiver, monkeypatch):
+    monkeypatch.delenv("AV4EV_NTRIP_PASSWORD", raising=False)
+    r = cli("record-waypoints", "--port", receiver.name, "--ntrip", "ntrip://kart@127.0.0.1:2101/VRS1", "-o", tmp_path / "t.yaml")
+    assert r.code == 2 and "AV4EV_NTRIP_PASSWORD" in r.err
+
+
+def test_sourcetable_json_sorted_by_distance(cli):
+    caster = Caster(b"")
+    try:
+        r = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}", "--origin", "41.0,-87.4", "--json")
+        plain = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}", "--ntrip-version", "1")
+    finally:
+        caster.stop()
+    assert r.code == 0, r.err
+    rows = r.json()["mountpoints"]
+    assert [m["mountpoint"] for m in rows] == ["BASE2", "VRS1"]  # BASE2 is 8.4 km away, VRS1 about 71 km
+    assert 8.0 < rows[0]["distance_km"] < 9.0 and rows[1]["vrs"] is True and rows[0]["vrs"] is False
+    assert plain.code == 0 and "VRS1" in plain.out and "BASE2" in plain.out
+
+
+def test_sourcetable_unreachable_is_exit_2(cli):
+    caster = Caster(b"")
+    port = caster.port
+    caster.stop()
+    time.sleep(0.05)
+    r = cli("ntrip", "sourcetable", f"127.0.0.1:{port}")
+    assert r.code == 2 and "cannot connect" in r.err and "Traceback" not in r.err
