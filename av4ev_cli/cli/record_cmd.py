@@ -241,7 +241,8 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, args: _NtripArgs, set
             for item in source:
                 if isinstance(item, Fix):
                     latest[0] = item
-                yield from client.events()
+                for ev in client.events():  # "ntrip", so they do not count as the receiver's reconnects
+                    yield sources.SourceEvent("ntrip", ev.message)
                 yield item
         finally:
             source.close()

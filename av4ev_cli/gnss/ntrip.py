@@ -518,6 +518,8 @@ class NtripClient:
                 return
             except _Dropped as exc:
                 why = str(exc)
+            except Exception as exc:  # noqa: BLE001 - never let the stream thread die silently
+                why = f"{type(exc).__name__}: {exc}"
             finally:
                 with contextlib.suppress(OSError):
                     sock.close()
@@ -608,7 +610,10 @@ class NtripClient:
         if gga is None:
             return
         self._last_gga = time.monotonic()
-        sock.sendall(gga)
+        try:
+            sock.sendall(gga)
+        except OSError as exc:
+            raise _Dropped(f"cannot send GGA: {exc}") from None
         with self._lock:
             self.stats.gga_sent += 1
 

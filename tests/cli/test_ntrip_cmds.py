@@ -256,3 +256,22 @@ def test_gpsd_with_rtcm_port(cli, tmp_path, capture, password):
     gga = pynmea2.parse(caster.gga[-1], check=True)
     assert abs(gga.latitude - 40.4372) < 1e-3 and gga.gps_qual == 4  # built from gpsd's TPV
     no_password_in(tmp_path, r.out, r.err)
+
+
+def test_caster_drop_is_an_ntrip_event_and_recording_goes_on(cli, tmp_path, receiver, capture, password):
+    caster = Caster(capture.read_bytes(), hold_s=0.3)  # closes each stream after 0.3 s
+    try:
+        r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1",
+                "--max-duration", "1.8", "--min-speed", "0", "-o", tmp_path / "t.yaml", "--json")
+    finally:
+        caster.stop()
+    assert r.code == 0, r.err
+    j = r.json()
+    assert j["ntrip"]["connected_times"] >= 2 and j["reconnects"] == 0  # the receiver itself never dropped
+    assert "ntrip:" in r.err and "lost" in r.err and "back after" in r.err
+    want = good_frames(capture)
+    k = j["ntrip"]["connected_times"]
+    got = bytes(receiver.got)  # every stream's good frames, whole (the last may be cut by the end of the run)
+    assert got.startswith(want * (k - 1)) and (want * k).startswith(got)
+    assert j["ntrip"]["bytes_forwarded"] == len(got)
+    no_password_in(tmp_path, r.out, r.err)
