@@ -114,7 +114,7 @@ def test_record_with_ntrip_forwards_good_frames_and_reports(cli, tmp_path, recei
     caster = Caster(capture.read_bytes())
     try:
         r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1",
-                "--gga-interval", "0.5", "--max-duration", "2", "--min-speed", "0", "-o", tmp_path / "t.yaml", "--json")
+                "--gga-interval", "0.4", "--max-duration", "1.5", "--min-speed", "0", "--spacing", "0.2", "-o", tmp_path / "t.yaml", "--json")
     finally:
         caster.stop()
     assert r.code == 0, r.err
@@ -262,7 +262,7 @@ def test_caster_drop_is_an_ntrip_event_and_recording_goes_on(cli, tmp_path, rece
     caster = Caster(capture.read_bytes(), hold_s=0.3)  # closes each stream after 0.3 s
     try:
         r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1",
-                "--max-duration", "1.8", "--min-speed", "0", "-o", tmp_path / "t.yaml", "--json")
+                "--max-duration", "1.4", "--min-speed", "0", "--spacing", "0.2", "-o", tmp_path / "t.yaml", "--json")
     finally:
         caster.stop()
     assert r.code == 0, r.err

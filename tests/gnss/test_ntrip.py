@@ -178,7 +178,7 @@ def test_gga_reaches_the_caster_for_a_vrs_mountpoint(shared_data, rx):
     caster = Caster(rtcm(shared_data, "pygpsdata-RTCM3.log").read_bytes())
     try:
         with client(caster, rx.port, gga_interval_s=0.2) as c:
-            time.sleep(0.9)
+            time.sleep(0.65)
             sent = c.snapshot()["gga_sent"]
     finally:
         caster.stop()
@@ -254,7 +254,7 @@ def test_password_never_in_labels_events_or_counters(shared_data, rx):
     try:
         c = client(caster, rx.port, backoff_s=(0.1,))
         with c:
-            time.sleep(0.8)  # at least one drop and reconnect
+            time.sleep(0.6)  # at least one drop and reconnect
             events = c.events()
             text = repr(c.snapshot()) + c.label + "".join(e.message for e in events)
     finally:
