@@ -23,9 +23,9 @@ class Caster:
     """
 
     def __init__(self, data: bytes, user: str = "kart", password: str = "s3cret-Pw", chunk: int = 200,
-                 hold_s: float | None = None, chunked: bool = False, port: int = 0) -> None:
+                 hold_s: float | None = None, chunked: bool = False, port: int = 0, pause_s: float = 0.005) -> None:
         self.data, self.user, self.password, self.chunk = data, user, password, chunk
-        self.hold_s, self.chunked = hold_s, chunked
+        self.hold_s, self.chunked, self.pause_s = hold_s, chunked, pause_s
         self.gga: list[str] = []
         self.requests: list[str] = []
         self.streams = 0
@@ -111,7 +111,7 @@ class Caster:
             for i in range(0, len(self.data), self.chunk):
                 piece = self.data[i:i + self.chunk]
                 sock.sendall(b"%x\r\n%s\r\n" % (len(piece), piece) if self.chunked else piece)
-                time.sleep(0.005)
+                time.sleep(self.pause_s)
             end = None if self.hold_s is None else time.monotonic() + self.hold_s
             while not self._stop.is_set() and (end is None or time.monotonic() < end):
                 try:

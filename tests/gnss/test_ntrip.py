@@ -174,15 +174,28 @@ def test_receiver_gets_exactly_the_good_frames(shared_data, rx, name, version, c
         assert snap["bad_crc_frames"] == 0
 
 
-def test_gga_reaches_the_caster_for_a_vrs_mountpoint(shared_data, rx):
+def test_frames_split_across_tiny_reads(shared_data, rx):
+    path = rtcm(shared_data, "pygpsdata-MIXED-RTCM3BADCRC.log")
+    want, _ = good_frames(path)
+    caster = Caster(path.read_bytes(), chunk=7, pause_s=0.0005, chunked=True)  # 7-byte HTTP chunks
+    try:
+        with client(caster, rx.port, send_gga=False):
+            got = rx.drain(len(want))
+    finally:
+        caster.stop()
+    assert got == want
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_gga_reaches_the_caster_for_a_vrs_mountpoint(shared_data, rx, version):
     caster = Caster(rtcm(shared_data, "pygpsdata-RTCM3.log").read_bytes())
     try:
-        with client(caster, rx.port, gga_interval_s=0.2) as c:
+        with client(caster, rx.port, version=version, gga_interval_s=0.2) as c:
             time.sleep(0.65)
             sent = c.snapshot()["gga_sent"]
     finally:
         caster.stop()
-    assert sent >= 3 and len(caster.gga) >= 3  # one in the request header (NTRIP 2), then every 0.2 s
+    assert sent >= 3 and len(caster.gga) >= 3  # one with the request (header in NTRIP 2, body in 1), then every 0.2 s
     msg = pynmea2.parse(caster.gga[-1], check=True)
     assert abs(msg.latitude - FIX.lat_deg) < 1e-7 and abs(msg.longitude - FIX.lon_deg) < 1e-7
     assert msg.gps_qual == 5  # RTK float, as the receiver has it
