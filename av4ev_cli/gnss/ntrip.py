@@ -437,6 +437,7 @@ class NtripClient:
         """The error for an answer that is not a stream (the socket is closed)."""
         where = f"{self.url.host}:{self.url.port}"
         try:
+            sock.settimeout(1.0)  # a caster that keeps a refused connection open must not hold us long
             if resp.code in (401, 403):
                 said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace").strip()
                 answer = resp.status_line + (f" ({' '.join(said.split())[:200]})" if said else "")
