@@ -43,10 +43,16 @@ class _FastLoader(getattr(pyyaml, "CSafeLoader", pyyaml.SafeLoader)):  # type: i
     """PyYAML safe loader (C parser when available) that refuses duplicate keys."""
 
 
+_STR_TAG = "tag:yaml.org,2002:str"
+
+
 def _mapping_without_duplicates(loader: Any, node: Any) -> dict:
     seen: set = set()
     for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=True)
+        if key_node.tag == _STR_TAG:  # plain text key (every key in av4ev files): no need to build it
+            key = key_node.value
+        else:
+            key = loader.construct_object(key_node, deep=True)
         try:
             dup = key in seen
             seen.add(key)
