@@ -49,10 +49,8 @@ _STR_TAG = "tag:yaml.org,2002:str"
 def _mapping_without_duplicates(loader: Any, node: Any) -> dict:
     seen: set = set()
     for key_node, _ in node.value:
-        if key_node.tag == _STR_TAG:  # plain text key (every key in av4ev files): no need to build it
-            key = key_node.value
-        else:
-            key = loader.construct_object(key_node, deep=True)
+        # A plain text key (every key in av4ev files) needs no building.
+        key = key_node.value if key_node.tag == _STR_TAG else loader.construct_object(key_node, deep=True)
         try:
             dup = key in seen
             seen.add(key)
