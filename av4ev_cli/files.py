@@ -78,7 +78,8 @@ def is_shipped(path: Path) -> bool:
     return real == pkg or pkg in real.parents
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: Path | str, b: Path | str) -> bool:
+    """True if ``a`` and ``b`` name one file: the same resolved path, or a hard link (os.path.samefile)."""
     try:
         if os.path.realpath(a) == os.path.realpath(b):
             return True
@@ -128,7 +129,7 @@ def check_output(
     if is_shipped(path):
         raise InputError("is a file shipped inside the installed package, which is never written", label)
     for inp in inputs:
-        if inp is not None and _same_file(path, Path(inp)):
+        if inp is not None and same_file(path, Path(inp)):
             raise InputError(f"is the same file as the input {inp}; choose another output", label)
     if update:
         if not path.is_file():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import os
 from collections.abc import Iterable, Iterator
 from enum import StrEnum
 from pathlib import Path
@@ -54,19 +53,6 @@ def one_of(value: str, choices: tuple[str, ...] | list[str], option: str) -> str
     return value
 
 
-def writable(path: Path, option: str) -> Path:
-    """InputError if the folder of ``path`` does not exist or ``path`` is a folder.
-
-    Superseded by :func:`check_output`, which also refuses inputs, devices and existing files.
-    """
-    if path.is_dir():
-        raise InputError("is a folder, expected a file name", f"{option} {path}")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"folder {parent} does not exist", f"{option} {path}")
-    return path
-
-
 def check_output(
     path: Path,
     option: str,
@@ -101,10 +87,7 @@ def distinct_outputs(outputs: Iterable[tuple[str, Path | None]]) -> None:
         if path is None:
             continue
         for other, p in seen:
-            same = os.path.realpath(p) == os.path.realpath(path)
-            with contextlib.suppress(OSError):
-                same = same or (p.exists() and path.exists() and os.path.samefile(p, path))
-            if same:
+            if files.same_file(p, path):
                 raise InputError(f"is the same file as {other} {p}; give each output its own file",
                                  f"{option} {path}")
         seen.append((option, path))

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON
+from av4ev_cli.cli.options import JSON, check_output
 from av4ev_cli.errors import InputError
 
 DEFAULT_CALIBRATION = "oakd-bev"
@@ -43,15 +43,9 @@ def parse_size(text: str, flag: str) -> tuple[int, int]:
 
 
 def check_out(path: Path | None, flag: str, force: bool = False, inputs: tuple = (), update: bool = False) -> None:
-    """files.check_output with the flag in the message (and the --force hint)."""
-    from av4ev_cli.files import OutputExists, check_output
-
-    if path is None:
-        return
-    try:
-        check_output(path, inputs=inputs, force=force, update=update, where=f"{flag} {path}")
-    except OutputExists:
-        raise InputError("exists; add --force to replace it", f"{flag} {path}") from None
+    """options.check_output for an optional output (None: not asked for)."""
+    if path is not None:
+        check_output(path, flag, inputs=inputs, force=force, update=update)
 
 
 def perceive(
