@@ -190,6 +190,12 @@ def local_to_geodetic(
     return lat, lon, z + origin.alt_m
 
 
+def wrap_pi(angle_rad: float) -> float:
+    """One angle wrapped to (-pi, pi], radians (the scalar twin of :func:`wrap_angle`)."""
+    w = math.remainder(angle_rad, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
 def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray:
     """Wrap angles to [-pi, pi)."""
     return (np.asarray(angle_rad, dtype=float) + np.pi) % (2 * np.pi) - np.pi

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from enum import StrEnum
 from pathlib import Path
 
@@ -13,6 +12,7 @@ from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import FORCE, JSON, PLOT, as_flags, check_output, check_plot, distinct_outputs
 from av4ev_cli.cli.track_cmd import csv_warnings
 from av4ev_cli.errors import InputError
+from av4ev_cli.files import same_file
 from av4ev_cli.resources import is_shipped_file, open_track, open_vehicle
 
 DEFAULT_VEHICLE = "av4ev-gokart"
@@ -85,7 +85,7 @@ def optimize_raceline(
         check_updatable(t.path)
         if is_shipped_file(t.path):  # never written: the updated copy goes to ./tracks/
             track_file = (env.cwd or Path.cwd()) / "tracks" / f"{t.path.stem}.yaml"
-            if os.path.realpath(track_file) == os.path.realpath(t.path):  # the source checkout's own tracks/
+            if same_file(track_file, t.path):  # the source checkout's own tracks/
                 raise InputError(f"{t.path} is a shipped track and is never written; copy it and pass the copy, "
                                  "or run from a folder whose ./tracks/ should get the updated copy", "--write-track")
             check_output(track_file, "--write-track", inputs=inputs, force=force, make_folder=True)

@@ -20,12 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from av4ev_cli.drive.config import EkfConfig
+from av4ev_cli.geo import wrap_pi
 
-
-def wrap(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
+wrap = wrap_pi  # (-pi, pi], radians
 
 
 @dataclass
@@ -41,6 +38,9 @@ class Ekf:
     rejects_in_row: int = 0
     v_mps: float = 0.0  # latest inputs, held between samples
     omega_radps: float = 0.0
+
+    def __post_init__(self) -> None:
+        self._q_per_dt0 = np.diag(self.cfg.q_diag) / self.cfg.dt0_s  # Q = this * dt (built once)
 
     def reset(self, x_m: float, y_m: float, yaw_rad: float, t_s: float) -> None:
         self.x = np.array([x_m, y_m, wrap(yaw_rad)])
@@ -65,8 +65,7 @@ class Ekf:
         c, s = math.cos(yaw), math.sin(yaw)
         self.x = np.array([self.x[0] + v * c * dt_s, self.x[1] + v * s * dt_s, wrap(yaw + w * dt_s)])
         f = np.array([[1.0, 0.0, -v * s * dt_s], [0.0, 1.0, v * c * dt_s], [0.0, 0.0, 1.0]])
-        q = np.diag(self.cfg.q_diag) * (dt_s / self.cfg.dt0_s)
-        self.P = f @ self.P @ f.T + q
+        self.P = f @ self.P @ f.T + self._q_per_dt0 * dt_s
         self.t_s += dt_s
 
     def predict_to(self, t_s: float) -> None:

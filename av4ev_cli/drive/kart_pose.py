@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.geo import Origin, geodetic_to_local
+from av4ev_cli.geo import Origin, geodetic_to_local, wrap_pi
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.gnss.heading import HeadingParser, yaw_from_heading
 from av4ev_cli.sim.sensors import GnssFix, ImuSample, Sample
@@ -36,8 +36,7 @@ from av4ev_cli.sim.sensors import GnssFix, ImuSample, Sample
 QUALITY = {FixQuality.RTK_FIXED: "rtk-fixed", FixQuality.RTK_FLOAT: "rtk-float"}
 
 
-def wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
+wrap = wrap_pi  # (-pi, pi], radians
 
 
 @dataclass(frozen=True)

@@ -22,13 +22,14 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from av4ev_cli.geo import wrap_pi
+
 _SENTENCE = re.compile(rb"\$([\x20-\x23\x25-\x29\x2b-\x7e]{5,256})\*([0-9A-Fa-f]{2})")
 
 
 def yaw_from_heading(heading_deg: float, offset_deg: float) -> float:
     """Yaw (rad, CCW from east, wrapped to (-pi, pi]) of the kart from a true heading (deg, CW from north)."""
-    a = math.radians(90.0 - heading_deg - offset_deg)
-    return math.atan2(math.sin(a), math.cos(a))
+    return wrap_pi(math.radians(90.0 - heading_deg - offset_deg))
 
 
 def heading_from_yaw(yaw_rad: float, offset_deg: float) -> float:

@@ -5,7 +5,6 @@ The CLI picks the source and renders; everything that decides what ends up on di
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -13,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, InputError, Terminated
-from av4ev_cli.files import WriteFailed, check_output, write_together
+from av4ev_cli.files import WriteFailed, check_output, same_file, write_together
 from av4ev_cli.gnss.fix import Fix
 from av4ev_cli.gnss.recorder import (
     CLOSE_QUIET_S,
@@ -104,9 +103,9 @@ def check_outputs(output: Path, inputs: list[Path], force: bool, recovering: Pat
     csv_path, j_path = fixes_csv_path(output), journal_for(output)
     for derived in (csv_path, j_path):
         for inp in inputs:
-            if derived == j_path and recovering is not None and _same(inp, recovering):
+            if derived == j_path and recovering is not None and same_file(inp, recovering):
                 continue
-            if _same(derived, inp):
+            if same_file(derived, inp):
                 raise InputError(f"would write {derived}, which is the input {inp}; choose another output",
                                  str(output))
     check_output(output, inputs=inputs, force=force)
@@ -115,13 +114,6 @@ def check_outputs(output: Path, inputs: list[Path], force: bool, recovering: Pat
         if j_path.exists() or j_path.is_symlink():  # before opening the receiver
             raise journal_exists(j_path)
         check_output(j_path, inputs=inputs)
-
-
-def _same(a: Path, b: Path) -> bool:
-    try:
-        return os.path.realpath(a) == os.path.realpath(b) or (a.exists() and b.exists() and a.samefile(b))
-    except OSError:
-        return False
 
 
 def write_outputs(rec: Recorder, output: Path, label: str, journal: Journal | None, end: RunEnd,
@@ -187,7 +179,7 @@ def recover(journal: Path, output: Path, overrides: dict[str, Any]) -> dict[str,
     rec.finish()
     label = f"recover {journal} (from {got.header.get('source', '?')})"
     summary = write_outputs(rec, output, label, None, RunEnd("recovered", 0, 0, 0.0))
-    removed = summary["output"] is not None and _same(journal, journal_for(output))
+    removed = summary["output"] is not None and same_file(journal, journal_for(output))
     if removed:
         journal.unlink(missing_ok=True)
     return {**summary, "journal_lines_bad": got.bad_lines + got.torn_last, "journal_last_line_torn": got.torn_last,

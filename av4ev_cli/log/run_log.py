@@ -136,7 +136,7 @@ class RunLog:
                                    pose=Pose(position=Vector3(x=offset_xy_m[0], y=offset_xy_m[1], z=0.0),
                                              orientation=_quat_yaw(0.0)),
                                    start_angle=float(angles_rad[0]), end_angle=float(angles_rad[-1]),
-                                   ranges=[float(v) for v in r], intensities=[]), log_time=self.ns(t_s))
+                                   ranges=r.tolist(), intensities=[]), log_time=self.ns(t_s))
 
     def image(self, t_s: float, bgr: np.ndarray, force: bool = False) -> bool:
         """A JPEG of the frame, at most ``image_hz`` a second unless ``force`` (logs every frame)."""

@@ -85,7 +85,6 @@ class Perception:
         flat = (row * width + col).reshape(len(angles), n_s)
         sxy = np.stack([simg[:, 0], simg[:, 1] - self.row0], axis=1).reshape(len(angles), n_s, 2)
         self.caster = RayCaster(r, sseen.reshape(len(angles), n_s), flat, cal.max_range_m, angles, sxy)
-        self.refine = True
 
         # cv2.remap maps of the BEV into the cropped rows (unseen cells read the border value),
         # for the BEV window that holds every cell seen within the range; the rest is unseen.
@@ -118,8 +117,6 @@ class Perception:
     def scan_mask(self, mask: np.ndarray, value: np.ndarray | None = None, tau: float | None = None) -> ScanResult:
         """Scan a mask of the cropped rows; with the feature ``value`` the hits are refined."""
         t = self.grass.tau if tau is None else tau
-        if value is None or not self.refine:
-            return self.caster(mask.reshape(-1), None, t)
         return self.caster(mask.reshape(-1), value, t)
 
     def __call__(self, frame: np.ndarray) -> ScanResult:

@@ -131,11 +131,7 @@ class RayCaster:
 
     def _levels(self, value: np.ndarray, vals: np.ndarray) -> tuple[float, float] | None:
         """(mean feature on track, on grass) over the scanned samples: the frame's two levels."""
-        on = vals != 0
-        n_on = int(np.count_nonzero(on))
-        if n_on == 0 or n_on == len(vals):
-            return None
-        sub = on[::LEVEL_EVERY]
+        sub = vals[::LEVEL_EVERY] != 0  # every LEVEL_EVERY-th sample is enough for two means
         n_sub = int(np.count_nonzero(sub))
         if n_sub == 0 or n_sub == len(sub):
             return None
