@@ -358,8 +358,8 @@ class Emulator:
 
     def _mcs_hears(self) -> None:
         while (msg := self.mcs_bus.recv(0.0)) is not None:
-            if msg.is_error_frame:
-                continue
+            if msg.is_error_frame or msg.arbitration_id not in (TBWS_FEEDBACK_ID, SBWS_RW_FEEDBACK_ID):
+                continue  # the MCS acts on these two only: decode nothing else
             sig = self.dbc.decode(msg.arbitration_id, bytes(msg.data))
             if sig is None:
                 continue

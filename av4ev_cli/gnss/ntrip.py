@@ -23,7 +23,7 @@ import socket
 import ssl
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -322,7 +322,7 @@ class NtripStats:
     connects: int = 0
     last_frame_mono: float | None = None
     started_mono: float = field(default_factory=time.monotonic)
-    rate_window: list[tuple[float, int]] = field(default_factory=list)
+    rate_window: deque[tuple[float, int]] = field(default_factory=deque)
 
 
 class _Stop(Exception):
@@ -584,7 +584,7 @@ class NtripClient:
             w = self.stats.rate_window
             w.append((now, n))
             while w and now - w[0][0] > 5.0:
-                w.pop(0)
+                w.popleft()
 
     def _forward(self, raw: bytes, identity: str | None) -> None:
         try:
