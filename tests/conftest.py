@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +32,12 @@ class Result:
         lines = [ln for ln in self.out.splitlines() if ln.strip()]
         assert len(lines) == 1, f"expected one JSON line on stdout, got {self.out!r}"
         return json.loads(lines[0])
+
+
+def sigint_default() -> None:
+    """``preexec_fn`` for a child that is sent SIGINT: a shell runs background jobs with SIGINT
+    ignored, Python then keeps it ignored, and the child would never see the Ctrl-C under test."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def run_cli(args: list[str], cwd: Path | None = None, config_dir: Path | None = None) -> Result:

@@ -5,6 +5,12 @@ Run: PYTHONPATH=$PWD python tests/benchmarks/bench_startup.py [N]
 Prints one line per command: best, median and the target, in seconds. Each run is
 a fresh ``python -m av4ev_cli`` process from an empty folder (so nothing is cached
 in the process; the OS file cache is warm after the first run).
+
+Bytecode: ``pip install`` compiles every module to ``.pyc``, so an installed av4ev
+never compiles its own source at start-up. A source checkout under
+``PYTHONDONTWRITEBYTECODE=1`` (set on this machine) would recompile all of it on every
+run, about 40 ms. The subprocesses therefore get a bytecode cache in a temporary
+folder (``PYTHONPYCACHEPREFIX``), filled by one untimed warm-up run of each command.
 """
 
 from __future__ import annotations
@@ -28,7 +34,9 @@ CASES = [  # (arguments, target in seconds)
 
 
 def _time_once(args: list[str], cwd: Path) -> float:
-    env = dict(os.environ, PYTHONPATH=str(REPO), AV4EV_CONFIG_DIR=str(cwd / "cfg"), COLUMNS="100")
+    env = dict(os.environ, PYTHONPATH=str(REPO), AV4EV_CONFIG_DIR=str(cwd / "cfg"), COLUMNS="100",
+               PYTHONPYCACHEPREFIX=str(cwd / "pycache"))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "av4ev_cli", *args], cwd=cwd, env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t0
@@ -46,6 +54,7 @@ def main(n: int = 7) -> None:
         print(f"av4ev start-up, whole process, best of {n} (python {sys.version.split()[0]}, {os.cpu_count()} cpus)")
         for args, target in CASES:
             argv = [a.format(out=tmp) for a in args if accepts_force or a != "--force"]
+            _time_once(argv, cwd)  # warm-up: fills the bytecode cache
             times = []
             for _ in range(n):
                 (cwd / "x.csv").unlink(missing_ok=True)

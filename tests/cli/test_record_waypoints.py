@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import sigint_default
 
 from av4ev_cli.geo import Origin
 from av4ev_cli.gnss.nmea import parse_bytes
@@ -296,7 +297,7 @@ def _start(tmp_path: Path, *extra: str) -> subprocess.Popen:
     env = {**os.environ, "AV4EV_CONFIG_DIR": str(tmp_path / "cfg")}
     return subprocess.Popen([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--nmea-file", str(stream),
                              "--realtime", "--spacing", "0.1", "-o", str(tmp_path / "k.yaml"), *extra], cwd=tmp_path,
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=sigint_default)
 
 
 def _wait_lines(path: Path, n: int, timeout_s: float = 20.0) -> None:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import sigint_default
 
 REPO = Path(__file__).resolve().parents[2]
 RUN = "import sys; from av4ev_cli.cli.app import main; sys.exit(main(sys.argv[1:]))"
@@ -34,7 +35,7 @@ def test_signal_ends_a_long_solve(shared_data, tmp_path, code, after_s, sig):
     out = tmp_path / "spa.csv"
     proc = subprocess.Popen(
         [sys.executable, "-c", code, "optimize-raceline", str(spa), "--vehicle", "race-car", "--step", "0.25",
-         "-o", str(out), "--json"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+         "-o", str(out), "--json"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default,
         env=dict(os.environ, PYTHONPATH=str(REPO), AV4EV_CONFIG_DIR=str(tmp_path / "cfg")))
     time.sleep(after_s)
     assert proc.poll() is None, "the solve ended before the signal: not a long solve"

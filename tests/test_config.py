@@ -1,0 +1,90 @@
+"""The one YAML loader: its fast node builder gives PyYAML's answers, and refuses what it refused."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from av4ev_cli import config
+from av4ev_cli.errors import InputError
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _pyyaml(text: str):
+    """What PyYAML's own constructor makes of ``text`` with the same loader (resolvers, dup check)."""
+    return yaml.load(text, Loader=config._FastLoader)  # noqa: S506
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
+
+
+@pytest.mark.parametrize("path", sorted(
+    p.relative_to(REPO).as_posix() for d in ("tracks", "calibrations", "configs", "av4ev_cli")
+    for p in (REPO / d).rglob("*.yaml")))
+def test_every_shipped_file_reads_as_pyyaml_reads_it(path):
+    text = (REPO / path).read_text()
+    assert _same(config._fast_load(text), _pyyaml(text))
+
+
+SCALARS = [
+    "1.5", "-0.25", "1e-05", "+3.0", "1_000.5", ".inf", "-.inf", ".nan", "190:20:30.15",
+    "0", "-7", "012", "0x1f", "0o17", "0b101", "1_000", "+5", "true", "False", "no", "~", "null",
+    "'1.5'", '"0x1f"', "2021-06-01", "text", "x: y",
+]
+
+
+@pytest.mark.parametrize("scalar", SCALARS)
+def test_scalar_forms_match_pyyaml(scalar):
+    text = f"a: {scalar}\nb: [{scalar}]\n" if scalar != "x: y" else "a: {x: y}\n"
+    assert _same(config._fast_load(text), _pyyaml(text))
+
+
+def test_other_tags_and_keys_fall_back_to_pyyaml():
+    for text in ("1: a\n2: b\n", "t: !!binary aGVsbG8=\n", "d: 2021-06-01 12:00:00\n"):
+        assert _same(config._fast_load(text), _pyyaml(text))
+    for text, why in (("? [1, 2]\n: pair\n", "unhashable key"), ("<<: {a: 1}\nb: 2\n", "merge")):
+        for load in (config._fast_load, _pyyaml):
+            with pytest.raises(yaml.constructor.ConstructorError, match=why):
+                load(text)
+
+
+@pytest.mark.parametrize("text", ["a: 1\na: 2\n", "m: {x: 1, x: 2}\n", "- {k: 1}\n- {k: 1, k: 3}\n"])
+def test_duplicate_keys_refused_with_line(tmp_path, text):
+    path = tmp_path / "dup.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=r"invalid YAML: line \d+: duplicate key 'a'|duplicate key '[xk]'"):
+        config.read_yaml(path)
+
+
+def test_empty_document_is_an_error(tmp_path):
+    path = tmp_path / "empty.yaml"
+    path.write_text("# nothing here\n")
+    with pytest.raises(InputError, match="file is empty"):
+        config.read_yaml(path)
+
+
+_keys = st.text(st.characters(codec="utf-8", exclude_categories=("Cs", "Cc")), min_size=1, max_size=8)
+_leaves = (st.floats(allow_nan=True, allow_infinity=True) | st.integers(-10**20, 10**20) | st.booleans()
+           | st.none() | st.text(max_size=12))
+_docs = st.recursive(_leaves, lambda inner: st.lists(inner, max_size=4) | st.dictionaries(_keys, inner, max_size=4),
+                     max_leaves=25)
+
+
+@settings(max_examples=200, deadline=None)
+@given(doc=_docs, flow=st.booleans())
+def test_any_dumped_document_reads_back_as_pyyaml_reads_it(doc, flow):
+    text = yaml.safe_dump({"d": doc}, default_flow_style=flow, allow_unicode=True)
+    assert _same(config._fast_load(text), _pyyaml(text))
