@@ -296,9 +296,6 @@ def _confirm(env: Environment, text: str) -> None:
 
 
 def _open_serial(port: str, baud: int) -> Any:
-    import serial
+    from av4ev_cli.links.serial_link import open_serial
 
-    try:
-        return serial.Serial(port, baud, timeout=0)
-    except (serial.SerialException, OSError, ValueError) as exc:
-        raise InputError(f"cannot open: {exc}", f"--port {port}") from None
+    return open_serial(port, baud, "--port", timeout_s=0)

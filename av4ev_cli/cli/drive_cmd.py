@@ -9,6 +9,7 @@ from typing import Any
 
 import typer
 
+from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, PLOT, as_flags, one_of, positive
 from av4ev_cli.errors import InputError
@@ -44,6 +45,17 @@ def drive(
                                help="Camera for --backend kart: a device index, a stream URL or a video file."),
     arm: bool = typer.Option(False, "--arm", help="Arm at once, without asking (--backend kart; the emulator, "
                              "or the kart on stands). Otherwise the operator types ARM."),
+    kill_switch_tested: bool = typer.Option(False, "--kill-switch-tested", help="The operator tested the remote "
+                                            "kill switch today (--backend kart; otherwise asked at the terminal)."),
+    preflight_duration: float = typer.Option(5.0, "--preflight-duration", metavar="S",
+                                             help="--backend kart: listen S seconds to every device before arming "
+                                                  "(av4ev preflight's checks)."),
+    skip_preflight: bool = typer.Option(False, "--skip-preflight", help="--backend kart: arm even when a preflight "
+                                        "check fails (the failures and this override go into the log)."),
+    ntrip_url: str = NTRIP,
+    ntrip_version: int = NTRIP_VERSION,
+    rtcm_port: str = rtcm_port_option("--gnss-port"),
+    gga_interval: float = GGA_INTERVAL,
     laps: int = typer.Option(3, "--laps", min=1, help="Stop after this many laps."),
     duration: float = typer.Option(None, "--duration", metavar="S", help="Stop after S seconds instead of laps."),
     max_speed: float = typer.Option(None, "--max-speed", metavar="MPS",
@@ -75,6 +87,8 @@ def drive(
       av4ev drive --mode pursuit --sim-fault gnss-dropout@20:2
       av4ev drive --mode pursuit --backend replay --input runs/raw.mcap --log again.mcap
       av4ev drive --mode pursuit --backend kart --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --imu-port /dev/ttyUSB1
+      av4ev drive --mode pursuit --backend kart --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 \\
+          --ntrip ntrip://me@caster.example.org:2101/VRS
     """
     env = get_env()
     one_of(mode, ("pursuit", "reactive"), "--mode")
@@ -102,8 +116,16 @@ def drive(
             raise InputError("faults are injected in the simulator only", "--sim-fault")
         if not arm and not env.is_terminal:
             raise InputError("the kart is armed by the operator on a terminal (type ARM), or with --arm", "--arm")
+        positive(preflight_duration, "--preflight-duration")
     elif mcs_port is not None or camera is not None or arm or any(v is not None for v in pose_opts.values()):
         raise InputError("only with --backend kart", "--mcs-port/--camera/--arm/--gnss-port/--gpsd/--imu-port")
+    elif skip_preflight or kill_switch_tested or ntrip_url is not None or rtcm_port is not None:
+        raise InputError("only with --backend kart", "--skip-preflight/--kill-switch-tested/--ntrip/--rtcm-port")
+    corr_cfg = None
+    if backend == "kart":
+        corr_cfg = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=gnss_port,
+                                      gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port",
+                                      command="drive --backend kart")
     if backend == "replay" and input_ is None:
         raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw)", "--input")
     if backend != "replay" and input_ is not None:
@@ -157,18 +179,37 @@ def drive(
         line, source = race_line_for(t, veh, raceline, cap)
     be: Any
     perception: Any
+    corr: Any = None
+    preflight: dict[str, Any] = {}
     if backend == "kart":
         from av4ev_cli.drive.kart import KartBackend
         from av4ev_cli.drive.kart_pose import PoseConfig
 
-        pose = None
         if mode == "pursuit":
-            origin = t.require_origin("pursuit on the kart (GNSS fixes to the track's frame)")
-            pose = PoseConfig(origin, t.projection, veh.gnss.heading_offset_deg, gnss_port=gnss_port,
-                              gnss_baud=gnss_baud, gpsd=gpsd_server, imu_port=imu_port)
-        with as_flags({"mcs_port": "--mcs-port", "camera": "--camera", "port": "--gnss-port", "baud": "--gnss-baud",
-                       "server": "--gpsd", "imu_port": "--imu-port"}):
-            be = KartBackend(mcs_port, camera, cfg.sim, auto_rearm=arm, pose=pose)
+            t.require_origin("pursuit on the kart (GNSS fixes to the track's frame)")
+        if corr_cfg is not None:
+            from av4ev_cli.cli import corrections
+            from av4ev_cli.gnss.corrections import Corrections
+
+            corr = Corrections(corr_cfg)
+            corrections.start(corr)  # the corrections flow from now to the end of the run
+        try:
+            preflight = _preflight(env, mode, t, line, veh, cal, cfg, config, corr, json_out, skip_preflight,
+                                   kill_switch_tested, preflight_duration, log.parent,
+                                   dict(mcs_port=mcs_port, gnss_port=gnss_port, gnss_baud=gnss_baud, gpsd=gpsd_server,
+                                        imu_port=imu_port, camera=camera))
+            pose = None
+            if mode == "pursuit":
+                assert t.origin is not None
+                pose = PoseConfig(t.origin, t.projection, veh.gnss.heading_offset_deg, gnss_port=gnss_port,
+                                  gnss_baud=gnss_baud, gpsd=gpsd_server, imu_port=imu_port, corrections=corr)
+            with as_flags({"mcs_port": "--mcs-port", "camera": "--camera", "port": "--gnss-port",
+                           "baud": "--gnss-baud", "server": "--gpsd", "imu_port": "--imu-port"}):
+                be = KartBackend(mcs_port, camera, cfg.sim, auto_rearm=arm, pose=pose)
+        except BaseException:
+            if corr is not None:
+                corr.stop()
+            raise
         cam = be.camera
         perception = None
         if mode == "reactive":
@@ -209,6 +250,11 @@ def drive(
 
     if input_ is not None:
         meta["replay_of"] = str(input_)
+    if backend == "kart":
+        meta.update({"preflight_json": json.dumps(preflight), "skip_preflight": str(skip_preflight).lower(),
+                     "preflight_failed": ",".join(preflight.get("failed", [])),
+                     "kill_switch_tested": str(preflight.get("kill_switch_tested", False)).lower(),
+                     "ntrip": "" if corr is None else corr.label})
     rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw)
     try:
         if backend == "kart":
@@ -224,8 +270,17 @@ def drive(
             if hasattr(be, "close"):
                 be.close()  # the loop has sent its stops; close the MCS link and the camera
         finally:
-            rl.close()
+            try:
+                if corr is not None:
+                    corr.stop()
+            finally:
+                rl.close()
     summary = result.summary
+    if backend == "kart":
+        summary["preflight"] = {"ok": preflight.get("ok"), "failed": preflight.get("failed", []),
+                                "skipped_failures": skip_preflight and not preflight.get("ok", True)}
+    if corr is not None:
+        summary["ntrip"] = corr.report()
     summary["raceline_source"] = source
     summary["seed"] = seed
     summary["log_path"] = str(log)
@@ -239,6 +294,41 @@ def drive(
         return 0
     _print_summary(env, summary)
     return 0
+
+
+def _preflight(env: Any, mode: str, t: Any, line: Any, veh: Any, cal: Any, cfg: Any, config: Path | None, corr: Any,
+               json_out: bool, skip: bool, kill_switch_tested: bool, duration_s: float, log_dir: Path,
+               devices: dict[str, Any]) -> dict[str, Any]:
+    """``av4ev preflight``'s checks on the devices the drive will use, before anything is armed.
+
+    A FAIL refuses to go on (WorkFailed, exit 1: nothing was sent but neutral) unless ``skip``;
+    returns the verdict (with the operator's kill-switch answer) for the log.
+    """
+    from av4ev_cli.cli.preflight_cmd import FLAGS, ask_kill_switch, print_result
+    from av4ev_cli.errors import WorkFailed
+    from av4ev_cli.preflight import PreflightConfig, run_preflight
+
+    answer = "flag" if kill_switch_tested else ("prompt" if ask_kill_switch(env) else "no")
+    files = {"track": lambda: t, "vehicle": lambda: veh, "calibration": lambda: cal, "drive config": lambda: cfg}
+    pcfg = PreflightConfig(mode=mode, duration_s=duration_s, kill_switch_tested=answer != "no", track=t, raceline=line,
+                           vehicle=veh, calibration=cal, geofence_margin_m=cfg.safety.geofence_margin_m, files=files,
+                           log_dir=log_dir, corrections=corr, **devices)
+    if not json_out:
+        env.info(f"preflight: listening for {duration_s:g} s before arming ...")
+    with as_flags(FLAGS):
+        res = run_preflight(pcfg)
+    verdict = {**res.as_json(), "kill_switch_tested": answer != "no", "kill_switch_answer": answer,
+               "config": str(config) if config is not None else None}
+    if not json_out or not res.ok:
+        print_result(env, res)
+    if not res.ok:
+        if not skip:
+            raise WorkFailed(f"preflight failed ({', '.join(res.as_json()['failed'])}): not armed, nothing but "
+                             "neutral was sent to the kart; fix them (the table above says how), or give "
+                             "--skip-preflight to drive anyway")
+        env.warn(f"preflight failed ({', '.join(res.as_json()['failed'])}); --skip-preflight: driving anyway, "
+                 "and the log says so")
+    return verdict
 
 
 def _arm(env, be, at_once: bool) -> None:

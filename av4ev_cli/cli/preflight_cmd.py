@@ -9,6 +9,7 @@ from typing import Any
 
 import typer
 
+from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, as_flags, one_of, positive
 from av4ev_cli.errors import InputError
@@ -51,6 +52,13 @@ def preflight(
     duration: float = typer.Option(5.0, "--duration", metavar="S", help="Listen to every device for S seconds."),
     kill_switch_tested: bool = typer.Option(False, "--kill-switch-tested", help="The operator tested the remote "
                                             "kill switch today (otherwise asked at a terminal; without it: FAIL)."),
+    ntrip_url: str = NTRIP,
+    ntrip_version: int = NTRIP_VERSION,
+    rtcm_port: str = rtcm_port_option("--gnss-port"),
+    gga_interval: float = GGA_INTERVAL,
+    log: Path = typer.Option(None, "--log", metavar="FILE.json", dir_okay=False,
+                             help="Where the verdict is kept (default: runs/<time>-preflight.json)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --log file."),
     json_out: bool = JSON,
 ) -> int:
     """Go/no-go before the kart moves: every device, file and the laptop checked at once.
@@ -64,11 +72,12 @@ def preflight(
       av4ev preflight --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --imu-port /dev/ttyUSB1 \\
           --interface socketcan --channel can0
       av4ev preflight --mode reactive --mcs-port /dev/ttyUSB0 --camera 0 --kill-switch-tested --json
+      av4ev preflight --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --ntrip ntrip://me@caster.example.org:2101/VRS
     """
     from av4ev_cli.drive.config import load_drive_config
     from av4ev_cli.gnss.fix import FixQuality
     from av4ev_cli.perception.calibration import load_calibration
-    from av4ev_cli.preflight import PreflightConfig, run_preflight
+    from av4ev_cli.preflight import PreflightConfig
     from av4ev_cli.resources import open_track, open_vehicle
 
     env = get_env()
@@ -83,6 +92,9 @@ def preflight(
         quality = FixQuality.parse(min_fix)
     except ValueError:
         raise InputError(f"expected rtk-fixed, rtk-float, dgps or gps, got {min_fix!r}", "--min-fix") from None
+    corr_cfg = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=gnss_port,
+                                  gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port", command="preflight")
+    log_path = _log_path(env, log, force)
     loaded: dict[str, Any] = {}
     failed: dict[str, Exception] = {}
 
@@ -117,7 +129,8 @@ def preflight(
         if raceline is None and t.raceline is None:
             del files["race line file"]
     cwd = env.cwd or Path.cwd()
-    confirmed = kill_switch_tested or (not json_out and _ask_kill_switch(env))
+    answer = "flag" if kill_switch_tested else ("prompt" if not json_out and ask_kill_switch(env) else "no")
+    confirmed = answer != "no"
     cfg = PreflightConfig(mode=mode, duration_s=duration, mcs_port=mcs_port, gnss_port=gnss_port, gnss_baud=gnss_baud,
                           gpsd=gpsd_server, imu_port=imu_port, camera=camera, can_interface=interface,
                           can_channel=channel, can_bitrate=bitrate, can_sample_point=sample_point,
@@ -126,14 +139,65 @@ def preflight(
                           geofence_margin_m=cfg_drive.safety.geofence_margin_m if cfg_drive is not None else 1.0,
                           files=files, log_dir=cwd / "runs")
     if not json_out:
-        env.info(f"listening for {duration:g} s ...")
-    with as_flags(FLAGS):
-        res = run_preflight(cfg)
+        env.info(f"listening for {duration:g} s ..." + (" (after the first correction)" if corr_cfg else ""))
+    res = run_with_corrections(cfg, corr_cfg)
+    verdict = {**res.as_json(), "kill_switch_tested": confirmed, "kill_switch_answer": answer, "track": track,
+               "log_path": str(log_path)}
+    _write_log(log_path, verdict)
     if json_out:
-        env.print_json({**res.as_json(), "kill_switch_tested": confirmed, "track": track})
+        env.print_json(verdict)
     else:
-        _print(env, res)
+        print_result(env, res)
+        env.info(f"verdict kept in {log_path}")
     return 0 if res.ok else 1
+
+
+def run_with_corrections(cfg: Any, corr_cfg: Any) -> Any:
+    """:func:`run_preflight` with the flags named, the NTRIP client (if any) running around it."""
+    from av4ev_cli.preflight import run_preflight
+
+    if corr_cfg is None:
+        with as_flags(FLAGS):
+            return run_preflight(cfg)
+    from av4ev_cli.cli import corrections
+    from av4ev_cli.gnss.corrections import Corrections
+
+    corr = Corrections(corr_cfg)
+    corrections.start(corr)
+    try:
+        cfg.corrections = corr
+        with as_flags(FLAGS):
+            return run_preflight(cfg)
+    finally:
+        corr.stop()
+
+
+def _log_path(env: Environment, log: Path | None, force: bool) -> Path:
+    """The verdict's file, checked before the listening starts."""
+    import datetime as dt
+
+    from av4ev_cli.files import check_output
+
+    if log is not None:
+        check_output(log, force=force, where=f"--log {log}")
+        return log
+    cwd = env.cwd or Path.cwd()
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
+    path, n = cwd / "runs" / f"{stamp}-preflight.json", 2
+    while path.exists():
+        path, n = cwd / "runs" / f"{stamp}-preflight-{n}.json", n + 1
+    check_output(path, make_folder=True, where=f"--log {path}")
+    return path
+
+
+def _write_log(path: Path, verdict: dict[str, Any]) -> None:
+    import datetime as dt
+    import json
+
+    from av4ev_cli.files import atomic_write_text
+
+    record = {"written_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), **verdict}
+    atomic_write_text(path, json.dumps(record, indent=2) + "\n")
 
 
 def _race_line(track: Any, path: Path | None) -> Any:
@@ -146,7 +210,8 @@ def _race_line(track: Any, path: Path | None) -> Any:
     return None
 
 
-def _ask_kill_switch(env: Environment) -> bool:
+def ask_kill_switch(env: Environment) -> bool:
+    """Ask the operator at a terminal (False without one)."""
     if not sys.stdin.isatty():
         return False
     answer = env.console.input("Was the remote kill switch tested today (kart on, pressed, the kart cut)? "
@@ -154,7 +219,8 @@ def _ask_kill_switch(env: Environment) -> bool:
     return answer.strip().lower() in ("y", "yes")
 
 
-def _print(env: Environment, res: Any) -> None:
+def print_result(env: Environment, res: Any) -> None:
+    """The verdict table, then one line per failure or warning with what to do, then GO / NO GO."""
     from rich.markup import escape
     from rich.table import Table
 

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 from rich.markup import escape
 
+from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, as_flags, parse_origin_opt, positive
 from av4ev_cli.errors import InputError, WorkFailed
@@ -24,6 +25,7 @@ from av4ev_cli.gnss.sources.gpsd import GPSD_DEFAULT
 from av4ev_cli.resources import open_track, open_vehicle
 
 if TYPE_CHECKING:
+    from av4ev_cli.gnss.corrections import Corrections, CorrectionsConfig
     from av4ev_cli.gnss.recorder import Recorder
 
 SPEED_MARGIN = 1.5  # jump gate: vehicle top speed x this
@@ -75,13 +77,10 @@ def record_waypoints(
     realtime: bool = typer.Option(False, "--realtime", help="Replay --nmea-file, --bag and --sim at receiver speed, not as fast as possible."),
     max_duration: float = typer.Option(None, "--max-duration", metavar="S", help="Stop after this many seconds of wall time."),
     force: bool = typer.Option(False, "--force", help="Replace an existing track (and its .fixes.csv)."),
-    ntrip_url: str = typer.Option(None, "--ntrip", metavar="URL",
-                                  help="RTK corrections from a caster: ntrip://USER@HOST:PORT/MOUNTPOINT (ntrips:// for TLS); "
-                                       "password from AV4EV_NTRIP_PASSWORD or a prompt."),
-    ntrip_version: int = typer.Option(2, "--ntrip-version", min=1, max=2, help="NTRIP protocol version, 1 or 2."),
-    rtcm_port: str = typer.Option(None, "--rtcm-port", metavar="DEVICE",
-                                  help="Serial device the corrections go to (default the --port receiver; needed with --gpsd)."),
-    gga_interval: float = typer.Option(10.0, "--gga-interval", metavar="S", help="Seconds between GGA sent to a VRS caster."),
+    ntrip_url: str = NTRIP,
+    ntrip_version: int = NTRIP_VERSION,
+    rtcm_port: str = rtcm_port_option("--port"),
+    gga_interval: float = GGA_INTERVAL,
     json_out: bool = JSON,
 ) -> int:
     """Record a track (centre line or an edge) from GNSS while the kart goes round.
@@ -100,7 +99,9 @@ def record_waypoints(
     src = _SourceArgs(port, baud, nmea_file, gpsd_at, bag, topic, sim_name, recover, realtime)
     with as_flags(FLAGS):
         src.check()
-        ntrip_args = _ntrip_args(src, ntrip_url, ntrip_version, rtcm_port, gga_interval)
+        ntrip_args = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=src.port,
+                                        gpsd=src.gpsd, baud=src.baud, receiver_flag="--port",
+                                        command="record-waypoints")
         if spacing is not None and period is not None:
             raise InputError("give --spacing or --period, not both", "record-waypoints")
         if max_duration is not None:
@@ -168,70 +169,26 @@ class _SourceArgs:
         return sources.simulator(open_track(name, env.search("tracks")), realtime=self.realtime, name=name)
 
 
-@dataclass(frozen=True)
-class _NtripArgs:
-    url: Any  # gnss.ntrip.NtripUrl
-    password: str
-    rtcm_port: str | None
-    gga_interval_s: float
-
-
-def _ntrip_args(src: _SourceArgs, url: str | None, version: int, rtcm_port: str | None,
-                gga_interval: float) -> _NtripArgs | None:
-    """``--ntrip`` checked before any work (the password is asked for here, once)."""
-    if url is None:
-        if rtcm_port is not None:
-            raise InputError("--rtcm-port goes with --ntrip", "record-waypoints")
-        return None
-    from av4ev_cli.cli.ntrip_cmd import read_password
-    from av4ev_cli.gnss import ntrip
-
-    if src.port is None and src.gpsd is None:
-        raise InputError("--ntrip needs a live receiver: --port or --gpsd", "record-waypoints")
-    if src.gpsd is not None and rtcm_port is None:
-        raise InputError("with --gpsd, gpsd owns the receiver's port: give --rtcm-port DEVICE for the corrections",
-                         "--ntrip")
-    positive(gga_interval, "--gga-interval")
-    from av4ev_cli.cli.ntrip_cmd import NTRIP_FLAGS
-
-    with as_flags(NTRIP_FLAGS):
-        parsed = ntrip.parse_url(url, version)
-    return _NtripArgs(parsed, read_password(), rtcm_port, gga_interval)
-
-
-def _record_with_ntrip(env: Environment, src: _SourceArgs, args: _NtripArgs, settings: RecorderSettings,
+def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfig, settings: RecorderSettings,
                        output: Path, max_duration: float | None, json_out: bool) -> int:
     """Record while a caster's corrections go to the receiver (its --port, or --rtcm-port)."""
-    import serial
+    from av4ev_cli.cli import corrections as cli_corrections
+    from av4ev_cli.gnss.corrections import Corrections
 
-    from av4ev_cli.cli.ntrip_cmd import NTRIP_FLAGS
-    from av4ev_cli.gnss import ntrip
+    corr = Corrections(cfg)
+    if src.port is not None and cfg.rtcm_port is None:
+        import serial
 
-    latest: list[Any] = [None]
-    extra_port = None
-    if args.rtcm_port is not None and args.rtcm_port != src.port:
-        try:
-            extra_port = serial.Serial(args.rtcm_port, src.baud, timeout=0, write_timeout=1.0)
-        except (serial.SerialException, OSError, ValueError) as exc:
-            raise InputError(f"cannot open {args.rtcm_port}: {exc}", "--rtcm-port") from None
-        out: Any = extra_port
-        source = src.open(env)
-    else:
-        assert src.port is not None
         port_name, baud = src.port, src.baud
-        shared = ntrip.SharedPort(lambda: serial.Serial(port_name, baud, timeout=sources.TICK_S, write_timeout=1.0))
         with as_flags(FLAGS):
-            source = sources.serial_port(src.port, src.baud, opener=shared.opener)
-        out = shared
-    client = ntrip.NtripClient(args.url, args.password, out, position=lambda: latest[0],
-                               gga_interval_s=args.gga_interval_s)
+            source = sources.serial_port(src.port, src.baud, opener=lambda: corr.attach_receiver_port(
+                serial.Serial(port_name, baud, timeout=sources.TICK_S, write_timeout=1.0)))
+    else:
+        source = src.open(env)
     try:
-        with as_flags(NTRIP_FLAGS):
-            client.start()
+        cli_corrections.start(corr)
     except BaseException:
         source.close()
-        if extra_port is not None:
-            extra_port.close()
         raise
 
     def items() -> Iterator[Any]:
@@ -240,43 +197,24 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, args: _NtripArgs, set
         try:
             for item in source:
                 if isinstance(item, Fix):
-                    latest[0] = item
-                for ev in client.events():  # "ntrip", so they do not count as the receiver's reconnects
+                    corr.on_fix(item)
+                for ev in corr.events():  # "ntrip", so they do not count as the receiver's reconnects
                     yield sources.SourceEvent("ntrip", ev.message)
                 yield item
         finally:
             source.close()
 
-    label = f"{source.label}, corrections from {client.label}"
+    label = f"{source.label}, corrections from {corr.label}"
     wrapped = sources.Source(label, items(), source.parser)
     try:
-        return _record(env, wrapped, settings, output, max_duration, json_out, client, latest)
+        return _record(env, wrapped, settings, output, max_duration, json_out, corr)
     finally:
-        client.stop()
-        if extra_port is not None:
-            extra_port.close()
-
-
-def _ntrip_report(client: Any, latest: list[Any]) -> dict[str, Any]:
-    snap = client.snapshot()
-    fix = latest[0]
-    snap["receiver_diff_age_s"] = None if fix is None else fix.diff_age_s
-    return snap
-
-
-def _ntrip_rows(client: Any, latest: list[Any]) -> list[tuple[str, str]]:
-    s = _ntrip_report(client, latest)
-    types = " ".join(f"{k}×{v}" for k, v in s["by_type"].items()) or "-"
-    age = "-" if s["correction_age_s"] is None else f"{s['correction_age_s']:.1f} s"
-    rx = "-" if s["receiver_diff_age_s"] is None else f"{s['receiver_diff_age_s']:.1f} s"
-    return [("corrections", f"{s['bytes_per_s']:.0f} B/s, {s['frames']} frames, {s['bad_crc_frames']} bad CRC"),
-            ("RTCM types", types), ("correction age", age), ("receiver diff age", rx),
-            ("GGA sent", str(s["gga_sent"]))]
+        corr.stop()
 
 
 def _record(env: Environment, source: sources.Source, settings: RecorderSettings, output: Path,
-            max_duration: float | None, json_out: bool, client: Any = None, latest: list[Any] | None = None) -> int:
-    """Run a live recording to ``output`` and report it (with the NTRIP counters when ``client`` is given)."""
+            max_duration: float | None, json_out: bool, corr: Corrections | None = None) -> int:
+    """Run a live recording to ``output`` and report it (with the NTRIP counters when ``corr`` is given)."""
     from av4ev_cli.gnss import session
     from av4ev_cli.gnss.recorder import Journal, Recorder
 
@@ -284,7 +222,7 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
         journal = Journal(session.journal_for(output), {"output": str(output), "source": source.label,
                                                         "settings": settings.to_dict(), "started_unix_s": time.time()})
     rec = Recorder(settings, journal)
-    live = _Live(env, None if client is None else lambda: _ntrip_rows(client, latest or [None]))
+    live = _Live(env, None if corr is None else corr.rows)
     try:
         end = session.run(source, rec, live.update, live.event, max_duration)
     except BaseException:
@@ -297,8 +235,8 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
     summary = session.write_outputs(rec, output, source.label, journal, end,
                                     no_data_reason=stats.no_valid_nmea() if stats is not None else None)
     summary["stream"] = stats.as_dict() if stats is not None else None  # NMEA sources only
-    if client is not None:
-        summary["ntrip"] = _ntrip_report(client, latest or [None])
+    if corr is not None:
+        summary["ntrip"] = corr.report()
     return _report(env, summary, json_out, end.exit_code)
 
 

@@ -34,12 +34,9 @@ class McsLink:
     """The laptop end of the MCS serial link."""
 
     def __init__(self, device: str, on_report: Any, baud: int = mcs_serial.BAUD) -> None:
-        import serial
+        from av4ev_cli.links.serial_link import open_serial
 
-        try:
-            self.port = serial.Serial(device, baud, timeout=0.05, write_timeout=0.2)
-        except (serial.SerialException, OSError, ValueError) as exc:
-            raise InputError(f"cannot open the MCS serial port: {exc}", "mcs_port") from None
+        self.port = open_serial(device, baud, "mcs_port")
         self.decoder = mcs_serial.ReportDecoder()
         self._on_report = on_report
         self._stop = threading.Event()

@@ -54,28 +54,7 @@ class PoseConfig:
     course_min_speed_mps: float = 1.5
     course_max_rate_radps: float = 0.05
     course_fixes: int = 5
-
-
-class _Tee:
-    """A pyserial port whose reads also feed the heading parser; ``last_data_t`` is when bytes last came."""
-
-    def __init__(self, port: Any, on_bytes: Callable[[bytes], None], clock: Callable[[], float]) -> None:
-        self.port, self.on_bytes, self.clock = port, on_bytes, clock
-        self.last_data_t: float | None = None
-
-    def read(self, n: int) -> bytes:
-        data = self.port.read(n)
-        if data:
-            self.last_data_t = self.clock()
-            self.on_bytes(data)
-        return data
-
-    @property
-    def in_waiting(self) -> int:
-        return int(self.port.in_waiting)
-
-    def close(self) -> None:
-        self.port.close()
+    corrections: Any = None  # a started gnss.corrections.Corrections (--ntrip): RTCM in, fixes out for its GGA
 
 
 class PoseSensors:
@@ -96,7 +75,7 @@ class PoseSensors:
         self._straight = 0
         self._last_head: tuple[float, float] | None = None
         self._thread = threading.Thread(target=self._read_gnss, name="gnss", daemon=True)
-        self._tee: _Tee | None = None
+        self._tee: Any = None  # gnss.sources.serial.TeePort
         self.source = self._open_gnss()
         self.imu: Any = None
         if cfg.imu_port is not None:
@@ -104,9 +83,9 @@ class PoseSensors:
 
             try:
                 self.imu = ImuReader(cfg.imu_port, clock, self._on_imu, rate_hz=cfg.imu_rate_hz)
-            except Exception as exc:
+            except BaseException:
                 self.source.close()
-                raise InputError(f"cannot open the IMU serial port: {exc}", "imu_port") from None
+                raise
             try:
                 self.imu.check()
             except ValueError as exc:
@@ -123,11 +102,14 @@ class PoseSensors:
         if c.gnss_port is not None:
             import serial
 
-            from av4ev_cli.gnss.sources.serial import serial_port
+            from av4ev_cli.gnss.sources.serial import TeePort, serial_port
 
             def opener() -> Any:
                 # a 10 ms read timeout: the parser hands an epoch on 10 ms after its last byte
-                self._tee = _Tee(serial.Serial(c.gnss_port, c.gnss_baud, timeout=0.01), self._on_bytes, self.clock)
+                raw = serial.Serial(c.gnss_port, c.gnss_baud, timeout=0.01, write_timeout=1.0)
+                if c.corrections is not None:
+                    c.corrections.attach_receiver_port(raw)
+                self._tee = TeePort(raw, self._on_bytes, self.clock)
                 return self._tee
 
             return serial_port(c.gnss_port, c.gnss_baud, opener=opener)
@@ -153,6 +135,8 @@ class PoseSensors:
                 if self._stop.is_set():
                     return
                 if isinstance(item, Fix):
+                    if self.cfg.corrections is not None:
+                        self.cfg.corrections.on_fix(item)
                     # serial: the epoch's last byte (the parser emits it once the line is quiet)
                     tee_t = self._tee.last_data_t if self._tee is not None else None
                     self._on_fix(tee_t if tee_t is not None else self.clock(), item)

@@ -635,20 +635,20 @@ class NtripClient:
 
 
 class SharedPort:
-    """The receiver's serial port as the corrections' output while its source reads NMEA from it.
+    """The receiver's serial port as the corrections' output while its reader reads NMEA from it.
 
-    The source opens (and re-opens after an unplug) the port through :meth:`opener`, so the
-    corrections always go to the port object in use; while it is gone a write raises OSError.
+    The reader attaches every port it opens (again after an unplug, or another reader later: the
+    preflight's, then the drive's), so the corrections go to the port in use; while none is
+    attached a write raises OSError (counted by the client as a write error).
     """
 
-    def __init__(self, open_port: Callable[[], Any]) -> None:
-        self._open_port = open_port
+    def __init__(self) -> None:
         self.port: Any = None
 
-    def opener(self) -> Any:
-        self.port = None
-        self.port = self._open_port()
-        return self.port
+    def attach(self, port: Any) -> Any:
+        """Use ``port`` from now on; returns it (so ``opener=lambda: shared.attach(open())``)."""
+        self.port = port
+        return port
 
     def write(self, data: bytes) -> int:
         port = self.port

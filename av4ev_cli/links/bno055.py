@@ -247,9 +247,9 @@ class ImuReader:
 
     def __init__(self, device: str, clock: Callable[[], float], on_sample: Callable[[float, Motion], None],
                  rate_hz: float = 50.0, mode: int = MODE_IMU, baud: int = BAUD) -> None:
-        import serial
+        from av4ev_cli.links.serial_link import open_serial
 
-        self.port = serial.Serial(device, baud, timeout=0.01, write_timeout=0.1)
+        self.port = open_serial(device, baud, "imu_port", timeout_s=0.01, write_timeout_s=0.1)
         self.dev = Bno055(self.port)
         self.clock, self.on_sample, self.period_s, self.mode = clock, on_sample, 1.0 / rate_hz, mode
         self.samples = 0

@@ -49,9 +49,13 @@ class CameraListener(_Thread):
     def _run(self) -> None:
         import cv2
 
+        next_t = time.monotonic()
         while not self.stop.is_set():
-            if self.period_s:
-                time.sleep(self.period_s)
+            if self.period_s:  # a file plays at its own rate, on a fixed schedule (work does not slow it)
+                wait = next_t - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                next_t += self.period_s
             ok, frame = self.cap.read()
             if not ok:
                 if self.period_s:

@@ -264,6 +264,42 @@ def laptop_clock(offset_s: float | None) -> Check:
                                "sync it (timedatectl, chrony) while you have network")
 
 
+# --- RTK corrections (NTRIP) ---------------------------------------------------------------------------
+def ntrip_corrections(report: dict[str, Any] | None, required: bool) -> list[Check]:
+    """``report``: :meth:`av4ev_cli.gnss.corrections.Corrections.report` (None: no ``--ntrip``)."""
+    if report is None:
+        return [Check("NTRIP corrections", "SKIP", "no --ntrip")]
+    lim = f"frames arriving, age ≤ {DIFF_AGE_WARN_S:g} s (fail > {DIFF_AGE_FAIL_S:g} s)"
+    frames, age = report["frames"], report["correction_age_s"]
+    bad: Status = "FAIL" if required else "WARN"
+    if frames == 0:
+        out = [Check("NTRIP corrections", bad, f"no frames ({report['bytes_received']} bytes)", lim,
+                     "no RTCM from the caster: is the mountpoint live (av4ev ntrip sourcetable HOST)? Is the laptop "
+                     "online? A VRS mountpoint sends nothing until the receiver has a fix (its GGA)")]
+    else:
+        st = _grade(age if age is not None else math.inf, DIFF_AGE_WARN_S, DIFF_AGE_FAIL_S)
+        if st == "FAIL" and not required:
+            st = "WARN"
+        types = ", ".join(sorted(report["by_type"])) or "?"
+        out = [Check("NTRIP corrections", st, f"{report['bytes_per_s']:.0f} B/s, {frames} frames ({types}), "
+                     f"age {age:.1f} s", lim,
+                     "" if st == "PASS" else "the corrections stopped: the caster or the laptop's network dropped; "
+                                             "av4ev reconnects by itself, watch the age")]
+        total = frames + report["bad_crc_frames"]
+        if report["bad_crc_frames"] > 0.05 * total:
+            out.append(Check("NTRIP bad frames", "WARN", f"{report['bad_crc_frames']} of {total}", "≤ 5 %",
+                             "many corrupted corrections: a poor mobile link; try another network or mountpoint"))
+    if report["write_errors"]:
+        st2: Status = bad if report["write_errors"] >= frames else "WARN"
+        out.append(Check("RTCM to receiver", st2, f"{report['write_errors']} of {frames} writes failed",
+                         "every frame written", "the corrections do not reach the receiver: check --rtcm-port "
+                         "(or the receiver's port) and that its input takes RTCM 3"))
+    elif frames:
+        out.append(Check("RTCM to receiver", "PASS", f"{report['bytes_forwarded']} bytes written",
+                         "every frame written"))
+    return out
+
+
 # --- IMU --------------------------------------------------------------------------------------------
 def imu_calibration(calib: tuple[int, int, int, int] | None) -> Check:
     """BNO055 CALIB_STAT (sys, gyr, acc, mag), each 0..3. In IMU mode sys and gyr count."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +37,10 @@ class _Thread:
         self.t0 = time.monotonic()
         self._thread.start()
 
+    @property
+    def started(self) -> bool:
+        return self._thread.ident is not None
+
     def now(self) -> float:
         return time.monotonic() - self.t0
 
@@ -58,12 +63,9 @@ class _Thread:
 
 
 def _serial(device: str, baud: int, where: str, timeout: float = 0.05) -> Any:
-    import serial
+    from av4ev_cli.links.serial_link import open_serial
 
-    try:
-        return serial.Serial(device, baud, timeout=timeout, write_timeout=0.2)
-    except (serial.SerialException, OSError, ValueError) as exc:
-        raise InputError(f"cannot open the serial port: {exc}", where) from None
+    return open_serial(device, baud, where, timeout_s=timeout)
 
 
 class McsListener(_Thread):
@@ -83,6 +85,11 @@ class McsListener(_Thread):
         self.first_sent: float | None = None
         self.sent = 0
         self._neutral = mcs_serial.encode_command(0.0, 0.0)
+
+    def start(self) -> None:
+        with contextlib.suppress(Exception):  # reports queued while the port stood open unread are old
+            self.port.reset_input_buffer()
+        super().start()
 
     def _run(self) -> None:
         next_send = 0.0
@@ -106,9 +113,10 @@ class McsListener(_Thread):
                     self.echoes.append((rep.steer_rad, rep.speed_mps))
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.port.write(self._neutral)
-            self.port.flush()
+        if self.sent:  # the last word is neutral; a listener that never started sends nothing
+            with contextlib.suppress(Exception):
+                self.port.write(self._neutral)
+                self.port.flush()
         self.port.close()
 
 
@@ -168,17 +176,39 @@ def _utc_seconds(utc: str | None) -> float | None:
 
 
 class GnssListener(_Thread):
-    """NMEA on a serial port (fixes, GGA differential age, HDT/HRP), or gpsd's fixes."""
+    """The receiver through the project's GNSS sources: NMEA on a serial port (fixes, GGA differential
+    age, HDT/HRP headings through a tee of the same bytes) or gpsd's fixes.
+
+    ``on_fix`` gets every fix (the NTRIP client's GGA); ``attach`` gets the serial port when it opens
+    (the RTCM corrections go to it).
+    """
 
     name = "preflight-gnss"
 
-    def __init__(self, port: str | None = None, baud: int = 115200, gpsd: str | None = None) -> None:
+    def __init__(self, port: str | None = None, baud: int = 115200, gpsd: str | None = None,
+                 on_fix: Callable[[Any], None] | None = None, attach: Callable[[Any], Any] | None = None) -> None:
         super().__init__()
         self.obs = GnssObs()
-        self.port: Any = None
-        self.source: Any = None
+        self._on_fix_cb = on_fix
         if port is not None:
-            self.port = _serial(port, baud, "gnss_port", timeout=0.01)
+            import serial
+
+            from av4ev_cli.gnss.heading import HeadingParser
+            from av4ev_cli.gnss.sources.serial import TeePort, serial_port
+
+            heads = HeadingParser()
+
+            def count_headings(data: bytes) -> None:
+                self.obs.headings += sum(1 for _ in heads.feed(data))
+
+            def opener() -> Any:
+                raw = serial.Serial(port, baud, timeout=0.01, write_timeout=1.0)
+                if attach is not None:
+                    attach(raw)
+                return TeePort(raw, count_headings, time.monotonic)
+
+            with _rename("port", "gnss_port"), _rename("baud", "gnss_baud"):
+                self.source = serial_port(port, baud, opener=opener)
         elif gpsd is not None:
             from av4ev_cli.gnss.sources.gpsd import gpsd as open_gpsd
 
@@ -187,56 +217,38 @@ class GnssListener(_Thread):
         else:
             raise InputError("give a serial port or a gpsd address", "gnss_port")
 
+    def restart(self) -> None:
+        """Forget what was heard so far and count from now (the corrections have just begun to flow)."""
+        self.obs = GnssObs()
+        self.t0 = time.monotonic()
+
     def _on_fix(self, fix: Any) -> None:
+        if self._on_fix_cb is not None:
+            self._on_fix_cb(fix)
         if fix.lat_deg is None:
             return
         t = self.now()
         self.obs.fixes.append((t, fix))
+        if fix.diff_age_s is not None:
+            self.obs.diff_ages_s.append(fix.diff_age_s)
         utc = _utc_seconds(fix.utc)
         if utc is not None:
             self.obs.clock_offsets_s.append(time.time() - utc)
 
     def _run(self) -> None:
-        if self.source is not None:
-            from av4ev_cli.gnss.fix import Fix
+        from av4ev_cli.gnss.fix import Fix
 
-            for item in self.source:
+        try:
+            for item in self.source:  # live sources yield an idle tick at least every 0.1 s
                 if self.stop.is_set():
                     return
                 if isinstance(item, Fix):
                     self._on_fix(item)
-            return
-        import pynmea2
-
-        from av4ev_cli.gnss.heading import HeadingParser
-        from av4ev_cli.gnss.nmea import NmeaStreamParser
-
-        nmea, heads = NmeaStreamParser(), HeadingParser()
-        line = b""
-        while not self.stop.is_set():
-            data = self.port.read(max(1, self.port.in_waiting))
-            if not data:
-                for f in nmea.flush():  # the line went quiet: the epoch is complete
-                    self._on_fix(f)
-                continue
-            self.obs.headings += sum(1 for _ in heads.feed(data))
-            for f in nmea.feed(data):
-                self._on_fix(f)
-            line += data
-            *lines, line = line.split(b"\n")
-            line = line[-512:]
-            for ln in lines:
-                if b"GGA," not in ln:
-                    continue
-                with contextlib.suppress(Exception):  # a corrupt line: the parser above counts it
-                    age = pynmea2.parse(ln.strip().decode("ascii"), check=True).age_gps_data
-                    if age not in (None, ""):
-                        self.obs.diff_ages_s.append(float(age))
+        finally:
+            self.source.close()  # in this thread: a running generator cannot be closed from another
 
     def close(self) -> None:
-        if self.port is not None:
-            self.port.close()
-        if self.source is not None and not self._thread.is_alive():
+        if self._thread.ident is None:  # never started
             self.source.close()
 
 

@@ -27,6 +27,8 @@ REQUIRED = {"pursuit": frozenset({"gnss", "mcs"}), "reactive": frozenset({"camer
 # expected log rate of a drive (bytes/s): twice what a simulated 30 s drive writes (15 and 103 kB/s,
 # docs/preflight.md); --log-raw writes far more
 LOG_RATE_BPS = {"pursuit": 30e3, "reactive": 200e3}
+NTRIP_WAIT_S = 10.0  # with --ntrip: how long the first correction may take before the window starts
+NTRIP_SETTLE_S = 1.0  # then this long for the receiver to use it (an RTK fix comes within ~1 s)
 
 
 @dataclass
@@ -54,6 +56,7 @@ class PreflightConfig:
     geofence_margin_m: float = 1.0
     files: dict[str, Callable[[], Any]] = field(default_factory=dict)
     log_dir: Path = Path(".")
+    corrections: Any = None  # a started gnss.corrections.Corrections (--ntrip), or None
 
 
 @dataclass
@@ -92,7 +95,10 @@ def run_preflight(cfg: PreflightConfig) -> PreflightResult:
             listeners["can"] = CanListener(cfg.can_interface, cfg.can_channel, cfg.can_bitrate, cfg.can_sample_point,
                                            cfg.duration_s, load_dbc())
         if cfg.gnss_port is not None or cfg.gpsd is not None:
-            listeners["gnss"] = GnssListener(cfg.gnss_port, cfg.gnss_baud, cfg.gpsd)
+            corr = cfg.corrections
+            listeners["gnss"] = GnssListener(cfg.gnss_port, cfg.gnss_baud, cfg.gpsd,
+                                             on_fix=None if corr is None else corr.on_fix,
+                                             attach=None if corr is None else corr.attach_receiver_port)
         if cfg.imu_port is not None:
             listeners["imu"] = ImuListener(cfg.imu_port)
         if cfg.camera is not None:
@@ -104,21 +110,29 @@ def run_preflight(cfg: PreflightConfig) -> PreflightResult:
             with contextlib.suppress(Exception):
                 lst.close()
         raise
-    for lst in listeners.values():
-        lst.start()
-    t_end = time.monotonic() + cfg.duration_s
     try:
+        if cfg.corrections is not None and "gnss" in listeners:
+            _wait_for_corrections(listeners["gnss"], cfg.corrections)
+        for lst in listeners.values():
+            if not lst.started:
+                lst.start()
+        t_end = time.monotonic() + cfg.duration_s
         while time.monotonic() < t_end:
             time.sleep(min(0.05, max(0.0, t_end - time.monotonic())))
     finally:
         for lst in listeners.values():
-            lst.finish()
+            if lst.started:
+                lst.finish()
+            else:
+                with contextlib.suppress(Exception):
+                    lst.close()
     out: list[Check] = []
     out += _mcs(listeners.get("mcs"), cfg, "mcs" in need)
     out.append(C.kill_switch(cfg.kill_switch_tested))
     out += _can(listeners.get("can"))
     out += _gnss(listeners.get("gnss"), cfg, "gnss" in need, cfg.min_fix or FixQuality.RTK_FIXED,
                  imu="imu" in listeners)
+    out += C.ntrip_corrections(None if cfg.corrections is None else cfg.corrections.report(), "gnss" in need)
     out += _imu(listeners.get("imu"))
     if "camera" in listeners or "camera" in need:
         from av4ev_cli.preflight.camera import camera_checks
@@ -127,6 +141,16 @@ def run_preflight(cfg: PreflightConfig) -> PreflightResult:
     out += files_checks(cfg)
     out += laptop_checks(cfg.log_dir, LOG_RATE_BPS[cfg.mode])
     return PreflightResult(out, cfg.mode, cfg.duration_s)
+
+
+def _wait_for_corrections(gnss: Any, corrections: Any) -> None:
+    """The receiver is read (its fixes go to the caster as GGA: a VRS mountpoint waits for them) until
+    the first correction is forwarded, then a second for the receiver to use it; what it said before
+    does not count."""
+    gnss.start()
+    if corrections.wait_first_frame(NTRIP_WAIT_S):
+        time.sleep(NTRIP_SETTLE_S)
+    gnss.restart()
 
 
 def _mcs(m: Any, cfg: PreflightConfig, required: bool) -> list[Check]:

@@ -20,6 +20,7 @@ from av4ev_cli.track import Track
 from av4ev_cli.vehicle import load_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
+PREFLIGHT_OK = ("--kill-switch-tested", "--preflight-duration", "1")  # the operator tested it; a short check
 
 
 def straight_video(path: Path, seconds: float) -> None:
@@ -55,7 +56,7 @@ def test_reactive_on_the_emulated_kart(cli, tmp_path, emulator):
     video = tmp_path / "cam.avi"
     straight_video(video, 2.0)
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", emulator.mcs_port, "--camera", video,
-            "--arm", "--duration", "3.0", "--log", tmp_path / "k.mcap", "--json")
+            "--arm", "--duration", "3.0", "--log", tmp_path / "k.mcap", "--json", *PREFLIGHT_OK)
     assert r.code == 0, r.err
     s = r.json()
     assert s["backend"] == "kart"
@@ -161,17 +162,27 @@ def test_pursuit_on_the_emulated_kart_drives_and_stops_when_gnss_goes_silent(cli
         emu.gnss_silent = True
         truth.append(emu.gnss_truth)  # the rear axle when the last epoch went out
 
-    silence = threading.Timer(4.0, go_silent)
+    def silent_once_driving() -> None:  # 3.2 s after the first command that moves (the preflight comes first)
+        import time
+
+        end = time.monotonic() + 30.0
+        while emu.command.speed_mps <= 0.0 and time.monotonic() < end:
+            time.sleep(0.01)
+        time.sleep(3.2)
+        go_silent()
+
+    silence = threading.Thread(target=silent_once_driving, daemon=True)
     silence.start()
     try:
         r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
                 emu.gnss_port, "--imu-port", emu.imu_port, "--arm", "--duration", "5.0", "--log-raw",
-                "--log", tmp_path / "p.mcap", "--json")
+                "--log", tmp_path / "p.mcap", "--json", *PREFLIGHT_OK)
     finally:
-        silence.cancel()
+        silence.join(1.0)
     assert r.code == 0, r.err
     s = r.json()
     assert s["backend"] == "kart" and s["mode"] == "pursuit"
+    assert s["preflight"] == {"ok": True, "failed": [], "skipped_failures": False}
     assert s["off_track_events"] == 0 and s["max_cross_track_error_m"] < 1.5
     from mcap_protobuf.decoder import DecoderFactory
 

@@ -280,24 +280,27 @@ def test_caster_drop_is_an_ntrip_event_and_recording_goes_on(cli, tmp_path, rece
 def test_live_view_rows(capture):
     import io
 
-    from av4ev_cli.cli.record_cmd import _ntrip_rows
     from av4ev_cli.gnss import ntrip
+    from av4ev_cli.gnss.corrections import Corrections, CorrectionsConfig
     from av4ev_cli.gnss.fix import Fix, FixQuality
 
     fix = Fix(None, 40.4372, -86.9447, 190.0, FixQuality.RTK_FIXED, diff_age_s=1.3)
     caster = Caster(capture.read_bytes())
     out = io.BytesIO()
     try:
-        c = ntrip.NtripClient(ntrip.parse_url(f"ntrip://kart@127.0.0.1:{caster.port}/BASE2"), PW, out,
-                              position=lambda: fix)
-        with c:
+        corr = Corrections(CorrectionsConfig(ntrip.parse_url(f"ntrip://kart@127.0.0.1:{caster.port}/BASE2"), PW))
+        corr.attach_receiver_port(out)
+        corr.on_fix(fix)
+        with corr:
+            assert corr.wait_first_frame(3.0)
             end = time.monotonic() + 3
-            while c.snapshot()["frames"] < 6 and time.monotonic() < end:
+            while corr.report()["frames"] < 6 and time.monotonic() < end:
                 time.sleep(0.02)
-            rows = dict(_ntrip_rows(c, [fix]))
+            rows = dict(corr.rows())
     finally:
         caster.stop()
     assert rows["corrections"].endswith("B/s, 6 frames, 1 bad CRC")
     assert rows["RTCM types"] == "1077×1 1087×1 1097×1 1127×1 1230×1 4072×1"
     assert rows["receiver diff age"] == "1.3 s" and rows["correction age"].endswith(" s")
     assert rows["GGA sent"] == "0"  # BASE2 is a single base: no GGA
+    assert len(out.getvalue()) == corr.report()["bytes_forwarded"] > 0

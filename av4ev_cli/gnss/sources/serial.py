@@ -12,6 +12,36 @@ if TYPE_CHECKING:
     from av4ev_cli.gnss.nmea import NmeaStreamParser
 
 
+class TeePort:
+    """A pyserial port whose reads also go to ``on_bytes`` (the heading parser, say): one reader,
+    two parsers of the same bytes. ``last_data_t`` is ``clock()`` when bytes last came; writes
+    (RTCM corrections to the receiver) go straight to the port."""
+
+    def __init__(self, port: Any, on_bytes: Callable[[bytes], None], clock: Callable[[], float]) -> None:
+        self.port, self.on_bytes, self.clock = port, on_bytes, clock
+        self.last_data_t: float | None = None
+
+    def read(self, n: int) -> bytes:
+        data = self.port.read(n)
+        if data:
+            self.last_data_t = self.clock()
+            self.on_bytes(data)
+        return bytes(data)
+
+    @property
+    def in_waiting(self) -> int:
+        return int(self.port.in_waiting)
+
+    def write(self, data: bytes) -> int:
+        return int(self.port.write(data) or 0)
+
+    def flush(self) -> None:
+        self.port.flush()
+
+    def close(self) -> None:
+        self.port.close()
+
+
 def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
                 opener: Callable[..., Any] | None = None) -> Source:
     """The fixes a receiver on ``device`` sends at ``baud``.

@@ -1,0 +1,147 @@
+"""``drive --backend kart`` runs the preflight checks before it arms, and ``--ntrip`` feeds the receiver:
+against the software kart (MCS, GNSS receiver and BNO055 on ptys) and a local NTRIP caster."""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gnss"))
+from _caster import Caster  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+PW = "s3cret-Pw"
+
+
+@pytest.fixture
+def pose_kart(kart):
+    from av4ev_cli.emulate.kart import pose_sensors
+    from av4ev_cli.plant import PlantParams
+    from av4ev_cli.track import load_track
+    from av4ev_cli.vehicle import load_vehicle
+
+    veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
+    track = load_track(REPO / "tracks" / "purdue-gp.yaml")
+
+    def start(**extra):
+        kw = {**pose_sensors(track, veh, gnss=True, imu=True, imu_heading_offset_deg=222.0), **extra}
+        return kart(params=PlantParams.from_vehicle(veh), slcan_pty=False, seed=3, **kw)
+
+    return start
+
+
+class MaxSpeed:
+    """The fastest command the emulated MCS heard while this watched (a thread polling at 200 Hz)."""
+
+    def __init__(self, emu) -> None:
+        self.emu, self.max_mps = emu, 0.0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.max_mps = max(self.max_mps, self.emu.command.speed_mps)
+            time.sleep(0.005)
+
+    def stop(self) -> float:
+        self._stop.set()
+        self._t.join(1)
+        return self.max_mps
+
+
+def _drive(cli, emu, tmp_path: Path, *extra: str):
+    return cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
+               emu.gnss_port, "--imu-port", emu.imu_port, "--arm", "--preflight-duration", "1",
+               "--log", tmp_path / "run.mcap", "--json", *extra)
+
+
+def _metadata(path: Path) -> dict[str, str]:
+    with open(path, "rb") as f:
+        return next(dict(m.metadata) for m in make_reader(f).iter_metadata() if m.name == "av4ev")
+
+
+def test_a_failed_check_refuses_to_arm_and_nothing_moves(cli, tmp_path, pose_kart):
+    emu = pose_kart()
+    watch = MaxSpeed(emu)
+    r = _drive(cli, emu, tmp_path, "--duration", "2")  # no --kill-switch-tested, not a terminal: not confirmed
+    fastest = watch.stop()
+    assert r.code == 1, r.err
+    assert "preflight failed (kill switch)" in r.err and "--skip-preflight" in r.err and "Traceback" not in r.err
+    assert "NO GO" in r.err and "test the remote kill switch today" in r.err  # the table and its hint
+    assert fastest == 0.0 and emu.command.speed_mps == 0.0  # only neutral went to the MCS
+    assert not (tmp_path / "run.mcap").exists()  # nothing ran, so there is no run log
+
+
+def test_the_receiver_without_rtk_fails_with_the_corrections_hint(cli, tmp_path, pose_kart):
+    emu = pose_kart(gnss_fix="float")
+    r = _drive(cli, emu, tmp_path, "--duration", "2", "--kill-switch-tested")
+    assert r.code == 1
+    assert "preflight failed (GNSS fix)" in r.err and "check that the corrections arrive" in r.err
+    assert emu.command.speed_mps == 0.0
+
+
+def test_skip_preflight_drives_and_the_log_records_the_override(cli, tmp_path, pose_kart):
+    emu = pose_kart()
+    watch = MaxSpeed(emu)
+    r = _drive(cli, emu, tmp_path, "--duration", "2", "--skip-preflight")
+    fastest = watch.stop()
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["preflight"] == {"ok": False, "failed": ["kill switch"], "skipped_failures": True}
+    assert "--skip-preflight: driving anyway" in r.err
+    assert fastest > 0.5  # it drove
+    meta = _metadata(tmp_path / "run.mcap")
+    assert meta["skip_preflight"] == "true" and meta["preflight_failed"] == "kill switch"
+    assert meta["kill_switch_tested"] == "false"
+    verdict = json.loads(meta["preflight_json"])
+    assert verdict["ok"] is False and verdict["kill_switch_answer"] == "no"
+    assert {c["name"]: c["status"] for c in verdict["checks"]}["GNSS fix"] == "PASS"
+
+
+def test_a_passed_preflight_is_in_the_log(cli, tmp_path, pose_kart):
+    emu = pose_kart()
+    r = _drive(cli, emu, tmp_path, "--duration", "1.5", "--kill-switch-tested")
+    assert r.code == 0, r.err
+    assert r.json()["preflight"] == {"ok": True, "failed": [], "skipped_failures": False}
+    meta = _metadata(tmp_path / "run.mcap")
+    assert meta["skip_preflight"] == "false" and meta["preflight_failed"] == "" and meta["kill_switch_tested"] == "true"
+    checks = {c["name"]: c for c in json.loads(meta["preflight_json"])["checks"]}
+    assert checks["kill switch"]["value"] == "tested today (operator)"
+    assert checks["MCS neutral echo"]["status"] == "PASS" and checks["NTRIP corrections"]["status"] == "SKIP"
+
+
+def test_ntrip_corrections_flow_through_preflight_and_the_drive(cli, tmp_path, pose_kart, shared_data, monkeypatch):
+    capture = shared_data / "rtcm" / "pygpsdata-MIXED-RTCM3BADCRC.log"
+    caster = Caster(capture.read_bytes(), password=PW, hold_s=None)
+    monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", PW)
+    emu = pose_kart()
+    try:
+        r = _drive(cli, emu, tmp_path, "--duration", "1.5", "--kill-switch-tested", "--ntrip",
+                   f"ntrip://kart@127.0.0.1:{caster.port}/VRS1", "--gga-interval", "0.5")
+    finally:
+        caster.stop()
+    assert r.code == 0, r.err
+    s = r.json()
+    assert s["ntrip"]["frames"] == 6 and s["ntrip"]["bad_crc_frames"] == 1
+    assert s["ntrip"]["source"] == f"ntrip://kart@127.0.0.1:{caster.port}/VRS1 (NTRIP 2)"
+    assert caster.gga and caster.gga[0].startswith("$GPGGA")  # the receiver's own position went to the VRS caster
+    meta = _metadata(tmp_path / "run.mcap")
+    assert meta["ntrip"] == s["ntrip"]["source"]
+    checks = {c["name"]: c for c in json.loads(meta["preflight_json"])["checks"]}
+    assert checks["NTRIP corrections"]["status"] == "PASS" and "6 frames" in checks["NTRIP corrections"]["value"]
+    assert checks["RTCM to receiver"]["status"] == "PASS"
+    assert PW not in r.out + r.err and PW.encode() not in (tmp_path / "run.mcap").read_bytes()
+
+
+def test_preflight_options_only_with_the_kart(cli):
+    r = cli("drive", "--mode", "pursuit", "--skip-preflight")
+    assert r.code == 2 and "only with --backend kart" in r.err
+    r = cli("drive", "--mode", "pursuit", "--ntrip", "ntrip://u@h:2101/M")
+    assert r.code == 2 and "only with --backend kart" in r.err
