@@ -43,6 +43,11 @@ class Heading:
     kind: str  # "HDT" or "HRP"
 
 
+# ``Heading.kind`` of a heading taken from a gpsd ATT report (:mod:`av4ev_cli.gnss.sources.gpsd`),
+# the other kinds being the sentence names "HDT" and "HRP".
+GPSD_ATT = "gpsd ATT"
+
+
 def _checksum(body: bytes) -> int:
     c = 0
     for ch in body:

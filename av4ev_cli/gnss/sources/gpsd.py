@@ -1,4 +1,12 @@
-"""gpsd's JSON protocol: ``?WATCH`` and TPV (position, mode, status, speed, track, eph) plus SKY reports."""
+"""gpsd's JSON protocol: ``?WATCH``, TPV (position, mode, status, speed, track, eph) plus SKY reports,
+and ATT reports' true heading (a dual-antenna receiver's, which gpsd turns from ``$xxHDT`` and
+u-blox/Septentrio attitude messages into ATT).
+
+Fields relied on (gpsd_json(5), "ATT"): ``class`` "ATT" and ``heading``, degrees from true north,
+optional. ``mheading`` (magnetic), ``yaw``, ``pitch``, ``roll`` and ``time`` are not used. gpsd sends
+ATT to every JSON watcher: ``?WATCH`` has no attribute for it (and gpsd answers an unknown one with
+``ERROR "Invalid WATCH"`` and no watcher mode), so the request stays ``enable`` + ``json``.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +15,12 @@ import json
 import math
 import socket
 from collections.abc import Iterator
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, cast
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import Fix, quality_from_gpsd
+from av4ev_cli.gnss.heading import GPSD_ATT, Heading
 from av4ev_cli.gnss.sources.base import (
     CHUNK_BYTES,
     TICK_S,
@@ -86,13 +96,45 @@ def fix_from_tpv(tpv: dict, sky: dict | None = None) -> Fix:
                course_deg=_num(tpv, "track"), utc=t if isinstance(t, str) else None, diff_age_s=_num(tpv, "dgpsAge"))
 
 
+def heading_from_att(att: dict) -> Heading | None:
+    """A gpsd ATT report -> its true heading (deg, clockwise from north, kind "gpsd ATT"); None when
+    ``heading`` is missing, not a number, NaN/inf or outside [0, 360)."""
+    v = finite_or_none(att.get("heading"))
+    if v is None or not 0.0 <= v < 360.0:
+        return None
+    return Heading(v, GPSD_ATT)
+
+
+@dataclass
+class GpsdCounts:
+    """What a gpsd source skipped or passed on, since it was opened (all connections)."""
+
+    att_headings: int = 0  # ATT reports passed on as a Heading
+    att_no_heading: int = 0  # ATT reports without a "heading" (pitch/roll only, a compass's mheading)
+    att_bad: int = 0  # ATT reports whose heading is not a finite number in [0, 360)
+    bad_lines: int = 0  # lines that are not a JSON object (truncated, garbage)
+
+
+class GpsdSource(Source):
+    """A :class:`Source` whose items are :class:`Fix`, :class:`SourceEvent`, ``None`` ticks and also
+    :class:`~av4ev_cli.gnss.heading.Heading` (from ATT); ``counts`` tells what was skipped."""
+
+    def __init__(self, label: str, items: Iterator[Item | Heading], counts: GpsdCounts) -> None:
+        # base.Item does not name Heading yet; every consumer picks its items by isinstance
+        super().__init__(label, cast(Iterator[Item], items))
+        self.counts = counts
+
+
 WATCH = b'?WATCH={"enable":true,"json":true}\n'
 
 
-def gpsd(server: str = GPSD_DEFAULT) -> Source:
-    """TPV reports from gpsd's JSON protocol at ``server`` (HOST[:PORT]); reconnects with backoff if
-    gpsd goes away. InputError (``server``) if the address is bad or gpsd cannot be reached at first."""
+def gpsd(server: str = GPSD_DEFAULT) -> GpsdSource:
+    """TPV reports (as Fix) and ATT headings (as Heading) from gpsd's JSON protocol at ``server``
+    (HOST[:PORT]); reconnects with backoff if gpsd goes away. InputError (``server``) if the address
+    is bad or gpsd cannot be reached at first. Bad lines and unusable ATT reports are counted
+    (``counts``) and skipped."""
     host, port = parse_host_port(server)
+    counts = GpsdCounts()
 
     def connect() -> socket.socket:
         sock = socket.create_connection((host, port), timeout=2.0)
@@ -105,7 +147,7 @@ def gpsd(server: str = GPSD_DEFAULT) -> Source:
     except OSError as exc:
         raise InputError(f"cannot connect to gpsd at {host}:{port}: {exc.strerror or exc}", "server") from None
 
-    def gen() -> Iterator[Item]:
+    def gen() -> Iterator[Item | Heading]:
         nonlocal sock
         sky: dict | None = None
         buf = b""
@@ -130,12 +172,16 @@ def gpsd(server: str = GPSD_DEFAULT) -> Source:
                 *lines, buf = buf.split(b"\n")
                 if len(buf) > MAX_GPSD_LINE:
                     buf = b""
+                    counts.bad_lines += 1
                 for line in lines:
                     try:
                         obj = json.loads(line)
                     except (ValueError, RecursionError):
+                        if line.strip():
+                            counts.bad_lines += 1
                         continue
                     if not isinstance(obj, dict):
+                        counts.bad_lines += 1
                         continue
                     cls = obj.get("class")
                     if cls == "SKY":
@@ -143,9 +189,19 @@ def gpsd(server: str = GPSD_DEFAULT) -> Source:
                     elif cls == "TPV":
                         failures = 0
                         yield fix_from_tpv(obj, sky)
+                    elif cls == "ATT":
+                        head = heading_from_att(obj)
+                        if head is not None:
+                            failures = 0
+                            counts.att_headings += 1
+                            yield head
+                        elif "heading" in obj:
+                            counts.att_bad += 1
+                        else:
+                            counts.att_no_heading += 1
                     elif cls == "ERROR":
                         yield SourceEvent("note", f"gpsd: {obj.get('message', '')}")
         finally:
             close_quietly(sock)
 
-    return Source(f"gpsd {host}:{port}", gen())
+    return GpsdSource(f"gpsd {host}:{port}", gen(), counts)

@@ -1,0 +1,224 @@
+"""gpsd ATT reports -> Heading items of the gpsd source, against a local gpsd-protocol server (_gpsd_server.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import pytest
+from _gpsd_server import GpsdServer, att, line, tpv
+from hypothesis import given
+from hypothesis import strategies as st
+
+from av4ev_cli.geo import wrap_pi
+from av4ev_cli.gnss.fix import Fix
+from av4ev_cli.gnss.heading import GPSD_ATT, Heading, heading_from_yaw, yaw_from_heading
+from av4ev_cli.gnss.nmea import parse_bytes
+from av4ev_cli.gnss.sim import loop_stream
+from av4ev_cli.gnss.sources import SourceEvent
+from av4ev_cli.gnss.sources.gpsd import MAX_GPSD_LINE, WATCH, GpsdCounts, gpsd, heading_from_att
+from av4ev_cli.track import load_track
+
+T0 = 1717243200.0  # 2024-06-01T12:00:00Z
+LAT, LON = 40.4377, -86.9444
+
+
+def _collect(source, want: int, timeout_s: float = 10.0) -> list:
+    """The source's items (ticks dropped) until ``want`` Fix/Heading items arrived or the time is up."""
+    out: list = []
+    end = time.monotonic() + timeout_s
+    try:
+        for item in source:
+            if item is not None:
+                out.append(item)
+            if sum(isinstance(i, (Fix, Heading)) for i in out) >= want or time.monotonic() > end:
+                break
+    finally:
+        source.close()
+    return out
+
+
+def _data(items: list) -> list:
+    return [i for i in items if isinstance(i, (Fix, Heading))]
+
+
+def test_att_at_10_hz_interleaved_with_5_hz_tpv():
+    # a dual-antenna receiver behind gpsd: ATT every 0.1 s, a TPV every other epoch, paced in real time
+    n = 16
+    headings = [(350.0 + 7.3 * i) % 360.0 for i in range(n)]  # crosses north: 350 -> 357.3 -> 4.6 ...
+    epochs, sent = [], []
+    for i in range(n):
+        t = T0 + 0.1 * i
+        ep = b""
+        if i % 2 == 0:
+            ep += tpv(t, LAT + 1e-6 * i, LON)
+            sent.append(("fix", t))
+        ep += att(t, headings[i], pitch=1.5, roll=-0.4, mheading=(headings[i] + 4.0) % 360.0)
+        sent.append(("att", headings[i]))
+        epochs.append(ep)
+    srv = GpsdServer([epochs], period_s=0.1, piece=37)  # and cut mid-line: lines span recv()s
+    src = gpsd(srv.address)
+    t_start = time.monotonic()
+    items = _collect(src, want=len(sent))
+    took = time.monotonic() - t_start
+    srv.close()
+    assert srv.watch_ok == [True] and srv.watch_requests[0] == WATCH
+    got = []
+    for it in _data(items):
+        if isinstance(it, Fix):
+            got.append(("fix", it.time_s))
+        else:
+            assert it.kind == GPSD_ATT == "gpsd ATT"
+            got.append(("att", it.heading_deg))
+    assert got == sent  # every report, in the order gpsd sent it
+    assert [i for i in items if isinstance(i, SourceEvent)] == []
+    assert src.counts == GpsdCounts(att_headings=n, att_no_heading=0, att_bad=0, bad_lines=0)
+    assert took >= 0.1 * (n - 1) * 0.9  # they came paced, not all at once
+
+
+def test_gpsd_that_sends_no_att_gives_no_headings_and_no_errors():
+    epochs = [tpv(T0 + 0.2 * i, LAT, LON + 1e-6 * i) + line({"class": "SKY", "hdop": 0.6, "uSat": 17})
+              for i in range(25)]
+    srv = GpsdServer([epochs], period_s=0.005)
+    src = gpsd(srv.address)
+    items = _collect(src, want=25)
+    srv.close()
+    assert [type(i) for i in items] == [Fix] * 25
+    assert [f.time_s for f in items] == pytest.approx([T0 + 0.2 * i for i in range(25)])
+    assert items[-1].sats == 17 and items[-1].hdop == 0.6
+    assert src.counts == GpsdCounts()
+
+
+BAD_ATT = [
+    b'{"class":"ATT","device":"/dev/ttyACM0","heading":NaN}\r\n',
+    b'{"class":"ATT","device":"/dev/ttyACM0","heading":Infinity}\r\n',
+    b'{"class":"ATT","device":"/dev/ttyACM0","heading":-Infinity}\r\n',
+    att(T0, -0.001),
+    att(T0, 360.0),
+    att(T0, 361.5),
+    att(T0, 1e300),
+    att(T0, "123.4"),
+    att(T0, True),
+    att(T0, None),
+    att(T0, [12.0]),
+    att(T0, {"deg": 12.0}),
+]
+NO_HEADING_ATT = [
+    line({"class": "ATT", "device": "/dev/ttyACM0", "pitch": 1.0, "roll": 2.0}),
+    line({"class": "ATT", "device": "/dev/ttyACM0", "mheading": 45.0, "mag_st": "N"}),  # a compass: magnetic only
+    line({"class": "ATT", "device": "/dev/ttyACM0", "yaw": 80.0}),
+]
+GARBAGE = [
+    b'{"class":"ATT","device":"/dev/ttyACM0","heading":12\r\n',  # truncated report
+    b'\xff\xfe\x00garbage\x81\r\n',
+    b'[{"class":"ATT","heading":12.0}]\r\n',
+    b'"ATT"\r\n',
+    b'[' * 100000 + b'\r\n',  # deep nesting
+]
+
+
+def test_bad_att_reports_are_counted_and_skipped_and_good_ones_still_pass():
+    good = [att(T0, 0.0), att(T0, 359.999), att(T0, 180)]
+    epochs = ([att(T0, 10.0)] + BAD_ATT + NO_HEADING_ATT + GARBAGE + [tpv(T0, LAT, LON)] + good
+              + [b"x" * (MAX_GPSD_LINE + 10), b"\r\n", tpv(T0 + 1, LAT, LON)])  # an overlong line, then on
+    srv = GpsdServer([epochs], piece=4096)
+    src = gpsd(srv.address)
+    items = _collect(src, want=6)
+    srv.close()
+    data = _data(items)
+    assert [type(i) for i in data] == [Heading, Fix, Heading, Heading, Heading, Fix]
+    assert [h.heading_deg for h in data if isinstance(h, Heading)] == [10.0, 0.0, 359.999, 180.0]
+    assert all(isinstance(h.heading_deg, float) for h in data if isinstance(h, Heading))
+    c = src.counts
+    assert (c.att_headings, c.att_bad, c.att_no_heading) == (4, len(BAD_ATT), len(NO_HEADING_ATT))
+    assert c.bad_lines == len(GARBAGE) + 1  # + the overlong line
+
+
+def test_headings_from_att_survive_a_gpsd_restart():
+    s1 = [tpv(T0, LAT, LON) + att(T0, 90.0), att(T0 + 0.1, 91.0)]
+    s2 = [att(T0 + 5.0, 92.0), tpv(T0 + 5.0, LAT, LON) + att(T0 + 5.1, 93.0)]
+    srv = GpsdServer([s1, s2])
+    src = gpsd(srv.address)
+    items = _collect(src, want=6)
+    srv.close()
+    kinds = [i.kind for i in items if isinstance(i, SourceEvent)]
+    assert kinds == ["disconnected", "reconnected"]
+    assert [h.heading_deg for h in items if isinstance(h, Heading)] == [90.0, 91.0, 92.0, 93.0]
+    assert src.counts.att_headings == 4 and srv.watch_ok == [True, True]
+
+
+def test_the_watch_request_is_one_gpsd_accepts():
+    # gpsd has no WATCH attribute for ATT (json:true streams it); an unknown attribute makes gpsd answer
+    # ERROR and stay silent, which the source reports as a note
+    assert GpsdServer._check_watch(WATCH) is None
+    assert GpsdServer._check_watch(b'?WATCH={"enable":true,"json":true,"att":true}\n') == "unknown attribute att"
+    assert WATCH.endswith(b"\n") and len(WATCH.strip()) <= 80  # gpsd's request line limit
+
+
+def test_heading_to_kart_yaw_round_trip():
+    # what the drive loop does with a gpsd heading: the same yaw_from_heading as for HDT/HRP
+    for yaw in (-3.0, -1.2, 0.0, 0.7, 2.9):
+        for offset in (-90.0, 0.0, 90.0):
+            h = heading_from_att({"class": "ATT", "heading": heading_from_yaw(yaw, offset)})
+            assert h is not None and h.kind == GPSD_ATT
+            assert wrap_pi(yaw_from_heading(h.heading_deg, offset) - yaw) == pytest.approx(0.0, abs=1e-9)
+
+
+@given(st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=True, allow_infinity=True),
+                 st.text(max_size=5), st.lists(st.floats(), max_size=2)))
+def test_heading_from_att_never_raises_and_only_passes_finite_headings_in_range(v):
+    h = heading_from_att({"class": "ATT", "heading": v})
+    ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v < 360.0
+    assert (h is not None) == ok
+    if h is not None:
+        assert h.heading_deg == float(v) and h.kind == GPSD_ATT
+    assert heading_from_att({"class": "ATT"}) is None
+
+
+# --- consumers that look only for Fix -----------------------------------------------------------
+def _loop_epochs(with_att: bool) -> list[bytes]:
+    out = []
+    for i, f in enumerate(parse_bytes(loop_stream(laps=1.4, radius_m=15.0, speed_mps=3.0, rate_hz=5.0))[0]):
+        ep = line({"class": "TPV", "device": "/dev/ttyACM0", "mode": 3, "status": 3, "time": f.utc,
+                   "lat": f.lat_deg, "lon": f.lon_deg, "altHAE": f.alt_m, "speed": f.speed_mps,
+                   "track": f.course_deg, "eph": 0.02})
+        if with_att:  # two ATT per TPV (10 Hz), one of them without a heading now and then
+            ep += att(T0 + i * 0.2, (f.course_deg or 0.0) % 360.0, pitch=0.3)
+            ep += line({"class": "ATT", "device": "/dev/ttyACM0", "roll": 0.1}) if i % 7 == 0 else \
+                att(T0 + i * 0.2 + 0.1, ((f.course_deg or 0.0) + 2.4) % 360.0)
+        out.append(ep)
+    return out
+
+
+def test_record_waypoints_from_gpsd_with_att_is_the_same_as_without(cli, tmp_path):
+    runs = {}
+    for with_att in (False, True):
+        srv = GpsdServer([_loop_epochs(with_att)], period_s=0.001)
+        out = tmp_path / f"g{int(with_att)}.yaml"
+        r = cli("record-waypoints", "--gpsd", srv.address, "--auto-close", "--min-length", "40", "-o", out,
+                "--json", "--max-duration", "30")
+        srv.close()
+        assert r.code == 0, r.err
+        runs[with_att] = (r.json(), load_track(out))
+    (s0, t0), (s1, t1) = runs[False], runs[True]
+    assert s1["closed"] and s1["ended"] == "loop closed"
+    for key in ("n_points", "length_m", "rejected", "reconnects"):
+        assert s1[key] == s0[key], key
+    assert t1.n_points == t0.n_points
+    assert json.dumps(t1.xy_m.tolist()) == json.dumps(t0.xy_m.tolist())
+
+
+def test_preflight_gnss_listener_counts_fixes_from_gpsd_with_att():
+    from av4ev_cli.preflight.listen import GnssListener
+
+    epochs = [tpv(T0 + 0.1 * i, LAT, LON) + att(T0 + 0.1 * i, 12.5) + b"not json\r\n" for i in range(10)]
+    srv = GpsdServer([epochs], period_s=0.01, hold_s=1.0)
+    gl = GnssListener(gpsd=srv.address)
+    gl.start()
+    end = time.monotonic() + 5.0
+    while len(gl.obs.fixes) < 10 and time.monotonic() < end:
+        time.sleep(0.02)
+    gl.finish()
+    srv.close()
+    assert gl.error is None and len(gl.obs.fixes) == 10
