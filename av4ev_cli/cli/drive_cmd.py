@@ -106,10 +106,6 @@ def drive(
             if (gnss_port is None) == (gpsd_server is None):
                 raise InputError("pursuit on the kart needs one GNSS source: --gnss-port DEVICE or --gpsd HOST:PORT",
                                  "--backend kart")
-            if imu_port is None and gnss_port is None:
-                raise InputError("pursuit on the kart needs a heading: --imu-port DEVICE (BNO055), or a dual-antenna "
-                                 "receiver on --gnss-port (HDT or PSSN,HRP); gpsd does not pass those on",
-                                 "--backend kart")
             if gnss_baud <= 0:
                 raise InputError(f"must be > 0, got {gnss_baud}", "--gnss-baud")
         if sim_fault:

@@ -30,7 +30,7 @@ from typing import Any
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local, wrap_pi
 from av4ev_cli.gnss.fix import Fix, FixQuality
-from av4ev_cli.gnss.heading import HeadingParser, yaw_from_heading
+from av4ev_cli.gnss.heading import Heading, HeadingParser, yaw_from_heading
 from av4ev_cli.sim.sensors import GnssFix, ImuSample, Sample
 
 QUALITY = {FixQuality.RTK_FIXED: "rtk-fixed", FixQuality.RTK_FLOAT: "rtk-float"}
@@ -140,6 +140,9 @@ class PoseSensors:
                     # serial: the epoch's last byte (the parser emits it once the line is quiet)
                     tee_t = self._tee.last_data_t if self._tee is not None else None
                     self._on_fix(tee_t if tee_t is not None else self.clock(), item)
+                elif isinstance(item, Heading):  # gpsd's ATT (serial headings come through the tee)
+                    self._on_dual_antenna(self.clock(), yaw_from_heading(item.heading_deg,
+                                                                         self.cfg.heading_offset_deg))
         except Exception:  # the source died: fixes stop and the watchdog stops the kart
             return
         finally:

@@ -237,6 +237,7 @@ class GnssListener(_Thread):
 
     def _run(self) -> None:
         from av4ev_cli.gnss.fix import Fix
+        from av4ev_cli.gnss.heading import Heading
 
         try:
             for item in self.source:  # live sources yield an idle tick at least every 0.1 s
@@ -244,6 +245,8 @@ class GnssListener(_Thread):
                     return
                 if isinstance(item, Fix):
                     self._on_fix(item)
+                elif isinstance(item, Heading):  # gpsd's ATT (serial headings are counted by the tee)
+                    self.obs.headings += 1
         finally:
             self.source.close()  # in this thread: a running generator cannot be closed from another
 

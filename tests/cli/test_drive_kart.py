@@ -81,7 +81,8 @@ def test_kart_needs_arming_and_reactive(cli, tmp_path):
     r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", "/dev/null", "--arm")
     assert r.code == 2 and "--gnss-port DEVICE or --gpsd" in r.err
     r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", "/dev/null", "--gpsd", "h:1", "--arm")
-    assert r.code == 2 and "needs a heading" in r.err
+    # gpsd without an IMU is allowed (its ATT reports carry a dual-antenna heading): the devices are opened
+    assert r.code == 2 and "--mcs-port: cannot open the serial port /dev/null" in r.err
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0",
             "--imu-port", "/dev/null", "--arm")
     assert r.code == 2 and "only with --mode pursuit" in r.err

@@ -222,3 +222,39 @@ def test_preflight_gnss_listener_counts_fixes_from_gpsd_with_att():
     gl.finish()
     srv.close()
     assert gl.error is None and len(gl.obs.fixes) == 10
+
+
+def test_drive_pose_sensors_take_their_heading_from_gpsd_att():
+    """``drive --backend kart --gpsd`` without a BNO055: gpsd's ATT is the heading, and the fixes go out
+    once it is known (the EKF's first fix needs the yaw for the lever arm)."""
+    import math
+
+    from av4ev_cli.drive.kart_pose import PoseConfig, PoseSensors
+    from av4ev_cli.geo import Origin
+    from av4ev_cli.gnss.heading import yaw_from_heading
+    from av4ev_cli.sim.sensors import GnssFix, ImuSample
+
+    t0 = time.time()
+    epochs = [tpv(t0 + 0.1 * i, 40.4377, -86.9444) + (att(t0 + 0.1 * i, 30.0 + i) if i >= 3 else b"")
+              for i in range(12)]
+    srv = GpsdServer([epochs], period_s=0.05, hold_s=5.0)
+    clock0 = time.monotonic()
+    ps = PoseSensors(PoseConfig(Origin(40.4377, -86.9444, 0.0), gpsd=f"127.0.0.1:{srv.port}",
+                                heading_offset_deg=-90.0), lambda: time.monotonic() - clock0)
+    ps.start()
+    try:
+        got: list = []
+        end = time.monotonic() + 5.0
+        while sum(isinstance(s, ImuSample) for s in got) < 9 and time.monotonic() < end:
+            got += ps.take()
+            time.sleep(0.02)
+    finally:
+        ps.close()
+        srv.close()
+    heads = [s for s in got if isinstance(s, ImuSample)]
+    fixes = [s for s in got if isinstance(s, GnssFix)]
+    assert len(heads) == 9 and ps.headings == 9
+    assert [round(math.degrees(h.yaw_rad), 6) for h in heads] == [
+        round(math.degrees(yaw_from_heading(30.0 + i, -90.0)), 6) for i in range(3, 12)]
+    assert fixes and fixes[0].t_s >= heads[0].t_s  # no fix before the heading is known
+    assert abs(fixes[0].x_m) < 0.01 and abs(fixes[0].y_m) < 0.01  # the origin itself

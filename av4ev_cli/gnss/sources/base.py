@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from av4ev_cli.gnss.fix import Fix
+from av4ev_cli.gnss.heading import Heading
 
 if TYPE_CHECKING:
     from av4ev_cli.gnss.nmea import NmeaStreamParser
@@ -35,7 +36,7 @@ class SourceEvent:
     message: str
 
 
-Item = Fix | SourceEvent | None
+Item = Fix | Heading | SourceEvent | None  # Heading: a dual-antenna heading (gpsd ATT)
 
 
 class Source:

@@ -16,7 +16,7 @@ import math
 import socket
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import Fix, quality_from_gpsd
@@ -119,9 +119,8 @@ class GpsdSource(Source):
     """A :class:`Source` whose items are :class:`Fix`, :class:`SourceEvent`, ``None`` ticks and also
     :class:`~av4ev_cli.gnss.heading.Heading` (from ATT); ``counts`` tells what was skipped."""
 
-    def __init__(self, label: str, items: Iterator[Item | Heading], counts: GpsdCounts) -> None:
-        # base.Item does not name Heading yet; every consumer picks its items by isinstance
-        super().__init__(label, cast(Iterator[Item], items))
+    def __init__(self, label: str, items: Iterator[Item], counts: GpsdCounts) -> None:
+        super().__init__(label, items)
         self.counts = counts
 
 
@@ -147,7 +146,7 @@ def gpsd(server: str = GPSD_DEFAULT) -> GpsdSource:
     except OSError as exc:
         raise InputError(f"cannot connect to gpsd at {host}:{port}: {exc.strerror or exc}", "server") from None
 
-    def gen() -> Iterator[Item | Heading]:
+    def gen() -> Iterator[Item]:
         nonlocal sock
         sky: dict | None = None
         buf = b""
