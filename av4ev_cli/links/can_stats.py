@@ -278,29 +278,44 @@ class BusStats:
                           rate, expected, jitter, age, stale, decoded, spec.units if spec else {}, raw, e.malformed)
 
 
+@dataclass(frozen=True)
+class SenderProblem:
+    """One DBC message not heard as expected: who sends it, its ID, and one sentence for the user."""
+
+    node: str
+    frame_id: int
+    text: str
+
+
 @dataclass
 class CheckResult:
     ok: bool
-    problems: list[str]  # one sentence per silent or slow node
+    issues: list[SenderProblem]
+
+    @property
+    def problems(self) -> list[str]:
+        """One sentence per silent or slow message (``can-monitor --check``'s JSON)."""
+        return [p.text for p in self.issues]
 
 
 def health_check(snap: Snapshot, dbc: BusSpec, tolerance: float = CHECK_TOLERANCE) -> CheckResult:
     """Every node that sends in the DBC heard at its expected rate, within ``tolerance``."""
     by_id = {r.id: r for r in snap.rows if not r.extended}
-    problems: list[str] = []
+    issues: list[SenderProblem] = []
     for node, specs in sorted(dbc.senders().items()):
         for spec in specs:
             r = by_id.get(spec.frame_id)
             exp = spec.expected_hz or 0.0
+            what = f"{node}: 0x{spec.frame_id:03X} {spec.name}"
             if r is None or r.count == 0:
-                problems.append(f"{node}: 0x{spec.frame_id:03X} {spec.name} silent (expected {exp:g} Hz)")
+                text = f"{what} silent (expected {exp:g} Hz)"
             elif r.stale:
-                problems.append(f"{node}: 0x{spec.frame_id:03X} {spec.name} went silent {r.age_s:.1f} s ago "
-                                f"(expected {exp:g} Hz)")
+                text = f"{what} went silent {r.age_s:.1f} s ago (expected {exp:g} Hz)"
             elif abs(r.rate_hz - exp) > tolerance * exp:
-                problems.append(f"{node}: 0x{spec.frame_id:03X} {spec.name} at {r.rate_hz:.1f} Hz, expected "
-                                f"{exp:g} Hz ±{tolerance:.0%}")
+                text = f"{what} at {r.rate_hz:.1f} Hz, expected {exp:g} Hz ±{tolerance:.0%}"
             elif r.malformed:
-                problems.append(f"{node}: 0x{spec.frame_id:03X} {spec.name} sent {r.malformed} frame(s) with a "
-                                f"wrong length (expected {spec.dlc} bytes)")
-    return CheckResult(not problems, problems)
+                text = f"{what} sent {r.malformed} frame(s) with a wrong length (expected {spec.dlc} bytes)"
+            else:
+                continue
+            issues.append(SenderProblem(node, spec.frame_id, text))
+    return CheckResult(not issues, issues)

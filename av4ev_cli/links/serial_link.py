@@ -7,6 +7,7 @@ permission reads the same everywhere: ``cannot open the serial port /dev/ttyUSB0
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from av4ev_cli.errors import InputError
@@ -20,11 +21,14 @@ def serial_errors() -> tuple[type[BaseException], ...]:
 
 
 def _reason(exc: BaseException) -> str:
-    """pyserial's ``[Errno 2] could not open port X: [Errno 2] No such file ...`` without the repeats."""
+    """The OS's words from pyserial's ``could not open port X: [Errno 2] No such file or directory: 'X'``."""
+    text = str(exc)
+    said = re.findall(r"\[Errno \d+\] ([^:\]]+)", text)
+    if said:
+        return said[-1].strip()
     if isinstance(exc, OSError) and exc.strerror:
         return exc.strerror
-    text = str(exc)
-    return text.rsplit("] ", 1)[-1] if text.count("[Errno") > 1 else text
+    return text
 
 
 def open_serial(device: str, baud: int, where: str, *, timeout_s: float | None = 0.05,

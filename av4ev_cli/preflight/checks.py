@@ -124,7 +124,10 @@ def kill_switch(confirmed: bool) -> Check:
 
 
 # --- CAN ----------------------------------------------------------------------------------------
-def can_senders(problems: list[str], n_senders: int) -> Check:
+def can_senders(problems: list[Any], n_senders: int) -> Check:
+    """``problems``: :class:`av4ev_cli.links.can_stats.SenderProblem` per message not heard as expected."""
+    from av4ev_cli.links.dbc import MCS_COMMAND_ID
+
     lim = "every DBC sender at its rate ±30%"
     if not problems:
         return Check("CAN senders", "PASS", f"{n_senders} heard", lim)
@@ -133,9 +136,9 @@ def can_senders(problems: list[str], n_senders: int) -> Check:
         hints.append("nothing heard: check the adapter, the bitrate and the termination (120 Ω at each end)")
     else:
         for p in problems:
-            what = ("the MCS is off, crashed or cut off from the bus" if "0x100" in p else
+            what = ("the MCS is off, crashed or cut off from the bus" if p.frame_id == MCS_COMMAND_ID else
                     "that ECU is off, unplugged or crashed: check its power LED and its CAN stub")
-            hints.append(f"{p}: {what}")
+            hints.append(f"{p.text}: {what}")
     return Check("CAN senders", "FAIL", f"{len(problems)} of {n_senders} wrong", lim, "; ".join(hints))
 
 

@@ -174,7 +174,7 @@ def _can(c: Any) -> list[Check]:
     snap = c.snapshot
     res = health_check(snap, c.dbc)
     n = sum(len(v) for v in c.dbc.senders().values())
-    out = [C.can_senders(res.problems, n), C.can_error_frames(dict(snap.error_frames), c.interface != "slcan"),
+    out = [C.can_senders(res.issues, n), C.can_error_frames(dict(snap.error_frames), c.interface != "slcan"),
            C.can_bus_load(snap.bus_load_pct)]
     if c.error:
         out.insert(0, Check("CAN interface", "FAIL", "failing", "", c.error))

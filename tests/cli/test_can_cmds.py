@@ -303,7 +303,7 @@ def test_selftest_ctrl_c_still_ends_in_neutral(kart):
     ([], "give --port"),
     (["--direct"], "needs a CAN adapter"),
     (["--direct", "--port", "/dev/null", "--interface", "virtual"], "takes no --port"),
-    (["--port", "/nonexistent/tty", "--yes"], "--port /nonexistent/tty: cannot open"),
+    (["--port", "/nonexistent/tty", "--yes"], "--port: cannot open the serial port /nonexistent/tty: No such file or directory"),
     (["--port", "/dev/null", "--steer", "80", "--yes"], "--steer"),
     (["--port", "/dev/null"], "give --yes"),
 ])

@@ -199,3 +199,64 @@ def test_camera_frame_not_of_the_calibration_fails_perceive(cli, kart, tmp_path)
     assert r.code == 1, r.err
     fail = by_status(r.json(), "FAIL")["camera perceive"]
     assert "aspect ratio" in fail["hint"] and "--calibration" in fail["hint"]
+
+
+# --- the verdict file, and RTK corrections over NTRIP -------------------------------------------------
+
+def test_the_verdict_is_kept_with_the_kill_switch_answer(cli, kart, sensors, tmp_path):
+    import json
+
+    emu = kart(**sensors)
+    code, out = run(cli, emu)
+    kept = json.loads(Path(out["log_path"]).read_text())
+    assert Path(out["log_path"]).parent.name == "runs" and Path(out["log_path"]).name.endswith("-preflight.json")
+    assert kept["ok"] == out["ok"] and kept["checks"] == out["checks"] and kept["written_utc"].endswith("+00:00")
+    assert kept["kill_switch_tested"] is True and kept["kill_switch_answer"] == "flag"
+    code, out = run(cli, emu, "--log", str(tmp_path / "pf.json"), kill=False)
+    assert code == 1 and json.loads((tmp_path / "pf.json").read_text())["kill_switch_answer"] == "no"
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--log", tmp_path / "pf.json", "--duration", "0.2")
+    assert r.code == 2 and "--force" in r.err  # the earlier verdict is not replaced
+
+
+@pytest.fixture
+def caster(shared_data, monkeypatch):
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests" / "gnss"))
+    from _caster import Caster
+
+    monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", "s3cret-Pw")
+    c = Caster((shared_data / "rtcm" / "pygpsdata-NTRIP-1300-1302.log").read_bytes(), hold_s=None)
+    yield c
+    c.stop()
+
+
+def test_ntrip_corrections_are_checked(cli, kart, sensors, caster):
+    emu = kart(**sensors)
+    code, out = run(cli, emu, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1", "--gga-interval", "0.5")
+    assert code == 0, by_status(out, "FAIL")
+    passed = by_status(out, "PASS")
+    assert "NTRIP corrections" in passed and "RTCM to receiver" in passed, out["checks"]
+    assert "frames" in passed["NTRIP corrections"]["value"]
+    assert caster.gga  # the VRS mountpoint got the receiver's position
+    assert "s3cret-Pw" not in str(out)
+
+
+def test_ntrip_wrong_mountpoint_and_bad_password(cli, kart, sensors, caster, monkeypatch):
+    emu = kart(**sensors)
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--duration", "0.5",
+            "--kill-switch-tested", "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/NOPE")
+    assert r.code == 2 and "VRS1" in r.err and "Traceback" not in r.err  # the caster's mountpoints are listed
+    monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", "wrong")
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--duration", "0.5",
+            "--kill-switch-tested", "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
+    assert r.code == 1 and "401" in r.err and "wrong" not in r.err
+
+
+def test_ntrip_needs_a_receiver(cli, kart, sensors, caster):
+    emu = kart(**sensors)
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
+    assert r.code == 2 and "--ntrip needs a live receiver: --gnss-port or --gpsd" in r.err
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--gpsd", "127.0.0.1:1", "--ntrip",
+            f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
+    assert r.code == 2 and "--rtcm-port" in r.err

@@ -38,11 +38,16 @@ def test_mcs_standing_and_echo():
 
 
 def test_can_hints_name_the_node_or_the_wiring():
-    one = C.can_senders(["EBS: 0x102 EBS_Feedback silent (expected 5 Hz)"], 5)
-    assert one.status == "FAIL" and "ECU is off" in one.hint
-    mcs = C.can_senders(["MCS: 0x100 MCS_Command silent (expected 20 Hz)"], 5)
+    from av4ev_cli.links.can_stats import SenderProblem
+
+    one = C.can_senders([SenderProblem("EBS", 0x102, "EBS: 0x102 EBS_Feedback silent (expected 5 Hz)")], 5)
+    assert one.status == "FAIL" and "ECU is off" in one.hint and "0x102 EBS_Feedback silent" in one.hint
+    mcs = C.can_senders([SenderProblem("MCS", 0x100, "MCS: 0x100 MCS_Command silent (expected 20 Hz)")], 5)
     assert "the MCS is off" in mcs.hint
-    everything = C.can_senders([f"x{i}" for i in range(5)], 5)
+    # the MCS is told by its ID, not by text that happens to hold "0x100"
+    other = C.can_senders([SenderProblem("SBWS", 0x103, "SBWS: 0x103 x at 0.0x100 Hz")], 5)
+    assert "the MCS is off" not in other.hint
+    everything = C.can_senders([SenderProblem("n", i, f"x{i}") for i in range(5)], 5)
     assert "termination" in everything.hint
     assert C.can_error_frames({"ack": 3}, True).status == "WARN"
     assert C.can_error_frames({"bus_off": 1}, True).status == "FAIL"
