@@ -251,7 +251,16 @@ def drive(
                      "preflight_failed": ",".join(preflight.get("failed", [])),
                      "kill_switch_tested": str(preflight.get("kill_switch_tested", False)).lower(),
                      "ntrip": "" if corr is None else corr.label})
-    rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw)
+    try:
+        rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw)
+    except BaseException:  # no log, no run: close the kart's links and the corrections
+        try:
+            if hasattr(be, "close"):
+                be.close()
+        finally:
+            if corr is not None:
+                corr.stop()
+        raise
     try:
         if backend == "kart":
             _arm(env, be, arm)

@@ -7,9 +7,12 @@
   :class:`av4ev_cli.gnss.heading.HeadingParser` (HDT, Septentrio ``$PSSN,HRP``);
   yaw = 90 deg - heading - ``heading_offset_deg``.
 * BNO055 (``imu_port``): yaw rate and relative yaw are trusted; its heading zero is arbitrary (IMU
-  mode) or magnetic, so it is aligned once: from the first dual-antenna heading, or else from the
-  GNSS course while driving straight (``course_min_speed_mps`` and ``|yaw rate| <
+  mode) or magnetic, so it is aligned (:class:`ImuAlignment`): from the first dual-antenna heading,
+  or else from the GNSS course while driving straight (``course_min_speed_mps`` and ``|yaw rate| <
   course_max_rate_radps`` over ``course_fixes`` fixes in a row). Before that no heading goes out.
+  After it, every dual-antenna heading keeps pulling the zero towards itself (``dual_antenna_gain``
+  per heading: a time constant of 5 s at 10 Hz), so the gyro's drift does not build up over a run;
+  a heading more than ``dual_antenna_reject_deg`` off (multipath, a lost baseline) is not used.
 * Without a BNO055 the dual-antenna heading is the heading (its yaw rate from successive headings).
 
 A serial fix is stamped with the arrival of the epoch's last byte (the parser hands the epoch on
@@ -54,7 +57,45 @@ class PoseConfig:
     course_min_speed_mps: float = 1.5
     course_max_rate_radps: float = 0.05
     course_fixes: int = 5
+    dual_antenna_gain: float = 0.02
+    dual_antenna_reject_deg: float = 20.0
     corrections: Any = None  # a started gnss.corrections.Corrections (--ntrip): RTCM in, fixes out for its GGA
+
+
+class ImuAlignment:
+    """The BNO055's heading zero: true yaw = relative yaw + ``offset_rad`` (radians, CCW from east).
+
+    ``None`` until the first alignment; then each dual-antenna heading corrects it by ``gain`` of
+    the difference (a first-order filter on the gyro's drift), unless the difference exceeds
+    ``reject_rad``.
+    """
+
+    def __init__(self, gain: float = 0.02, reject_rad: float = math.radians(20.0)) -> None:
+        self.gain, self.reject_rad = gain, reject_rad
+        self.offset_rad: float | None = None
+        self.by: str | None = None
+        self.corrections = 0  # dual-antenna headings used after the first alignment
+        self.rejected = 0
+
+    def align(self, yaw_rad: float, relative_yaw_rad: float, by: str) -> None:
+        """Set the zero so that ``relative_yaw_rad`` reads ``yaw_rad`` now."""
+        self.offset_rad = wrap(yaw_rad - relative_yaw_rad)
+        self.by = by
+
+    def dual_antenna(self, yaw_rad: float, relative_yaw_rad: float) -> None:
+        """A true heading at the same time as ``relative_yaw_rad``: the first aligns, later ones correct."""
+        if self.offset_rad is None:
+            self.align(yaw_rad, relative_yaw_rad, "dual-antenna")
+            return
+        err = wrap(yaw_rad - (relative_yaw_rad + self.offset_rad))
+        if abs(err) > self.reject_rad:
+            self.rejected += 1
+            return
+        self.offset_rad = wrap(self.offset_rad + self.gain * err)
+        self.corrections += 1
+
+    def yaw(self, relative_yaw_rad: float) -> float | None:
+        return None if self.offset_rad is None else wrap(relative_yaw_rad + self.offset_rad)
 
 
 class PoseSensors:
@@ -66,8 +107,7 @@ class PoseSensors:
         self._out: deque[Sample] = deque(maxlen=5000)
         self._stop = threading.Event()
         self.heading_parser = HeadingParser()
-        self.align_rad: float | None = None  # IMU yaw = relative yaw + align_rad
-        self.aligned_by: str | None = None
+        self.alignment = ImuAlignment(cfg.dual_antenna_gain, math.radians(cfg.dual_antenna_reject_deg))
         self.fixes = 0
         self.headings = 0
         self._imu_rel: float | None = None
@@ -95,7 +135,12 @@ class PoseSensors:
 
     @property
     def heading_known(self) -> bool:
-        return self.align_rad is not None if self.imu is not None else self._last_head is not None
+        return self.alignment.offset_rad is not None if self.imu is not None else self._last_head is not None
+
+    @property
+    def aligned_by(self) -> str | None:
+        """How the BNO055 was aligned: "dual-antenna", "gnss-course", or None (not yet)."""
+        return self.alignment.by
 
     def _open_gnss(self) -> Any:
         c = self.cfg
@@ -158,9 +203,8 @@ class PoseSensors:
         if self.imu is not None:
             with self._lock:
                 rel = self._imu_rel
-            if self.align_rad is None and rel is not None:
-                self.align_rad = wrap(yaw - rel)
-                self.aligned_by = "dual-antenna"
+                if rel is not None:
+                    self.alignment.dual_antenna(yaw, rel)
             return
         rate = 0.0
         if self._last_head is not None and t > self._last_head[0]:
@@ -172,15 +216,16 @@ class PoseSensors:
         rel, rate = m.relative_yaw_rad, m.yaw_rate_radps
         with self._lock:
             self._imu_rel, self._imu_rate = rel, rate
-        if self.align_rad is not None:
-            self._put(ImuSample(t, wrap(rel + self.align_rad), rate))
+            yaw = self.alignment.yaw(rel)
+        if yaw is not None:
+            self._put(ImuSample(t, yaw, rate))
 
     def _on_fix(self, t: float, f: Fix) -> None:
         if f.lat_deg is None or f.lon_deg is None or f.quality <= FixQuality.NONE:
             return
         x, y, _ = geodetic_to_local(f.lat_deg, f.lon_deg, 0.0, self.cfg.origin, self.cfg.projection)  # type: ignore[arg-type]
         self.fixes += 1
-        if self.imu is not None and self.align_rad is None:
+        if self.imu is not None and self.alignment.offset_rad is None:
             self._course_alignment(f)
         if not self.heading_known:
             return
@@ -199,8 +244,8 @@ class PoseSensors:
         self._straight += 1
         if self._straight >= c.course_fixes:
             assert f.course_deg is not None
-            self.align_rad = wrap(math.radians(90.0 - f.course_deg) - rel)
-            self.aligned_by = "gnss-course"
+            with self._lock:
+                self.alignment.align(math.radians(90.0 - f.course_deg), rel, "gnss-course")
 
     # --- the loop's side -------------------------------------------------------
     def take(self) -> list[Sample]:
