@@ -267,7 +267,7 @@ def drive(
         if serve is not None:
             port = rl.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
-        with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out) as view, \
+        with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out, corrections=corr) as view, \
                 SpaceBar(enabled=env.is_terminal, on_rearm=getattr(be, "arm", None)) as space:
             result = run(setup, be, rl, geo, should_stop=space.pressed, status=view.update)
     finally:
@@ -420,8 +420,10 @@ class SpaceBar:
 class LiveView:
     """The live rich view on stderr (terminal only): mode, lap and sector times, speed, steer, ages, warnings."""
 
-    def __init__(self, env, mode: str, backend: str, enabled: bool) -> None:
+    def __init__(self, env, mode: str, backend: str, enabled: bool, corrections: Any = None) -> None:
         self.env, self.mode, self.backend, self.enabled = env, mode, backend, enabled
+        self.corrections = corrections  # gnss.corrections.Corrections with --ntrip: its counters get rows
+        self._ntrip_note = "-"
         self._live: Any = None
         self._last = 0.0
 
@@ -452,6 +454,12 @@ class LiveView:
         tb.add_row("speed", f"{st['speed_mps']:.2f} m/s (cmd {st['cmd_speed_mps']:.2f})   steer {st['steer_deg']:+.1f} deg")
         tb.add_row("sensor ages", "  ".join(f"{k} {v * 1e3:.0f} ms" for k, v in st["ages_s"].items()))
         tb.add_row("loop", f"{st['latency_ms']:.2f} ms   XTE {st['xte_m']:.2f} m   off-track {st['off_track']}")
+        if self.corrections is not None:
+            for ev in self.corrections.events():  # drops and reconnects of the caster
+                self._ntrip_note = ev.message
+            for k, v in self.corrections.rows():
+                tb.add_row(k, v)
+            tb.add_row("NTRIP", self._ntrip_note)
         warn = "STOPPED: " + ", ".join(st["causes"]) if st["stopped"] else "-"
         if "disarmed" in st["causes"]:
             warn += " -- press A (shift-a) to arm again"

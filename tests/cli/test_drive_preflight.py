@@ -145,3 +145,37 @@ def test_preflight_options_only_with_the_kart(cli):
     assert r.code == 2 and "only with --backend kart" in r.err
     r = cli("drive", "--mode", "pursuit", "--ntrip", "ntrip://u@h:2101/M")
     assert r.code == 2 and "only with --backend kart" in r.err
+
+
+def test_live_view_shows_the_corrections(shared_data):
+    """The drive's terminal view has the NTRIP rows (rate, frames, types, ages) and the caster's drops."""
+    import io
+
+    from av4ev_cli.cli.drive_cmd import LiveView
+    from av4ev_cli.cli.env import Environment
+    from av4ev_cli.gnss import ntrip
+    from av4ev_cli.gnss.corrections import Corrections, CorrectionsConfig
+
+    caster = Caster((shared_data / "rtcm" / "pygpsdata-NTRIP-1300-1302.log").read_bytes(), password=PW, hold_s=0.2)
+    corr = Corrections(CorrectionsConfig(ntrip.parse_url(f"ntrip://kart@127.0.0.1:{caster.port}/BASE2"), PW))
+    corr.client.backoff_s = (0.2,)
+    corr.attach_receiver_port(io.BytesIO())
+    err = io.StringIO()
+    st = {"t_s": 1.0, "lap": 1, "laps": 3, "lap_times_s": [], "sectors_s": [], "speed_mps": 0.0, "cmd_speed_mps": 0.0,
+          "steer_deg": 0.0, "ages_s": {"gnss": 0.05}, "latency_ms": 0.3, "xte_m": 0.0, "off_track": 0,
+          "stopped": False, "causes": []}
+    try:
+        with corr:
+            assert corr.wait_first_frame(3.0)
+            end = time.monotonic() + 5.0  # the stream ends after its data: the client reconnects
+            while corr.report()["connected_times"] < 2 and time.monotonic() < end:
+                time.sleep(0.05)
+            with LiveView(Environment(stderr=err, stderr_isatty=True), "pursuit", "kart", True, corrections=corr) as v:
+                v.update(st)
+                v._live.refresh()
+    finally:
+        caster.stop()
+    text = err.getvalue()
+    assert "corrections" in text and "frames" in text and "RTCM types" in text and "1057×" in text
+    assert "lost" in v._ntrip_note or "back after" in v._ntrip_note  # the caster's drop reached the view
+    assert "│ NTRIP " in text and ("attempt" in text or "reconnecting" in text)
