@@ -13,6 +13,9 @@ The emulator (``av4ev emulate``) and the driving simulator both run this module.
   gain is 1 / 0.15) through a first-order lag, limited by the acceleration limits, minus a brake
   deceleration of ``max_decel_mps2`` at 150 psi, never pushing the kart backwards.
 
+* :func:`bicycle_step` moves the rear axle along a kinematic bicycle over one such step
+  (road-wheel angle = shaft angle / steering ratio, the mean speed and shaft angle over the step).
+
 The time constants are the vehicle file's ``actuators`` block (estimates); nothing here reads files.
 Angles: degrees of steering-shaft angle, positive left. Speed: m/s along vehicle x, negative in reverse.
 """
@@ -133,3 +136,18 @@ def mcs_command(steer_deg: float, v_des_mps: float, v_meas_mps: float, p: PlantP
     throttle, brake = mcs_speed_law(abs(v_des_mps), abs(v_meas_mps))
     return ActuatorCommand(steer_deg=clamp(steer_deg, -p.max_steer_shaft_deg, p.max_steer_shaft_deg),
                            brake_psi=brake, throttle=throttle, forward=forward)
+
+
+def bicycle_step(x_m: float, y_m: float, yaw_rad: float, before: PlantState, after: PlantState, dt_s: float,
+                 wheelbase_m: float, steering_ratio: float) -> tuple[float, float, float, float]:
+    """The rear axle's pose after a step of ``dt_s`` from ``before`` to ``after`` (see :func:`step`).
+
+    Kinematic bicycle with the mean speed and the mean shaft angle over the step (road wheel = shaft /
+    ``steering_ratio``), integrated at the mid-step yaw. Local ENU, yaw CCW from east (rad).
+    Returns (x_m, y_m, yaw_rad, yaw_rate_radps); the yaw is not wrapped.
+    """
+    v = 0.5 * (before.speed_mps + after.speed_mps)
+    wheel = math.radians(0.5 * (before.steer_deg + after.steer_deg)) / steering_ratio
+    w = v * math.tan(wheel) / wheelbase_m
+    mid = yaw_rad + 0.5 * w * dt_s
+    return x_m + v * math.cos(mid) * dt_s, y_m + v * math.sin(mid) * dt_s, yaw_rad + w * dt_s, w

@@ -18,7 +18,8 @@ def emulate(
     slcan_link: Path = typer.Option(None, "--slcan-link", metavar="PATH", help="Also make a symlink PATH to the SLCAN adapter pty."),
     gnss_link: Path = typer.Option(None, "--gnss-link", metavar="PATH",
                                    help="Also emulate the GNSS receiver (NMEA GGA/RMC/GST at 10 Hz with the dual-antenna "
-                                        "heading) on a pty, and make a symlink PATH to it."),
+                                        "heading; takes RTCM 3 corrections on the same pty) on a pty, and make a "
+                                        "symlink PATH to it."),
     imu_link: Path = typer.Option(None, "--imu-link", metavar="PATH",
                                   help="Also emulate the BNO055 IMU (UART register protocol) on a pty, and make a "
                                        "symlink PATH to it."),
@@ -27,7 +28,8 @@ def emulate(
     gnss_heading: str = typer.Option("hdt", "--gnss-heading", help="Dual-antenna heading sentence: hdt, hrp "
                                      "(Septentrio $PSSN,HRP) or none."),
     gnss_fix: str = typer.Option("fixed", "--gnss-fix", help="The emulated receiver's solution: fixed (RTK fixed), "
-                                 "float (RTK float) or none (no fix)."),
+                                 "float (RTK float), none (no fix), or rtcm (follows the RTCM corrections written to "
+                                 "its pty: RTK fixed while the last is at most 5 s old, float up to 30 s, else GPS)."),
     imu_offset: float = typer.Option(137.0, "--imu-offset", metavar="DEG",
                                      help="The BNO055's arbitrary heading zero (IMU mode), degrees."),
     vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file whose actuators block drives the plant."),
@@ -52,7 +54,7 @@ def emulate(
       av4ev can-monitor --interface slcan --channel /tmp/slcan --check
       av4ev emulate --mcs-link /tmp/mcs --gnss-link /tmp/gnss --imu-link /tmp/imu
     """
-    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+    from av4ev_cli.emulate.kart import GNSS_FIXES, Emulator, EmulatorConfig
     from av4ev_cli.files import check_output
     from av4ev_cli.links.can_bus import parse_frame_id
     from av4ev_cli.links.dbc import load_dbc
@@ -72,7 +74,7 @@ def emulate(
     from av4ev_cli.cli.options import one_of
 
     one_of(gnss_heading, ("hdt", "hrp", "none"), "--gnss-heading")
-    one_of(gnss_fix, ("fixed", "float", "none"), "--gnss-fix")
+    one_of(gnss_fix, GNSS_FIXES, "--gnss-fix")
     if not -360.0 <= imu_offset <= 360.0:
         raise InputError(f"must be from -360 to 360 degrees, got {imu_offset}", "--imu-offset")
     links = [(p, opt) for p, opt in ((mcs_link, "--mcs-link"), (slcan_link, "--slcan-link"),
@@ -116,7 +118,7 @@ def emulate(
             env.info(f"MCS serial port (115200 8N1): {emu.mcs_port}" + (f"  -> {mcs_link}" if mcs_link else ""))
             env.info(f"SLCAN adapter (50 kbit/s bus): {emu.slcan_port}" + (f"  -> {slcan_link}" if slcan_link else ""))
             if emu.gnss_port:
-                env.info(f"GNSS receiver (NMEA, 10 Hz, heading {gnss_heading}): {emu.gnss_port}"
+                env.info(f"GNSS receiver (NMEA, 10 Hz, heading {gnss_heading}, fix {gnss_fix}; RTCM in): {emu.gnss_port}"
                          + (f"  -> {gnss_link}" if gnss_link else ""))
             if emu.imu_port:
                 env.info(f"BNO055 IMU (UART 115200 8N1): {emu.imu_port}" + (f"  -> {imu_link}" if imu_link else ""))
@@ -135,6 +137,8 @@ def emulate(
                 pass
     if not json_out:
         st = emu.stats
+        rtcm = (f", RTCM frames received: {st.rtcm.frames} good, {st.rtcm.bad_crc_frames} bad CRC"
+                if emu.gnss_port else "")
         env.info(f"stopped after {time.monotonic() - started:.1f} s: {st.commands} serial commands, "
-                 f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames")
+                 f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames{rtcm}")
     return 0

@@ -9,7 +9,9 @@ One loop (a few ms per tick) runs everything, as the firmware's ECUs would:
 * the subsystems act on the last 0x100 they heard (from the MCS, or from a laptop on the
   SLCAN adapter in ``--direct`` self-tests), step the one plant (plant.py) and send their
   feedback 0x101-0x104 at 5 Hz, quantised as the firmware does;
-* faults: silence IDs, error frames at a rate (in-process bus only), corrupt serial bytes.
+* faults: silence IDs, error frames at a rate (in-process bus only), corrupt serial bytes;
+* the pose sensors (optional): a GNSS receiver (NMEA out, RTCM corrections in: emulate/rtcm_in.py)
+  and a BNO055, each on its own pty, at the rear axle's pose (plant.bicycle_step).
 
 The CAN bus is python-can's virtual bus in this process; the SLCAN adapter bridges it to a pty.
 """
@@ -33,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from av4ev_cli.emulate.bno055 import Bno055Emulator
+from av4ev_cli.emulate.rtcm_in import RtcmInput, RtcmInStats
 from av4ev_cli.emulate.slcan import SlcanAdapter
 from av4ev_cli.geo import Origin
 from av4ev_cli.links import mcs_serial
@@ -44,7 +47,7 @@ from av4ev_cli.links.dbc import (
     TBWS_FEEDBACK_ID,
     BusSpec,
 )
-from av4ev_cli.plant import ActuatorCommand, PlantParams, PlantState, clamp, mcs_command, step
+from av4ev_cli.plant import ActuatorCommand, PlantParams, PlantState, bicycle_step, clamp, mcs_command, step
 
 TICK_S = 0.002
 COMMAND_PERIOD_S = 0.05  # 0x100: the firmware's timer gives 20 Hz
@@ -52,6 +55,7 @@ FEEDBACK_PERIOD_S = 0.2  # 0x101-0x104: 5 Hz
 INFO_PERIOD_S = 0.05  # serial "info", ~20 Hz
 CMMD_PERIOD_S = 0.1  # serial "cmmd", 10 Hz
 GNSS_PERIOD_S = 0.1  # GGA/RMC/GST (+ HDT or HRP), 10 Hz
+GNSS_FIXES = ("fixed", "float", "none", "rtcm")
 FEEDBACK_IDS = (TBWS_FEEDBACK_ID, EBS_FEEDBACK_ID, SBWS_RW_FEEDBACK_ID, SBWS_HW_FEEDBACK_ID)
 # SocketCAN error classes (linux/can/error.h), the convention python-can's error frames follow
 ERR_CRTL, ERR_PROT, ERR_ACK, ERR_BUSOFF = 0x04, 0x08, 0x20, 0x40
@@ -83,7 +87,12 @@ class EmulatorConfig:
     heading_offset_deg: float = 0.0  # dual-antenna baseline yaw vs vehicle x (the vehicle file's)
     gnss_heading: str = "hdt"  # also send "hdt", "hrp" or "none"
     imu_heading_offset_deg: float = 137.0  # the BNO055's arbitrary zero in IMU mode
-    gnss_fix: str = "fixed"  # the receiver's solution: "fixed" (RTK fixed), "float" (RTK float) or "none"
+    # the receiver's solution: "fixed" (RTK fixed), "float" (RTK float), "none", or "rtcm": it follows the
+    # corrections written to its pty, RTK fixed while the last good frame is at most rtcm_fixed_age_s old,
+    # RTK float up to rtcm_float_age_s, else a plain GPS fix
+    gnss_fix: str = "fixed"
+    rtcm_fixed_age_s: float = 5.0
+    rtcm_float_age_s: float = 30.0
 
 
 @dataclass
@@ -94,6 +103,7 @@ class EmulatorStats:
     serial_bytes_out: int = 0
     serial_bytes_corrupted: int = 0
     serial_bytes_dropped: int = 0  # the pty was full (no one reading)
+    rtcm: RtcmInStats = field(default_factory=RtcmInStats)  # the GNSS pty's input (refreshed each epoch)
 
 
 MAX_BACKLOG = 700  # bytes waiting unread on a pty (~20 reports): older ones are thrown away
@@ -177,6 +187,7 @@ class Emulator:
         self._gnss_fd: int | None = None
         self._gnss_slave: int | None = None
         self._gnss: Any = None
+        self._rtcm_in: RtcmInput | None = None
         self._imu_fd: int | None = None
         self.imu = Bno055Emulator(cfg.imu_heading_offset_deg)
 
@@ -202,6 +213,10 @@ class Emulator:
         if self.cfg.gnss_pty:
             if self.cfg.origin is None:
                 raise ValueError("the emulated GNSS receiver needs the local frame's origin")
+            if self.cfg.gnss_fix not in GNSS_FIXES:
+                raise ValueError(f"gnss_fix must be one of {', '.join(GNSS_FIXES)}, got {self.cfg.gnss_fix!r}")
+            if not 0.0 < self.cfg.rtcm_fixed_age_s <= self.cfg.rtcm_float_age_s:
+                raise ValueError("the RTCM ages must be 0 < rtcm_fixed_age_s <= rtcm_float_age_s")
             import datetime as dt
 
             from av4ev_cli.gnss.sim import GnssSensor
@@ -211,6 +226,8 @@ class Emulator:
             self._fds += [master, slave]
             self._gnss = GnssSensor(self.cfg.origin, self.cfg.projection,  # type: ignore[arg-type]
                                     seed=self.cfg.seed or 0, start=dt.datetime.now(dt.UTC))
+            self._rtcm_in = RtcmInput(master)
+            self._rtcm_in.start()
         if self.cfg.imu_pty:
             master, slave, self.imu_port = _open_pty()
             self._imu_fd = master
@@ -227,6 +244,9 @@ class Emulator:
         if self._closed:
             return
         self._closed = True
+        if self._rtcm_in is not None:  # before its fd is closed
+            self._rtcm_in.close()
+            self.stats.rtcm = self._rtcm_in.snapshot()
         for b in self._buses:
             with contextlib.suppress(Exception):
                 b.shutdown()
@@ -279,15 +299,29 @@ class Emulator:
 
     # --- the pose and its sensors --------------------------------------------
     def _move(self, before: PlantState, dt_s: float) -> None:
-        """The rear axle along a kinematic bicycle with the mean speed and shaft angle over the step."""
-        v = 0.5 * (before.speed_mps + self.state.speed_mps)
-        wheel = math.radians(0.5 * (before.steer_deg + self.state.steer_deg)) / self.cfg.steering_ratio
-        w = v * math.tan(wheel) / self.cfg.wheelbase_m
+        """The rear axle along the plant's kinematic bicycle over the step; the yaw wrapped to [-pi, pi]."""
         x, y, yaw = self.pose
-        mid = yaw + 0.5 * w * dt_s
-        self.pose = [x + v * math.cos(mid) * dt_s, y + v * math.sin(mid) * dt_s,
-                     math.atan2(math.sin(yaw + w * dt_s), math.cos(yaw + w * dt_s))]
-        self.yaw_rate_radps = w
+        x, y, yaw, self.yaw_rate_radps = bicycle_step(x, y, yaw, before, self.state, dt_s, self.cfg.wheelbase_m,
+                                                      self.cfg.steering_ratio)
+        self.pose = [x, y, math.atan2(math.sin(yaw), math.cos(yaw))]
+
+    def rtcm_stats(self) -> RtcmInStats:
+        """What the GNSS receiver has heard on its input so far (also kept in ``stats.rtcm``)."""
+        if self._rtcm_in is not None and not self._closed:
+            self.stats.rtcm = self._rtcm_in.snapshot()
+        return self.stats.rtcm
+
+    def _solution(self, now: float) -> tuple[str, float | None, int | None]:
+        """The receiver's solution ("fixed", "float", "gps" or "none") and the GGA's differential age (s)
+        and station id, from ``gnss_fix`` and the age of the last good RTCM frame."""
+        last = self._rtcm_in.last_frame_mono() if self._rtcm_in is not None else None
+        age = None if last is None else max(0.0, now - last)
+        sid = None if age is None else (self._rtcm_in.station_id() if self._rtcm_in is not None else None) or 0
+        mode = self.cfg.gnss_fix
+        if mode == "rtcm":
+            mode = ("fixed" if age is not None and age <= self.cfg.rtcm_fixed_age_s else
+                    "float" if age is not None and age <= self.cfg.rtcm_float_age_s else "gps")
+        return mode, age, sid
 
     def _serve_imu(self) -> None:
         if self._imu_fd is None:
@@ -315,18 +349,23 @@ class Emulator:
         c, s = math.cos(yaw), math.sin(yaw)
         speed = abs(self.state.speed_mps)
         course = (90.0 - math.degrees(yaw)) % 360.0
-        if self.cfg.gnss_fix == "none":  # no solution: the empty GGA/RMC a receiver sends
+        mode, age, sid = self._solution(now)
+        if self._rtcm_in is not None:
+            self.stats.rtcm = self._rtcm_in.snapshot()
+        if mode == "none":  # no solution: the empty GGA/RMC a receiver sends
             import datetime as dt
 
             from av4ev_cli.gnss import nmea_write
             from av4ev_cli.gnss.fix import FixQuality
 
             when = self._gnss.start + dt.timedelta(seconds=round(now - self._t0, 3))
-            data = nmea_write.epoch(when, None, None, 0.0, FixQuality.NONE, sats=4, hdop=9.9)
+            data = nmea_write.epoch(when, None, None, 0.0, FixQuality.NONE, sats=4, hdop=9.9, diff_age_s=age,
+                                    station_id=sid)
         else:
             _, data = next(iter(self._gnss.epochs(np.array([now - self._t0]), np.array([x + ax * c - ay * s]),
                                                   np.array([y + ax * s + ay * c]), speed_mps=speed,
-                                                  course_deg=course, is_float=self.cfg.gnss_fix == "float")))
+                                                  course_deg=course, is_float=mode == "float", gps=mode == "gps",
+                                                  diff_age_s=age, station_id=sid)))
         hd = heading.heading_from_yaw(yaw, self.cfg.heading_offset_deg)
         if self.cfg.gnss_heading == "hdt":
             data += (heading.hdt(hd) + "\r\n").encode("ascii")

@@ -44,8 +44,13 @@ def _lon(lon_deg: float) -> tuple[str, str]:
 
 
 def gga(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, alt_m: float, quality: FixQuality,
-        sats: int = 12, hdop: float = 0.7, talker: str = "GN") -> str:
-    """A GGA sentence; ``lat_deg=None`` writes the empty no-fix form."""
+        sats: int = 12, hdop: float = 0.7, talker: str = "GN", diff_age_s: float | None = None,
+        station_id: int | None = None) -> str:
+    """A GGA sentence; ``lat_deg=None`` writes the empty no-fix form.
+
+    ``diff_age_s`` (age of the differential corrections, s) and ``station_id`` (their reference
+    station, 0-4095) fill fields 13 and 14; None leaves them empty (no corrections).
+    """
     if lat_deg is None or lon_deg is None:
         pos = ("", "", "", "")
         alt = ""
@@ -53,7 +58,9 @@ def gga(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, alt_m: flo
         pos = (*_lat(lat_deg), *_lon(lon_deg))
         alt = f"{alt_m:.3f}"
     q = GGA_QUALITY[quality] if lat_deg is not None else 0
-    fields = (_hms(t), *pos, str(q), f"{sats:02d}", f"{hdop:.2f}", alt, "M", "-34.0", "M", "", "")
+    age = "" if diff_age_s is None else f"{max(0.0, diff_age_s):.1f}"
+    sid = "" if station_id is None and diff_age_s is None else f"{station_id or 0:04d}"
+    fields = (_hms(t), *pos, str(q), f"{sats:02d}", f"{hdop:.2f}", alt, "M", "-34.0", "M", age, sid)
     return str(pynmea2.GGA(talker, "GGA", fields))
 
 
@@ -77,10 +84,11 @@ def gst(t: dt.datetime, sd_lat_m: float, sd_lon_m: float, sd_alt_m: float, talke
 
 def epoch(t: dt.datetime, lat_deg: float | None, lon_deg: float | None, alt_m: float, quality: FixQuality,
           speed_mps: float = 0.0, course_deg: float = 0.0, sigma_m: float | None = None, sats: int = 12,
-          hdop: float = 0.7) -> bytes:
-    """RMC + GGA (+ GST when ``sigma_m`` is given) of one epoch, CRLF-terminated."""
-    lines = [rmc(t, lat_deg, lon_deg, speed_mps, course_deg, quality), gga(t, lat_deg, lon_deg, alt_m, quality,
-                                                                             sats, hdop)]
+          hdop: float = 0.7, diff_age_s: float | None = None, station_id: int | None = None) -> bytes:
+    """RMC + GGA (+ GST when ``sigma_m`` is given) of one epoch, CRLF-terminated; ``diff_age_s`` and
+    ``station_id`` go to GGA fields 13 and 14 (see :func:`gga`)."""
+    lines = [rmc(t, lat_deg, lon_deg, speed_mps, course_deg, quality),
+             gga(t, lat_deg, lon_deg, alt_m, quality, sats, hdop, diff_age_s=diff_age_s, station_id=station_id)]
     if sigma_m is not None:
         s = sigma_m / math.sqrt(2.0)
         lines.append(gst(t, s, s, 2.0 * s))

@@ -549,9 +549,7 @@ class NtripClient:
             self._event("reconnected", f"NTRIP {self.url.label} back after {attempts} attempt(s)")
 
     def _stream(self, sock: socket.socket, resp: _Response) -> None:
-        from pyrtcm import RTCMReader
-        from pyrtcm.rtcmhelpers import calc_crc24q
-        from pyrtcm.rtcmtypes_core import ERR_LOG, PARSE_META
+        from av4ev_cli.gnss.rtcm import RtcmFramer
 
         sock.settimeout(POLL_S)
         stream = _SocketStream(self, sock, resp.body_start, resp.chunked)
@@ -560,22 +558,19 @@ class NtripClient:
             with self._lock:
                 self.stats.framing_errors += 1
 
-        # pyrtcm frames the stream (the type comes from its metadata parse); its CRC-24Q decides: a
-        # frame with a good CRC goes on even when pyrtcm cannot decode its payload (the receiver can)
-        reader = RTCMReader(stream, quitonerror=ERR_LOG, errorhandler=bad, parsed=PARSE_META)
+        # the project's one RTCM framing (gnss/rtcm.py, pyrtcm's reader and CRC-24Q): a frame with a
+        # good CRC goes on even when pyrtcm cannot decode its payload (the receiver can)
+        framer = RtcmFramer(stream, on_error=bad)
         while not self._stop.is_set():
-            before = stream.consumed
-            raw, meta = reader.read()
-            if raw is None:
+            frame = framer.read()
+            if frame is None:
                 raise _Dropped("the caster closed the stream")
-            crc_ok = calc_crc24q(raw) == 0
             with self._lock:  # bytes read that are not a good frame: bad frames, noise between frames
-                self.stats.dropped_bytes += stream.consumed - before - (len(raw) if crc_ok else 0)
-                if not crc_ok:
+                self.stats.dropped_bytes += frame.skipped
+                if not frame.crc_ok:
                     self.stats.bad_frames += 1
-            if crc_ok:
-                m = _META_TYPE.match(str(meta))
-                self._forward(raw, m.group(1) if m else None)
+            if frame.crc_ok:
+                self._forward(frame.raw, frame.msg_type)
 
     def _received(self, n: int) -> None:
         now = time.monotonic()

@@ -3,7 +3,7 @@
 :func:`nmea_stream` writes what a receiver reports: positions in the local ENU frame (x east,
 y north, metres about an origin) go through :mod:`av4ev_cli.geo` to WGS84 and out as
 GGA/RMC/GST sentences with valid checksums, one epoch at a time. :class:`GnssSensor` is the
-receiver model on top of it: RTK noise with a drifting bias, and RTK float epochs. Everything
+receiver model on top of it: RTK noise with a drifting bias, RTK float and plain GPS epochs. Everything
 that simulates a receiver goes through them: :func:`simulate` (``record-waypoints --sim``: the
 kart stands on the start/finish line for a second, accelerates to ``speed_mps`` and drives one
 lap plus ``overrun_m`` along the centre line with a slow lateral weave, ~1 cm RTK-fixed noise
@@ -37,12 +37,14 @@ def nmea_stream(t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, origin: Origi
                 speed_mps: np.ndarray | float = 0.0, course_deg: np.ndarray | float = 0.0,
                 quality: np.ndarray | FixQuality = FixQuality.RTK_FIXED, sigma_m: np.ndarray | float | None = 0.01,
                 sats: np.ndarray | int = 12, hdop: np.ndarray | float = 0.7,
-                start: dt.datetime = SIM_START) -> Iterator[tuple[float, bytes]]:
+                start: dt.datetime = SIM_START, diff_age_s: float | None = None,
+                station_id: int | None = None) -> Iterator[tuple[float, bytes]]:
     """Yield (t_s, NMEA bytes) per epoch of a receiver at local (x_m, y_m, z_m) about ``origin``.
 
     Arrays broadcast against ``t_s`` (seconds since ``start``); ``course_deg`` is from north,
     clockwise; ``quality`` is a FixQuality per epoch; ``sigma_m`` (horizontal 1-sigma) None
-    writes no GST. The truth given is what the receiver reports: add noise before.
+    writes no GST; ``diff_age_s`` / ``station_id`` (the corrections' age in s and station) go to
+    every GGA's fields 13/14 (None: empty). The truth given is what the receiver reports: add noise before.
     """
     t = np.asarray(t_s, dtype=float)
     n = t.shape[0]
@@ -59,7 +61,7 @@ def nmea_stream(t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, origin: Origi
         yield float(t[i]), nmea_write.epoch(when, float(lat[i]), float(lon[i]), float(alt[i]), FixQuality(int(q[i])),
                                             float(sp[i]), float(co[i]) % 360.0,
                                             None if sig is None else float(sig[i]), sats=int(sa[i]),
-                                            hdop=float(hd[i]))
+                                            hdop=float(hd[i]), diff_age_s=diff_age_s, station_id=station_id)
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,8 @@ class RtkNoise:
     bias_step_fixed_m: float = 0.002
     bias_step_float_m: float = 0.02
     bias_decay: float = 0.99
+    sigma_gps_m: float = 1.0  # a plain GPS fix (no corrections): metre-level
+    bias_step_gps_m: float = 0.05
 
 
 class RtkError:
@@ -97,11 +101,16 @@ class RtkError:
 
     def __init__(self, noise: RtkNoise, rng: np.random.Generator) -> None:
         self.noise, self.rng = noise, rng
-        self.bias = np.zeros(2)
+        self.bias = np.zeros(2)  # of the RTK solution
+        self.bias_gps = np.zeros(2)  # of the plain GPS solution (its own: an RTK fix does not inherit it)
 
-    def step(self, is_float: bool = False) -> tuple[np.ndarray, float]:
-        """(east, north) error (m) of the next epoch and its horizontal 1-sigma (m)."""
+    def step(self, is_float: bool = False, gps: bool = False) -> tuple[np.ndarray, float]:
+        """(east, north) error (m) of the next epoch and its horizontal 1-sigma (m); ``gps``: a plain GPS
+        fix (no corrections), else RTK float (``is_float``) or fixed."""
         n = self.noise
+        if gps:
+            self.bias_gps = self.bias_gps * n.bias_decay + self.rng.normal(0.0, n.bias_step_gps_m, 2)
+            return self.bias_gps + self.rng.normal(0.0, n.sigma_gps_m / math.sqrt(2.0), 2), n.sigma_gps_m
         sigma = n.sigma_float_m if is_float else n.sigma_fixed_m
         self.bias = self.bias * n.bias_decay + self.rng.normal(0.0, n.bias_step_float_m if is_float else
                                                                 n.bias_step_fixed_m, 2)
@@ -121,21 +130,29 @@ class GnssSensor:
         self.error = RtkError(noise, np.random.default_rng(seed))
 
     def epochs(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, *, speed_mps: np.ndarray | float,
-               course_deg: np.ndarray | float, is_float: np.ndarray | bool = False,
-               z_m: float = 1.0) -> Iterator[tuple[float, bytes]]:
-        """(t_s, NMEA bytes) per epoch of the receiver at the true (x_m, y_m) at ``t_s`` seconds since start."""
+               course_deg: np.ndarray | float, is_float: np.ndarray | bool = False, gps: np.ndarray | bool = False,
+               z_m: float = 1.0, diff_age_s: float | None = None,
+               station_id: int | None = None) -> Iterator[tuple[float, bytes]]:
+        """(t_s, NMEA bytes) per epoch of the receiver at the true (x_m, y_m) at ``t_s`` seconds since start.
+
+        Per epoch the solution is RTK fixed, RTK float (``is_float``) or a plain GPS fix (``gps``, which
+        wins); ``diff_age_s`` / ``station_id`` fill GGA fields 13/14 (the corrections' age, s, and station).
+        """
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         flt = np.broadcast_to(np.asarray(is_float, dtype=bool), t.shape)
+        plain = np.broadcast_to(np.asarray(gps, dtype=bool), t.shape)
         sigma = np.empty(len(t))
         off = np.empty((len(t), 2))
         for i in range(len(t)):  # sequential: the bias is a random walk with decay (AR(1))
-            off[i], sigma[i] = self.error.step(bool(flt[i]))
+            off[i], sigma[i] = self.error.step(bool(flt[i]), gps=bool(plain[i]))
+        quality = np.where(plain, int(FixQuality.GPS), np.where(flt, int(FixQuality.RTK_FLOAT),
+                                                                 int(FixQuality.RTK_FIXED)))
         yield from nmea_stream(t, np.asarray(x_m, dtype=float) + off[:, 0], np.asarray(y_m, dtype=float) + off[:, 1],
                                self.origin, projection=self.projection, z_m=z_m, speed_mps=speed_mps,
-                               course_deg=course_deg,
-                               quality=np.where(flt, int(FixQuality.RTK_FLOAT), int(FixQuality.RTK_FIXED)),
-                               sigma_m=sigma, sats=np.where(flt, 11, 18), hdop=np.where(flt, 1.1, 0.6),
-                               start=self.start)
+                               course_deg=course_deg, quality=quality, sigma_m=sigma,
+                               sats=np.where(plain, 8, np.where(flt, 11, 18)),
+                               hdop=np.where(plain, 1.6, np.where(flt, 1.1, 0.6)), start=self.start,
+                               diff_age_s=diff_age_s, station_id=station_id)
 
 
 def simulate(track: Track, settings: SimSettings = SimSettings(),

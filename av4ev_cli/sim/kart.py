@@ -1,9 +1,9 @@
 """Kinematic bicycle kart driven through the MCS law and the actuator plant of :mod:`av4ev_cli.plant`.
 
 The serial command (shaft angle in whole degrees, as the CAN frame carries it, and desired speed)
-goes through :func:`plant.mcs_command` and :func:`plant.step`; the pose then moves along a
-kinematic bicycle with the road-wheel angle = shaft angle / steering ratio, using the mean speed
-and steer over the step.
+goes through :func:`plant.mcs_command` and :func:`plant.step`; the pose then moves along the
+plant's kinematic bicycle (:func:`plant.bicycle_step`: road-wheel angle = shaft angle / steering
+ratio, the mean speed and steer over the step).
 """
 
 from __future__ import annotations
@@ -53,11 +53,7 @@ class SimKart:
         s = self.state
         cmd = plant.mcs_command(self.steer_cmd_deg, self.speed_cmd_mps, s.plant.speed_mps, self.params)
         p1 = plant.step(s.plant, cmd, dt_s, self.params)
-        v = 0.5 * (s.plant.speed_mps + p1.speed_mps)
-        wheel = math.radians(0.5 * (s.plant.steer_deg + p1.steer_deg)) / self.vehicle.steering_ratio
-        w = v * math.tan(wheel) / self.vehicle.wheelbase_m
-        yaw_mid = s.yaw_rad + 0.5 * w * dt_s
-        self.yaw_rate_radps = w
-        self.state = replace(s, x_m=s.x_m + v * math.cos(yaw_mid) * dt_s, y_m=s.y_m + v * math.sin(yaw_mid) * dt_s,
-                             yaw_rad=s.yaw_rad + w * dt_s, plant=p1)
+        x, y, yaw, self.yaw_rate_radps = plant.bicycle_step(s.x_m, s.y_m, s.yaw_rad, s.plant, p1, dt_s,
+                                                            self.vehicle.wheelbase_m, self.vehicle.steering_ratio)
+        self.state = replace(s, x_m=x, y_m=y, yaw_rad=yaw, plant=p1)
         return self.state
