@@ -96,6 +96,7 @@ def emulate(
     emu = Emulator(EmulatorConfig(params=params, channel=channel or "", silence=silenced, error_frames_hz=error_frames,
                                   corrupt_serial=corrupt_serial, seed=seed, gnss_fix=gnss_fix, **pose_kw), dbc)
     made: list[tuple[Path, str]] = []
+    started: float | None = None
     try:
         emu.start()
         for p, opt in links:
@@ -135,10 +136,10 @@ def emulate(
                     p.unlink()
             except OSError:
                 pass
-    if not json_out:
-        st = emu.stats
-        rtcm = (f", RTCM frames received: {st.rtcm.frames} good, {st.rtcm.bad_crc_frames} bad CRC"
-                if emu.gnss_port else "")
-        env.info(f"stopped after {time.monotonic() - started:.1f} s: {st.commands} serial commands, "
-                 f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames{rtcm}")
+        if not json_out and started is not None:  # also after Ctrl-C / SIGTERM: what the kart heard
+            st = emu.stats
+            rtcm = (f", RTCM frames received: {st.rtcm.frames} good, {st.rtcm.bad_crc_frames} bad CRC"
+                    if emu.gnss_port else "")
+            env.info(f"stopped after {time.monotonic() - started:.1f} s: {st.commands} serial commands, "
+                     f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames{rtcm}")
     return 0
