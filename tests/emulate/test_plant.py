@@ -108,3 +108,40 @@ def test_from_vehicle_file():
 def test_zero_or_negative_dt_changes_nothing():
     s = PlantState(steer_deg=3.0)
     assert step(s, ActuatorCommand(steer_deg=10), 0.0, PlantParams()) == s
+
+
+def test_bicycle_step_drives_the_circle_of_the_steer_angle():
+    from av4ev_cli.plant import bicycle_step
+
+    wheelbase, ratio, shaft_deg, v = 1.04, 2.0, 20.0, 3.0
+    radius = wheelbase / math.tan(math.radians(shaft_deg) / ratio)
+    s = PlantState(steer_deg=shaft_deg, speed_mps=v)
+    x = y = yaw = 0.0
+    for _ in range(2000):  # 10 s at 5 ms
+        x, y, yaw, rate = bicycle_step(x, y, yaw, s, s, 0.005, wheelbase, ratio)
+        assert math.hypot(x, y - radius) == pytest.approx(radius, abs=1e-3)  # centre on the left (+y)
+    assert rate == pytest.approx(v / radius) and yaw == pytest.approx(10.0 * v / radius)  # not wrapped
+
+
+def test_emulator_and_simulator_move_the_same_kart():
+    """The emulator's pose and sim.kart's come from the same plant.bicycle_step: the same steps give the
+    same poses (the emulator wraps its yaw, so they differ in the last bits)."""
+    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+    from av4ev_cli.links.dbc import load_dbc
+    from av4ev_cli.sim.kart import KartState, SimKart
+
+    veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
+    params = PlantParams.from_vehicle(veh)
+    sim = SimKart(veh, KartState(1.0, 2.0, 3.0))
+    emu = Emulator(EmulatorConfig(params=params, start_pose=(1.0, 2.0, 3.0), wheelbase_m=veh.wheelbase_m,
+                                  steering_ratio=veh.steering_ratio), load_dbc())
+    sim.command(15.0, 2.5)
+    for _ in range(400):
+        before = sim.state.plant
+        sim.step(0.01)
+        emu.state = sim.state.plant
+        emu._move(before, 0.01)
+        x, y, yaw = emu.pose
+        assert (x, y) == pytest.approx((sim.state.x_m, sim.state.y_m), abs=1e-9)  # the wrap: a few ulps
+        assert yaw == pytest.approx(math.remainder(sim.state.yaw_rad, 2 * math.pi), abs=1e-12)
+    assert sim.state.speed_mps > 2.0 and sim.state.yaw_rad > math.pi > 0 > emu.pose[2]  # past pi: wrapped
