@@ -239,3 +239,35 @@ def test_emulate_and_record_waypoints_with_ntrip_through_processes(shared_data, 
     assert quality[-1] == "rtk-fixed" and quality.count("rtk-fixed") >= len(quality) - 3
     assert set(quality) <= {"gps", "rtk-fixed"}  # plain GPS until the first corrections, then fixed
     assert PW not in rec.stdout + rec.stderr + emu_err
+
+
+def test_input_waits_through_eio_while_no_laptop_has_the_port(shared_data):
+    """With no one on the slave side the master reads EIO: the reader waits, then frames the next client's bytes."""
+    import tty
+
+    from av4ev_cli.emulate.rtcm_in import RtcmInput
+
+    data = capture(shared_data, "pygpsdata-RTCM3.log")
+    good, _, _ = pyrtcm_counts(data)
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    name = os.ttyname(slave)
+    os.close(slave)  # nobody has the port open: reads of the master fail with EIO
+    with pytest.raises(OSError) as e:
+        os.read(master, 10)
+    assert e.value.errno == 5  # EIO
+    rx = RtcmInput(master, poll_s=0.02)
+    rx.start()
+    try:
+        time.sleep(0.2)  # the thread goes through EIO a few times and keeps going
+        with serial.Serial(name, 115200, timeout=0.05, write_timeout=2.0) as port:
+            port.write(data)
+            end = time.monotonic() + 3
+            while rx.snapshot().frames < len(good) and time.monotonic() < end:
+                time.sleep(0.02)
+        assert rx.snapshot().frames == len(good) and rx._thread is not None and rx._thread.is_alive()
+    finally:
+        t0 = time.monotonic()
+        rx.close()
+        assert time.monotonic() - t0 < 0.5 and rx._thread is not None and not rx._thread.is_alive()
+        os.close(master)
