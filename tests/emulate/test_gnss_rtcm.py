@@ -218,6 +218,7 @@ def test_emulate_and_record_waypoints_with_ntrip_through_processes(shared_data, 
             time.sleep(0.02)
         rec = subprocess.run([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--port", str(link), "--ntrip",
                               f"ntrip://kart@127.0.0.1:{caster.port}/VRS1", "--min-fix", "gps", "--min-speed", "0",
+                              "--spacing", "0.001",  # the kart stands: its ~1 cm noise makes the points
                               "--max-duration", "1.2", "-o", str(tmp_path / "t.yaml"), "--json"],
                              cwd=tmp_path, env=env, capture_output=True, text=True, timeout=30)
         emu.send_signal(signal.SIGTERM)  # stopped as at the track: it still says what it heard
