@@ -311,12 +311,11 @@ class Emulator:
             self.stats.rtcm = self._rtcm_in.snapshot()
         return self.stats.rtcm
 
-    def _solution(self, now: float) -> tuple[str, float | None, int | None]:
+    def _solution(self, now: float, heard: RtcmInStats) -> tuple[str, float | None, int | None]:
         """The receiver's solution ("fixed", "float", "gps" or "none") and the GGA's differential age (s)
-        and station id, from ``gnss_fix`` and the age of the last good RTCM frame."""
-        last = self._rtcm_in.last_frame_mono() if self._rtcm_in is not None else None
-        age = None if last is None else max(0.0, now - last)
-        sid = None if age is None else (self._rtcm_in.station_id() if self._rtcm_in is not None else None) or 0
+        and station id, from ``gnss_fix`` and the age of the last good RTCM frame ``heard``."""
+        age = None if heard.last_frame_mono is None else max(0.0, now - heard.last_frame_mono)
+        sid = None if age is None else heard.station_id or 0
         mode = self.cfg.gnss_fix
         if mode == "rtcm":
             mode = ("fixed" if age is not None and age <= self.cfg.rtcm_fixed_age_s else
@@ -349,9 +348,9 @@ class Emulator:
         c, s = math.cos(yaw), math.sin(yaw)
         speed = abs(self.state.speed_mps)
         course = (90.0 - math.degrees(yaw)) % 360.0
-        mode, age, sid = self._solution(now)
         if self._rtcm_in is not None:
             self.stats.rtcm = self._rtcm_in.snapshot()
+        mode, age, sid = self._solution(now, self.stats.rtcm)
         if mode == "none":  # no solution: the empty GGA/RMC a receiver sends
             import datetime as dt
 

@@ -104,14 +104,6 @@ class RtcmInput:
         with self._lock:
             return replace(self._stats, by_type=Counter(self._stats.by_type))
 
-    def last_frame_mono(self) -> float | None:
-        with self._lock:
-            return self._stats.last_frame_mono
-
-    def station_id(self) -> int | None:
-        with self._lock:
-            return self._stats.station_id
-
     def _received(self, n: int) -> None:
         with self._lock:
             self._stats.bytes_in += n
