@@ -366,15 +366,9 @@ class LiveView:
 
 def parse_host_port(text: str, where: str) -> tuple[str, int]:
     """``[HOST:]PORT`` -> (host, port); the host defaults to 127.0.0.1, port 0 picks a free one."""
-    host, sep, port_text = text.rpartition(":")
-    host = host if sep else "127.0.0.1"
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise InputError(f"expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765, got {text!r}", where) from None
-    if not 0 <= port <= 65535 or not host:
-        raise InputError(f"expected [HOST:]PORT with a port from 0 to 65535, got {text!r}", where)
-    return host, port
+    from av4ev_cli.netaddr import parse_host_port as parse
+
+    return parse(text, None, where, default_host="127.0.0.1", min_port=0)
 
 
 def veh_path(env, vehicle: str) -> Path | None:

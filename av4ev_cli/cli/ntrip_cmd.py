@@ -56,14 +56,11 @@ def sourcetable(
       av4ev ntrip sourcetable caster.example.org --json
     """
     from av4ev_cli.gnss import ntrip
-    from av4ev_cli.gnss.sources.gpsd import parse_host_port
+    from av4ev_cli.netaddr import format_host_port, parse_host_port
 
     env = get_env()
-    text = caster.strip()
-    if ":" not in text.strip("[]") or text.endswith("]"):
-        text = f"{text}:{ntrip.DEFAULT_PORT}"
-    with as_flags({"caster": "HOST[:PORT]", "server": "HOST[:PORT]"}):
-        host, port = parse_host_port(text)
+    with as_flags({"caster": "HOST[:PORT]"}):
+        host, port = parse_host_port(caster, ntrip.DEFAULT_PORT, "caster")
         where = parse_origin_opt(origin)
         password = os.environ.get(PASSWORD_ENV) if user else None
         table = ntrip.fetch_sourcetable(host, port, tls, version, user, password)
@@ -76,11 +73,11 @@ def sourcetable(
     if where is not None:
         rows.sort(key=lambda r: (r["distance_km"] is None, r["distance_km"] or 0.0))
     if json_out:
-        env.print_json({"caster": f"{host}:{port}", "mountpoints": rows})
+        env.print_json({"caster": format_host_port(host, port), "mountpoints": rows})
         return 0
     from rich.table import Table
 
-    t = Table(title=f"{host}:{port}: {len(rows)} mountpoint(s)")
+    t = Table(title=f"{format_host_port(host, port)}: {len(rows)} mountpoint(s)")
     for col in ("mountpoint", "format", "systems", "VRS", "km", "identifier"):
         t.add_column(col, justify="right" if col == "km" else "left")
     for r in rows:

@@ -84,21 +84,14 @@ def parse_url(text: str, version: int = 2) -> NtripUrl:
             raise InputError("the URL holds a password; give only USER@ in it and the password apart "
                              "(it is never taken from the command line)", "url")
         user = unquote(user)
-    host, port = authority, str(DEFAULT_PORT)
-    if authority.startswith("["):
-        end = authority.find("]")
-        host, tail = authority[1:end] if end > 0 else "", authority[end + 1:] if end > 0 else ""
-        if tail.startswith(":"):
-            port = tail[1:]
-    elif ":" in authority:
-        host, _, port = authority.partition(":")
+    from av4ev_cli.netaddr import parse_host_port
+
+    host, port = parse_host_port(authority, DEFAULT_PORT, "url")
     mount = unquote(mount.strip("/"))
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise InputError(f"expected HOST:PORT with a port 1-65535 in {text!r}", "url")
     if not slash or not mount or "/" in mount:
         raise InputError(f"no mountpoint in {text!r}: expected ntrip://USER@HOST:PORT/MOUNTPOINT "
                          "(list them with 'av4ev ntrip sourcetable HOST:PORT')", "url")
-    return NtripUrl(host, int(port), mount, user, scheme.lower() == "ntrips", version)
+    return NtripUrl(host, port, mount, user, scheme.lower() == "ntrips", version)
 
 
 def redact(text: str, secret: str | None) -> str:
@@ -189,12 +182,64 @@ class _Response:
         return "chunked" in self.headers.get("transfer-encoding", "").lower()
 
 
+_SSL_NOISE = re.compile(r"^\[[A-Z0-9_: ]+\]\s*|\s*\(_ssl\.c:\d+\)$")
+_CERT_NAME_MISMATCH = (62, 64)  # X509_V_ERR_HOSTNAME_MISMATCH, X509_V_ERR_IP_ADDRESS_MISMATCH
+_CERT_DATES = (9, 10)  # X509_V_ERR_CERT_NOT_YET_VALID, X509_V_ERR_CERT_HAS_EXPIRED
+_PLAIN_HINT = "is it a plain ntrip:// caster?"
+_TLS_HINT = "is it a TLS (ntrips://) caster?"
+
+
+def _tls_failure(exc: OSError, host: str, timeout_s: float) -> str:
+    """One line on why the TLS handshake with the caster at ``host`` failed."""
+    import os
+
+    if isinstance(exc, ssl.SSLCertVerificationError):
+        why = exc.verify_message or _SSL_NOISE.sub("", str(exc.strerror or exc))
+        if exc.verify_code in _CERT_NAME_MISMATCH:
+            return (f"the caster's TLS certificate is not trusted: it is not issued for {host!r} "
+                    "(connect by the name the certificate was issued for)")
+        if exc.verify_code in _CERT_DATES:
+            return f"the caster's TLS certificate is not trusted: {why} (check the laptop's clock)"
+        ca_file = os.environ.get("SSL_CERT_FILE")
+        if ca_file and not os.path.isfile(ca_file):
+            return f"the caster's TLS certificate is not trusted: {why}; SSL_CERT_FILE={ca_file} is not a file"
+        return (f"the caster's TLS certificate is not trusted: {why} (if the caster's CA is your own, "
+                "point SSL_CERT_FILE at a PEM file that holds it)")
+    if isinstance(exc, TimeoutError):
+        return f"no TLS handshake from the caster within {timeout_s:g} s ({_PLAIN_HINT})"
+    if isinstance(exc, (ssl.SSLEOFError, ssl.SSLZeroReturnError, ConnectionResetError, BrokenPipeError)):
+        return f"the caster closed the connection during the TLS handshake ({_PLAIN_HINT})"
+    if isinstance(exc, ssl.SSLError):
+        why = _SSL_NOISE.sub("", str(exc.strerror or exc.reason or exc)) or "unknown error"
+        return f"the TLS handshake with the caster failed: {why} ({_PLAIN_HINT})"
+    return f"the TLS handshake with the caster failed: {exc.strerror or exc}"
+
+
 def _connect(host: str, port: int, tls: bool, timeout_s: float) -> socket.socket:
+    """A socket connected to the caster, for ``tls`` wrapped in TLS and checked against the system's trust
+    store (``ssl.create_default_context``: SSL_CERT_FILE / SSL_CERT_DIR name other CA files) and the host
+    name. OSError if unreachable; ConnectionError with one line (no traceback text) if TLS fails."""
     sock = socket.create_connection((host, port), timeout=timeout_s)
-    if tls:
-        ctx = ssl.create_default_context()
-        sock = ctx.wrap_socket(sock, server_hostname=host)
-    return sock
+    if not tls:
+        return sock
+    try:
+        return ssl.create_default_context().wrap_socket(sock, server_hostname=host)
+    except OSError as exc:  # ssl.SSLError is an OSError; so are a timeout and a reset mid-handshake
+        msg = _tls_failure(exc, host, timeout_s)
+    with contextlib.suppress(OSError):
+        sock.close()
+    raise ConnectionError(msg)
+
+
+def _maybe_tls_port(exc: BaseException) -> bool:
+    """A plain request's failure that a TLS server gives (it drops a request that is not a handshake)."""
+    return isinstance(exc, ConnectionResetError) or (type(exc) is ConnectionError and "without an answer" in str(exc))
+
+
+def _looks_like_tls(resp: _Response) -> bool:
+    """A TLS record (an alert or a handshake) where a plain client expected an HTTP status line."""
+    head = resp.status_line.encode("latin-1", "replace")[:2]
+    return len(head) == 2 and head[0] in (0x15, 0x16) and head[1] == 0x03
 
 
 def _request(url: NtripUrl, path: str, password: str | None, gga: bytes | None) -> bytes:
@@ -260,26 +305,32 @@ def fetch_sourcetable(host: str, port: int = DEFAULT_PORT, tls: bool = False, ve
                       timeout_s: float = CONNECT_TIMEOUT_S) -> list[Mountpoint]:
     """The caster's source table (``GET /``). InputError (``caster``) if it cannot be reached or answers
     with something else; WorkFailed if it refuses the credentials."""
+    from av4ev_cli.netaddr import format_host_port
+
     url = NtripUrl(host, port, "", user, tls, version)
+    where = format_host_port(host, port)
     try:
         sock = _connect(host, port, tls, timeout_s)
     except OSError as exc:
-        raise InputError(f"cannot connect to the caster at {host}:{port}: {exc.strerror or exc}", "caster") from None
+        raise InputError(f"cannot connect to the caster at {where}: {exc.strerror or exc}", "caster") from None
     try:
         sock.sendall(_request(url, "", password, None))
         resp = _read_response(sock)
         body = _read_body(sock, resp.body_start)
     except OSError as exc:
-        raise InputError(f"the caster at {host}:{port} did not answer: {exc}", "caster") from None
+        hint = f" ({_TLS_HINT})" if not tls and _maybe_tls_port(exc) else ""
+        raise InputError(f"the caster at {where} did not answer: {exc}{hint}", "caster") from None
     finally:
         with contextlib.suppress(OSError):
             sock.close()
     if resp.code in (401, 403):
-        raise WorkFailed(redact(f"the caster at {host}:{port} refused: {resp.status_line}", password))
+        raise WorkFailed(redact(f"the caster at {where} refused: {resp.status_line}", password))
+    if not tls and _looks_like_tls(resp):
+        raise InputError(f"the caster at {where} answered in TLS ({_TLS_HINT})", "caster")
     if resp.chunked:
         body = _dechunk(body)[0]
     if not resp.is_table and b"STR;" not in body:
-        raise InputError(f"the caster at {host}:{port} sent no source table: {resp.status_line!r}", "caster")
+        raise InputError(f"the caster at {where} sent no source table: {resp.status_line!r}", "caster")
     return parse_sourcetable(body.decode("utf-8", "replace"))
 
 
@@ -427,9 +478,13 @@ class NtripClient:
                 with self._lock:
                     self.stats.gga_sent += 1
             resp = _read_response(sock)
-        except BaseException:
+            if not self.url.tls and _looks_like_tls(resp):
+                raise ConnectionError(f"the caster answered in TLS ({_TLS_HINT})")
+        except BaseException as exc:
             with contextlib.suppress(OSError):
                 sock.close()
+            if not self.url.tls and _maybe_tls_port(exc):
+                raise ConnectionError(f"{exc} ({_TLS_HINT})") from None
             raise
         return sock, resp
 

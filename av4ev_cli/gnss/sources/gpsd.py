@@ -9,6 +9,7 @@ import socket
 from collections.abc import Iterator
 from typing import Any
 
+from av4ev_cli import netaddr
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import Fix, quality_from_gpsd
 from av4ev_cli.gnss.sources.base import (
@@ -22,28 +23,14 @@ from av4ev_cli.gnss.sources.base import (
     reconnect,
 )
 
-GPSD_DEFAULT = "127.0.0.1:2947"
+GPSD_PORT = 2947
+GPSD_DEFAULT = f"127.0.0.1:{GPSD_PORT}"
 MAX_GPSD_LINE = 1 << 20
 
 
 def parse_host_port(text: str, where: str = "server") -> tuple[str, int]:
-    """``HOST[:PORT]`` (IPv6 as ``[::1]:2947``) -> (host, port); default port 2947."""
-    text = (text or "").strip()
-    host, port = text, "2947"
-    if text.startswith("["):
-        end = text.find("]")
-        if end < 0:
-            raise InputError(f"expected HOST:PORT, got {text!r}", where)
-        host, rest = text[1:end], text[end + 1:]
-        if rest:
-            if not rest.startswith(":"):
-                raise InputError(f"expected HOST:PORT, got {text!r}", where)
-            port = rest[1:]
-    elif text.count(":") == 1:
-        host, port = text.split(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise InputError(f"expected HOST:PORT with a port 1-65535, got {text!r}", where)
-    return host, int(port)
+    """gpsd's ``HOST[:PORT]`` (IPv6 as ``[::1]:2947``) -> (host, port); default port 2947."""
+    return netaddr.parse_host_port(text, GPSD_PORT, where)
 
 
 def _num(obj: dict, key: str) -> float | None:
