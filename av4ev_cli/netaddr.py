@@ -23,7 +23,7 @@ def _example(default_port: int | None, default_host: str | None) -> str:
     port = default_port if default_port else 8765
     if default_host is not None and default_port is None:
         return f"{port} or 0.0.0.0:{port}"
-    return f"caster.example.org:{port} or [::1]:{port}"
+    return f"example.org:{port} or [::1]:{port}"
 
 
 def parse_host_port(text: str, default_port: int | None, where: str, *, default_host: str | None = None,
@@ -44,7 +44,7 @@ def parse_host_port(text: str, default_port: int | None, where: str, *, default_
         return InputError(f"{why} in {raw!r}: expected {form} with a port {lo}-{MAX_PORT}, e.g. {example}", where)
 
     if not s:
-        raise InputError(f"no address: expected {form}, e.g. {example}", where)
+        raise InputError(f"no address: expected {form} with a port {lo}-{MAX_PORT}, e.g. {example}", where)
     port_text: str | None
     if s.startswith("["):
         end = s.find("]")

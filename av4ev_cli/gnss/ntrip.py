@@ -319,7 +319,7 @@ def fetch_sourcetable(host: str, port: int = DEFAULT_PORT, tls: bool = False, ve
         body = _read_body(sock, resp.body_start)
     except OSError as exc:
         hint = f" ({_TLS_HINT})" if not tls and _maybe_tls_port(exc) else ""
-        raise InputError(f"the caster at {where} did not answer: {exc}{hint}", "caster") from None
+        raise InputError(f"the caster at {where} did not answer: {exc.strerror or exc}{hint}", "caster") from None
     finally:
         with contextlib.suppress(OSError):
             sock.close()
@@ -484,7 +484,7 @@ class NtripClient:
             with contextlib.suppress(OSError):
                 sock.close()
             if not self.url.tls and _maybe_tls_port(exc):
-                raise ConnectionError(f"{exc} ({_TLS_HINT})") from None
+                raise ConnectionError(f"{getattr(exc, 'strerror', None) or exc} ({_TLS_HINT})") from None
             raise
         return sock, resp
 
