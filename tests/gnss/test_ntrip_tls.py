@@ -27,8 +27,8 @@ CA = TLS_DIR / "ca.pem"
 
 
 class TlsCaster(Caster):
-    """The test caster behind TLS: ``cert`` is ``server`` (127.0.0.1 and localhost) or ``other-host``
-    (caster.invalid only). Failed handshakes are kept in ``handshake_errors``."""
+    """The test caster behind TLS: ``cert`` is ``server`` (127.0.0.1 and localhost), ``other-host``
+    (caster.invalid only) or ``expired``. Failed handshakes are kept in ``handshake_errors``."""
 
     def __init__(self, data: bytes, cert: str = "server", **kw) -> None:
         self.ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
@@ -226,6 +226,16 @@ def test_hostname_mismatch_is_one_clear_line(trust_test_ca, host):
     assert f"the caster's TLS certificate is not trusted: it is not issued for '{host}'" in str(err)
     one_clean_line(str(err))
     assert caster.streams == 0
+
+
+def test_expired_certificate_points_at_the_clock(trust_test_ca):
+    caster = TlsCaster(b"", cert="expired")  # signed by the trusted CA, valid only during 2020
+    try:
+        err, _ = fails_to_start(url("ntrips", caster.port))
+    finally:
+        caster.stop()
+    assert "the caster's TLS certificate is not trusted: certificate has expired (check the laptop's clock)" in str(err)
+    one_clean_line(str(err))
 
 
 # --- plain and TLS on the wrong ports: clean and quick ---

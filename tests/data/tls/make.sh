@@ -21,3 +21,12 @@ leaf() {  # leaf NAME SAN
 }
 leaf server "IP:127.0.0.1,DNS:localhost"
 leaf other-host "DNS:caster.invalid"
+
+# expired: for 127.0.0.1 and localhost like server.pem, but valid only in 2020 (openssl ca sets the dates)
+openssl req -new -newkey ec -pkeyopt ec_paramgen_curve:P-256 -nodes -sha256 \
+  -keyout expired.key -out "$tmp/expired.csr" -subj "/CN=av4ev test caster expired"
+: > "$tmp/index.txt"
+printf '[ca]\ndefault_ca=test\n[test]\ndatabase=%s/index.txt\nnew_certs_dir=%s\nserial=%s/ca.srl\ndefault_md=sha256\npolicy=any\nunique_subject=no\n[any]\ncommonName=supplied\n' \
+  "$tmp" "$tmp" "$tmp" > "$tmp/ca.cnf"
+openssl ca -batch -notext -config "$tmp/ca.cnf" -cert ca.pem -keyfile "$tmp/ca.key" -in "$tmp/expired.csr" \
+  -startdate 20200101000000Z -enddate 20201231235959Z -extfile "$tmp/server.ext" -out expired.pem
