@@ -9,7 +9,6 @@ import socket
 from collections.abc import Iterator
 from typing import Any
 
-from av4ev_cli import netaddr
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import Fix, quality_from_gpsd
 from av4ev_cli.gnss.sources.base import (
@@ -23,14 +22,15 @@ from av4ev_cli.gnss.sources.base import (
     reconnect,
 )
 
-GPSD_PORT = 2947
-GPSD_DEFAULT = f"127.0.0.1:{GPSD_PORT}"
+GPSD_DEFAULT = "127.0.0.1:2947"
 MAX_GPSD_LINE = 1 << 20
 
 
 def parse_host_port(text: str, where: str = "server") -> tuple[str, int]:
     """gpsd's ``HOST[:PORT]`` (IPv6 as ``[::1]:2947``) -> (host, port); default port 2947."""
-    return netaddr.parse_host_port(text, GPSD_PORT, where)
+    from av4ev_cli.netaddr import parse_host_port as parse
+
+    return parse(text, 2947, where)
 
 
 def _num(obj: dict, key: str) -> float | None:
