@@ -233,7 +233,8 @@ def _connect(host: str, port: int, tls: bool, timeout_s: float) -> socket.socket
 
 def _maybe_tls_port(exc: BaseException) -> bool:
     """A plain request's failure that a TLS server gives (it drops a request that is not a handshake)."""
-    return isinstance(exc, ConnectionResetError) or (type(exc) is ConnectionError and "without an answer" in str(exc))
+    return isinstance(exc, (ConnectionResetError, BrokenPipeError)) or (type(exc) is ConnectionError
+                                                                    and "without an answer" in str(exc))
 
 
 def _looks_like_tls(resp: _Response) -> bool:
