@@ -37,23 +37,10 @@ MAX_GPSD_LINE = 1 << 20
 
 
 def parse_host_port(text: str, where: str = "server") -> tuple[str, int]:
-    """``HOST[:PORT]`` (IPv6 as ``[::1]:2947``) -> (host, port); default port 2947."""
-    text = (text or "").strip()
-    host, port = text, "2947"
-    if text.startswith("["):
-        end = text.find("]")
-        if end < 0:
-            raise InputError(f"expected HOST:PORT, got {text!r}", where)
-        host, rest = text[1:end], text[end + 1:]
-        if rest:
-            if not rest.startswith(":"):
-                raise InputError(f"expected HOST:PORT, got {text!r}", where)
-            port = rest[1:]
-    elif text.count(":") == 1:
-        host, port = text.split(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise InputError(f"expected HOST:PORT with a port 1-65535, got {text!r}", where)
-    return host, int(port)
+    """gpsd's ``HOST[:PORT]`` (IPv6 as ``[::1]:2947``) -> (host, port); default port 2947."""
+    from av4ev_cli.netaddr import parse_host_port as parse
+
+    return parse(text, 2947, where)
 
 
 def _num(obj: dict, key: str) -> float | None:
