@@ -32,6 +32,7 @@ from urllib.parse import unquote
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.gnss.fix import Fix
 from av4ev_cli.gnss.sources.base import BACKOFF_S, SourceEvent
+from av4ev_cli.netaddr import format_host_port
 
 DEFAULT_PORT = 2101
 GGA_INTERVAL_S = 10.0
@@ -41,7 +42,6 @@ POLL_S = 0.1  # socket read timeout: how often the reader checks stop and GGA
 MAX_HEADER_BYTES = 16384
 MAX_TABLE_BYTES = 4 << 20
 USER_AGENT = "NTRIP av4ev"
-_META_TYPE = re.compile(r"<RTCM\((\d+)")
 
 
 class Writable(Protocol):
@@ -64,7 +64,7 @@ class NtripUrl:
         """The URL as shown to the user and stored in files (never a password)."""
         scheme = "ntrips" if self.tls else "ntrip"
         who = f"{self.user}@" if self.user else ""
-        return f"{scheme}://{who}{self.host}:{self.port}/{self.mountpoint} (NTRIP {self.version})"
+        return f"{scheme}://{who}{format_host_port(self.host, self.port)}/{self.mountpoint} (NTRIP {self.version})"
 
 
 def parse_url(text: str, version: int = 2) -> NtripUrl:
@@ -244,7 +244,7 @@ def _looks_like_tls(resp: _Response) -> bool:
 
 
 def _request(url: NtripUrl, path: str, password: str | None, gga: bytes | None) -> bytes:
-    lines = [f"GET /{path} HTTP/{'1.1' if url.version == 2 else '1.0'}", f"Host: {url.host}:{url.port}",
+    lines = [f"GET /{path} HTTP/{'1.1' if url.version == 2 else '1.0'}", f"Host: {format_host_port(url.host, url.port)}",
              f"User-Agent: {USER_AGENT}"]
     if url.version == 2:
         lines.append("Ntrip-Version: Ntrip/2.0")
@@ -584,13 +584,18 @@ class NtripClient:
                 failures = 0
             self._event("disconnected", f"NTRIP {self.url.label} lost ({why}); reconnecting")
             attempts = 0
+            said = ""
             while not self._stop.is_set():
                 if self._stop.wait(self.backoff_s[min(failures + attempts, len(self.backoff_s) - 1)]):
                     return
                 attempts += 1
                 try:
                     sock, resp = self._open()
-                except (OSError, ConnectionError):
+                except (OSError, ConnectionError) as exc:
+                    why = redact(str(exc), self._password) or type(exc).__name__
+                    if why != said:  # say each new reason once (a certificate gone bad, the network down)
+                        said = why
+                        self._event("note", f"NTRIP {self.url.label}: {why}; retrying")
                     continue
                 if resp.is_stream:
                     break
@@ -689,22 +694,42 @@ class SharedPort:
     """The receiver's serial port as the corrections' output while its reader reads NMEA from it.
 
     The reader attaches every port it opens (again after an unplug, or another reader later: the
-    preflight's, then the drive's), so the corrections go to the port in use; while none is
-    attached a write raises OSError (counted by the client as a write error).
+    preflight's, then the drive's), so the corrections go to the port in use. While none is open
+    (not yet, or closed between two readers) whole frames are held, the newest ``HOLD_BYTES`` of
+    them, and written when a port is attached: a receiver uses corrections seconds old.
     """
+
+    HOLD_BYTES = 16384
 
     def __init__(self) -> None:
         self.port: Any = None
+        self._held: deque[bytes] = deque()
+        self._held_bytes = 0
+        self.held_dropped = 0  # frames thrown away while no port was open (the oldest first)
+        self._lock = threading.Lock()
 
     def attach(self, port: Any) -> Any:
-        """Use ``port`` from now on; returns it (so ``opener=lambda: shared.attach(open())``)."""
-        self.port = port
+        """Use ``port`` from now on, after the frames held for it; returns it (``opener=lambda: shared.attach(open())``)."""
+        with self._lock:
+            self.port = port
+            held, self._held, self._held_bytes = list(self._held), deque(), 0
+        for frame in held:
+            try:
+                port.write(frame)
+            except Exception:  # noqa: BLE001 - the new port failing at once: its reader will see it
+                break
         return port
 
     def write(self, data: bytes) -> int:
-        port = self.port
-        if port is None:
-            raise OSError("the receiver's port is not open")
+        with self._lock:
+            port = self.port
+            if port is None or not getattr(port, "is_open", True):
+                self._held.append(bytes(data))
+                self._held_bytes += len(data)
+                while self._held_bytes > self.HOLD_BYTES and len(self._held) > 1:
+                    self._held_bytes -= len(self._held.popleft())
+                    self.held_dropped += 1
+                return len(data)
         return int(port.write(data) or 0)
 
     def flush(self) -> None:

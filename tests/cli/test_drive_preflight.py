@@ -136,7 +136,7 @@ def test_ntrip_corrections_flow_through_preflight_and_the_drive(cli, tmp_path, p
     assert meta["ntrip"] == s["ntrip"]["source"]
     checks = {c["name"]: c for c in json.loads(meta["preflight_json"])["checks"]}
     assert checks["NTRIP corrections"]["status"] == "PASS" and "6 frames" in checks["NTRIP corrections"]["value"]
-    assert checks["RTCM to receiver"]["status"] == "PASS"
+    assert checks["RTCM to receiver"]["status"] == "PASS", checks["RTCM to receiver"]
     assert PW not in r.out + r.err and PW.encode() not in (tmp_path / "run.mcap").read_bytes()
 
 
