@@ -25,6 +25,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from av4ev_cli import parse
 from av4ev_cli.errors import InputError
 
 EARTH_RADIUS_M = 6_371_000.0  # mean Earth radius used by the paper's projection
@@ -107,15 +108,7 @@ class Origin:
 
 def parse_origin(text: str, where: str = "origin") -> Origin:
     """Parse ``LAT,LON[,ALT]`` (degrees, metres). InputError if malformed."""
-    parts = [p.strip() for p in str(text).split(",")]
-    if len(parts) not in (2, 3):
-        raise InputError(f"expected LAT,LON[,ALT] in degrees and metres, got {text!r}", where)
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        raise InputError(f"expected numbers LAT,LON[,ALT], got {text!r}", where) from None
-    if not all(math.isfinite(v) for v in vals):
-        raise InputError(f"expected finite numbers, got {text!r}", where)
+    vals = parse.numbers(text, where, "LAT,LON[,ALT] in degrees and metres", (2, 3))
     try:
         return Origin(vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0)
     except InputError as exc:
@@ -124,16 +117,7 @@ def parse_origin(text: str, where: str = "origin") -> Origin:
 
 def parse_xy(text: str, where: str) -> tuple[float, float]:
     """Parse ``X,Y`` in metres. InputError if malformed."""
-    parts = [p.strip() for p in str(text).split(",")]
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        x, y = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise InputError(f"expected X,Y in metres, got {text!r}", where) from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise InputError(f"expected finite numbers, got {text!r}", where)
-    return x, y
+    return parse.pair(text, where, "X,Y in metres")
 
 
 def _check_projection(projection: str) -> None:

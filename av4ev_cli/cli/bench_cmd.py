@@ -6,9 +6,10 @@ from pathlib import Path
 
 import typer
 
+from av4ev_cli import parse
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags
-from av4ev_cli.cli.perceive_cmd import CALIBRATION, open_calibration, parse_size
+from av4ev_cli.cli.perceive_cmd import CALIBRATION, open_calibration
 from av4ev_cli.errors import InputError
 
 app = typer.Typer(help="Time a pipeline on this machine.", no_args_is_help=True)
@@ -60,7 +61,7 @@ def bench_perception(
     from av4ev_cli.perception.render import Scene, load_texture, procedural_textures, render
 
     env = get_env()
-    w, h = parse_size(size, "--size")
+    w, h = parse.size(size, "--size")
     if frames < 1 or frames > 10_000_000:
         raise InputError(f"expected 1 to 10000000 frames, got {frames}", "--frames")
     if threads < 1:

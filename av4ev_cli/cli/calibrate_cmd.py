@@ -6,23 +6,11 @@ from pathlib import Path
 
 import typer
 
+from av4ev_cli import parse
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.cli.perceive_cmd import check_out, parse_size
+from av4ev_cli.cli.perceive_cmd import check_out
 from av4ev_cli.errors import InputError
-
-
-def _pair(text: str, flag: str, n: tuple[int, ...] = (2,)) -> tuple[float, ...]:
-    import math
-
-    try:
-        vals = tuple(float(p) for p in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) not in n or not all(math.isfinite(v) for v in vals):
-        want = " or ".join({2: "X,Y", 3: "X,Y,YAW"}.get(k, f"{k} numbers") for k in n)
-        raise InputError(f"expected {want} (numbers), got {text!r}", flag)
-    return vals
 
 
 def calibrate_bev(
@@ -68,17 +56,19 @@ def calibrate_bev(
         --ground-points "3.048,2.6 12.192,2.6 12.192,-2.4 3.048,-2.4" -o calibrations/mykart.yaml --preview bev.png
       av4ev calibrate-bev board.png --checkerboard 7x5 --square 0.1 --board-origin 3.0,0.3 -o calibrations/mykart.yaml
     """
+    import numpy as np
+
     from av4ev_cli.files import atomic_write_bytes, atomic_write_text
     from av4ev_cli.log.images import read_image
     from av4ev_cli.perception.calibration import BevCalibration, calibration_text
     from av4ev_cli.perception.draw import encode_png
     from av4ev_cli.perception.draw import preview as draw_preview
-    from av4ev_cli.perception.homography import board_points, fit_homography, parse_board, parse_points
+    from av4ev_cli.perception.homography import board_points, fit_homography, parse_board
 
     env = get_env()
     positive(resolution, "--resolution")
     positive(max_range, "--max-range")
-    bw, bh = parse_size(bev_size, "--bev-size")
+    bw, bh = parse.size(bev_size, "--bev-size")
     use_board = checkerboard is not None
     if use_board and (image_points or ground_points):
         raise InputError("give either --checkerboard or --image-points/--ground-points, not both", "--checkerboard")
@@ -100,17 +90,17 @@ def calibrate_bev(
     frame = read_image(image) if image is not None else None
     if frame is not None:
         size = (frame.shape[1], frame.shape[0])
-        if image_size is not None and parse_size(image_size, "--image-size") != size:
+        if image_size is not None and parse.size(image_size, "--image-size") != size:
             raise InputError(f"says {image_size} but IMAGE is {size[0]}x{size[1]}; the image size contradicts",
                              "--image-size")
     elif image_size is not None:
-        size = parse_size(image_size, "--image-size")
+        size = parse.size(image_size, "--image-size")
     else:
         raise InputError("give the IMAGE (or --image-size WxH) so the fit knows the frame size", "IMAGE")
 
-    u0v0 = _pair(vehicle_px, "--vehicle-px") if vehicle_px else (float(bw // 2), float(bh - 1))
+    u0v0 = parse.pair(vehicle_px, "--vehicle-px", "U0,V0") if vehicle_px else (float(bw // 2), float(bh - 1))
     if reference_offset is not None:
-        ref_off = _pair(reference_offset, "--reference-offset")
+        ref_off = parse.pair(reference_offset, "--reference-offset")
     else:
         from av4ev_cli.resources import open_vehicle
 
@@ -123,10 +113,9 @@ def calibrate_bev(
         raise InputError("give --intrinsics and --distortion together", "--intrinsics" if intrinsics is None
                          else "--distortion")
     if intrinsics is not None and distortion is not None:
-        import numpy as np
-
-        fx, fy, cx, cy = _pair(intrinsics, "--intrinsics", (4,))
-        coeffs = _pair(distortion, "--distortion", (4, 5, 8, 12, 14))
+        fx, fy, cx, cy = parse.numbers(intrinsics, "--intrinsics", "FX,FY,CX,CY", (4,))
+        coeffs = parse.numbers(distortion, "--distortion", "K1,K2,P1,P2[,K3...]",
+                               (4, 5, 8, 12, 14))
         if fx <= 0 or fy <= 0:
             raise InputError("fx and fy must be > 0", "--intrinsics")
         lens = {"intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy}, "distortion": list(coeffs)}
@@ -135,12 +124,12 @@ def calibrate_bev(
     if use_board:
         assert frame is not None and board_origin is not None and square is not None
         cols, rows = parse_board(checkerboard, "--checkerboard")
-        org = _pair(board_origin, "--board-origin", (2, 3))
+        org = parse.numbers(board_origin, "--board-origin", "X,Y[,YAW]", (2, 3))
         with as_flags({"image": str(image)}):
             img_pts, gnd_pts = board_points(frame, cols, rows, square, org[0], org[1], org[2] if len(org) > 2 else 0.0)
     else:
-        img_pts = parse_points(image_points, "--image-points")
-        gnd_pts = parse_points(ground_points, "--ground-points")
+        img_pts = np.asarray(parse.points(image_points, "--image-points", "U,V"), dtype=np.float64)
+        gnd_pts = np.asarray(parse.points(ground_points, "--ground-points", "X,Y"), dtype=np.float64)
     with as_flags({"image_points": "--image-points" if not use_board else "--checkerboard",
                    "ground_points": "--ground-points" if not use_board else "--board-origin"}):
         fit = fit_homography(img_pts, gnd_pts, size, (u0v0[0], u0v0[1]), resolution, k_mat, dist)

@@ -1,5 +1,5 @@
 """``av4ev perceive``: run the grass -> BEV -> scan pipeline on one frame (and helpers the
-perception commands share: calibration lookup, sizes, output checks)."""
+perception commands share: calibration lookup, output checks)."""
 
 from __future__ import annotations
 
@@ -26,20 +26,6 @@ def open_calibration(ref: str):  # -> BevCalibration
 
 def calibration_path(ref: str) -> Path:
     return get_env().search("calibrations").resolve(ref, "calibration")
-
-
-def parse_size(text: str, flag: str) -> tuple[int, int]:
-    """``"WxH"`` -> (w, h), both > 0."""
-    parts = text.lower().split("x")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        w, h = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise InputError(f"expected WIDTHxHEIGHT in pixels such as 640x360, got {text!r}", flag) from None
-    if w <= 0 or h <= 0 or w > 20000 or h > 20000:
-        raise InputError(f"expected a size between 1x1 and 20000x20000 pixels, got {text!r}", flag)
-    return w, h
 
 
 def check_out(path: Path | None, flag: str, force: bool = False, inputs: tuple = (), update: bool = False) -> None:

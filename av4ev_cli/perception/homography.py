@@ -15,29 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from av4ev_cli import parse
 from av4ev_cli.errors import InputError
 from av4ev_cli.perception.calibration import ground_to_bev_matrix
 
 RANSAC_PX = 3.0  # BEV px: inlier threshold of the robust fit
-
-
-def parse_points(text: str, where: str) -> np.ndarray:
-    """``"u1,v1 u2,v2 ..."`` -> (N, 2) float array; InputError on anything else."""
-    pts = []
-    for tok in text.replace(";", " ").split():
-        parts = tok.split(",")
-        try:
-            if len(parts) != 2:
-                raise ValueError
-            a, b = float(parts[0]), float(parts[1])
-        except ValueError:
-            raise InputError(f"expected points as 'A,B A,B ...', got {tok!r}", where) from None
-        if not (math.isfinite(a) and math.isfinite(b)):
-            raise InputError(f"point {tok!r} is not finite", where)
-        pts.append((a, b))
-    if not pts:
-        raise InputError("no points given, expected 'A,B A,B A,B A,B'", where)
-    return np.asarray(pts, dtype=np.float64)
 
 
 @dataclass
@@ -177,17 +159,8 @@ def reprojection_rms(h: np.ndarray, image_pts: np.ndarray, ground_pts: np.ndarra
 
 
 def parse_board(spec: str, where: str = "checkerboard") -> tuple[int, int]:
-    """``"COLSxROWS"`` (inner corners) -> (cols, rows)."""
-    parts = spec.lower().split("x")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        cols, rows = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise InputError(f"expected COLSxROWS inner corners such as 7x5, got {spec!r}", where) from None
-    if cols < 2 or rows < 2:
-        raise InputError(f"expected at least 2x2 inner corners, got {spec!r}", where)
-    return cols, rows
+    """``"COLSxROWS"`` (inner corners, 2 to 200 each) -> (cols, rows)."""
+    return parse.size(spec, where, "COLSxROWS inner corners", "7x5", least=2, most=200)
 
 
 def board_points(bgr: np.ndarray, cols: int, rows: int, square_m: float, origin_x_m: float, origin_y_m: float,

@@ -6,10 +6,12 @@ IoU, precision and recall are counted on the rows of the frame the BEV uses (the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from av4ev_cli import parse
 from av4ev_cli.errors import InputError
 from av4ev_cli.perception.pipeline import Perception
 
@@ -30,19 +32,15 @@ class Row:
 
 def parse_range(text: str, where: str) -> np.ndarray:
     """``"A:B"`` or ``"A:B:STEP"`` (default step 1) -> the taus A, A+STEP, ..., B."""
-    parts = text.split(":")
-    try:
-        if len(parts) not in (2, 3):
-            raise ValueError
-        a, b = float(parts[0]), float(parts[1])
-        step = float(parts[2]) if len(parts) == 3 else 1.0
-    except ValueError:
-        raise InputError(f"expected A:B or A:B:STEP such as 0:80, got {text!r}", where) from None
-    if not all(np.isfinite([a, b, step])) or step <= 0 or b < a:
-        raise InputError(f"expected A <= B and STEP > 0 (finite), got {text!r}", where)
-    n = int(np.floor((b - a) / step + 1e-9)) + 1
-    if n > 2001:
-        raise InputError(f"{n} values, expected at most 2001; use a larger STEP", where)
+    a, b, *rest = parse.numbers(text, where, "A:B or A:B:STEP such as 0:80", (2, 3), sep=":")
+    step = rest[0] if rest else 1.0
+    if step <= 0 or b < a:
+        raise InputError(f"expected A <= B and STEP > 0, got {text!r}", where)
+    span = (b - a) / step + 1e-9  # inf for A and B near the float limits
+    if not span < 2001:
+        many = f"{math.floor(span) + 1}" if math.isfinite(span) else "too many"
+        raise InputError(f"{many} values, expected at most 2001; use a larger STEP", where)
+    n = math.floor(span) + 1
     return a + step * np.arange(n)
 
 

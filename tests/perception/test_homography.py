@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.perception.homography import board_points, fit_homography, parse_points
+from av4ev_cli.perception.homography import board_points, fit_homography
 from av4ev_cli.perception.render import Scene, render
 
 IMG = np.array([(58, 702), (712, 493), (1092, 493), (1666, 702)], float)
@@ -65,13 +65,6 @@ def test_degenerate_input_is_refused(img, gnd, where, msg):
 def test_an_image_size_that_contradicts_the_points():
     with pytest.raises(InputError, match="outside the 1280x720 image"):
         _fit(IMG, GND, (1280, 720))
-
-
-def test_parse_points():
-    assert parse_points("1,2 3.5,-4", "x").tolist() == [[1, 2], [3.5, -4]]
-    for bad in ("", "1,2,3", "a,b", "nan,1"):
-        with pytest.raises(InputError):
-            parse_points(bad, "x")
 
 
 @settings(max_examples=25, deadline=None)
