@@ -12,12 +12,6 @@ from av4ev_cli.cli.perceive_cmd import DEFAULT_CALIBRATION, calibration_path, ch
 from av4ev_cli.errors import InputError
 
 
-def _odd(value: int | None, flag: str) -> int | None:
-    if value is not None and (value < 1 or value % 2 == 0 or value > 99):
-        raise InputError(f"must be an odd number of pixels from 1 to 99, got {value}", flag)
-    return value
-
-
 def tune_grass(
     images: list[str] = typer.Argument(..., help="Frames: image files, folders, globs, or MCAP logs with a "
                                        "foxglove.CompressedImage channel."),
@@ -66,6 +60,7 @@ def tune_grass(
     from av4ev_cli.perception import tune
     from av4ev_cli.perception.calibration import BevCalibration, calibration_text
     from av4ev_cli.perception.draw import contact_sheet, encode_png, sheet_row
+    from av4ev_cli.perception.grass import MAX_KERNEL_PX, odd_px
     from av4ev_cli.perception.pipeline import Perception
 
     env = get_env()
@@ -76,7 +71,8 @@ def tune_grass(
     if every < 1:
         raise InputError(f"must be at least 1, got {every}", "--every")
     for v, f in ((blur_px, "--blur-px"), (open_px, "--open-px"), (close_px, "--close-px")):
-        _odd(v, f)
+        if v is not None:
+            odd_px(v, f, MAX_KERNEL_PX)
     for v2, f2 in ((exposure_us, "--exposure-us"), (iso, "--iso"), (white_balance, "--white-balance")):
         if v2 is not None:
             positive(v2, f2)

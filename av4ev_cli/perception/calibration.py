@@ -22,10 +22,11 @@ from pydantic import Field, model_validator
 
 from av4ev_cli.config import load_model
 from av4ev_cli.errors import InputError
+from av4ev_cli.perception.grass import MAX_KERNEL_PX
 from av4ev_cli.schema import Finite, NonNeg, Positive, Strict
 
 PosInt = Annotated[int, Field(strict=True, gt=0)]
-OddInt = Annotated[int, Field(strict=True, ge=1, le=99)]
+OddInt = Annotated[int, Field(strict=True, ge=1, le=MAX_KERNEL_PX)]
 Pair = tuple[Finite, Finite]
 FEATURES = ("paper", "abs-bg")  # 0.6 g - b >= tau (paper); |b - g| > tau (the 2024 code)
 

@@ -18,9 +18,14 @@ _PAPER = np.array([[-1.0, 0.6, 0.0]], dtype=np.float32)  # BGR order
 _ABS_BG = np.array([[1.0, -1.0, 0.0]], dtype=np.float32)
 
 
-def _odd(k: int, where: str) -> int:
-    if k < 1 or k % 2 == 0:
-        raise InputError(f"must be an odd number of pixels >= 1, got {k}", where)
+MAX_KERNEL_PX = 99  # the largest kernel a calibration file holds (a scaled calibration may have more)
+
+
+def odd_px(k: int, where: str, most: int | None = None) -> int:
+    """``k`` if it is an odd number of pixels from 1 (to ``most``, if given), else InputError naming ``where``."""
+    if k < 1 or k % 2 == 0 or (most is not None and k > most):
+        upto = f"from 1 to {most}" if most is not None else ">= 1"
+        raise InputError(f"must be an odd number of pixels {upto}, got {k}", where)
     return k
 
 
@@ -41,9 +46,9 @@ class GrassMask:
 
         if not np.isfinite(self.tau):
             raise InputError(f"must be a finite number, got {self.tau}", "tau")
-        _odd(self.blur_px, "blur_px")
-        _odd(self.open_px, "open_px")
-        _odd(self.close_px, "close_px")
+        odd_px(self.blur_px, "blur_px")
+        odd_px(self.open_px, "open_px")
+        odd_px(self.close_px, "close_px")
         if self.feature not in ("paper", "abs-bg"):
             raise InputError(f"expected one of paper, abs-bg, got {self.feature!r}", "feature")
         self._open_k = cv2.getStructuringElement(cv2.MORPH_RECT, (self.open_px, self.open_px))

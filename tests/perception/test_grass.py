@@ -82,3 +82,26 @@ def test_bad_parameters():
         GrassMask(0.0, 4)
     with pytest.raises(InputError, match="finite"):
         GrassMask(float("nan"))
+
+
+def test_one_odd_kernel_check_for_the_mask_the_calibration_and_tune_grass(cli):
+    """grass.odd_px is the one check: GrassMask (any odd size, a scaled-up calibration may exceed 99)
+    and tune-grass's --blur-px/--open-px/--close-px (at most MAX_KERNEL_PX, as a calibration file holds)."""
+    from av4ev_cli.cli import tune_cmd
+    from av4ev_cli.perception import grass
+    from av4ev_cli.perception.calibration import BevCalibration
+
+    assert not hasattr(tune_cmd, "_odd") and not hasattr(grass, "_odd")
+    assert BevCalibration.model_fields["blur_px"].metadata[-1].le == grass.MAX_KERNEL_PX
+    assert GrassMask(0.0, 101).blur_px == 101 and grass.odd_px(99, "k", grass.MAX_KERNEL_PX) == 99
+    for k in (0, -3, 4):
+        with pytest.raises(InputError, match=f"must be an odd number of pixels >= 1, got {k}"):
+            GrassMask(0.0, open_px=k)
+    for flag in ("--blur-px", "--open-px", "--close-px"):
+        for k in (0, 4, 101):
+            with pytest.raises(InputError) as e:
+                grass.odd_px(k, flag, grass.MAX_KERNEL_PX)
+            r = cli("tune-grass", "nothing.png", flag, k)
+            lines = [ln for ln in r.err.splitlines() if ln.strip()]
+            assert r.code == 2 and lines == [f"error: {e.value}"], r.err
+            assert str(e.value) == f"{flag}: must be an odd number of pixels from 1 to 99, got {k}"
