@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import InputError
+from av4ev_cli.files import read_input_text
 from av4ev_cli.polyline import EdgeDistance, points_in_polygon, segment_lengths
 from av4ev_cli.raceline import LineMetrics, line_metrics
 from av4ev_cli.raceline.preprocess import Reference, crosses_itself, default_step_m, prepare
@@ -41,6 +42,7 @@ N_SECTORS = 3
 OUTSIDE_TOL_M = 1e-3  # a point this close to an edge still counts as on the track
 WINDOW = 0.125  # lap fraction within which a point's projection on the centre line is looked for
 CHUNK = 512
+MAX_LINE_BYTES = 64 * 1024 * 1024  # refused as no race line: 20 km at a 1 m step is about 1.5 MB
 
 
 def read_line(path: Path) -> np.ndarray:
@@ -49,12 +51,7 @@ def read_line(path: Path) -> np.ndarray:
     InputError naming the file and line for anything else.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found, expected a race line CSV", str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read it: {getattr(exc, 'strerror', None) or exc}", str(path)) from None
+    text = read_input_text(path, "a race line CSV", MAX_LINE_BYTES)
     header: list[str] | None = None
     rows: list[list[float]] = []
     for no, raw in enumerate(text.splitlines(), start=1):

@@ -133,3 +133,39 @@ def test_tum_database_race_line_on_its_track(cli, shared_data):
     assert line["lap_time_s"] < centre["lap_time_s"]
     assert sum(line["sector_times_s"]) == pytest.approx(line["lap_time_s"], abs=1e-3)
     assert line["kappa_sq_integral"] < centre["kappa_sq_integral"]
+
+
+@pytest.mark.parametrize("name, content, said", [
+    ("none.csv", None, "file not found"),
+    ("nul.csv", b"1,2\n3,\x004\n", "binary data (NUL byte), expected a race line CSV"),
+    ("latin1.csv", "# x_m,y_m\n1,2\n3,4 # \xe9t\xe9\n".encode("latin-1"), "not UTF-8 text"),
+    ("huge.csv", b"1.0,2.0\n" * 2000, "larger than the 4096 bytes allowed for a race line CSV"),
+    ("folder", "dir", "is a directory"),
+])
+def test_unreadable_line_files_are_one_line_exit_2(cli, tmp_path, monkeypatch, name, content, said):
+    """Read through files.read_input_text: missing, binary, not UTF-8, too large: one line naming the file."""
+    from av4ev_cli.raceline import compare
+
+    monkeypatch.setattr(compare, "MAX_LINE_BYTES", 4096)
+    path = tmp_path / name
+    if content == "dir":
+        path.mkdir()
+    elif content is not None:
+        path.write_bytes(content)
+    r = cli("raceline", "compare", "purdue-gp", path)
+    lines = [ln for ln in r.err.splitlines() if ln.strip()]
+    assert r.code == 2 and len(lines) == 1 and "Traceback" not in r.err, r.err
+    assert said in lines[0] and name in lines[0]
+    if content not in (None, "dir"):
+        with pytest.raises(InputError) as e:
+            read_line(path)
+        assert e.value.where == str(path)
+
+
+def test_a_line_file_at_the_limit_is_read(tmp_path, monkeypatch):
+    from av4ev_cli.raceline import compare
+
+    path = tmp_path / "ok.csv"
+    path.write_bytes(b"\xef\xbb\xbf# x_m,y_m\n" + b"".join(f"{i}.0,{i % 7}.0\n".encode() for i in range(300)))
+    monkeypatch.setattr(compare, "MAX_LINE_BYTES", path.stat().st_size)
+    assert read_line(path).shape == (300, 2)  # a BOM is dropped, as for every text input
