@@ -91,10 +91,12 @@ class Compromise:
         self.jk, self.kk = self.prob.linearise(self.d_c, full=False)
         self.k0 = max(float(np.sum((self.jk @ self.d_c - self.kk) ** 2)), 1e-12)
         self.l0 = float(np.sum(np.hypot(self.dp[:, 0], self.dp[:, 1])))
+        self._centre_rows = self.length_rows(self.alpha_c)  # every weight of the search reweights here
 
     def length_rows(self, alpha_ref: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
         """J, k of the length term reweighted at the line of offsets ``alpha_ref`` (its value there: its length)."""
-        seg = np.diff(race_nodes(self.ref, alpha_ref), axis=0, append=race_nodes(self.ref, alpha_ref)[:1])
+        xy = race_nodes(self.ref, alpha_ref)
+        seg = np.diff(xy, axis=0, append=xy[:1])
         if not self.ref.closed:
             seg = seg[:-1]
         wgt = 1.0 / np.sqrt(np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-6))
@@ -104,7 +106,7 @@ class Compromise:
 
     def solve(self, w: float, stats: QPStats, alpha_ref: np.ndarray | None = None) -> np.ndarray:
         """Offsets minimising ``w K/K0 + (1 - w) L/L0`` (length reweighted at ``alpha_ref``, default the centre)."""
-        jl, kl = self.length_rows(self.alpha_c if alpha_ref is None else alpha_ref)
+        jl, kl = self._centre_rows if alpha_ref is None else self.length_rows(alpha_ref)
         a, b = math.sqrt(max(w, 0.0) / self.k0), math.sqrt(max(1.0 - w, 0.0) / self.l0)
         parts = [(a, self.jk, self.kk)] if a > 0 else []
         if b > 0:

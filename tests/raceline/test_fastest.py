@@ -83,3 +83,48 @@ def test_stadium_race_car_no_slower_than_the_others():
     r = np.hypot(short.line.xy_m[bends, 0] - centre, short.line.xy_m[bends, 1])
     assert np.median(r) == pytest.approx(30.0 - 5.0 + CAR.width_m / 2 + 0.3, abs=0.05)
     check_inside(tr, fast.line.xy_m, CAR.width_m / 2 + 0.3, 1e-3)
+
+
+def test_a_weight_of_the_search_builds_no_race_nodes(monkeypatch, purdue):
+    """The centre line's length rows are built once per search, and a line's race nodes once per reweighting."""
+    from av4ev_cli.raceline import _offset_bounds, fastest, node_step_m
+    from av4ev_cli.raceline.mincurv import QPStats
+    from av4ev_cli.raceline.preprocess import prepare
+
+    tr, _ = purdue
+    ref = prepare(tr, node_step_m(tr, None))
+    lo, hi = _offset_bounds(tr, ref, KART.width_m / 2, 0.3)[:2]
+    comp = fastest.Compromise(ref, lo, hi)
+    calls: list[int] = []
+    real = fastest.race_nodes
+    monkeypatch.setattr(fastest, "race_nodes", lambda r, a: calls.append(1) or real(r, a))
+    jl, kl = comp.length_rows(comp.alpha_c)
+    assert len(calls) == 1  # once, not twice
+    stats = QPStats()
+    for w in (0.0, 0.2287, 0.5):
+        comp.solve(w, stats)
+    assert len(calls) == 1 and stats.iterations == 3  # the golden-section weights build no race nodes
+    cj, ck = comp._centre_rows
+    assert (cj != jl).nnz == 0 and np.array_equal(ck, kl)
+
+
+def test_the_search_is_unchanged_by_building_the_centre_rows_once(monkeypatch, purdue):
+    """As before the rows were kept: every weight rebuilding them gives the same lines and laps (1e-9)."""
+    from av4ev_cli.raceline import fastest
+
+    tr, res = purdue
+
+    class Rebuilding(fastest.Compromise):
+        def solve(self, w, stats, alpha_ref=None):  # noqa: ANN001, ANN201
+            self._centre_rows = self.length_rows(self.alpha_c)
+            return super().solve(w, stats, alpha_ref)
+
+    monkeypatch.setattr(fastest, "Compromise", Rebuilding)
+    for method in ("fastest", "shortest"):
+        old = optimize(tr, KART, None, method, 0.3)
+        new = res[method]
+        assert np.abs(old.alpha_m - new.alpha_m).max() <= 1e-9
+        assert abs(old.line.lap_time_s - new.line.lap_time_s) <= 1e-9
+        assert [c.method for c in old.search.candidates] == [c.method for c in new.search.candidates]
+        assert [c.lap_time_s for c in old.search.candidates] == pytest.approx(
+            [c.lap_time_s for c in new.search.candidates], abs=1e-9)
