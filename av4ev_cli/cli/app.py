@@ -226,13 +226,14 @@ def _say_error(message: str) -> None:
 
 
 def _with_force_hint(exc: Av4evError) -> str:
-    """The message, with how to replace an existing output when the command layer has not said it."""
-    text = str(exc)
+    """The message; an existing output the command did not word is worded as options.output_exists does."""
     from av4ev_cli.files import OutputExists
 
-    if isinstance(exc, OutputExists) and "--force" not in text:
-        text += " (add --force to replace it)"
-    return text
+    if isinstance(exc, OutputExists):
+        from av4ev_cli.cli.options import output_exists
+
+        return str(output_exists(exc))
+    return str(exc)
 
 
 def _unexpected(exc: Exception) -> int:

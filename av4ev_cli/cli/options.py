@@ -67,8 +67,16 @@ def check_output(
     try:
         return files.check_output(path, inputs=inputs, force=force, update=update, make_folder=make_folder,
                                   where=where)
-    except files.OutputExists:
-        raise InputError("exists; add --force to replace it", where) from None
+    except files.OutputExists as exc:
+        raise output_exists(exc, where) from None
+
+
+def output_exists(exc: files.OutputExists, where: str | None = None) -> InputError:
+    """The one wording of an output that exists and was not to be replaced, with the flag that replaces it.
+
+    ``where``: how the command names the output (``-o x.csv``); default the path.
+    """
+    return InputError("exists; add --force to replace it", where or str(exc.path))
 
 
 def check_plot(path: Path, *, inputs: Iterable[Path | str | None] = (), force: bool = False) -> Path:

@@ -315,12 +315,13 @@ def _recovered(env: Environment, summary: dict[str, Any], json_out: bool) -> int
 @contextlib.contextmanager
 def _output_hints() -> Iterator[None]:
     """Add the command line that helps to the core's output refusals."""
+    from av4ev_cli.cli.options import output_exists
     from av4ev_cli.gnss.recorder import JournalExists
 
     try:
         yield
     except OutputExists as exc:
-        raise InputError("exists; refusing to replace it (give --force to replace it)", str(exc.path)) from None
+        raise output_exists(exc) from None
     except JournalExists as exc:
         raise InputError(f"a journal from an earlier run is here: build its track with --recover {exc.path} "
                          "-o TRACK.yaml, or delete it", str(exc.path)) from None

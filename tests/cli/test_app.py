@@ -123,12 +123,35 @@ def test_output_exists_gets_the_force_hint_once(cli, monkeypatch, tmp_path):
 
     monkeypatch.setattr(track_cmd, "open_track", _boom(OutputExists(tmp_path / "x.yaml")))
     r = cli("track", "show", "purdue-gp")
-    assert r.code == 2 and r.err.count("--force") == 1 and "(add --force to replace it)" in r.err
+    assert r.code == 2 and r.err.strip() == f"error: {tmp_path / 'x.yaml'}: exists; add --force to replace it"
     said = OutputExists(tmp_path / "x.yaml")
     said.args = (f"{tmp_path / 'x.yaml'}: exists; add --force to replace it",)
     monkeypatch.setattr(track_cmd, "open_track", _boom(said))
     r = cli("track", "show", "purdue-gp")
     assert r.code == 2 and r.err.count("--force") == 1
+
+
+def test_one_wording_of_an_existing_output(cli, tmp_path):
+    """options.output_exists words it for the commands (options.check_output), record-waypoints'
+    own refusal and app.main's catch-all alike: ``WHERE: exists; add --force to replace it``, once."""
+    import ast
+
+    mine, track = tmp_path / "mine.yaml", tmp_path / "t.csv"
+    mine.write_text("mine\n")
+    said = {
+        "options.check_output": cli("optimize-raceline", "purdue-gp", "-o", mine),
+        "record-waypoints": cli("record-waypoints", "--sim", "purdue-gp", "-o", mine),
+        "app.main": cli("raceline", "compare", "purdue-gp", track, "--plot", mine),
+    }
+    wants = {"options.check_output": f"-o {mine}", "record-waypoints": str(mine), "app.main": str(mine)}
+    for route, r in said.items():
+        assert r.code == 2 and r.err.strip() == f"error: {wants[route]}: exists; add --force to replace it", route
+    assert mine.read_text() == "mine\n"
+    pkg = Path(app_mod.__file__).resolve().parents[1]
+    for path in pkg.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and "--force to" in node.value:
+                assert path.name == "options.py", f"{path}:{node.lineno} words the --force hint itself"
 
 
 def test_short_help_table_matches_the_commands():
