@@ -6,6 +6,9 @@ Left normal = unit tangent rotated +90 degrees.
 
 from __future__ import annotations
 
+import math
+from functools import cached_property
+
 import numpy as np
 
 
@@ -273,6 +276,22 @@ class EdgeDistance:
         if off.any():
             d[off] = self._nearest(points_m[off], None, window, cap_m)
         return d
+
+    @cached_property
+    def _columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Segment starts and directions as contiguous columns, and squared lengths (for :meth:`one`)."""
+        ab2 = np.maximum(np.einsum("ij,ij->i", self.ab, self.ab), 1e-18)
+        return (np.ascontiguousarray(self.a[:, 0]), np.ascontiguousarray(self.a[:, 1]),
+                np.ascontiguousarray(self.ab[:, 0]), np.ascontiguousarray(self.ab[:, 1]), ab2)
+
+    def one(self, x_m: float, y_m: float) -> float:
+        """Exact distance (m) from one point, against every segment at once: for a single query on
+        a line of a few thousand segments this is cheaper than the grids (no ``frac`` window)."""
+        ax, ay, bx, by, ab2 = self._columns
+        px, py = x_m - ax, y_m - ay
+        u = np.clip((px * bx + py * by) / ab2, 0.0, 1.0)
+        dx, dy = px - u * bx, py - u * by
+        return math.sqrt(float(np.min(dx * dx + dy * dy)))
 
 
 def distance_to_polyline(points_m: np.ndarray, poly_m: np.ndarray, closed: bool) -> np.ndarray:

@@ -25,6 +25,7 @@ from av4ev_cli.drive.geofence import OffTrackCounter, TrackFrame, footprint
 from av4ev_cli.drive.laps import LapCounter
 from av4ev_cli.drive.pursuit import Pursuit, RaceLine
 from av4ev_cli.drive.watchdog import Command, Watchdog, cap_speed, stop_command
+from av4ev_cli.polyline import EdgeDistance
 from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import Vehicle
@@ -67,21 +68,6 @@ class RunResult:
     laps: LapCounter
 
 
-class _CrossTrack:
-    """Distance (m) from a point to the race line (a KD-tree over the line densified to 5 cm)."""
-
-    def __init__(self, line: RaceLine) -> None:
-        from scipy.spatial import cKDTree
-
-        from av4ev_cli.polyline import resample_polyline
-
-        self.tree = cKDTree(resample_polyline(line.xy_m, 0.05, line.closed))
-
-    def __call__(self, x: float, y: float) -> float:
-        d, _ = self.tree.query([x, y])
-        return float(d)
-
-
 def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, float], tuple] | None = None,
         should_stop: Callable[[], bool] | None = None,
         status: Callable[[dict[str, Any]], None] | None = None) -> RunResult:
@@ -101,7 +87,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     frame = TrackFrame(setup.track)
     laps = LapCounter(frame)
     off = OffTrackCounter(frame)
-    xte = _CrossTrack(setup.raceline)
+    xte = EdgeDistance(setup.raceline.xy_m, setup.raceline.closed)  # cross-track error: distance to the line
     lever = (veh.gnss.antenna_x_m, veh.gnss.antenna_y_m)
     trace = Trace()
     stops: list[dict[str, Any]] = []
@@ -206,15 +192,13 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             # --- safety
             if localised and outside[4] > cfg.safety.geofence_margin_m:
                 dog.latch("geofence", t)
-            stopped, causes = dog.update(t)
-            if no_gap and "no-gap" not in causes:
-                causes = [*causes, "no-gap"]
-                stopped = True
+            # the loop's own causes go through the watchdog too, so they get the same resume hold
+            own = ("no-gap",) if no_gap else ()
+            stopped, causes = dog.update(t, also=own)
             if stopped and causes and not was_stopped and hasattr(backend, "disarm"):
                 backend.disarm()  # the kart: resuming needs the operator to arm again
-            if not getattr(backend, "armed", True):
-                causes = [*causes, "disarmed"]
-                stopped = True
+            if not getattr(backend, "armed", True):  # after the disarm, so that the first stop names it
+                stopped, causes = dog.update(t, also=(*own, "disarmed"))
             cmd = stop_command(sent_steer) if stopped else last
             cmd = cap_speed(cmd, setup.max_speed_mps)  # the hard cap, last
             backend.send(cmd.steer_deg, cmd.speed_mps)
@@ -236,7 +220,9 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             lap_done = False
             if have_pose:
                 off.feed(float(outside[:4].max()))
-                e = xte(tx, ty)
+                # now only where the log or the live view shows it; the trace's all at once at the end
+                if (log is not None and truth is not None and k % 5 == 0) or (status is not None and k % 10 == 0):
+                    e = xte.one(tx, ty)
                 lap_done = laps.update_s(t, float(frame.s[ti[5]]))
             trace.t_s.append(t)
             trace.x_m.append(tx if have_pose else math.nan)
@@ -288,8 +274,8 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             with contextlib.suppress(Exception):  # never mask the reason the loop is ending
                 log.record("/drive/watchdog", t, {"event": "exit", "stops_sent": cfg.safety.stop_repeats,
                                                   "steer_deg": sent_steer})
+    x_arr = _fill_cross_track(trace, xte)
     wall = time.perf_counter() - wall0
-    x_arr = np.asarray(trace.xte_m)
     x_arr = x_arr[np.isfinite(x_arr)]
     summary = {
         "mode": mode,
@@ -313,6 +299,17 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
         "max_speed_mps": setup.max_speed_mps,
     }
     return RunResult(summary, trace, laps)
+
+
+def _fill_cross_track(trace: Trace, xte: EdgeDistance) -> np.ndarray:
+    """``trace.xte_m`` for every tick with a pose (NaN without), in one vectorised query; returned too."""
+    xy = np.column_stack([trace.x_m, trace.y_m]).reshape(-1, 2)
+    e = np.full(len(xy), np.nan)
+    ok = np.isfinite(xy).all(axis=1)
+    if ok.any():
+        e[ok] = xte(xy[ok])
+    trace.xte_m = e.tolist()
+    return e
 
 
 def _gnss_sigma(cfg: DriveConfig, fix: GnssFix) -> float:

@@ -4,12 +4,17 @@ The samples (``/raw/imu``, ``/raw/gnss``, ``/mcs/feedback``, ``/camera/image/raw
 order and with the timestamps they had, so localisation, perception and the controllers recompute
 exactly what they did; the commands go nowhere (they are only logged). There is no ground truth:
 the metrics use the EKF pose.
+
+The log is read through :mod:`av4ev_cli.log.mcap_read`: one cut short (the laptop lost power,
+``kill -9``: no summary, the last chunk torn) replays up to the cut (:attr:`RawLog.warning` says
+so); a file that is not such a log is one InputError.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,37 +26,75 @@ from av4ev_cli.log.run_log import RAW_IMAGE_TOPIC
 from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample
 
 _ORDER = {CameraFrame: 0, GnssFix: 1, ImuSample: 2, McsFeedback: 3}  # the simulator's tie order
+RAW_INPUT_TOPICS = ("/raw/imu", "/raw/gnss", "/mcs/feedback", RAW_IMAGE_TOPIC)
+NOT_A_DRIVE_LOG = "not a log of av4ev drive (no av4ev metadata)"
+
+
+def _damage(error: str) -> str:
+    """The reader's note on where a file stops, in words (a torn record is the usual cut)."""
+    if error.startswith("EndOfFile") or "unpack requires a buffer" in error:
+        return "it ends in the middle of a record"
+    return error
 
 
 def _num(v: Any) -> float:
     return float(v) if isinstance(v, (int, float)) else math.nan
 
 
-def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]]:
-    """((time the loop got it, sample) in that order, the ``av4ev`` metadata) of a ``--log-raw`` log.
+@dataclass
+class RawLog:
+    """A ``--log-raw`` log read back: (time the loop got it, sample) in that order, the ``av4ev``
+    metadata, and ``cut``: why reading stopped early (a log cut short by a power loss or
+    ``kill -9``), None when it was read to its end."""
+
+    samples: list[tuple[float, Sample]]
+    meta: dict[str, str]
+    where: str
+    cut: str | None = None
+
+    @property
+    def warning(self) -> str | None:
+        """One line for the operator when the log was cut short, else None."""
+        if self.cut is None:
+            return None
+        end = self.samples[-1][0] if self.samples else 0.0
+        return f"{self.where}: the log is cut short ({_damage(self.cut)}); replaying its first {end:.1f} s, up to the cut"
+
+
+def load_raw_log(path: Path | str) -> RawLog:
+    """A ``--log-raw`` log, read through :mod:`av4ev_cli.log.mcap_read`.
 
     A camera frame carries its capture time and reached the loop later (its log time); every other
-    sample reached the loop at its own time. InputError if the file is not such a log.
+    sample reached the loop at its own time. A log cut short is read up to the damage (``cut``).
+    InputError if the file is not such a log (not MCAP, empty, garbage, no av4ev metadata, no raw
+    inputs before the cut).
     """
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
-
-    from av4ev_cli.log.mcap_read import open_log
+    from av4ev_cli.log.mcap_read import Decoders, Tail, messages, metadata_of, one_line, open_log
 
     where = str(path)
     out: list[tuple[float, Sample]] = []
-    with open_log(path, where) as f:
+    tail = Tail()
+    with open_log(path, where, not_mcap="not an MCAP file (bad magic); expected a log of av4ev drive --log-raw") as f:
+        meta_tail = Tail()
+        meta = metadata_of(f, "av4ev", meta_tail)
+        if meta is None or "t0_ns" not in meta:
+            if meta is None and meta_tail.error is not None:
+                raise InputError(f"not a readable MCAP log ({_damage(meta_tail.error)}); expected a log of av4ev drive "
+                                 "--log-raw", where)
+            raise InputError(NOT_A_DRIVE_LOG, where)
+        dec = Decoders()
         try:
-            r = make_reader(f, decoder_factories=[DecoderFactory()])
-            meta = next((dict(m.metadata) for m in r.iter_metadata() if m.name == "av4ev"), None)
-            if meta is None or "t0_ns" not in meta:
-                raise InputError("not a log of av4ev drive (no av4ev metadata)", where)
             t0 = int(meta["t0_ns"])
-            for _, ch, msg in r.iter_messages(topics=["/raw/imu", "/raw/gnss", "/mcs/feedback"]):
-                d = json.loads(msg.data)
-                t = float(d["t_s"])
+            for schema, ch, msg in messages(f, topics=RAW_INPUT_TOPICS, tail=tail):
+                d = dec.decode(schema, ch, msg.data)
                 smp: Sample
+                if ch.topic == RAW_IMAGE_TOPIC:
+                    a = np.frombuffer(d.data, np.uint8).reshape(d.height, d.step)[:, : 3 * d.width]
+                    stamp = d.timestamp.seconds * 1_000_000_000 + d.timestamp.nanos
+                    out.append(((msg.log_time - t0) / 1e9,
+                                CameraFrame((stamp - t0) / 1e9, a.reshape(d.height, d.width, 3).copy())))
+                    continue
+                t = float(d["t_s"])
                 if ch.topic == "/raw/imu":
                     smp = ImuSample(t, _num(d.get("yaw_rad")), _num(d.get("yaw_rate_radps")))
                 elif ch.topic == "/raw/gnss":
@@ -60,19 +103,20 @@ def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]
                 else:
                     smp = McsFeedback(t, _num(d.get("speed_mps")), _num(d.get("steer_deg")))
                 out.append((t, smp))
-            for _, _, msg, img in r.iter_decoded_messages(topics=[RAW_IMAGE_TOPIC]):
-                a = np.frombuffer(img.data, np.uint8).reshape(img.height, img.step)[:, : 3 * img.width]
-                stamp = img.timestamp.seconds * 1_000_000_000 + img.timestamp.nanos
-                frame = CameraFrame((stamp - t0) / 1e9, a.reshape(img.height, img.width, 3).copy())
-                out.append(((msg.log_time - t0) / 1e9, frame))
-        except InputError:
-            raise
-        except (McapError, ValueError, KeyError, EOFError) as exc:
-            raise InputError(f"cannot read the log: {type(exc).__name__}: {exc}", where) from None
+        except Exception as exc:  # noqa: BLE001 - protobuf, JSON, key and shape errors of a bad message
+            raise InputError(f"cannot read the log: {one_line(exc)}", where) from None
     if not any(isinstance(s, (ImuSample, GnssFix)) for _, s in out):
+        if tail.error is not None:
+            raise InputError(f"the log is cut short before its first raw input ({_damage(tail.error)})", where)
         raise InputError("the log has no raw inputs; record it with av4ev drive --log-raw", where)
     out.sort(key=lambda ts: (ts[0], _ORDER[type(ts[1])]))
-    return out, meta
+    return RawLog(out, meta, where, tail.error)
+
+
+def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]]:
+    """(samples, metadata) of :func:`load_raw_log` (the older entry point; it drops ``cut``)."""
+    raw = load_raw_log(path)
+    return raw.samples, raw.meta
 
 
 class ReplayBackend:

@@ -3,13 +3,15 @@
 A stop is speed 0 with the steering held (:func:`stop_command`). The watchdog names every cause
 that holds at time t (``gnss-stale``, ``camera-stale``, ``mcs-stale``, ``heading-stale`` (the kart's IMU or
 dual-antenna heading), ``deadlines``, and latched
-ones such as ``geofence``); the kart resumes only after ``resume_after_s`` with no cause.
+ones such as ``geofence``, and the loop's own: ``no-gap``, ``disarmed``); the kart resumes only after
+``resume_after_s`` with no cause.
 Times are seconds on the loop's clock.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from av4ev_cli.drive.config import SafetyConfig
@@ -80,9 +82,13 @@ class Watchdog:
         out.extend(self.latched)
         return out
 
-    def update(self, t_s: float, start_s: float = 0.0) -> tuple[bool, list[str]]:
-        """(must stop, causes now). Once stopped, it stays so until ``resume_after_s`` without a cause."""
+    def update(self, t_s: float, start_s: float = 0.0, also: Sequence[str] = ()) -> tuple[bool, list[str]]:
+        """(must stop, causes now). Once stopped, it stays so until ``resume_after_s`` without a cause.
+
+        ``also``: causes the loop found itself this tick (``no-gap``, ``disarmed``), held the same way.
+        """
         causes = self.causes(t_s, start_s)
+        causes.extend(c for c in also if c not in causes)
         if causes:
             self.stopped = True
             self._clear_since = None

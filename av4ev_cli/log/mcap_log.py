@@ -12,6 +12,8 @@ a stream (a log cannot be written by one atomic rename), opened once and appende
 from __future__ import annotations
 
 import json
+import math
+import numbers
 import os
 import time
 from collections.abc import Iterator
@@ -75,7 +77,7 @@ class McapLog:
         self._seq[cid] = seq + 1
         try:
             self._w.add_message(channel_id=cid, log_time=t, publish_time=t, sequence=seq,
-                                data=json.dumps(_finite(payload), separators=(",", ":")).encode())
+                                data=json.dumps(finite_json(payload), separators=(",", ":")).encode())
         except OSError as exc:
             raise WriteFailed(self.path, exc) from None
         self.messages += 1
@@ -115,13 +117,21 @@ class McapLog:
         self.close()
 
 
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if obj == obj and abs(obj) != float("inf") else None
+def finite_json(obj: Any) -> Any:
+    """``obj`` ready for JSON in a log: NaN and inf become None (null), numpy scalars plain numbers,
+    tuples lists, keys strings (nested dicts and lists too). The one scrubber of both loggers."""
+    if isinstance(obj, float):  # numpy's float64 too
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
     if isinstance(obj, dict):
-        return {str(k): _finite(v) for k, v in obj.items()}
+        return {str(k): finite_json(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
+    if isinstance(obj, numbers.Integral):  # numpy integers (numpy's bool is not one)
+        return int(obj)
+    if isinstance(obj, numbers.Real):  # numpy float32, float16
+        return finite_json(float(obj))
     return obj
 
 

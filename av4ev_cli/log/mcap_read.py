@@ -2,14 +2,16 @@
 tail, the message decoders, and indexed message reading.
 
 Every reader of the project (``log info``, the JSON reader of :mod:`.mcap_log`, camera frames in
-:mod:`.images`, GNSS fixes in :mod:`av4ev_cli.gnss.sources.bag`) goes through here, so a log is
+:mod:`.images`, GNSS fixes in :mod:`av4ev_cli.gnss.sources.bag`, the drive's replay in
+:mod:`av4ev_cli.drive.replay`) goes through here, so a log is
 opened, checked and cut short the same way everywhere:
 
 * :func:`open_log` refuses a missing, unreadable or non-MCAP file with one InputError;
 * :func:`summary_of` gives the summary of a cleanly closed file, None for one cut short;
 * :class:`Scan` reads records from the start and ends quietly at the damage (``scan.error``);
 * :class:`Decoders` decodes protobuf (Foxglove SDK), CDR (ROS 2) and JSON messages;
-* :func:`messages` reads through the index when there is one and falls back to a scan.
+* :func:`messages` reads through the index when there is one and falls back to a scan;
+* :func:`metadata_of` finds a metadata record the same way.
 """
 
 from __future__ import annotations
@@ -194,3 +196,36 @@ def messages(f: BinaryIO, accept: Accept | None = None, topics: Iterable[str] | 
     scan = Scan(f)
     yield from scan.messages(take)
     t.error = scan.error
+
+
+def metadata_of(f: BinaryIO, name: str, tail: Tail | None = None) -> dict[str, str] | None:
+    """The key/value map of the first metadata record called ``name``, None if there is none.
+
+    A file with a summary is looked up through its metadata index; one cut short is scanned from
+    the start up to the record (metadata come before the data they describe) or to the damage,
+    with ``tail.error``.
+    """
+    from mcap.reader import make_reader
+    from mcap.records import Metadata
+
+    t = tail if tail is not None else Tail()
+    summary = summary_of(f)
+    if summary is not None:
+        t.indexed = True
+        if not any(ix.name == name for ix in summary.metadata_indexes):
+            return None
+        try:
+            found = next((dict(m.metadata) for m in make_reader(f).iter_metadata() if m.name == name), None)
+        except Exception as exc:  # noqa: BLE001 - a bad metadata record inside an indexed file
+            t.error = one_line(exc)
+            found = None
+        f.seek(0)
+        return found
+    scan = Scan(f)
+    for rec in scan.records():
+        if isinstance(rec, Metadata) and rec.name == name:
+            f.seek(0)
+            return dict(rec.metadata)
+    t.error = scan.error
+    f.seek(0)
+    return None

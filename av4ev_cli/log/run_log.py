@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import WorkFailed
+from av4ev_cli.log.mcap_log import finite_json
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
 JSON_TOPICS = {  # topic -> schema name (JSON Schema, "json" encoding)
@@ -190,7 +191,7 @@ class RunLog:
     # --- JSON channels ------------------------------------------------------------
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
         """A JSON message on one of :data:`JSON_TOPICS` (or :data:`RAW_TOPICS`); NaN becomes null."""
-        self.json[topic].log(_finite({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
+        self.json[topic].log(finite_json({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
 
     def close(self) -> None:
         if self.closed:
@@ -204,16 +205,3 @@ class RunLog:
         except Exception as exc:
             raise WorkFailed(f"could not finish the log {self.path}: {exc}") from None
 
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.floating):
-        return _finite(float(obj))
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj

@@ -28,7 +28,7 @@ def test_write_and_read_back(tmp_path):
 
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
-    assert summary is not None and summary.statistics.message_count == 51
+    assert summary is not None and summary.statistics is not None and summary.statistics.message_count == 51
     assert {c.message_encoding for c in summary.channels.values()} == {"json"}
 
 
@@ -56,3 +56,37 @@ def test_not_mcap(tmp_path):
         list(read_mcap(p))
     with pytest.raises(InputError, match="cannot read"):
         list(read_mcap(tmp_path / "missing.mcap"))
+
+
+def _odd_values() -> dict:
+    import numpy as np
+
+    return {"nan": math.nan, "inf": -math.inf, "f32": np.float32(1.5), "f64": np.float64(math.nan),
+            "i64": np.int64(3), "flag": True, "none": None, "text": "x",
+            "nested": {"list": [math.inf, 1.0, (2, math.nan)], 7: np.float32(math.inf)}}
+
+
+SCRUBBED = {"nan": None, "inf": None, "f32": 1.5, "f64": None, "i64": 3, "flag": True, "none": None, "text": "x",
+            "nested": {"list": [None, 1.0, [2, None]], "7": None}}
+
+
+def test_both_loggers_scrub_values_with_one_function(tmp_path):
+    """NaN and inf become null, numpy scalars plain numbers, in the JSON logger and in the drive's log."""
+    import numpy as np
+
+    from av4ev_cli.log import run_log
+    from av4ev_cli.log.mcap_log import finite_json
+
+    assert finite_json(_odd_values()) == SCRUBBED
+    assert type(finite_json({"i": np.int64(3)})["i"]) is int and type(finite_json(np.float32(2.0))) is float
+    assert run_log.finite_json is finite_json  # one copy
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    with McapLog(a) as m:
+        m.write("/drive/command", _odd_values(), log_time_ns=1)
+    rl = run_log.RunLog(b, {"k": "v"}, t0_ns=0)
+    try:
+        rl.record("/drive/command", 1.0, _odd_values())
+    finally:
+        rl.close()
+    assert [x.payload for x in read_mcap(a)] == [SCRUBBED]
+    assert [x.payload for x in read_mcap(b, topics=("/drive/command",))] == [{"t_s": 1.0, **SCRUBBED}]

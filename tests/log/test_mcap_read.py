@@ -7,7 +7,7 @@ import json
 import pytest
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.log.mcap_read import Decoders, Scan, Tail, messages, open_log, summary_of
+from av4ev_cli.log.mcap_read import Decoders, Scan, Tail, messages, metadata_of, open_log, summary_of
 
 N = 400
 
@@ -25,10 +25,12 @@ def _write(path) -> None:
     js = foxglove.Channel("/drive/command", schema=foxglove.Schema(name="av4ev.DriveCommand", encoding="jsonschema",
                                                                     data=b'{"type": "object"}'),
                           message_encoding="json", context=ctx)
+    w.write_metadata("av4ev", {"mode": "pursuit"})
     for i in range(N):
         t = 1_000_000_000 + i * 100_000_000
         fix.log(LocationFix(latitude=40.0 + i * 1e-6, longitude=-86.9, altitude=170.0), log_time=t)
         js.log({"i": i, "pad": "x" * 50}, log_time=t)
+    w.write_metadata("late", {"n": "1"})
     w.close()
 
 
@@ -126,3 +128,19 @@ def test_json_compressed_images_are_read_too(tmp_path):
         w.finish()
     got = list(mcap_frames(p))
     assert len(got) == 3 and (got[0].image == img).all() and got[0].name == "j.mcap#/cam@0"
+
+
+def test_metadata_whole_and_cut(log, tmp_path):
+    with open_log(log, "log") as f:
+        tail = Tail()
+        assert metadata_of(f, "av4ev", tail) == {"mode": "pursuit"} and tail.indexed and f.tell() == 0
+        assert metadata_of(f, "late") == {"n": "1"} and metadata_of(f, "other") is None
+    data = log.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with open_log(cut, "log") as f:
+        tail = Tail()
+        assert metadata_of(f, "av4ev", tail) == {"mode": "pursuit"}  # found before the damage
+        assert not tail.indexed and tail.error is None and f.tell() == 0
+        assert metadata_of(f, "late", tail) is None and tail.error  # it was after the cut
+        assert len(list(messages(f))) > 0  # the file is still readable from the start
