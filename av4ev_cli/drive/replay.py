@@ -51,14 +51,16 @@ class RawLog:
     meta: dict[str, str]
     where: str
     cut: str | None = None
+    damaged_inside: bool = False  # a closed log (with its summary) that has a bad chunk: read up to it
 
     @property
     def warning(self) -> str | None:
-        """One line for the operator when the log was cut short, else None."""
+        """One line for the operator when the log was cut short (or damaged), else None."""
         if self.cut is None:
             return None
         end = self.samples[-1][0] if self.samples else 0.0
-        return f"{self.where}: the log is cut short ({_damage(self.cut)}); replaying its first {end:.1f} s, up to the cut"
+        what, where = ("damaged", "the damage") if self.damaged_inside else ("cut short", "the cut")
+        return f"{self.where}: the log is {what} ({_damage(self.cut)}); replaying its first {end:.1f} s, up to {where}"
 
 
 def load_raw_log(path: Path | str) -> RawLog:
@@ -85,7 +87,7 @@ def load_raw_log(path: Path | str) -> RawLog:
         dec = Decoders()
         try:
             t0 = int(meta["t0_ns"])
-            for schema, ch, msg in messages(f, topics=RAW_INPUT_TOPICS, tail=tail):
+            for schema, ch, msg in messages(f, topics=RAW_INPUT_TOPICS, tail=tail, validate_crcs=True):
                 d = dec.decode(schema, ch, msg.data)
                 smp: Sample
                 if ch.topic == RAW_IMAGE_TOPIC:
@@ -110,7 +112,7 @@ def load_raw_log(path: Path | str) -> RawLog:
             raise InputError(f"the log is cut short before its first raw input ({_damage(tail.error)})", where)
         raise InputError("the log has no raw inputs; record it with av4ev drive --log-raw", where)
     out.sort(key=lambda ts: (ts[0], _ORDER[type(ts[1])]))
-    return RawLog(out, meta, where, tail.error)
+    return RawLog(out, meta, where, tail.error, tail.indexed)
 
 
 def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]]:

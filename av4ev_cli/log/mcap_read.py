@@ -168,11 +168,12 @@ class Tail:
 
 
 def messages(f: BinaryIO, accept: Accept | None = None, topics: Iterable[str] | None = None,
-             tail: Tail | None = None) -> Iterator[Triple]:
+             tail: Tail | None = None, validate_crcs: bool = False) -> Iterator[Triple]:
     """(schema, channel, message) of the channels ``accept`` takes (and ``topics``, if given).
 
     A file with a summary is read through its index in log-time order; one cut short is scanned
-    from the start in file order. Either way damage ends the iteration quietly, with ``tail.error``.
+    from the start in file order. Either way damage ends the iteration quietly, with ``tail.error``
+    (``validate_crcs``: a chunk whose CRC is wrong is damage too, not garbage passed on).
     """
     from mcap.reader import make_reader
 
@@ -189,11 +190,11 @@ def messages(f: BinaryIO, accept: Accept | None = None, topics: Iterable[str] | 
         if not chosen:
             return
         try:
-            yield from make_reader(f).iter_messages(topics=chosen, log_time_order=True)
+            yield from make_reader(f, validate_crcs=validate_crcs).iter_messages(topics=chosen, log_time_order=True)
         except Exception as exc:  # noqa: BLE001 - a bad chunk inside an indexed file
             t.error = one_line(exc)
         return
-    scan = Scan(f)
+    scan = Scan(f, validate_crcs=validate_crcs)
     yield from scan.messages(take)
     t.error = scan.error
 

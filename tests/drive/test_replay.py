@@ -208,3 +208,29 @@ def test_a_drive_log_without_raw_inputs_is_refused(tmp_path, cli):
     assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log", plain).code == 0
     with pytest.raises(InputError, match="no raw inputs; record it with av4ev drive --log-raw"):
         load_raw_log(plain)
+
+
+def test_a_closed_log_with_a_bad_chunk_is_read_up_to_it(raw_logs, tmp_path):
+    from mcap.reader import make_reader
+
+    src = raw_logs["pursuit"]
+    with open(src, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) >= 3
+    ci = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)[1]
+    data = bytearray(src.read_bytes())
+    mid = ci.chunk_start_offset + ci.chunk_length // 2
+    data[mid : mid + 64] = bytes(64)  # zeros over the middle of the second chunk's compressed records
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    got, full = load_raw_log(bad), load_raw_log(src)
+    assert got.cut is not None and got.damaged_inside
+    assert got.warning is not None and "damaged" in got.warning and "\n" not in got.warning
+    assert 0 < len(got.samples) < len(full.samples)
+    whole = {_key(*x) for x in full.samples}
+    assert all(_key(*x) in whole for x in got.samples)
+    both = tmp_path / "both.mcap"  # damaged and cut short: the scan checks each chunk's CRC too
+    both.write_bytes(bytes(data[: len(data) * 2 // 3]))
+    scanned = load_raw_log(both)
+    assert not scanned.damaged_inside and scanned.warning is not None and "cut short" in scanned.warning
+    assert [_key(*x) for x in scanned.samples] == [_key(*x) for x in got.samples]
