@@ -112,11 +112,12 @@ def load_raw_log(path: Path | str) -> RawLog:
             raise InputError(f"the log is cut short before its first raw input ({_damage(tail.error)})", where)
         raise InputError("the log has no raw inputs; record it with av4ev drive --log-raw", where)
     out.sort(key=lambda ts: (ts[0], _ORDER[type(ts[1])]))
-    return RawLog(out, meta, where, tail.error, tail.indexed)
+    return RawLog(out, meta, where, tail.error, tail.indexed and tail.error is not None)
 
 
 def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]]:
-    """(samples, metadata) of :func:`load_raw_log` (the older entry point; it drops ``cut``)."""
+    """(samples, metadata) of :func:`load_raw_log`: the older entry point, which drops ``cut`` (a caller
+    that warns about a log cut short uses :func:`load_raw_log`)."""
     raw = load_raw_log(path)
     return raw.samples, raw.meta
 
