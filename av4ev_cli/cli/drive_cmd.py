@@ -144,9 +144,12 @@ def drive(
     faults = Faults(tuple(parse_fault(s, "--sim-fault") for s in (sim_fault or [])))
     samples = None
     if backend == "replay":
-        from av4ev_cli.drive.replay import read_raw_log, recorded_config
+        from av4ev_cli.drive.replay import load_raw_log, recorded_config
 
-        samples, rec_meta = read_raw_log(input_)
+        raw = load_raw_log(input_)
+        if raw.warning:
+            env.warn(raw.warning)  # a log cut short replays up to the cut
+        samples, rec_meta = raw.samples, raw.meta
         cfg = load_drive_config(config) if config is not None else (recorded_config(rec_meta) or
                                                                     load_drive_config(None))
     else:

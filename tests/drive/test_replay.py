@@ -130,6 +130,7 @@ def test_a_cut_log_replays_to_the_cut_with_the_same_commands(raw_logs, tmp_path,
     assert r.code == 0, r.err
     s = r.json()
     assert s["backend"] == "replay" and s["ended"] == "end-of-log"
+    assert [ln for ln in r.err.splitlines() if "cut short" in ln] == [f"warning: {got.warning}"]  # said once
     assert s["sim_time_s"] == pytest.approx(got.samples[-1][0], abs=0.021)
     a = [c for c in _commands(src) if c["t_s"] < first_lost]
     b = [c for c in _commands(again) if c["t_s"] < first_lost]
