@@ -38,9 +38,9 @@ Content = bytes | Callable[[BinaryIO], None]
 class OutputExists(InputError):
     """The output exists and replacing it was not asked for (exit 2). The CLI adds the flag to use."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, where: str | None = None) -> None:
         self.path = Path(path)
-        super().__init__("exists; refusing to replace it", str(path))
+        super().__init__("exists; refusing to replace it", where or str(path))
 
 
 class WriteFailed(WorkFailed):
@@ -135,7 +135,7 @@ def check_output(
         if not path.is_file():
             raise InputError("file not found, expected an existing file to update", label)
     elif path.exists() and not force:
-        raise OutputExists(path)
+        raise OutputExists(path, label)
     target = Path(os.path.realpath(path)) if path.is_symlink() else path
     folder = target.parent if str(target.parent) else Path(".")
     if make_folder and not folder.exists() and folder.parent.is_dir():

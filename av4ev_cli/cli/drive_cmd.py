@@ -232,11 +232,15 @@ def drive(
             "track": t.name, "raceline_source": source, "vehicle": veh.name, "calibration": cal.name,
             "max_speed_mps": str(cap), "laps": str(laps), "duration_s": str(duration),
             "sim_faults": ",".join(sim_fault or []), "config_json": json.dumps(cfg.model_dump())}
-    attachments = [(f"{kind}/{p.name}", "application/yaml", p.read_bytes())
+    from av4ev_cli.files import read_input_bytes
+
+    attach_max = 64 * 1024 * 1024  # every file the run used goes into its log; none is near this
+    attachments = [(f"{kind}/{p.name}", "application/yaml", read_input_bytes(p, "an input file", attach_max))
                    for kind, p in (("track", t.path), ("vehicle", veh_path(env, vehicle)), ("calibration", cal_path),
                                    ("config", config)) if p is not None and Path(p).is_file()]
     if raceline is not None:
-        attachments.append((f"raceline/{Path(raceline).name}", "text/csv", Path(raceline).read_bytes()))
+        attachments.append((f"raceline/{Path(raceline).name}", "text/csv",
+                            read_input_bytes(raceline, "a race line CSV", attach_max)))
     geo = None
     if t.origin is not None:
         from av4ev_cli.geo import local_to_geodetic

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import sys
 from collections.abc import Iterator
@@ -18,6 +17,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import typer
 
+from av4ev_cli.jsonsafe import finite_json
 from av4ev_cli.resources import Kind, SearchPath
 
 if TYPE_CHECKING:
@@ -69,7 +69,7 @@ class Environment:
 
     def print_json(self, obj: dict[str, Any]) -> None:
         """Exactly one JSON object, one line, on stdout. NaN/inf become null."""
-        self.out.write(json.dumps(_json_safe(obj), sort_keys=False) + "\n")
+        self.out.write(json.dumps(finite_json(obj), sort_keys=False) + "\n")
         self.out.flush()
 
     def warn(self, message: str) -> None:
@@ -117,20 +117,6 @@ class _Bar:
 
     def advance(self, n: float = 1) -> None:
         self._prog.advance(self._task, n)
-
-
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if hasattr(obj, "item") and callable(obj.item):  # numpy scalar
-        return _json_safe(obj.item())
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 _current = Environment()

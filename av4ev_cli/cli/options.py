@@ -76,7 +76,7 @@ def output_exists(exc: files.OutputExists, where: str | None = None) -> InputErr
 
     ``where``: how the command names the output (``-o x.csv``); default the path.
     """
-    return InputError("exists; add --force to replace it", where or str(exc.path))
+    return InputError("exists; add --force to replace it", where or exc.where or str(exc.path))
 
 
 def check_plot(path: Path, *, inputs: Iterable[Path | str | None] = (), force: bool = False) -> Path:

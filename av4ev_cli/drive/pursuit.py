@@ -70,26 +70,15 @@ class RaceLine:
 
 
 def read_raceline_csv(path: Path, closed: bool = True) -> RaceLine:
-    """A TUM trajectory CSV (``s; x; y; psi; kappa; vx; ax``) or the original ``x,y,v`` CSV."""
-    where = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", where) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read as text: {exc}", where) from None
-    rows = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if not rows:
-        raise InputError("no data rows, expected a TUM (s;x;y;psi;kappa;vx;ax) or x,y,v race line CSV", where)
-    tum = ";" in rows[0]
-    try:
-        data = np.array([[float(v) for v in r.split(";" if tum else ",")] for r in rows], dtype=float)
-    except ValueError:
-        raise InputError("not numbers, expected a TUM (s;x;y;psi;kappa;vx;ax) or x,y,v race line CSV", where) from None
-    if data.ndim != 2 or data.shape[1] != (7 if tum else 3):
-        raise InputError(f"expected {'7 ;-separated' if tum else '3 ,-separated'} columns per row", where)
-    xyv = data[:, [1, 2, 5]] if tum else data
-    return RaceLine.from_xyv(xyv, closed, where)
+    """A race line with speeds: a TUM trajectory CSV (``s; x; y; psi; kappa; vx; ax``) or ``x,y,v`` rows
+    (read by :func:`av4ev_cli.raceline.line_csv.read_line_csv`)."""
+    from av4ev_cli.raceline.line_csv import read_line_csv
+
+    line = read_line_csv(path)
+    if line.v_mps is None:
+        raise InputError("no speeds: expected a TUM trajectory (vx_mps) or x,y,v rows, as optimize-raceline "
+                         "writes", str(path))
+    return RaceLine.from_xyv(np.column_stack([line.xy_m, line.v_mps]), closed, str(path))
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,6 @@ a stream (a log cannot be written by one atomic rename), opened once and appende
 from __future__ import annotations
 
 import json
-import math
-import numbers
 import os
 import time
 from collections.abc import Iterator
@@ -22,6 +20,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from av4ev_cli.files import WriteFailed, fsync_dir
+from av4ev_cli.jsonsafe import finite_json
 
 SYNC_S = 1.0
 
@@ -115,24 +114,6 @@ class McapLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def finite_json(obj: Any) -> Any:
-    """``obj`` ready for JSON in a log: NaN and inf become None (null), numpy scalars plain numbers,
-    tuples lists, keys strings (nested dicts and lists too). The one scrubber of both loggers."""
-    if isinstance(obj, float):  # numpy's float64 too
-        return obj if math.isfinite(obj) else None
-    if obj is None or isinstance(obj, (bool, int, str)):
-        return obj
-    if isinstance(obj, dict):
-        return {str(k): finite_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite_json(v) for v in obj]
-    if isinstance(obj, numbers.Integral):  # numpy integers (numpy's bool is not one)
-        return int(obj)
-    if isinstance(obj, numbers.Real):  # numpy float32, float16
-        return finite_json(float(obj))
-    return obj
 
 
 @dataclass

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import WorkFailed
-from av4ev_cli.log.mcap_log import finite_json
+from av4ev_cli.jsonsafe import finite_json
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
 JSON_TOPICS = {  # topic -> schema name (JSON Schema, "json" encoding)

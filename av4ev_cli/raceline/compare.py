@@ -31,9 +31,9 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.files import read_input_text
 from av4ev_cli.polyline import EdgeDistance, points_in_polygon, segment_lengths
 from av4ev_cli.raceline import LineMetrics, line_metrics
+from av4ev_cli.raceline.line_csv import read_line_csv
 from av4ev_cli.raceline.preprocess import Reference, crosses_itself, default_step_m, prepare
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import Vehicle
@@ -42,45 +42,12 @@ N_SECTORS = 3
 OUTSIDE_TOL_M = 1e-3  # a point this close to an edge still counts as on the track
 WINDOW = 0.125  # lap fraction within which a point's projection on the centre line is looked for
 CHUNK = 512
-MAX_LINE_BYTES = 64 * 1024 * 1024  # refused as no race line: 20 km at a 1 m step is about 1.5 MB
 
 
 def read_line(path: Path) -> np.ndarray:
-    """(M, 2) x_m, y_m of a line CSV: TUM trajectory (``;``, header names), TUM race line or ``x,y[,v]``.
-
-    InputError naming the file and line for anything else.
-    """
-    path = Path(path)
-    text = read_input_text(path, "a race line CSV", MAX_LINE_BYTES)
-    header: list[str] | None = None
-    rows: list[list[float]] = []
-    for no, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line:
-            continue
-        if line.startswith("#"):
-            names = [n.strip() for n in line.lstrip("#").replace(";", ",").split(",")]
-            if "x_m" in names and "y_m" in names:
-                header = names
-            continue
-        cells = [c.strip() for c in line.replace(";", ",").split(",")]
-        try:
-            vals = [float(c) for c in cells]
-        except ValueError:
-            raise InputError(f"not a row of numbers: {raw[:60]!r} (expected a TUM CSV with x_m, y_m or x,y,v rows)",
-                             f"{path}:{no}") from None
-        want = len(header) if header is not None else None
-        if (want is not None and len(vals) != want) or len(vals) < 2 or not all(math.isfinite(v) for v in vals):
-            raise InputError(f"expected {want or '2 or 3'} finite numbers, got {raw[:60]!r}", f"{path}:{no}")
-        rows.append(vals)
-    if not rows:
-        raise InputError("no points, expected a race line CSV", str(path))
-    widths = {len(r) for r in rows}
-    if len(widths) != 1:
-        raise InputError("rows have different numbers of columns", str(path))
-    a = np.asarray(rows, float)
-    ix, iy = (header.index("x_m"), header.index("y_m")) if header is not None else (0, 1)
-    return a[:, [ix, iy]]
+    """(M, 2) x_m, y_m of a line CSV (:func:`av4ev_cli.raceline.line_csv.read_line_csv`: TUM trajectory,
+    TUM race line or ``x,y[,v]``). InputError naming the file and line for anything else."""
+    return read_line_csv(path).xy_m
 
 
 @dataclass

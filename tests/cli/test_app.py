@@ -143,7 +143,7 @@ def test_one_wording_of_an_existing_output(cli, tmp_path):
         "record-waypoints": cli("record-waypoints", "--sim", "purdue-gp", "-o", mine),
         "app.main": cli("raceline", "compare", "purdue-gp", track, "--plot", mine),
     }
-    wants = {"options.check_output": f"-o {mine}", "record-waypoints": str(mine), "app.main": str(mine)}
+    wants = {"options.check_output": f"-o {mine}", "record-waypoints": str(mine), "app.main": f"--plot {mine}"}  # the flag is named too
     for route, r in said.items():
         assert r.code == 2 and r.err.strip() == f"error: {wants[route]}: exists; add --force to replace it", route
     assert mine.read_text() == "mine\n"

@@ -95,7 +95,7 @@ def test_read_tum_and_xyv_csv(tmp_path):
     assert read_raceline_csv(xyv).v_mps.tolist() == [1.0, 2.0, 3.0]
     bad = tmp_path / "bad.csv"
     bad.write_text("a,b,c\n")
-    with pytest.raises(InputError, match="not numbers"):
+    with pytest.raises(InputError, match="not a row of numbers"):
         read_raceline_csv(bad)
     with pytest.raises(InputError, match="not found"):
         read_raceline_csv(tmp_path / "missing.csv")

@@ -90,3 +90,18 @@ def test_both_loggers_scrub_values_with_one_function(tmp_path):
         rl.close()
     assert [x.payload for x in read_mcap(a)] == [SCRUBBED]
     assert [x.payload for x in read_mcap(b, topics=("/drive/command",))] == [{"t_s": 1.0, **SCRUBBED}]
+
+
+def test_the_json_output_and_the_logs_share_the_scrubber():
+    import json as _json
+    from pathlib import Path as _Path
+
+    import numpy as np
+
+    from av4ev_cli.cli import env as cli_env
+    from av4ev_cli.jsonsafe import finite_json
+    from av4ev_cli.log import run_log
+
+    assert cli_env.finite_json is finite_json and run_log.finite_json is finite_json
+    got = finite_json({"ok": np.bool_(True), "path": _Path("/runs/a.mcap"), "x": (np.float32(2.5), float("inf"))})
+    assert _json.dumps(got) == '{"ok": true, "path": "/runs/a.mcap", "x": [2.5, null]}'

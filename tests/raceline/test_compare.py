@@ -144,9 +144,9 @@ def test_tum_database_race_line_on_its_track(cli, shared_data):
 ])
 def test_unreadable_line_files_are_one_line_exit_2(cli, tmp_path, monkeypatch, name, content, said):
     """Read through files.read_input_text: missing, binary, not UTF-8, too large: one line naming the file."""
-    from av4ev_cli.raceline import compare
+    from av4ev_cli.raceline import line_csv
 
-    monkeypatch.setattr(compare, "MAX_LINE_BYTES", 4096)
+    monkeypatch.setattr(line_csv, "MAX_LINE_BYTES", 4096)
     path = tmp_path / name
     if content == "dir":
         path.mkdir()
@@ -163,9 +163,43 @@ def test_unreadable_line_files_are_one_line_exit_2(cli, tmp_path, monkeypatch, n
 
 
 def test_a_line_file_at_the_limit_is_read(tmp_path, monkeypatch):
-    from av4ev_cli.raceline import compare
+    from av4ev_cli.raceline import line_csv
 
     path = tmp_path / "ok.csv"
     path.write_bytes(b"\xef\xbb\xbf# x_m,y_m\n" + b"".join(f"{i}.0,{i % 7}.0\n".encode() for i in range(300)))
-    monkeypatch.setattr(compare, "MAX_LINE_BYTES", path.stat().st_size)
+    monkeypatch.setattr(line_csv, "MAX_LINE_BYTES", path.stat().st_size)
     assert read_line(path).shape == (300, 2)  # a BOM is dropped, as for every text input
+
+
+def test_one_reader_for_every_line_form(tmp_path):
+    """The drive and raceline compare read race lines alike (raceline/line_csv.py): a TUM trajectory
+    with or without its header, a TUM database line by its header names, x,y,v and x,y rows."""
+    from av4ev_cli.drive.pursuit import read_raceline_csv
+    from av4ev_cli.raceline.line_csv import read_line_csv
+
+    rows = [(0, 0.0, 0.0, 0, 0, 3.0, 0), (1, 1.0, 0.0, 0, 0, 3.5, 0), (2, 1.0, 1.0, 0, 0, 4.0, 0)]
+    body = "".join("; ".join(str(v) for v in r) + "\n" for r in rows)
+    forms = {"tum.csv": "# s_m; x_m; y_m; psi_rad; kappa_radpm; vx_mps; ax_mps2\n" + body,
+             "bare-tum.csv": body,  # no header: seven ;-columns are a TUM trajectory (not s, x)
+             "db.csv": "# w_tr_right_m,x_m,w_tr_left_m,y_m\n" + "".join(f"2,{r[1]},2,{r[2]}\n" for r in rows),
+             "xyv.csv": "".join(f"{r[1]},{r[2]},{r[5]}\n" for r in rows)}
+    want = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    for name, text in forms.items():
+        (tmp_path / name).write_text(text)
+        got = read_line_csv(tmp_path / name)
+        assert np.array_equal(got.xy_m, want), name
+        assert np.array_equal(read_line(tmp_path / name), want), name
+        if name == "db.csv":
+            assert got.v_mps is None
+            with pytest.raises(InputError, match="no speeds"):
+                read_raceline_csv(tmp_path / name)
+        else:
+            assert got.v_mps.tolist() == [3.0, 3.5, 4.0], name
+            assert read_raceline_csv(tmp_path / name, closed=False).v_mps.tolist() == [3.0, 3.5, 4.0]
+    (tmp_path / "nan.csv").write_text("0,0,1\n1,nan,2\n")
+    with pytest.raises(InputError, match="finite numbers") as e:
+        read_raceline_csv(tmp_path / "nan.csv")
+    assert e.value.where.endswith("nan.csv:2")
+    (tmp_path / "bin.csv").write_bytes(b"\x00\xff" * 100)
+    with pytest.raises(InputError):
+        read_raceline_csv(tmp_path / "bin.csv")
