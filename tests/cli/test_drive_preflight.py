@@ -87,6 +87,13 @@ def test_the_receiver_without_rtk_fails_with_the_corrections_hint(cli, tmp_path,
     assert emu.command.speed_mps == 0.0
 
 
+def test_a_receiver_waiting_for_corrections_fails_without_ntrip(cli, tmp_path, pose_kart):
+    emu = pose_kart(gnss_fix="rtcm")  # no corrections: a plain GPS fix
+    r = _drive(cli, emu, tmp_path, "--duration", "2", "--kill-switch-tested")
+    assert r.code == 1 and "preflight failed (GNSS fix)" in r.err and "gps" in r.err
+    assert emu.command.speed_mps == 0.0
+
+
 def test_skip_preflight_drives_and_the_log_records_the_override(cli, tmp_path, pose_kart):
     emu = pose_kart()
     watch = MaxSpeed(emu)
@@ -121,7 +128,7 @@ def test_ntrip_corrections_flow_through_preflight_and_the_drive(cli, tmp_path, p
     capture = shared_data / "rtcm" / "pygpsdata-MIXED-RTCM3BADCRC.log"
     caster = Caster(capture.read_bytes(), password=PW, hold_s=None)
     monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", PW)
-    emu = pose_kart()
+    emu = pose_kart(gnss_fix="rtcm")  # RTK fixed only while corrections reach it
     try:
         r = _drive(cli, emu, tmp_path, "--duration", "1.5", "--kill-switch-tested", "--ntrip",
                    f"ntrip://kart@127.0.0.1:{caster.port}/VRS1", "--gga-interval", "0.5")
@@ -137,6 +144,10 @@ def test_ntrip_corrections_flow_through_preflight_and_the_drive(cli, tmp_path, p
     checks = {c["name"]: c for c in json.loads(meta["preflight_json"])["checks"]}
     assert checks["NTRIP corrections"]["status"] == "PASS" and "6 frames" in checks["NTRIP corrections"]["value"]
     assert checks["RTCM to receiver"]["status"] == "PASS", checks["RTCM to receiver"]
+    assert checks["GNSS fix"]["status"] == "PASS" and checks["GNSS fix"]["value"].startswith("rtk-fixed")
+    heard = emu.rtcm_stats()  # the receiver got exactly the good frames, once each
+    assert heard.frames == 6 and heard.bad_crc_frames == 0 and heard.dropped_bytes == 0
+    assert sorted(heard.by_type) == ["1077", "1087", "1097", "1127", "1230", "4072"]
     assert PW not in r.out + r.err and PW.encode() not in (tmp_path / "run.mcap").read_bytes()
 
 
