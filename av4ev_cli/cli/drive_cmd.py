@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -11,14 +12,20 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, as_flags, one_of, positive
+from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, positive
 from av4ev_cli.errors import InputError
 
-BACKENDS = ("sim", "kart", "replay")
+
+class Backend(StrEnum):
+    """``--backend``: what the loop drives."""
+
+    sim = "sim"
+    kart = "kart"
+    replay = "replay"
 
 
 def drive(
-    mode: str = typer.Option(..., "--mode", help="pursuit (follow the race line on GNSS + IMU) or reactive "
+    mode: Mode = typer.Option(..., "--mode", case_sensitive=False, help="pursuit (follow the race line on GNSS + IMU) or reactive "
                              "(follow the gap in the camera's grass scan)."),
     track: str = typer.Option("purdue-gp", "--track", help="Track name or YAML file."),
     raceline: Path = typer.Option(None, "--raceline", metavar="CSV", dir_okay=False,
@@ -28,7 +35,8 @@ def drive(
     calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path (reactive)."),
     config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML (docs/drive.md); "
                                 "options below override it."),
-    backend: str = typer.Option("sim", "--backend", help="sim (default), kart (the real kart), replay."),
+    backend: Backend = typer.Option(Backend.sim, "--backend", case_sensitive=False,
+                                    help="sim (default), kart (the real kart), replay."),
     input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
     mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE",
                                  help="MCS serial port (--backend kart), e.g. /dev/ttyUSB0 or av4ev emulate's pty."),
@@ -91,8 +99,6 @@ def drive(
           --ntrip ntrip://me@caster.example.org:2101/VRS
     """
     env = get_env()
-    one_of(mode, ("pursuit", "reactive"), "--mode")
-    one_of(backend, BACKENDS, "--backend")
     pose_opts = {"--gnss-port": gnss_port, "--gpsd": gpsd_server, "--imu-port": imu_port}
     if backend == "kart":
         if mcs_port is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+from enum import StrEnum
 from pathlib import Path
 
 import typer
@@ -11,6 +12,23 @@ import typer
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, positive
 from av4ev_cli.errors import InputError
+
+
+class GnssHeading(StrEnum):
+    """``--gnss-heading``: the dual-antenna heading sentence the emulated receiver sends."""
+
+    hdt = "hdt"
+    hrp = "hrp"
+    none = "none"
+
+
+class GnssFixMode(StrEnum):
+    """``--gnss-fix``: the emulated receiver's solution (rtcm: from the corrections it is sent)."""
+
+    fixed = "fixed"
+    float = "float"
+    none = "none"
+    rtcm = "rtcm"
 
 
 def emulate(
@@ -25,9 +43,9 @@ def emulate(
                                        "symlink PATH to it."),
     track: str = typer.Option("purdue-gp", "--track", help="Track whose origin the GNSS reports in; the kart starts "
                               "on its start line (with --gnss-link/--imu-link)."),
-    gnss_heading: str = typer.Option("hdt", "--gnss-heading", help="Dual-antenna heading sentence: hdt, hrp "
+    gnss_heading: GnssHeading = typer.Option(GnssHeading.hdt, "--gnss-heading", case_sensitive=False, help="Dual-antenna heading sentence: hdt, hrp "
                                      "(Septentrio $PSSN,HRP) or none."),
-    gnss_fix: str = typer.Option("fixed", "--gnss-fix", help="The emulated receiver's solution: fixed (RTK fixed), "
+    gnss_fix: GnssFixMode = typer.Option(GnssFixMode.fixed, "--gnss-fix", case_sensitive=False, help="The emulated receiver's solution: fixed (RTK fixed), "
                                  "float (RTK float), none (no fix), or rtcm (follows the RTCM corrections written to "
                                  "its pty: RTK fixed while the last is at most 5 s old, float up to 30 s, else GPS)."),
     imu_offset: float = typer.Option(137.0, "--imu-offset", metavar="DEG",
@@ -54,7 +72,7 @@ def emulate(
       av4ev can-monitor --interface slcan --channel /tmp/slcan --check
       av4ev emulate --mcs-link /tmp/mcs --gnss-link /tmp/gnss --imu-link /tmp/imu
     """
-    from av4ev_cli.emulate.kart import GNSS_FIXES, Emulator, EmulatorConfig
+    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
     from av4ev_cli.files import check_output
     from av4ev_cli.links.can_bus import parse_frame_id
     from av4ev_cli.links.dbc import load_dbc
@@ -71,10 +89,7 @@ def emulate(
     dbc = load_dbc()
     names = {s.name: fid for fid, s in dbc.by_id.items()}
     silenced = frozenset(parse_frame_id(s, "--silence", names) for s in (silence or []))
-    from av4ev_cli.cli.options import one_of
 
-    one_of(gnss_heading, ("hdt", "hrp", "none"), "--gnss-heading")
-    one_of(gnss_fix, GNSS_FIXES, "--gnss-fix")
     if not -360.0 <= imu_offset <= 360.0:
         raise InputError(f"must be from -360 to 360 degrees, got {imu_offset}", "--imu-offset")
     links = [(p, opt) for p, opt in ((mcs_link, "--mcs-link"), (slcan_link, "--slcan-link"),

@@ -17,6 +17,13 @@ if TYPE_CHECKING:
     from av4ev_cli.geo import Origin
 
 
+class Mode(StrEnum):
+    """``--mode`` of drive and preflight: pursuit (the race line on GNSS + IMU) or reactive (the camera's gap)."""
+
+    pursuit = "pursuit"
+    reactive = "reactive"
+
+
 class Projection(StrEnum):
     """``--projection``: how latitude/longitude map to local metres (geo.PROJECTIONS)."""
 

@@ -11,8 +11,9 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import JSON, as_flags, one_of, positive
+from av4ev_cli.cli.options import JSON, Mode, as_flags, positive
 from av4ev_cli.errors import InputError
+from av4ev_cli.gnss.settings import MinFix
 
 FLAGS = {"mcs_port": "--mcs-port", "gnss_port": "--gnss-port", "gpsd": "--gpsd", "imu_port": "--imu-port",
          "camera": "--camera", "interface": "--interface", "channel": "--channel", "bitrate": "--bitrate",
@@ -22,7 +23,7 @@ COLOURS = {"PASS": "green", "WARN": "yellow", "FAIL": "red", "SKIP": "dim"}
 
 
 def preflight(
-    mode: str = typer.Option("pursuit", "--mode", help="pursuit (needs GNSS + the MCS link) or reactive (needs the "
+    mode: Mode = typer.Option(Mode.pursuit, "--mode", case_sensitive=False, help="pursuit (needs GNSS + the MCS link) or reactive (needs the "
                              "camera + the MCS link): which devices are required."),
     mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE", help="MCS serial port (USB-TTL); only neutral "
                                  "(steer 0, speed 0) is sent."),
@@ -47,8 +48,8 @@ def preflight(
     calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path."),
     config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML to check (default: the "
                                 "defaults)."),
-    min_fix: str = typer.Option("rtk-fixed", "--min-fix", help="Worst GNSS fix allowed: rtk-fixed, rtk-float, dgps, "
-                                "gps."),
+    min_fix: MinFix = typer.Option(MinFix.RTK_FIXED, "--min-fix", case_sensitive=False,
+                                   help="Worst GNSS fix allowed."),
     duration: float = typer.Option(5.0, "--duration", metavar="S", help="Listen to every device for S seconds."),
     kill_switch_tested: bool = typer.Option(False, "--kill-switch-tested", help="The operator tested the remote "
                                             "kill switch today (otherwise asked at a terminal; without it: FAIL)."),
@@ -75,23 +76,18 @@ def preflight(
       av4ev preflight --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --ntrip ntrip://me@caster.example.org:2101/VRS
     """
     from av4ev_cli.drive.config import load_drive_config
-    from av4ev_cli.gnss.fix import FixQuality
     from av4ev_cli.perception.calibration import load_calibration
     from av4ev_cli.preflight import PreflightConfig
     from av4ev_cli.resources import open_track, open_vehicle
 
     env = get_env()
-    one_of(mode, ("pursuit", "reactive"), "--mode")
     positive(duration, "--duration")
     positive(bitrate, "--bitrate")
     if gnss_port is not None and gpsd_server is not None:
         raise InputError("give one GNSS source: --gnss-port or --gpsd", "preflight")
     if channel is not None and interface is None:
         raise InputError("--channel goes with --interface", "preflight")
-    try:
-        quality = FixQuality.parse(min_fix)
-    except ValueError:
-        raise InputError(f"expected rtk-fixed, rtk-float, dgps or gps, got {min_fix!r}", "--min-fix") from None
+    quality = MinFix(min_fix).quality
     corr_cfg = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=gnss_port,
                                   gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port", command="preflight")
     log_path = _log_path(env, log, force)
