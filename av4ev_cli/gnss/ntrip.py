@@ -506,7 +506,9 @@ class NtripClient:
                 table = fetch_sourcetable(self.url.host, self.url.port, self.url.tls, self.url.version,
                                           self.url.user, self._password)
             else:
-                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}", self._password))
+                said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace") if resp.code == 400 else ""
+                hint = (f" ({_TLS_HINT})" if not self.url.tls and re.search(r"https|ssl|tls", said, re.I) else "")
+                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}{hint}", self._password))
         finally:
             with contextlib.suppress(OSError):
                 sock.close()

@@ -349,3 +349,34 @@ def test_record_waypoints_untrusted_exits_2_without_the_password(cli, tmp_path, 
     assert r.code == 2 and "--ntrip" in r.err and "the caster's TLS certificate is not trusted" in r.err
     assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
     assert PW not in r.err + r.out and not (tmp_path / "t.yaml").exists()
+
+
+def test_a_web_server_saying_plain_http_to_an_https_port_gets_the_tls_hint():
+    """nginx and others answer a plain request on their TLS port with a 400 that says so."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+
+    def answer() -> None:
+        for _ in range(3):  # the source-table probe for GGA, then the stream request
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                return
+            with conn:
+                conn.settimeout(2.0)
+                with contextlib.suppress(OSError):
+                    conn.recv(4096)
+                    conn.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/html\r\n\r\n"
+                                 b"<html>The plain HTTP request was sent to HTTPS port</html>")
+
+    t = threading.Thread(target=answer, daemon=True)
+    t.start()
+    try:
+        with pytest.raises(WorkFailed) as e:
+            ntrip.NtripClient(url("ntrip", port), PW, io.BytesIO(), send_gga=False).start()
+    finally:
+        srv.close()
+    assert "400 Bad Request" in str(e.value) and "is it a TLS (ntrips://) caster?" in str(e.value)
+    assert PW not in str(e.value)
