@@ -206,6 +206,8 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfi
 
     label = f"{source.label}, corrections from {corr.label}"
     wrapped = sources.Source(label, items(), source.parser)
+    if hasattr(source, "counts"):  # gpsd's counters stay readable through the wrapper
+        wrapped.counts = source.counts  # type: ignore[attr-defined]
     try:
         return _record(env, wrapped, settings, output, max_duration, json_out, corr)
     finally:
@@ -235,6 +237,11 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
     summary = session.write_outputs(rec, output, source.label, journal, end,
                                     no_data_reason=stats.no_valid_nmea() if stats is not None else None)
     summary["stream"] = stats.as_dict() if stats is not None else None  # NMEA sources only
+    counts = getattr(source, "counts", None)  # gpsd: what it skipped or passed on
+    if counts is not None:
+        import dataclasses
+
+        summary["gpsd"] = dataclasses.asdict(counts)
     if corr is not None:
         summary["ntrip"] = corr.report()
     return _report(env, summary, json_out, end.exit_code)

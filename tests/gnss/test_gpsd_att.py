@@ -207,6 +207,8 @@ def test_record_waypoints_from_gpsd_with_att_is_the_same_as_without(cli, tmp_pat
         assert s1[key] == s0[key], key
     assert t1.n_points == t0.n_points
     assert json.dumps(t1.xy_m.tolist()) == json.dumps(t0.xy_m.tolist())
+    assert s0["gpsd"]["att_headings"] == 0 and s1["gpsd"]["att_headings"] > 0  # the JSON says what gpsd sent
+    assert s1["gpsd"]["att_bad"] == s1["gpsd"]["bad_lines"] == 0
 
 
 def test_preflight_gnss_listener_counts_fixes_from_gpsd_with_att():
