@@ -134,18 +134,20 @@ def _build(node: Any, loader: Any) -> Any:
     form not handled here (``.inf``, ``0x1f``, timestamps, merge keys) goes to the loader.
     """
     tag = node.tag
-    if tag == _STR_TAG:
-        return node.value
-    if tag == _FLOAT_TAG:
-        try:
-            return float(node.value)
-        except ValueError:  # .inf, .nan, 1:30.5 (sexagesimal)
-            return loader.construct_object(node, deep=True)
-    if tag == _INT_TAG and _PLAIN_INT.fullmatch(node.value):
-        return int(node.value)
-    if tag == _SEQ_TAG:
+    if isinstance(node, pyyaml.ScalarNode):
+        if tag == _STR_TAG:
+            return node.value
+        if tag == _FLOAT_TAG:
+            try:
+                return float(node.value)
+            except ValueError:  # .inf, .nan, 1:30.5 (sexagesimal)
+                return loader.construct_object(node, deep=True)
+        if tag == _INT_TAG and _PLAIN_INT.fullmatch(node.value):
+            return int(node.value)
+    elif isinstance(node, pyyaml.SequenceNode) and tag == _SEQ_TAG:
         return [_build(item, loader) for item in node.value]
-    if tag == _MAP_TAG and all(k.tag == _STR_TAG for k, _ in node.value):
+    elif (isinstance(node, pyyaml.MappingNode) and tag == _MAP_TAG
+          and all(isinstance(k, pyyaml.ScalarNode) and k.tag == _STR_TAG for k, _ in node.value)):
         out: dict[str, Any] = {}
         for key_node, value_node in node.value:
             key = key_node.value

@@ -88,3 +88,27 @@ _docs = st.recursive(_leaves, lambda inner: st.lists(inner, max_size=4) | st.dic
 def test_any_dumped_document_reads_back_as_pyyaml_reads_it(doc, flow):
     text = yaml.safe_dump({"d": doc}, default_flow_style=flow, allow_unicode=True)
     assert _same(config._fast_load(text), _pyyaml(text))
+
+
+@pytest.mark.parametrize("text", ["a: !!seq abc\n", "a: !!str [1, 2]\n", "!!str {b: 1}\n", "a: !!map [1]\n",
+                                  "a: !!int [1]\n", "a: !!float {x: 1}\n"])
+def test_an_explicit_tag_on_the_wrong_kind_of_node_is_refused_as_pyyaml_refuses_it(tmp_path, text):
+    with pytest.raises((yaml.YAMLError, TypeError)) as theirs:
+        _pyyaml(text)
+    with pytest.raises(theirs.type):
+        config._fast_load(text)
+    path = tmp_path / "tagged.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match="invalid YAML"):
+        config.read_yaml(path)
+
+
+@pytest.mark.parametrize("text", ["a: !!seq\n", "a: !!map\n", "a: !!str\n", "a: !!float 1\n", "a: !!int '7'\n"])
+def test_explicit_tags_on_empty_and_quoted_values_match_pyyaml(text):
+    try:
+        want = _pyyaml(text)
+    except yaml.YAMLError as exc:
+        with pytest.raises(type(exc)):
+            config._fast_load(text)
+        return
+    assert _same(config._fast_load(text), want)

@@ -59,6 +59,7 @@ class PoseConfig:
     course_fixes: int = 5
     dual_antenna_gain: float = 0.02
     dual_antenna_reject_deg: float = 20.0
+    dual_antenna_realign_after: int = 30  # rejected headings in a row that agree: align again (3 s at 10 Hz)
     corrections: Any = None  # a started gnss.corrections.Corrections (--ntrip): RTCM in, fixes out for its GGA
 
 
@@ -67,15 +68,19 @@ class ImuAlignment:
 
     ``None`` until the first alignment; then each dual-antenna heading corrects it by ``gain`` of
     the difference (a first-order filter on the gyro's drift), unless the difference exceeds
-    ``reject_rad``.
+    ``reject_rad``. ``realign_after`` rejected headings in a row that agree with one another (within
+    a quarter of ``reject_rad``) mean the zero itself is wrong (a bad first heading, a course
+    alignment that was off, a BNO055 that reset): it is aligned again on them.
     """
 
-    def __init__(self, gain: float = 0.02, reject_rad: float = math.radians(20.0)) -> None:
-        self.gain, self.reject_rad = gain, reject_rad
+    def __init__(self, gain: float = 0.02, reject_rad: float = math.radians(20.0), realign_after: int = 30) -> None:
+        self.gain, self.reject_rad, self.realign_after = gain, reject_rad, realign_after
         self.offset_rad: float | None = None
         self.by: str | None = None
         self.corrections = 0  # dual-antenna headings used after the first alignment
         self.rejected = 0
+        self.realigned = 0
+        self._run: list[float] = []  # the offsets the headings rejected in a row would give
 
     def align(self, yaw_rad: float, relative_yaw_rad: float, by: str) -> None:
         """Set the zero so that ``relative_yaw_rad`` reads ``yaw_rad`` now."""
@@ -90,7 +95,15 @@ class ImuAlignment:
         err = wrap(yaw_rad - (relative_yaw_rad + self.offset_rad))
         if abs(err) > self.reject_rad:
             self.rejected += 1
+            self._run.append(wrap(yaw_rad - relative_yaw_rad))
+            if len(self._run) >= self.realign_after:
+                ref = self._run[-1]
+                if max(abs(wrap(o - ref)) for o in self._run) <= self.reject_rad / 4:
+                    self.align(yaw_rad, relative_yaw_rad, "dual-antenna (again)")
+                    self.realigned += 1
+                self._run.clear()
             return
+        self._run.clear()
         self.offset_rad = wrap(self.offset_rad + self.gain * err)
         self.corrections += 1
 
@@ -107,7 +120,8 @@ class PoseSensors:
         self._out: deque[Sample] = deque(maxlen=5000)
         self._stop = threading.Event()
         self.heading_parser = HeadingParser()
-        self.alignment = ImuAlignment(cfg.dual_antenna_gain, math.radians(cfg.dual_antenna_reject_deg))
+        self.alignment = ImuAlignment(cfg.dual_antenna_gain, math.radians(cfg.dual_antenna_reject_deg),
+                                      cfg.dual_antenna_realign_after)
         self.fixes = 0
         self.headings = 0
         self._imu_rel: float | None = None

@@ -14,7 +14,7 @@ Used the same way by ``record-waypoints``, ``preflight`` and ``drive --backend k
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from av4ev_cli.gnss.fix import Fix
@@ -26,7 +26,7 @@ class CorrectionsConfig:
     """What ``--ntrip`` asked for. ``password`` is never printed, logged or written (see ntrip.redact)."""
 
     url: NtripUrl
-    password: str
+    password: str = field(repr=False)
     rtcm_port: str | None = None  # None: the receiver's NMEA port
     rtcm_baud: int = 115200
     gga_interval_s: float = GGA_INTERVAL_S

@@ -94,11 +94,17 @@ def parse_url(text: str, version: int = 2) -> NtripUrl:
     return NtripUrl(host, port, mount, user, scheme.lower() == "ntrips", version)
 
 
-def redact(text: str, secret: str | None) -> str:
-    """``text`` with ``secret`` (and its Basic-auth forms) replaced by ``***``."""
+_BASIC_TOKEN = re.compile(r"(?i)\b(basic)\s+[A-Za-z0-9+/=_-]{4,}")
+
+
+def redact(text: str, secret: str | None, user: str = "") -> str:
+    """``text`` with ``secret`` and its Basic-auth forms (``base64(secret)``, ``base64(user:secret)``, any
+    ``Basic <token>`` a caster echoes back) replaced by ``***``."""
+    text = _BASIC_TOKEN.sub(r"\1 ***", text)
     if not secret:
         return text
-    for s in (secret, base64.b64encode(secret.encode()).decode()):
+    for s in (secret, base64.b64encode(secret.encode()).decode(),
+              base64.b64encode(f"{user}:{secret}".encode()).decode()):
         text = text.replace(s, "***")
     return text
 
@@ -279,7 +285,7 @@ def _read_response(sock: socket.socket) -> _Response:
     head, body = (buf[:end], buf[end + 4:]) if end >= 0 else (buf, b"")
     lines = head.decode("latin-1").split("\r\n")
     parts = lines[0].split(" ", 2)
-    code = int(parts[1]) if len(parts) > 1 and parts[1].isdigit() else 0
+    code = int(parts[1]) if len(parts) > 1 and parts[1].isascii() and parts[1].isdigit() else 0
     headers = {}
     for ln in lines[1:]:
         k, sep, v = ln.partition(":")
@@ -325,7 +331,7 @@ def fetch_sourcetable(host: str, port: int = DEFAULT_PORT, tls: bool = False, ve
         with contextlib.suppress(OSError):
             sock.close()
     if resp.code in (401, 403):
-        raise WorkFailed(redact(f"the caster at {where} refused: {resp.status_line}", password))
+        raise WorkFailed(redact(f"the caster at {where} refused: {resp.status_line}", password, user))
     if not tls and _looks_like_tls(resp):
         raise InputError(f"the caster at {where} answered in TLS ({_TLS_HINT})", "caster")
     if resp.chunked:
@@ -498,7 +504,7 @@ class NtripClient:
                 said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace").strip()
                 answer = resp.status_line + (f" ({' '.join(said.split())[:200]})" if said else "")
                 return WorkFailed(redact(f"the caster at {where} refused user {self.url.user!r}: {answer}",
-                                         self._password))
+                                         self._password, self.url.user))
             if resp.is_table:
                 body = _read_body(sock, resp.body_start)
                 table = parse_sourcetable((_dechunk(body)[0] if resp.chunked else body).decode("utf-8", "replace"))
@@ -508,7 +514,7 @@ class NtripClient:
             else:
                 said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace") if resp.code == 400 else ""
                 hint = (f" ({_TLS_HINT})" if not self.url.tls and re.search(r"https|ssl|tls", said, re.I) else "")
-                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}{hint}", self._password))
+                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}{hint}", self._password, self.url.user))
         finally:
             with contextlib.suppress(OSError):
                 sock.close()
@@ -532,9 +538,12 @@ class NtripClient:
         self.gga_wanted = self._mount_wants_gga()
         try:
             sock, resp = self._open()
-        except (OSError, ConnectionError) as exc:
+        except (InputError, WorkFailed):
+            raise
+        except Exception as exc:  # noqa: BLE001 - unreachable (OSError), or an answer that makes no sense
             raise InputError(f"cannot connect to the caster at {self.url.host}:{self.url.port}: "
-                             f"{redact(str(exc), self._password)}", "url") from None
+                             f"{redact(str(exc), self._password, self.url.user) or type(exc).__name__}",
+                             "url") from None
         if not resp.is_stream:
             raise self._refusal(sock, resp)
         with self._lock:
@@ -556,7 +565,7 @@ class NtripClient:
 
     # --- streaming (thread) ---
     def _event(self, kind: str, message: str) -> None:
-        self._events.put(SourceEvent(kind, redact(message, self._password)))
+        self._events.put(SourceEvent(kind, redact(message, self._password, self.url.user)))
 
     def events(self) -> list[SourceEvent]:
         out = []
@@ -593,8 +602,8 @@ class NtripClient:
                 attempts += 1
                 try:
                     sock, resp = self._open()
-                except (OSError, ConnectionError) as exc:
-                    why = redact(str(exc), self._password) or type(exc).__name__
+                except Exception as exc:  # noqa: BLE001 - unreachable, refused, or an answer that makes no sense
+                    why = redact(str(exc), self._password, self.url.user) or type(exc).__name__
                     if why != said:  # say each new reason once (a certificate gone bad, the network down)
                         said = why
                         self._event("note", f"NTRIP {self.url.label}: {why}; retrying")
@@ -711,15 +720,17 @@ class SharedPort:
         self._lock = threading.Lock()
 
     def attach(self, port: Any) -> Any:
-        """Use ``port`` from now on, after the frames held for it; returns it (``opener=lambda: shared.attach(open())``)."""
+        """Use ``port`` from now on, after the frames held for it; returns it (``opener=lambda: shared.attach(open())``).
+
+        The held frames go first and whole: writes wait on the same lock, so frames stay in order."""
         with self._lock:
             self.port = port
             held, self._held, self._held_bytes = list(self._held), deque(), 0
-        for frame in held:
-            try:
-                port.write(frame)
-            except Exception:  # noqa: BLE001 - the new port failing at once: its reader will see it
-                break
+            for frame in held:
+                try:
+                    port.write(frame)
+                except Exception:  # noqa: BLE001 - the new port failing at once: its reader will see it
+                    break
         return port
 
     def write(self, data: bytes) -> int:
@@ -732,9 +743,10 @@ class SharedPort:
                     self._held_bytes -= len(self._held.popleft())
                     self.held_dropped += 1
                 return len(data)
-        return int(port.write(data) or 0)
+            return int(port.write(data) or 0)
 
     def flush(self) -> None:
-        port = self.port
-        if port is not None:
-            port.flush()
+        with self._lock:
+            port = self.port
+            if port is not None and getattr(port, "is_open", True):
+                port.flush()

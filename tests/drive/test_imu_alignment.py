@@ -49,3 +49,24 @@ def test_course_alignment_then_dual_antenna_corrections():
     assert al.by == "gnss-course" and abs(wrap_pi(al.yaw(-math.pi + 0.02) - (math.pi - 0.01))) < 1e-12
     al.dual_antenna(math.pi - 0.01, -math.pi + 0.02)
     assert al.corrections == 1 and al.by == "gnss-course"
+
+
+def test_a_wrong_first_alignment_is_found_and_mended():
+    """A first heading 40 deg off (multipath) would otherwise stay: every good heading after it is rejected."""
+    al = ImuAlignment(gain=0.02, realign_after=30)
+    al.dual_antenna(math.radians(40.0), 0.0)  # true yaw 0, relative 0: the zero is 40 deg off
+    for _ in range(29):
+        al.dual_antenna(0.0, 0.0)
+    assert math.degrees(al.offset_rad) == 40.0 and al.rejected == 29  # not yet: 2.9 s of good headings
+    al.dual_antenna(0.0, 0.0)
+    assert al.offset_rad == 0.0 and al.realigned == 1 and al.by == "dual-antenna (again)"
+    al.dual_antenna(0.01, 0.0)
+    assert al.corrections == 1  # and it follows the headings again
+
+
+def test_scattered_wild_headings_do_not_realign():
+    al = ImuAlignment(realign_after=10)
+    al.dual_antenna(0.0, 0.0)
+    for k in range(40):  # multipath: far off, but all over the place
+        al.dual_antenna(math.radians(60.0 + (k % 5) * 30.0), 0.0)
+    assert al.offset_rad == 0.0 and al.realigned == 0 and al.rejected == 40

@@ -128,6 +128,90 @@ def test_redact_plain_and_basic_auth_forms():
     b64 = base64.b64encode(PW.encode()).decode()
     assert ntrip.redact(f"x {PW} y {b64}", PW) == "x *** y ***"
     assert ntrip.redact("nothing", "") == "nothing"
+    header = base64.b64encode(f"kart:{PW}".encode()).decode()  # what the Authorization header carries
+    assert ntrip.redact(f"echo {header}", PW, "kart") == "echo ***"
+    assert ntrip.redact(f"rejected Authorization: Basic {header}", None) == "rejected Authorization: Basic ***"
+
+
+def _one_answer_caster(answers: list[bytes]) -> tuple[int, object]:
+    """A server on 127.0.0.1 that answers each connection with the next of ``answers`` and closes."""
+    import socket
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(4)
+
+    def run() -> None:
+        for a in answers:
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                return
+            with conn:
+                conn.settimeout(2.0)
+                with contextlib.suppress(OSError):
+                    conn.recv(4096)
+                    conn.sendall(a)
+        srv.close()
+
+    threading.Thread(target=run, daemon=True).start()
+    return srv.getsockname()[1], srv
+
+
+def test_a_caster_echoing_the_credentials_in_its_refusal_leaks_nothing():
+    import base64
+
+    token = base64.b64encode(f"kart:{PW}".encode()).decode()
+    port, _ = _one_answer_caster([b"HTTP/1.1 401 Unauthorized\r\n\r\nrejected Authorization: Basic "
+                                  + token.encode() + b" and " + token.encode()])
+    with pytest.raises(WorkFailed) as e:
+        ntrip.NtripClient(ntrip.parse_url(f"ntrip://kart@127.0.0.1:{port}/VRS1"), PW, _Sink(), send_gga=False).start()
+    assert "401" in str(e.value) and token not in str(e.value) and PW not in str(e.value)
+
+
+def test_a_status_line_that_makes_no_sense_is_one_line():
+    port, _ = _one_answer_caster([b"HTTP/1.1 \xc2\xb9\xc2\xb2\xc2\xb3 OK\r\n\r\n"])  # superscript digits
+    with pytest.raises((InputError, WorkFailed)) as e:
+        ntrip.NtripClient(ntrip.parse_url(f"ntrip://kart@127.0.0.1:{port}/VRS1"), PW, _Sink(), send_gga=False).start()
+    assert "\n" not in str(e.value) and "ValueError" not in str(e.value)
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.data = b""
+
+    def write(self, b: bytes) -> int:
+        self.data += b
+        return len(b)
+
+
+def test_shared_port_holds_frames_in_order_without_counting_them_as_failures():
+    class Port:
+        def __init__(self) -> None:
+            self.data, self.is_open = b"", True
+
+        def write(self, b: bytes) -> int:
+            if not self.is_open:
+                raise OSError("closed")
+            self.data += b
+            return len(b)
+
+        def flush(self) -> None:
+            if not self.is_open:
+                raise OSError("closed")
+
+    shared = ntrip.SharedPort()
+    shared.write(b"A")
+    shared.flush()  # nothing attached yet: no error
+    first = shared.attach(Port())
+    shared.write(b"B")
+    first.is_open = False  # the preflight closed its port
+    shared.write(b"C")
+    shared.flush()
+    second = shared.attach(Port())
+    shared.write(b"D")
+    assert first.data == b"AB" and second.data == b"CD" and shared.held_dropped == 0
 
 
 def test_parse_sourcetable_and_distance():
