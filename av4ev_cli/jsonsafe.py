@@ -25,7 +25,12 @@ def finite_json(obj: Any) -> Any:
         return finite_json(float(obj))
     if isinstance(obj, PurePath):
         return str(obj)
-    item = getattr(obj, "item", None)  # numpy's bool and 0-d arrays
+    if isinstance(obj, (set, frozenset)):
+        return [finite_json(v) for v in sorted(obj, key=repr)]
+    tolist = getattr(obj, "tolist", None)  # numpy arrays (and numpy scalars: their plain value)
+    if callable(tolist):
+        return finite_json(tolist())
+    item = getattr(obj, "item", None)
     if callable(item):
         return finite_json(item())
     return obj

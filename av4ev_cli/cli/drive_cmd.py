@@ -15,6 +15,8 @@ from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, positive
 from av4ev_cli.errors import InputError
 
+NTRIP_TOPIC = "/ntrip/event"  # the log's channel of the caster's drops and reconnects (with --ntrip)
+
 
 class Backend(StrEnum):
     """``--backend``: what the loop drives."""
@@ -108,6 +110,8 @@ def drive(
                 raise InputError("reactive on the kart needs --camera INDEX|URL|FILE", "--backend kart")
             if any(v is not None for v in pose_opts.values()):
                 raise InputError("only with --mode pursuit", "--gnss-port/--gpsd/--imu-port")
+            if ntrip_url is not None or rtcm_port is not None:
+                raise InputError("only with --mode pursuit (reactive on the kart reads no GNSS)", "--ntrip/--rtcm-port")
         else:
             if (gnss_port is None) == (gpsd_server is None):
                 raise InputError("pursuit on the kart needs one GNSS source: --gnss-port DEVICE or --gpsd HOST:PORT",
@@ -182,6 +186,33 @@ def drive(
 
     with env.status("preparing the race line..."), as_flags({"max_speed_mps": "--max-speed"}):
         line, source = race_line_for(t, veh, raceline, cap)
+    from av4ev_cli.log.run_log import RunLog
+
+    meta = {"av4ev_version": av4ev_cli.__version__, "seed": str(seed), "mode": mode, "backend": backend,
+            "track": t.name, "raceline_source": source, "vehicle": veh.name, "calibration": cal.name,
+            "max_speed_mps": str(cap), "laps": str(laps), "duration_s": str(duration),
+            "sim_faults": ",".join(sim_fault or []), "config_json": json.dumps(cfg.model_dump())}
+    from av4ev_cli.files import read_input_bytes
+
+    attach_max = 64 * 1024 * 1024  # every file the run used goes into its log; none is near this
+    attachments = [(f"{kind}/{p.name}", "application/yaml", read_input_bytes(p, "an input file", attach_max))
+                   for kind, p in (("track", t.path), ("vehicle", veh_path(env, vehicle)), ("calibration", cal_path),
+                                   ("config", config)) if p is not None and Path(p).is_file()]
+    if raceline is not None:
+        attachments.append((f"raceline/{Path(raceline).name}", "text/csv",
+                            read_input_bytes(raceline, "a race line CSV", attach_max)))
+    geo = None
+    if t.origin is not None:
+        from av4ev_cli.geo import local_to_geodetic
+
+        origin, proj = t.origin, t.projection
+
+        def geo(x: float, y: float) -> tuple[float, float, float]:
+            lat, lon, alt = local_to_geodetic(x, y, 1.0, origin, proj)
+            return float(lat), float(lon), float(alt)
+
+    if input_ is not None:
+        meta["replay_of"] = str(input_)
     be: Any
     perception: Any
     corr: Any = None
@@ -215,13 +246,18 @@ def drive(
             if corr is not None:
                 corr.stop()
             raise
-        cam = be.camera
         perception = None
         if mode == "reactive":
             from av4ev_cli.perception.pipeline import Perception
 
+            cam = be.camera
             assert cam is not None
-            perception = Perception(cal, cam.width or cfg.sim.camera_width_px, cam.height or cfg.sim.camera_height_px)
+            try:
+                perception = Perception(cal, cam.width or cfg.sim.camera_width_px,
+                                        cam.height or cfg.sim.camera_height_px)
+            except BaseException:
+                _close_kart(be, corr)
+                raise
     elif samples is not None:
         from av4ev_cli.drive.replay import ReplayBackend
         from av4ev_cli.perception.pipeline import Perception
@@ -232,47 +268,16 @@ def drive(
         be, perception = sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
     setup = DriveSetup(mode, t, line, veh, cfg, laps=laps, duration_s=duration, max_speed_mps=cap,
                        perception=perception, realtime=realtime, log_raw=log_raw)
-    from av4ev_cli.log.run_log import RunLog
-
-    meta = {"av4ev_version": av4ev_cli.__version__, "seed": str(seed), "mode": mode, "backend": backend,
-            "track": t.name, "raceline_source": source, "vehicle": veh.name, "calibration": cal.name,
-            "max_speed_mps": str(cap), "laps": str(laps), "duration_s": str(duration),
-            "sim_faults": ",".join(sim_fault or []), "config_json": json.dumps(cfg.model_dump())}
-    from av4ev_cli.files import read_input_bytes
-
-    attach_max = 64 * 1024 * 1024  # every file the run used goes into its log; none is near this
-    attachments = [(f"{kind}/{p.name}", "application/yaml", read_input_bytes(p, "an input file", attach_max))
-                   for kind, p in (("track", t.path), ("vehicle", veh_path(env, vehicle)), ("calibration", cal_path),
-                                   ("config", config)) if p is not None and Path(p).is_file()]
-    if raceline is not None:
-        attachments.append((f"raceline/{Path(raceline).name}", "text/csv",
-                            read_input_bytes(raceline, "a race line CSV", attach_max)))
-    geo = None
-    if t.origin is not None:
-        from av4ev_cli.geo import local_to_geodetic
-
-        origin, proj = t.origin, t.projection
-
-        def geo(x: float, y: float) -> tuple[float, float, float]:
-            lat, lon, alt = local_to_geodetic(x, y, 1.0, origin, proj)
-            return float(lat), float(lon), float(alt)
-
-    if input_ is not None:
-        meta["replay_of"] = str(input_)
     if backend == "kart":
         meta.update({"preflight_json": json.dumps(preflight), "skip_preflight": str(skip_preflight).lower(),
                      "preflight_failed": ",".join(preflight.get("failed", [])),
                      "kill_switch_tested": str(preflight.get("kill_switch_tested", False)).lower(),
                      "ntrip": "" if corr is None else corr.label})
     try:
-        rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw)
+        rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw,
+                    extra_topics=None if corr is None else {NTRIP_TOPIC: "av4ev.NtripEvent"})
     except BaseException:  # no log, no run: close the kart's links and the corrections
-        try:
-            if hasattr(be, "close"):
-                be.close()
-        finally:
-            if corr is not None:
-                corr.stop()
+        _close_kart(be, corr)
         raise
     try:
         if backend == "kart":
@@ -282,7 +287,16 @@ def drive(
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
         with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out, corrections=corr) as view, \
                 SpaceBar(enabled=env.is_terminal, on_rearm=getattr(be, "arm", None)) as space:
-            result = run(setup, be, rl, geo, should_stop=space.pressed, status=view.update)
+            def status(st: dict) -> None:
+                if corr is not None:  # the caster's drops and reconnects: in the log, and said
+                    for ev in corr.events():
+                        rl.record(NTRIP_TOPIC, st["t_s"], {"kind": ev.kind, "message": ev.message})
+                        view.ntrip_note = ev.message
+                        if not view.enabled:
+                            env.warn(ev.message)
+                view.update(st)
+
+            result = run(setup, be, rl, geo, should_stop=space.pressed, status=status)
     finally:
         try:
             if hasattr(be, "close"):
@@ -312,6 +326,16 @@ def drive(
         return 0
     _print_summary(env, summary)
     return 0
+
+
+def _close_kart(be: Any, corr: Any) -> None:
+    """Close the back end's links (nothing was armed) and stop the corrections."""
+    try:
+        if hasattr(be, "close"):
+            be.close()
+    finally:
+        if corr is not None:
+            corr.stop()
 
 
 def _preflight(env: Any, mode: str, t: Any, line: Any, veh: Any, cal: Any, cfg: Any, config: Path | None, corr: Any,
@@ -436,7 +460,7 @@ class LiveView:
     def __init__(self, env, mode: str, backend: str, enabled: bool, corrections: Any = None) -> None:
         self.env, self.mode, self.backend, self.enabled = env, mode, backend, enabled
         self.corrections = corrections  # gnss.corrections.Corrections with --ntrip: its counters get rows
-        self._ntrip_note = "-"
+        self.ntrip_note = "-"  # the caster's last drop or reconnect (set by the drive's status hook)
         self._live: Any = None
         self._last = 0.0
 
@@ -468,11 +492,9 @@ class LiveView:
         tb.add_row("sensor ages", "  ".join(f"{k} {v * 1e3:.0f} ms" for k, v in st["ages_s"].items()))
         tb.add_row("loop", f"{st['latency_ms']:.2f} ms   XTE {st['xte_m']:.2f} m   off-track {st['off_track']}")
         if self.corrections is not None:
-            for ev in self.corrections.events():  # drops and reconnects of the caster
-                self._ntrip_note = ev.message
             for k, v in self.corrections.rows():
                 tb.add_row(k, v)
-            tb.add_row("NTRIP", self._ntrip_note)
+            tb.add_row("NTRIP", self.ntrip_note)
         warn = "STOPPED: " + ", ".join(st["causes"]) if st["stopped"] else "-"
         if "disarmed" in st["causes"]:
             warn += " -- press A (shift-a) to arm again"

@@ -45,6 +45,8 @@ class McsLink:
         self.write_errors = 0
 
     def start(self) -> None:
+        with contextlib.suppress(Exception):  # reports queued during the preflight and the ARM prompt are old
+            self.port.reset_input_buffer()
         self._thread.start()
 
     def _read(self) -> None:

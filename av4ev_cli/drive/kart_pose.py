@@ -23,6 +23,7 @@ with the right yaw. Everything is handed to the loop through :meth:`take` in tim
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 from collections import deque
@@ -179,6 +180,9 @@ class PoseSensors:
         raise InputError("pursuit on the kart needs a GNSS source", "gnss_port")
 
     def start(self) -> None:
+        if self._tee is not None:  # NMEA queued while the operator was at the ARM prompt is old
+            with contextlib.suppress(Exception):
+                self._tee.port.reset_input_buffer()
         self._thread.start()
         if self.imu is not None:
             self.imu.start()

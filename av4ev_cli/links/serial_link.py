@@ -20,7 +20,7 @@ def serial_errors() -> tuple[type[BaseException], ...]:
     return (serial.SerialException, OSError, ValueError)
 
 
-def _reason(exc: BaseException) -> str:
+def os_reason(exc: BaseException) -> str:
     """The OS's words from pyserial's ``could not open port X: [Errno 2] No such file or directory: 'X'``."""
     text = str(exc)
     said = re.findall(r"\[Errno \d+\] ([^:\]]+)", text)
@@ -45,4 +45,4 @@ def open_serial(device: str, baud: int, where: str, *, timeout_s: float | None =
     try:
         return serial.Serial(device, baud, timeout=timeout_s, write_timeout=write_timeout_s)
     except serial_errors() as exc:
-        raise InputError(f"cannot open the serial port {device}: {_reason(exc)}", where) from None
+        raise InputError(f"cannot open the serial port {device}: {os_reason(exc)}", where) from None

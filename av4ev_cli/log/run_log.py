@@ -47,7 +47,8 @@ class RunLog:
     """One run's MCAP file; every ``t_s`` is seconds on the loop's clock."""
 
     def __init__(self, path: Path | str, metadata: dict[str, str], attachments: Sequence[tuple[str, str, bytes]] = (),
-                 t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0, raw: bool = False) -> None:
+                 t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0, raw: bool = False,
+                 extra_topics: dict[str, str] | None = None) -> None:
         import foxglove
         from foxglove import channels as ch
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
@@ -71,7 +72,7 @@ class RunLog:
         self.json = {t: foxglove.Channel(t, schema=foxglove.Schema(name=n, encoding="jsonschema",
                                                                   data=b'{"type": "object"}'),
                                          message_encoding="json", context=c)
-                     for t, n in (JSON_TOPICS | (RAW_TOPICS if raw else {})).items()}
+                     for t, n in (JSON_TOPICS | (RAW_TOPICS if raw else {}) | (extra_topics or {})).items()}
         self.raw_image_ch = ch.RawImageChannel(RAW_IMAGE_TOPIC, context=c) if raw else None
         self.writer.write_metadata("av4ev", {**{k: str(v) for k, v in metadata.items()}, "t0_ns": str(self.t0_ns)})
         for name, media, data in attachments:

@@ -182,11 +182,38 @@ def test_live_view_shows_the_corrections(shared_data):
             while corr.report()["connected_times"] < 2 and time.monotonic() < end:
                 time.sleep(0.05)
             with LiveView(Environment(stderr=err, stderr_isatty=True), "pursuit", "kart", True, corrections=corr) as v:
+                for ev in corr.events():  # the drive's status hook hands the caster's drops to the view
+                    v.ntrip_note = ev.message
                 v.update(st)
                 v._live.refresh()
     finally:
         caster.stop()
     text = err.getvalue()
     assert "corrections" in text and "frames" in text and "RTCM types" in text and "1057×" in text
-    assert "lost" in v._ntrip_note or "back after" in v._ntrip_note  # the caster's drop reached the view
+    assert "lost" in v.ntrip_note or "back after" in v.ntrip_note  # the caster's drop reached the view
     assert "│ NTRIP " in text and ("attempt" in text or "reconnecting" in text)
+
+
+def test_the_casters_drops_are_said_and_logged(cli, tmp_path, pose_kart, shared_data, monkeypatch):
+    capture = shared_data / "rtcm" / "pygpsdata-MIXED-RTCM3BADCRC.log"
+    caster = Caster(capture.read_bytes(), password=PW, hold_s=0.3)  # each stream ends after 0.3 s
+    monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", PW)
+    emu = pose_kart(gnss_fix="rtcm")
+    try:
+        r = _drive(cli, emu, tmp_path, "--duration", "1.5", "--kill-switch-tested", "--ntrip",
+                   f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
+    finally:
+        caster.stop()
+    assert r.code == 0, r.err
+    warned = [ln for ln in r.err.splitlines() if ln.startswith("warning: NTRIP")]
+    assert any("lost" in ln for ln in warned), r.err  # not a terminal: said on stderr
+    with open(tmp_path / "run.mcap", "rb") as f:
+        events = [json.loads(m.data) for _, c, m in make_reader(f).iter_messages(topics=["/ntrip/event"])]
+    assert {e["kind"] for e in events} >= {"disconnected"} and all(PW not in e["message"] for e in events)
+    assert r.json()["ntrip"]["connected_times"] >= 2
+
+
+def test_ntrip_on_reactive_says_it_needs_pursuit(cli):
+    r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0", "--arm",
+            "--ntrip", "ntrip://u@127.0.0.1:2101/M")
+    assert r.code == 2 and "--ntrip/--rtcm-port: only with --mode pursuit" in r.err

@@ -137,7 +137,7 @@ def test_origin_option_and_period(cli, tmp_path):
     (["--sim", "--max-duration", "nan"], "--max-duration"),
     (["--sim", "--half-width", "nan"], "--half-width"),
     (["--port", "/dev/null", "--baud", "0"], "--baud"),
-    (["--port", "/dev/null"], "cannot open serial port"),
+    (["--port", "/dev/null"], "cannot open the serial port"),
     (["--bag", "/bin/ls"], "not a readable MCAP file"),
 ])
 def test_bad_usage_exit_2(cli, tmp_path, args, needle):

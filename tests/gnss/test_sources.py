@@ -346,4 +346,4 @@ def test_serial_pty(cli, tmp_path, unplug):
 
 def test_serial_missing_device(cli, tmp_path):
     r = cli("record-waypoints", "--port", tmp_path / "nope", "-o", tmp_path / "s.yaml")
-    assert r.code == 2 and "cannot open serial port" in r.err
+    assert r.code == 2 and "cannot open the serial port" in r.err

@@ -105,3 +105,4 @@ def test_the_json_output_and_the_logs_share_the_scrubber():
     assert cli_env.finite_json is finite_json and run_log.finite_json is finite_json
     got = finite_json({"ok": np.bool_(True), "path": _Path("/runs/a.mcap"), "x": (np.float32(2.5), float("inf"))})
     assert _json.dumps(got) == '{"ok": true, "path": "/runs/a.mcap", "x": [2.5, null]}'
+    assert finite_json({"a": np.array([1.0, np.nan]), "s": {3, 1}}) == {"a": [1.0, None], "s": [1, 3]}

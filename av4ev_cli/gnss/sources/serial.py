@@ -61,7 +61,9 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
     try:
         port = open_port()
     except errors as exc:
-        raise InputError(f"cannot open serial port {device}: {exc}", "port") from None
+        from av4ev_cli.links.serial_link import os_reason
+
+        raise InputError(f"cannot open the serial port {device}: {os_reason(exc)}", "port") from None
 
     def gen() -> Iterator[Item]:
         nonlocal port
