@@ -29,6 +29,9 @@ from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.links import mcs_serial
 from av4ev_cli.sim.sensors import CameraFrame, McsFeedback, Sample
 
+LOST_AFTER = 5  # reads or writes failing in a row: the MCS's port is gone (unplugged, the emulator ended)
+MCS_SILENT_END_S = 3.0  # armed, and no info report for this long: the run ends (the watchdog stopped it at 0.5 s)
+
 
 class McsLink:
     """The laptop end of the MCS serial link."""
@@ -43,20 +46,29 @@ class McsLink:
         self._thread = threading.Thread(target=self._read, name="mcs-reader", daemon=True)
         self.sent = 0
         self.write_errors = 0
+        self._failures_in_row = 0
+        self.lost: str | None = None  # why the port is gone (LOST_AFTER failures in a row), else None
 
     def start(self) -> None:
         with contextlib.suppress(Exception):  # reports queued during the preflight and the ARM prompt are old
             self.port.reset_input_buffer()
         self._thread.start()
 
+    def _failed(self, exc: Exception) -> None:
+        self._failures_in_row += 1
+        if self._failures_in_row >= LOST_AFTER and self.lost is None:
+            self.lost = f"{type(exc).__name__}: {exc}"
+
     def _read(self) -> None:
         while not self._stop.is_set():
             try:
                 data = self.port.read(256)
-            except Exception:  # the port went away: the watchdog sees the feedback go stale
+            except Exception as exc:  # the port went away: the watchdog sees the feedback go stale
+                self._failed(exc)
                 time.sleep(0.05)
                 continue
             if data:
+                self._failures_in_row = 0
                 for rep in self.decoder.feed(data):
                     self._on_report(rep)
 
@@ -65,8 +77,9 @@ class McsLink:
         try:
             self.port.write(mcs_serial.encode_command(steer, speed_mps))
             self.sent += 1
-        except Exception:
+        except Exception as exc:
             self.write_errors += 1
+            self._failed(exc)
 
     def close(self) -> None:
         self._stop.set()
@@ -158,6 +171,8 @@ class KartBackend:
         self.armed = False
         self.ever_armed = False
         self.started = False
+        self._last_feedback_t: float | None = None
+        self._armed_t = 0.0
 
     def clock(self) -> float:
         return time.monotonic() - self._t0
@@ -176,6 +191,8 @@ class KartBackend:
         self.started = True
 
     def arm(self) -> None:
+        if not self.ever_armed:
+            self._armed_t = self.clock()
         self.armed = self.ever_armed = True
 
     def disarm(self) -> None:
@@ -184,11 +201,23 @@ class KartBackend:
             self.armed = False
 
     def advance(self, t_s: float) -> list[Sample]:
+        """The samples that arrived by wall-clock time ``t_s``. WorkFailed when the MCS link is gone
+        (its port failing, or armed and silent for ``MCS_SILENT_END_S``): the loop then sends its
+        stops, and the run ends with one line saying the kart may still be moving."""
         if not self.started:
             self.start()
         wait = t_s - self.clock()
         if wait > 0:
             time.sleep(wait)
+        if self.mcs.lost is not None:
+            raise WorkFailed(f"the MCS link is lost ({self.mcs.lost}): stops can no longer reach the kart, which "
+                             "keeps its last command; use the remote kill switch")
+        if self._feedback:
+            self._last_feedback_t = self._feedback[-1].t_s
+        silent = self.clock() - (self._last_feedback_t if self._last_feedback_t is not None else self._armed_t)
+        if self.ever_armed and silent > MCS_SILENT_END_S:
+            raise WorkFailed(f"no info report from the MCS for {silent:.1f} s: the link or the MCS is down and "
+                             "stops may not reach the kart; use the remote kill switch")
         out: list[Sample] = []
         while self._feedback:
             out.append(self._feedback.popleft())

@@ -258,6 +258,8 @@ class Emulator:
         """Tick until ``stop`` is set or ``duration_s`` has passed (KeyboardInterrupt passes through)."""
         end = None if duration_s is None else time.monotonic() + duration_s
         while not (stop is not None and stop.is_set()) and (end is None or time.monotonic() < end):
+            if self._closed:  # closed from another thread: the kart is gone
+                return
             self.tick()
             time.sleep(TICK_S)
 

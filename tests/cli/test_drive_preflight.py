@@ -217,3 +217,28 @@ def test_ntrip_on_reactive_says_it_needs_pursuit(cli):
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0", "--arm",
             "--ntrip", "ntrip://u@127.0.0.1:2101/M")
     assert r.code == 2 and "--ntrip/--rtcm-port: only with --mode pursuit" in r.err
+
+
+def test_a_lost_mcs_link_ends_the_run_with_one_line(cli, tmp_path, pose_kart):
+    """The emulated kart's ptys vanish mid-drive (its process died, the USB cable came out): the drive
+    does not carry on to --duration as if nothing happened."""
+    emu = pose_kart()
+
+    def cut_when_driving() -> None:
+        end = time.monotonic() + 30.0
+        while emu.command.speed_mps <= 0.0 and time.monotonic() < end:
+            time.sleep(0.01)
+        time.sleep(1.0)
+        emu.close()
+
+    t = threading.Thread(target=cut_when_driving, daemon=True)
+    t.start()
+    r = _drive(cli, emu, tmp_path, "--duration", "10", "--kill-switch-tested")
+    t.join(1)
+    assert r.code == 1, r.err
+    last = [ln for ln in r.err.splitlines() if ln.strip()][-1]
+    assert last.startswith("error: ") and ("MCS link is lost" in last or "no info report from the MCS" in last)
+    assert "kill switch" in last and "Traceback" not in r.err
+    with open(tmp_path / "run.mcap", "rb") as f:  # the log is closed properly, with the exit stops
+        events = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/drive/watchdog"])]
+    assert any(e.get("event") == "exit" for e in events)
