@@ -169,7 +169,7 @@ def drive(
     cal_path = env.search("calibrations").resolve(calibration, "calibration")
     cal = load_calibration(cal_path)
     cap = min(v for v in (max_speed, cfg.max_speed_mps, veh.max_speed_mps) if v is not None)
-    inputs = [t.path, raceline, config, cal_path, input_]
+    inputs = [t.path, raceline, config, cal_path, input_, veh_path(env, vehicle)]
     cwd = env.cwd or Path.cwd()
     if log is None:
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")

@@ -90,7 +90,7 @@ def preflight(
     quality = MinFix(min_fix).quality
     corr_cfg = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=gnss_port,
                                   gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port", command="preflight")
-    log_path = _log_path(env, log, force)
+    log_path = _log_path(env, log, force, _input_paths(env, track, vehicle, calibration, config, raceline))
     loaded: dict[str, Any] = {}
     failed: dict[str, Exception] = {}
 
@@ -168,14 +168,27 @@ def run_with_corrections(cfg: Any, corr_cfg: Any) -> Any:
         corr.stop()
 
 
-def _log_path(env: Environment, log: Path | None, force: bool) -> Path:
+def _input_paths(env: Environment, track: str, vehicle: str, calibration: str, config: Path | None,
+                 raceline: Path | None) -> list[Path]:
+    """The files the checks read (those that resolve), so the verdict never replaces one of them."""
+    out: list[Path] = [p for p in (config, raceline) if p is not None]
+    for name, kind, what in ((track, "tracks", "track"), (vehicle, "calibrations", "vehicle file"),
+                             (calibration, "calibrations", "calibration")):
+        try:
+            out.append(env.search(kind).resolve(name, what))  # type: ignore[arg-type]
+        except InputError:  # the files check reports it
+            continue
+    return out
+
+
+def _log_path(env: Environment, log: Path | None, force: bool, inputs: list[Path]) -> Path:
     """The verdict's file, checked before the listening starts."""
     import datetime as dt
 
     from av4ev_cli.files import check_output
 
     if log is not None:
-        check_output(log, force=force, where=f"--log {log}")
+        check_output(log, inputs=inputs, force=force, where=f"--log {log}")
         return log
     cwd = env.cwd or Path.cwd()
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")

@@ -260,3 +260,27 @@ def test_ntrip_needs_a_receiver(cli, kart, sensors, caster):
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--gpsd", "127.0.0.1:1", "--ntrip",
             f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
     assert r.code == 2 and "--rtcm-port" in r.err
+
+
+def test_the_verdict_never_replaces_an_input(cli, tmp_path):
+    import shutil
+
+    for flag, name, src in (("--track", "t.yaml", REPO / "tracks" / "purdue-gp.yaml"),
+                            ("--vehicle", "v.yaml", REPO / "calibrations" / "av4ev-gokart.yaml"),
+                            ("--calibration", "c.yaml", REPO / "calibrations" / "oakd-bev.yaml")):
+        mine = tmp_path / name
+        shutil.copy(src, mine)
+        before = mine.read_bytes()
+        r = cli("preflight", flag, mine, "--log", mine, "--force", "--duration", "0.2", "--kill-switch-tested")
+        assert r.code == 2 and "is the same file as the input" in r.err, (flag, r.err)
+        assert mine.read_bytes() == before
+
+
+def test_the_drive_log_never_replaces_the_vehicle_file(cli, tmp_path):
+    import shutil
+
+    mine = tmp_path / "v.yaml"
+    shutil.copy(REPO / "calibrations" / "av4ev-gokart.yaml", mine)
+    before = mine.read_bytes()
+    r = cli("drive", "--mode", "pursuit", "--duration", "0.5", "--vehicle", mine, "--log", mine, "--force")
+    assert r.code == 2 and "is the same file as the input" in r.err and mine.read_bytes() == before
