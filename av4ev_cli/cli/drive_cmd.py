@@ -12,7 +12,7 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, positive
+from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, distinct_devices, positive
 from av4ev_cli.errors import InputError
 
 NTRIP_TOPIC = "/ntrip/event"  # the log's channel of the caster's drops and reconnects (with --ntrip)
@@ -129,6 +129,8 @@ def drive(
         raise InputError("only with --backend kart", "--skip-preflight/--kill-switch-tested/--ntrip/--rtcm-port")
     corr_cfg = None
     if backend == "kart":
+        distinct_devices([("--mcs-port", mcs_port), ("--gnss-port", gnss_port), ("--imu-port", imu_port),
+                          ("--rtcm-port", rtcm_port), ("--camera", camera)], may_share=[("--gnss-port", "--rtcm-port")])
         corr_cfg = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=gnss_port,
                                       gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port",
                                       command="drive --backend kart")

@@ -108,6 +108,22 @@ def distinct_outputs(outputs: Iterable[tuple[str, Path | None]]) -> None:
         seen.append((option, path))
 
 
+def distinct_devices(devices: Iterable[tuple[str, str | None]], may_share: Iterable[tuple[str, str]] = ()) -> None:
+    """InputError if two device options name one device (``--rtcm-port`` = ``--mcs-port`` would send
+    the corrections into the MCS's command link). ``may_share``: pairs of options that may (the
+    receiver takes its RTCM on its NMEA port)."""
+    allowed = {frozenset(p) for p in may_share}
+    seen: list[tuple[str, str]] = []
+    for option, dev in devices:
+        if dev is None or (dev.isdigit() and option == "--camera"):  # a camera index is no file
+            continue
+        for other, d in seen:
+            if frozenset((option, other)) not in allowed and files.same_file(d, dev):
+                raise InputError(f"is the same device as {other} {d}; each device has its own port",
+                                 f"{option} {dev}")
+        seen.append((option, dev))
+
+
 @contextlib.contextmanager
 def as_flags(names: dict[str, str]) -> Iterator[None]:
     """Re-raise the core's InputErrors under the command's flag names.

@@ -11,7 +11,7 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import JSON, Mode, as_flags, positive
+from av4ev_cli.cli.options import JSON, Mode, as_flags, distinct_devices, positive
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.settings import MinFix
 
@@ -88,6 +88,9 @@ def preflight(
     if channel is not None and interface is None:
         raise InputError("--channel goes with --interface", "preflight")
     quality = MinFix(min_fix).quality
+    distinct_devices([("--mcs-port", mcs_port), ("--gnss-port", gnss_port), ("--imu-port", imu_port),
+                      ("--rtcm-port", rtcm_port), ("--camera", camera), ("--channel", channel)],
+                     may_share=[("--gnss-port", "--rtcm-port")])
     corr_cfg = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=gnss_port,
                                   gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port", command="preflight")
     log_path = _log_path(env, log, force, _input_paths(env, track, vehicle, calibration, config, raceline))

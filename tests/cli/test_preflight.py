@@ -284,3 +284,16 @@ def test_the_drive_log_never_replaces_the_vehicle_file(cli, tmp_path):
     before = mine.read_bytes()
     r = cli("drive", "--mode", "pursuit", "--duration", "0.5", "--vehicle", mine, "--log", mine, "--force")
     assert r.code == 2 and "is the same file as the input" in r.err and mine.read_bytes() == before
+
+
+def test_one_device_for_two_options_is_refused(cli, kart, sensors, tmp_path):
+    emu = kart(**sensors)
+    r = cli("preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--rtcm-port", emu.mcs_port,
+            "--ntrip", "ntrip://u@127.0.0.1:2101/M", "--duration", "0.2")
+    assert r.code == 2 and "--rtcm-port" in r.err and "is the same device as --mcs-port" in r.err
+    r = cli("preflight", "--mcs-port", emu.gnss_port, "--gnss-port", emu.gnss_port, "--duration", "0.2")
+    assert r.code == 2 and "is the same device as --mcs-port" in r.err
+    r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
+            emu.gnss_port, "--imu-port", emu.mcs_port, "--arm")
+    assert r.code == 2 and "--imu-port" in r.err and "same device" in r.err
+    assert emu.stats.commands == 0  # refused before anything was opened
