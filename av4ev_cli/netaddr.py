@@ -64,6 +64,11 @@ def parse_host_port(text: str, default_port: int | None, where: str, *, default_
         raise bad("no host")
     if any(c in _BAD_HOST_CHARS for c in host):
         raise bad(f"{host!r} is not a host name or address")
+    if ":" not in host:  # a name: each label 1-63 characters, the whole at most 253 (RFC 1035), as idna checks
+        try:
+            host.encode("idna")
+        except UnicodeError:
+            raise bad(f"{host[:40]!r} is not a valid host name (empty or over-long label)") from None
     if port_text is None:
         if default_port is None:
             raise bad("no port")

@@ -121,3 +121,10 @@ def test_format_then_parse_round_trips(host, port):
     assert parse_host_port(text, None, "caster") == (host, port)
     u = ntrip.parse_url(f"ntrip://u@{text}/MP")
     assert (u.host, u.port) == (host, port)
+
+
+@pytest.mark.parametrize("text", ["a..b:2101", "x" * 64 + ".example.org", ".leading", "x" * 300])
+def test_a_host_name_no_resolver_would_take_is_one_line(text):
+    with pytest.raises(InputError, match="is not a valid host name") as e:
+        parse_host_port(text, 2101, "--gpsd")
+    assert e.value.where == "--gpsd"

@@ -41,6 +41,7 @@ CONNECT_TIMEOUT_S = 5.0
 POLL_S = 0.1  # socket read timeout: how often the reader checks stop and GGA
 MAX_HEADER_BYTES = 16384
 MAX_TABLE_BYTES = 4 << 20
+TABLE_DEADLINE_S = 10.0  # a source table (or a refusal's text) must arrive within this
 USER_AGENT = "NTRIP av4ev"
 
 
@@ -294,9 +295,13 @@ def _read_response(sock: socket.socket) -> _Response:
     return _Response(lines[0].strip(), code, headers, body)
 
 
-def _read_body(sock: socket.socket, start: bytes, limit: int = MAX_TABLE_BYTES) -> bytes:
+def _read_body(sock: socket.socket, start: bytes, limit: int = MAX_TABLE_BYTES,
+               deadline_s: float = TABLE_DEADLINE_S) -> bytes:
+    """The body so far and what comes, until ENDSOURCETABLE, the end of the stream, ``limit`` bytes or
+    ``deadline_s`` seconds (a server trickling bytes, or streaming RTCM for ``GET /``, cannot hold us)."""
     body = start
-    while b"ENDSOURCETABLE" not in body and len(body) < limit:
+    end = time.monotonic() + deadline_s
+    while b"ENDSOURCETABLE" not in body and len(body) < limit and time.monotonic() < end:
         try:
             data = sock.recv(65536)
         except OSError:
