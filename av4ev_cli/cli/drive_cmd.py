@@ -12,9 +12,11 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, distinct_devices, positive
+from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, distinct_devices, positive, seconds
 from av4ev_cli.errors import InputError
 
+MAX_DRIVE_S = 86400.0  # --duration: a day
+MAX_PREFLIGHT_S = 600.0
 NTRIP_TOPIC = "/ntrip/event"  # the log's channel of the caster's drops and reconnects (with --ntrip)
 
 
@@ -57,9 +59,9 @@ def drive(
                              "or the kart on stands). Otherwise the operator types ARM."),
     kill_switch_tested: bool = typer.Option(False, "--kill-switch-tested", help="The operator tested the remote "
                                             "kill switch today (--backend kart; otherwise asked at the terminal)."),
-    preflight_duration: float = typer.Option(5.0, "--preflight-duration", metavar="S",
-                                             help="--backend kart: listen S seconds to every device before arming "
-                                                  "(av4ev preflight's checks)."),
+    preflight_duration: float = typer.Option(None, "--preflight-duration", metavar="S",
+                                             help="--backend kart: listen S seconds (default 5) to every device "
+                                                  "before arming (av4ev preflight's checks)."),
     skip_preflight: bool = typer.Option(False, "--skip-preflight", help="--backend kart: arm even when a preflight "
                                         "check fails (the failures and this override go into the log)."),
     ntrip_url: str = NTRIP,
@@ -122,11 +124,14 @@ def drive(
             raise InputError("faults are injected in the simulator only", "--sim-fault")
         if not arm and not env.is_terminal:
             raise InputError("the kart is armed by the operator on a terminal (type ARM), or with --arm", "--arm")
-        positive(preflight_duration, "--preflight-duration")
+        preflight_duration = seconds(5.0 if preflight_duration is None else preflight_duration,
+                                     "--preflight-duration", MAX_PREFLIGHT_S)
     elif mcs_port is not None or camera is not None or arm or any(v is not None for v in pose_opts.values()):
         raise InputError("only with --backend kart", "--mcs-port/--camera/--arm/--gnss-port/--gpsd/--imu-port")
-    elif skip_preflight or kill_switch_tested or ntrip_url is not None or rtcm_port is not None:
-        raise InputError("only with --backend kart", "--skip-preflight/--kill-switch-tested/--ntrip/--rtcm-port")
+    elif (skip_preflight or kill_switch_tested or preflight_duration is not None or ntrip_url is not None
+          or rtcm_port is not None):
+        raise InputError("only with --backend kart",
+                         "--skip-preflight/--kill-switch-tested/--preflight-duration/--ntrip/--rtcm-port")
     corr_cfg = None
     if backend == "kart":
         distinct_devices([("--mcs-port", mcs_port), ("--gnss-port", gnss_port), ("--imu-port", imu_port),
@@ -139,7 +144,7 @@ def drive(
     if backend != "replay" and input_ is not None:
         raise InputError("only with --backend replay", "--input")
     if duration is not None:
-        positive(duration, "--duration")
+        seconds(duration, "--duration", MAX_DRIVE_S)
     serve = None if foxglove is None else parse_host_port(foxglove, "--foxglove")
     if max_speed is not None:
         positive(max_speed, "--max-speed")

@@ -53,6 +53,14 @@ def positive(value: float, option: str) -> float:
     return value
 
 
+def seconds(value: float, option: str, max_s: float) -> float:
+    """InputError unless ``value`` is a finite number of seconds > 0 and at most ``max_s``."""
+    positive(value, option)
+    if value > max_s:
+        raise InputError(f"must be at most {max_s:g} s, got {value:g}", option)
+    return value
+
+
 def one_of(value: str, choices: tuple[str, ...] | list[str], option: str) -> str:
     """InputError unless ``value`` is one of ``choices``."""
     if value not in choices:

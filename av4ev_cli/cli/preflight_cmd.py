@@ -11,7 +11,7 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import JSON, Mode, as_flags, distinct_devices, positive
+from av4ev_cli.cli.options import JSON, Mode, as_flags, distinct_devices, positive, seconds
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.settings import MinFix
 
@@ -81,7 +81,7 @@ def preflight(
     from av4ev_cli.resources import open_track, open_vehicle
 
     env = get_env()
-    positive(duration, "--duration")
+    seconds(duration, "--duration", 600.0)
     positive(bitrate, "--bitrate")
     if gnss_port is not None and gpsd_server is not None:
         raise InputError("give one GNSS source: --gnss-port or --gpsd", "preflight")
