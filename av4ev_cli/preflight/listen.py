@@ -238,6 +238,7 @@ class GnssListener(_Thread):
     def _run(self) -> None:
         from av4ev_cli.gnss.fix import Fix
         from av4ev_cli.gnss.heading import Heading
+        from av4ev_cli.gnss.sources.base import SourceEvent
 
         try:
             for item in self.source:  # live sources yield an idle tick at least every 0.1 s
@@ -247,6 +248,8 @@ class GnssListener(_Thread):
                     self._on_fix(item)
                 elif isinstance(item, Heading):  # gpsd's ATT (serial headings are counted by the tee)
                     self.obs.headings += 1
+                elif isinstance(item, SourceEvent) and item.kind == "disconnected" and self.error is None:
+                    self.error = item.message  # the port went away (it may come back): a FAIL all the same
         finally:
             self.source.close()  # in this thread: a running generator cannot be closed from another
 

@@ -297,3 +297,19 @@ def test_one_device_for_two_options_is_refused(cli, kart, sensors, tmp_path):
             emu.gnss_port, "--imu-port", emu.mcs_port, "--arm")
     assert r.code == 2 and "--imu-port" in r.err and "same device" in r.err
     assert emu.stats.commands == 0  # refused before anything was opened
+
+
+def test_devices_unplugged_while_listening_fail_as_lost(cli, kart, sensors):
+    import threading
+
+    emu = kart(**sensors)
+    t = threading.Timer(0.6, emu.close)  # the kart's USB hub pulled out mid-check
+    t.start()
+    try:
+        code, out = run(cli, emu)
+    finally:
+        t.cancel()
+    assert code == 1
+    failed = by_status(out, "FAIL")
+    assert failed["GNSS link"]["value"] == "port lost" and "receiver's port failed" in failed["GNSS link"]["hint"]
+    assert failed["MCS link"]["value"] == "port lost"
