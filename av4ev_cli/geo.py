@@ -91,10 +91,19 @@ class Origin:
             v = data[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"{key}: must be a number, got {v!r}")
-            vals.append(float(v))
+            try:
+                vals.append(float(v))
+            except OverflowError:
+                raise ValueError(f"{key}: must be a number of degrees or metres, got a {len(str(v))}-digit "
+                                 "number") from None
+        if not math.isfinite(vals[2]) or abs(vals[2]) > 1e6:
+            raise ValueError(f"alt: must be a finite number of metres (|alt| ≤ 1e6), got {vals[2]}")
         bad = lat_lon_error(vals[0], vals[1])
         if bad is not None:
-            key = "lat" if bad[1].startswith("latitude must") else "lon"
+            if bad[1].startswith("latitude/longitude"):  # not finite: name the one that is not
+                key = "lat" if not math.isfinite(vals[0]) else "lon"
+            else:
+                key = "lat" if bad[1].startswith("latitude must") else "lon"
             raise ValueError(f"{key}: {bad[1].split(' ', 1)[1]}")
         try:
             return cls(vals[0], vals[1], vals[2])

@@ -1,6 +1,7 @@
 """Shared field types for every validated file (tracks, vehicles, calibrations, recorder settings).
 
-Numbers are strict (``"1"`` is not a number) and finite (NaN and inf are refused); a model
+Numbers are strict (``"1"`` is not a number), finite (NaN and inf are refused) and at most
+``MAX_MAGNITUDE`` in size (1e308 is no width, speed or gain); a model
 derived from :class:`Strict` refuses unknown keys, so a misspelt key is an error, not a default.
 """
 
@@ -12,9 +13,11 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSeriali
 
 from av4ev_cli.geo import Origin
 
-Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
-NonNeg = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
+MAX_MAGNITUDE = 1e9  # no number in an av4ev file is larger (metres of a local frame, gains, masses, pixels)
+
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE)]
+Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, le=MAX_MAGNITUDE)]
+NonNeg = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=MAX_MAGNITUDE)]
 
 
 class Strict(BaseModel):

@@ -112,3 +112,38 @@ def test_explicit_tags_on_empty_and_quoted_values_match_pyyaml(text):
             config._fast_load(text)
         return
     assert _same(config._fast_load(text), want)
+
+
+@pytest.mark.parametrize("text, says", [
+    ("pursuit: {rate_hz: 1.0e+308}\n", "pursuit.rate_hz: must be <= 1000"),
+    ("pursuit: {rate_hz: 1.0e-308}\n", "pursuit.rate_hz: must be >= 0.1"),
+    (f"safety: {{stop_repeats: {10**400}}}\n", "safety.stop_repeats: must be <= 100"),
+    ("safety: {mcs_max_age_s: 1.0e+308}\n", "safety.mcs_max_age_s: must be <= 60"),
+    ("pursuit: {lmax_m: 1.0e+300}\n", "pursuit.lmax_m: must be <= 1e+09"),
+])
+def test_drive_config_numbers_have_sane_bounds(tmp_path, text, says):
+    """Values that would hang the loop (a 1e308 Hz rate) or switch a watchdog off (a 1e308 s age)."""
+    from av4ev_cli.drive.config import load_drive_config
+
+    path = tmp_path / "drive.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=says.replace("+", r"\+")):
+        load_drive_config(path)
+
+
+@pytest.mark.parametrize("origin, says", [
+    ("{lat: .nan, lon: -86.9}", "origin.lat: must be finite numbers"),
+    ("{lat: 40.4, lon: .nan}", "origin.lon: must be finite numbers"),
+    (f"{{lat: 40.4, lon: -86.9, alt: {10**400}}}", "origin.alt: must be a number of degrees or metres"),
+    ("{lat: 40.4, lon: -86.9, alt: 1.0e+300}", "origin.alt: must be a finite number of metres"),
+])
+def test_origin_errors_name_the_field(tmp_path, origin, says):
+    from av4ev_cli.track import load_track
+
+    text = (REPO / "tracks" / "purdue-gp.yaml").read_text()
+    start = text.index("origin: {")
+    text = text[:start] + f"origin: {origin}" + text[text.index("\n", start):]
+    path = tmp_path / "t.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=says):
+        load_track(path)

@@ -15,14 +15,16 @@ from pydantic import Field
 from av4ev_cli.config import load_model, validate
 from av4ev_cli.schema import Finite, NonNeg, Positive, Strict
 
-PosInt = Annotated[int, Field(strict=True, gt=0)]
+PosInt = Annotated[int, Field(strict=True, gt=0, le=1_000_000)]
+RateHz = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.1, le=1000.0)]  # a loop or sensor rate
+Seconds = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, le=60.0)]  # an age, a hold, a step
 
 
 class EkfConfig(Strict):
     """EKF [x, y, yaw]: process noise per step of ``dt0_s`` (scaled by dt / dt0_s) and the 99 % gates."""
 
     q_diag: tuple[NonNeg, NonNeg, NonNeg] = (0.1, 0.1, 0.1)  # m^2, m^2, rad^2 per dt0_s
-    dt0_s: Positive = 0.02
+    dt0_s: Seconds = 0.02
     p0_diag: tuple[Positive, Positive, Positive] = (1.0, 1.0, 0.1)  # initial covariance
     gnss_sigma_fixed_m: Positive = 0.02  # per axis, RTK fixed
     gnss_sigma_float_m: Positive = 0.2
@@ -36,7 +38,7 @@ class EkfConfig(Strict):
 class PursuitConfig(Strict):
     """Adaptive pure pursuit: lookahead L = lmin + (v / vmax)(lmax - lmin), clipped."""
 
-    rate_hz: Positive = 50.0
+    rate_hz: RateHz = 50.0
     lmin_m: Positive = 2.0
     lmax_m: Positive = 5.0
     vmax_mps: Positive = 5.0
@@ -59,34 +61,34 @@ class FtgConfig(Strict):
 class SafetyConfig(Strict):
     """Watchdog ages (s), deadlines, resume time, geofence margin, stop repeats on exit."""
 
-    gnss_max_age_s: Positive = 0.5
-    camera_max_age_s: Positive = 0.3
-    mcs_max_age_s: Positive = 0.5
-    heading_max_age_s: Positive = 0.5  # the kart's IMU / dual-antenna heading (pursuit on --backend kart)
+    gnss_max_age_s: Seconds = 0.5
+    camera_max_age_s: Seconds = 0.3
+    mcs_max_age_s: Seconds = 0.5
+    heading_max_age_s: Seconds = 0.5  # the kart's IMU / dual-antenna heading (pursuit on --backend kart)
     missed_deadlines: PosInt = 5
-    resume_after_s: Positive = 1.0
+    resume_after_s: Seconds = 1.0
     geofence_margin_m: NonNeg = 1.0
-    stop_repeats: PosInt = 5
+    stop_repeats: Annotated[int, Field(strict=True, gt=0, le=100)] = 5
 
 
 class SimConfig(Strict):
     """Simulator sensor models and the kart footprint (estimates, marked so)."""
 
-    gnss_rate_hz: Positive = 10.0
+    gnss_rate_hz: RateHz = 10.0
     gnss_sigma_m: NonNeg = 0.02  # RTK fixed, per axis
     gnss_float_sigma_m: NonNeg = 0.15
-    imu_rate_hz: Positive = 100.0
+    imu_rate_hz: RateHz = 100.0
     imu_yaw_sigma_rad: NonNeg = 0.005
     imu_rate_sigma_radps: NonNeg = 0.01
     imu_rate_bias_radps: Finite = 0.002
     wheel_sigma_mps: NonNeg = 0.03
-    mcs_rate_hz: Positive = 20.0
-    camera_width_px: PosInt = 640
-    camera_height_px: PosInt = 360
-    camera_fps: Positive = 30.0
+    mcs_rate_hz: RateHz = 20.0
+    camera_width_px: Annotated[int, Field(strict=True, gt=0, le=8192)] = 640
+    camera_height_px: Annotated[int, Field(strict=True, gt=0, le=8192)] = 360
+    camera_fps: RateHz = 30.0
     camera_noise_sigma: NonNeg = 3.0
     camera_latency_s: NonNeg = 0.05  # frames reach the loop this long after capture (stamped at capture)
-    image_log_hz: Positive = 2.0  # decimated CompressedImage rate in the log
+    image_log_hz: RateHz = 2.0  # decimated CompressedImage rate in the log
     rear_overhang_m: NonNeg = 0.35  # footprint behind the rear axle (estimate, not measured)
     start_offset_m: Finite = 1.0  # start this far past the start/finish line along the race line
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import read_input_text
+from av4ev_cli.schema import MAX_MAGNITUDE
 
 MAX_LINE_BYTES = 64 * 1024 * 1024  # refused as no race line: 20 km at a 1 m step is about 1.5 MB
 TUM_COLUMNS = ("s_m", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mps", "ax_mps2")
@@ -62,8 +63,10 @@ def read_line_csv(path: Path | str) -> LineCsv:
         except ValueError:
             raise InputError(f"not a row of numbers: {raw[:60]!r} (expected {EXPECTED})", f"{path}:{no}") from None
         want = len(header) if header is not None else None
-        if (want is not None and len(vals) != want) or len(vals) < 2 or not all(math.isfinite(v) for v in vals):
-            raise InputError(f"expected {want or '2 or more'} finite numbers, got {raw[:60]!r}", f"{path}:{no}")
+        if (want is not None and len(vals) != want) or len(vals) < 2 or not all(
+                math.isfinite(v) and abs(v) <= MAX_MAGNITUDE for v in vals):
+            raise InputError(f"expected {want or '2 or more'} finite numbers (|x| ≤ {MAX_MAGNITUDE:g}), got "
+                             f"{raw[:60]!r}", f"{path}:{no}")
         rows.append(vals)
     if not rows:
         raise InputError(f"no points, expected {EXPECTED}", str(path))
