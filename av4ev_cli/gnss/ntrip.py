@@ -87,11 +87,17 @@ def parse_url(text: str, version: int = 2) -> NtripUrl:
         user = unquote(user)
     from av4ev_cli.netaddr import parse_host_port
 
+    if authority.count(":") > 1 and not authority.startswith("["):
+        raise InputError(f"an IPv6 address takes brackets in a URL: ntrip://USER@[::1]:2101/MOUNTPOINT, got {text!r}",
+                         "url")
     host, port = parse_host_port(authority, DEFAULT_PORT, "url")
     mount = unquote(mount.strip("/"))
-    if not slash or not mount or "/" in mount:
+    if not slash or not mount:
         raise InputError(f"no mountpoint in {text!r}: expected ntrip://USER@HOST:PORT/MOUNTPOINT "
                          "(list them with 'av4ev ntrip sourcetable HOST:PORT')", "url")
+    if "/" in mount or any(c.isspace() or not c.isprintable() for c in mount):
+        raise InputError(f"the mountpoint {mount!r} is not one name (no '/', spaces or control characters): "
+                         "expected ntrip://USER@HOST:PORT/MOUNTPOINT", "url")
     return NtripUrl(host, port, mount, user, scheme.lower() == "ntrips", version)
 
 
@@ -519,11 +525,19 @@ class NtripClient:
             else:
                 said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace") if resp.code == 400 else ""
                 hint = (f" ({_TLS_HINT})" if not self.url.tls and re.search(r"https|ssl|tls", said, re.I) else "")
-                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}{hint}", self._password, self.url.user))
+                if 200 <= resp.code < 300:  # an answer, but no NTRIP stream: a web server, not a caster
+                    return InputError(f"the server at {where} answered {resp.status_line!r} without an NTRIP stream "
+                                      "(gnss/data or ICY 200): is it an NTRIP caster, and the port its NTRIP port?",
+                                      "url")
+                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}{hint}", self._password,
+                                         self.url.user))
         finally:
             with contextlib.suppress(OSError):
                 sock.close()
         names = ", ".join(m.name for m in table) or "none"
+        if any(m.name == self.url.mountpoint for m in table):
+            return WorkFailed(f"the caster at {where} lists {self.url.mountpoint!r} but answered with its source "
+                              f"table: the mountpoint is offline, or user {self.url.user!r} may not use it")
         return InputError(f"no mountpoint {self.url.mountpoint!r} at {where}; its source table has: {names}",
                           "mountpoint")
 

@@ -358,3 +358,29 @@ def test_password_never_in_labels_events_or_counters(shared_data, rx):
         caster.stop()
     assert events and PW not in text
     assert any("Authorization: Basic" in r for r in caster.requests)  # the caster did get the credentials
+
+
+@pytest.mark.parametrize("text, says", [
+    ("ntrip://me@::1:2101/VRS", "IPv6 address takes brackets"),
+    ("ntrip://me@127.0.0.1:2101/VR S", "is not one name"),
+    ("ntrip://me@127.0.0.1:2101/VRS/extra", "is not one name"),
+    ("ntrip://me@127.0.0.1:2101/VRS%0A", "is not one name"),
+])
+def test_urls_that_would_send_a_broken_request_are_refused(text, says):
+    with pytest.raises(InputError, match=says) as e:
+        ntrip.parse_url(text)
+    assert e.value.where == "url"
+
+
+def test_a_web_server_is_not_taken_for_a_caster():
+    port, _ = _one_answer_caster([b"HTTP/1.1 200 OK\r\nContent-Type: text/html\r\n\r\n<html>hello</html>"])
+    with pytest.raises(InputError, match="without an NTRIP stream"):
+        ntrip.NtripClient(ntrip.parse_url(f"ntrip://kart@127.0.0.1:{port}/VRS1"), PW, _Sink(), send_gga=False).start()
+
+
+def test_a_listed_mountpoint_answered_with_the_table_says_so():
+    body = TABLE.encode()
+    port, _ = _one_answer_caster([b"SOURCETABLE 200 OK\r\n\r\n" + body])
+    with pytest.raises(WorkFailed, match="lists 'VRS1' but answered with its source table"):
+        ntrip.NtripClient(ntrip.parse_url(f"ntrip://kart@127.0.0.1:{port}/VRS1", version=1), PW, _Sink(),
+                          send_gga=False).start()
