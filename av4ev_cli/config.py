@@ -81,6 +81,8 @@ def _yaml_error(exc: Exception, where: str) -> InputError:
     mark = getattr(exc, "problem_mark", None)
     line = f"line {mark.line + 1}: " if mark is not None else ""
     problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    if "tab" in problem or "\\t" in problem:
+        problem += " (YAML indents with spaces only; replace the tab)"
     return InputError(f"invalid YAML: {line}{problem}", where)
 
 

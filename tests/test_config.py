@@ -147,3 +147,11 @@ def test_origin_errors_name_the_field(tmp_path, origin, says):
     path.write_text(text)
     with pytest.raises(InputError, match=says):
         load_track(path)
+
+
+def test_a_tab_says_what_to_do(tmp_path):
+    path = tmp_path / "tab.yaml"
+    path.write_text("name: x\n\tclosed: true\n")
+    with pytest.raises(InputError, match="line 2: .*tab.*YAML indents with spaces only") as e:
+        config.read_yaml(path)
+    assert "\n" not in str(e.value)

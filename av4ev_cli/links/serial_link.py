@@ -23,6 +23,8 @@ def serial_errors() -> tuple[type[BaseException], ...]:
 def os_reason(exc: BaseException) -> str:
     """The OS's words from pyserial's ``could not open port X: [Errno 2] No such file or directory: 'X'``."""
     text = str(exc)
+    if "Inappropriate ioctl" in text:  # a file or device that is not a serial port (/dev/null, a plain file)
+        return "not a serial port (it does not take a baud rate)"
     said = re.findall(r"\[Errno \d+\] ([^:\]]+)", text)
     if said:
         return said[-1].strip()
