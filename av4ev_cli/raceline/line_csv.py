@@ -3,7 +3,8 @@
 * the TUM trajectory that ``optimize-raceline -o`` writes (``# s_m; x_m; y_m; psi_rad; kappa_radpm;
   vx_mps; ax_mps2``), with or without its header;
 * a TUM racetrack-database line (``# x_m,y_m[,...]``): columns found by their header names;
-* the original stack's ``x,y,v`` rows (no header), or ``x,y``.
+* the original stack's ``x,y,v`` rows (no header), or ``x,y``; a first line of names without ``#``
+  (``x,y,v`` from a spreadsheet) is a header too.
 
 Columns named in a ``#`` header (``x_m``, ``y_m``, and ``vx_mps`` or ``v_mps`` for the speed)
 win; without one, seven ``;``-separated columns are a TUM trajectory and anything else is
@@ -37,8 +38,13 @@ class LineCsv:
     v_mps: np.ndarray | None
 
 
+_SHORT_NAMES = {"x": "x_m", "y": "y_m", "v": "v_mps", "vx": "vx_mps", "s": "s_m"}
+
+
 def _header(line: str) -> list[str] | None:
-    names = [n.strip() for n in line.lstrip("#").replace(";", ",").split(",")]
+    """Column names of a header line (``# x_m,y_m``, or a spreadsheet's ``x,y,v``), or None."""
+    names = [n.strip().lower() for n in line.lstrip("#").replace(";", ",").split(",")]
+    names = [_SHORT_NAMES.get(n, n) for n in names]
     return names if "x_m" in names and "y_m" in names else None
 
 
@@ -61,6 +67,9 @@ def read_line_csv(path: Path | str) -> LineCsv:
         try:
             vals = [float(c) for c in cells]
         except ValueError:
+            if not rows and header is None and _header(line) is not None:  # a header without '#'
+                header = _header(line)
+                continue
             raise InputError(f"not a row of numbers: {raw[:60]!r} (expected {EXPECTED})", f"{path}:{no}") from None
         want = len(header) if header is not None else None
         if (want is not None and len(vals) != want) or len(vals) < 2 or not all(

@@ -203,3 +203,15 @@ def test_one_reader_for_every_line_form(tmp_path):
     (tmp_path / "bin.csv").write_bytes(b"\x00\xff" * 100)
     with pytest.raises(InputError):
         read_raceline_csv(tmp_path / "bin.csv")
+
+
+def test_a_spreadsheet_header_without_hash_is_read(tmp_path):
+    from av4ev_cli.raceline.line_csv import read_line_csv
+
+    path = tmp_path / "sheet.csv"
+    path.write_text("x,y,v\n0,0,1\n1,0,2\n1,1,3\n")
+    got = read_line_csv(path)
+    assert got.xy_m.tolist() == [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]] and got.v_mps.tolist() == [1.0, 2.0, 3.0]
+    (tmp_path / "words.csv").write_text("hello,world\n0,0\n")  # names that are no columns of a line
+    with pytest.raises(InputError, match="not a row of numbers"):
+        read_line_csv(tmp_path / "words.csv")
