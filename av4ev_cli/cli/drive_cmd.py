@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import datetime as dt
 import json
 from enum import StrEnum
 from pathlib import Path
@@ -12,7 +11,7 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, distinct_devices, positive, seconds
+from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, distinct_devices, positive, run_output, seconds
 from av4ev_cli.errors import InputError
 
 MAX_DRIVE_S = 86400.0  # --duration: a day
@@ -177,17 +176,7 @@ def drive(
     cal = load_calibration(cal_path)
     cap = min(v for v in (max_speed, cfg.max_speed_mps, veh.max_speed_mps) if v is not None)
     inputs = [t.path, raceline, config, cal_path, input_, veh_path(env, vehicle)]
-    cwd = env.cwd or Path.cwd()
-    if log is None:
-        stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
-        log = cwd / "runs" / f"{stamp}-{mode}.mcap"
-        n = 2
-        while log.exists():  # two runs in the same second
-            log = cwd / "runs" / f"{stamp}-{mode}-{n}.mcap"
-            n += 1
-        check_output(log, inputs=inputs, force=force, make_folder=True, where=f"--log {log}")
-    else:
-        check_output(log, inputs=inputs, force=force, where=f"--log {log}")
+    log = run_output(env.cwd or Path.cwd(), log, mode, ".mcap", inputs=inputs, force=force)
     if plot is not None:
         check_output(plot, inputs=[*inputs, log], force=force, where=f"--plot {plot}")
 
@@ -353,11 +342,11 @@ def _preflight(env: Any, mode: str, t: Any, line: Any, veh: Any, cal: Any, cfg: 
     A FAIL refuses to go on (WorkFailed, exit 1: nothing was sent but neutral) unless ``skip``;
     returns the verdict (with the operator's kill-switch answer) for the log.
     """
-    from av4ev_cli.cli.preflight_cmd import FLAGS, ask_kill_switch, print_result
+    from av4ev_cli.cli.preflight_cmd import FLAGS, kill_switch_answer, print_result
     from av4ev_cli.errors import WorkFailed
     from av4ev_cli.preflight import PreflightConfig, run_preflight
 
-    answer = "flag" if kill_switch_tested else ("prompt" if ask_kill_switch(env) else "no")
+    answer = kill_switch_answer(env, kill_switch_tested, may_ask=True)
     files = {"track": lambda: t, "vehicle": lambda: veh, "calibration": lambda: cal, "drive config": lambda: cfg}
     pcfg = PreflightConfig(mode=mode, duration_s=duration_s, kill_switch_tested=answer != "no", track=t, raceline=line,
                            vehicle=veh, calibration=cal, geofence_margin_m=cfg.safety.geofence_margin_m, files=files,

@@ -116,6 +116,23 @@ def distinct_outputs(outputs: Iterable[tuple[str, Path | None]]) -> None:
         seen.append((option, path))
 
 
+def run_output(cwd: Path, given: Path | None, name: str, suffix: str, *, inputs: Iterable[Path | str | None] = (),
+               force: bool = False) -> Path:
+    """A run's log (``--log``), checked before any work; without one ``runs/<UTC time>-<name><suffix>``
+    below ``cwd`` (``-2``, ``-3`` ... when two runs share a second; the folder is made)."""
+    import datetime as dt
+
+    if given is not None:
+        files.check_output(given, inputs=inputs, force=force, where=f"--log {given}")
+        return given
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
+    path, n = cwd / "runs" / f"{stamp}-{name}{suffix}", 2
+    while path.exists():
+        path, n = cwd / "runs" / f"{stamp}-{name}-{n}{suffix}", n + 1
+    files.check_output(path, inputs=inputs, force=force, make_folder=True, where=f"--log {path}")
+    return path
+
+
 def distinct_devices(devices: Iterable[tuple[str, str | None]], may_share: Iterable[tuple[str, str]] = ()) -> None:
     """InputError if two device options name one device (``--rtcm-port`` = ``--mcs-port`` would send
     the corrections into the MCS's command link). ``may_share``: pairs of options that may (the

@@ -11,7 +11,7 @@ import typer
 
 from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import JSON, Mode, as_flags, distinct_devices, positive, seconds
+from av4ev_cli.cli.options import JSON, Mode, as_flags, distinct_devices, positive, run_output, seconds
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.settings import MinFix
 
@@ -93,7 +93,8 @@ def preflight(
                      may_share=[("--gnss-port", "--rtcm-port")])
     corr_cfg = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=gnss_port,
                                   gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port", command="preflight")
-    log_path = _log_path(env, log, force, _input_paths(env, track, vehicle, calibration, config, raceline))
+    log_path = run_output(env.cwd or Path.cwd(), log, "preflight", ".json", force=force,
+                          inputs=_input_paths(env, track, vehicle, calibration, config, raceline))
     loaded: dict[str, Any] = {}
     failed: dict[str, Exception] = {}
 
@@ -128,7 +129,7 @@ def preflight(
         if raceline is None and t.raceline is None:
             del files["race line file"]
     cwd = env.cwd or Path.cwd()
-    answer = "flag" if kill_switch_tested else ("prompt" if not json_out and ask_kill_switch(env) else "no")
+    answer = kill_switch_answer(env, kill_switch_tested, may_ask=not json_out)
     confirmed = answer != "no"
     cfg = PreflightConfig(mode=mode, duration_s=duration, mcs_port=mcs_port, gnss_port=gnss_port, gnss_baud=gnss_baud,
                           gpsd=gpsd_server, imu_port=imu_port, camera=camera, can_interface=interface,
@@ -184,24 +185,6 @@ def _input_paths(env: Environment, track: str, vehicle: str, calibration: str, c
     return out
 
 
-def _log_path(env: Environment, log: Path | None, force: bool, inputs: list[Path]) -> Path:
-    """The verdict's file, checked before the listening starts."""
-    import datetime as dt
-
-    from av4ev_cli.files import check_output
-
-    if log is not None:
-        check_output(log, inputs=inputs, force=force, where=f"--log {log}")
-        return log
-    cwd = env.cwd or Path.cwd()
-    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
-    path, n = cwd / "runs" / f"{stamp}-preflight.json", 2
-    while path.exists():
-        path, n = cwd / "runs" / f"{stamp}-preflight-{n}.json", n + 1
-    check_output(path, make_folder=True, where=f"--log {path}")
-    return path
-
-
 def _write_log(path: Path, verdict: dict[str, Any]) -> None:
     import datetime as dt
     import json
@@ -222,13 +205,16 @@ def _race_line(track: Any, path: Path | None) -> Any:
     return None
 
 
-def ask_kill_switch(env: Environment) -> bool:
-    """Ask the operator at a terminal (False without one)."""
-    if not sys.stdin.isatty():
-        return False
+def kill_switch_answer(env: Environment, flag: bool, may_ask: bool) -> str:
+    """How the operator confirmed the kill-switch test: "flag" (--kill-switch-tested), "prompt" (asked at a
+    terminal and answered yes) or "no"."""
+    if flag:
+        return "flag"
+    if not may_ask or not sys.stdin.isatty():
+        return "no"
     answer = env.console.input("Was the remote kill switch tested today (kart on, pressed, the kart cut)? "
                                "Type yes: ")
-    return answer.strip().lower() in ("y", "yes")
+    return "prompt" if answer.strip().lower() in ("y", "yes") else "no"
 
 
 def print_result(env: Environment, res: Any) -> None:

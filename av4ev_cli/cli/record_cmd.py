@@ -177,12 +177,11 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfi
 
     corr = Corrections(cfg)
     if src.port is not None and cfg.rtcm_port is None:
-        import serial
+        from av4ev_cli.gnss.sources.serial import receiver_opener
 
-        port_name, baud = src.port, src.baud
         with as_flags(FLAGS):
-            source = sources.serial_port(src.port, src.baud, opener=lambda: corr.attach_receiver_port(
-                serial.Serial(port_name, baud, timeout=sources.TICK_S, write_timeout=1.0)))
+            source = sources.serial_port(src.port, src.baud, opener=receiver_opener(
+                src.port, src.baud, attach=corr.attach_receiver_port))
     else:
         source = src.open(env)
     try:

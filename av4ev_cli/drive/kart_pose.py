@@ -160,16 +160,14 @@ class PoseSensors:
     def _open_gnss(self) -> Any:
         c = self.cfg
         if c.gnss_port is not None:
-            import serial
+            from av4ev_cli.gnss.sources.serial import receiver_opener, serial_port
 
-            from av4ev_cli.gnss.sources.serial import TeePort, serial_port
+            # a 10 ms read timeout: the parser hands an epoch on 10 ms after its last byte
+            make = receiver_opener(c.gnss_port, c.gnss_baud, 0.01, on_bytes=self._on_bytes, clock=self.clock,
+                                   attach=None if c.corrections is None else c.corrections.attach_receiver_port)
 
             def opener() -> Any:
-                # a 10 ms read timeout: the parser hands an epoch on 10 ms after its last byte
-                raw = serial.Serial(c.gnss_port, c.gnss_baud, timeout=0.01, write_timeout=1.0)
-                if c.corrections is not None:
-                    c.corrections.attach_receiver_port(raw)
-                self._tee = TeePort(raw, self._on_bytes, self.clock)
+                self._tee = make()
                 return self._tee
 
             return serial_port(c.gnss_port, c.gnss_baud, opener=opener)

@@ -191,22 +191,15 @@ class GnssListener(_Thread):
         self.obs = GnssObs()
         self._on_fix_cb = on_fix
         if port is not None:
-            import serial
-
             from av4ev_cli.gnss.heading import HeadingParser
-            from av4ev_cli.gnss.sources.serial import TeePort, serial_port
+            from av4ev_cli.gnss.sources.serial import receiver_opener, serial_port
 
             heads = HeadingParser()
 
             def count_headings(data: bytes) -> None:
                 self.obs.headings += sum(1 for _ in heads.feed(data))
 
-            def opener() -> Any:
-                raw = serial.Serial(port, baud, timeout=0.01, write_timeout=1.0)
-                if attach is not None:
-                    attach(raw)
-                return TeePort(raw, count_headings, time.monotonic)
-
+            opener = receiver_opener(port, baud, 0.01, attach=attach, on_bytes=count_headings)
             with _rename("port", "gnss_port"), _rename("baud", "gnss_baud"):
                 self.source = serial_port(port, baud, opener=opener)
         elif gpsd is not None:

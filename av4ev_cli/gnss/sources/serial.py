@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -42,6 +43,26 @@ class TeePort:
         self.port.close()
 
 
+def receiver_opener(device: str, baud: int, timeout_s: float = TICK_S, *,
+                    attach: Callable[[Any], Any] | None = None, on_bytes: Callable[[bytes], None] | None = None,
+                    clock: Callable[[], float] = time.monotonic) -> Callable[[], Any]:
+    """What :func:`serial_port` opens the receiver's port with (again after an unplug).
+
+    ``attach`` gets each pyserial port as it opens (the RTCM corrections are written to it);
+    ``on_bytes`` makes the port a :class:`TeePort`, so the same bytes also reach another parser.
+    A write waits at most 1 s (a receiver that stops reading cannot block the writer).
+    """
+    def opener() -> Any:
+        import serial
+
+        raw = serial.Serial(device, baud, timeout=timeout_s, write_timeout=1.0)
+        if attach is not None:
+            attach(raw)
+        return raw if on_bytes is None else TeePort(raw, on_bytes, clock)
+
+    return opener
+
+
 def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
                 opener: Callable[..., Any] | None = None) -> Source:
     """The fixes a receiver on ``device`` sends at ``baud``.
@@ -56,7 +77,7 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
     from av4ev_cli.gnss.nmea import NmeaStreamParser  # pynmea2 when a source opens
 
     nmea = parser if parser is not None else NmeaStreamParser()
-    open_port = opener or (lambda: serial.Serial(device, baud, timeout=TICK_S))
+    open_port = opener or receiver_opener(device, baud)
     errors = (serial.SerialException, OSError, ValueError)
     try:
         port = open_port()
