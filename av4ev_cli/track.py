@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,11 +24,7 @@ from av4ev_cli.geo import Origin
 from av4ev_cli.polyline import left_normals, segment_lengths, unit_tangents
 from av4ev_cli.track_schema import TrackFile
 
-if TYPE_CHECKING:
-    from av4ev_cli.track_io import save_track, track_to_yaml, write_raceline
-
-__all__ = ["Track", "TrackFile", "check_polyline", "load_track", "repeated_points", "save_track",
-           "track_from_file", "track_to_yaml", "write_raceline"]
+__all__ = ["Track", "TrackFile", "check_polyline", "load_track", "repeated_points", "track_from_file"]
 
 DUPLICATE_TOL_M = 1e-6  # consecutive points closer than this are duplicates
 REPEAT_TOL_M = 2e-4  # files keep 0.1 mm: points closer than this may be written as one (importers drop them)
@@ -239,11 +234,3 @@ def load_track(path: Path) -> Track:
     path = Path(path)
     return track_from_file(load_model(TrackFile, path), path)
 
-
-def __getattr__(name: str) -> Any:
-    """The writer lives in :mod:`av4ev_cli.track_io`; these names stay importable from here."""
-    if name in ("save_track", "track_to_yaml", "write_raceline", "FILE_HEADER"):
-        from av4ev_cli import track_io
-
-        return getattr(track_io, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -40,11 +40,14 @@ def sigint_default() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def run_cli(args: list[str], cwd: Path | None = None, config_dir: Path | None = None) -> Result:
-    """Run ``av4ev ARGS`` in-process; returns exit code, stdout and stderr text."""
+def run_cli(args: list[str], cwd: Path | None = None, config_dir: Path | None = None, stdin: str | None = None) -> Result:
+    """Run ``av4ev ARGS`` in-process; returns exit code, stdout and stderr text.
+
+    ``stdin``: what the operator types at a terminal (the prompts then ask); None: no terminal, empty input.
+    """
     out, err = io.StringIO(), io.StringIO()
     env = Environment(stdout=out, stderr=err, cwd=cwd, config_dir=config_dir or Path("/nonexistent-av4ev-config"),
-                      stderr_isatty=False)
+                      stderr_isatty=False, stdin=io.StringIO(stdin or ""), stdin_isatty=stdin is not None)
     with use_env(env):
         code = main([str(a) for a in args])
     return Result(code, out.getvalue(), err.getvalue())
@@ -52,10 +55,11 @@ def run_cli(args: list[str], cwd: Path | None = None, config_dir: Path | None = 
 
 @pytest.fixture
 def cli(tmp_path: Path):
-    """``cli(*args)`` runs av4ev in-process from ``tmp_path`` (so ./tracks is empty)."""
+    """``cli(*args)`` runs av4ev in-process from ``tmp_path`` (so ./tracks is empty); ``stdin="yes\\n"``
+    answers the prompts as an operator at a terminal would."""
 
-    def _run(*args: object, cwd: Path | None = None) -> Result:
-        return run_cli([str(a) for a in args], cwd=cwd or tmp_path)
+    def _run(*args: object, cwd: Path | None = None, stdin: str | None = None) -> Result:
+        return run_cli([str(a) for a in args], cwd=cwd or tmp_path, stdin=stdin)
 
     return _run
 
@@ -67,12 +71,30 @@ def shared_data() -> Path:
     return SHARED
 
 
+def kart_config(*, pose: bool = False, imu_heading_offset_deg: float = 137.0, **kw: object) -> dict:
+    """EmulatorConfig fields for the shipped vehicle (its plant); ``pose``: with the GNSS and BNO055 ptys, the
+    kart on purdue-gp's start line. ``kw`` adds or overrides fields."""
+    from av4ev_cli.emulate.emulator import pose_sensors
+    from av4ev_cli.plant import PlantParams
+    from av4ev_cli.track import load_track
+    from av4ev_cli.vehicle import load_vehicle
+
+    veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
+    out: dict = {"params": PlantParams.from_vehicle(veh)}
+    if pose:
+        track = load_track(REPO / "tracks" / "purdue-gp.yaml")
+        out.update(pose_sensors(track, veh, gnss=True, imu=True, imu_heading_offset_deg=imu_heading_offset_deg))
+    out.update(kw)
+    return out
+
+
 @pytest.fixture
 def kart():
-    """Start emulators (``kart(**EmulatorConfig fields)``) in threads of the test process; all are closed after."""
+    """Start emulators (``kart(**EmulatorConfig fields)``, see :func:`kart_config`) in threads of the test
+    process; all are closed after."""
     import threading
 
-    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+    from av4ev_cli.emulate.emulator import Emulator, EmulatorConfig
     from av4ev_cli.links.dbc import load_dbc
 
     started: list[tuple[Emulator, threading.Event, threading.Thread]] = []

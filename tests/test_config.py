@@ -123,7 +123,7 @@ def test_explicit_tags_on_empty_and_quoted_values_match_pyyaml(text):
 ])
 def test_drive_config_numbers_have_sane_bounds(tmp_path, text, says):
     """Values that would hang the loop (a 1e308 Hz rate) or switch a watchdog off (a 1e308 s age)."""
-    from av4ev_cli.drive.config import load_drive_config
+    from av4ev_cli.drive.drive_config import load_drive_config
 
     path = tmp_path / "drive.yaml"
     path.write_text(text)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from av4ev_cli import files
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 
 
 # --- inputs -------------------------------------------------------------------
@@ -101,7 +101,7 @@ def test_write_failure_keeps_the_old_file_and_no_temp(tmp_path, monkeypatch):
     monkeypatch.setattr(files.os, "fsync", _enospc)
     with pytest.raises(files.WriteFailed) as ei:
         files.atomic_write_text(p, "new")
-    assert ei.value.exit_code == 1 and ei.value.errno == errno.ENOSPC
+    assert ei.value.exit_code == ExitStatus.FAILED and ei.value.errno == errno.ENOSPC
     assert "No space left on device" in str(ei.value) and "left as it was" in str(ei.value)
     assert p.read_text() == "old"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["a.txt"]

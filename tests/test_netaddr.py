@@ -7,7 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from av4ev_cli.cli.drive_cmd import parse_host_port as foxglove_address
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 from av4ev_cli.gnss import ntrip
 from av4ev_cli.gnss.sources.gpsd import parse_host_port as gpsd_address
 from av4ev_cli.netaddr import format_host_port, parse_host_port
@@ -104,7 +104,7 @@ def test_ntrip_url_bad_authority(text, says):
 
 def test_sourcetable_command_address(cli):
     r = cli("ntrip", "sourcetable", "[::1")
-    assert r.code == 2 and "HOST[:PORT]" in r.err and "no closing ']'" in r.err and "Traceback" not in r.err
+    assert r.code == ExitStatus.USAGE and "HOST[:PORT]" in r.err and "no closing ']'" in r.err and "Traceback" not in r.err
 
 
 _label = st.text("abcdefghijklmnopqrstuvwxyz0123456789-", min_size=1, max_size=12)

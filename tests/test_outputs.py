@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from av4ev_cli import files
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.resources import shipped_dir
 from av4ev_cli.track import load_track
 
@@ -121,7 +122,7 @@ def test_device_outputs_refused(cli, tmp_path, args, no_solve):
 def test_write_track_on_shipped_track_writes_a_local_copy(cli, tmp_path):
     before = SHIPPED_GP.read_bytes()
     res = cli("optimize-raceline", "purdue-gp", "--write-track", "--step", "3", "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     copy = tmp_path / "tracks" / "purdue-gp.yaml"
     assert res.json()["track_file"] == str(copy)
     assert f"purdue-gp is a shipped track, which is never written: the race line goes to a copy, {copy}" in res.err
@@ -132,7 +133,7 @@ def test_write_track_on_shipped_track_writes_a_local_copy(cli, tmp_path):
     # a second run on the shipped file refuses to replace the copy without --force
     line = _one_line(cli("optimize-raceline", SHIPPED_GP, "--write-track", "--step", "3"), 2)
     assert str(copy) in line and "add --force" in line
-    assert cli("optimize-raceline", SHIPPED_GP, "--write-track", "--step", "3", "--force").code == 0
+    assert cli("optimize-raceline", SHIPPED_GP, "--write-track", "--step", "3", "--force").code == ExitStatus.OK
     assert SHIPPED_GP.read_bytes() == before
 
 
@@ -201,7 +202,7 @@ def test_write_track_changes_only_the_raceline_block(cli, tmp_path):
     f = tmp_path / "hand.yaml"
     f.write_text(HAND_WRITTEN)
     res = cli("optimize-raceline", f, "--write-track", "--step", "2", "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     after = f.read_text()
     assert _outside_raceline(after) == _outside_raceline(HAND_WRITTEN)
     assert after.startswith("# my track, typed by hand\nname:   hand    # odd spacing, kept\n")
@@ -214,7 +215,7 @@ def test_write_track_appends_a_block_when_there_is_none(cli, tmp_path):
     f = tmp_path / "hand.yaml"
     text = HAND_WRITTEN.split("raceline:")[0].rstrip("\n")  # no final newline either
     f.write_text(text)
-    assert cli("optimize-raceline", f, "--write-track", "--step", "2").code == 0
+    assert cli("optimize-raceline", f, "--write-track", "--step", "2").code == ExitStatus.OK
     after = f.read_text()
     assert after.startswith(text + "\nraceline:")
     assert load_track(f).raceline is not None
@@ -232,7 +233,7 @@ def test_write_track_on_a_flow_mapping_file_is_refused_before_the_work(cli, tmp_
 
 def test_write_track_keeps_crlf_line_ends(cli, tmp_path, gp):
     gp.write_bytes(gp.read_bytes().replace(b"\n", b"\r\n"))
-    assert cli("optimize-raceline", gp, "--write-track", "--step", "3").code == 0
+    assert cli("optimize-raceline", gp, "--write-track", "--step", "3").code == ExitStatus.OK
     data = gp.read_bytes()
     assert data.count(b"\n") == data.count(b"\r\n") and load_track(gp).raceline is not None
 
@@ -240,7 +241,7 @@ def test_write_track_keeps_crlf_line_ends(cli, tmp_path, gp):
 def test_write_track_through_a_symlink(cli, tmp_path, gp):
     link = tmp_path / "link.yaml"
     link.symlink_to(gp)
-    assert cli("optimize-raceline", link, "--write-track", "--step", "3").code == 0
+    assert cli("optimize-raceline", link, "--write-track", "--step", "3").code == ExitStatus.OK
     assert link.is_symlink() and os.readlink(link) == str(gp)
     assert load_track(gp).raceline is not None
 
@@ -261,7 +262,7 @@ def test_existing_output_needs_force(cli, tmp_path, which, monkeypatch):
     assert str(out) in line and "exists" in line and "add --force" in line
     assert out.read_bytes() == b"precious"
     res = cli(*cmd, "--force")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     assert out.read_bytes() != b"precious"
 
 
@@ -278,7 +279,7 @@ def test_make_purdue_gp_script_regenerates_the_shipped_file(tmp_path, shared_dat
     env["PATH"] = f"{shim}:{env['PATH']}"
     r = subprocess.run(["bash", str(repo / "tracks" / "make-purdue-gp.sh"), str(shared_data / "purdue")],
                        cwd=work, env=env, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == ExitStatus.OK, r.stderr
     assert (work / "tracks" / "purdue-gp.yaml").read_bytes() == (repo / "tracks" / "purdue-gp.yaml").read_bytes()
 
 
@@ -288,10 +289,10 @@ def test_new_output_honours_the_umask_and_a_replaced_one_keeps_its_mode(cli, tmp
     out = tmp_path / "m.yaml"
     old = os.umask(0o027)
     try:
-        assert cli("track", "import", "--tum", csv, "-o", out).code == 0
+        assert cli("track", "import", "--tum", csv, "-o", out).code == ExitStatus.OK
         assert out.stat().st_mode & 0o777 == 0o640
         os.chmod(out, 0o604)
-        assert cli("track", "import", "--tum", csv, "-o", out, "--force").code == 0
+        assert cli("track", "import", "--tum", csv, "-o", out, "--force").code == ExitStatus.OK
         assert out.stat().st_mode & 0o777 == 0o604
     finally:
         os.umask(old)
@@ -307,7 +308,7 @@ def test_plot_suffix_checked_before_the_work(cli, gp, tmp_path, no_solve):
 @pytest.mark.parametrize("suffix, magic", [(".svg", b"<?xml"), (".pdf", b"%PDF")])
 def test_plot_formats(cli, tmp_path, suffix, magic):
     out = tmp_path / f"p{suffix}"
-    assert cli("track", "show", "purdue-gp", "--plot", out).code == 0
+    assert cli("track", "show", "purdue-gp", "--plot", out).code == ExitStatus.OK
     assert out.read_bytes().startswith(magic)
 
 
@@ -368,7 +369,7 @@ def tiny_tmpfs(tmp_path):
     mnt = tmp_path / "tiny"
     mnt.mkdir()
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)], capture_output=True)
-    if r.returncode != 0:
+    if r.returncode != ExitStatus.OK:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
     try:
         yield mnt

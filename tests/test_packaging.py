@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from av4ev_cli.errors import ExitStatus
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -42,11 +44,11 @@ def test_installed_wheel_runs_from_another_folder(wheel, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(site), AV4EV_CONFIG_DIR=str(tmp_path / "cfg"))
     r = subprocess.run([sys.executable, "-m", "av4ev_cli", "track", "show", "purdue-gp", "--json"], cwd=elsewhere,
                        env=env, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == ExitStatus.OK, r.stderr
     j = json.loads(r.stdout)
     assert j["closed"] is True and abs(j["length_m"] - 434) / 434 < 0.05
     assert str(site) in j["path"]  # found in the installed package, not the source tree
     for args in (["--help"], ["optimize-raceline", "--help"], ["record-waypoints", "--help"]):  # lazy commands load
         r = subprocess.run([sys.executable, "-m", "av4ev_cli", *args], cwd=elsewhere, env=env, capture_output=True,
                            text=True)
-        assert r.returncode == 0 and "Usage: av4ev" in r.stdout, (args, r.stderr)
+        assert r.returncode == ExitStatus.OK and "Usage: av4ev" in r.stdout, (args, r.stderr)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.track import load_track
 
 GOOD = "name: t\nclosed: true\ncenterline:\n" + "".join(
@@ -18,11 +19,11 @@ def test_readme_import_example_in_a_fresh_folder(cli, tmp_path, shared_data, mon
     monkeypatch.chdir(tmp_path)
     (tmp_path / "Monza.csv").write_bytes((shared_data / "tum-racetrack-database/tracks/Monza.csv").read_bytes())
     res = cli("track", "import", "--tum", "Monza.csv", "-o", "tracks/monza.yaml")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     assert load_track(tmp_path / "tracks" / "monza.yaml").n_points > 1000
     # only that one level, and only for tracks/
     res = cli("track", "import", "--tum", "Monza.csv", "-o", "other/monza.yaml")
-    assert res.code == 2 and "does not exist" in res.err and not (tmp_path / "other").exists()
+    assert res.code == ExitStatus.USAGE and "does not exist" in res.err and not (tmp_path / "other").exists()
 
 
 def test_exponent_floats_without_a_dot(cli, tmp_path):
@@ -30,7 +31,7 @@ def test_exponent_floats_without_a_dot(cli, tmp_path):
     f.write_text(GOOD.replace("y: 0.0000,", "y: 1e-05,", 1).replace("w_left: 3.0}", "w_left: 3E+0}", 1))
     assert "1e-05" in f.read_text()
     res = cli("track", "show", f, "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     assert load_track(f).xy_m[0, 1] == pytest.approx(1e-05)
 
 
@@ -39,7 +40,7 @@ def test_open_tum_stretch_warns_and_imports_open(cli, tmp_path, shared_data):
     part = tmp_path / "part.csv"
     part.write_text("\n".join(rows[:51]) + "\n")
     res = cli("track", "import", "--tum", part, "-o", tmp_path / "a.yaml", "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     js = res.json()
     assert js["closed"] is True and len(js["warnings"]) == 1 and "closing gap" in js["warnings"][0]
     assert "--open" in res.err
@@ -56,7 +57,7 @@ def test_open_tum_stretch_warns_and_imports_open(cli, tmp_path, shared_data):
 
 def test_max_speed_above_the_vehicle_cap_is_reported(cli):
     res = cli("optimize-raceline", "purdue-gp", "--max-speed", "100", "--step", "3", "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     js = res.json()
     assert js["max_speed_mps"] == 5.0 and js["max_speed_asked_mps"] == 100.0
     assert "above av4ev-gokart's max_speed_mps" in res.err and "5 m/s" in js["warnings"][0]
@@ -73,14 +74,14 @@ def _track(tmp_path, xy, name="t.yaml", w=3.0):
 
 def test_track_check(cli, tmp_path):
     ok = cli("track", "check", "purdue-gp", "--json")
-    assert ok.code == 0 and ok.json()["ok"] is True and ok.json()["track"] == "purdue-gp"
+    assert ok.code == ExitStatus.OK and ok.json()["ok"] is True and ok.json()["track"] == "purdue-gp"
     assert cli("track", "check", "purdue-gp").err.endswith("ok (432 points, 431.7 m, room for av4ev-gokart "
                                                            "with 0.3 m margin)\n")
     # three collinear points: track show accepts it, track check does not
     line = _track(tmp_path, [(0, 0), (1, 0), (2, 0)], "line.yaml")
-    assert cli("track", "show", line).code == 0
+    assert cli("track", "show", line).code == ExitStatus.OK
     res = cli("track", "check", line)
-    assert res.code == 1 and "too sparse" in res.err and len(res.err.strip().splitlines()) == 1
+    assert res.code == ExitStatus.FAILED and "too sparse" in res.err and len(res.err.strip().splitlines()) == 1
     # a curl that crosses itself
     th = np.linspace(0, 2 * np.pi, 300, endpoint=False)
     circle = np.column_stack([60 * np.cos(th), 60 * np.sin(th)])
@@ -88,15 +89,15 @@ def test_track_check(cli, tmp_path):
     curl_xy = np.vstack([circle[:100], circle[100] + np.column_stack([4 * np.sin(small), 4 - 4 * np.cos(small)]),
                          circle[101:]])
     curl = _track(tmp_path, curl_xy, "curl.yaml")
-    assert cli("track", "show", curl).code == 0
+    assert cli("track", "show", curl).code == ExitStatus.OK
     res = cli("track", "check", curl, "--json")
-    assert res.code == 1 and res.json()["ok"] is False
+    assert res.code == ExitStatus.FAILED and res.json()["ok"] is False
     assert "crosses itself" in res.json()["reason"] or "turns" in res.json()["reason"]
-    assert cli("optimize-raceline", curl).code == 2  # the same check there
+    assert cli("optimize-raceline", curl).code == ExitStatus.USAGE  # the same check there
     # too narrow for the vehicle
     narrow = _track(tmp_path, circle, "n.yaml", w=0.5)
     res = cli("track", "check", narrow)
-    assert res.code == 1 and "too narrow" in res.err
+    assert res.code == ExitStatus.FAILED and "too narrow" in res.err
 
 
 def test_json_names_the_track_the_same_way(cli):
@@ -133,12 +134,12 @@ def test_choices_are_enums_listed_in_help(cli, capsys, monkeypatch):
     assert tuple(f.value for f in Format) == tuple(FORMATS)
     assert tuple(p.value for p in Projection) == PROJECTIONS
     monkeypatch.setenv("COLUMNS", "200")  # wide enough that rich does not wrap a choice list
-    assert cli("optimize-raceline", "--help").code == 0
-    assert cli("track", "import", "--help").code == 0
+    assert cli("optimize-raceline", "--help").code == ExitStatus.OK
+    assert cli("track", "import", "--help").code == ExitStatus.OK
     shown = capsys.readouterr().out
     assert "fastest|mincurv|mincurv-iter|shortest" in shown and "tum|av4ev" in shown and "enu|equirectangular" in shown
     res = cli("optimize-raceline", "purdue-gp", "--format", "xml")
-    assert res.code == 2 and "--format" in res.err and "tum" in res.err
+    assert res.code == ExitStatus.USAGE and "--format" in res.err and "tum" in res.err
 
 
 def test_defaults_match_the_core():
@@ -169,7 +170,7 @@ def test_raceline_options_checked_once_by_the_core_and_named_as_flags(cli, monke
 
     monkeypatch.setattr(rl, "optimize", named)
     res = cli("optimize-raceline", "purdue-gp", "--step", "0")
-    assert res.code == 2 and res.err.strip() == "error: --step: must be a finite number > 0, got 0.0"
+    assert res.code == ExitStatus.USAGE and res.err.strip() == "error: --step: must be a finite number > 0, got 0.0"
 
 
 def test_crs_reads_projected_surveys(cli, tmp_path, shared_data):
@@ -186,18 +187,18 @@ def test_crs_reads_projected_surveys(cli, tmp_path, shared_data):
     origin = "40.437687525,-86.944410401,172.91"
     a = cli("track", "import", "--left", tmp_path / "left.csv", "--right", tmp_path / "right.csv", "--crs",
             "EPSG:32616", "--origin", origin, "-o", tmp_path / "utm.yaml")
-    assert a.code == 0, a.err
+    assert a.code == ExitStatus.OK, a.err
     b = cli("track", "import", "--left", d / "boundary_left_rtk.csv", "--right", d / "boundary_right_rtk.csv",
             "--origin", origin, "-o", tmp_path / "ll.yaml")
-    assert b.code == 0, b.err
+    assert b.code == ExitStatus.OK, b.err
     ta, tb = load_track(tmp_path / "utm.yaml"), load_track(tmp_path / "ll.yaml")
     assert ta.n_points == tb.n_points and np.abs(ta.xy_m - tb.xy_m).max() < 0.01
     res = cli("track", "import", "--left", tmp_path / "left.csv", "--right", tmp_path / "right.csv", "--crs",
               "EPSG:999999", "-o", tmp_path / "x.yaml")
-    assert res.code == 2 and res.err.startswith("error: --crs: unknown coordinate reference system")
+    assert res.code == ExitStatus.USAGE and res.err.startswith("error: --crs: unknown coordinate reference system")
     res = cli("track", "import", "--left", tmp_path / "left.csv", "--right", tmp_path / "right.csv", "--crs",
               "EPSG:4326", "-o", tmp_path / "x.yaml")
-    assert res.code == 2 and "geographic" in res.err
+    assert res.code == ExitStatus.USAGE and "geographic" in res.err
 
 
 def test_no_dead_options():
@@ -222,4 +223,4 @@ def test_survey_import_reports_its_stages(tmp_path, shared_data):
     with use_env(Environment(stdout=io.StringIO(), stderr=err, cwd=tmp_path, stderr_isatty=True)):
         code = main(["track", "import", "--left", str(d / "boundary_left_rtk.csv"), "--right",
                      str(d / "boundary_right_rtk.csv"), "-o", str(tmp_path / "p.yaml")])
-    assert code == 0 and "finding the centre line" in err.getvalue()
+    assert code == ExitStatus.OK and "finding the centre line" in err.getvalue()

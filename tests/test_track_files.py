@@ -10,8 +10,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from av4ev_cli.errors import InputError
-from av4ev_cli.track import Track, load_track, save_track, track_to_yaml, write_raceline
+from av4ev_cli.errors import ExitStatus, InputError
+from av4ev_cli.track import Track, load_track
+from av4ev_cli.track_io import save_track, track_to_yaml, write_raceline
 from av4ev_cli.vehicle import load_vehicle
 
 GOOD_TRACK = """\
@@ -68,7 +69,7 @@ def test_bad_track_file_exit_2_one_line(cli, tmp_path, desc, text, expect):
     f = tmp_path / "bad.yaml"
     f.write_text(text)
     r = cli("track", "show", f)
-    assert r.code == 2, r.err
+    assert r.code == ExitStatus.USAGE, r.err
     lines = [ln for ln in r.err.splitlines() if ln.strip()]
     assert len(lines) == 1, r.err
     assert str(f) in lines[0]
@@ -85,14 +86,14 @@ def test_binary_and_truncated(cli, tmp_path, content):
     f = tmp_path / "bad.yaml"
     f.write_bytes(content)
     r = cli("track", "show", f)
-    assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and str(f) in r.err
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1 and str(f) in r.err
 
 
 def test_missing_file_and_folder(cli, tmp_path):
     r = cli("track", "show", tmp_path / "nope.yaml")
-    assert r.code == 2 and "file not found" in r.err
+    assert r.code == ExitStatus.USAGE and "file not found" in r.err
     r = cli("track", "show", tmp_path)
-    assert r.code == 2 and "not a file" in r.err
+    assert r.code == ExitStatus.USAGE and "not a file" in r.err
 
 
 def test_closing_repeat_is_dropped(tmp_path):

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.polyline import distance_to_polyline, signed_area
 from av4ev_cli.track import load_track
 from av4ev_cli.track_import import import_boundaries
@@ -18,7 +19,7 @@ FIRST_2024_WAYPOINT = "1.08306527200207,-2.60382792054552"
 def test_tum_monza(cli, tmp_path, shared_data):
     out = tmp_path / "monza.yaml"
     r = cli("track", "import", "--tum", shared_data / "tum-racetrack-database/tracks/Monza.csv", "-o", out)
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = cli("track", "show", out, "--json").json()
     assert j["closed"] is True and j["has_origin"] is False
     assert 5700 < j["length_m"] < 5900
@@ -40,7 +41,7 @@ def _purdue(cli, tmp_path, shared_data, *extra):
     out = tmp_path / "p.yaml"
     r = cli("track", "import", "--left", d / "boundary_left_rtk.csv", "--right", d / "boundary_right_rtk.csv",
             "--origin", PURDUE_ORIGIN, "-o", out, "--json", *extra)
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     return r, load_track(out)
 
 
@@ -111,7 +112,7 @@ def test_waypoints_import(cli, tmp_path, shared_data):
     out = tmp_path / "w.yaml"
     r = cli("track", "import", "--waypoints", shared_data / "purdue/waypoints_2024_enu.csv", "--half-width", 1.8,
             "--origin", PURDUE_ORIGIN, "-o", out, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     t = load_track(out)
     assert t.closed and t.n_points == 383  # 384 rows, the last repeats the first
@@ -122,8 +123,8 @@ def test_waypoints_import(cli, tmp_path, shared_data):
 def test_reverse_and_start(cli, tmp_path, shared_data):
     src = shared_data / "purdue/waypoints_2024_enu.csv"
     a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
-    assert cli("track", "import", "--waypoints", src, "--half-width", 2, "-o", a).code == 0
-    assert cli("track", "import", "--waypoints", src, "--half-width", 2, "--reverse", "--start", "50,0", "-o", b).code == 0
+    assert cli("track", "import", "--waypoints", src, "--half-width", 2, "-o", a).code == ExitStatus.OK
+    assert cli("track", "import", "--waypoints", src, "--half-width", 2, "--reverse", "--start", "50,0", "-o", b).code == ExitStatus.OK
     ta, tb = load_track(a), load_track(b)
     assert np.sign(signed_area(ta.xy_m)) == -np.sign(signed_area(tb.xy_m))
     d = np.hypot(ta.xy_m[:, 0] - 50, ta.xy_m[:, 1])
@@ -149,7 +150,7 @@ def test_bad_options(cli, tmp_path, args, expect):
     w.write_text("0,0,1,1\n10,0,1,1\n10,10,1,1\n")
     args = [str(w) if a in ("W", "X", "Y") else a for a in args]
     r = cli("track", "import", *args, "-o", tmp_path / "o.yaml")
-    assert r.code == 2, r.err
+    assert r.code == ExitStatus.USAGE, r.err
     assert len(r.err.strip().splitlines()) == 1 and expect in r.err, r.err
 
 
@@ -169,7 +170,7 @@ def test_bad_tum_csv(cli, tmp_path, content, expect):
     f = tmp_path / "t.csv"
     f.write_text(content)
     r = cli("track", "import", "--tum", f, "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and expect in r.err and len(r.err.strip().splitlines()) == 1, r.err
+    assert r.code == ExitStatus.USAGE and expect in r.err and len(r.err.strip().splitlines()) == 1, r.err
     assert not (tmp_path / "o.yaml").exists()
 
 
@@ -177,14 +178,14 @@ def test_binary_csv(cli, tmp_path):
     f = tmp_path / "t.csv"
     f.write_bytes(bytes(range(256)) * 10)
     r = cli("track", "import", "--tum", f, "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and "binary" in r.err
+    assert r.code == ExitStatus.USAGE and "binary" in r.err
 
 
 def test_survey_header_without_coordinates(cli, tmp_path, shared_data):
     f = tmp_path / "s.csv"
     f.write_text("Name,Description\n1,a\n2,b\n")
     r = cli("track", "import", "--left", f, "--right", shared_data / "purdue/boundary_right_rtk.csv", "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and "Latitude/Longitude" in r.err
+    assert r.code == ExitStatus.USAGE and "Latitude/Longitude" in r.err
 
 
 def test_open_track_refuses_gnss_without_origin(tmp_path, shared_data):
@@ -199,7 +200,7 @@ def test_open_track_refuses_gnss_without_origin(tmp_path, shared_data):
 def test_output_folder_missing(cli, tmp_path, shared_data):
     r = cli("track", "import", "--tum", shared_data / "tum-racetrack-database/tracks/Spa.csv", "-o",
             tmp_path / "no" / "such" / "x.yaml")
-    assert r.code == 2 and "does not exist" in r.err
+    assert r.code == ExitStatus.USAGE and "does not exist" in r.err
 
 
 def test_shipped_purdue_gp(cli):
@@ -211,7 +212,7 @@ def test_shipped_purdue_gp(cli):
 def test_track_show_plot(cli, tmp_path):
     png = tmp_path / "p.png"
     r = cli("track", "show", "purdue-gp", "--plot", png)
-    assert r.code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert r.code == ExitStatus.OK and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_track_list(cli, tmp_path):
@@ -237,8 +238,8 @@ def test_hypothesis_surveys_never_crash(cli, tmp_path, shared_data, left, header
     f.write_text(header + "\n".join(left))
     r = cli("track", "import", "--left", f, "--right", shared_data / "purdue/boundary_right_rtk.csv", "-o",
             tmp_path / "o.yaml", "--force")
-    assert r.code in (0, 2), r.err
-    if r.code == 2:
+    assert r.code in (ExitStatus.OK, ExitStatus.USAGE), r.err
+    if r.code == ExitStatus.USAGE:
         assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
 
 
@@ -248,14 +249,14 @@ def test_hypothesis_waypoint_bytes_never_crash(cli, tmp_path, data):
     f = tmp_path / "w.csv"
     f.write_bytes(data)
     r = cli("track", "import", "--waypoints", f, "--half-width", 1, "-o", tmp_path / "o.yaml", "--force")
-    assert r.code in (0, 2) and "Traceback" not in r.err
+    assert r.code in (ExitStatus.OK, ExitStatus.USAGE) and "Traceback" not in r.err
 
 
 @pytest.mark.parametrize("closed", [True, False])
 def test_points_closer_than_the_file_resolution_do_not_make_an_unloadable_file(tmp_path, closed):
     """Waypoints 0.03 mm apart used to import and save, then fail to load (both round to one point)."""
-    from av4ev_cli.track import save_track
     from av4ev_cli.track_import import import_waypoints
+    from av4ev_cli.track_io import save_track
 
     src = tmp_path / "wp.csv"
     src.write_text("0,0\n10,0\n10.00003,0\n10,10\n0,10\n" + ("0,0.00005\n" if closed else ""))

@@ -22,9 +22,8 @@ from typer.core import TyperCommand, TyperGroup
 
 from av4ev_cli import __version__
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, Av4evError, Terminated
+from av4ev_cli.errors import Av4evError, ExitStatus, Terminated
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 HELP_NAMES = ["-h", "--help"]
 
 # name -> (module, attribute: a typer.Typer or a command function, one-line help for `av4ev --help`).
@@ -245,7 +244,7 @@ def _unexpected(exc: Exception) -> int:
     else:
         _say_error(f"unexpected {type(exc).__name__}: {exc} (a bug; rerun as 'av4ev --debug ...' or with "
                    "AV4EV_DEBUG=1 for the traceback)")
-    return EXIT_FAILED
+    return ExitStatus.FAILED
 
 
 def _run(args: list[str]) -> int:
@@ -253,19 +252,19 @@ def _run(args: list[str]) -> int:
         cmd = typer.main.get_command(app)
         _tidy_help(cmd, {})
         rv = cmd.main(args=args, prog_name="av4ev", standalone_mode=False)
-        return int(rv) if isinstance(rv, int) else EXIT_OK
+        return int(rv) if isinstance(rv, int) else ExitStatus.OK
     except typer.Exit as exc:
         return int(exc.exit_code)
     except typer.TyperException as exc:  # usage errors: one line, exit 2
         if type(exc).__name__ == "NoArgsIsHelpError":  # `av4ev`, `av4ev track`: the help was printed, that is all
-            return EXIT_OK
+            return ExitStatus.OK
         ctx = getattr(exc, "ctx", None)
         hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
         _say_error(f"{exc.format_message()}{hint}")
-        code = int(getattr(exc, "exit_code", EXIT_USAGE))
-        return EXIT_USAGE if code == 2 else code
+        code = int(getattr(exc, "exit_code", ExitStatus.USAGE))
+        return ExitStatus.USAGE if code == ExitStatus.USAGE else code
     except typer.Abort:  # end of input at a prompt
-        return EXIT_SIGINT
+        return ExitStatus.SIGINT
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -285,12 +284,12 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
     except (KeyboardInterrupt, _Interrupted):
         env.console.print("interrupted", markup=False)
-        return EXIT_SIGINT
+        return ExitStatus.SIGINT
     except Terminated:
         env.console.print("terminated", markup=False)
-        return EXIT_SIGTERM
+        return ExitStatus.SIGTERM
     except BrokenPipeError:
-        return EXIT_FAILED
+        return ExitStatus.FAILED
     except Exception as exc:  # noqa: BLE001 - the last resort: one line, not a traceback
         return _unexpected(exc)
     finally:

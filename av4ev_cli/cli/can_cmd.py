@@ -10,7 +10,7 @@ import typer
 
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, InputError, WorkFailed
+from av4ev_cli.errors import ExitStatus, InputError, WorkFailed
 
 BUS_FLAGS = {"interface": "--interface", "channel": "--channel", "bitrate": "--bitrate",
              "sample_point": "--sample-point"}
@@ -94,7 +94,7 @@ def can_monitor(
     result: dict[str, Any] = {"source": source, "ended": end.reason, **snap.as_json()}
     if log is not None:
         result["log"] = str(log)
-    code = {INTERRUPTED: EXIT_SIGINT, TERMINATED: EXIT_SIGTERM}.get(end.reason, 0)
+    code = {INTERRUPTED: ExitStatus.SIGINT, TERMINATED: ExitStatus.SIGTERM}.get(end.reason, ExitStatus.OK)
     if end.replay_stopped:
         env.warn(f"the replay stopped early: {end.replay_stopped}")
         result["replay_stopped"] = end.replay_stopped
@@ -282,20 +282,18 @@ def can_selftest(
             env.console.print(f"[{colour}]{r.result:7}[/{colour}] {r.name}: {r.detail}", markup=True, highlight=False)
         env.info("ended in neutral: " + ("steer 0, throttle 0, brake applied" if direct
                                          else "steer 0, speed 0 (no brake at standstill)"))
-    return 1 if failed else 0
+    return ExitStatus.FAILED if failed else ExitStatus.OK
 
 
 def _confirm(env: Environment, text: str) -> None:
-    import sys
-
-    if not sys.stdin.isatty():
+    if not env.stdin_is_terminal:
         raise InputError("asks for confirmation at a terminal; give --yes to run without asking", "can-selftest")
-    answer = env.console.input(f"{text}\nType yes to go on: ")
+    answer = env.ask(f"{text}\nType yes to go on: ")
     if answer.strip().lower() not in ("y", "yes"):
-        raise typer.Exit(1)
+        raise typer.Exit(ExitStatus.FAILED)
 
 
 def _open_serial(port: str, baud: int) -> Any:
-    from av4ev_cli.links.serial_link import open_serial
+    from av4ev_cli.serial_port import open_serial
 
     return open_serial(port, baud, "--port", timeout_s=0)

@@ -9,10 +9,11 @@ from typing import Any
 
 import typer
 
-from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
+from av4ev_cli.cli import device_options as devices
 from av4ev_cli.cli.env import get_env
+from av4ev_cli.cli.ntrip_options import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.options import JSON, PLOT, Mode, as_flags, distinct_devices, positive, run_output, seconds
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 
 MAX_DRIVE_S = 86400.0  # --duration: a day
 MAX_PREFLIGHT_S = 600.0
@@ -34,30 +35,22 @@ def drive(
     raceline: Path = typer.Option(None, "--raceline", metavar="CSV", dir_okay=False,
                                   help="Race line CSV (TUM from optimize-raceline, or x,y,v). Default: the track's "
                                        "race line, else optimised now."),
-    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file name or path."),
+    vehicle: str = devices.VEHICLE,
     calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path (reactive)."),
     config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML (docs/drive.md); "
                                 "options below override it."),
     backend: Backend = typer.Option(Backend.sim, "--backend", case_sensitive=False,
                                     help="sim (default), kart (the real kart), replay."),
     input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
-    mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE",
-                                 help="MCS serial port (--backend kart), e.g. /dev/ttyUSB0 or av4ev emulate's pty."),
-    gnss_port: str = typer.Option(None, "--gnss-port", metavar="DEVICE",
-                                  help="GNSS receiver's NMEA serial port (--backend kart, pursuit); its HDT or "
-                                       "Septentrio PSSN,HRP sentences give the dual-antenna heading."),
-    gnss_baud: int = typer.Option(115200, "--gnss-baud", metavar="BAUD", help="Baud rate of --gnss-port."),
-    gpsd_server: str = typer.Option(None, "--gpsd", metavar="HOST:PORT",
-                                    help="Read GNSS fixes from gpsd instead of --gnss-port (--backend kart, pursuit)."),
-    imu_port: str = typer.Option(None, "--imu-port", metavar="DEVICE",
-                                 help="BNO055 IMU UART (--backend kart, pursuit): heading and yaw rate, aligned "
-                                      "from the dual-antenna heading or the GNSS course."),
-    camera: str = typer.Option(None, "--camera", metavar="INDEX|URL|FILE",
-                               help="Camera for --backend kart: a device index, a stream URL or a video file."),
+    mcs_port: str = devices.mcs_port("--backend kart"),
+    gnss_port: str = devices.gnss_port("--backend kart, pursuit"),
+    gnss_baud: int = devices.GNSS_BAUD,
+    gpsd_server: str = devices.gpsd("--backend kart, pursuit"),
+    imu_port: str = devices.imu_port("--backend kart, pursuit"),
+    camera: str = devices.camera("--backend kart, reactive"),
     arm: bool = typer.Option(False, "--arm", help="Arm at once, without asking (--backend kart; the emulator, "
                              "or the kart on stands). Otherwise the operator types ARM."),
-    kill_switch_tested: bool = typer.Option(False, "--kill-switch-tested", help="The operator tested the remote "
-                                            "kill switch today (--backend kart; otherwise asked at the terminal)."),
+    kill_switch_tested: bool = devices.kill_switch_tested("--backend kart; otherwise asked at the terminal"),
     preflight_duration: float = typer.Option(None, "--preflight-duration", metavar="S",
                                              help="--backend kart: listen S seconds (default 5) to every device "
                                                   "before arming (av4ev preflight's checks)."),
@@ -121,7 +114,7 @@ def drive(
                 raise InputError(f"must be > 0, got {gnss_baud}", "--gnss-baud")
         if sim_fault:
             raise InputError("faults are injected in the simulator only", "--sim-fault")
-        if not arm and not env.is_terminal:
+        if not arm and not env.stdin_is_terminal:
             raise InputError("the kart is armed by the operator on a terminal (type ARM), or with --arm", "--arm")
         preflight_duration = seconds(5.0 if preflight_duration is None else preflight_duration,
                                      "--preflight-duration", MAX_PREFLIGHT_S)
@@ -149,13 +142,14 @@ def drive(
         positive(max_speed, "--max-speed")
 
     import av4ev_cli
-    from av4ev_cli.drive.config import load_drive_config
+    from av4ev_cli.drive.drive_config import load_drive_config
     from av4ev_cli.drive.loop import DriveSetup, run
-    from av4ev_cli.drive.setup import race_line_for, sim_backend
+    from av4ev_cli.drive.race_line import race_line_for
     from av4ev_cli.files import check_output
     from av4ev_cli.perception.calibration import load_calibration
     from av4ev_cli.resources import open_track, open_vehicle
     from av4ev_cli.sim.faults import Faults, parse_fault
+    from av4ev_cli.sim.sim_backend import make_sim_backend
 
     faults = Faults(tuple(parse_fault(s, "--sim-fault") for s in (sim_fault or [])))
     samples = None
@@ -214,17 +208,17 @@ def drive(
     corr: Any = None
     preflight: dict[str, Any] = {}
     if backend == "kart":
-        from av4ev_cli.drive.kart import KartBackend
+        from av4ev_cli.drive.kart_backend import KartBackend
         from av4ev_cli.drive.kart_pose import PoseConfig
 
         if mode == "pursuit":
             t.require_origin("pursuit on the kart (GNSS fixes to the track's frame)")
         if corr_cfg is not None:
-            from av4ev_cli.cli import corrections
+            from av4ev_cli.cli import ntrip_options
             from av4ev_cli.gnss.corrections import Corrections
 
             corr = Corrections(corr_cfg)
-            corrections.start(corr)  # the corrections flow from now to the end of the run
+            ntrip_options.start(corr)  # the corrections flow from now to the end of the run
         try:
             preflight = _preflight(env, mode, t, line, veh, cal, cfg, config, corr, json_out, skip_preflight,
                                    kill_switch_tested, preflight_duration, log.parent,
@@ -237,7 +231,7 @@ def drive(
                                   gnss_baud=gnss_baud, gpsd=gpsd_server, imu_port=imu_port, corrections=corr)
             with as_flags({"mcs_port": "--mcs-port", "camera": "--camera", "port": "--gnss-port",
                            "baud": "--gnss-baud", "server": "--gpsd", "imu_port": "--imu-port"}):
-                be = KartBackend(mcs_port, camera, cfg.sim, auto_rearm=arm, pose=pose)
+                be = KartBackend(mcs_port, camera, auto_rearm=arm, pose=pose)
         except BaseException:
             if corr is not None:
                 corr.stop()
@@ -258,10 +252,10 @@ def drive(
         from av4ev_cli.drive.replay import ReplayBackend
         from av4ev_cli.perception.pipeline import Perception
 
-        be = ReplayBackend(samples, cfg.sim)
+        be = ReplayBackend(samples)
         perception = Perception(cal, cfg.sim.camera_width_px, cfg.sim.camera_height_px) if mode == "reactive" else None
     else:
-        be, perception = sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
+        be, perception = make_sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
     setup = DriveSetup(mode, t, line, veh, cfg, laps=laps, duration_s=duration, max_speed_mps=cap,
                        perception=perception, realtime=realtime, log_raw=log_raw)
     if backend == "kart":
@@ -282,7 +276,7 @@ def drive(
             port = rl.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
         with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out, corrections=corr) as view, \
-                SpaceBar(enabled=env.is_terminal, on_rearm=getattr(be, "arm", None)) as space:
+                SpaceBar(env, enabled=env.is_terminal, on_rearm=getattr(be, "arm", None)) as space:
             def status(st: dict) -> None:
                 if corr is not None:  # the caster's drops and reconnects: in the log, and said
                     for ev in corr.events():
@@ -313,15 +307,15 @@ def drive(
     summary["seed"] = seed
     summary["log_path"] = str(log)
     if plot is not None:
-        from av4ev_cli.drive.plot import plot_run
+        from av4ev_cli.drive.run_plot import plot_run
 
         plot_run(result, t, line, plot)
         summary["plot"] = str(plot)
     if json_out:
         env.print_json(summary)
-        return 0
+        return ExitStatus.OK
     _print_summary(env, summary)
-    return 0
+    return ExitStatus.OK
 
 
 def _close_kart(be: Any, corr: Any) -> None:
@@ -372,9 +366,8 @@ def _preflight(env: Any, mode: str, t: Any, line: Any, veh: Any, cal: Any, cfg: 
 def _arm(env, be, at_once: bool) -> None:
     """Nothing goes to the MCS until the operator arms (or --arm)."""
     if not at_once:
-        env.console.print("[bold]The kart will drive.[/bold] Kill switch in hand? Type ARM and press Enter "
-                          "(anything else aborts): ", end="", markup=True)
-        answer = input()
+        answer = env.ask("[bold]The kart will drive.[/bold] Kill switch in hand? Type ARM and press Enter "
+                         "(anything else aborts): ")
         if answer.strip() != "ARM":
             raise InputError("not armed; nothing was sent to the kart", "--backend kart")
     be.arm()
@@ -387,11 +380,11 @@ class SpaceBar:
     On the kart, capital A re-arms after a safety stop (``on_rearm``).
     """
 
-    def __init__(self, enabled: bool, on_rearm: Any = None) -> None:
-        import sys
+    def __init__(self, env: Any, enabled: bool, on_rearm: Any = None) -> None:
         import threading
 
-        self.enabled = enabled and sys.stdin.isatty()
+        self.stream = env.in_stream
+        self.enabled = enabled and env.stdin_is_terminal
         self._event = threading.Event()
         self._done = threading.Event()
         self._saved: Any = None
@@ -404,12 +397,11 @@ class SpaceBar:
     def __enter__(self) -> SpaceBar:
         if not self.enabled:
             return self
-        import sys
         import termios
         import threading
         import tty
 
-        fd = sys.stdin.fileno()
+        fd = self.stream.fileno()
         try:
             self._saved = termios.tcgetattr(fd)
             tty.setcbreak(fd)
@@ -440,14 +432,13 @@ class SpaceBar:
     def __exit__(self, *exc: object) -> None:
         if not self.enabled:
             return
-        import sys
         import termios
 
         self._done.set()
         if self._thread is not None:
             self._thread.join(0.5)
         if self._saved is not None:
-            termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
+            termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
 
 
 class LiveView:

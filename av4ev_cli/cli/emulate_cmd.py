@@ -11,7 +11,7 @@ import typer
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, positive
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 
 
 class GnssHeading(StrEnum):
@@ -72,7 +72,7 @@ def emulate(
       av4ev can-monitor --interface slcan --channel /tmp/slcan --check
       av4ev emulate --mcs-link /tmp/mcs --gnss-link /tmp/gnss --imu-link /tmp/imu
     """
-    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+    from av4ev_cli.emulate.emulator import Emulator, EmulatorConfig
     from av4ev_cli.files import check_output
     from av4ev_cli.links.can_bus import parse_frame_id
     from av4ev_cli.links.dbc import load_dbc
@@ -102,7 +102,7 @@ def emulate(
     params = PlantParams.from_vehicle(veh)
     pose_kw: dict = {}
     if gnss_link is not None or imu_link is not None:
-        from av4ev_cli.emulate.kart import pose_sensors
+        from av4ev_cli.emulate.emulator import pose_sensors
         from av4ev_cli.resources import open_track
 
         t = open_track(track, env.search("tracks"))
@@ -157,4 +157,4 @@ def emulate(
                     if emu.gnss_port else "")
             env.info(f"stopped after {time.monotonic() - started:.1f} s: {st.commands} serial commands, "
                      f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames{rtcm}")
-    return 0
+    return ExitStatus.OK

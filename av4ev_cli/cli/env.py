@@ -1,7 +1,8 @@
 """The environment a command runs in: streams, terminal or not, folders.
 
-Commands never reach for ``sys.stdout`` or the cwd themselves; they use the
-current :class:`Environment`, which tests replace with :func:`use_env`.
+Commands never reach for ``sys.stdin``, ``sys.stdout``, ``input()`` or the cwd themselves; they use
+the current :class:`Environment` (:meth:`Environment.ask` for a prompt, :attr:`Environment.in_stream`
+for keys), which tests replace with :func:`use_env`.
 """
 
 from __future__ import annotations
@@ -31,13 +32,15 @@ def _default_config_dir() -> Path:
 
 @dataclass
 class Environment:
-    """Streams and folders of one run. ``stdout`` carries data only; humans read stderr."""
+    """Streams and folders of one run. ``stdout`` carries data only; humans read stderr and answer on stdin."""
 
     stdout: TextIO | None = None  # None: sys.stdout at the time of writing
     stderr: TextIO | None = None
     cwd: Path | None = None
     config_dir: Path = field(default_factory=_default_config_dir)
     stderr_isatty: bool | None = None
+    stdin: TextIO | None = None  # None: sys.stdin at the time of reading
+    stdin_isatty: bool | None = None  # None: ask the stream
 
     @property
     def out(self) -> TextIO:
@@ -49,12 +52,24 @@ class Environment:
 
     @property
     def is_terminal(self) -> bool:
-        if self.stderr_isatty is not None:
-            return self.stderr_isatty
-        try:
-            return self.err_stream.isatty()
-        except (AttributeError, ValueError):
-            return False
+        """Whether people read stderr at a terminal (live views, spinners, colours)."""
+        return _isatty(self.err_stream, self.stderr_isatty)
+
+    @property
+    def in_stream(self) -> TextIO:
+        return self.stdin or sys.stdin
+
+    @property
+    def stdin_is_terminal(self) -> bool:
+        """Whether someone can answer a prompt (stdin is a terminal)."""
+        return _isatty(self.in_stream, self.stdin_isatty)
+
+    def ask(self, prompt: str, *, secret: bool = False) -> str:
+        """One line typed after ``prompt`` (shown on stderr, rich markup allowed), without its newline;
+        "" at the end of input. ``secret``: not echoed (read from the terminal itself, as getpass does)."""
+        if secret and self.stdin is None:
+            return self.console.input(prompt, password=True)
+        return self.console.input(prompt, stream=self.in_stream).rstrip("\r\n")
 
     @property
     def console(self) -> Console:
@@ -104,6 +119,15 @@ class Environment:
                       console=self.console, transient=True) as prog:
             task = prog.add_task(description, total=total)
             yield _Bar(prog, task)
+
+
+def _isatty(stream: TextIO, override: bool | None) -> bool:
+    if override is not None:
+        return override
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 class _NoProgress:

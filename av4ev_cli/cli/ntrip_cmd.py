@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import os
-import sys
 from typing import Any
 
 import typer
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags, parse_origin_opt
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 
 PASSWORD_ENV = "AV4EV_NTRIP_PASSWORD"
 NTRIP_FLAGS = {"url": "--ntrip", "version": "--ntrip-version", "gga_interval_s": "--gga-interval",
@@ -25,14 +24,11 @@ def read_password() -> str:
     pw = os.environ.get(PASSWORD_ENV)
     if pw is not None:
         return pw
-    try:
-        tty = sys.stdin.isatty()
-    except (AttributeError, ValueError):
-        tty = False
-    if not tty:
+    env = get_env()
+    if not env.stdin_is_terminal:
         raise InputError(f"no caster password: set {PASSWORD_ENV} (empty for an open caster), or run on a "
                          "terminal to be asked", "--ntrip")
-    return str(typer.prompt("NTRIP password", default="", hide_input=True, show_default=False, err=True))
+    return env.ask("NTRIP password: ", secret=True)
 
 
 @app.callback()
@@ -74,7 +70,7 @@ def sourcetable(
         rows.sort(key=lambda r: (r["distance_km"] is None, r["distance_km"] or 0.0))
     if json_out:
         env.print_json({"caster": format_host_port(host, port), "mountpoints": rows})
-        return 0
+        return ExitStatus.OK
     from rich.table import Table
 
     t = Table(title=f"{format_host_port(host, port)}: {len(rows)} mountpoint(s)")
@@ -86,4 +82,4 @@ def sourcetable(
     from rich.console import Console
 
     Console(file=env.out, highlight=False, soft_wrap=True).print(t)
-    return 0
+    return ExitStatus.OK

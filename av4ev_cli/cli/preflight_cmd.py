@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import contextlib
-import sys
 from pathlib import Path
 from typing import Any
 
 import typer
 
-from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
+from av4ev_cli.cli import device_options as devices
 from av4ev_cli.cli.env import Environment, get_env
+from av4ev_cli.cli.ntrip_options import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.options import JSON, Mode, as_flags, distinct_devices, positive, run_output, seconds
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 from av4ev_cli.gnss.settings import MinFix
 
 FLAGS = {"mcs_port": "--mcs-port", "gnss_port": "--gnss-port", "gpsd": "--gpsd", "imu_port": "--imu-port",
@@ -25,16 +25,12 @@ COLOURS = {"PASS": "green", "WARN": "yellow", "FAIL": "red", "SKIP": "dim"}
 def preflight(
     mode: Mode = typer.Option(Mode.pursuit, "--mode", case_sensitive=False, help="pursuit (needs GNSS + the MCS link) or reactive (needs the "
                              "camera + the MCS link): which devices are required."),
-    mcs_port: str = typer.Option(None, "--mcs-port", metavar="DEVICE", help="MCS serial port (USB-TTL); only neutral "
-                                 "(steer 0, speed 0) is sent."),
-    gnss_port: str = typer.Option(None, "--gnss-port", metavar="DEVICE", help="GNSS receiver's NMEA serial port "
-                                  "(its HDT or PSSN,HRP give the dual-antenna heading)."),
-    gnss_baud: int = typer.Option(115200, "--gnss-baud", metavar="BAUD", help="Baud rate of --gnss-port."),
-    gpsd_server: str = typer.Option(None, "--gpsd", metavar="HOST:PORT", help="GNSS fixes from gpsd instead of "
-                                    "--gnss-port."),
-    imu_port: str = typer.Option(None, "--imu-port", metavar="DEVICE", help="BNO055 IMU UART."),
-    camera: str = typer.Option(None, "--camera", metavar="INDEX|URL|FILE", help="Camera: a device index, a stream "
-                               "URL or a video file."),
+    mcs_port: str = devices.mcs_port("only neutral, steer 0 and speed 0, is sent"),
+    gnss_port: str = devices.gnss_port(),
+    gnss_baud: int = devices.GNSS_BAUD,
+    gpsd_server: str = devices.gpsd(),
+    imu_port: str = devices.imu_port(),
+    camera: str = devices.camera(),
     interface: str = typer.Option(None, "--interface", help="python-can interface of the CAN adapter (listens only): "
                                   "socketcan, slcan, pcan, virtual, ..."),
     channel: str = typer.Option(None, "--channel", help="python-can channel: can0, /dev/ttyACM0, a pty ..."),
@@ -44,15 +40,14 @@ def preflight(
     track: str = typer.Option("purdue-gp", "--track", help="Track name or YAML file (the kart must be on it)."),
     raceline: Path = typer.Option(None, "--raceline", metavar="CSV", dir_okay=False, help="Race line CSV to check "
                                   "(default: the track's own race line, if it has one)."),
-    vehicle: str = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file name or path."),
+    vehicle: str = devices.VEHICLE,
     calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path."),
     config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML to check (default: the "
                                 "defaults)."),
     min_fix: MinFix = typer.Option(MinFix.RTK_FIXED, "--min-fix", case_sensitive=False,
                                    help="Worst GNSS fix allowed."),
     duration: float = typer.Option(5.0, "--duration", metavar="S", help="Listen to every device for S seconds."),
-    kill_switch_tested: bool = typer.Option(False, "--kill-switch-tested", help="The operator tested the remote "
-                                            "kill switch today (otherwise asked at a terminal; without it: FAIL)."),
+    kill_switch_tested: bool = devices.kill_switch_tested("otherwise asked at a terminal; without it: FAIL"),
     ntrip_url: str = NTRIP,
     ntrip_version: int = NTRIP_VERSION,
     rtcm_port: str = rtcm_port_option("--gnss-port"),
@@ -75,7 +70,7 @@ def preflight(
       av4ev preflight --mode reactive --mcs-port /dev/ttyUSB0 --camera 0 --kill-switch-tested --json
       av4ev preflight --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --ntrip ntrip://me@caster.example.org:2101/VRS
     """
-    from av4ev_cli.drive.config import load_drive_config
+    from av4ev_cli.drive.drive_config import load_drive_config
     from av4ev_cli.perception.calibration import load_calibration
     from av4ev_cli.preflight import PreflightConfig
     from av4ev_cli.resources import open_track, open_vehicle
@@ -149,7 +144,7 @@ def preflight(
     else:
         print_result(env, res)
         env.info(f"verdict kept in {log_path}")
-    return 0 if res.ok else 1
+    return ExitStatus.OK if res.ok else ExitStatus.FAILED
 
 
 def run_with_corrections(cfg: Any, corr_cfg: Any) -> Any:
@@ -159,11 +154,11 @@ def run_with_corrections(cfg: Any, corr_cfg: Any) -> Any:
     if corr_cfg is None:
         with as_flags(FLAGS):
             return run_preflight(cfg)
-    from av4ev_cli.cli import corrections
+    from av4ev_cli.cli import ntrip_options
     from av4ev_cli.gnss.corrections import Corrections
 
     corr = Corrections(corr_cfg)
-    corrections.start(corr)
+    ntrip_options.start(corr)
     try:
         cfg.corrections = corr
         with as_flags(FLAGS):
@@ -196,7 +191,7 @@ def _write_log(path: Path, verdict: dict[str, Any]) -> None:
 
 
 def _race_line(track: Any, path: Path | None) -> Any:
-    from av4ev_cli.drive.pursuit import RaceLine, read_raceline_csv
+    from av4ev_cli.drive.race_line import RaceLine, read_raceline_csv
 
     if path is not None:
         return read_raceline_csv(Path(path), track.closed)
@@ -210,9 +205,9 @@ def kill_switch_answer(env: Environment, flag: bool, may_ask: bool) -> str:
     terminal and answered yes) or "no"."""
     if flag:
         return "flag"
-    if not may_ask or not sys.stdin.isatty():
+    if not may_ask or not env.stdin_is_terminal:
         return "no"
-    answer = env.console.input("Was the remote kill switch tested today (kart on, pressed, the kart cut)? "
+    answer = env.ask("Was the remote kill switch tested today (kart on, pressed, the kart cut)? "
                                "Type yes: ")
     return "prompt" if answer.strip().lower() in ("y", "yes") else "no"
 

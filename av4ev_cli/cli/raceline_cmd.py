@@ -162,7 +162,7 @@ def _write_outputs(res, output: Path | None, fmt: Format, track_file: Path | Non
         summary["track_file"] = str(track_file)
     if plot is not None:
         from av4ev_cli.plotting import figure_bytes
-        from av4ev_cli.raceline.plot import raceline_figure
+        from av4ev_cli.raceline.line_plot import raceline_figure
 
         files.append((plot, figure_bytes(raceline_figure(res), plot)))
         summary["plot"] = str(plot)

@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, Any
 import typer
 from rich.markup import escape
 
-from av4ev_cli.cli.corrections import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.env import Environment, get_env
+from av4ev_cli.cli.ntrip_options import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.options import JSON, as_flags, parse_origin_opt, positive
-from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.errors import ExitStatus, InputError, WorkFailed
 from av4ev_cli.files import OutputExists
 from av4ev_cli.geo import PROJECTIONS
 from av4ev_cli.gnss import sources
@@ -172,7 +172,7 @@ class _SourceArgs:
 def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfig, settings: RecorderSettings,
                        output: Path, max_duration: float | None, json_out: bool) -> int:
     """Record while a caster's corrections go to the receiver (its --port, or --rtcm-port)."""
-    from av4ev_cli.cli import corrections as cli_corrections
+    from av4ev_cli.cli import ntrip_options
     from av4ev_cli.gnss.corrections import Corrections
 
     corr = Corrections(cfg)
@@ -185,7 +185,7 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfi
     else:
         source = src.open(env)
     try:
-        cli_corrections.start(corr)
+        ntrip_options.start(corr)
     except BaseException:
         source.close()
         raise
@@ -289,7 +289,7 @@ def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int
                  + (f"; raw fixes in {summary['fixes_csv']}" if summary["fixes_csv"] else ""))
     if json_out:
         env.print_json(summary)
-    if code == 1:
+    if code == ExitStatus.FAILED:
         raise WorkFailed(summary["ended"] + (f"; no track written: {summary['no_track_reason']}"
                                              if not summary["output"] else f"; wrote {summary['output']} from "
                                              "the fixes so far"))
@@ -300,7 +300,7 @@ def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int
         if summary.get("stream") and str(summary["no_track_reason"]).startswith("no valid NMEA"):
             raise InputError(reason)  # the input is not NMEA at all: bad input, exit 2
         raise WorkFailed(reason)
-    return 0
+    return ExitStatus.OK
 
 
 class _Live:

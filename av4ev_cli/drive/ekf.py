@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from av4ev_cli.drive.config import EkfConfig
+from av4ev_cli.drive.drive_config import EkfConfig
 from av4ev_cli.geo import wrap_pi
 
 wrap = wrap_pi  # (-pi, pi], radians

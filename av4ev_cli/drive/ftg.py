@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from av4ev_cli.drive.config import FtgConfig
+from av4ev_cli.drive.drive_config import FtgConfig
 
 
 @dataclass(frozen=True)

@@ -31,11 +31,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from av4ev_cli.drive.samples import GnssFix, ImuSample, Sample
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local, wrap_pi
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.gnss.heading import Heading, HeadingParser, yaw_from_heading
-from av4ev_cli.sim.sensors import GnssFix, ImuSample, Sample
 
 QUALITY = {FixQuality.RTK_FIXED: "rtk-fixed", FixQuality.RTK_FLOAT: "rtk-float"}
 

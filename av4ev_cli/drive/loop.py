@@ -18,15 +18,17 @@ from typing import Any
 
 import numpy as np
 
-from av4ev_cli.drive.config import DriveConfig
+from av4ev_cli.drive.backend import Backend
+from av4ev_cli.drive.drive_config import DriveConfig
 from av4ev_cli.drive.ekf import Ekf
 from av4ev_cli.drive.ftg import follow_the_gap
 from av4ev_cli.drive.geofence import OffTrackCounter, TrackFrame, footprint
 from av4ev_cli.drive.laps import LapCounter
-from av4ev_cli.drive.pursuit import Pursuit, RaceLine
+from av4ev_cli.drive.pursuit import Pursuit
+from av4ev_cli.drive.race_line import RaceLine
+from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback
 from av4ev_cli.drive.watchdog import Command, Watchdog, cap_speed, stop_command
 from av4ev_cli.polyline import EdgeDistance
-from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import Vehicle
 
@@ -68,7 +70,7 @@ class RunResult:
     laps: LapCounter
 
 
-def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, float], tuple] | None = None,
+def run(setup: DriveSetup, backend: Backend, log: Any = None, geo: Callable[[float, float], tuple] | None = None,
         should_stop: Callable[[], bool] | None = None,
         status: Callable[[dict[str, Any]], None] | None = None) -> RunResult:
     """Drive until ``laps`` laps, ``duration_s``, a latched stop at standstill, or an exception.
@@ -77,12 +79,12 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     """
     cfg, veh, mode = setup.cfg, setup.vehicle, setup.mode
     reactive = mode == "reactive"
-    rate = backend.cfg.camera_fps if reactive else cfg.pursuit.rate_hz
+    rate = cfg.sim.camera_fps if reactive else cfg.pursuit.rate_hz
     period_us = round(1e6 / rate)
     max_shaft = math.radians(veh.max_steer_shaft_deg)
     ekf = Ekf(cfg.ekf)
     pursuit = Pursuit(setup.raceline, cfg.pursuit, max_shaft, setup.max_speed_mps)
-    needs = ("camera", "mcs") if reactive else ("gnss", "mcs", *getattr(backend, "extra_needs", ()))
+    needs = ("camera", "mcs") if reactive else ("gnss", "mcs", *backend.needs)
     dog = Watchdog(cfg.safety, needs)
     frame = TrackFrame(setup.track)
     laps = LapCounter(frame)
@@ -99,7 +101,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     gnss_ok_t = -math.inf
     sent_steer = 0.0
     # a replay ends with its log; otherwise --duration, or a generous bound on the laps asked for
-    end_s = getattr(backend, "end_s", None)
+    end_s = backend.end_s
     if end_s is not None:
         t_limit = float(end_s) if setup.duration_s is None else min(float(end_s), setup.duration_s)
     elif setup.duration_s is not None:
@@ -108,6 +110,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
         t_limit = setup.laps * 2.0 * setup.raceline.lap_time_s(setup.max_speed_mps) + 60.0
     standstill_since: float | None = None
     raw = setup.log_raw and log is not None
+    has_truth = backend.has_ground_truth
     wall0 = time.perf_counter()
     k = 0
     t = 0.0
@@ -161,11 +164,11 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
                     dog.seen("camera", smp.t_s)
             ekf.predict_to(t)
             x, y, yaw = ekf.pose
-            truth = backend.truth() if hasattr(backend, "truth") else None
+            truth = backend.truth() if has_truth else None
             tx, ty, tyaw, tv = (truth.x_m, truth.y_m, truth.yaw_rad, truth.speed_mps) if truth is not None else (
                 x, y, yaw, ekf.v_mps)
             # one look-up on the track for the footprint, the localised pose and the metrics pose
-            pts = np.vstack([footprint(tx, ty, tyaw, veh.length_m, veh.width_m, backend.cfg.rear_overhang_m),
+            pts = np.vstack([footprint(tx, ty, tyaw, veh.length_m, veh.width_m, cfg.sim.rear_overhang_m),
                              [[x, y], [tx, ty]]])
             ti, tlat = frame.locate(pts)
             outside = np.maximum(tlat - frame.w_left[ti], -tlat - frame.w_right[ti])
@@ -195,9 +198,9 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             # the loop's own causes go through the watchdog too, so they get the same resume hold
             own = ("no-gap",) if no_gap else ()
             stopped, causes = dog.update(t, also=own)
-            if stopped and causes and not was_stopped and hasattr(backend, "disarm"):
+            if stopped and causes and not was_stopped:
                 backend.disarm()  # the kart: resuming needs the operator to arm again
-            if not getattr(backend, "armed", True):  # after the disarm, so that the first stop names it
+            if not backend.armed:  # after the disarm, so that the first stop names it
                 stopped, causes = dog.update(t, also=(*own, "disarmed"))
             cmd = stop_command(sent_steer) if stopped else last
             cmd = cap_speed(cmd, setup.max_speed_mps)  # the hard cap, last
@@ -269,7 +272,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
             k += 1
     finally:
         for _ in range(cfg.safety.stop_repeats):
-            backend.send(sent_steer, 0.0)
+            backend.stop(sent_steer)
         if log is not None:
             with contextlib.suppress(Exception):  # never mask the reason the loop is ending
                 log.record("/drive/watchdog", t, {"event": "exit", "stops_sent": cfg.safety.stop_repeats,
@@ -279,7 +282,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
     x_arr = x_arr[np.isfinite(x_arr)]
     summary = {
         "mode": mode,
-        "backend": getattr(backend, "name", "sim"),
+        "backend": backend.name,
         "ended": ended,
         "laps_completed": laps.laps,
         "lap_times_s": [round(v, 3) for v in laps.lap_times_s],
@@ -288,7 +291,7 @@ def run(setup: DriveSetup, backend: Any, log: Any = None, geo: Callable[[float, 
         "off_track_events": off.events,
         "max_outside_m": round(off.max_outside_m, 3),
         "footprint_m": {"length_m": veh.length_m, "width_m": veh.width_m,
-                        "rear_overhang_m": backend.cfg.rear_overhang_m},
+                        "rear_overhang_m": cfg.sim.rear_overhang_m},
         "max_cross_track_error_m": round(float(x_arr.max()), 4) if len(x_arr) else None,
         "rms_cross_track_error_m": round(float(np.sqrt(np.mean(x_arr**2))), 4) if len(x_arr) else None,
         "stops": stops,

@@ -20,10 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from av4ev_cli.drive.config import DriveConfig, SimConfig
+from av4ev_cli.drive.backend import Backend
+from av4ev_cli.drive.drive_config import DriveConfig
+from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample
 from av4ev_cli.errors import InputError
 from av4ev_cli.log.run_log import RAW_IMAGE_TOPIC
-from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample
 
 _ORDER = {CameraFrame: 0, GnssFix: 1, ImuSample: 2, McsFeedback: 3}  # the simulator's tie order
 RAW_INPUT_TOPICS = ("/raw/imu", "/raw/gnss", "/mcs/feedback", RAW_IMAGE_TOPIC)
@@ -122,17 +123,20 @@ def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]
     return raw.samples, raw.meta
 
 
-class ReplayBackend:
-    """Hands the recorded samples to the loop tick by tick; ``send`` only counts."""
+class ReplayBackend(Backend):
+    """Hands the recorded samples to the loop tick by tick (a :class:`av4ev_cli.drive.backend.Backend`);
+    ``send`` only counts. There is no ground truth; the run ends with the log (``end_s``)."""
 
     name = "replay"
+    has_ground_truth = False
+    needs: tuple[str, ...] = ()
+    armed = True
 
-    def __init__(self, samples: list[tuple[float, Sample]], cfg: SimConfig) -> None:
+    def __init__(self, samples: list[tuple[float, Sample]]) -> None:
         self.samples = samples
-        self.cfg = cfg
         self.i = 0
         self.sent = 0
-        self.end_s = samples[-1][0] if samples else 0.0
+        self.end_s: float | None = samples[-1][0] if samples else 0.0
 
     def advance(self, t_s: float) -> list[Sample]:
         j = self.i
@@ -144,6 +148,15 @@ class ReplayBackend:
 
     def send(self, steer_deg: float, speed_mps: float) -> None:
         self.sent += 1
+
+    def stop(self, steer_deg: float) -> None:
+        self.send(steer_deg, 0.0)
+
+    def disarm(self) -> None:
+        pass
+
+    def truth(self) -> None:
+        return None
 
     def close(self) -> None:
         pass

@@ -14,7 +14,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from av4ev_cli.drive.config import SafetyConfig
+from av4ev_cli.drive.drive_config import SafetyConfig
 
 SENSOR_LIMITS = {"gnss": "gnss_max_age_s", "camera": "camera_max_age_s", "mcs": "mcs_max_age_s",
                  "heading": "heading_max_age_s"}

@@ -54,7 +54,7 @@ class Corrections:
     def start(self) -> None:
         """Open ``rtcm_port`` if given, then connect to the caster (InputError / WorkFailed as NtripClient)."""
         if self.cfg.rtcm_port is not None:
-            from av4ev_cli.links.serial_link import open_serial
+            from av4ev_cli.serial_port import open_serial
 
             self._extra = self.port.attach(open_serial(self.cfg.rtcm_port, self.cfg.rtcm_baud, "rtcm_port",
                                                        timeout_s=0, write_timeout_s=1.0))

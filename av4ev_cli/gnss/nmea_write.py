@@ -1,6 +1,6 @@
 """Write NMEA 0183 sentences (GGA, RMC, GST) with valid checksums, via pynmea2.
 
-Used by the receiver model in :mod:`av4ev_cli.gnss.sim`, the one simulator.
+Used by the receiver model in :mod:`av4ev_cli.gnss.receiver_model`, the one simulator.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from av4ev_cli.errors import EXIT_SIGINT, EXIT_SIGTERM, InputError, Terminated
+from av4ev_cli.errors import ExitStatus, InputError, Terminated
 from av4ev_cli.files import WriteFailed, check_output, same_file, write_together
 from av4ev_cli.gnss.fix import Fix
 from av4ev_cli.gnss.recorder import (
@@ -27,7 +27,7 @@ from av4ev_cli.gnss.recorder import (
     read_journal,
 )
 from av4ev_cli.gnss.sources import Item, SourceEvent
-from av4ev_cli.track import track_to_yaml
+from av4ev_cli.track_io import track_to_yaml
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ def run(items: Iterator[Item], rec: Recorder, on_update: Callable[[Recorder], No
     """Feed every item of a source to ``rec`` until the source ends, the loop closes, time runs out,
     Ctrl-C, SIGTERM or the journal cannot be written (exit code 1). The journal is synced on every
     item and tick; the source is closed."""
-    ended, code, reconnects = "source ended", 0, 0
+    ended, code, reconnects = "source ended", ExitStatus.OK, 0
     t0 = last_fix = time.monotonic()
     try:
         try:
@@ -74,11 +74,11 @@ def run(items: Iterator[Item], rec: Recorder, on_update: Callable[[Recorder], No
                 close()
             rec.tick()
     except KeyboardInterrupt:
-        ended, code = "interrupted (Ctrl-C)", EXIT_SIGINT
+        ended, code = "interrupted (Ctrl-C)", ExitStatus.SIGINT
     except Terminated:
-        ended, code = "terminated (SIGTERM)", EXIT_SIGTERM
+        ended, code = "terminated (SIGTERM)", ExitStatus.SIGTERM
     except JournalFailed as exc:
-        ended, code = f"stopped: {exc}", 1
+        ended, code = f"stopped: {exc}", ExitStatus.FAILED
     rec.finish()
     return RunEnd(ended, code, reconnects, time.monotonic() - t0)
 

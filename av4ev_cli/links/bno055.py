@@ -18,7 +18,7 @@ absolute orientation sensor" (BST-BNO055-DS000), section 4.7 "UART protocol" and
   right-handed (positive counter-clockwise seen from above); UART 115200 baud 8N1.
 
 In IMU mode (no magnetometer) the heading is relative to where the chip woke up: an arbitrary
-offset that the drive aligns from GNSS (see :mod:`av4ev_cli.drive.kart`).
+offset that the drive aligns from GNSS (see :mod:`av4ev_cli.drive.kart_backend`).
 """
 
 from __future__ import annotations
@@ -247,7 +247,7 @@ class ImuReader:
 
     def __init__(self, device: str, clock: Callable[[], float], on_sample: Callable[[float, Motion], None],
                  rate_hz: float = 50.0, mode: int = MODE_IMU, baud: int = BAUD) -> None:
-        from av4ev_cli.links.serial_link import open_serial
+        from av4ev_cli.serial_port import open_serial
 
         self.port = open_serial(device, baud, "imu_port", timeout_s=0.01, write_timeout_s=0.1)
         self.dev = Bno055(self.port)

@@ -63,7 +63,7 @@ class _Thread:
 
 
 def _serial(device: str, baud: int, where: str, timeout: float = 0.05) -> Any:
-    from av4ev_cli.links.serial_link import open_serial
+    from av4ev_cli.serial_port import open_serial
 
     return open_serial(device, baud, where, timeout_s=timeout)
 

@@ -102,7 +102,7 @@ def run_preflight(cfg: PreflightConfig) -> PreflightResult:
         if cfg.imu_port is not None:
             listeners["imu"] = ImuListener(cfg.imu_port)
         if cfg.camera is not None:
-            from av4ev_cli.preflight.camera import CameraListener
+            from av4ev_cli.preflight.camera_checks import CameraListener
 
             listeners["camera"] = CameraListener(cfg.camera)
     except BaseException:
@@ -135,7 +135,7 @@ def run_preflight(cfg: PreflightConfig) -> PreflightResult:
     out += C.ntrip_corrections(None if cfg.corrections is None else cfg.corrections.report(), "gnss" in need)
     out += _imu(listeners.get("imu"))
     if "camera" in listeners or "camera" in need:
-        from av4ev_cli.preflight.camera import camera_checks
+        from av4ev_cli.preflight.camera_checks import camera_checks
 
         out += camera_checks(listeners.get("camera"), cfg.duration_s, "camera" in need, cfg.calibration)
     out += files_checks(cfg)

@@ -1,50 +1,16 @@
-"""Sensor samples (what any backend hands the loop) and the simulator's sensor models.
-
-Samples carry their own capture time ``t_s`` (s, loop clock). Positions are local ENU metres of
-the GNSS antenna; yaw is CCW from east.
+"""The simulator's sensor models: noise and bias of the GNSS, IMU and wheel speed, as the samples of
+:mod:`av4ev_cli.drive.samples` (positions local ENU metres of the GNSS antenna, yaw CCW from east).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from av4ev_cli.drive.config import SimConfig
-from av4ev_cli.gnss.sim import RtkError, RtkNoise
-
-
-@dataclass(frozen=True)
-class GnssFix:
-    t_s: float
-    x_m: float
-    y_m: float
-    sigma_m: float
-    quality: str  # "rtk-fixed", "rtk-float", "gps"
-
-
-@dataclass(frozen=True)
-class ImuSample:
-    t_s: float
-    yaw_rad: float
-    yaw_rate_radps: float
-
-
-@dataclass(frozen=True)
-class McsFeedback:
-    t_s: float
-    speed_mps: float
-    steer_deg: float
-
-
-@dataclass(frozen=True)
-class CameraFrame:
-    t_s: float
-    image: np.ndarray  # BGR uint8
-
-
-Sample = GnssFix | ImuSample | McsFeedback | CameraFrame
+from av4ev_cli.drive.drive_config import SimConfig
+from av4ev_cli.drive.samples import GnssFix, ImuSample
+from av4ev_cli.gnss.receiver_model import RtkError, RtkNoise
 
 
 class SensorModels:
@@ -54,7 +20,7 @@ class SensorModels:
         ss = np.random.SeedSequence(seed)
         g, i, w = (np.random.default_rng(s) for s in ss.spawn(3))
         self.cfg, self._g, self._i, self._w = cfg, g, i, w
-        # the one GNSS error model (gnss/sim.py), sized so each axis has cfg's sigma: a slowly wandering
+        # the one GNSS error model (gnss/receiver_model.py), sized so each axis has cfg's sigma: a slowly wandering
         # offset of ~sigma/2 (decay 0.98 per epoch) under white noise of sigma*sqrt(0.75)
         s_fix, s_flt = cfg.gnss_sigma_m, cfg.gnss_float_sigma_m
         self.gnss_error = RtkError(RtkNoise(sigma_fixed_m=s_fix * math.sqrt(1.5), sigma_float_m=s_flt * math.sqrt(1.5),

@@ -22,13 +22,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import cv2  # noqa: E402
 
-from av4ev_cli.drive.config import DriveConfig  # noqa: E402
+from av4ev_cli.drive.drive_config import DriveConfig  # noqa: E402
 from av4ev_cli.drive.loop import DriveSetup, run  # noqa: E402
-from av4ev_cli.drive.setup import race_line_for, sim_backend  # noqa: E402
+from av4ev_cli.drive.race_line import race_line_for  # noqa: E402
 from av4ev_cli.log.run_log import RunLog  # noqa: E402
 from av4ev_cli.perception.calibration import load_calibration  # noqa: E402
 from av4ev_cli.resources import shipped_dir  # noqa: E402
 from av4ev_cli.sim.faults import Faults, parse_fault  # noqa: E402
+from av4ev_cli.sim.sim_backend import make_sim_backend  # noqa: E402
 from av4ev_cli.track import load_track  # noqa: E402
 from av4ev_cli.vehicle import load_vehicle  # noqa: E402
 
@@ -43,7 +44,7 @@ def drive(mode: str, laps: int, faults: tuple[str, ...] = (), duration: float | 
     cfg = DriveConfig().with_overrides(overrides or {})
     cap = veh.max_speed_mps
     line, _ = race_line_for(track, veh, None, cap)
-    be, per = sim_backend(mode, track, line, veh, cal, cfg, 0, Faults(tuple(parse_fault(f) for f in faults)))
+    be, per = make_sim_backend(mode, track, line, veh, cal, cfg, 0, Faults(tuple(parse_fault(f) for f in faults)))
     setup = DriveSetup(mode, track, line, veh, cfg, laps=laps, duration_s=duration, max_speed_mps=cap, perception=per)
     with tempfile.TemporaryDirectory() as tmp:
         rl = RunLog(Path(tmp) / "b.mcap", {"bench": "1"}) if log else None

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from av4ev_cli.errors import ExitStatus
+
 REPO = Path(__file__).resolve().parents[2]
 
 CASES = [  # (arguments, target in seconds)
@@ -40,7 +42,7 @@ def _time_once(args: list[str], cwd: Path) -> float:
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "av4ev_cli", *args], cwd=cwd, env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t0
-    if r.returncode != 0:
+    if r.returncode != ExitStatus.OK:
         raise SystemExit(f"av4ev {' '.join(args)} failed ({r.returncode}): {r.stderr.strip()}")
     return dt
 

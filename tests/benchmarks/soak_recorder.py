@@ -15,8 +15,8 @@ import tracemalloc
 from pathlib import Path
 
 from av4ev_cli.gnss.nmea import NmeaStreamParser
+from av4ev_cli.gnss.receiver_model import loop_stream
 from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings
-from av4ev_cli.gnss.sim import loop_stream
 
 
 def run_once(data: bytes, folder: Path) -> tuple[Recorder, float]:

@@ -16,6 +16,7 @@ from pathlib import Path
 import can
 import pytest
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.links.can_bus import open_writer
 from av4ev_cli.links.dbc import SHIPPED_DBC, load_dbc
 
@@ -36,7 +37,7 @@ def test_two_processes_emulate_and_check_over_slcan(tmp_path):
         assert os.readlink(link) == ready["slcan_port"]
         mon = subprocess.run([sys.executable, "-m", "av4ev_cli", "can-monitor", "--interface", "slcan", "--channel",
                               str(link), "--check", "--json", "--duration", "1.4"], capture_output=True, text=True, env=_env(), timeout=30)
-        assert mon.returncode == 0, mon.stderr + mon.stdout
+        assert mon.returncode == ExitStatus.OK, mon.stderr + mon.stdout
         j = json.loads(mon.stdout)
         assert j["check"] == {"ok": True, "problems": []}
         rates = {m["id"]: m["rate_hz"] for m in j["messages"]}
@@ -45,14 +46,14 @@ def test_two_processes_emulate_and_check_over_slcan(tmp_path):
     finally:
         emu.send_signal(signal.SIGTERM)
         out, err = emu.communicate(timeout=10)
-    assert emu.returncode == 143, err
+    assert emu.returncode == ExitStatus.SIGTERM, err
     assert not link.exists() and not link.is_symlink()  # the link is removed on the way out
 
 
 def test_check_names_a_silent_node_and_counts_error_frames(cli, kart):
     emu = kart(silence=frozenset({0x102}), error_frames_hz=40.0)
     r = cli("can-monitor", "--interface", "virtual", "--channel", emu.channel, "--check", "--json", "--duration", "1.2")
-    assert r.code == 1, r.err
+    assert r.code == ExitStatus.FAILED, r.err
     j = r.json()
     assert j["check"]["ok"] is False
     assert len(j["check"]["problems"]) == 1 and "EBS: 0x102 EBS_Feedback silent" in j["check"]["problems"][0]
@@ -86,7 +87,7 @@ def test_full_load_every_frame_counted(cli):
     th.join(10)
     sender.shutdown()
     r = result["r"]
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["frames"] == n and j["dropped"] == 0
     counts = {m["id"]: m["count"] for m in j["messages"]}
@@ -115,7 +116,7 @@ def test_replay_of_every_format_with_malformed_frames(cli, tmp_path, suffix):
         w.on_message_received(m)
     w.stop()
     r = cli("can-monitor", "--replay", path, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["frames"] == 204 and j["malformed"] == 2
     by = {(m["id"], m["extended"]): m for m in j["messages"]}
@@ -137,11 +138,11 @@ def test_replay_check_and_log_to_mcap_then_replay_that(cli, tmp_path):
     r = cli("can-monitor", "--replay", src, "--log", out, "--check", "--json")
     j = r.json()
     assert j["check"]["ok"] is False  # 20 Hz of every ID is far from 5 Hz for the feedback IDs
-    assert r.code == 1
+    assert r.code == ExitStatus.FAILED
     r2 = cli("can-monitor", "--replay", out, "--json")
-    assert r2.code == 0 and r2.json()["frames"] == 200
-    assert cli("can-monitor", "--replay", src, "--log", out).code == 2  # never clobbered without --force
-    assert cli("can-monitor", "--replay", src, "--log", out, "--force", "--json").code == 0
+    assert r2.code == ExitStatus.OK and r2.json()["frames"] == 200
+    assert cli("can-monitor", "--replay", src, "--log", out).code == ExitStatus.USAGE  # never clobbered without --force
+    assert cli("can-monitor", "--replay", src, "--log", out, "--force", "--json").code == ExitStatus.OK
 
 
 def test_garbage_on_the_slcan_line_never_crashes(cli):
@@ -170,7 +171,7 @@ def test_garbage_on_the_slcan_line_never_crashes(cli):
         th.join(2)
         os.close(master)
         os.close(slave)
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     tb = next(m for m in j["messages"] if m["id"] == 0x101)
     assert tb["count"] >= 30 and tb["last"] == {"Speed": 2.0}
@@ -207,7 +208,7 @@ def test_other_teams_dbc(cli, tmp_path):
 ])
 def test_bad_input_is_one_line_and_exit_2(cli, tmp_path, args, needle):
     r = cli("can-monitor", *args)
-    assert r.code == 2, r.err
+    assert r.code == ExitStatus.USAGE, r.err
     assert needle in r.err and "Traceback" not in r.err
 
 
@@ -215,20 +216,20 @@ def test_not_a_log_file(cli, tmp_path):
     p = tmp_path / "bad.asc"
     p.write_bytes(bytes(range(256)) * 4)
     r = cli("can-monitor", "--replay", p, "--json")
-    assert r.code in (0, 2) and "Traceback" not in r.err
+    assert r.code in (ExitStatus.OK, ExitStatus.USAGE) and "Traceback" not in r.err
     p2 = tmp_path / "bad.mcap"
     p2.write_text("nope")
-    assert cli("can-monitor", "--replay", p2).code == 2
+    assert cli("can-monitor", "--replay", p2).code == ExitStatus.USAGE
 
 
 def test_emulate_bad_options(cli, tmp_path):
-    assert cli("emulate", "--corrupt-serial", "2").code == 2
-    assert cli("emulate", "--silence", "0x999").code == 2
-    assert cli("emulate", "--silence", "NoSuchMessage").code == 2
+    assert cli("emulate", "--corrupt-serial", "2").code == ExitStatus.USAGE
+    assert cli("emulate", "--silence", "0x999").code == ExitStatus.USAGE
+    assert cli("emulate", "--silence", "NoSuchMessage").code == ExitStatus.USAGE
     existing = tmp_path / "taken"
     existing.write_text("mine")
     r = cli("emulate", "--mcs-link", existing, "--duration", "0.1")
-    assert r.code == 2 and existing.read_text() == "mine"
+    assert r.code == ExitStatus.USAGE and existing.read_text() == "mine"
 
 
 # --- can-selftest against the emulator ---------------------------------------------------------
@@ -238,7 +239,7 @@ def test_selftest_serial_path_passes_and_ends_in_neutral(cli, kart):
     emu = kart()
     r = cli("can-selftest", "--port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel, "--yes",
             "--hold", "0.5", "--json")
-    assert r.code == 0, r.err + r.out
+    assert r.code == ExitStatus.OK, r.err + r.out
     j = r.json()
     res = {s["name"]: s["result"] for s in j["subsystems"]}
     assert res == {"mcs-serial": "pass", "steering": "pass", "throttle": "skipped", "brake": "skipped",
@@ -250,7 +251,7 @@ def test_selftest_serial_path_passes_and_ends_in_neutral(cli, kart):
 def test_selftest_direct_refuses_with_the_mcs_on_the_bus(cli, kart):
     emu = kart()
     r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.3")
-    assert r.code == 1 and "another node sends 0x100" in r.err
+    assert r.code == ExitStatus.FAILED and "another node sends 0x100" in r.err
     assert emu.slcan is not None
 
 
@@ -258,7 +259,7 @@ def test_selftest_direct_on_a_bench_without_the_mcs(cli, kart):
     emu = kart(silence=frozenset({0x100}))
     r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.5",
             "--brake", "60", "--json")
-    assert r.code == 0, r.err + r.out
+    assert r.code == ExitStatus.OK, r.err + r.out
     res = {s["name"]: s["result"] for s in r.json()["subsystems"]}
     assert res == {"steering": "pass", "hand wheel": "pass", "brake": "pass", "throttle": "skipped", "feedback": "pass"}
     time.sleep(0.1)
@@ -270,7 +271,7 @@ def test_selftest_fails_a_dead_steering_node(cli, kart):
     emu = kart(silence=frozenset({0x103}))
     r = cli("can-selftest", "--port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel, "--yes",
             "--hold", "0.4", "--json")
-    assert r.code == 1
+    assert r.code == ExitStatus.FAILED
     res = {s["name"]: s for s in r.json()["subsystems"]}
     assert res["steering"]["result"] == "fail" and res["feedback"]["result"] == "fail"
     assert "0x103" in res["feedback"]["detail"]
@@ -309,7 +310,7 @@ def test_selftest_ctrl_c_still_ends_in_neutral(kart):
 ])
 def test_selftest_bad_input(cli, args, needle):
     r = cli("can-selftest", *args)
-    assert r.code == 2 and needle in r.err, r.err
+    assert r.code == ExitStatus.USAGE and needle in r.err, r.err
 
 
 def test_selftest_direct_stops_when_the_mcs_comes_back(cli, kart):
@@ -318,7 +319,7 @@ def test_selftest_direct_stops_when_the_mcs_comes_back(cli, kart):
     timer.start()
     r = cli("can-selftest", "--direct", "--interface", "virtual", "--channel", emu.channel, "--yes", "--hold", "0.5")
     timer.join()
-    assert r.code == 1 and "started sending 0x100" in r.err
+    assert r.code == ExitStatus.FAILED and "started sending 0x100" in r.err
 
 
 def test_an_unplugged_adapter_ends_the_monitor_with_exit_1(cli, monkeypatch):
@@ -341,39 +342,22 @@ def test_an_unplugged_adapter_ends_the_monitor_with_exit_1(cli, monkeypatch):
     th.start()
     r = cli("can-monitor", "--interface", "slcan", "--channel", path, "--duration", "8")
     th.join(2)
-    assert r.code == 1, r.err
+    assert r.code == ExitStatus.FAILED, r.err
     assert "keeps failing" in r.err and "Traceback" not in r.err
 
 
 def test_selftest_serial_path_without_a_can_adapter_uses_the_mcs_info_lines(cli, kart):
     emu = kart()
     r = cli("can-selftest", "--port", emu.mcs_port, "--yes", "--hold", "0.5")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert "pass    steering (MCS info)" in r.err and "skipped brake" in r.err
     assert "ended in neutral: steer 0, speed 0" in r.err
 
 
-class _TtyInput:
-    def __init__(self, text):
-        import io
-
-        self._f = io.StringIO(text)
-
-    def isatty(self):
-        return True
-
-    def readline(self, *a):
-        return self._f.readline(*a)
-
-    def read(self, *a):
-        return self._f.read(*a)
-
-
-def test_selftest_asks_first_and_a_no_sends_nothing(cli, kart, monkeypatch):
+def test_selftest_asks_first_and_a_no_sends_nothing(cli, kart):
     emu = kart()
-    monkeypatch.setattr("sys.stdin", _TtyInput("no\n"))
-    r = cli("can-selftest", "--port", emu.mcs_port, "--hold", "0.2")
-    assert r.code == 1
+    r = cli("can-selftest", "--port", emu.mcs_port, "--hold", "0.2", stdin="no\n")
+    assert r.code == ExitStatus.FAILED
     assert "on a stand" in r.err and "steering ±20 deg" in r.err
     time.sleep(0.1)
     assert emu.stats.commands == 0  # nothing went to the MCS

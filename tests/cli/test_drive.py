@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from av4ev_cli.cli.app import main  # noqa: F401 - the CLI under test (via the cli fixture)
+from av4ev_cli.errors import ExitStatus
 
 
 def _typed(path):
@@ -30,7 +31,7 @@ def _typed(path):
 def test_pursuit_summary_and_log(cli, tmp_path):
     log = tmp_path / "p.mcap"
     r = cli("drive", "--mode", "pursuit", "--duration", "6", "--log", log, "--seed", "2", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     for key in ("mode", "backend", "laps_completed", "lap_times_s", "off_track_events", "max_cross_track_error_m",
                 "rms_cross_track_error_m", "stops", "sim_speed_factor", "loop_latency_p99_ms", "log_path",
@@ -51,9 +52,9 @@ def test_pursuit_summary_and_log(cli, tmp_path):
     assert json.loads(meta["av4ev"]["config_json"])["pursuit"]["kp"] == 2.0
     assert {"track/purdue-gp.yaml", "vehicle/av4ev-gokart.yaml", "calibration/oakd-bev.yaml"} <= set(att)
     again = cli("drive", "--mode", "pursuit", "--duration", "6", "--log", log, "--seed", "2", "--json")
-    assert again.code == 2 and "exists" in again.err  # never clobbered without --force
+    assert again.code == ExitStatus.USAGE and "exists" in again.err  # never clobbered without --force
     info = cli("log", "info", log, "--json")
-    assert info.code == 0
+    assert info.code == ExitStatus.OK
     i = info.json()
     assert i["complete"] and not i["recovered"] and i["duration_s"] == pytest.approx(6.0, abs=0.05)
     topics = {c["topic"]: c for c in i["channels"]}
@@ -64,14 +65,14 @@ def test_pursuit_summary_and_log(cli, tmp_path):
     assert c["recovered"] and not c["complete"]
     bad = tmp_path / "x.mcap"
     bad.write_text("hello")
-    assert cli("log", "info", bad).code == 2
+    assert cli("log", "info", bad).code == ExitStatus.USAGE
 
 
 def test_gnss_dropout_stops_within_half_a_second_and_drives_on(cli, tmp_path):
     log = tmp_path / "d.mcap"
     r = cli("drive", "--mode", "pursuit", "--duration", "9", "--sim-fault", "gnss-dropout@4:2", "--log", log,
             "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     stops = r.json()["stops"]
     assert len(stops) == 1 and stops[0]["reason"] == "gnss-stale"
     # the last fix is at 3.9 s, stale from 4.4 s: the stop goes out within 0.5 s of that
@@ -88,7 +89,7 @@ def test_gnss_dropout_stops_within_half_a_second_and_drives_on(cli, tmp_path):
 
 def test_reactive_short_run_and_camera_freeze(cli, tmp_path):
     r = cli("drive", "--mode", "reactive", "--duration", "3", "--log", tmp_path / "r.mcap", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["mode"] == "reactive" and s["off_track_events"] == 0 and s["stops"] == []
     msgs, _, _ = _typed(tmp_path / "r.mcap")
@@ -105,7 +106,7 @@ def test_plot_and_max_speed(cli, tmp_path):
     png = tmp_path / "run.png"
     r = cli("drive", "--mode", "pursuit", "--duration", "5", "--max-speed", "2", "--plot", png,
             "--log", tmp_path / "a.mcap", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     msgs, _, _ = _typed(tmp_path / "a.mcap")
     assert max(c["speed_mps"] for c in msgs["/drive/command"]) <= 2.0
@@ -123,7 +124,7 @@ def test_plot_and_max_speed(cli, tmp_path):
 ])
 def test_bad_input_is_one_line_exit_2(cli, args, where):
     r = cli("drive", *args, "--duration", "1")
-    assert r.code == 2
+    assert r.code == ExitStatus.USAGE
     assert where in r.err and "Traceback" not in r.err
     assert len([ln for ln in r.err.splitlines() if ln.strip()]) == 1
 
@@ -132,11 +133,11 @@ def test_config_file_is_used(cli, tmp_path):
     cfg = tmp_path / "c.yaml"
     cfg.write_text("max_speed_mps: 1.5\n")
     r = cli("drive", "--mode", "pursuit", "--duration", "3", "--config", cfg, "--log", tmp_path / "c.mcap", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert r.json()["max_speed_mps"] == 1.5
     cfg.write_text("pursuit: {kq: 1}\n")
     bad = cli("drive", "--mode", "pursuit", "--duration", "3", "--config", cfg)
-    assert bad.code == 2 and "pursuit.kq" in bad.err
+    assert bad.code == ExitStatus.USAGE and "pursuit.kq" in bad.err
 
 
 def test_foxglove_live_server_serves_the_channels(tmp_path):
@@ -185,7 +186,7 @@ def test_foxglove_live_server_serves_the_channels(tmp_path):
         got = asyncio.run(client())
     finally:
         th.join(30)
-    assert result["r"].code == 0, result["r"].err
+    assert result["r"].code == ExitStatus.OK, result["r"].err
     for m in got:  # opcode 1 (message data), subscription id 7, then the JSON payload
         assert m[0] == 1 and int.from_bytes(m[1:5], "little") == 7
         assert "speed_mps" in json.loads(m[13:])
@@ -193,7 +194,7 @@ def test_foxglove_live_server_serves_the_channels(tmp_path):
 
 def test_foxglove_bad_address(cli):
     r = cli("drive", "--mode", "pursuit", "--foxglove", "host:port")
-    assert r.code == 2 and "--foxglove" in r.err
+    assert r.code == ExitStatus.USAGE and "--foxglove" in r.err
 
 
 def _commands(path):
@@ -207,9 +208,9 @@ def _commands(path):
 def test_replay_of_a_raw_log_recomputes_the_same_commands(cli, tmp_path, mode, secs):
     raw, again = tmp_path / "raw.mcap", tmp_path / "again.mcap"
     r = cli("drive", "--mode", mode, "--duration", secs, "--log-raw", "--log", raw, "--seed", "5", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     p = cli("drive", "--mode", mode, "--backend", "replay", "--input", raw, "--log", again, "--json")
-    assert p.code == 0, p.err
+    assert p.code == ExitStatus.OK, p.err
     s = p.json()
     assert s["backend"] == "replay" and s["ended"] == "end-of-log"
     a, b = _commands(raw), _commands(again)
@@ -220,22 +221,22 @@ def test_replay_of_a_raw_log_recomputes_the_same_commands(cli, tmp_path, mode, s
 
 
 def test_replay_needs_a_raw_log(cli, tmp_path):
-    assert cli("drive", "--mode", "pursuit", "--backend", "replay").code == 2
+    assert cli("drive", "--mode", "pursuit", "--backend", "replay").code == ExitStatus.USAGE
     plain = tmp_path / "plain.mcap"
-    assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log", plain).code == 0
+    assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log", plain).code == ExitStatus.OK
     r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", plain, "--log", tmp_path / "x.mcap")
-    assert r.code == 2 and "--log-raw" in r.err
+    assert r.code == ExitStatus.USAGE and "--log-raw" in r.err
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 50)
     r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", junk, "--log", tmp_path / "y.mcap")
-    assert r.code == 2 and "Traceback" not in r.err
+    assert r.code == ExitStatus.USAGE and "Traceback" not in r.err
 
 
 def test_heading_fault_ends_at_the_geofence(cli, tmp_path):
     """A 1 rad IMU heading error steers the kart off the track; the geofence stops it for good."""
     r = cli("drive", "--mode", "pursuit", "--duration", "30", "--sim-fault", "imu-bias@2:1.0",
             "--log", tmp_path / "g.mcap", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["stops"][0]["reason"] == "geofence" and s["ended"] == "geofence"
     assert s["off_track_events"] >= 1 and s["sim_time_s"] < 30
@@ -267,7 +268,7 @@ def test_kill_9_loses_about_a_second_of_log(tmp_path):
     from conftest import run_cli
 
     r = run_cli(["log", "info", str(log), "--json"])
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     i = r.json()
     assert i["recovered"] and not i["complete"]
     assert i["duration_s"] >= 1.0  # of about 2.5 s driven, at most about a second is lost
@@ -315,7 +316,7 @@ def test_space_bar_stops_at_once(tmp_path):
             p.kill()
             p.wait(5)
         os.close(master)
-    assert code == 0
+    assert code == ExitStatus.OK
     assert b"operator at" in out  # the summary names the stop
     from conftest import run_cli
 
@@ -331,7 +332,7 @@ def test_space_bar_stops_at_once(tmp_path):
 def test_default_log_names_do_not_collide(cli, tmp_path):
     a = cli("drive", "--mode", "pursuit", "--duration", "0.5", "--json")
     b = cli("drive", "--mode", "pursuit", "--duration", "0.5", "--json")
-    assert a.code == b.code == 0, a.err + b.err
+    assert a.code == b.code == ExitStatus.OK, a.err + b.err
     pa, pb = Path(a.json()["log_path"]), Path(b.json()["log_path"])
     assert pa != pb and pa.parent == pb.parent == tmp_path / "runs" and pa.is_file() and pb.is_file()
 
@@ -361,7 +362,7 @@ def test_sigterm_stops_and_closes_the_log(tmp_path):
         if p.poll() is None:
             p.kill()
             p.wait(5)
-    assert code == 143
+    assert code == ExitStatus.SIGTERM
     i = run_cli(["log", "info", str(log), "--json"]).json()
     assert i["complete"]  # closed cleanly, after the stops went out
     from mcap.reader import make_reader

@@ -9,15 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import kart_config
 from mcap.reader import make_reader
 
-from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
-from av4ev_cli.links.dbc import load_dbc
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.perception.calibration import load_calibration
-from av4ev_cli.plant import PlantParams
-from av4ev_cli.sim.camera import SimCamera
+from av4ev_cli.sim.sim_camera import SimCamera
 from av4ev_cli.track import Track
-from av4ev_cli.vehicle import load_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
 PREFLIGHT_OK = ("--kill-switch-tested", "--preflight-duration", "1")  # the operator tested it; a short check
@@ -39,17 +37,8 @@ def straight_video(path: Path, seconds: float) -> None:
 
 
 @pytest.fixture
-def emulator():
-    veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
-    emu = Emulator(EmulatorConfig(params=PlantParams.from_vehicle(veh), slcan_pty=False), load_dbc())
-    emu.start()
-    stop = threading.Event()
-    th = threading.Thread(target=emu.run, kwargs={"stop": stop}, daemon=True)
-    th.start()
-    yield emu
-    stop.set()
-    th.join(2)
-    emu.close()
+def emulator(kart):
+    return kart(**kart_config(slcan_pty=False))
 
 
 def test_reactive_on_the_emulated_kart(cli, tmp_path, emulator):
@@ -57,7 +46,7 @@ def test_reactive_on_the_emulated_kart(cli, tmp_path, emulator):
     straight_video(video, 2.0)
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", emulator.mcs_port, "--camera", video,
             "--arm", "--duration", "3.0", "--log", tmp_path / "k.mcap", "--json", *PREFLIGHT_OK)
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["backend"] == "kart"
     assert emulator.stats.commands > 40  # 30 Hz for 3 s
@@ -75,33 +64,46 @@ def test_reactive_on_the_emulated_kart(cli, tmp_path, emulator):
     assert max(x["speed_mps"] for x in fb) > 0.5
 
 
+def test_the_operator_arms_at_the_prompt_and_anything_else_sends_nothing(cli, tmp_path, emulator):
+    video = tmp_path / "cam.avi"
+    straight_video(video, 1.0)
+    args = ("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", emulator.mcs_port, "--camera", video,
+            "--duration", "1.5", "--json", *PREFLIGHT_OK)
+    r = cli(*args, "--log", tmp_path / "no.mcap", stdin="arm\n")  # not the word: aborted before anything is sent
+    assert r.code == ExitStatus.USAGE and "not armed; nothing was sent to the kart" in r.err
+    assert "Type ARM" in r.err
+    assert (emulator.command.steer_deg, emulator.command.speed_mps) == (0.0, 0.0)  # the preflight's neutral only
+    r = cli(*args, "--log", tmp_path / "yes.mcap", stdin="ARM\n")
+    assert r.code == ExitStatus.OK, r.err
+    assert emulator.stats.commands > 20 and emulator.command.speed_mps == 0.0  # drove, and ended on a stop
+
+
 def test_kart_needs_arming_and_reactive(cli, tmp_path):
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0")
-    assert r.code == 2 and "--arm" in r.err  # not a terminal and no --arm: nothing is sent
+    assert r.code == ExitStatus.USAGE and "--arm" in r.err  # not a terminal and no --arm: nothing is sent
     r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", "/dev/null", "--arm")
-    assert r.code == 2 and "--gnss-port DEVICE or --gpsd" in r.err
+    assert r.code == ExitStatus.USAGE and "--gnss-port DEVICE or --gpsd" in r.err
     r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", "/dev/null", "--gpsd", "h:1", "--arm")
     # gpsd without an IMU is allowed (its ATT reports carry a dual-antenna heading): the devices are opened
-    assert r.code == 2 and "--mcs-port: cannot open the serial port /dev/null" in r.err
+    assert r.code == ExitStatus.USAGE and "--mcs-port: cannot open the serial port /dev/null" in r.err
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0",
             "--imu-port", "/dev/null", "--arm")
-    assert r.code == 2 and "only with --mode pursuit" in r.err
+    assert r.code == ExitStatus.USAGE and "only with --mode pursuit" in r.err
     r = cli("drive", "--mode", "pursuit", "--imu-port", "/dev/null")
-    assert r.code == 2 and "only with --backend kart" in r.err
+    assert r.code == ExitStatus.USAGE and "only with --backend kart" in r.err
     r = cli("drive", "--mode", "reactive", "--mcs-port", "/dev/null")
-    assert r.code == 2 and "only with --backend kart" in r.err
+    assert r.code == ExitStatus.USAGE and "only with --backend kart" in r.err
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", str(tmp_path / "nope"),
             "--camera", "0", "--arm", "--log", tmp_path / "n.mcap")
-    assert r.code == 2 and "--mcs-port" in r.err
+    assert r.code == ExitStatus.USAGE and "--mcs-port" in r.err
 
 
 def test_nothing_before_arming_and_only_stops_once_disarmed(emulator):
     import time
 
-    from av4ev_cli.drive.config import SimConfig
-    from av4ev_cli.drive.kart import KartBackend
+    from av4ev_cli.drive.kart_backend import KartBackend
 
-    be = KartBackend(emulator.mcs_port, None, SimConfig(), auto_rearm=False)
+    be = KartBackend(emulator.mcs_port, None, auto_rearm=False)
     be.start()
     try:
         def heard(steer, speed):
@@ -128,22 +130,8 @@ def test_nothing_before_arming_and_only_stops_once_disarmed(emulator):
 
 
 @pytest.fixture
-def pose_kart():
-    from av4ev_cli.emulate.kart import pose_sensors
-    from av4ev_cli.track import load_track
-
-    veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
-    track = load_track(REPO / "tracks" / "purdue-gp.yaml")
-    kw = pose_sensors(track, veh, gnss=True, imu=True, imu_heading_offset_deg=222.0)
-    emu = Emulator(EmulatorConfig(params=PlantParams.from_vehicle(veh), slcan_pty=False, seed=3, **kw), load_dbc())
-    emu.start()
-    stop = threading.Event()
-    th = threading.Thread(target=emu.run, kwargs={"stop": stop}, daemon=True)
-    th.start()
-    yield emu
-    stop.set()
-    th.join(2)
-    emu.close()
+def pose_kart(kart):
+    return kart(**kart_config(pose=True, imu_heading_offset_deg=222.0, slcan_pty=False, seed=3))
 
 
 def _read(path: Path, topics: list[str]) -> list[tuple[str, float, dict]]:
@@ -180,7 +168,7 @@ def test_pursuit_on_the_emulated_kart_drives_and_stops_when_gnss_goes_silent(cli
                 "--log", tmp_path / "p.mcap", "--json", *PREFLIGHT_OK)
     finally:
         silence.join(1.0)
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["backend"] == "kart" and s["mode"] == "pursuit"
     assert s["preflight"] == {"ok": True, "failed": [], "skipped_failures": False}
@@ -218,10 +206,10 @@ def test_pursuit_on_the_kart_refuses_missing_ports_clearly(cli, tmp_path, pose_k
     emu = pose_kart
     r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
             tmp_path / "nope", "--imu-port", emu.imu_port, "--arm", "--log", tmp_path / "a.mcap")
-    assert r.code == 2 and "--gnss-port" in r.err and "Traceback" not in r.err
+    assert r.code == ExitStatus.USAGE and "--gnss-port" in r.err and "Traceback" not in r.err
     r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
             emu.gnss_port, "--imu-port", emu.mcs_port, "--arm", "--log", tmp_path / "b.mcap")
-    assert r.code == 2 and "--imu-port" in r.err  # the MCS is not a BNO055: no chip id answer
+    assert r.code == ExitStatus.USAGE and "--imu-port" in r.err  # the MCS is not a BNO055: no chip id answer
     assert emu.stats.commands == 0  # nothing reached the MCS
 
 

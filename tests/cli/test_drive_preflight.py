@@ -15,13 +15,15 @@ from mcap.reader import make_reader
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gnss"))
 from _caster import Caster  # noqa: E402
 
+from av4ev_cli.errors import ExitStatus
+
 REPO = Path(__file__).resolve().parents[2]
 PW = "s3cret-Pw"
 
 
 @pytest.fixture
 def pose_kart(kart):
-    from av4ev_cli.emulate.kart import pose_sensors
+    from av4ev_cli.emulate.emulator import pose_sensors
     from av4ev_cli.plant import PlantParams
     from av4ev_cli.track import load_track
     from av4ev_cli.vehicle import load_vehicle
@@ -72,7 +74,7 @@ def test_a_failed_check_refuses_to_arm_and_nothing_moves(cli, tmp_path, pose_kar
     watch = MaxSpeed(emu)
     r = _drive(cli, emu, tmp_path, "--duration", "2")  # no --kill-switch-tested, not a terminal: not confirmed
     fastest = watch.stop()
-    assert r.code == 1, r.err
+    assert r.code == ExitStatus.FAILED, r.err
     assert "preflight failed (kill switch)" in r.err and "--skip-preflight" in r.err and "Traceback" not in r.err
     assert "NO GO" in r.err and "test the remote kill switch today" in r.err  # the table and its hint
     assert fastest == 0.0 and emu.command.speed_mps == 0.0  # only neutral went to the MCS
@@ -82,7 +84,7 @@ def test_a_failed_check_refuses_to_arm_and_nothing_moves(cli, tmp_path, pose_kar
 def test_the_receiver_without_rtk_fails_with_the_corrections_hint(cli, tmp_path, pose_kart):
     emu = pose_kart(gnss_fix="float")
     r = _drive(cli, emu, tmp_path, "--duration", "2", "--kill-switch-tested")
-    assert r.code == 1
+    assert r.code == ExitStatus.FAILED
     assert "preflight failed (GNSS fix)" in r.err and "check that the corrections arrive" in r.err
     assert emu.command.speed_mps == 0.0
 
@@ -90,7 +92,7 @@ def test_the_receiver_without_rtk_fails_with_the_corrections_hint(cli, tmp_path,
 def test_a_receiver_waiting_for_corrections_fails_without_ntrip(cli, tmp_path, pose_kart):
     emu = pose_kart(gnss_fix="rtcm")  # no corrections: a plain GPS fix
     r = _drive(cli, emu, tmp_path, "--duration", "2", "--kill-switch-tested")
-    assert r.code == 1 and "preflight failed (GNSS fix)" in r.err and "gps" in r.err
+    assert r.code == ExitStatus.FAILED and "preflight failed (GNSS fix)" in r.err and "gps" in r.err
     assert emu.command.speed_mps == 0.0
 
 
@@ -99,7 +101,7 @@ def test_skip_preflight_drives_and_the_log_records_the_override(cli, tmp_path, p
     watch = MaxSpeed(emu)
     r = _drive(cli, emu, tmp_path, "--duration", "2", "--skip-preflight")
     fastest = watch.stop()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["preflight"] == {"ok": False, "failed": ["kill switch"], "skipped_failures": True}
     assert "--skip-preflight: driving anyway" in r.err
@@ -115,7 +117,7 @@ def test_skip_preflight_drives_and_the_log_records_the_override(cli, tmp_path, p
 def test_a_passed_preflight_is_in_the_log(cli, tmp_path, pose_kart):
     emu = pose_kart()
     r = _drive(cli, emu, tmp_path, "--duration", "1.5", "--kill-switch-tested")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert r.json()["preflight"] == {"ok": True, "failed": [], "skipped_failures": False}
     meta = _metadata(tmp_path / "run.mcap")
     assert meta["skip_preflight"] == "false" and meta["preflight_failed"] == "" and meta["kill_switch_tested"] == "true"
@@ -134,7 +136,7 @@ def test_ntrip_corrections_flow_through_preflight_and_the_drive(cli, tmp_path, p
                    f"ntrip://kart@127.0.0.1:{caster.port}/VRS1", "--gga-interval", "0.5")
     finally:
         caster.stop()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["ntrip"]["frames"] == 6 and s["ntrip"]["bad_crc_frames"] == 1
     assert s["ntrip"]["source"] == f"ntrip://kart@127.0.0.1:{caster.port}/VRS1 (NTRIP 2)"
@@ -153,9 +155,9 @@ def test_ntrip_corrections_flow_through_preflight_and_the_drive(cli, tmp_path, p
 
 def test_preflight_options_only_with_the_kart(cli):
     r = cli("drive", "--mode", "pursuit", "--skip-preflight")
-    assert r.code == 2 and "only with --backend kart" in r.err
+    assert r.code == ExitStatus.USAGE and "only with --backend kart" in r.err
     r = cli("drive", "--mode", "pursuit", "--ntrip", "ntrip://u@h:2101/M")
-    assert r.code == 2 and "only with --backend kart" in r.err
+    assert r.code == ExitStatus.USAGE and "only with --backend kart" in r.err
 
 
 def test_live_view_shows_the_corrections(shared_data):
@@ -204,7 +206,7 @@ def test_the_casters_drops_are_said_and_logged(cli, tmp_path, pose_kart, shared_
                    f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
     finally:
         caster.stop()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     warned = [ln for ln in r.err.splitlines() if ln.startswith("warning: NTRIP")]
     assert any("lost" in ln for ln in warned), r.err  # not a terminal: said on stderr
     with open(tmp_path / "run.mcap", "rb") as f:
@@ -216,7 +218,7 @@ def test_the_casters_drops_are_said_and_logged(cli, tmp_path, pose_kart, shared_
 def test_ntrip_on_reactive_says_it_needs_pursuit(cli):
     r = cli("drive", "--mode", "reactive", "--backend", "kart", "--mcs-port", "/dev/null", "--camera", "0", "--arm",
             "--ntrip", "ntrip://u@127.0.0.1:2101/M")
-    assert r.code == 2 and "--ntrip/--rtcm-port: only with --mode pursuit" in r.err
+    assert r.code == ExitStatus.USAGE and "--ntrip/--rtcm-port: only with --mode pursuit" in r.err
 
 
 def test_a_lost_mcs_link_ends_the_run_with_one_line(cli, tmp_path, pose_kart):
@@ -235,7 +237,7 @@ def test_a_lost_mcs_link_ends_the_run_with_one_line(cli, tmp_path, pose_kart):
     t.start()
     r = _drive(cli, emu, tmp_path, "--duration", "10", "--kill-switch-tested")
     t.join(1)
-    assert r.code == 1, r.err
+    assert r.code == ExitStatus.FAILED, r.err
     last = [ln for ln in r.err.splitlines() if ln.strip()][-1]
     assert last.startswith("error: ") and ("MCS link is lost" in last or "no info report from the MCS" in last)
     assert "kill switch" in last and "Traceback" not in r.err

@@ -23,6 +23,8 @@ from _caster import Caster  # noqa: E402
 from pyrtcm import RTCMParseError, RTCMReader  # noqa: E402
 from pyrtcm.rtcmtypes_core import PARSE_NONE  # noqa: E402
 
+from av4ev_cli.errors import ExitStatus
+
 PW = "s3cret-Pw"
 
 
@@ -117,7 +119,7 @@ def test_record_with_ntrip_forwards_good_frames_and_reports(cli, tmp_path, recei
                 "--gga-interval", "0.4", "--max-duration", "1.5", "--min-speed", "0", "--spacing", "0.2", "-o", tmp_path / "t.yaml", "--json")
     finally:
         caster.stop()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     n = j["ntrip"]
     want = good_frames(capture)
@@ -139,7 +141,7 @@ def test_wrong_mountpoint_exits_2_with_the_table(cli, tmp_path, receiver, passwo
                 "-o", tmp_path / "t.yaml")
     finally:
         caster.stop()
-    assert r.code == 2 and "NOPE" in r.err and "VRS1, BASE2" in r.err and "Traceback" not in r.err
+    assert r.code == ExitStatus.USAGE and "NOPE" in r.err and "VRS1, BASE2" in r.err and "Traceback" not in r.err
     assert not (tmp_path / "t.yaml.journal").exists()
     no_password_in(tmp_path, r.out, r.err)
 
@@ -152,7 +154,7 @@ def test_bad_credentials_exit_1_with_the_casters_answer(cli, tmp_path, receiver,
                 "-o", tmp_path / "t.yaml", "--json")
     finally:
         caster.stop()
-    assert r.code == 1 and "401 Unauthorized" in r.err and "bad user or password" in r.err
+    assert r.code == ExitStatus.FAILED and "401 Unauthorized" in r.err and "bad user or password" in r.err
     assert "not-" + PW not in r.err + r.out
 
 
@@ -165,19 +167,19 @@ def test_ntrip_usage_errors(cli, tmp_path, password, extra, says):
     (tmp_path / "x.nmea").write_text("")
     extra = [str(tmp_path / e) if e.endswith(".nmea") else e for e in extra]
     r = cli("record-waypoints", *extra, "--ntrip", "ntrip://kart@127.0.0.1:2101/VRS1", "-o", tmp_path / "t.yaml")
-    assert r.code == 2 and says in r.err
+    assert r.code == ExitStatus.USAGE and says in r.err
 
 
 def test_password_in_url_refused_without_echo(cli, tmp_path, receiver, password):
     r = cli("record-waypoints", "--port", receiver.name, "--ntrip", "ntrip://kart:hunter22@127.0.0.1:2101/VRS1",
             "-o", tmp_path / "t.yaml")
-    assert r.code == 2 and "--ntrip" in r.err and "hunter22" not in r.err
+    assert r.code == ExitStatus.USAGE and "--ntrip" in r.err and "hunter22" not in r.err
 
 
 def test_no_password_and_no_terminal_is_exit_2(cli, tmp_path, receiver, monkeypatch):
     monkeypatch.delenv("AV4EV_NTRIP_PASSWORD", raising=False)
     r = cli("record-waypoints", "--port", receiver.name, "--ntrip", "ntrip://kart@127.0.0.1:2101/VRS1", "-o", tmp_path / "t.yaml")
-    assert r.code == 2 and "AV4EV_NTRIP_PASSWORD" in r.err
+    assert r.code == ExitStatus.USAGE and "AV4EV_NTRIP_PASSWORD" in r.err
 
 
 def test_sourcetable_json_sorted_by_distance(cli):
@@ -187,11 +189,11 @@ def test_sourcetable_json_sorted_by_distance(cli):
         plain = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}", "--ntrip-version", "1")
     finally:
         caster.stop()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     rows = r.json()["mountpoints"]
     assert [m["mountpoint"] for m in rows] == ["BASE2", "VRS1"]  # BASE2 is 8.4 km away, VRS1 about 71 km
     assert 8.0 < rows[0]["distance_km"] < 9.0 and rows[1]["vrs"] is True and rows[0]["vrs"] is False
-    assert plain.code == 0 and "VRS1" in plain.out and "BASE2" in plain.out
+    assert plain.code == ExitStatus.OK and "VRS1" in plain.out and "BASE2" in plain.out
 
 
 def test_sourcetable_unreachable_is_exit_2(cli):
@@ -200,7 +202,7 @@ def test_sourcetable_unreachable_is_exit_2(cli):
     caster.stop()
     time.sleep(0.05)
     r = cli("ntrip", "sourcetable", f"127.0.0.1:{port}")
-    assert r.code == 2 and "cannot connect" in r.err and "Traceback" not in r.err
+    assert r.code == ExitStatus.USAGE and "cannot connect" in r.err and "Traceback" not in r.err
 
 
 def _gpsd(stop: threading.Event) -> tuple[socket.socket, threading.Thread]:
@@ -249,7 +251,7 @@ def test_gpsd_with_rtcm_port(cli, tmp_path, capture, password):
         caster.stop()
         srv.close()
         rtcm_rx.close()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     n = r.json()["ntrip"]
     assert bytes(got) == good_frames(capture)
     assert n["receiver_diff_age_s"] == 0.8 and n["gga_sent"] >= 2
@@ -265,7 +267,7 @@ def test_caster_drop_is_an_ntrip_event_and_recording_goes_on(cli, tmp_path, rece
                 "--max-duration", "1.4", "--min-speed", "0", "--spacing", "0.2", "-o", tmp_path / "t.yaml", "--json")
     finally:
         caster.stop()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["ntrip"]["connected_times"] >= 2 and j["reconnects"] == 0  # the receiver itself never dropped
     assert "ntrip:" in r.err and "lost" in r.err and "back after" in r.err

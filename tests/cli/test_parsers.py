@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from av4ev_cli import parse
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 from av4ev_cli.geo import parse_origin, parse_xy
 from av4ev_cli.perception.homography import parse_board
 from av4ev_cli.perception.tune import parse_range
@@ -22,7 +22,7 @@ BAD_NUMBERS = ["nan,1", "1,inf", "-inf,0", "1e999,0", "NaN,NaN", "a,b", "1,", ",
 
 def _one_line(r) -> str:
     lines = [ln for ln in r.err.splitlines() if ln.strip()]
-    assert r.code == 2 and len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.err, r.err
+    assert r.code == ExitStatus.USAGE and len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.err, r.err
     return lines[0]
 
 

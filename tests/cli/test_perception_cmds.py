@@ -12,6 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "perception"))
 
 from _scenes import CAL_FILE, HARD, calibration, frame, textures, write_mcap  # noqa: E402
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.perception.render import Scene, render  # noqa: E402
 
 IMG_PTS = "58,702 712,493 1092,493 1666,702"
@@ -27,7 +28,7 @@ def _png(path: Path, img: np.ndarray) -> Path:
 
 def _one_line_exit_2(r) -> str:
     lines = [ln for ln in r.err.splitlines() if ln.strip()]
-    assert r.code == 2 and len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.err, r.err
+    assert r.code == ExitStatus.USAGE and len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.err, r.err
     return lines[0]
 
 
@@ -42,7 +43,7 @@ def test_calibrate_bev_writes_a_calibration_like_the_shipped_one(cli, tmp_path):
     out = tmp_path / "mine.yaml"
     r = cli("calibrate-bev", "--image-size", "1920x1080", "--image-points", IMG_PTS, "--ground-points", GND_PTS,
             "-o", out, "--preview", tmp_path / "bev.png", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     for key in ("homography", "rms_px", "rms_m", "image_size", "bev_size", "resolution_m_per_px", "output"):
         assert key in j
@@ -60,7 +61,7 @@ def test_calibrate_bev_writes_a_calibration_like_the_shipped_one(cli, tmp_path):
     assert "add --force" in _one_line_exit_2(r)
     r = cli("calibrate-bev", "--image-size", "1920x1080", "--image-points", IMG_PTS, "--ground-points", GND_PTS,
             "-o", out, "--force")
-    assert r.code == 0
+    assert r.code == ExitStatus.OK
 
 
 @pytest.mark.parametrize("args, expect", [
@@ -97,7 +98,7 @@ def test_calibrate_bev_checkerboard(cli, shared_data, tmp_path):
     img = _png(tmp_path / "board.png", f)
     r = cli("calibrate-bev", img, "--checkerboard", "7x5", "--square", "0.15", "--board-origin", "2.6,0.45,0",
             "-o", tmp_path / "b.yaml", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["n_points"] == 35 and j["rms_px"] < 0.5 and j["rms_m"] < 0.005
     r = cli("calibrate-bev", img, "--checkerboard", "9x6", "--square", "0.15", "--board-origin", "2.6,0.45")
@@ -110,7 +111,7 @@ def test_calibrate_bev_checkerboard(cli, shared_data, tmp_path):
 def test_perceive_json_and_overlay(cli, scene_640, tmp_path):
     img, _ = scene_640
     r = cli("perceive", img, "--overlay", tmp_path / "ov.png", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert len(j["angles_rad"]) == len(j["ranges_m"]) == len(j["status"]) == 361
     assert set(j["status"]) <= {"hit", "free", "unseen"} and "hit" in j["status"]
@@ -173,7 +174,7 @@ def test_tune_grass_with_masks_reaches_iou_095_and_updates_the_file(cli, shared_
     cal.write_text(CAL_FILE.read_text().replace("tau: -7.0", "tau: 30.0"))
     r = cli("tune-grass", imgs, "--masks", masks, "--calibration", cal, "-o", cal, "--range", "-30:40",
             "--exposure-us", "8000", "--white-balance", "5500", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["method"] == "masks" and j["mean_iou"] >= 0.95 and j["frames"] == len(HARD)
     assert len(j["table"]) == 71 and {"tau", "iou", "precision", "recall"} <= set(j["table"][0])
@@ -192,7 +193,7 @@ def test_tune_grass_with_masks_reaches_iou_095_and_updates_the_file(cli, shared_
 def test_tune_grass_table_on_the_terminal(cli, shared_data, tmp_path):
     imgs, masks = _frames_with_masks(shared_data, tmp_path, ["hard-shadows", "brown-patches"])
     r = cli("tune-grass", str(imgs / "*.png"), "--masks", masks, "--range", "-20:20:2")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert "mean IoU" in r.err and "precision" in r.err and "recall" in r.err
 
 
@@ -200,7 +201,7 @@ def test_tune_grass_auto_with_sheet_and_a_new_file(cli, shared_data, tmp_path):
     imgs, _ = _frames_with_masks(shared_data, tmp_path, ["everything", "dim-blue-cast"])
     out = tmp_path / "new.yaml"
     r = cli("tune-grass", imgs, "--sheet", tmp_path / "sheet.png", "-o", out, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["method"] == "auto" and j["mean_iou"] is None and len(j["table"]) == 5
     assert -40 < j["tau"] < 40 and (tmp_path / "sheet.png").stat().st_size > 10_000
@@ -218,7 +219,7 @@ def test_tune_grass_reads_compressed_images_from_mcap(cli, shared_data, tmp_path
     log = tmp_path / "drive.mcap"
     write_mcap(log, frames, fmt="jpeg")
     r = cli("tune-grass", log, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert r.json()["frames"] == 3 and r.json()["method"] == "auto"
 
 
@@ -244,7 +245,7 @@ def test_tune_grass_missing_mask(cli, shared_data, tmp_path):
 # --- bench -----------------------------------------------------------------------
 def test_bench_perception_json(cli):
     r = cli("bench", "perception", "--size", "320x180", "--frames", "20", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["fps"] > 0 and j["size"] == [320, 180] and j["frames"] == 20
     assert {"blur_feature", "threshold", "morphology", "bev_warp", "scan"} == set(j["stage_ms"])
@@ -255,7 +256,7 @@ def test_bench_perception_json(cli):
 def test_help_has_examples(cli, capsys):
     for cmd in (["calibrate-bev"], ["perceive"], ["tune-grass"], ["bench", "perception"]):
         r = cli(*cmd, "--help")
-        assert r.code == 0 and "Example" in capsys.readouterr().out, cmd
+        assert r.code == ExitStatus.OK and "Example" in capsys.readouterr().out, cmd
 
 
 def test_calibrate_bev_with_a_lens_model(cli, tmp_path):
@@ -273,7 +274,7 @@ def test_calibrate_bev_with_a_lens_model(cli, tmp_path):
     out = tmp_path / "lens.yaml"
     r = cli("calibrate-bev", "--image-size", "1920x1080", "--image-points", pts, "--ground-points", GND_PTS,
             "--intrinsics", "1442.19,1440.91,943.94,542.58", "--distortion", "-0.1,0.02,0,0", "-o", out, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     got = load_calibration(out)
     assert got.distortion == d and got.intrinsics is not None and got.intrinsics.fx == 1442.19
     probe = np.array([[960.0, 900.0, 1.0], [300.0, 650.0, 1.0]]).T
@@ -289,7 +290,7 @@ def test_tune_grass_thins_a_log(cli, shared_data, tmp_path):
     log = tmp_path / "drive.mcap"
     write_mcap(log, frames, fmt="png")
     r = cli("tune-grass", log, "--every", "2", "--json")
-    assert r.code == 0 and r.json()["frames"] == 2
+    assert r.code == ExitStatus.OK and r.json()["frames"] == 2
     r = cli("tune-grass", log, "--max-frames", "3", "--json")
-    assert r.code == 0 and r.json()["frames"] == 3
+    assert r.code == ExitStatus.OK and r.json()["frames"] == 3
     assert "--every" in _one_line_exit_2(cli("tune-grass", log, "--every", "0"))

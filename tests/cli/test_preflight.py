@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from av4ev_cli.emulate.kart import pose_sensors
+from av4ev_cli.emulate.emulator import pose_sensors
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.track import load_track
 from av4ev_cli.vehicle import load_vehicle
 
@@ -27,7 +28,7 @@ def run(cli, emu, *extra: str, kill: bool = True) -> tuple[int, dict]:
     if kill:
         args.append("--kill-switch-tested")
     r = cli(*args)
-    assert r.code in (0, 1), r.err
+    assert r.code in (ExitStatus.OK, ExitStatus.FAILED), r.err
     return r.code, r.json()
 
 
@@ -38,7 +39,7 @@ def by_status(out: dict, status: str) -> dict[str, dict]:
 def test_all_pass(cli, kart, sensors):
     emu = kart(**sensors)
     code, out = run(cli, emu)
-    assert code == 0 and out["ok"] is True, by_status(out, "FAIL")
+    assert code == ExitStatus.OK and out["ok"] is True, by_status(out, "FAIL")
     assert not by_status(out, "FAIL") and not by_status(out, "WARN")
     passed = by_status(out, "PASS")
     for name in ("MCS info", "MCS corrupt frames", "MCS standing", "MCS neutral echo", "kill switch", "CAN senders",
@@ -57,7 +58,7 @@ def test_all_pass(cli, kart, sensors):
 def test_silent_can_node_fails_only_the_can_check(cli, kart, sensors):
     emu = kart(silence=frozenset({0x102}), **sensors)
     code, out = run(cli, emu)
-    assert code == 1 and out["ok"] is False
+    assert code == ExitStatus.FAILED and out["ok"] is False
     assert out["failed"] == ["CAN senders"]
     hint = by_status(out, "FAIL")["CAN senders"]["hint"]
     assert "EBS: 0x102 EBS_Feedback silent (expected 5 Hz)" in hint and "ECU is off, unplugged or crashed" in hint
@@ -67,7 +68,7 @@ def test_silent_can_node_fails_only_the_can_check(cli, kart, sensors):
 def test_corrupt_serial_fails_the_mcs_check(cli, kart, sensors):
     emu = kart(corrupt_serial=0.5, seed=1, **sensors)
     code, out = run(cli, emu)
-    assert code == 1
+    assert code == ExitStatus.FAILED
     failed = by_status(out, "FAIL")
     assert "MCS corrupt frames" in failed and "USB-TTL" in failed["MCS corrupt frames"]["hint"]
     assert all(name.startswith("MCS") for name in failed), failed  # nothing but the MCS link
@@ -76,7 +77,7 @@ def test_corrupt_serial_fails_the_mcs_check(cli, kart, sensors):
 def test_gnss_float_fails_gnss_for_pursuit(cli, kart, sensors):
     emu = kart(gnss_fix="float", **sensors)
     code, out = run(cli, emu)
-    assert code == 1 and out["failed"] == ["GNSS fix"]
+    assert code == ExitStatus.FAILED and out["failed"] == ["GNSS fix"]
     fix = by_status(out, "FAIL")["GNSS fix"]
     assert fix["value"].startswith("rtk-float") and fix["limit"] == "≥ rtk-fixed" and "corrections" in fix["hint"]
 
@@ -84,13 +85,13 @@ def test_gnss_float_fails_gnss_for_pursuit(cli, kart, sensors):
 def test_gnss_float_allowed_with_min_fix(cli, kart, sensors):
     emu = kart(gnss_fix="float", **sensors)
     code, out = run(cli, emu, "--min-fix", "rtk-float")
-    assert code == 0 and by_status(out, "PASS")["GNSS fix"]["value"].startswith("rtk-float")
+    assert code == ExitStatus.OK and by_status(out, "PASS")["GNSS fix"]["value"].startswith("rtk-float")
 
 
 def test_no_kill_switch_confirmation_fails(cli, kart, sensors):
     emu = kart(**sensors)
     code, out = run(cli, emu, kill=False)
-    assert code == 1 and out["failed"] == ["kill switch"]
+    assert code == ExitStatus.FAILED and out["failed"] == ["kill switch"]
     assert "--kill-switch-tested" in by_status(out, "FAIL")["kill switch"]["hint"]
     assert out["kill_switch_tested"] is False
 
@@ -99,7 +100,7 @@ def test_required_device_missing_fails_and_others_skip(cli, kart):
     emu = kart()
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--duration", "0.5", "--kill-switch-tested", "--json")
     out = r.json()
-    assert r.code == 1
+    assert r.code == ExitStatus.FAILED
     fails = by_status(out, "FAIL")
     assert "GNSS" in fails and "--gnss-port" in fails["GNSS"]["hint"] and "GNSS heading" in fails
     skipped = by_status(out, "SKIP")
@@ -110,7 +111,7 @@ def test_table_with_one_hint_line_per_failure(cli, kart):
     emu = kart(silence=frozenset({0x103}))
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--interface", "virtual", "--channel", emu.channel,
             "--duration", "1.0")
-    assert r.code == 1
+    assert r.code == ExitStatus.FAILED
     assert "CAN senders" in r.err and "NO GO" in r.err
     hints = [ln for ln in r.err.splitlines() if ln.startswith("FAIL ")]
     assert any(ln.startswith("FAIL CAN senders:") and "0x103" in ln for ln in hints)
@@ -127,7 +128,7 @@ def test_table_with_one_hint_line_per_failure(cli, kart):
 ])
 def test_bad_usage_exits_2(cli, args, where):
     r = cli("preflight", "--kill-switch-tested", "--duration", "0.2", *args)
-    assert r.code == 2, r.err
+    assert r.code == ExitStatus.USAGE, r.err
     assert where in r.err and "Traceback" not in r.err
 
 
@@ -155,7 +156,7 @@ def test_reactive_camera_dark_and_frozen(cli, kart, tmp_path):
     for name, video in (("dark", dark), ("frozen", frozen)):
         r = cli("preflight", "--mode", "reactive", "--mcs-port", emu.mcs_port, "--camera", video, "--duration", "1.0",
                 "--kill-switch-tested", "--json")
-        assert r.code == 1, r.err
+        assert r.code == ExitStatus.FAILED, r.err
         out[name] = r.json()
     assert "camera exposure" in out["dark"]["failed"]
     assert set(out["dark"]["failed"]) <= {"camera exposure", "camera perceive"}  # black frames show no grass
@@ -170,7 +171,7 @@ def test_reactive_rendered_camera_passes(cli, kart, tmp_path):
     import math
 
     from av4ev_cli.perception.calibration import load_calibration
-    from av4ev_cli.sim.camera import SimCamera
+    from av4ev_cli.sim.sim_camera import SimCamera
 
     track = load_track(REPO / "tracks" / "purdue-gp.yaml")
     cal = load_calibration(REPO / "calibrations" / "oakd-bev.yaml")
@@ -182,7 +183,7 @@ def test_reactive_rendered_camera_passes(cli, kart, tmp_path):
     r = cli("preflight", "--mode", "reactive", "--mcs-port", emu.mcs_port, "--camera", video, "--duration", "1.0",
             "--kill-switch-tested", "--json")
     out = r.json()
-    assert r.code == 0, out["failed"]
+    assert r.code == ExitStatus.OK, out["failed"]
     passed = by_status(out, "PASS")
     assert {"camera rate", "camera age", "camera exposure", "camera perceive"} <= set(passed), out["checks"]
     assert "left" in passed["camera perceive"]["value"] and "right" in passed["camera perceive"]["value"]
@@ -196,7 +197,7 @@ def test_camera_frame_not_of_the_calibration_fails_perceive(cli, kart, tmp_path)
     emu = kart()
     r = cli("preflight", "--mode", "reactive", "--mcs-port", emu.mcs_port, "--camera", square, "--duration", "0.5",
             "--kill-switch-tested", "--json")
-    assert r.code == 1, r.err
+    assert r.code == ExitStatus.FAILED, r.err
     fail = by_status(r.json(), "FAIL")["camera perceive"]
     assert "aspect ratio" in fail["hint"] and "--calibration" in fail["hint"]
 
@@ -213,9 +214,9 @@ def test_the_verdict_is_kept_with_the_kill_switch_answer(cli, kart, sensors, tmp
     assert kept["ok"] == out["ok"] and kept["checks"] == out["checks"] and kept["written_utc"].endswith("+00:00")
     assert kept["kill_switch_tested"] is True and kept["kill_switch_answer"] == "flag"
     code, out = run(cli, emu, "--log", str(tmp_path / "pf.json"), kill=False)
-    assert code == 1 and json.loads((tmp_path / "pf.json").read_text())["kill_switch_answer"] == "no"
+    assert code == ExitStatus.FAILED and json.loads((tmp_path / "pf.json").read_text())["kill_switch_answer"] == "no"
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--log", tmp_path / "pf.json", "--duration", "0.2")
-    assert r.code == 2 and "--force" in r.err  # the earlier verdict is not replaced
+    assert r.code == ExitStatus.USAGE and "--force" in r.err  # the earlier verdict is not replaced
 
 
 @pytest.fixture
@@ -234,7 +235,7 @@ def caster(shared_data, monkeypatch):
 def test_ntrip_corrections_are_checked(cli, kart, sensors, caster):
     emu = kart(**sensors)
     code, out = run(cli, emu, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1", "--gga-interval", "0.5")
-    assert code == 0, by_status(out, "FAIL")
+    assert code == ExitStatus.OK, by_status(out, "FAIL")
     passed = by_status(out, "PASS")
     assert "NTRIP corrections" in passed and "RTCM to receiver" in passed, out["checks"]
     assert "frames" in passed["NTRIP corrections"]["value"]
@@ -246,20 +247,20 @@ def test_ntrip_wrong_mountpoint_and_bad_password(cli, kart, sensors, caster, mon
     emu = kart(**sensors)
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--duration", "0.5",
             "--kill-switch-tested", "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/NOPE")
-    assert r.code == 2 and "VRS1" in r.err and "Traceback" not in r.err  # the caster's mountpoints are listed
+    assert r.code == ExitStatus.USAGE and "VRS1" in r.err and "Traceback" not in r.err  # the caster's mountpoints are listed
     monkeypatch.setenv("AV4EV_NTRIP_PASSWORD", "wrong")
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--duration", "0.5",
             "--kill-switch-tested", "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
-    assert r.code == 1 and "401" in r.err and "wrong" not in r.err
+    assert r.code == ExitStatus.FAILED and "401" in r.err and "wrong" not in r.err
 
 
 def test_ntrip_needs_a_receiver(cli, kart, sensors, caster):
     emu = kart(**sensors)
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
-    assert r.code == 2 and "--ntrip needs a live receiver: --gnss-port or --gpsd" in r.err
+    assert r.code == ExitStatus.USAGE and "--ntrip needs a live receiver: --gnss-port or --gpsd" in r.err
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--gpsd", "127.0.0.1:1", "--ntrip",
             f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
-    assert r.code == 2 and "--rtcm-port" in r.err
+    assert r.code == ExitStatus.USAGE and "--rtcm-port" in r.err
 
 
 def test_the_verdict_never_replaces_an_input(cli, tmp_path):
@@ -272,7 +273,7 @@ def test_the_verdict_never_replaces_an_input(cli, tmp_path):
         shutil.copy(src, mine)
         before = mine.read_bytes()
         r = cli("preflight", flag, mine, "--log", mine, "--force", "--duration", "0.2", "--kill-switch-tested")
-        assert r.code == 2 and "is the same file as the input" in r.err, (flag, r.err)
+        assert r.code == ExitStatus.USAGE and "is the same file as the input" in r.err, (flag, r.err)
         assert mine.read_bytes() == before
 
 
@@ -283,19 +284,19 @@ def test_the_drive_log_never_replaces_the_vehicle_file(cli, tmp_path):
     shutil.copy(REPO / "calibrations" / "av4ev-gokart.yaml", mine)
     before = mine.read_bytes()
     r = cli("drive", "--mode", "pursuit", "--duration", "0.5", "--vehicle", mine, "--log", mine, "--force")
-    assert r.code == 2 and "is the same file as the input" in r.err and mine.read_bytes() == before
+    assert r.code == ExitStatus.USAGE and "is the same file as the input" in r.err and mine.read_bytes() == before
 
 
 def test_one_device_for_two_options_is_refused(cli, kart, sensors, tmp_path):
     emu = kart(**sensors)
     r = cli("preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--rtcm-port", emu.mcs_port,
             "--ntrip", "ntrip://u@127.0.0.1:2101/M", "--duration", "0.2")
-    assert r.code == 2 and "--rtcm-port" in r.err and "is the same device as --mcs-port" in r.err
+    assert r.code == ExitStatus.USAGE and "--rtcm-port" in r.err and "is the same device as --mcs-port" in r.err
     r = cli("preflight", "--mcs-port", emu.gnss_port, "--gnss-port", emu.gnss_port, "--duration", "0.2")
-    assert r.code == 2 and "is the same device as --mcs-port" in r.err
+    assert r.code == ExitStatus.USAGE and "is the same device as --mcs-port" in r.err
     r = cli("drive", "--mode", "pursuit", "--backend", "kart", "--mcs-port", emu.mcs_port, "--gnss-port",
             emu.gnss_port, "--imu-port", emu.mcs_port, "--arm")
-    assert r.code == 2 and "--imu-port" in r.err and "same device" in r.err
+    assert r.code == ExitStatus.USAGE and "--imu-port" in r.err and "same device" in r.err
     assert emu.stats.commands == 0  # refused before anything was opened
 
 
@@ -309,7 +310,7 @@ def test_devices_unplugged_while_listening_fail_as_lost(cli, kart, sensors):
         code, out = run(cli, emu)
     finally:
         t.cancel()
-    assert code == 1
+    assert code == ExitStatus.FAILED
     failed = by_status(out, "FAIL")
     assert failed["GNSS link"]["value"] == "port lost" and "receiver's port failed" in failed["GNSS link"]["hint"]
     assert failed["MCS link"]["value"] == "port lost"

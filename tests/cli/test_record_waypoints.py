@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 from conftest import sigint_default
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.geo import Origin
 from av4ev_cli.gnss.nmea import parse_bytes
+from av4ev_cli.gnss.receiver_model import loop_stream
 from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings, read_journal
-from av4ev_cli.gnss.sim import loop_stream
-from av4ev_cli.track import Track, load_track, save_track
+from av4ev_cli.track import Track, load_track
+from av4ev_cli.track_io import save_track
 
 CAPTURES = ["ublox-zed-f9p_hpg1.11.log", "telit-he910.log", "skytraq-dgps.log", "bundg_zeus_9.log", "haicom-305N.log"]
 KEYS = {"n_points", "length_m", "closed", "accepted_fixes", "rejected", "source", "duration_s", "output"}
@@ -37,7 +39,7 @@ def test_zed_f9p_stands_still(cli, shared_data, tmp_path):
     out = tmp_path / "zed.yaml"
     r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / CAPTURES[0], "--min-fix", "gps", "-o", out,
             "--json")
-    assert r.code == 1
+    assert r.code == ExitStatus.FAILED
     s = r.json()
     assert s["accepted_fixes"] == 655 and s["output"] is None and s["n_points"] == 0
     assert "did not move" in r.err and "no track" in r.err
@@ -49,7 +51,7 @@ def test_zed_f9p_stands_still(cli, shared_data, tmp_path):
 def test_zed_f9p_default_min_fix_rejects_plain_gps(cli, shared_data, tmp_path):
     r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / CAPTURES[0], "-o", tmp_path / "z.yaml", "--json")
     s = r.json()
-    assert r.code == 1 and s["accepted_fixes"] == 0 and s["rejected"]["below_min_fix"] == 655
+    assert r.code == ExitStatus.FAILED and s["accepted_fixes"] == 0 and s["rejected"]["below_min_fix"] == 655
     assert s["min_fix"] == "rtk-float"
 
 
@@ -67,11 +69,11 @@ def test_telit_empty_sentences_skipped(cli, shared_data, tmp_path):
 def test_all_captures_run(cli, shared_data, tmp_path, name, level):
     r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / name, "--min-fix", level,
             "-o", tmp_path / "c.yaml", "--json")
-    assert r.code in (0, 1), r.err
+    assert r.code in (ExitStatus.OK, ExitStatus.FAILED), r.err
     s = r.json()
     assert set(s) >= KEYS and set(s["rejected"]) == REASONS
-    assert (r.code == 0) == (s["output"] is not None) == (tmp_path / "c.yaml").exists()
-    if r.code == 0:
+    assert (r.code == ExitStatus.OK) == (s["output"] is not None) == (tmp_path / "c.yaml").exists()
+    if r.code == ExitStatus.OK:
         t = load_track(tmp_path / "c.yaml")
         assert t.n_points == s["n_points"] and t.origin is not None
     assert not (tmp_path / "c.yaml.journal").exists()
@@ -81,7 +83,7 @@ def test_moving_capture_makes_a_track(cli, shared_data, tmp_path):
     r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / "bundg_zeus_9.log", "--min-fix", "gps",
             "-o", tmp_path / "boat.yaml", "--json", "--spacing", "2")
     s = r.json()
-    assert r.code == 0 and s["n_points"] > 100 and s["length_m"] > 300 and not s["closed"]
+    assert r.code == ExitStatus.OK and s["n_points"] > 100 and s["length_m"] > 300 and not s["closed"]
     seg = load_track(tmp_path / "boat.yaml").segment_lengths_m[:-1]
     assert np.allclose(seg, 2.0, atol=0.1)
 
@@ -91,7 +93,7 @@ def test_sim_closed_loop(cli, tmp_path):
     trk = circle_track(tmp_path / "circle.yaml")
     r = cli("record-waypoints", "--sim", trk, "--auto-close", "--min-length", "30", "-o", tmp_path / "o.yaml",
             "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["closed"] and s["ended"] == "loop closed" and s["source"] == f"sim {trk}"
     t = load_track(tmp_path / "o.yaml")
@@ -103,7 +105,7 @@ def test_sim_closed_loop(cli, tmp_path):
 def test_sim_shipped_purdue(cli, tmp_path):
     r = cli("record-waypoints", "--sim", "--auto-close", "--min-fix", "rtk-fixed", "--half-width", "2.5",
             "--projection", "equirectangular", "-o", tmp_path / "p.yaml", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["closed"] and 400 < s["length_m"] < 470 and s["rejected"]["below_min_fix"] == 30  # 3 s of float
     t = load_track(tmp_path / "p.yaml")
@@ -115,7 +117,7 @@ def test_origin_option_and_period(cli, tmp_path):
     r = cli("record-waypoints", "--sim-track", trk, "--origin", "40.4377,-86.9444,180", "--period", "0.5",
             "-o", tmp_path / "o.yaml", "--json")
     s = r.json()
-    assert r.code == 0 and s["origin"] == {"lat": 40.4377, "lon": -86.9444, "alt": 180.0}
+    assert r.code == ExitStatus.OK and s["origin"] == {"lat": 40.4377, "lon": -86.9444, "alt": 180.0}
     t = load_track(tmp_path / "o.yaml")
     r_m = np.hypot(*t.xy_m.T)
     assert np.all(np.abs(r_m - 12.0) < 0.5)  # the simulated circle in the track's own frame
@@ -142,19 +144,19 @@ def test_origin_option_and_period(cli, tmp_path):
 ])
 def test_bad_usage_exit_2(cli, tmp_path, args, needle):
     r = cli("record-waypoints", *args, "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and needle in r.err and len(r.err.strip().splitlines()) == 1
+    assert r.code == ExitStatus.USAGE and needle in r.err and len(r.err.strip().splitlines()) == 1
     assert not (tmp_path / "o.yaml.journal").exists()
 
 
 def test_output_folder_missing(cli, tmp_path):
     r = cli("record-waypoints", "--sim", "-o", tmp_path / "nope" / "o.yaml")
-    assert r.code == 2 and "does not exist" in r.err
+    assert r.code == ExitStatus.USAGE and "does not exist" in r.err
 
 
 def test_leftover_journal_refuses_to_overwrite(cli, tmp_path):
     (tmp_path / "o.yaml.journal").write_text("{}\n")
     r = cli("record-waypoints", "--sim", "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and "--recover" in r.err
+    assert r.code == ExitStatus.USAGE and "--recover" in r.err
     assert (tmp_path / "o.yaml.journal").read_text() == "{}\n"
 
 
@@ -176,7 +178,7 @@ def test_recover_from_journal(cli, tmp_path):
         rec.offer(f)
     j.sync(force=True)  # as after kill -9: no close, journal left behind
     r = cli("record-waypoints", "--recover", j.path, "-o", out, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["closed"] and s["accepted_fixes"] == rec.stats.accepted and s["journal_removed"]
     assert not j.path.exists() and load_track(out).closed
@@ -192,7 +194,7 @@ def test_recover_to_other_file_keeps_journal(cli, tmp_path):
     j.close(remove=False)
     r = cli("record-waypoints", "--recover", j.path, "-o", tmp_path / "b.yaml", "--spacing", "1", "--json")
     s = r.json()
-    assert r.code == 0 and not s["journal_removed"] and j.path.exists()
+    assert r.code == ExitStatus.OK and not s["journal_removed"] and j.path.exists()
     assert np.allclose(load_track(tmp_path / "b.yaml").segment_lengths_m[:-1], 1.0, atol=0.01)
 
 
@@ -212,7 +214,7 @@ def test_nmea_file_without_nmea_fails_cleanly(cli, tmp_path, content, needle):
     f.write_bytes(content)
     r = cli("record-waypoints", "--nmea-file", f, "-o", tmp_path / "o.yaml", "--json")
     s = r.json()
-    assert r.code == 2 and s["accepted_fixes"] == 0 and s["stream"]["epochs"] == 0
+    assert r.code == ExitStatus.USAGE and s["accepted_fixes"] == 0 and s["stream"]["epochs"] == 0
     last = r.err.strip().splitlines()[-1]
     assert last.startswith("error: no track written: " + needle) and "passed the gates" not in last
     st = s["stream"]
@@ -232,7 +234,7 @@ def test_recover_bad_settings_header(cli, tmp_path, settings, field):
     p = tmp_path / "s.journal"
     p.write_text(f'{{"av4ev_journal": 1, "settings": {settings}}}\n')
     r = cli("record-waypoints", "--recover", p, "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and "journal header has invalid settings: " + field in r.err, r.err
+    assert r.code == ExitStatus.USAGE and "journal header has invalid settings: " + field in r.err, r.err
     assert len(r.err.strip().splitlines()) == 1
 
 
@@ -254,14 +256,14 @@ def _journal_with(tmp_path: Path, garbage_at: int | None, torn: bool) -> Path:
 def test_recover_torn_last_line_is_normal(cli, tmp_path):
     r = cli("record-waypoints", "--recover", _journal_with(tmp_path, None, torn=True), "-o", tmp_path / "g.yaml",
             "--json")
-    assert r.code == 0 and "cut short" in r.err and "damaged" not in r.err
+    assert r.code == ExitStatus.OK and "cut short" in r.err and "damaged" not in r.err
     assert r.json()["journal_last_line_torn"] and r.json()["journal_lines_bad"] == 1
 
 
 def test_recover_garbage_in_the_middle_is_damage(cli, tmp_path):
     r = cli("record-waypoints", "--recover", _journal_with(tmp_path, 20, torn=False), "-o", tmp_path / "g.yaml",
             "--json")
-    assert r.code == 0 and "1 unreadable line(s) before the end of the journal" in r.err
+    assert r.code == ExitStatus.OK and "1 unreadable line(s) before the end of the journal" in r.err
     assert "kill -9" not in r.err and "cut short" not in r.err
     assert not r.json()["journal_last_line_torn"] and r.json()["journal_lines_bad"] == 1
 
@@ -269,7 +271,7 @@ def test_recover_garbage_in_the_middle_is_damage(cli, tmp_path):
 def test_spacing_longer_than_the_drive(cli, tmp_path):
     # the simulated lap of purdue-gp is 451 m: at 1000 m spacing it makes one point, but it did move
     r = cli("record-waypoints", "--sim", "--spacing", "1000", "-o", tmp_path / "o.yaml", "--json")
-    assert r.code == 1
+    assert r.code == ExitStatus.FAILED
     reason = r.json()["no_track_reason"]
     assert "did not move" not in reason and "1000 m apart" in reason and "smaller spacing" in reason
     assert 440 < float(reason.split("the path is ")[1].split(" m")[0]) < 480
@@ -277,16 +279,16 @@ def test_spacing_longer_than_the_drive(cli, tmp_path):
 
 def test_gpsd_errors_name_the_option_the_user_typed(cli, tmp_path):
     r = cli("record-waypoints", "--gpsd", "127.0.0.1:1", "-o", tmp_path / "g.yaml")
-    assert r.code == 2 and "--gpsd" in r.err and "--gpsd-server" not in r.err and "127.0.0.1:1" in r.err
+    assert r.code == ExitStatus.USAGE and "--gpsd" in r.err and "--gpsd-server" not in r.err and "127.0.0.1:1" in r.err
     r = cli("record-waypoints", "--gpsd", "127.0.0.1:99999", "-o", tmp_path / "g.yaml")
-    assert r.code == 2 and r.err.startswith("error: --gpsd: ") and "--gpsd-server" not in r.err
+    assert r.code == ExitStatus.USAGE and r.err.startswith("error: --gpsd: ") and "--gpsd-server" not in r.err
 
 
 def test_recover_garbage(cli, tmp_path):
     p = tmp_path / "g.journal"
     p.write_bytes(os.urandom(300))
     r = cli("record-waypoints", "--recover", p, "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and "not an av4ev" in r.err
+    assert r.code == ExitStatus.USAGE and "not an av4ev" in r.err
 
 
 # --- subprocesses: kill -9, SIGTERM, Ctrl-C, live view ----------------------------------------------
@@ -327,7 +329,7 @@ def test_kill_9_loses_at_most_one_second_and_recovers(cli, tmp_path):
     assert last_rx >= t_kill - 1.0  # every fix accepted up to one second before the kill is on disk
     assert not (tmp_path / "k.yaml").exists()
     r = cli("record-waypoints", "--recover", journal, "-o", tmp_path / "k.yaml", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["accepted_fixes"] == len(lines) - 1 and s["n_points"] >= 3 and not journal.exists()
     assert load_track(tmp_path / "k.yaml").n_points == s["n_points"]
@@ -347,7 +349,7 @@ def test_signal_writes_track(tmp_path, sig, code):
     assert proc.returncode == code, err
     s = json.loads(out)
     assert s["output"] == str(tmp_path / "k.yaml") and s["n_points"] >= 3 and s["ended"].startswith(
-        "terminated" if code == 143 else "interrupted")
+        "terminated" if code == ExitStatus.SIGTERM else "interrupted")
     assert load_track(tmp_path / "k.yaml").n_points == s["n_points"]
     rows = (tmp_path / "k.fixes.csv").read_text().splitlines()
     assert s["accepted_fixes"] >= 5 and len(rows) == s["accepted_fixes"] + 1  # every fix so far, none lost
@@ -374,7 +376,7 @@ def test_live_view_on_a_terminal(tmp_path):
     proc.wait(30)
     os.close(master)
     text = b"".join(chunks).decode("utf-8", "replace")
-    assert proc.returncode == 0
+    assert proc.returncode == ExitStatus.OK
     for label in ("fix", "satellites", "accuracy", "points", "distance", "speed", "rejected"):
         assert label in text
     assert "rtk-fixed" in text and "\x1b[" in text  # drawn with terminal control codes
@@ -404,7 +406,7 @@ def test_output_that_is_an_input_is_refused(cli, tmp_path, shared_data, args, ou
         (tmp_path / name).write_bytes(cap.read_bytes())
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
     r = cli("record-waypoints", *args[:1], tmp_path / args[1], *args[2:], "-o", tmp_path / out)
-    assert r.code == 2 and len(r.err.strip().splitlines()) == 1, r.err
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1, r.err
     assert "input" in r.err
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
     assert _stray(tmp_path) == []
@@ -418,39 +420,39 @@ def test_recover_onto_its_own_journal_is_refused(cli, tmp_path):
     j.close(remove=False)
     before = j.path.read_bytes()
     r = cli("record-waypoints", "--recover", j.path, "-o", j.path)
-    assert r.code == 2 and "same file as the input" in r.err
+    assert r.code == ExitStatus.USAGE and "same file as the input" in r.err
     assert j.path.read_bytes() == before and not (tmp_path / "J.fixes.csv").exists()
 
 
 def test_existing_output_needs_force(cli, tmp_path):
     trk = circle_track(tmp_path / "circle.yaml")
     out, csv = tmp_path / "o.yaml", tmp_path / "o.fixes.csv"
-    assert cli("record-waypoints", "--sim", trk, "-o", out).code == 0
+    assert cli("record-waypoints", "--sim", trk, "-o", out).code == ExitStatus.OK
     pair = out.read_bytes(), csv.read_bytes()
     r = cli("record-waypoints", "--sim", trk, "--spacing", "1", "-o", out)
-    assert r.code == 2 and "exists" in r.err and "--force" in r.err and str(out) in r.err
+    assert r.code == ExitStatus.USAGE and "exists" in r.err and "--force" in r.err and str(out) in r.err
     assert (out.read_bytes(), csv.read_bytes()) == pair
     csv.unlink()  # the CSV alone is an output too
     csv.write_text("mine\n")
     r = cli("record-waypoints", "--sim", trk, "-o", tmp_path / "o.yaml", "--force")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     r = cli("record-waypoints", "--sim", trk, "--spacing", "1", "-o", out, "--force")
-    assert r.code == 0 and np.median(load_track(out).segment_lengths_m) == pytest.approx(1.0, abs=0.02)
+    assert r.code == ExitStatus.OK and np.median(load_track(out).segment_lengths_m) == pytest.approx(1.0, abs=0.02)
     csv2 = tmp_path / "p.fixes.csv"
     csv2.write_text("mine\n")
     r = cli("record-waypoints", "--sim", trk, "-o", tmp_path / "p.yaml")
-    assert r.code == 2 and str(csv2) in r.err and csv2.read_text() == "mine\n"
+    assert r.code == ExitStatus.USAGE and str(csv2) in r.err and csv2.read_text() == "mine\n"
 
 
 def test_failed_run_leaves_the_earlier_pair(cli, tmp_path, shared_data):
     trk = circle_track(tmp_path / "circle.yaml")
     out, csv = tmp_path / "o.yaml", tmp_path / "o.fixes.csv"
-    assert cli("record-waypoints", "--sim", trk, "-o", out).code == 0
+    assert cli("record-waypoints", "--sim", trk, "-o", out).code == ExitStatus.OK
     pair = out.read_bytes(), csv.read_bytes()
     # the ZED-F9P capture stands still: no track; its fixes must not replace the earlier track's CSV
     r = cli("record-waypoints", "--nmea-file", shared_data / "nmea" / CAPTURES[0], "--min-fix", "gps", "--force",
             "-o", out, "--json")
-    assert r.code == 1 and "left as they were" in r.err
+    assert r.code == ExitStatus.FAILED and "left as they were" in r.err
     assert (out.read_bytes(), csv.read_bytes()) == pair
     s = r.json()
     assert s["output"] is None and s["fixes_csv"] is None
@@ -461,10 +463,10 @@ def test_failed_run_leaves_the_earlier_pair(cli, tmp_path, shared_data):
 def test_nmea_file_that_cannot_be_read(cli, tmp_path):
     out = tmp_path / "o.yaml"
     r = cli("record-waypoints", "--nmea-file", "/proc/self/mem", "-o", out)
-    assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "Input/output error" in r.err, r.err
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1 and "Input/output error" in r.err, r.err
     assert not (tmp_path / "o.yaml.journal").exists() and list(tmp_path.iterdir()) == []
     r = cli("record-waypoints", "--sim", circle_track(tmp_path / "circle.yaml"), "-o", out)  # nothing blocks it
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
 
 
 def _limited(limit_bytes: int):
@@ -483,7 +485,7 @@ def test_journal_write_failure_stops_cleanly(tmp_path):
     p = subprocess.run([sys.executable, "-m", "av4ev_cli", "record-waypoints", "--sim", "-o", "o.yaml", "--json"],
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60,
                        preexec_fn=_limited(100_000))
-    assert p.returncode == 1, p.stderr
+    assert p.returncode == ExitStatus.FAILED, p.stderr
     assert "Traceback" not in p.stderr and p.stderr.strip().splitlines()[-1].startswith("error: stopped: cannot "
                                                                                          "write the journal")
     s = json.loads(p.stdout)
@@ -499,18 +501,18 @@ def test_full_disk_keeps_a_recoverable_journal(cli, tmp_path):
     disk = tmp_path / "disk"
     disk.mkdir()
     if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)],
-                                           capture_output=True).returncode != 0:
+                                           capture_output=True).returncode != ExitStatus.OK:
         pytest.skip("cannot mount a tmpfs here")
     try:
         r = cli("record-waypoints", "--sim", "-o", disk / "o.yaml", "--json")
-        assert r.code == 1 and "Traceback" not in r.err
+        assert r.code == ExitStatus.FAILED and "Traceback" not in r.err
         assert r.err.strip().splitlines()[-1].startswith("error: stopped: cannot write the journal")
         s = r.json()
         assert "No space left on device" in s["ended"] and s["output"] is None
         assert "kept in" in s["no_track_reason"] and _stray(disk) == []
         assert sorted(p.name for p in disk.iterdir()) == ["o.yaml.journal"]
         r2 = cli("record-waypoints", "--recover", disk / "o.yaml.journal", "-o", tmp_path / "back.yaml", "--json")
-        assert r2.code == 0, r2.err
+        assert r2.code == ExitStatus.OK, r2.err
         assert 100 < r2.json()["accepted_fixes"] <= s["accepted_fixes"] and r2.json()["journal_lines_bad"] <= 1
     finally:
         subprocess.run(["umount", str(disk)], check=True)
@@ -518,7 +520,7 @@ def test_full_disk_keeps_a_recoverable_journal(cli, tmp_path):
 
 def test_output_that_is_a_device_is_refused(cli, tmp_path):
     r = cli("record-waypoints", "--sim", "-o", "/dev/full")
-    assert r.code == 2 and "not a regular file" in r.err and len(r.err.strip().splitlines()) == 1
+    assert r.code == ExitStatus.USAGE and "not a regular file" in r.err and len(r.err.strip().splitlines()) == 1
     assert Path("/dev/full").is_char_device()
 
 
@@ -534,5 +536,5 @@ def test_source_failing_before_any_fix_leaves_no_journal(cli, tmp_path, monkeypa
 
     monkeypatch.setattr(sources, "serial_port", failing)
     r = cli("record-waypoints", "--port", "/dev/ttyFAKE", "-o", tmp_path / "o.yaml")
-    assert r.code == 2 and r.err.startswith("error: --port: the receiver sent something impossible")
+    assert r.code == ExitStatus.USAGE and r.err.startswith("error: --port: the receiver sent something impossible")
     assert list(tmp_path.iterdir()) == []  # no journal to block the next run

@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from av4ev_cli.drive.config import DriveConfig
+from av4ev_cli.drive.drive_config import DriveConfig
 from av4ev_cli.drive.loop import DriveSetup, run
-from av4ev_cli.drive.setup import race_line_for, sim_backend
+from av4ev_cli.drive.race_line import race_line_for
 from av4ev_cli.log.mcap_log import read_mcap
 from av4ev_cli.log.run_log import RunLog
 from av4ev_cli.polyline import EdgeDistance
 from av4ev_cli.sim.faults import Faults
+from av4ev_cli.sim.sim_backend import make_sim_backend
 from av4ev_cli.track import load_track
 from av4ev_cli.vehicle import load_vehicle
 
@@ -39,7 +40,7 @@ def test_the_logged_and_the_summary_errors_agree(tmp_path):
     veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
     cfg = DriveConfig()
     line, _ = race_line_for(track, veh, None, 4.0)
-    be, _ = sim_backend("pursuit", track, line, veh, None, cfg, 0, Faults())
+    be, _ = make_sim_backend("pursuit", track, line, veh, None, cfg, 0, Faults())
     setup = DriveSetup("pursuit", track, line, veh, cfg, duration_s=20.0, max_speed_mps=4.0)
     rl = RunLog(tmp_path / "x.mcap", {"test": "1"}, t0_ns=0)
     try:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from av4ev_cli.drive.config import EkfConfig
+from av4ev_cli.drive.drive_config import EkfConfig
 from av4ev_cli.drive.ekf import Ekf, wrap
 
 

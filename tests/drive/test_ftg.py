@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from av4ev_cli.drive.config import FtgConfig
+from av4ev_cli.drive.drive_config import FtgConfig
 from av4ev_cli.drive.ftg import follow_the_gap, free_ranges, largest_gap
 from av4ev_cli.perception.scan import ray_angles_rad
 

@@ -7,13 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _wrapped import WrappedSim
 
-from av4ev_cli.drive.config import DriveConfig
+from av4ev_cli.drive.drive_config import DriveConfig
 from av4ev_cli.drive.loop import DriveSetup, run
-from av4ev_cli.drive.setup import race_line_for, sim_backend
+from av4ev_cli.drive.race_line import race_line_for
 from av4ev_cli.drive.watchdog import Watchdog
 from av4ev_cli.perception.calibration import load_calibration
 from av4ev_cli.sim.faults import Faults, parse_fault
+from av4ev_cli.sim.sim_backend import make_sim_backend
 from av4ev_cli.track import load_track
 from av4ev_cli.vehicle import load_vehicle
 
@@ -24,11 +26,11 @@ CAL = load_calibration(REPO / "calibrations" / "oakd-bev.yaml")
 HOLD_S = DriveConfig().safety.resume_after_s
 
 
-class Recorder:
+class Recorder(WrappedSim):
     """Wraps the sim backend: the loop's time at each tick and every command sent, with that time."""
 
     def __init__(self, inner) -> None:
-        self.inner, self.cfg, self.name = inner, inner.cfg, "sim"
+        super().__init__(inner)
         self.now = 0.0
         self.sent: list[tuple[float, float]] = []  # (loop time, speed)
 
@@ -39,9 +41,6 @@ class Recorder:
     def send(self, steer, speed):
         self.sent.append((self.now, speed))
         self.inner.send(steer, speed)
-
-    def truth(self):
-        return self.inner.truth()
 
 
 class Blinded:
@@ -78,7 +77,7 @@ def test_watchdog_holds_the_loops_own_causes():
 def test_a_brief_no_gap_holds_the_stop_for_the_resume_time():
     cfg = DriveConfig()
     line, _ = race_line_for(TRACK, VEH, None, 4.0)
-    inner, per = sim_backend("reactive", TRACK, line, VEH, CAL, cfg, 0, Faults())
+    inner, per = make_sim_backend("reactive", TRACK, line, VEH, CAL, cfg, 0, Faults())
     be = Recorder(inner)
     blind = Blinded(per, be, 3.0, 3.1)
     setup = DriveSetup("reactive", TRACK, line, VEH, cfg, duration_s=6.0, max_speed_mps=4.0, perception=blind)
@@ -101,7 +100,7 @@ class Disarming(Recorder):
 
     def __init__(self, inner, arm_at_s: float) -> None:
         super().__init__(inner)
-        self.armed, self.arm_at_s = True, arm_at_s
+        self.arm_at_s = arm_at_s
         self.disarmed_at: list[float] = []
 
     def disarm(self) -> None:
@@ -117,7 +116,7 @@ class Disarming(Recorder):
 def test_after_arming_again_the_kart_waits_the_resume_time():
     cfg = DriveConfig()
     line, _ = race_line_for(TRACK, VEH, None, 4.0)
-    inner, _ = sim_backend("pursuit", TRACK, line, VEH, None, cfg, 0, Faults((parse_fault("gnss-dropout@3:1"),)))
+    inner, _ = make_sim_backend("pursuit", TRACK, line, VEH, None, cfg, 0, Faults((parse_fault("gnss-dropout@3:1"),)))
     be = Disarming(inner, arm_at_s=6.0)
     setup = DriveSetup("pursuit", TRACK, line, VEH, cfg, duration_s=9.0, max_speed_mps=4.0)
     s = run(setup, be).summary

@@ -7,13 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _wrapped import WrappedSim
 
-from av4ev_cli.drive.config import DriveConfig
+from av4ev_cli.drive.drive_config import DriveConfig
 from av4ev_cli.drive.loop import DriveSetup, run
-from av4ev_cli.drive.pursuit import RaceLine
-from av4ev_cli.drive.setup import race_line_for, sim_backend, start_pose
+from av4ev_cli.drive.race_line import RaceLine, race_line_for
 from av4ev_cli.errors import Terminated
 from av4ev_cli.sim.faults import Faults
+from av4ev_cli.sim.sim_backend import make_sim_backend, start_pose
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import load_vehicle
 
@@ -28,12 +29,12 @@ def oval() -> Track:
     return Track("oval", xy, np.full(len(a), 3.0), np.full(len(a), 3.0), True, raceline=rl)
 
 
-class Exploding:
+class Exploding(WrappedSim):
     """Wraps the sim backend; raises ``exc`` on the n-th advance and records every command."""
 
     def __init__(self, inner, exc: BaseException | None, at: int) -> None:
-        self.inner, self.exc, self.at, self.n = inner, exc, at, 0
-        self.cfg, self.name = inner.cfg, "sim"
+        super().__init__(inner)
+        self.exc, self.at, self.n = exc, at, 0
         self.sent: list[tuple[float, float]] = []
 
     def advance(self, t):
@@ -46,15 +47,12 @@ class Exploding:
         self.sent.append((steer, speed))
         self.inner.send(steer, speed)
 
-    def truth(self):
-        return self.inner.truth()
-
 
 def setup_for(track: Track, **kw) -> tuple[DriveSetup, object]:
     cfg = DriveConfig()
     line, src = race_line_for(track, VEH, None, 3.0)
     assert src == "track"
-    be, per = sim_backend("pursuit", track, line, VEH, None, cfg, 0, Faults())
+    be, per = make_sim_backend("pursuit", track, line, VEH, None, cfg, 0, Faults())
     return DriveSetup("pursuit", track, line, VEH, cfg, max_speed_mps=3.0, **kw), be
 
 

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from av4ev_cli.drive.config import PursuitConfig
-from av4ev_cli.drive.pursuit import Pursuit, RaceLine, read_raceline_csv
+from av4ev_cli.drive.drive_config import PursuitConfig
+from av4ev_cli.drive.pursuit import Pursuit
+from av4ev_cli.drive.race_line import RaceLine, read_raceline_csv
 from av4ev_cli.errors import InputError
 
 

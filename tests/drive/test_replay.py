@@ -17,8 +17,8 @@ import pytest
 from conftest import REPO, run_cli
 
 from av4ev_cli.drive.replay import RawLog, load_raw_log, read_raw_log
-from av4ev_cli.errors import InputError
-from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback
+from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback
+from av4ev_cli.errors import ExitStatus, InputError
 
 RAW_TOPICS = ("/raw/imu", "/raw/gnss", "/mcs/feedback", "/camera/image/raw")
 
@@ -32,7 +32,7 @@ def raw_logs(tmp_path_factory) -> dict[str, Path]:
         p = d / f"{mode}.mcap"
         r = run_cli(["drive", "--mode", mode, "--duration", secs, "--log-raw", "--log", p, "--seed", "5", "--json"],
                     cwd=d)
-        assert r.code == 0, r.err
+        assert r.code == ExitStatus.OK, r.err
         out[mode] = p
     return out
 
@@ -127,7 +127,7 @@ def test_a_cut_log_replays_to_the_cut_with_the_same_commands(raw_logs, tmp_path,
     kept = {_key(*x) for x in got.samples}
     first_lost = min(t for t, s in full.samples if _key(t, s) not in kept)
     r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", cut, "--log", again, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["backend"] == "replay" and s["ended"] == "end-of-log"
     assert [ln for ln in r.err.splitlines() if "cut short" in ln] == [f"warning: {got.warning}"]  # said once
@@ -157,7 +157,7 @@ def test_a_killed_run_replays_to_where_it_was_killed(tmp_path, cli):
     assert got.samples[-1][0] >= 1.0  # of about 3 s driven, at most about a second is lost
     r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", log, "--log", tmp_path / "again.mcap",
             "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert r.json()["ended"] == "end-of-log"
 
 
@@ -199,14 +199,14 @@ def test_what_is_no_raw_log_is_one_line_and_exit_2(raw_logs, tmp_path, cli, what
         load_raw_log(p)
     out = tmp_path / "out.mcap"
     r = cli("drive", "--mode", "pursuit", "--backend", "replay", "--input", p, "--log", out)
-    assert r.code == 2 and says in r.err and str(p) in r.err
+    assert r.code == ExitStatus.USAGE and says in r.err and str(p) in r.err
     assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
     assert not out.exists()  # nothing written
 
 
 def test_a_drive_log_without_raw_inputs_is_refused(tmp_path, cli):
     plain = tmp_path / "plain.mcap"
-    assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log", plain).code == 0
+    assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log", plain).code == ExitStatus.OK
     with pytest.raises(InputError, match="no raw inputs; record it with av4ev drive --log-raw"):
         load_raw_log(plain)
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from av4ev_cli.drive.config import DriveConfig, SafetyConfig, load_drive_config
+from av4ev_cli.drive.drive_config import DriveConfig, SafetyConfig, load_drive_config
 from av4ev_cli.drive.geofence import OffTrackCounter, TrackFrame, footprint, geofence_breached
 from av4ev_cli.drive.laps import LapCounter
 from av4ev_cli.drive.watchdog import Command, Watchdog, cap_speed, stop_command

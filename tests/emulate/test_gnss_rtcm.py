@@ -22,7 +22,8 @@ from pyrtcm import RTCMParseError, RTCMReader
 from pyrtcm.rtcmhelpers import calc_crc24q
 from pyrtcm.rtcmtypes_core import PARSE_NONE
 
-from av4ev_cli.emulate.kart import pose_sensors
+from av4ev_cli.emulate.emulator import pose_sensors
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.gnss import nmea_write
 from av4ev_cli.gnss.fix import Fix, FixQuality
 from av4ev_cli.gnss.nmea import NmeaStreamParser, parse_bytes
@@ -228,8 +229,8 @@ def test_emulate_and_record_waypoints_with_ntrip_through_processes(shared_data, 
         if emu.poll() is None:
             emu.kill()
             emu.wait()
-    assert rec.returncode == 0, rec.stderr
-    assert emu.returncode == 143, emu_err
+    assert rec.returncode == ExitStatus.OK, rec.stderr
+    assert emu.returncode == ExitStatus.SIGTERM, emu_err
     j = json.loads(rec.stdout)
     n = j["ntrip"]
     assert n["frames"] == len(good) and n["bad_crc_frames"] == bad == 1  # the client drops the bad frame

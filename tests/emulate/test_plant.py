@@ -126,9 +126,9 @@ def test_bicycle_step_drives_the_circle_of_the_steer_angle():
 def test_emulator_and_simulator_move_the_same_kart():
     """The emulator's pose and sim.kart's come from the same plant.bicycle_step: the same steps give the
     same poses (the emulator wraps its yaw, so they differ in the last bits)."""
-    from av4ev_cli.emulate.kart import Emulator, EmulatorConfig
+    from av4ev_cli.emulate.emulator import Emulator, EmulatorConfig
     from av4ev_cli.links.dbc import load_dbc
-    from av4ev_cli.sim.kart import KartState, SimKart
+    from av4ev_cli.sim.kinematic_kart import KartState, SimKart
 
     veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
     params = PlantParams.from_vehicle(veh)

@@ -3,41 +3,29 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import kart_config
 
-from av4ev_cli.emulate.kart import Emulator, EmulatorConfig, pose_sensors
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.geo import geodetic_to_local
 from av4ev_cli.gnss.fix import Fix
 from av4ev_cli.gnss.heading import HeadingParser, yaw_from_heading
 from av4ev_cli.links import bno055
-from av4ev_cli.links.dbc import load_dbc
-from av4ev_cli.plant import PlantParams
 from av4ev_cli.vehicle import load_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
-def sensors_emu():
+def sensors_emu(kart):
     from av4ev_cli.track import load_track
 
-    veh = load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
-    track = load_track(REPO / "tracks" / "purdue-gp.yaml")
-    kw = pose_sensors(track, veh, gnss=True, imu=True, imu_heading_offset_deg=250.0)
-    emu = Emulator(EmulatorConfig(params=PlantParams.from_vehicle(veh), slcan_pty=False, seed=1, **kw), load_dbc())
-    emu.start()
-    stop = threading.Event()
-    th = threading.Thread(target=emu.run, kwargs={"stop": stop}, daemon=True)
-    th.start()
-    yield emu, track, veh
-    stop.set()
-    th.join(2)
-    emu.close()
+    emu = kart(**kart_config(pose=True, imu_heading_offset_deg=250.0, slcan_pty=False, seed=1))
+    return emu, load_track(REPO / "tracks" / "purdue-gp.yaml"), load_vehicle(REPO / "calibrations" / "av4ev-gokart.yaml")
 
 
 def test_gnss_pty_reports_the_main_antenna_and_the_dual_antenna_heading(sensors_emu):
@@ -108,15 +96,15 @@ def test_imu_pty_reads_the_arbitrary_heading_and_the_turn_rate(sensors_emu):
 def test_emulate_cli_refuses_bad_pose_options(cli, tmp_path):
     (tmp_path / "g").write_text("x")
     r = cli("emulate", "--gnss-link", tmp_path / "g", "--duration", "0.1")
-    assert r.code == 2 and "--gnss-link" in r.err
+    assert r.code == ExitStatus.USAGE and "--gnss-link" in r.err
     r = cli("emulate", "--gnss-link", tmp_path / "g2", "--gnss-heading", "xyz", "--duration", "0.1")
-    assert r.code == 2 and "--gnss-heading" in r.err
+    assert r.code == ExitStatus.USAGE and "--gnss-heading" in r.err
 
 
 def test_emulate_cli_makes_the_gnss_and_imu_links(cli, tmp_path):
     r = cli("emulate", "--gnss-link", tmp_path / "gnss", "--imu-link", tmp_path / "imu", "--duration", "0.2",
             "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["gnss_port"].startswith("/dev/") and s["imu_port"].startswith("/dev/")
     assert not (tmp_path / "gnss").exists()  # the links are removed when the emulator stops

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from _pty_receiver import FakeReceiver, feed_when_open
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.geo import Origin
-from av4ev_cli.gnss.sim import nmea_stream
+from av4ev_cli.gnss.receiver_model import nmea_stream
 from av4ev_cli.track import load_track
 
 RADIUS_M, SPEED_MPS, RATE_HZ = 10.0, 3.0, 10.0
@@ -42,7 +43,7 @@ def record(cli, tmp_path, data: bytes):
     finally:
         th.join(10)
         rcv.close()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["ended"] == "loop closed" and s["closed"], s["ended"]
     t = load_track(tmp_path / "lap.yaml")

@@ -11,11 +11,12 @@ from _gpsd_server import GpsdServer, att, line, tpv
 from hypothesis import given
 from hypothesis import strategies as st
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.geo import wrap_pi
 from av4ev_cli.gnss.fix import Fix
 from av4ev_cli.gnss.heading import GPSD_ATT, Heading, heading_from_yaw, yaw_from_heading
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.sim import loop_stream
+from av4ev_cli.gnss.receiver_model import loop_stream
 from av4ev_cli.gnss.sources import SourceEvent
 from av4ev_cli.gnss.sources.gpsd import MAX_GPSD_LINE, WATCH, GpsdCounts, gpsd, heading_from_att
 from av4ev_cli.track import load_track
@@ -199,7 +200,7 @@ def test_record_waypoints_from_gpsd_with_att_is_the_same_as_without(cli, tmp_pat
         r = cli("record-waypoints", "--gpsd", srv.address, "--auto-close", "--min-length", "40", "-o", out,
                 "--json", "--max-duration", "30")
         srv.close()
-        assert r.code == 0, r.err
+        assert r.code == ExitStatus.OK, r.err
         runs[with_att] = (r.json(), load_track(out))
     (s0, t0), (s1, t1) = runs[False], runs[True]
     assert s1["closed"] and s1["ended"] == "loop closed"
@@ -232,9 +233,9 @@ def test_drive_pose_sensors_take_their_heading_from_gpsd_att():
     import math
 
     from av4ev_cli.drive.kart_pose import PoseConfig, PoseSensors
+    from av4ev_cli.drive.samples import GnssFix, ImuSample
     from av4ev_cli.geo import Origin
     from av4ev_cli.gnss.heading import yaw_from_heading
-    from av4ev_cli.sim.sensors import GnssFix, ImuSample
 
     t0 = time.time()
     epochs = [tpv(t0 + 0.1 * i, 40.4377, -86.9444) + (att(t0 + 0.1 * i, 30.0 + i) if i >= 3 else b"")

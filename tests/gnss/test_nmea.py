@@ -8,7 +8,7 @@ import pytest
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import NmeaStreamParser, parse_bytes
 from av4ev_cli.gnss.nmea_write import epoch, gga
-from av4ev_cli.gnss.sim import loop_stream
+from av4ev_cli.gnss.receiver_model import loop_stream
 
 T = dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=dt.UTC)
 
@@ -113,7 +113,7 @@ def test_gnss_sensor_keeps_its_noise_state_between_calls():
     import numpy as np
 
     from av4ev_cli.geo import Origin, geodetic_to_local
-    from av4ev_cli.gnss.sim import GnssSensor
+    from av4ev_cli.gnss.receiver_model import GnssSensor
 
     origin = Origin(40.4377, -86.9444, 180.0)
     t = np.arange(400) / 10.0

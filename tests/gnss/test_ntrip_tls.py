@@ -19,7 +19,7 @@ import pytest
 from _caster import Caster
 from test_ntrip import FIX, PW, good_frames, rtcm
 
-from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.errors import ExitStatus, InputError, WorkFailed
 from av4ev_cli.gnss import ntrip
 
 TLS_DIR = Path(__file__).resolve().parents[1] / "data" / "tls"
@@ -315,11 +315,11 @@ def test_sourcetable_tls_command(cli, trust_test_ca):
         wrong = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}")
     finally:
         caster.stop()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     j = r.json()
     assert j["caster"] == f"127.0.0.1:{caster.port}" and [m["mountpoint"] for m in j["mountpoints"]] == ["VRS1", "BASE2"]
-    assert plain.code == 0 and "VRS1" in plain.out and "BASE2" in plain.out
-    assert wrong.code == 2 and "ntrips://" in wrong.err and "Traceback" not in wrong.err
+    assert plain.code == ExitStatus.OK and "VRS1" in plain.out and "BASE2" in plain.out
+    assert wrong.code == ExitStatus.USAGE and "ntrips://" in wrong.err and "Traceback" not in wrong.err
 
 
 def test_sourcetable_untrusted_exits_2_with_one_line(cli, system_trust_only):
@@ -328,7 +328,7 @@ def test_sourcetable_untrusted_exits_2_with_one_line(cli, system_trust_only):
         r = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}", "--tls")
     finally:
         caster.stop()
-    assert r.code == 2 and r.out == ""
+    assert r.code == ExitStatus.USAGE and r.out == ""
     assert len(r.err.strip().splitlines()) == 1 and "the caster's TLS certificate is not trusted" in r.err
     assert "Traceback" not in r.err
 
@@ -346,7 +346,7 @@ def test_record_waypoints_untrusted_exits_2_without_the_password(cli, tmp_path, 
         caster.stop()
         os.close(master)
         os.close(slave)
-    assert r.code == 2 and "--ntrip" in r.err and "the caster's TLS certificate is not trusted" in r.err
+    assert r.code == ExitStatus.USAGE and "--ntrip" in r.err and "the caster's TLS certificate is not trusted" in r.err
     assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
     assert PW not in r.err + r.out and not (tmp_path / "t.yaml").exists()
 

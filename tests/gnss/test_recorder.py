@@ -11,9 +11,10 @@ import pytest
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import parse_bytes
+from av4ev_cli.gnss.receiver_model import loop_stream
 from av4ev_cli.gnss.recorder import Journal, Recorder, RecorderSettings, fixes_csv_text, read_journal
-from av4ev_cli.gnss.sim import loop_stream
-from av4ev_cli.track import load_track, save_track
+from av4ev_cli.track import load_track
+from av4ev_cli.track_io import save_track
 
 Q = FixQuality
 
@@ -196,7 +197,7 @@ def test_raw_csv():
 def _lap_then(past_start_m: float, stand_s: float, r_m: float = 10.0, v_mps: float = 3.0, rate_hz: float = 10.0):
     """Fixes of one counter-clockwise lap ending on the start, ``past_start_m`` more, then standing ``stand_s``."""
     from av4ev_cli.geo import Origin
-    from av4ev_cli.gnss.sim import nmea_stream
+    from av4ev_cli.gnss.receiver_model import nmea_stream
 
     a_end = 2 * math.pi + past_start_m / r_m
     n_move = int(round(a_end * r_m / v_mps * rate_hz)) + 1

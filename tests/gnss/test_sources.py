@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from _pty_receiver import FakeReceiver, fds_on, wait_for
 
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.gnss.nmea import parse_bytes
-from av4ev_cli.gnss.sim import loop_stream
+from av4ev_cli.gnss.receiver_model import loop_stream
 from av4ev_cli.gnss.sources import fix_from_tpv, parse_host_port
 from av4ev_cli.track import load_track
 
@@ -81,7 +81,7 @@ def test_gpsd_records_a_closed_loop(cli, tmp_path):
     r = cli("record-waypoints", "--gpsd", f"127.0.0.1:{srv.port}", "--auto-close", "--min-length", "40",
             "-o", tmp_path / "g.yaml", "--json", "--max-duration", "30")
     srv.close()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert srv.watch_requests[0].startswith(b'?WATCH={"enable":true,"json":true}')
     assert s["closed"] and s["ended"] == "loop closed" and s["source"].startswith("gpsd 127.0.0.1")
@@ -97,7 +97,7 @@ def test_gpsd_status_3_and_4_are_rtk_fixed_and_float(cli, tmp_path):
             "--min-length", "40", "-o", tmp_path / "g.yaml", "--json", "--max-duration", "30")
     srv.close()
     s = r.json()
-    assert r.code == 0 and s["rejected"]["below_min_fix"] == 20
+    assert r.code == ExitStatus.OK and s["rejected"]["below_min_fix"] == 20
 
 
 def test_gpsd_restart_reconnects_and_keeps_points(cli, tmp_path):
@@ -107,7 +107,7 @@ def test_gpsd_restart_reconnects_and_keeps_points(cli, tmp_path):
             "-o", tmp_path / "g.yaml", "--json", "--max-duration", "30")
     srv.close()
     s = r.json()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert s["reconnects"] == 1 and s["closed"] and "reconnected" in r.err and "disconnected" in r.err
     assert s["length_m"] == pytest.approx(2 * np.pi * 15.0, rel=0.02)
 
@@ -118,7 +118,7 @@ def test_gpsd_not_running_is_input_error(cli, tmp_path):
     port = s.getsockname()[1]
     s.close()
     r = cli("record-waypoints", "--gpsd-server", f"127.0.0.1:{port}", "-o", tmp_path / "g.yaml")
-    assert r.code == 2 and "cannot connect to gpsd" in r.err and not (tmp_path / "g.yaml.journal").exists()
+    assert r.code == ExitStatus.USAGE and "cannot connect to gpsd" in r.err and not (tmp_path / "g.yaml.journal").exists()
 
 
 def test_gpsd_that_closes_at_once_backs_off_longer_each_time(monkeypatch):
@@ -226,7 +226,7 @@ def test_bag_navsatfix(cli, tmp_path):
     write_navsatfix_bag(bag)
     r = cli("record-waypoints", "--bag", bag, "--min-fix", "rtk-fixed", "--auto-close", "--min-length", "40",
             "-o", tmp_path / "b.yaml", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["closed"] and s["rejected"]["below_min_fix"] == 0 and s["accepted_fixes"] > 100
     assert s["length_m"] == pytest.approx(2 * np.pi * 15.0, rel=0.02)
@@ -240,18 +240,18 @@ def test_bag_float_rejected_with_rtk_fixed(cli, tmp_path):
     write_navsatfix_bag(bag, var=0.02)  # GBAS with 20 cm sigma: RTK float
     r = cli("record-waypoints", "--bag", bag, "--min-fix", "rtk-fixed", "-o", tmp_path / "b.yaml", "--json")
     s = r.json()
-    assert r.code == 1 and s["accepted_fixes"] == 0 and s["rejected"]["below_min_fix"] == len(_loop_fixes())
+    assert r.code == ExitStatus.FAILED and s["accepted_fixes"] == 0 and s["rejected"]["below_min_fix"] == len(_loop_fixes())
 
 
 def test_bag_several_topics_needs_topic(cli, tmp_path):
     bag = tmp_path / "two.mcap"
     write_navsatfix_bag(bag, topics=("/a/fix", "/b/fix"))
     r = cli("record-waypoints", "--bag", bag, "-o", tmp_path / "b.yaml")
-    assert r.code == 2 and "--topic" in r.err and "/a/fix" in r.err
+    assert r.code == ExitStatus.USAGE and "--topic" in r.err and "/a/fix" in r.err
     r = cli("record-waypoints", "--bag", bag, "--topic", "/b/fix", "-o", tmp_path / "b.yaml", "--json")
-    assert r.code == 0 and r.json()["source"].endswith("topic /b/fix")
+    assert r.code == ExitStatus.OK and r.json()["source"].endswith("topic /b/fix")
     r = cli("record-waypoints", "--bag", bag, "--topic", "/c", "-o", tmp_path / "c.yaml")
-    assert r.code == 2 and "no NavSatFix" in r.err
+    assert r.code == ExitStatus.USAGE and "no NavSatFix" in r.err
 
 
 def test_bag_foxglove_locationfix_json(cli, tmp_path):
@@ -272,7 +272,7 @@ def test_bag_foxglove_locationfix_json(cli, tmp_path):
         w.finish()
     r = cli("record-waypoints", "--bag", bag, "--auto-close", "--min-length", "40", "-o", tmp_path / "x.yaml",
             "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert r.json()["closed"] and r.json()["accepted_fixes"] > 100
 
 
@@ -284,14 +284,14 @@ def test_bag_cut_short_is_read_up_to_the_cut(cli, tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[:int(len(data) * 0.7)])
     r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "c.yaml", "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     n = len(_loop_fixes())
     assert 0.5 * n < s["accepted_fixes"] < 0.9 * n and "no index" in r.err and "damage" in r.err
     assert s["duration_s"] == pytest.approx((s["accepted_fixes"] - 1) * 0.2, abs=0.01)  # in order, no gaps
     cut.write_bytes(data[:len(data) // 100])  # cut inside the first chunk: nothing to read
     r = cli("record-waypoints", "--bag", cut, "-o", tmp_path / "d.yaml")
-    assert r.code == 2 and "not a readable MCAP file (damaged before its first message" in r.err
+    assert r.code == ExitStatus.USAGE and "not a readable MCAP file (damaged before its first message" in r.err
 
 
 @pytest.mark.parametrize("content", [b"", b"\x89MCAP0\r\n" + b"\x00" * 50, b"not a bag at all"])
@@ -299,7 +299,7 @@ def test_bad_bag_is_input_error(cli, tmp_path, content):
     bag = tmp_path / "bad.mcap"
     bag.write_bytes(content)
     r = cli("record-waypoints", "--bag", bag, "-o", tmp_path / "x.yaml")
-    assert r.code == 2 and "--bag" in r.err
+    assert r.code == ExitStatus.USAGE and "--bag" in r.err
 
 
 # --- serial port (a pty) ----------------------------------------------------------------------
@@ -335,7 +335,7 @@ def test_serial_pty(cli, tmp_path, unplug):
     finally:
         th.join(10)
         rcv.close()
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["closed"] and s["length_m"] == pytest.approx(2 * np.pi * 15.0, rel=0.02)
     assert s["stream"]["bad_checksum"] == 0
@@ -346,4 +346,4 @@ def test_serial_pty(cli, tmp_path, unplug):
 
 def test_serial_missing_device(cli, tmp_path):
     r = cli("record-waypoints", "--port", tmp_path / "nope", "-o", tmp_path / "s.yaml")
-    assert r.code == 2 and "cannot open the serial port" in r.err
+    assert r.code == ExitStatus.USAGE and "cannot open the serial port" in r.err

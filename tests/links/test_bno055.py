@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from av4ev_cli.emulate.bno055 import Bno055Emulator
+from av4ev_cli.emulate.bno055_emulator import Bno055Emulator
 from av4ev_cli.links import bno055 as b
 
 

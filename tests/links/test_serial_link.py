@@ -7,7 +7,7 @@ import os
 import pytest
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.links.serial_link import open_serial
+from av4ev_cli.serial_port import open_serial
 
 
 @pytest.mark.parametrize("device, says", [

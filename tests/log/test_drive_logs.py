@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import REPO, run_cli
 
+from av4ev_cli.errors import ExitStatus
 from av4ev_cli.polyline import distance_to_polyline
 from av4ev_cli.track import load_track
 
@@ -34,7 +35,7 @@ def centre_lap(tmp_path_factory) -> Path:
     log = d / "lap.mcap"
     r = run_cli(["drive", "--mode", "pursuit", "--raceline", d / "centre.csv", "--duration", "112", "--max-speed", "4",
                  "--vehicle", d / "kart.yaml", "--log", log, "--json"], cwd=d)
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert r.json()["laps_completed"] == 1 and r.json()["off_track_events"] == 0
     return log
 
@@ -47,7 +48,7 @@ def _compare(track_file: Path) -> tuple[float, np.ndarray]:
 def test_record_waypoints_reads_a_drive_log(cli, tmp_path, centre_lap):
     out = tmp_path / "t.yaml"
     r = cli("record-waypoints", "--bag", centre_lap, "--auto-close", "--origin", PURDUE_ORIGIN, "-o", out, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["closed"] and s["rejected"]["below_min_fix"] == 0
     assert s["accepted_fixes"] > 0.9 * s["duration_s"] * 10  # 10 Hz GNSS, none lost
@@ -64,7 +65,7 @@ def test_record_waypoints_reads_a_drive_log_cut_short(cli, tmp_path, centre_lap)
         cut = tmp_path / f"cut{frac}.mcap"
         cut.write_bytes(data[: int(len(data) * frac)])
         r = cli("record-waypoints", "--bag", cut, "--origin", PURDUE_ORIGIN, "-o", tmp_path / f"c{frac}.yaml", "--json")
-        assert r.code == 0, r.err
+        assert r.code == ExitStatus.OK, r.err
         assert "Traceback" not in r.err and "no index" in r.err
         s = r.json()
         assert 0 < s["accepted_fixes"] < whole["accepted_fixes"]
@@ -73,7 +74,7 @@ def test_record_waypoints_reads_a_drive_log_cut_short(cli, tmp_path, centre_lap)
     tiny = tmp_path / "tiny.mcap"
     tiny.write_bytes(data[:200])  # inside the first chunk: nothing to read
     r = cli("record-waypoints", "--bag", tiny, "-o", tmp_path / "t.yaml")
-    assert r.code == 2 and "Traceback" not in r.err
+    assert r.code == ExitStatus.USAGE and "Traceback" not in r.err
     assert len(r.err.strip().splitlines()) == 1 and "--bag" in r.err and "not a readable MCAP file" in r.err
 
 
@@ -84,7 +85,7 @@ def reactive_log(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("reactive")
     log = d / "r.mcap"
     r = run_cli(["drive", "--mode", "reactive", "--duration", "10", "--log", log, "--json"], cwd=d)
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     return log
 
 
@@ -100,7 +101,7 @@ def test_tune_grass_reads_a_reactive_drive_log(cli, tmp_path, reactive_log):
     assert images["schema"] == "foxglove.CompressedImage" and images["message_encoding"] == "protobuf"
     out = tmp_path / "copy.yaml"
     r = cli("tune-grass", reactive_log, "--calibration", "oakd-bev", "-o", out, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     s = r.json()
     assert s["frames"] == images["messages"] > 0 and s["method"] == "auto"
     assert abs(s["tau"] - _shipped_tau()) <= 10.0, s["tau"]  # the rendered grass is the shipped calibration's
@@ -108,9 +109,9 @@ def test_tune_grass_reads_a_reactive_drive_log(cli, tmp_path, reactive_log):
 
     assert load_calibration(out).tau == pytest.approx(s["tau"])
     one = cli("tune-grass", reactive_log, "--topic", "/camera/image/compressed", "--max-frames", "2", "--json")
-    assert one.code == 0 and one.json()["frames"] == 2
+    assert one.code == ExitStatus.OK and one.json()["frames"] == 2
     none = cli("tune-grass", reactive_log, "--topic", "/gnss/fix")
-    assert none.code == 2 and "no foxglove.CompressedImage messages on topic /gnss/fix" in none.err
+    assert none.code == ExitStatus.USAGE and "no foxglove.CompressedImage messages on topic /gnss/fix" in none.err
 
 
 def test_tune_grass_reads_a_reactive_log_cut_short(cli, tmp_path, reactive_log):
@@ -119,9 +120,9 @@ def test_tune_grass_reads_a_reactive_log_cut_short(cli, tmp_path, reactive_log):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.6)])
     r = cli("tune-grass", cut, "--json")
-    assert r.code == 0, r.err
+    assert r.code == ExitStatus.OK, r.err
     assert 0 < r.json()["frames"] < whole
     cut.write_bytes(data[:300])
     r = cli("tune-grass", cut, "--json")
-    assert r.code == 2 and "Traceback" not in r.err and len(r.err.strip().splitlines()) == 1
+    assert r.code == ExitStatus.USAGE and "Traceback" not in r.err and len(r.err.strip().splitlines()) == 1
     assert "not a readable MCAP log" in r.err

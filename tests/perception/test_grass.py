@@ -8,7 +8,7 @@ from _scenes import HARD, calibration, frame
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 from av4ev_cli.perception import tune
 from av4ev_cli.perception.grass import GrassMask
 from av4ev_cli.perception.pipeline import Perception
@@ -103,5 +103,5 @@ def test_one_odd_kernel_check_for_the_mask_the_calibration_and_tune_grass(cli):
                 grass.odd_px(k, flag, grass.MAX_KERNEL_PX)
             r = cli("tune-grass", "nothing.png", flag, k)
             lines = [ln for ln in r.err.splitlines() if ln.strip()]
-            assert r.code == 2 and lines == [f"error: {e.value}"], r.err
+            assert r.code == ExitStatus.USAGE and lines == [f"error: {e.value}"], r.err
             assert str(e.value) == f"{flag}: must be an odd number of pixels from 1 to 99, got {k}"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from av4ev_cli.drive.pursuit import RaceLine
+from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.gnss.fix import FixQuality
 from av4ev_cli.preflight import checks as C
 from av4ev_cli.preflight.run import _battery, raceline_check

@@ -12,7 +12,7 @@ import pytest
 import yaml
 from _helpers import stadium_xy
 
-from av4ev_cli.errors import WorkFailed
+from av4ev_cli.errors import ExitStatus, WorkFailed
 from av4ev_cli.geo import tum_psi_to_yaw
 from av4ev_cli.raceline.export import TUM_HEADER, read_tum_csv
 from av4ev_cli.resources import shipped_dir
@@ -34,7 +34,7 @@ def _one_line_error(res, code: int) -> None:
 
 def test_json_summary_on_shipped_track(cli):
     res = cli("optimize-raceline", "purdue-gp", "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     js = res.json()
     assert set(js) >= KEYS
     assert js["method"] == "fastest" and js["iterations"] >= 2
@@ -48,7 +48,7 @@ def test_tum_output_file_and_plot(cli, tmp_path):
     out, png = tmp_path / "rl.csv", tmp_path / "rl.png"
     res = cli("optimize-raceline", "purdue-gp", "--method", "mincurv", "--step", "2", "--max-speed", "4",
               "--margin", "0.5", "-o", out, "--plot", png, "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     js = res.json()
     assert js["method"] == "mincurv" and js["iterations"] == 1 and js["max_speed_mps"] == 4
     assert out.read_text().splitlines()[0] == TUM_HEADER
@@ -69,7 +69,7 @@ def test_tum_output_file_and_plot(cli, tmp_path):
 def test_av4ev_format(cli, tmp_path):
     out = tmp_path / "wp.csv"
     res = cli("optimize-raceline", "purdue-gp", "--format", "av4ev", "-o", out, "--step", "3", "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     rows = np.loadtxt(out, delimiter=",")
     assert rows.shape == (res.json()["n_points"] + 1, 3)
     assert np.allclose(rows[0], rows[-1]) and rows[:, 2].max() <= 5.0
@@ -80,7 +80,7 @@ def test_write_track_keeps_the_rest(cli, tmp_path):
     dst = tmp_path / "gp.yaml"
     shutil.copy(src, dst)
     res = cli("optimize-raceline", dst, "--write-track", "--step", "3", "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     before, after = load_track(src), load_track(dst)
     assert after.raceline is not None and len(after.raceline) == res.json()["n_points"]
     assert np.array_equal(before.xy_m, after.xy_m) and after.source == before.source
@@ -90,14 +90,14 @@ def test_write_track_keeps_the_rest(cli, tmp_path):
 def test_tum_csv_input_with_race_car(cli, shared_data):
     res = cli("optimize-raceline", shared_data / "tum-racetrack-database" / "tracks" / "Spielberg.csv",
               "--vehicle", CAR, "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     js = res.json()
     assert js["step_m"] == pytest.approx(3.0, abs=0.01) and js["min_margin_m"] > 0.29
 
 
 def test_table_output(cli):
     res = cli("optimize-raceline", "purdue-gp", "--step", "3")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     assert res.out == "" and "lap time" in res.err
 
 
@@ -217,7 +217,7 @@ def test_stadium_lap_through_the_command(cli, tmp_path):
     vfile = tmp_path / "slow.yaml"
     vfile.write_text(yaml.safe_dump(veh))
     res = cli("optimize-raceline", track, "--vehicle", vfile, "--json")
-    assert res.code == 0, res.err
+    assert res.code == ExitStatus.OK, res.err
     out = json.loads(res.out)
     assert out["step_m"] == pytest.approx(1.0, abs=0.01)
     assert out["centerline_lap_time_s"] == pytest.approx(26.5926, rel=1e-3)

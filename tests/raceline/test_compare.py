@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from _helpers import circle_track, vehicle
 
-from av4ev_cli.errors import InputError
+from av4ev_cli.errors import ExitStatus, InputError
 from av4ev_cli.raceline import optimize
 from av4ev_cli.raceline.compare import compare_lines, read_line
 from av4ev_cli.raceline.export import tum_table, write_av4ev_csv, write_tum_csv
@@ -86,24 +86,24 @@ def test_command_json_plot_and_off_track_exit_1(cli, purdue_lines, tmp_path):
     tr, res, tum, xyv = purdue_lines
     png = tmp_path / "cmp.png"
     out = cli("raceline", "compare", "purdue-gp", tum, xyv, "--plot", png, "--json")
-    assert out.code == 0, out.err
+    assert out.code == ExitStatus.OK, out.err
     js = out.json()
     assert [ln["name"] for ln in js["lines"]] == [str(tum), str(xyv)]
     assert js["leaves_track"] == [] and js["plot"] == str(png)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     again = cli("raceline", "compare", "purdue-gp", tum, "--plot", png)
-    assert again.code == 2 and "--force" in again.err  # an existing plot is not replaced unasked
+    assert again.code == ExitStatus.USAGE and "--force" in again.err  # an existing plot is not replaced unasked
     shifted = tmp_path / "shifted.csv"
     write_av4ev_csv(shifted, res.line.xy_m + np.array([3.0, 0.0]), res.line.v_mps, True)
     off = cli("raceline", "compare", "purdue-gp", tum, shifted, "--json")
-    assert off.code == 1
+    assert off.code == ExitStatus.FAILED
     js = off.json()
     assert js["leaves_track"] == [str(shifted)]
     bad = next(ln for ln in js["lines"] if ln["name"] == str(shifted))
     assert bad["leaves_track"] and bad["n_points_outside"] > 0 and bad["min_margin_left_m"] < 0
     assert "leaves the track at s = " in off.err and "shifted.csv" in off.err
     missing = cli("raceline", "compare", "purdue-gp", Path(tmp_path / "none.csv"))
-    assert missing.code == 2 and "none.csv" in missing.err and "Traceback" not in missing.err
+    assert missing.code == ExitStatus.USAGE and "none.csv" in missing.err and "Traceback" not in missing.err
 
 
 def test_open_track_fastest_line_and_its_sectors():
@@ -126,7 +126,7 @@ def test_tum_database_race_line_on_its_track(cli, shared_data):
     db = shared_data / "tum-racetrack-database"
     out = cli("raceline", "compare", db / "tracks" / "Monza.csv", db / "racelines" / "Monza.csv",
               "--vehicle", "race-car", "--json")
-    assert out.code == 0, out.err
+    assert out.code == ExitStatus.OK, out.err
     js = out.json()
     line, centre = js["lines"][0], js["centerline"]
     assert not line["leaves_track"] and js["leaves_track"] == []
@@ -154,7 +154,7 @@ def test_unreadable_line_files_are_one_line_exit_2(cli, tmp_path, monkeypatch, n
         path.write_bytes(content)
     r = cli("raceline", "compare", "purdue-gp", path)
     lines = [ln for ln in r.err.splitlines() if ln.strip()]
-    assert r.code == 2 and len(lines) == 1 and "Traceback" not in r.err, r.err
+    assert r.code == ExitStatus.USAGE and len(lines) == 1 and "Traceback" not in r.err, r.err
     assert said in lines[0] and name in lines[0]
     if content not in (None, "dir"):
         with pytest.raises(InputError) as e:
@@ -174,7 +174,7 @@ def test_a_line_file_at_the_limit_is_read(tmp_path, monkeypatch):
 def test_one_reader_for_every_line_form(tmp_path):
     """The drive and raceline compare read race lines alike (raceline/line_csv.py): a TUM trajectory
     with or without its header, a TUM database line by its header names, x,y,v and x,y rows."""
-    from av4ev_cli.drive.pursuit import read_raceline_csv
+    from av4ev_cli.drive.race_line import read_raceline_csv
     from av4ev_cli.raceline.line_csv import read_line_csv
 
     rows = [(0, 0.0, 0.0, 0, 0, 3.0, 0), (1, 1.0, 0.0, 0, 0, 3.5, 0), (2, 1.0, 1.0, 0, 0, 4.0, 0)]

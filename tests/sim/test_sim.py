@@ -8,16 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from av4ev_cli.drive.config import SimConfig
+from av4ev_cli.drive.drive_config import SimConfig
+from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback
 from av4ev_cli.errors import InputError
 from av4ev_cli.perception.calibration import load_calibration
 from av4ev_cli.perception.pipeline import Perception
 from av4ev_cli.perception.scan import FREE, HIT
-from av4ev_cli.sim.backend import SimBackend
-from av4ev_cli.sim.camera import SimCamera
 from av4ev_cli.sim.faults import Faults, parse_fault
-from av4ev_cli.sim.kart import KartState, SimKart
-from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback
+from av4ev_cli.sim.kinematic_kart import KartState, SimKart
+from av4ev_cli.sim.sim_backend import SimBackend
+from av4ev_cli.sim.sim_camera import SimCamera
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import load_vehicle
 

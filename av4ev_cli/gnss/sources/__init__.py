@@ -4,7 +4,7 @@
 * :mod:`.file` -- a captured NMEA stream;
 * :mod:`.gpsd` -- gpsd's JSON protocol, reconnecting with backoff;
 * :mod:`.bag` -- NavSatFix / LocationFix messages of an MCAP bag;
-* :mod:`.sim` -- the simulated RTK receiver of :mod:`av4ev_cli.gnss.sim`.
+* :mod:`.sim` -- the simulated RTK receiver of :mod:`av4ev_cli.gnss.receiver_model`.
 
 Each opens with the source's own parameters and returns a :class:`Source`: iterate it for
 items (a Fix, a SourceEvent or an idle tick ``None``), read its ``label`` and ``parser``,

@@ -82,7 +82,7 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
     try:
         port = open_port()
     except errors as exc:
-        from av4ev_cli.links.serial_link import os_reason
+        from av4ev_cli.serial_port import os_reason
 
         raise InputError(f"cannot open the serial port {device}: {os_reason(exc)}", "port") from None
 

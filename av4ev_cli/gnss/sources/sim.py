@@ -1,4 +1,4 @@
-"""The simulated RTK receiver (:mod:`av4ev_cli.gnss.sim`) driving a track, through the NMEA parser."""
+"""The simulated RTK receiver (:mod:`av4ev_cli.gnss.receiver_model`) driving a track, through the NMEA parser."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 def simulator(track: Track, parser: NmeaStreamParser | None = None, realtime: bool = False,
               name: str | None = None) -> Source:
     """One simulated lap of ``track`` (which needs an origin); ``realtime`` paces it at 10 Hz."""
-    from av4ev_cli.gnss.sim import SIM_START, simulate
+    from av4ev_cli.gnss.receiver_model import SIM_START, simulate
 
     start = dt.datetime.now(dt.UTC) if realtime else SIM_START
     track.require_origin("the simulated receiver")

@@ -23,11 +23,11 @@ import time
 from collections import deque
 from typing import Any
 
-from av4ev_cli.drive.config import SimConfig
+from av4ev_cli.drive.backend import Backend
 from av4ev_cli.drive.kart_pose import PoseConfig, PoseSensors
+from av4ev_cli.drive.samples import CameraFrame, McsFeedback, Sample
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.links import mcs_serial
-from av4ev_cli.sim.sensors import CameraFrame, McsFeedback, Sample
 
 LOST_AFTER = 5  # reads or writes failing in a row: the MCS's port is gone (unplugged, the emulator ended)
 MCS_SILENT_END_S = 3.0  # armed, and no info report for this long: the run ends (the watchdog stopped it at 0.5 s)
@@ -37,7 +37,7 @@ class McsLink:
     """The laptop end of the MCS serial link."""
 
     def __init__(self, device: str, on_report: Any, baud: int = mcs_serial.BAUD) -> None:
-        from av4ev_cli.links.serial_link import open_serial
+        from av4ev_cli.serial_port import open_serial
 
         self.port = open_serial(device, baud, "mcs_port")
         self.decoder = mcs_serial.ReportDecoder()
@@ -145,15 +145,16 @@ class CameraGrab:
         self.cap.release()
 
 
-class KartBackend:
-    """The loop's back end on the kart: ``advance`` waits for wall-clock time ``t``; ``send`` writes
-    to the MCS once armed."""
+class KartBackend(Backend):
+    """The loop's back end on the kart (a :class:`av4ev_cli.drive.backend.Backend`): ``advance`` waits for
+    wall-clock time ``t``; ``send`` writes to the MCS once armed. No ground truth."""
 
     name = "kart"
+    has_ground_truth = False
+    end_s: float | None = None
 
-    def __init__(self, mcs_port: str, camera: str | None, cfg: SimConfig, auto_rearm: bool = False,
+    def __init__(self, mcs_port: str, camera: str | None, auto_rearm: bool = False,
                  pose: PoseConfig | None = None) -> None:
-        self.cfg = cfg
         self.auto_rearm = auto_rearm  # --arm: the emulator or the kart on stands; else the operator re-arms
         self._t0 = time.monotonic()
         self._feedback: deque[McsFeedback] = deque(maxlen=1000)
@@ -167,7 +168,7 @@ class KartBackend:
             with contextlib.suppress(Exception):  # the opening error is the one to report
                 self.close()
             raise
-        self.extra_needs: tuple[str, ...] = ("heading",) if pose is not None else ()
+        self.needs: tuple[str, ...] = ("heading",) if pose is not None else ()
         self.armed = False
         self.ever_armed = False
         self.started = False
@@ -234,6 +235,12 @@ class KartBackend:
         """Nothing before the first arming; once disarmed, only speed 0 (the steering as asked)."""
         if self.ever_armed:
             self.mcs.write(steer_deg, speed_mps if self.armed else 0.0)
+
+    def stop(self, steer_deg: float) -> None:
+        self.send(steer_deg, 0.0)
+
+    def truth(self) -> None:
+        return None
 
     def close(self) -> None:
         errors = []

@@ -1,5 +1,7 @@
-"""The simulator as a drive backend: ``advance(t)`` runs the kart to t and returns the sensor samples
-taken on the way, in time order; ``send`` is the serial command to the simulated MCS.
+"""The simulator as a drive backend (:class:`av4ev_cli.drive.backend.Backend`): ``advance(t)`` runs the kart
+to t and returns the sensor samples taken on the way, in time order; ``send`` is the serial command to the
+simulated MCS; ``truth()`` the kart's true pose. :func:`make_sim_backend` builds it for a run, standing on
+the race line just past the start/finish line.
 
 Rates: GNSS ``gnss_rate_hz``, IMU ``imu_rate_hz``, MCS feedback ``mcs_rate_hz``, camera
 ``camera_fps`` (only when the mode needs it). Times are whole microseconds, so runs repeat exactly
@@ -10,12 +12,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
-from av4ev_cli.drive.config import SimConfig
-from av4ev_cli.sim.camera import SimCamera
+import numpy as np
+
+from av4ev_cli.drive.backend import Backend
+from av4ev_cli.drive.drive_config import DriveConfig, SimConfig
+from av4ev_cli.drive.race_line import RaceLine
+from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample
+from av4ev_cli.perception.calibration import BevCalibration
 from av4ev_cli.sim.faults import Faults
-from av4ev_cli.sim.kart import KartState, SimKart
-from av4ev_cli.sim.sensors import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample, SensorModels
+from av4ev_cli.sim.kinematic_kart import KartState, SimKart
+from av4ev_cli.sim.sensors import SensorModels
+from av4ev_cli.sim.sim_camera import SimCamera
+from av4ev_cli.track import Track
 from av4ev_cli.vehicle import Vehicle
 
 US = 1_000_000
@@ -28,10 +38,14 @@ class _Clock:
     next_us: int = 0
 
 
-class SimBackend:
+class SimBackend(Backend):
     """A simulated kart with its sensors."""
 
     name = "sim"
+    has_ground_truth = True
+    needs: tuple[str, ...] = ()
+    end_s: float | None = None
+    armed = True  # the simulated MCS takes every command
 
     def __init__(self, vehicle: Vehicle, start: KartState, cfg: SimConfig, seed: int, faults: Faults,
                  camera: SimCamera | None = None) -> None:
@@ -61,6 +75,12 @@ class SimBackend:
     def send(self, steer_deg: float, speed_mps: float) -> None:
         self.kart.command(steer_deg, speed_mps)
         self.sent += 1
+
+    def stop(self, steer_deg: float) -> None:
+        self.send(steer_deg, 0.0)
+
+    def disarm(self) -> None:
+        pass
 
     def _physics_to(self, t_us: int) -> None:
         while self.t_us < t_us:
@@ -118,3 +138,29 @@ class SimBackend:
 
     def close(self) -> None:
         pass
+
+
+def start_pose(track: Track, line: RaceLine, offset_m: float) -> KartState:
+    """Standing on the race line ``offset_m`` past the start/finish line, along the line."""
+    s = track.s_m
+    i = int(np.searchsorted(s, offset_m % track.length_m))
+    i = min(i, track.n_points - 1)
+    j = line.nearest(*track.xy_m[i])
+    k = (j + 1) % line.n if line.closed else min(j + 1, line.n - 1)
+    a, b = line.xy_m[j], line.xy_m[k]
+    return KartState(float(a[0]), float(a[1]), math.atan2(b[1] - a[1], b[0] - a[0]))
+
+
+def make_sim_backend(mode: str, track: Track, line: RaceLine, vehicle: Vehicle, cal: BevCalibration | None,
+                     cfg: DriveConfig, seed: int, faults: Faults) -> tuple[SimBackend, Any]:
+    """The simulator backend for a mode (the camera only for reactive) and the perception pipeline."""
+    camera = perception = None
+    sc = cfg.sim
+    if mode == "reactive":
+        from av4ev_cli.perception.pipeline import Perception
+
+        assert cal is not None
+        camera = SimCamera(cal, track, sc.camera_width_px, sc.camera_height_px, sc.camera_noise_sigma, seed)
+        perception = Perception(cal, sc.camera_width_px, sc.camera_height_px)
+    backend = SimBackend(vehicle, start_pose(track, line, sc.start_offset_m), sc, seed, faults, camera)
+    return backend, perception

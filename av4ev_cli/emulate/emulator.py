@@ -34,7 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from av4ev_cli.emulate.bno055 import Bno055Emulator
+from av4ev_cli.emulate.bno055_emulator import Bno055Emulator
 from av4ev_cli.emulate.rtcm_in import RtcmInput, RtcmInStats
 from av4ev_cli.emulate.slcan import SlcanAdapter
 from av4ev_cli.geo import Origin
@@ -219,7 +219,7 @@ class Emulator:
                 raise ValueError("the RTCM ages must be 0 < rtcm_fixed_age_s <= rtcm_float_age_s")
             import datetime as dt
 
-            from av4ev_cli.gnss.sim import GnssSensor
+            from av4ev_cli.gnss.receiver_model import GnssSensor
 
             master, slave, self.gnss_port = _open_pty()
             self._gnss_fd, self._gnss_slave = master, slave

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from av4ev_cli.drive.loop import RunResult
-from av4ev_cli.drive.pursuit import RaceLine
+from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.files import atomic_write_bytes
 from av4ev_cli.plotting import _pyplot, draw_track
 from av4ev_cli.polyline import loop
