@@ -153,7 +153,8 @@ def emulate(
                 pass
         if not json_out and started is not None:  # also after Ctrl-C / SIGTERM: what the kart heard
             st = emu.stats
-            rtcm = (f", RTCM frames received: {st.rtcm.frames} good, {st.rtcm.bad_crc_frames} bad CRC"
+            rtcm = (f", RTCM frames received: {st.rtcm.framing.good_frames} good, "
+                    f"{st.rtcm.framing.bad_crc_frames} bad CRC"
                     if emu.gnss_port else "")
             env.info(f"stopped after {time.monotonic() - started:.1f} s: {st.commands} serial commands, "
                      f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames{rtcm}")

@@ -316,7 +316,8 @@ class Emulator:
     def _solution(self, now: float, heard: RtcmInStats) -> tuple[str, float | None, int | None]:
         """The receiver's solution ("fixed", "float", "gps" or "none") and the GGA's differential age (s)
         and station id, from ``gnss_fix`` and the age of the last good RTCM frame ``heard``."""
-        age = None if heard.last_frame_mono is None else max(0.0, now - heard.last_frame_mono)
+        last = heard.framing.last_frame_mono
+        age = None if last is None else max(0.0, now - last)
         sid = None if age is None else heard.station_id or 0
         mode = self.cfg.gnss_fix
         if mode == "rtcm":

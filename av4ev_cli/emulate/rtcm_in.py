@@ -1,10 +1,11 @@
 """The emulated GNSS receiver's input: RTCM 3 corrections the laptop writes to its pty.
 
 A thread reads the pty's master end (``select`` with a timeout, so :meth:`RtcmInput.close` stops
-it within ``poll_s``), frames the bytes with the project's one RTCM framing
-(:mod:`av4ev_cli.gnss.rtcm`) and counts good frames, bad-CRC frames, message types, the time of
-the last good frame and the reference station id (from 1005/1006). When no one has the laptop side
-open a read fails with EIO: that is not an error, the thread waits and reads again.
+it within ``poll_s``) and frames the bytes with the project's one RTCM framing
+(:mod:`av4ev_cli.gnss.rtcm`), which counts good and bad-CRC frames, message types and the time of
+the last good frame. Here only the bytes received and the reference station id (from 1005/1006)
+are added. When no one has the laptop side open a read fails with EIO: that is not an error, the
+thread waits and reads again.
 """
 
 from __future__ import annotations
@@ -14,8 +15,6 @@ import errno
 import os
 import select
 import threading
-import time
-from collections import Counter
 from dataclasses import dataclass, field, replace
 
 from av4ev_cli.gnss import rtcm
@@ -25,56 +24,41 @@ POLL_S = 0.05
 
 @dataclass
 class RtcmInStats:
-    """What the receiver has heard on its input; times are ``time.monotonic()`` seconds."""
+    """What the receiver has heard on its input: the bytes, the framer's counts (times are
+    ``time.monotonic()`` seconds) and the station id of the last 1005/1006 pyrtcm decoded."""
 
     bytes_in: int = 0
-    frames: int = 0  # good CRC
-    bad_crc_frames: int = 0
-    framing_errors: int = 0
-    dropped_bytes: int = 0  # bytes not in a good frame (noise, bad frames)
-    by_type: Counter[str] = field(default_factory=Counter)
-    last_frame_mono: float | None = None  # the last good frame
-    station_id: int | None = None  # from the last 1005/1006 pyrtcm decoded
+    framing: rtcm.FramingStats = field(default_factory=rtcm.FramingStats)
+    station_id: int | None = None
 
 
-class _Stop(Exception):
-    """Raised inside the framer's read when the input closes (pyrtcm does not catch it)."""
-
-
-class _PtyStream:
+class _PtyStream(rtcm.ChunkedStream):
     """Blocking ``read(n)`` on the pty master, checking ``stop`` every ``poll_s``."""
 
     def __init__(self, fd: int, stop: threading.Event, poll_s: float, counted: RtcmInput) -> None:
-        self.fd, self.stop, self.poll_s, self.counted = fd, stop, poll_s, counted
-        self.buf = bytearray()
+        super().__init__(stop)
+        self.fd, self.poll_s, self.counted = fd, poll_s, counted
 
-    def read(self, n: int) -> bytes:
-        while len(self.buf) < n:
-            if self.stop.is_set():
-                raise _Stop()
-            try:
-                ready, _, _ = select.select([self.fd], [], [], self.poll_s)
-            except (OSError, ValueError):  # the fd was closed under us
-                raise _Stop() from None
-            if not ready:
-                continue
-            try:
-                data = os.read(self.fd, 65536)
-            except (BlockingIOError, InterruptedError):
-                continue
-            except OSError as exc:
-                if exc.errno == errno.EIO:  # the laptop side is closed: wait for the next client
-                    self.stop.wait(self.poll_s)
-                    continue
-                raise _Stop() from None
-            if not data:
-                self.stop.wait(self.poll_s)
-                continue
-            self.counted._received(len(data))
-            self.buf += data
-        out = bytes(self.buf[:n])
-        del self.buf[:n]
-        return out
+    def _chunk(self) -> bytes:
+        try:
+            ready, _, _ = select.select([self.fd], [], [], self.poll_s)
+        except (OSError, ValueError):  # the fd was closed under us
+            raise rtcm.StreamStopped() from None
+        if not ready:
+            return b""
+        try:
+            data = os.read(self.fd, 65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError as exc:
+            if exc.errno != errno.EIO:
+                raise rtcm.StreamStopped() from None
+            data = b""  # the laptop side is closed: wait for the next client
+        if not data:
+            self.stop.wait(self.poll_s)
+            return b""
+        self.counted._received(len(data))
+        return data
 
 
 class RtcmInput:
@@ -102,32 +86,21 @@ class RtcmInput:
     def snapshot(self) -> RtcmInStats:
         """A copy of the counters."""
         with self._lock:
-            return replace(self._stats, by_type=Counter(self._stats.by_type))
+            return replace(self._stats, framing=self._stats.framing.copy())
 
     def _received(self, n: int) -> None:
         with self._lock:
             self._stats.bytes_in += n
 
-    def _error(self, err: Exception) -> None:
-        with self._lock:
-            self._stats.framing_errors += 1
-
     def _run(self) -> None:
-        framer = rtcm.RtcmFramer(_PtyStream(self.fd, self._stop, self.poll_s, self), on_error=self._error)
-        with contextlib.suppress(_Stop):
+        framer = rtcm.RtcmFramer(_PtyStream(self.fd, self._stop, self.poll_s, self), stats=self._stats.framing,
+                                 lock=self._lock)
+        with contextlib.suppress(rtcm.StreamStopped):
             while not self._stop.is_set():
                 frame = framer.read()
                 if frame is None:  # the stream never ends: a pty read of b"" waits instead
                     continue
                 sid = rtcm.station_id(frame)
-                with self._lock:
-                    st = self._stats
-                    st.dropped_bytes += frame.skipped
-                    if frame.crc_ok:
-                        st.frames += 1
-                        st.by_type[frame.msg_type or "?"] += 1
-                        st.last_frame_mono = time.monotonic()
-                        if sid is not None:
-                            st.station_id = sid
-                    else:
-                        st.bad_crc_frames += 1
+                if sid is not None:
+                    with self._lock:
+                        self._stats.station_id = sid

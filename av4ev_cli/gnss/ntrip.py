@@ -23,7 +23,7 @@ import socket
 import ssl
 import threading
 import time
-from collections import Counter, deque
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -31,6 +31,7 @@ from urllib.parse import unquote
 
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.gnss.fix import Fix
+from av4ev_cli.gnss.rtcm import ChunkedStream, FramingStats, RtcmFramer, StreamStopped
 from av4ev_cli.gnss.sources.base import BACKOFF_S, SourceEvent
 from av4ev_cli.netaddr import format_host_port
 
@@ -377,71 +378,55 @@ def _dechunk(data: bytes) -> tuple[bytes, bytes]:
 
 @dataclass
 class NtripStats:
-    """Counters of the correction stream (read under the client's lock through ``snapshot``)."""
+    """Counters of the correction stream (read under the client's lock through ``snapshot``); the frames
+    are the framer's (:class:`av4ev_cli.gnss.rtcm.FramingStats`, kept across reconnects)."""
 
     bytes_in: int = 0  # RTCM stream bytes received (after HTTP framing)
-    frames: int = 0  # good frames forwarded
-    by_type: Counter = field(default_factory=Counter)
-    bad_frames: int = 0  # frames with a bad CRC, dropped
-    framing_errors: int = 0  # frame starts pyrtcm rejected (bad length), skipped
-    dropped_bytes: int = 0  # bytes received and not forwarded (bad frames, noise between frames)
+    framing: FramingStats = field(default_factory=FramingStats)  # every good frame is forwarded
     bytes_out: int = 0
     write_errors: int = 0
     gga_sent: int = 0
     connects: int = 0
-    last_frame_mono: float | None = None
     started_mono: float = field(default_factory=time.monotonic)
     rate_window: deque[tuple[float, int]] = field(default_factory=deque)
-
-
-class _Stop(Exception):
-    """Raised inside pyrtcm's read by the socket reader when the client stops (not caught by pyrtcm)."""
 
 
 class _Dropped(Exception):
     """The stream ended or went silent: reconnect."""
 
 
-class _SocketStream:
+class _SocketStream(ChunkedStream):
     """The ``read(n)`` pyrtcm's reader calls: blocks until n bytes, checking stop and GGA while waiting."""
 
     def __init__(self, client: NtripClient, sock: socket.socket, start: bytes, chunked: bool) -> None:
+        super().__init__(client._stop)
         self.c, self.sock, self.chunked = client, sock, chunked
         self.raw = b""
-        self.buf = bytearray()
-        self._add(start)
-        self.consumed = 0
+        self.last_data_mono = time.monotonic()
+        self.buf += self._payload(start)
 
-    def _add(self, data: bytes) -> None:
+    def _payload(self, data: bytes) -> bytes:
         if self.chunked:
             payload, self.raw = _dechunk(self.raw + data)
         else:
             payload = data
-        self.buf += payload
         self.c._received(len(payload))
+        return payload
 
-    def read(self, n: int) -> bytes:
-        last = time.monotonic()
-        while len(self.buf) < n:
-            if self.c._stop.is_set():
-                raise _Stop()
-            self.c._maybe_send_gga(self.sock)
-            try:
-                data = self.sock.recv(65536)
-            except TimeoutError:
-                if time.monotonic() - last > self.c.idle_timeout_s:
-                    raise _Dropped(f"no data for {self.c.idle_timeout_s:g} s") from None
-                continue
-            except OSError as exc:
-                raise _Dropped(str(exc)) from None
-            if not data:
-                raise _Dropped("the caster closed the stream")
-            last = time.monotonic()
-            self._add(data)
-        out = bytes(self.buf[:n])
-        del self.buf[:n]
-        self.consumed += n
-        return out
+    def _chunk(self) -> bytes:
+        self.c._maybe_send_gga(self.sock)
+        try:
+            data = self.sock.recv(65536)
+        except TimeoutError:
+            if time.monotonic() - self.last_data_mono > self.c.idle_timeout_s:
+                raise _Dropped(f"no data for {self.c.idle_timeout_s:g} s") from None
+            return b""
+        except OSError as exc:
+            raise _Dropped(str(exc)) from None
+        if not data:
+            raise _Dropped("the caster closed the stream")
+        self.last_data_mono = time.monotonic()
+        return self._payload(data)
 
 
 class NtripClient:
@@ -597,11 +582,11 @@ class NtripClient:
     def _run(self, sock: socket.socket, resp: _Response) -> None:
         failures = 0
         while not self._stop.is_set():
-            got = self.stats.frames
+            got = self.stats.framing.good_frames
             try:
                 self._stream(sock, resp)
                 return  # stopped
-            except _Stop:
+            except StreamStopped:
                 return
             except _Dropped as exc:
                 why = str(exc)
@@ -610,7 +595,7 @@ class NtripClient:
             finally:
                 with contextlib.suppress(OSError):
                     sock.close()
-            if self.stats.frames > got:
+            if self.stats.framing.good_frames > got:
                 failures = 0
             self._event("disconnected", f"NTRIP {self.url.label} lost ({why}); reconnecting")
             attempts = 0
@@ -640,28 +625,17 @@ class NtripClient:
             self._event("reconnected", f"NTRIP {self.url.label} back after {attempts} attempt(s)")
 
     def _stream(self, sock: socket.socket, resp: _Response) -> None:
-        from av4ev_cli.gnss.rtcm import RtcmFramer
-
         sock.settimeout(POLL_S)
         stream = _SocketStream(self, sock, resp.body_start, resp.chunked)
-
-        def bad(err: Exception) -> None:  # a frame header pyrtcm could not frame (e.g. length 0)
-            with self._lock:
-                self.stats.framing_errors += 1
-
-        # the project's one RTCM framing (gnss/rtcm.py, pyrtcm's reader and CRC-24Q): a frame with a
-        # good CRC goes on even when pyrtcm cannot decode its payload (the receiver can)
-        framer = RtcmFramer(stream, on_error=bad)
+        # the project's one RTCM framing and counter (gnss/rtcm.py, pyrtcm's reader and CRC-24Q): a frame with
+        # a good CRC goes on even when pyrtcm cannot decode its payload (the receiver can)
+        framer = RtcmFramer(stream, stats=self.stats.framing, lock=self._lock)
         while not self._stop.is_set():
             frame = framer.read()
             if frame is None:
                 raise _Dropped("the caster closed the stream")
-            with self._lock:  # bytes read that are not a good frame: bad frames, noise between frames
-                self.stats.dropped_bytes += frame.skipped
-                if not frame.crc_ok:
-                    self.stats.bad_frames += 1
             if frame.crc_ok:
-                self._forward(frame.raw, frame.msg_type)
+                self._forward(frame.raw)
 
     def _received(self, n: int) -> None:
         now = time.monotonic()
@@ -672,7 +646,7 @@ class NtripClient:
             while w and now - w[0][0] > 5.0:
                 w.popleft()
 
-    def _forward(self, raw: bytes, identity: str | None) -> None:
+    def _forward(self, raw: bytes) -> None:
         try:
             self.output.write(raw)
             flush = getattr(self.output, "flush", None)
@@ -682,9 +656,6 @@ class NtripClient:
         except Exception:  # noqa: BLE001 - a port gone (pyserial's SerialException, OSError): counted
             ok = False
         with self._lock:
-            self.stats.frames += 1
-            self.stats.by_type[str(identity or "?")] += 1
-            self.stats.last_frame_mono = time.monotonic()
             if ok:
                 self.stats.bytes_out += len(raw)
             else:
@@ -709,15 +680,16 @@ class NtripClient:
         """The counters as the ``ntrip`` object of ``--json``."""
         now = time.monotonic()
         with self._lock:
-            s = self.stats
+            s, f = self.stats, self.stats.framing
             w = s.rate_window
             span = max(1.0, min(5.0, now - s.started_mono))
             rate = sum(n for t, n in w if now - t <= 5.0) / span
             return {"source": self.url.label, "connected_times": s.connects, "bytes_received": s.bytes_in,
-                    "bytes_per_s": round(rate, 1), "frames": s.frames, "by_type": dict(sorted(s.by_type.items())),
-                    "bad_crc_frames": s.bad_frames, "framing_errors": s.framing_errors, "dropped_bytes": s.dropped_bytes, "bytes_forwarded": s.bytes_out, "write_errors": s.write_errors,
+                    "bytes_per_s": round(rate, 1), "frames": f.good_frames, "by_type": dict(sorted(f.by_type.items())),
+                    "bad_crc_frames": f.bad_crc_frames, "framing_errors": f.framing_errors,
+                    "dropped_bytes": f.dropped_bytes, "bytes_forwarded": s.bytes_out, "write_errors": s.write_errors,
                     "gga_sent": s.gga_sent, "gga_wanted": self.gga_wanted,
-                    "correction_age_s": None if s.last_frame_mono is None else round(now - s.last_frame_mono, 2)}
+                    "correction_age_s": None if f.last_frame_mono is None else round(now - f.last_frame_mono, 2)}
 
 
 class SharedPort:

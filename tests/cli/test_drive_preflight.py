@@ -148,8 +148,8 @@ def test_ntrip_corrections_flow_through_preflight_and_the_drive(cli, tmp_path, p
     assert checks["RTCM to receiver"]["status"] == "PASS", checks["RTCM to receiver"]
     assert checks["GNSS fix"]["status"] == "PASS" and checks["GNSS fix"]["value"].startswith("rtk-fixed")
     heard = emu.rtcm_stats()  # the receiver got exactly the good frames, once each
-    assert heard.frames == 6 and heard.bad_crc_frames == 0 and heard.dropped_bytes == 0
-    assert sorted(heard.by_type) == ["1077", "1087", "1097", "1127", "1230", "4072"]
+    assert heard.framing.good_frames == 6 and heard.framing.bad_crc_frames == 0 and heard.framing.dropped_bytes == 0
+    assert sorted(heard.framing.by_type) == ["1077", "1087", "1097", "1127", "1230", "4072"]
     assert PW not in r.out + r.err and PW.encode() not in (tmp_path / "run.mcap").read_bytes()
 
 

@@ -87,7 +87,7 @@ def wait_counts(emu, total: int, timeout_s: float = 5.0):
     end = time.monotonic() + timeout_s
     while True:
         st = emu.rtcm_stats()
-        if st.frames + st.bad_crc_frames >= total or time.monotonic() > end:
+        if st.framing.good_frames + st.framing.bad_crc_frames >= total or time.monotonic() > end:
             break
         time.sleep(0.02)
     time.sleep(0.1)  # anything beyond the expected frames would show here
@@ -104,11 +104,11 @@ def test_counts_equal_pyrtcms_own(shared_data, receiver, name):
     for i in range(0, len(data), 300):  # as corrections arrive: a few hundred bytes at a time
         port.write(data[i:i + 300])
     st = wait_counts(emu, len(good) + bad)
-    assert st.frames == len(good) and st.bad_crc_frames == bad
+    assert st.framing.good_frames == len(good) and st.framing.bad_crc_frames == bad
     last_end = data.rfind(good[-1]) + len(good[-1])  # bytes after the last frame wait for the next one
-    assert st.bytes_in == len(data) and st.dropped_bytes == last_end - sum(map(len, good))
-    assert all(st.by_type[k] == v for k, v in types.items()) and sum(st.by_type.values()) == len(good)
-    assert st.last_frame_mono is not None and st.last_frame_mono >= t0
+    assert st.bytes_in == len(data) and st.framing.dropped_bytes == last_end - sum(map(len, good))
+    assert all(st.framing.by_type[k] == v for k, v in types.items()) and sum(st.framing.by_type.values()) == len(good)
+    assert st.framing.last_frame_mono is not None and st.framing.last_frame_mono >= t0
     assert st.station_id == (0 if "1005" in types else None)
 
 
@@ -117,11 +117,11 @@ def test_a_writer_never_blocks_and_a_laptop_can_come_back(shared_data, receiver)
     good, _, _ = pyrtcm_counts(data)
     emu, port = receiver(gnss_fix="fixed")  # corrections are read in every mode
     port.write(data * 10)  # 220 kB: far more than a pty buffers; before, the writer blocked here
-    assert wait_counts(emu, 10 * len(good)).frames == 10 * len(good)
+    assert wait_counts(emu, 10 * len(good)).framing.good_frames == 10 * len(good)
     port.close()  # the laptop goes away and comes back
     with serial.Serial(emu.gnss_port, 115200, timeout=0.05, write_timeout=2.0) as again:
         again.write(data)
-        assert wait_counts(emu, 11 * len(good)).frames == 11 * len(good)
+        assert wait_counts(emu, 11 * len(good)).framing.good_frames == 11 * len(good)
 
 
 def read_fixes(port: serial.Serial, seconds: float) -> list[Fix]:
@@ -265,9 +265,9 @@ def test_input_waits_through_eio_while_no_laptop_has_the_port(shared_data):
         with serial.Serial(name, 115200, timeout=0.05, write_timeout=2.0) as port:
             port.write(data)
             end = time.monotonic() + 3
-            while rx.snapshot().frames < len(good) and time.monotonic() < end:
+            while rx.snapshot().framing.good_frames < len(good) and time.monotonic() < end:
                 time.sleep(0.02)
-        assert rx.snapshot().frames == len(good) and rx._thread is not None and rx._thread.is_alive()
+        assert rx.snapshot().framing.good_frames == len(good) and rx._thread is not None and rx._thread.is_alive()
     finally:
         t0 = time.monotonic()
         rx.close()

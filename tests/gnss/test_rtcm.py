@@ -117,3 +117,50 @@ def test_station_id_from_1005_and_1006(shared_data):
     edited = next(rtcm.frames(io.BytesIO(with_station(base.raw, 1234))))
     assert edited.crc_ok and rtcm.station_id(edited) == 1234
     assert rtcm.station_id(rtcm.Frame(base.raw, "1005", False)) is None  # a bad CRC gives no id
+
+
+def test_one_counter_kept_across_framers_and_copied_for_readers(shared_data):
+    """The NTRIP client and the emulated receiver pass their FramingStats in: a reconnect (a new framer) keeps
+    counting into it, and a copy is not changed by later counting."""
+    import threading
+    import time
+
+    good, bad, _ = reference(capture(shared_data, "pygpsdata-MIXED-RTCM3BADCRC.log"))
+    data = capture(shared_data, "pygpsdata-MIXED-RTCM3BADCRC.log")
+    stats, lock = rtcm.FramingStats(), threading.Lock()
+    t0 = time.monotonic()
+    list(rtcm.RtcmFramer(io.BytesIO(data), stats=stats, lock=lock))
+    first = stats.copy()
+    assert first.good_frames == len(good) and first.bad_crc_frames == bad == 1
+    assert first.last_frame_mono is not None and first.last_frame_mono >= t0
+    list(rtcm.RtcmFramer(io.BytesIO(data), stats=stats, lock=lock))  # the stream came back
+    assert stats.good_frames == 2 * len(good) and stats.bad_crc_frames == 2 and stats.bytes_read == 2 * len(data)
+    assert sum(stats.by_type.values()) == 2 * len(good)
+    assert first.good_frames == len(good) and sum(first.by_type.values()) == len(good)  # the copy stood still
+
+
+def test_a_chunked_stream_buffers_chunks_and_stops_the_framer(shared_data):
+    import threading
+
+    good, _, _ = reference(capture(shared_data, "pygpsdata-RTCM3.log"))
+    stop = threading.Event()
+
+    class Chunks(rtcm.ChunkedStream):
+        def __init__(self, chunks: list[bytes]) -> None:
+            super().__init__(stop)
+            self.chunks, self.asked = chunks, 0
+
+        def _chunk(self) -> bytes:
+            self.asked += 1
+            if not self.chunks:
+                stop.set()  # the reader is told to stop: the next read ends the framer
+                return b""
+            return self.chunks.pop(0)
+
+    whole = b"".join(good[:3])
+    stream = Chunks([b"", whole[:7], b"", whole[7:50], whole[50:]])
+    framer = rtcm.RtcmFramer(stream)
+    assert [framer.read().raw for _ in range(3)] == good[:3]  # type: ignore[union-attr]
+    with pytest.raises(rtcm.StreamStopped):
+        framer.read()
+    assert framer.stats.good_frames == 3 and stream.asked == 6
