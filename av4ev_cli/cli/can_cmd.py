@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 from typing import Any
@@ -10,7 +11,7 @@ import typer
 
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.errors import ExitStatus, InputError, WorkFailed
+from av4ev_cli.errors import ExitStatus, InputError
 
 BUS_FLAGS = {"interface": "--interface", "channel": "--channel", "bitrate": "--bitrate",
              "sample_point": "--sample-point"}
@@ -40,9 +41,7 @@ def can_monitor(
       av4ev can-monitor --replay run.blf --json
     """
     from av4ev_cli.files import check_output
-    from av4ev_cli.links.can_bus import WRITE_SUFFIXES, ReplayStats, close_bus, open_bus, open_writer, read_log
-    from av4ev_cli.links.can_monitor import INTERRUPTED, TERMINATED, run_live, run_replay
-    from av4ev_cli.links.can_stats import BusStats, health_check
+    from av4ev_cli.links.can_bus import WRITE_SUFFIXES
     from av4ev_cli.links.dbc import load_dbc
 
     env = get_env()
@@ -63,33 +62,31 @@ def can_monitor(
             raise InputError(f"unknown log format; expected one of {', '.join(WRITE_SUFFIXES)}", f"--log {log}")
         check_output(log, inputs=[replay, dbc], force=force, where=f"--log {log}")
     live = _Live(env, spec, bitrate, enabled=env.is_terminal and not json_out, plain=not env.is_terminal and not json_out)
-    writer = None
-    rstats = ReplayStats()
-    source = f"replay {replay}" if replay is not None else f"{interface} {channel or ''}".strip()
     try:
         if replay is not None:
-            frames = read_log(replay, rstats, realtime=realtime, where="--replay")
-            first = next(frames, None)  # a file that is not a log fails here, before any output is made
-            stats = BusStats(spec, bitrate)
-            if log is not None:
-                writer = open_writer(log, spec, "--log")
-            all_frames: Any = frames if first is None else _chain(first, frames)
-            end = run_replay(all_frames, stats, duration, live.tick, writer, log, rstats,
-                             batch_size=1 if realtime else 2048)
+            from av4ev_cli.links.can_monitor import monitor_replay
+
+            end = monitor_replay(replay, spec, bitrate, duration, live.tick, log, realtime, where="--replay",
+                                 log_where="--log")
         else:
+            from av4ev_cli.links.can_link import CanLink
+            from av4ev_cli.links.can_monitor import monitor_live
+
             with as_flags(BUS_FLAGS):
-                bus = open_bus(interface, channel, bitrate, sample_point)
-            try:
-                stats = BusStats(spec, bitrate, start_time=time.time())
-                if log is not None:
-                    writer = open_writer(log, spec, "--log")
-                end = run_live(bus, stats, duration, live.tick, writer, log)
-            finally:
-                close_bus(bus)
+                link = CanLink(interface, channel, bitrate, sample_point)
+            end = monitor_live(link, spec, duration, live.tick, log, log_where="--log")
     finally:
         live.stop()
-        if writer is not None:
-            writer.stop()
+    source = f"replay {replay}" if replay is not None else f"{interface} {channel or ''}".strip()
+    return _monitor_result(env, end, source, spec, bitrate, log, check, json_out)
+
+
+def _monitor_result(env: Environment, end: Any, source: str, spec: Any, bitrate: int, log: Path | None, check: bool,
+                    json_out: bool) -> int:
+    """The monitor's JSON or its table (and the health check's verdict); the exit code."""
+    from av4ev_cli.links.can_monitor import INTERRUPTED, TERMINATED
+    from av4ev_cli.links.can_stats import health_check
+
     snap = end.snapshot
     result: dict[str, Any] = {"source": source, "ended": end.reason, **snap.as_json()}
     if log is not None:
@@ -101,24 +98,18 @@ def can_monitor(
     if check:
         res = health_check(snap, spec)
         result["check"] = {"ok": res.ok, "problems": res.problems}
-        code = code or (0 if res.ok else 1)
+        code = code or (ExitStatus.OK if res.ok else ExitStatus.FAILED)
     if json_out:
         env.print_json(result)
-    else:
-        env.console.print(_table(snap, spec, bitrate))
-        if check:
-            if res.ok:
-                env.info(f"check passed: every sender heard at its rate (±30%) over {snap.elapsed_s:.1f} s")
-            else:
-                env.console.print("[red]check failed:[/red]", markup=True)
-                for p in res.problems:
-                    env.info(f"  {p}")
+        return code
+    env.console.print(_table(snap, spec, bitrate))
+    if check and res.ok:
+        env.info(f"check passed: every sender heard at its rate (±30%) over {snap.elapsed_s:.1f} s")
+    elif check:
+        env.console.print("[red]check failed:[/red]", markup=True)
+        for p in res.problems:
+            env.info(f"  {p}")
     return code
-
-
-def _chain(first: Any, rest: Any) -> Any:
-    yield first
-    yield from rest
 
 
 class _Live:
@@ -214,11 +205,8 @@ def can_selftest(
       av4ev can-selftest --port /dev/ttyUSB0 --interface slcan --channel /dev/ttyACM0
       av4ev can-selftest --direct --interface socketcan --channel can0 --brake 60
     """
-    import can
-
-    from av4ev_cli.links.can_bus import close_bus, open_bus
     from av4ev_cli.links.dbc import load_dbc
-    from av4ev_cli.links.selftest import Feedback, SelftestConfig, other_sender, run_direct, run_serial
+    from av4ev_cli.links.selftest import SelftestConfig, run_selftest
 
     env = get_env()
     if direct and port is not None:
@@ -245,43 +233,41 @@ def can_selftest(
     if not yes:
         _confirm(env, f"The kart must be on a stand{' with the driven wheels off the ground' if throttle else ''}. "
                  f"This will {what}.")
-    bus = None
-    notifier = None
-    ser = None
-    fb = Feedback(spec)
     say = env.info if not json_out else (lambda s: None)
-    try:
+    with contextlib.ExitStack() as links:
+        can_link = None
         if interface is not None:
             with as_flags(BUS_FLAGS):
-                bus = open_bus(interface, channel, bitrate, sample_point)
-            notifier = can.Notifier(bus, [fb], timeout=0.05)
-        if direct:
-            if other_sender(fb, cfg.listen_s):
-                raise WorkFailed("another node sends 0x100 (the MCS?): two senders of one ID corrupt the bus. "
-                                 "Unplug the MCS for --direct, or use the serial path (--port)")
-            results = run_direct(bus, fb, spec, cfg, say)
-        else:
-            ser = _open_serial(port, baud)
-            results = run_serial(ser, fb if bus is not None else None, spec, cfg, say)
-    finally:
-        if notifier is not None:
-            notifier.stop(timeout=1.0)
-        if bus is not None:
-            close_bus(bus)
-        if ser is not None:
-            ser.close()
+                can_link = links.enter_context(contextlib.closing(_open_can(interface, channel, bitrate, sample_point)))
+        mcs = None if direct else links.enter_context(contextlib.closing(_open_mcs(port, baud)))
+        results = run_selftest(cfg, spec, say, mcs=mcs, can_link=can_link)
+    return _selftest_result(env, results, direct, json_out)
+
+
+def _open_can(interface: str, channel: str | None, bitrate: int, sample_point: float | None) -> Any:
+    from av4ev_cli.links.can_link import CanLink
+
+    return CanLink(interface, channel, bitrate, sample_point)
+
+
+def _open_mcs(port: str, baud: int) -> Any:
+    from av4ev_cli.links.mcs_link import McsLink
+
+    return McsLink(port, baud, where="--port")
+
+
+def _selftest_result(env: Environment, results: list[Any], direct: bool, json_out: bool) -> int:
+    """One line per subsystem (or the JSON) and how it ended; exit 1 if one failed."""
     failed = [r for r in results if r.result == "fail"]
+    ended = "steer 0, throttle 0, brake applied" if direct else "steer 0, speed 0 (no brake at standstill)"
     if json_out:
         env.print_json({"mode": "direct" if direct else "serial", "ok": not failed,
-                        "subsystems": [r.as_json() for r in results],
-                        "ended": "neutral: steer 0, throttle 0, brake applied" if direct
-                        else "neutral: steer 0, speed 0 (no brake at standstill)"})
+                        "subsystems": [r.as_json() for r in results], "ended": f"neutral: {ended}"})
     else:
         for r in results:
             colour = {"pass": "green", "fail": "red"}.get(r.result, "yellow")
             env.console.print(f"[{colour}]{r.result:7}[/{colour}] {r.name}: {r.detail}", markup=True, highlight=False)
-        env.info("ended in neutral: " + ("steer 0, throttle 0, brake applied" if direct
-                                         else "steer 0, speed 0 (no brake at standstill)"))
+        env.info("ended in neutral: " + ended)
     return ExitStatus.FAILED if failed else ExitStatus.OK
 
 
@@ -291,9 +277,3 @@ def _confirm(env: Environment, text: str) -> None:
     answer = env.ask(f"{text}\nType yes to go on: ")
     if answer.strip().lower() not in ("y", "yes"):
         raise typer.Exit(ExitStatus.FAILED)
-
-
-def _open_serial(port: str, baud: int) -> Any:
-    from av4ev_cli.serial_port import open_serial
-
-    return open_serial(port, baud, "--port", timeout_s=0)

@@ -156,13 +156,16 @@ class _SourceArgs:
         if self.topic is not None and self.bag is None:
             raise InputError("--topic goes with --bag", "record-waypoints")
 
-    def open(self, env: Environment) -> sources.Source:
-        if self.port is not None:
-            return sources.serial_port(self.port, self.baud)
+    def open(self, env: Environment, corrections: Corrections | None = None) -> sources.Source:
+        """The source; a live receiver (``--port``, ``--gpsd``) through the device layer's GNSS link, feeding
+        ``corrections`` (its fixes, and the receiver's port for the RTCM)."""
+        if self.port is not None or self.gpsd is not None:
+            from av4ev_cli.links.gnss_link import GnssLink
+
+            return GnssLink(self.port, self.baud, self.gpsd, corrections=corrections,
+                            read_timeout_s=sources.TICK_S).as_source()
         if self.nmea_file is not None:
             return sources.nmea_file(self.nmea_file, realtime=self.realtime)
-        if self.gpsd is not None:
-            return sources.gpsd(self.gpsd)
         if self.bag is not None:
             return sources.bag(self.bag, self.topic, self.realtime)
         name = self.sim_track or "purdue-gp"
@@ -176,14 +179,7 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfi
     from av4ev_cli.gnss.corrections import Corrections
 
     corr = Corrections(cfg)
-    if src.port is not None and cfg.rtcm_port is None:
-        from av4ev_cli.gnss.sources.serial import receiver_opener
-
-        with as_flags(FLAGS):
-            source = sources.serial_port(src.port, src.baud, opener=receiver_opener(
-                src.port, src.baud, attach=corr.attach_receiver_port))
-    else:
-        source = src.open(env)
+    source = src.open(env, corr)
     try:
         ntrip_options.start(corr)
     except BaseException:
@@ -191,12 +187,8 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfi
         raise
 
     def items() -> Iterator[Any]:
-        from av4ev_cli.gnss.fix import Fix
-
         try:
             for item in source:
-                if isinstance(item, Fix):
-                    corr.on_fix(item)
                 for ev in corr.events():  # "ntrip", so they do not count as the receiver's reconnects
                     yield sources.SourceEvent("ntrip", ev.message)
                 yield item
@@ -204,11 +196,9 @@ def _record_with_ntrip(env: Environment, src: _SourceArgs, cfg: CorrectionsConfi
             source.close()
 
     label = f"{source.label}, corrections from {corr.label}"
-    wrapped = sources.Source(label, items(), source.parser)
-    if hasattr(source, "counts"):  # gpsd's counters stay readable through the wrapper
-        wrapped.counts = source.counts  # type: ignore[attr-defined]
     try:
-        return _record(env, wrapped, settings, output, max_duration, json_out, corr)
+        return _record(env, sources.Source(label, items(), source.parser, source.counts), settings, output,
+                       max_duration, json_out, corr)
     finally:
         corr.stop()
 
@@ -236,7 +226,7 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
     summary = session.write_outputs(rec, output, source.label, journal, end,
                                     no_data_reason=stats.no_valid_nmea() if stats is not None else None)
     summary["stream"] = stats.as_dict() if stats is not None else None  # NMEA sources only
-    counts = getattr(source, "counts", None)  # gpsd: what it skipped or passed on
+    counts = source.counts  # gpsd: what it skipped or passed on
     if counts is not None:
         import dataclasses
 

@@ -1,15 +1,17 @@
 """``--backend kart``: the real kart (or ``av4ev emulate``) -- the MCS over its serial link and a camera.
 
-* MCS: the 25-byte command goes out over pyserial (:mod:`av4ev_cli.links.mcs_serial`); a reader
-  thread decodes the 35-byte reports and hands on the ``info`` ones (measured speed and steer) as
-  MCS feedback, timestamped when they arrive.
-* Camera: ``cv2.VideoCapture`` (a device index, a URL or a file) read in a grab thread that stamps
-  each frame when it is grabbed, so the watchdog sees real ages. A file is played at its own rate.
-* Nothing is written to the MCS until :meth:`KartBackend.arm`; :meth:`close` stops the threads and
-  closes the port (the loop has already sent its stop commands).
+Every device is read through the device layer (:mod:`av4ev_cli.links`):
+
+* MCS (:class:`~av4ev_cli.links.mcs_link.McsLink`): the 25-byte command goes out from the loop;
+  the link's thread decodes the 35-byte reports, and the ``info`` ones (measured speed and steer)
+  become MCS feedback, stamped when they arrive.
+* Camera (:class:`~av4ev_cli.links.camera_link.CameraLink`): each frame stamped when it is grabbed,
+  so the watchdog sees real ages; the loop takes the newest one. A file is played at its own rate.
+* Nothing is written to the MCS until :meth:`KartBackend.arm`; :meth:`close` stops the links and
+  closes their ports (the loop has already sent its stops).
 
 * Pose (pursuit): GNSS, dual-antenna heading and the BNO055 through :mod:`av4ev_cli.drive.kart_pose`;
-  the watchdog then also needs a fresh heading (``extra_needs``).
+  the watchdog then also needs a fresh heading (``needs``).
 
 Times are seconds since :meth:`start`, wall clock.
 """
@@ -21,128 +23,37 @@ import math
 import threading
 import time
 from collections import deque
-from typing import Any
+
+import numpy as np
 
 from av4ev_cli.drive.backend import Backend
 from av4ev_cli.drive.kart_pose import PoseConfig, PoseSensors
 from av4ev_cli.drive.samples import CameraFrame, McsFeedback, Sample
-from av4ev_cli.errors import InputError, WorkFailed
-from av4ev_cli.links import mcs_serial
+from av4ev_cli.errors import WorkFailed
+from av4ev_cli.links.camera_link import CameraLink
+from av4ev_cli.links.mcs_link import LOST_AFTER, McsLink
+from av4ev_cli.links.mcs_protocol import Report
 
-LOST_AFTER = 5  # reads or writes failing in a row: the MCS's port is gone (unplugged, the emulator ended)
+__all__ = ["LOST_AFTER", "MCS_SILENT_END_S", "KartBackend"]
+
 MCS_SILENT_END_S = 3.0  # armed, and no info report for this long: the run ends (the watchdog stopped it at 0.5 s)
 
 
-class McsLink:
-    """The laptop end of the MCS serial link."""
+class _NewestFrame:
+    """A camera listener keeping only the newest frame, for the loop to take once a tick."""
 
-    def __init__(self, device: str, on_report: Any, baud: int = mcs_serial.BAUD) -> None:
-        from av4ev_cli.serial_port import open_serial
-
-        self.port = open_serial(device, baud, "mcs_port")
-        self.decoder = mcs_serial.ReportDecoder()
-        self._on_report = on_report
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._read, name="mcs-reader", daemon=True)
-        self.sent = 0
-        self.write_errors = 0
-        self._failures_in_row = 0
-        self.lost: str | None = None  # why the port is gone (LOST_AFTER failures in a row), else None
-
-    def start(self) -> None:
-        with contextlib.suppress(Exception):  # reports queued during the preflight and the ARM prompt are old
-            self.port.reset_input_buffer()
-        self._thread.start()
-
-    def _failed(self, exc: Exception) -> None:
-        self._failures_in_row += 1
-        if self._failures_in_row >= LOST_AFTER and self.lost is None:
-            self.lost = f"{type(exc).__name__}: {exc}"
-
-    def _read(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.port.read(256)
-            except Exception as exc:  # the port went away: the watchdog sees the feedback go stale
-                self._failed(exc)
-                time.sleep(0.05)
-                continue
-            if data:
-                self._failures_in_row = 0
-                for rep in self.decoder.feed(data):
-                    self._on_report(rep)
-
-    def write(self, steer_deg: float, speed_mps: float) -> None:
-        steer = max(-mcs_serial.MAX_ABS_STEER_DEG, min(mcs_serial.MAX_ABS_STEER_DEG, steer_deg))
-        try:
-            self.port.write(mcs_serial.encode_command(steer, speed_mps))
-            self.sent += 1
-        except Exception as exc:
-            self.write_errors += 1
-            self._failed(exc)
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(1.0)
-        with contextlib.suppress(Exception):
-            self.port.flush()
-        self.port.close()
-
-
-class CameraGrab:
-    """A grab thread over ``cv2.VideoCapture``; keeps the newest frame with its grab time."""
-
-    def __init__(self, source: str, clock: Any) -> None:
-        import cv2
-
-        src: int | str = int(source) if source.isdigit() else source
-        self.cap = cv2.VideoCapture(src)
-        if not self.cap.isOpened():
-            raise InputError("cannot open the camera (a device index, a URL or a video file)", "camera")
-        fps = self.cap.get(cv2.CAP_PROP_FPS)
-        self.width = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
-        self.height = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        self.is_file = isinstance(src, str) and "://" not in src
-        self.period_s = 1.0 / fps if self.is_file and fps and fps > 0 else 0.0
-        self._clock = clock
-        self.latest: CameraFrame | None = None
+    def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._grab, name="camera-grab", daemon=True)
-        self.frames = 0
+        self._frame: CameraFrame | None = None
 
-    def start(self) -> None:
-        self._thread.start()
-
-    def _grab(self) -> None:
-        next_t = self._clock()
-        while not self._stop.is_set():
-            if self.period_s:
-                wait = next_t - self._clock()
-                if wait > 0:
-                    time.sleep(wait)
-                next_t += self.period_s
-            ok, frame = self.cap.read()
-            if not ok:
-                if self.is_file:
-                    return  # end of the file: frames stop, the watchdog stops the kart
-                time.sleep(0.01)
-                continue
-            with self._lock:
-                self.latest = CameraFrame(self._clock(), frame)
-                self.frames += 1
+    def __call__(self, t_s: float, image: np.ndarray) -> None:
+        with self._lock:
+            self._frame = CameraFrame(t_s, image)
 
     def take(self) -> CameraFrame | None:
         with self._lock:
-            f, self.latest = self.latest, None
+            f, self._frame = self._frame, None
         return f
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(1.0)
-        self.cap.release()
 
 
 class KartBackend(Backend):
@@ -159,10 +70,14 @@ class KartBackend(Backend):
         self._t0 = time.monotonic()
         self._feedback: deque[McsFeedback] = deque(maxlen=1000)
         self.pose: PoseSensors | None = None
-        self.camera: CameraGrab | None = None
-        self.mcs = McsLink(mcs_port, self._on_report)
+        self.camera: CameraLink | None = None
+        self._frames = _NewestFrame()
+        self.mcs = McsLink(mcs_port, clock=self.clock)
+        self.mcs.add_listener(self._on_report)
         try:
-            self.camera = CameraGrab(camera, self.clock) if camera is not None else None
+            if camera is not None:
+                self.camera = CameraLink(camera, self.clock)
+                self.camera.add_listener(self._frames)
             self.pose = PoseSensors(pose, self.clock) if pose is not None else None
         except BaseException:
             with contextlib.suppress(Exception):  # the opening error is the one to report
@@ -178,12 +93,13 @@ class KartBackend(Backend):
     def clock(self) -> float:
         return time.monotonic() - self._t0
 
-    def _on_report(self, rep: mcs_serial.Report) -> None:
+    def _on_report(self, t_s: float, rep: Report) -> None:
         if rep.kind == "info":
-            self._feedback.append(McsFeedback(self.clock(), rep.speed_mps, math.degrees(rep.steer_rad)))
+            self._feedback.append(McsFeedback(t_s, rep.speed_mps, math.degrees(rep.steer_rad)))
 
     def start(self) -> None:
         self._t0 = time.monotonic()
+        self.mcs.discard_input()  # reports queued during the preflight and the ARM prompt are old
         self.mcs.start()
         if self.camera is not None:
             self.camera.start()
@@ -222,10 +138,9 @@ class KartBackend(Backend):
         out: list[Sample] = []
         while self._feedback:
             out.append(self._feedback.popleft())
-        if self.camera is not None:
-            f = self.camera.take()
-            if f is not None:
-                out.append(f)
+        f = self._frames.take()
+        if f is not None:
+            out.append(f)
         if self.pose is not None:
             out.extend(self.pose.take())
         out.sort(key=lambda s: s.t_s)

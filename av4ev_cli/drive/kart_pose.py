@@ -1,11 +1,13 @@
 """The kart's pose sensors for ``--backend kart --mode pursuit``: GNSS, dual-antenna heading, BNO055.
 
-* GNSS: one of the GNSS sources (:mod:`av4ev_cli.gnss.sources`: serial NMEA or gpsd) read in a
-  thread; each fix with a position becomes a :class:`GnssFix` of the main antenna in the track's
-  local ENU frame, stamped (loop clock, s) when it arrives.
-* Dual-antenna heading: on the serial port, the same bytes also go through
-  :class:`av4ev_cli.gnss.heading.HeadingParser` (HDT, Septentrio ``$PSSN,HRP``);
-  yaw = 90 deg - heading - ``heading_offset_deg``.
+Both are read through the device layer: the receiver through :class:`~av4ev_cli.links.gnss_link.GnssLink`
+(serial NMEA or gpsd), the BNO055 through :class:`~av4ev_cli.links.imu_link.ImuLink`; this module
+only listens to them.
+
+* GNSS: each fix with a position becomes a :class:`GnssFix` of the main antenna in the track's
+  local ENU frame, stamped (loop clock, s) when it arrived.
+* Dual-antenna heading: the link's headings (HDT, Septentrio ``$PSSN,HRP`` on the serial port;
+  gpsd's ATT); yaw = 90 deg - heading - ``heading_offset_deg``.
 * BNO055 (``imu_port``): yaw rate and relative yaw are trusted; its heading zero is arbitrary (IMU
   mode) or magnetic, so it is aligned (:class:`ImuAlignment`): from the first dual-antenna heading,
   or else from the GNSS course while driving straight (``course_min_speed_mps`` and ``|yaw rate| <
@@ -23,7 +25,6 @@ with the right yaw. Everything is handed to the loop through :meth:`take` in tim
 
 from __future__ import annotations
 
-import contextlib
 import math
 import threading
 from collections import deque
@@ -35,7 +36,10 @@ from av4ev_cli.drive.samples import GnssFix, ImuSample, Sample
 from av4ev_cli.errors import InputError
 from av4ev_cli.geo import Origin, geodetic_to_local, wrap_pi
 from av4ev_cli.gnss.fix import Fix, FixQuality
-from av4ev_cli.gnss.heading import Heading, HeadingParser, yaw_from_heading
+from av4ev_cli.gnss.heading import Heading, yaw_from_heading
+from av4ev_cli.links.bno055_protocol import Motion
+from av4ev_cli.links.gnss_link import GnssItem, GnssLink
+from av4ev_cli.links.imu_link import ImuLink
 
 QUALITY = {FixQuality.RTK_FIXED: "rtk-fixed", FixQuality.RTK_FLOAT: "rtk-float"}
 
@@ -119,8 +123,6 @@ class PoseSensors:
         self.cfg, self.clock = cfg, clock
         self._lock = threading.Lock()
         self._out: deque[Sample] = deque(maxlen=5000)
-        self._stop = threading.Event()
-        self.heading_parser = HeadingParser()
         self.alignment = ImuAlignment(cfg.dual_antenna_gain, math.radians(cfg.dual_antenna_reject_deg),
                                       cfg.dual_antenna_realign_after)
         self.fixes = 0
@@ -129,24 +131,22 @@ class PoseSensors:
         self._imu_rate = 0.0
         self._straight = 0
         self._last_head: tuple[float, float] | None = None
-        self._thread = threading.Thread(target=self._read_gnss, name="gnss", daemon=True)
-        self._tee: Any = None  # gnss.sources.serial.TeePort
-        self.source = self._open_gnss()
-        self.imu: Any = None
+        if cfg.gnss_port is None and cfg.gpsd is None:
+            raise InputError("pursuit on the kart needs a GNSS source", "gnss_port")
+        self.gnss = GnssLink(cfg.gnss_port, cfg.gnss_baud, None if cfg.gnss_port is not None else cfg.gpsd,
+                             corrections=cfg.corrections, clock=clock)
+        self.gnss.add_listener(self._on_gnss)
+        self.imu: ImuLink | None = None
         if cfg.imu_port is not None:
-            from av4ev_cli.links.bno055 import ImuReader
-
             try:
-                self.imu = ImuReader(cfg.imu_port, clock, self._on_imu, rate_hz=cfg.imu_rate_hz)
+                self.imu = ImuLink(cfg.imu_port, clock, rate_hz=cfg.imu_rate_hz)
+                self.imu.require_mode()
             except BaseException:
-                self.source.close()
+                if self.imu is not None:
+                    self.imu.close()
+                self.gnss.close()
                 raise
-            try:
-                self.imu.check()
-            except ValueError as exc:
-                self.imu.close()
-                self.source.close()
-                raise InputError(str(exc), "imu_port") from None
+            self.imu.add_listener(self._on_imu)
 
     @property
     def heading_known(self) -> bool:
@@ -157,62 +157,22 @@ class PoseSensors:
         """How the BNO055 was aligned: "dual-antenna", "gnss-course", or None (not yet)."""
         return self.alignment.by
 
-    def _open_gnss(self) -> Any:
-        c = self.cfg
-        if c.gnss_port is not None:
-            from av4ev_cli.gnss.sources.serial import receiver_opener, serial_port
-
-            # a 10 ms read timeout: the parser hands an epoch on 10 ms after its last byte
-            make = receiver_opener(c.gnss_port, c.gnss_baud, 0.01, on_bytes=self._on_bytes, clock=self.clock,
-                                   attach=None if c.corrections is None else c.corrections.attach_receiver_port)
-
-            def opener() -> Any:
-                self._tee = make()
-                return self._tee
-
-            return serial_port(c.gnss_port, c.gnss_baud, opener=opener)
-        if c.gpsd is not None:
-            from av4ev_cli.gnss.sources.gpsd import gpsd
-
-            return gpsd(c.gpsd)
-        raise InputError("pursuit on the kart needs a GNSS source", "gnss_port")
-
     def start(self) -> None:
-        if self._tee is not None:  # NMEA queued while the operator was at the ARM prompt is old
-            with contextlib.suppress(Exception):
-                self._tee.port.reset_input_buffer()
-        self._thread.start()
+        self.gnss.discard_input()  # NMEA queued while the operator was at the ARM prompt is old
+        self.gnss.start()
         if self.imu is not None:
             self.imu.start()
 
-    # --- the threads ---------------------------------------------------------
+    # --- the links' threads ------------------------------------------------------
     def _put(self, s: Sample) -> None:
         with self._lock:
             self._out.append(s)
 
-    def _read_gnss(self) -> None:
-        try:
-            for item in self.source:  # live sources yield an idle tick at least every 0.1 s
-                if self._stop.is_set():
-                    return
-                if isinstance(item, Fix):
-                    if self.cfg.corrections is not None:
-                        self.cfg.corrections.on_fix(item)
-                    # serial: the epoch's last byte (the parser emits it once the line is quiet)
-                    tee_t = self._tee.last_data_t if self._tee is not None else None
-                    self._on_fix(tee_t if tee_t is not None else self.clock(), item)
-                elif isinstance(item, Heading):  # gpsd's ATT (serial headings come through the tee)
-                    self._on_dual_antenna(self.clock(), yaw_from_heading(item.heading_deg,
-                                                                         self.cfg.heading_offset_deg))
-        except Exception:  # the source died: fixes stop and the watchdog stops the kart
-            return
-        finally:
-            self.source.close()  # in this thread: a running generator cannot be closed from another
-
-    def _on_bytes(self, data: bytes) -> None:
-        t = self.clock()
-        for h in self.heading_parser.feed(data):
-            self._on_dual_antenna(t, yaw_from_heading(h.heading_deg, self.cfg.heading_offset_deg))
+    def _on_gnss(self, t: float, item: GnssItem) -> None:
+        if isinstance(item, Fix):
+            self._on_fix(t, item)
+        elif isinstance(item, Heading):
+            self._on_dual_antenna(t, yaw_from_heading(item.heading_deg, self.cfg.heading_offset_deg))
 
     def _on_dual_antenna(self, t: float, yaw: float) -> None:
         self.headings += 1
@@ -228,7 +188,7 @@ class PoseSensors:
         self._last_head = (t, yaw)
         self._put(ImuSample(t, yaw, rate))
 
-    def _on_imu(self, t: float, m: Any) -> None:
+    def _on_imu(self, t: float, m: Motion) -> None:
         rel, rate = m.relative_yaw_rad, m.yaw_rate_radps
         with self._lock:
             self._imu_rel, self._imu_rate = rel, rate
@@ -271,10 +231,6 @@ class PoseSensors:
         return out
 
     def close(self) -> None:
-        self._stop.set()
         if self.imu is not None:
             self.imu.close()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
-        elif self._thread.ident is None:  # never started
-            self.source.close()
+        self.gnss.close()

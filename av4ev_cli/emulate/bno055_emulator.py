@@ -1,4 +1,4 @@
-"""An emulated BNO055 on the UART register protocol of :mod:`av4ev_cli.links.bno055`.
+"""An emulated BNO055 on the UART register protocol of :mod:`av4ev_cli.links.bno055_protocol`.
 
 It answers reads and writes from the kart's yaw (rad, CCW from east) and yaw rate (rad/s): the
 heading register holds ``heading_offset_deg - yaw`` in degrees, clockwise, modulo 360, as the chip's
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from av4ev_cli.links import bno055 as b
+from av4ev_cli.links import bno055_protocol as b
 
 WRITABLE = frozenset({0x07, 0x3B, 0x3D, 0x3E, 0x3F})
 ERR_START, ERR_ADDRESS, ERR_WRITE_DISABLED, ERR_MIN_LENGTH = 0x06, 0x04, 0x05, 0x09

@@ -2,7 +2,7 @@
 
 One loop (a few ms per tick) runs everything, as the firmware's ECUs would:
 
-* the MCS reads the laptop's 25-byte commands (links/mcs_serial), keeps acting on the last one
+* the MCS reads the laptop's 25-byte commands (links/mcs_protocol), keeps acting on the last one
   (there is no serial timeout: the remote kill switch is the safety net), turns it into 0x100
   at 20 Hz through the speed law (plant.mcs_command) with the speed it hears on 0x101, and
   sends ``info`` (measured) at 20 Hz and ``cmmd`` (desired) at 10 Hz over serial;
@@ -38,7 +38,7 @@ from av4ev_cli.emulate.bno055_emulator import Bno055Emulator
 from av4ev_cli.emulate.rtcm_in import RtcmInput, RtcmInStats
 from av4ev_cli.emulate.slcan import SlcanAdapter
 from av4ev_cli.geo import Origin
-from av4ev_cli.links import mcs_serial
+from av4ev_cli.links import mcs_protocol
 from av4ev_cli.links.dbc import (
     EBS_FEEDBACK_ID,
     MCS_COMMAND_ID,
@@ -159,12 +159,12 @@ class Emulator:
         self.channel = cfg.channel or f"av4ev-emulate-{uuid.uuid4().hex[:8]}"
         self.stats = EmulatorStats()
         self.state = PlantState()
-        self.command = mcs_serial.Command(0.0, 0.0)  # the MCS's last serial command
+        self.command = mcs_protocol.Command(0.0, 0.0)  # the MCS's last serial command
         self.actuators = ActuatorCommand()  # the subsystems' last 0x100
         self.v_meas_mps = 0.0  # what the MCS last heard on 0x101
         self.steer_meas_deg = 0.0  # and on 0x103
-        self._decoder = mcs_serial.CommandDecoder()
-        self._reports = mcs_serial.ReportEncoder(stale=True)
+        self._decoder = mcs_protocol.CommandDecoder()
+        self._reports = mcs_protocol.ReportEncoder(stale=True)
         self._rng = random.Random(cfg.seed)
         self._fds: list[int] = []
         self.mcs_port: str | None = None
@@ -417,7 +417,7 @@ class Emulator:
                    "ThrottleCmd": int(round(100 * c.throttle)), "Direction": 1 if c.forward else 0}
         self._send(self.mcs_bus, MCS_COMMAND_ID, signals)
 
-    def _report(self, kind: mcs_serial.ReportKind) -> None:
+    def _report(self, kind: mcs_protocol.ReportKind) -> None:
         if self._mcs_fd is None:
             return
         if kind == "info":

@@ -1,10 +1,11 @@
-"""The CAN monitor's two loops: live (python-can Notifier thread + a drawing tick) and replay.
+"""The CAN monitor's two loops: live (the CAN link's thread + a drawing tick) and replay.
 
-Reception never waits for drawing: live frames are counted in the Notifier's thread; the caller's
+Reception never waits for drawing: live frames are counted in the CAN link's thread
+(:class:`~av4ev_cli.links.can_link.CanLink`, by a :class:`BusCounter` listening to it); the caller's
 ``on_tick`` (drawing, 4-10 Hz) only reads :meth:`BusStats.snapshot`. A replay counts frames in
 batches and ticks by wall time. Both stop at ``duration_s`` of wall time, at the end of a replay,
 or when the caller's ``stop()`` says so; KeyboardInterrupt and Terminated pass through after
-the bus, notifier and log writer are closed.
+the listener is taken off the link (the caller closes the link and the log writer).
 """
 
 from __future__ import annotations
@@ -17,13 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from av4ev_cli.errors import Terminated, WorkFailed
+from av4ev_cli.links.can_link import CanLink
 from av4ev_cli.links.can_stats import BusStats, Snapshot
 
 TICK_S = 0.2  # drawing at 5 Hz
 INTERRUPTED, TERMINATED = "interrupted (Ctrl-C)", "terminated (SIGTERM)"
 BATCH = 2048  # replay frames counted per lock
 GIVE_UP_ERRORS = 100  # consecutive reception errors (no good frame between): the interface is gone
-ERROR_PAUSE_S = 0.02  # after a few errors in a row, do not spin on a dead device
 
 
 @dataclass
@@ -33,48 +34,44 @@ class RunEnd:
     replay_stopped: str | None = None  # why a replay ended early (a torn log)
 
 
-class _Listener:
-    """python-can listener: counts frames into BusStats and the log writer; never raises."""
+class BusCounter:
+    """A CAN link's listener: counts every frame into :class:`BusStats` (and the log writer, if any) and
+    reception errors as dropped; never raises. ``failure`` says why counting is pointless: the interface
+    failed :data:`GIVE_UP_ERRORS` times in a row, or the log could not be written."""
 
-    def __init__(self, stats: BusStats, writer: Any = None) -> None:
-        self.stats = stats
-        self.writer = writer
-        self.write_error: BaseException | None = None
+    def __init__(self, stats: BusStats, writer: Any = None, log_path: Path | None = None) -> None:
+        self.stats, self.writer, self.log_path = stats, writer, log_path
+        self.failure: str | None = None
 
-    def on_message_received(self, msg: Any) -> None:
+    def attach(self, link: CanLink) -> None:
+        link.add_listener(self, self.on_error)
+
+    def detach(self, link: CanLink) -> None:
+        link.remove_listener(self)
+
+    def __call__(self, t_s: float, msg: Any) -> None:
         self.stats.on_message(msg)
-        if self.writer is not None and self.write_error is None:
+        if self.writer is not None and self.failure is None:
             try:
                 self.writer.on_message_received(msg)
             except Exception as exc:  # disk full, device gone: the main loop stops with exit 1
-                self.write_error = exc
+                self.failure = f"could not write {self.log_path}: {exc}; stopped"
 
-    def __call__(self, msg: Any) -> None:
-        self.on_message_received(msg)
-
-    def on_error(self, exc: Exception) -> bool:
-        handled = self.stats.on_error(exc)
-        if self.stats.consecutive_errors > 10:
-            time.sleep(ERROR_PAUSE_S)
-        return handled
-
-    def stop(self) -> None:
-        pass
+    def on_error(self, exc: Exception) -> None:
+        self.stats.on_error(exc)
+        if self.stats.consecutive_errors >= GIVE_UP_ERRORS and self.failure is None:
+            self.failure = f"the CAN interface keeps failing ({self.stats.last_error}); stopped"
 
 
-def _check_writer(listener: _Listener, log_path: Path | None) -> None:
-    if listener.write_error is not None:
-        raise WorkFailed(f"could not write {log_path}: {listener.write_error}; stopped")
-
-
-def run_live(bus: Any, stats: BusStats, duration_s: float | None, on_tick: Callable[[Snapshot], None] | None = None,
-             writer: Any = None, log_path: Path | None = None, stop: Callable[[], bool] | None = None,
-             tick_s: float = TICK_S) -> RunEnd:
-    """Monitor ``bus`` until ``duration_s`` (wall clock) or ``stop()``; frames are timed by time.time()."""
-    import can
-
-    listener = _Listener(stats, writer)
-    notifier = can.Notifier(bus, [listener], timeout=0.05)
+def run_live(link: CanLink, stats: BusStats, duration_s: float | None,
+             on_tick: Callable[[Snapshot], None] | None = None, writer: Any = None, log_path: Path | None = None,
+             stop: Callable[[], bool] | None = None, tick_s: float = TICK_S) -> RunEnd:
+    """Monitor the bus of ``link`` (started here if it is not) until ``duration_s`` (wall clock) or ``stop()``;
+    frames are timed by the bus (time.time())."""
+    counter = BusCounter(stats, writer, log_path)
+    counter.attach(link)
+    if not link.started:
+        link.start()
     t_end = None if duration_s is None else time.monotonic() + duration_s
     reason = "stopped"
     try:
@@ -86,9 +83,8 @@ def run_live(bus: Any, stats: BusStats, duration_s: float | None, on_tick: Calla
             if stop is not None and stop():
                 break
             time.sleep(tick_s if t_end is None else max(0.0, min(tick_s, t_end - now_m)))
-            _check_writer(listener, log_path)
-            if stats.consecutive_errors >= GIVE_UP_ERRORS:
-                raise WorkFailed(f"the CAN interface keeps failing ({stats.last_error}); stopped")
+            if counter.failure is not None:
+                raise WorkFailed(counter.failure)
             if writer is not None:
                 writer.sync()
             if on_tick is not None:
@@ -98,8 +94,9 @@ def run_live(bus: Any, stats: BusStats, duration_s: float | None, on_tick: Calla
     except Terminated:
         reason = TERMINATED
     finally:
-        notifier.stop(timeout=1.0)
-    _check_writer(listener, log_path)
+        counter.detach(link)
+    if counter.failure is not None:
+        raise WorkFailed(counter.failure)
     return RunEnd(stats.snapshot(time.time()), reason)
 
 
@@ -148,3 +145,42 @@ def _replay_loop(it: Any, stats: BusStats, t_end: float | None, on_tick: Callabl
             on_tick(stats.snapshot())
         if t_end is not None and now_m >= t_end:
             raise _Duration
+
+
+def monitor_replay(path: Path, spec: Any, bitrate: int, duration_s: float | None,
+                   on_tick: Callable[[Snapshot], None] | None, log_path: Path | None, realtime: bool = False,
+                   where: str = "replay", log_where: str = "log") -> RunEnd:
+    """A recorded log (``read_log``) counted into new :class:`BusStats`, and written to ``log_path`` if given.
+    A file that is not a log fails before anything is written (InputError naming ``where``)."""
+    from av4ev_cli.links.can_bus import ReplayStats, open_writer, read_log
+
+    rstats = ReplayStats()
+    frames = read_log(path, rstats, realtime=realtime, where=where)
+    first = next(frames, None)  # a file that is not a log fails here, before any output is made
+    writer = open_writer(log_path, spec, log_where) if log_path is not None else None
+    try:
+        every = frames if first is None else itertools.chain((first,), frames)
+        return run_replay(every, BusStats(spec, bitrate), duration_s, on_tick, writer, log_path, rstats,
+                          batch_size=1 if realtime else BATCH)
+    finally:
+        if writer is not None:
+            writer.stop()
+
+
+def monitor_live(link: CanLink, spec: Any, duration_s: float | None, on_tick: Callable[[Snapshot], None] | None,
+                 log_path: Path | None, log_where: str = "log") -> RunEnd:
+    """The bus of ``link`` counted into new :class:`BusStats` (timed from now), and logged to ``log_path``
+    if given (see :func:`run_live`). The link is closed at the end, before the log."""
+    from av4ev_cli.links.can_bus import open_writer
+
+    try:
+        stats = BusStats(spec, link.bitrate, start_time=time.time())
+        writer = open_writer(log_path, spec, log_where) if log_path is not None else None
+        try:
+            return run_live(link, stats, duration_s, on_tick, writer, log_path)
+        finally:
+            link.close()  # no frame reaches the writer after this
+            if writer is not None:
+                writer.stop()
+    finally:
+        link.close()

@@ -1,4 +1,4 @@
-"""The camera: frames grabbed for the duration; rate, age of the last frame, over- and under-exposure.
+"""The camera's checks, from what the frame observer heard: rate, age of the last frame, over- and under-exposure.
 
 A frozen camera (identical frames) reads as a rate of new frames near 0; a dark one as
 under-exposed. One ``perceive`` of the last frame (the calibration's grass threshold and BEV)
@@ -7,72 +7,17 @@ must see grass on both sides within a plausible distance: a wrong calibration or
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 
 from av4ev_cli.preflight.checks import Check, Status, skip
-from av4ev_cli.preflight.listen import _Thread
+from av4ev_cli.preflight.observers import FrameObserver
 
 MIN_FPS = 20.0
 MAX_AGE_S = 0.3  # the drive's camera watchdog
-DARK, BRIGHT = 16, 240  # grey levels
 EXPOSED_WARN, EXPOSED_FAIL = 0.10, 0.30  # fraction of pixels clipped
 GRASS_MIN_M, GRASS_MAX_M = 1.0, 10.0  # nearest grass on each side, plausible on a kart track
-
-
-class CameraListener(_Thread):
-    """A ``cv2.VideoCapture`` source (device index, URL or video file at its own rate)."""
-
-    name = "preflight-camera"
-
-    def __init__(self, source: str) -> None:
-        import cv2
-
-        from av4ev_cli.errors import InputError
-
-        super().__init__()
-        src: int | str = int(source) if source.isdigit() else source
-        self.cap = cv2.VideoCapture(src)
-        if not self.cap.isOpened():
-            raise InputError("cannot open the camera (a device index, a URL or a video file)", "camera")
-        fps = self.cap.get(cv2.CAP_PROP_FPS)
-        self.period_s = 1.0 / fps if isinstance(src, str) and "://" not in src and fps and fps > 0 else 0.0
-        self.times: list[float] = []
-        self.new_frames = 0
-        self.dark: list[float] = []
-        self.bright: list[float] = []
-        self._last: Any = None
-        self.last_frame: Any = None
-
-    def _run(self) -> None:
-        import cv2
-
-        next_t = time.monotonic()
-        while not self.stop.is_set():
-            if self.period_s:  # a file plays at its own rate, on a fixed schedule (work does not slow it)
-                wait = next_t - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-                next_t += self.period_s
-            ok, frame = self.cap.read()
-            if not ok:
-                if self.period_s:
-                    return
-                continue
-            self.times.append(self.now())
-            grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-            small = grey[::4, ::4]
-            if self._last is None or not np.array_equal(small, self._last):
-                self.new_frames += 1
-            self._last = small
-            self.last_frame = frame
-            self.dark.append(float(np.mean(small <= DARK)))
-            self.bright.append(float(np.mean(small >= BRIGHT)))
-
-    def close(self) -> None:
-        self.cap.release()
 
 
 def perceive_check(frame: Any, cal: Any, required: bool) -> Check:
@@ -111,7 +56,7 @@ def perceive_check(frame: Any, cal: Any, required: bool) -> Check:
     return Check("camera perceive", "PASS", value, lim)
 
 
-def camera_checks(c: CameraListener | None, duration_s: float, required: bool, cal: Any = None) -> list[Check]:
+def camera_checks(c: FrameObserver | None, duration_s: float, required: bool, cal: Any = None) -> list[Check]:
     if c is None:
         return [skip("camera", "no --camera", required, "give --camera (a device index, a URL or a video file)")]
     fail: Status = "FAIL" if required else "WARN"

@@ -278,12 +278,11 @@ def test_selftest_fails_a_dead_steering_node(cli, kart):
 
 
 def test_selftest_ctrl_c_still_ends_in_neutral(kart):
-    import serial
-
+    from av4ev_cli.links.mcs_link import McsLink
     from av4ev_cli.links.selftest import SelftestConfig, run_serial
 
     emu = kart()
-    ser = serial.Serial(emu.mcs_port, 115200, timeout=0)
+    mcs = McsLink(emu.mcs_port)
     steps = []
 
     def say(text):
@@ -293,9 +292,9 @@ def test_selftest_ctrl_c_still_ends_in_neutral(kart):
 
     try:
         with pytest.raises(KeyboardInterrupt):
-            run_serial(ser, None, load_dbc(), SelftestConfig(hold_s=0.3), say)
+            run_serial(mcs, None, SelftestConfig(hold_s=0.3), say)
     finally:
-        ser.close()
+        mcs.close()
     time.sleep(0.05)
     assert emu.command.steer_deg == 0.0 and emu.command.speed_mps == 0.0
 

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from av4ev_cli.emulate.slcan import SlcanAdapter
-from av4ev_cli.links import mcs_serial
+from av4ev_cli.links import mcs_protocol
 from av4ev_cli.links.can_bus import open_bus
 from av4ev_cli.links.dbc import load_dbc
 
@@ -43,7 +43,7 @@ def test_serial_commands_become_0x100_by_the_speed_law_and_are_kept_when_silent(
     mon = can.Bus(interface="virtual", channel=emu.channel)
     ser = serial.Serial(emu.mcs_port, 115200, timeout=0)
     try:
-        ser.write(mcs_serial.encode_command(-20.0, 2.0))
+        ser.write(mcs_protocol.encode_command(-20.0, 2.0))
         got = bytearray()
         frames = collect(mon, 1.5, ser, got)  # then the laptop goes silent: the MCS keeps the command
         cmd = last_signals(frames, 0x100)
@@ -55,7 +55,7 @@ def test_serial_commands_become_0x100_by_the_speed_law_and_are_kept_when_silent(
         assert 1.7 <= last_signals(frames, 0x101)["Speed"] <= 2.1
         n = {fid: sum(1 for f in frames if f.arbitration_id == fid) for fid in range(0x100, 0x105)}
         assert 26 <= n[0x100] <= 34 and all(6 <= n[f] <= 9 for f in range(0x101, 0x105))
-        dec = mcs_serial.ReportDecoder()
+        dec = mcs_protocol.ReportDecoder()
         reports = dec.feed(bytes(got))
         kinds = [r.kind for r in reports]
         assert kinds.count("info") >= 25 and 1.6 <= kinds.count("info") / kinds.count("cmmd") <= 2.4  # 20 Hz, 10 Hz
@@ -63,7 +63,7 @@ def test_serial_commands_become_0x100_by_the_speed_law_and_are_kept_when_silent(
         assert cm.steer_rad == pytest.approx(math.radians(-20), abs=0.006) and cm.speed_mps == 2.0
         assert dec.stats.corrupt == 0
         # asked to stop from 2 m/s: err = -2 < -1.5 -> the MCS brakes (2 - 1.5) * 75 = 37 psi at first
-        ser.write(mcs_serial.encode_command(0.0, 0.0))
+        ser.write(mcs_protocol.encode_command(0.0, 0.0))
         frames = collect(mon, 0.12)
         assert any(SPEC.decode(0x100, bytes(f.data))["BrakeCmd"] > 0 for f in frames if f.arbitration_id == 0x100)
     finally:
@@ -81,7 +81,7 @@ def test_silence_error_frames_and_serial_corruption(kart):
         ids = {f.arbitration_id for f in frames if not f.is_error_frame}
         assert 0x102 not in ids and {0x100, 0x101, 0x103, 0x104} <= ids
         assert sum(f.is_error_frame for f in frames) >= 30
-        dec = mcs_serial.ReportDecoder()
+        dec = mcs_protocol.ReportDecoder()
         good = dec.feed(bytes(got))
         assert good and (dec.stats.corrupt > 0 or dec.stats.skipped_bytes > 0)
         assert emu.stats.serial_bytes_corrupted > 0

@@ -1,4 +1,4 @@
-"""The emulator's GNSS receiver and BNO055 on ptys, read through the toolkit's own GNSS source and IMU reader."""
+"""The emulator's GNSS receiver and BNO055 on ptys, read through the toolkit's own GNSS source and IMU link."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ from av4ev_cli.errors import ExitStatus
 from av4ev_cli.geo import geodetic_to_local
 from av4ev_cli.gnss.fix import Fix
 from av4ev_cli.gnss.heading import HeadingParser, yaw_from_heading
-from av4ev_cli.links import bno055
+from av4ev_cli.links import bno055_protocol
+from av4ev_cli.links.imu_link import ImuLink
 from av4ev_cli.vehicle import load_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
@@ -79,14 +80,15 @@ def test_gnss_pty_reports_the_main_antenna_and_the_dual_antenna_heading(sensors_
 
 def test_imu_pty_reads_the_arbitrary_heading_and_the_turn_rate(sensors_emu):
     emu, _, _ = sensors_emu
-    got: list[bno055.Motion] = []
-    rd = bno055.ImuReader(emu.imu_port, time.monotonic, lambda t, m: got.append(m), rate_hz=100.0)
+    got: list[bno055_protocol.Motion] = []
+    link = ImuLink(emu.imu_port, time.monotonic, rate_hz=100.0)
+    link.add_listener(lambda t, m: got.append(m))
     try:
-        rd.check()
-        rd.start()
+        link.require_mode()
+        link.start()
         time.sleep(0.4)
     finally:
-        rd.close()
+        link.close()
     assert len(got) > 20
     yaw0 = emu.cfg.start_pose[2]
     assert got[-1].heading_deg == pytest.approx((250.0 - math.degrees(yaw0)) % 360.0, abs=0.1)

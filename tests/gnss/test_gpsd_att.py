@@ -213,18 +213,20 @@ def test_record_waypoints_from_gpsd_with_att_is_the_same_as_without(cli, tmp_pat
 
 
 def test_preflight_gnss_listener_counts_fixes_from_gpsd_with_att():
-    from av4ev_cli.preflight.listen import GnssListener
+    from av4ev_cli.links.gnss_link import GnssLink
+    from av4ev_cli.preflight.observers import GnssObserver
 
     epochs = [tpv(T0 + 0.1 * i, LAT, LON) + att(T0 + 0.1 * i, 12.5) + b"not json\r\n" for i in range(10)]
     srv = GpsdServer([epochs], period_s=0.01, hold_s=1.0)
-    gl = GnssListener(gpsd=srv.address)
+    gl, obs = GnssLink(gpsd=srv.address), GnssObserver()
+    gl.add_listener(obs)
     gl.start()
     end = time.monotonic() + 5.0
-    while len(gl.obs.fixes) < 10 and time.monotonic() < end:
+    while len(obs.obs.fixes) < 10 and time.monotonic() < end:
         time.sleep(0.02)
-    gl.finish()
+    gl.close()
     srv.close()
-    assert gl.error is None and len(gl.obs.fixes) == 10
+    assert gl.stats().last_error is None and len(obs.obs.fixes) == 10
 
 
 def test_drive_pose_sensors_take_their_heading_from_gpsd_att():

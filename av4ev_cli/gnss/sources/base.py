@@ -40,12 +40,19 @@ Item = Fix | Heading | SourceEvent | None  # Heading: a dual-antenna heading (gp
 
 
 class Source:
-    """A stream of items from one receiver, file or simulator. Iterate it once; ``close()`` stops it."""
+    """A stream of items from one receiver, file or simulator. Iterate it once; ``close()`` stops it.
 
-    def __init__(self, label: str, items: Iterator[Item], parser: NmeaStreamParser | None = None) -> None:
+    ``counts``: what a source counts beyond the parser's stream stats (gpsd's skipped reports), or None."""
+
+    counts: Any = None
+
+    def __init__(self, label: str, items: Iterator[Item], parser: NmeaStreamParser | None = None,
+                 counts: Any = None) -> None:
         self.label = label  # e.g. "serial /dev/ttyACM0 @ 115200 baud", for the user and the track's source
         self.parser = parser
         self._items = items
+        if counts is not None:
+            self.counts = counts
 
     def __iter__(self) -> Iterator[Item]:
         return self._items

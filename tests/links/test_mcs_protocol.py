@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.links.mcs_serial import (
+from av4ev_cli.links.mcs_protocol import (
     COMMAND_LEN,
     REPORT_LEN,
     Command,

@@ -1,4 +1,4 @@
-"""The Bosch BNO055 IMU over its UART: the register protocol, and a reader polling heading and yaw rate.
+"""The Bosch BNO055 IMU over its UART: the register protocol (requests, responses, the motion registers).
 
 Where the numbers come from: the public Bosch Sensortec datasheet "BNO055 Intelligent 9-axis
 absolute orientation sensor" (BST-BNO055-DS000), section 4.7 "UART protocol" and section 4.2
@@ -18,17 +18,15 @@ absolute orientation sensor" (BST-BNO055-DS000), section 4.7 "UART protocol" and
   right-handed (positive counter-clockwise seen from above); UART 115200 baud 8N1.
 
 In IMU mode (no magnetometer) the heading is relative to where the chip woke up: an arbitrary
-offset that the drive aligns from GNSS (see :mod:`av4ev_cli.drive.kart_backend`).
+offset that the drive aligns from GNSS (see :mod:`av4ev_cli.drive.kart_pose`). The laptop's reader
+is :mod:`av4ev_cli.links.imu_link`; the emulated chip (:mod:`av4ev_cli.emulate.bno055_emulator`)
+answers with the same encoding.
 """
 
 from __future__ import annotations
 
 import math
-import threading
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 START = 0xAA
 WRITE = 0x00
@@ -174,121 +172,3 @@ def encode_motion(heading_deg: float, roll_deg: float, pitch_deg: float,
         i = max(-32768, min(32767, int(round(v))))
         out += (i & 0xFFFF).to_bytes(2, "little")
     return bytes(out)
-
-
-class Bno055:
-    """Request/response over a pyserial-like port (``write``, ``read``, ``reset_input_buffer``)."""
-
-    def __init__(self, port: Any, timeout_s: float = 0.05) -> None:
-        self.port = port
-        self.timeout_s = timeout_s
-        self.decoder = ResponseDecoder()
-        self.timeouts = 0
-        self.errors = 0
-
-    def _transact(self, request: bytes) -> Response | None:
-        self.decoder.clear()  # a late answer to an earlier request must not pass for this one
-        self.port.write(request)
-        end = time.monotonic() + self.timeout_s
-        while time.monotonic() < end:
-            data = self.port.read(max(1, getattr(self.port, "in_waiting", 0) or 1))
-            if data:
-                got = self.decoder.feed(data)
-                if got:
-                    if not got[0].ok:
-                        self.errors += 1
-                    return got[0]
-        self.timeouts += 1
-        return None
-
-    def read(self, reg: int, length: int, retries: int = 2) -> bytes | None:
-        """The register bytes, or None after ``retries`` more attempts (timeouts or error statuses)."""
-        for _ in range(retries + 1):
-            r = self._transact(read_request(reg, length))
-            if r is not None and r.data is not None and len(r.data) == length:
-                return r.data
-        return None
-
-    def write(self, reg: int, data: bytes, retries: int = 2) -> bool:
-        for _ in range(retries + 1):
-            r = self._transact(write_request(reg, data))
-            if r is not None and r.status == WRITE_SUCCESS:
-                return True
-        return False
-
-    def chip_id(self) -> int | None:
-        d = self.read(CHIP_ID, 1)
-        return None if d is None else d[0]
-
-    def calibration(self) -> tuple[int, int, int, int] | None:
-        """(sys, gyr, acc, mag), each 0..3."""
-        d = self.read(CALIB_STAT, 1)
-        if d is None:
-            return None
-        c = d[0]
-        return (c >> 6) & 3, (c >> 4) & 3, (c >> 2) & 3, c & 3
-
-    def set_mode(self, mode: int) -> bool:
-        ok = self.write(OPR_MODE, bytes((mode,)))
-        time.sleep(0.02)  # the datasheet's 7..19 ms switching time
-        return ok
-
-    def motion(self) -> Motion | None:
-        d = self.read(GYR_DATA, 12, retries=0)
-        return None if d is None else decode_motion(d)
-
-
-class ImuReader:
-    """A thread polling heading and yaw rate at ``rate_hz`` (50..100 Hz) and handing each poll on.
-
-    ``on_sample(t_s, motion)`` gets the clock's time of the answer. Timeouts and errors are
-    counted, never raised: the samples stop and the drive's heading goes stale.
-    """
-
-    def __init__(self, device: str, clock: Callable[[], float], on_sample: Callable[[float, Motion], None],
-                 rate_hz: float = 50.0, mode: int = MODE_IMU, baud: int = BAUD) -> None:
-        from av4ev_cli.serial_port import open_serial
-
-        self.port = open_serial(device, baud, "imu_port", timeout_s=0.01, write_timeout_s=0.1)
-        self.dev = Bno055(self.port)
-        self.clock, self.on_sample, self.period_s, self.mode = clock, on_sample, 1.0 / rate_hz, mode
-        self.samples = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="bno055", daemon=True)
-
-    def check(self) -> None:
-        """Chip id 0xA0 and the fusion mode set; ValueError saying what is wrong."""
-        cid = self.dev.chip_id()
-        if cid is None:
-            raise ValueError("no answer from the BNO055 (chip id register)")
-        if cid != CHIP_ID_VALUE:
-            raise ValueError(f"chip id 0x{cid:02X}, a BNO055 reads 0xA0")
-        if not self.dev.set_mode(self.mode):
-            raise ValueError("the BNO055 did not accept the operating mode")
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def _run(self) -> None:
-        nxt = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                m = self.dev.motion()
-            except Exception:  # the port went away: samples stop, the heading goes stale
-                m = None
-                time.sleep(0.05)
-            if m is not None:
-                self.samples += 1
-                self.on_sample(self.clock(), m)
-            nxt += self.period_s
-            wait = nxt - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
-            else:
-                nxt = time.monotonic()
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(1.0)
-        self.port.close()
