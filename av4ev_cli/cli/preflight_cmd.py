@@ -70,10 +70,7 @@ def preflight(
       av4ev preflight --mode reactive --mcs-port /dev/ttyUSB0 --camera 0 --kill-switch-tested --json
       av4ev preflight --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --ntrip ntrip://me@caster.example.org:2101/VRS
     """
-    from av4ev_cli.drive.drive_config import load_drive_config
-    from av4ev_cli.perception.calibration import load_calibration
     from av4ev_cli.preflight import PreflightConfig
-    from av4ev_cli.resources import open_track, open_vehicle
 
     env = get_env()
     seconds(duration, "--duration", 600.0)
@@ -90,49 +87,18 @@ def preflight(
                                   gpsd=gpsd_server, baud=gnss_baud, receiver_flag="--gnss-port", command="preflight")
     log_path = run_output(env.cwd or Path.cwd(), log, "preflight", ".json", force=force,
                           inputs=_input_paths(env, track, vehicle, calibration, config, raceline))
-    loaded: dict[str, Any] = {}
-    failed: dict[str, Exception] = {}
-
-    def keep(name: str, load: Any) -> Any:
-        """The loader, run once: later calls give the same object or raise the same error."""
-        def run() -> Any:
-            if name in failed:
-                raise failed[name]
-            if name not in loaded:
-                try:
-                    loaded[name] = load()
-                except Exception as exc:
-                    failed[name] = exc
-                    raise
-            return loaded[name]
-        return run
-
-    files = {"track": keep("track", lambda: open_track(track, env.search("tracks"))),
-             "vehicle": keep("vehicle", lambda: open_vehicle(vehicle, env.search("calibrations"))),
-             "calibration": keep("calibration", lambda: load_calibration(
-                 env.search("calibrations").resolve(calibration, "calibration"))),
-             "drive config": keep("config", lambda: load_drive_config(config))}
-    for load in files.values():  # loaded now, so the GNSS and race-line checks can use them
-        with contextlib.suppress(Exception):  # the files check reports it
-            load()
-    t, veh, cfg_drive = loaded.get("track"), loaded.get("vehicle"), loaded.get("config")
-    line = None
-    if t is not None:
-        files["race line file"] = keep("raceline", lambda: _race_line(t, raceline))
-        with contextlib.suppress(Exception):  # the files check reports it
-            line = files["race line file"]()
-        if raceline is None and t.raceline is None:
-            del files["race line file"]
+    files = _DriveFiles(env, track, vehicle, calibration, config, raceline)
+    t, veh, cfg_drive = files.loaded.get("track"), files.loaded.get("vehicle"), files.loaded.get("config")
     cwd = env.cwd or Path.cwd()
     answer = kill_switch_answer(env, kill_switch_tested, may_ask=not json_out)
     confirmed = answer != "no"
     cfg = PreflightConfig(mode=mode, duration_s=duration, mcs_port=mcs_port, gnss_port=gnss_port, gnss_baud=gnss_baud,
                           gpsd=gpsd_server, imu_port=imu_port, camera=camera, can_interface=interface,
                           can_channel=channel, can_bitrate=bitrate, can_sample_point=sample_point,
-                          kill_switch_tested=confirmed, min_fix=quality, track=t, raceline=line, vehicle=veh,
-                          calibration=loaded.get("calibration"),
+                          kill_switch_tested=confirmed, min_fix=quality, track=t, raceline=files.race_line, vehicle=veh,
+                          calibration=files.loaded.get("calibration"),
                           geofence_margin_m=cfg_drive.safety.geofence_margin_m if cfg_drive is not None else 1.0,
-                          files=files, log_dir=cwd / "runs")
+                          files=files.loaders, log_dir=cwd / "runs")
     if not json_out:
         env.info(f"listening for {duration:g} s ..." + (" (after the first correction)" if corr_cfg else ""))
     res = run_with_corrections(cfg, corr_cfg)
@@ -145,6 +111,52 @@ def preflight(
         print_result(env, res)
         env.info(f"verdict kept in {log_path}")
     return ExitStatus.OK if res.ok else ExitStatus.FAILED
+
+
+class _DriveFiles:
+    """The files the drive will use, each loaded once now (so the GNSS and race-line checks can use them):
+    ``loaders`` for the files check (a later call gives the same object or raises the same error),
+    ``loaded`` those that loaded, ``race_line`` the one to check (``--raceline``, else the track's)."""
+
+    def __init__(self, env: Environment, track: str, vehicle: str, calibration: str, config: Path | None,
+                 raceline: Path | None) -> None:
+        from av4ev_cli.drive.drive_config import load_drive_config
+        from av4ev_cli.perception.calibration import load_calibration
+        from av4ev_cli.resources import open_track, open_vehicle
+
+        self.loaded: dict[str, Any] = {}
+        self._failed: dict[str, Exception] = {}
+        self.loaders: dict[str, Any] = {
+            "track": self._once("track", lambda: open_track(track, env.search("tracks"))),
+            "vehicle": self._once("vehicle", lambda: open_vehicle(vehicle, env.search("calibrations"))),
+            "calibration": self._once("calibration", lambda: load_calibration(
+                env.search("calibrations").resolve(calibration, "calibration"))),
+            "drive config": self._once("config", lambda: load_drive_config(config))}
+        for load in self.loaders.values():
+            with contextlib.suppress(Exception):  # the files check reports it
+                load()
+        self.race_line: Any = None
+        t = self.loaded.get("track")
+        if t is not None:
+            self.loaders["race line file"] = self._once("raceline", lambda: _race_line(t, raceline))
+            with contextlib.suppress(Exception):  # the files check reports it
+                self.race_line = self.loaders["race line file"]()
+            if raceline is None and t.raceline is None:
+                del self.loaders["race line file"]
+
+    def _once(self, name: str, load: Any) -> Any:
+        """The loader, run once: later calls give the same object or raise the same error."""
+        def run() -> Any:
+            if name in self._failed:
+                raise self._failed[name]
+            if name not in self.loaded:
+                try:
+                    self.loaded[name] = load()
+                except Exception as exc:
+                    self._failed[name] = exc
+                    raise
+            return self.loaded[name]
+        return run
 
 
 def run_with_corrections(cfg: Any, corr_cfg: Any) -> Any:
