@@ -63,6 +63,13 @@ def _grade(value: float, warn: float, fail: float, higher_is_worse: bool = True)
     return "FAIL" if value < fail else "WARN" if value < warn else "PASS"
 
 
+def _graded(name: str, value: float, warn: float, fail: float, text: str, limit: str, hint: str,
+            higher_is_worse: bool = True) -> Check:
+    """``value`` against its WARN and FAIL limits; the hint only when it is not a PASS."""
+    st = _grade(value, warn, fail, higher_is_worse)
+    return Check(name, st, text, limit, "" if st == "PASS" else hint)
+
+
 # --- MCS serial link -------------------------------------------------------------------------
 def mcs_info_rate(n_info: int, duration_s: float) -> Check:
     rate = n_info / duration_s if duration_s > 0 else 0.0
@@ -83,10 +90,9 @@ def mcs_corrupt(bytes_in: int, good_frames: int, frame_len: int) -> Check:
         return Check("MCS corrupt frames", "FAIL", "no bytes", lim, "nothing arrives on the MCS serial port")
     expected = bytes_in / frame_len
     frac = max(0.0, 1.0 - good_frames / expected)
-    st = _grade(frac, CORRUPT_WARN, CORRUPT_FAIL)
-    return Check("MCS corrupt frames", st, f"{frac:.0%}", lim,
-                 "" if st == "PASS" else "many frames arrive corrupted: check the USB-TTL adapter, its ground and "
-                                         "the cable run away from the motor wires; try another adapter")
+    return _graded("MCS corrupt frames", frac, CORRUPT_WARN, CORRUPT_FAIL, f"{frac:.0%}", lim,
+                   "many frames arrive corrupted: check the USB-TTL adapter, its ground and the cable run away from "
+                   "the motor wires; try another adapter")
 
 
 def mcs_standing(speeds_mps: list[float]) -> Check:
@@ -154,10 +160,9 @@ def can_error_frames(by_class: dict[str, int], carries_errors: bool) -> Check:
 
 
 def can_bus_load(load_pct: float) -> Check:
-    st = _grade(load_pct, BUS_LOAD_WARN, BUS_LOAD_FAIL)
-    return Check("CAN bus load", st, f"{load_pct:.1f} %", f"< {BUS_LOAD_WARN:g} % (fail ≥ {BUS_LOAD_FAIL:g} %)",
-                 "" if st == "PASS" else "the bus is busier than the kart's nodes make it: another node or a "
-                                         "logger sending; find it with can-monitor")
+    return _graded("CAN bus load", load_pct, BUS_LOAD_WARN, BUS_LOAD_FAIL, f"{load_pct:.1f} %",
+                   f"< {BUS_LOAD_WARN:g} % (fail ≥ {BUS_LOAD_FAIL:g} %)", "the bus is busier than the kart's nodes "
+                   "make it: another node or a logger sending; find it with can-monitor")
 
 
 # --- GNSS -----------------------------------------------------------------------------------------
@@ -175,35 +180,34 @@ def gnss_fix(qualities: list[Any], min_quality: Any, required: bool) -> Check:
                  "differential age, and open sky over both antennas; wait for rtk-fixed")
 
 
+def _worst_reported(name: str, values: list[float] | list[int], worst_of: Any, warn: float, fail: float,
+                    text_of: Any, limit: str, hint: str, higher_is_worse: bool = True,
+                    not_reported: str = "not reported") -> Check:
+    """The worst of the values a receiver reported (``worst_of``: max or min), graded; SKIP when none."""
+    if not values:
+        return Check(name, "SKIP", not_reported, limit)
+    worst = worst_of(values)
+    return _graded(name, worst, warn, fail, text_of(worst), limit, hint, higher_is_worse)
+
+
 def gnss_diff_age(ages_s: list[float]) -> Check:
-    lim = f"≤ {DIFF_AGE_WARN_S:g} s (fail > {DIFF_AGE_FAIL_S:g} s)"
-    if not ages_s:
-        return Check("GNSS diff. age", "SKIP", "not reported (GGA field 13)", lim)
-    worst = max(ages_s)
-    st = _grade(worst, DIFF_AGE_WARN_S, DIFF_AGE_FAIL_S)
-    return Check("GNSS diff. age", st, f"{worst:.1f} s", lim,
-                 "" if st == "PASS" else "the corrections are late or stopping: check the NTRIP client or the "
-                                         "radio link and the caster's mountpoint")
+    return _worst_reported("GNSS diff. age", ages_s, max, DIFF_AGE_WARN_S, DIFF_AGE_FAIL_S, lambda v: f"{v:.1f} s",
+                           f"≤ {DIFF_AGE_WARN_S:g} s (fail > {DIFF_AGE_FAIL_S:g} s)",
+                           "the corrections are late or stopping: check the NTRIP client or the radio link and the "
+                           "caster's mountpoint", not_reported="not reported (GGA field 13)")
 
 
 def gnss_sats(sats: list[int]) -> Check:
-    lim = f"≥ {SATS_WARN} (fail < {SATS_FAIL})"
-    if not sats:
-        return Check("GNSS satellites", "SKIP", "not reported", lim)
-    worst = min(sats)
-    st = _grade(worst, SATS_WARN, SATS_FAIL, higher_is_worse=False)
-    return Check("GNSS satellites", st, str(worst), lim,
-                 "" if st == "PASS" else "few satellites: move away from buildings and trees, check the antenna cable")
+    return _worst_reported("GNSS satellites", sats, min, SATS_WARN, SATS_FAIL, str,
+                           f"≥ {SATS_WARN} (fail < {SATS_FAIL})",
+                           "few satellites: move away from buildings and trees, check the antenna cable",
+                           higher_is_worse=False)
 
 
 def gnss_hdop(hdops: list[float]) -> Check:
-    lim = f"≤ {HDOP_WARN:g} (fail > {HDOP_FAIL:g})"
-    if not hdops:
-        return Check("GNSS HDOP", "SKIP", "not reported", lim)
-    worst = max(hdops)
-    st = _grade(worst, HDOP_WARN, HDOP_FAIL)
-    return Check("GNSS HDOP", st, f"{worst:.2f}", lim,
-                 "" if st == "PASS" else "poor satellite geometry: wait a few minutes or move to open sky")
+    return _worst_reported("GNSS HDOP", hdops, max, HDOP_WARN, HDOP_FAIL, lambda v: f"{v:.2f}",
+                           f"≤ {HDOP_WARN:g} (fail > {HDOP_FAIL:g})",
+                           "poor satellite geometry: wait a few minutes or move to open sky")
 
 
 def gnss_rate(times_s: list[float], duration_s: float, required: bool) -> Check:
@@ -323,18 +327,17 @@ def imu_yaw_rate(rates_radps: list[float]) -> Check:
     if not rates_radps:
         return Check("IMU yaw rate", "FAIL", "no samples", lim, "the BNO055 answers no motion reads")
     mean = sum(rates_radps) / len(rates_radps)
-    st = _grade(abs(mean), YAW_RATE_WARN, YAW_RATE_FAIL)
-    return Check("IMU yaw rate", st, f"{mean:+.3f} rad/s", lim,
-                 "" if st == "PASS" else "the IMU reads a turn while standing: a gyro bias; keep the kart still, "
-                                         "power-cycle the BNO055 and let it calibrate")
+    return _graded("IMU yaw rate", abs(mean), YAW_RATE_WARN, YAW_RATE_FAIL, f"{mean:+.3f} rad/s", lim,
+                   "the IMU reads a turn while standing: a gyro bias; keep the kart still, power-cycle the BNO055 "
+                   "and let it calibrate")
 
 
 # --- laptop -------------------------------------------------------------------------------------------
 def disk(free_bytes: int, rate_bytes_per_s: float) -> Check:
     minutes = free_bytes / rate_bytes_per_s / 60.0 if rate_bytes_per_s > 0 else math.inf
-    st = _grade(minutes, DISK_WARN_MIN, DISK_FAIL_MIN, higher_is_worse=False)
-    return Check("disk", st, f"{free_bytes / 1e9:.1f} GB, {minutes:.0f} min of log", f"≥ {DISK_WARN_MIN:g} min "
-                 f"(fail < {DISK_FAIL_MIN:g})", "" if st == "PASS" else "free disk space: copy old runs/ off the laptop")
+    return _graded("disk", minutes, DISK_WARN_MIN, DISK_FAIL_MIN, f"{free_bytes / 1e9:.1f} GB, {minutes:.0f} min of log",
+                   f"≥ {DISK_WARN_MIN:g} min (fail < {DISK_FAIL_MIN:g})", "free disk space: copy old runs/ off the laptop",
+                   higher_is_worse=False)
 
 
 def battery(capacity_pct: float | None, discharging: bool) -> Check:
@@ -343,7 +346,6 @@ def battery(capacity_pct: float | None, discharging: bool) -> Check:
         return Check("battery", "SKIP", "not reported", lim)
     if not discharging:
         return Check("battery", "PASS", f"{capacity_pct:.0f} % (charging or full)", lim)
-    st = _grade(capacity_pct, BATTERY_WARN, BATTERY_FAIL, higher_is_worse=False)
-    return Check("battery", st, f"{capacity_pct:.0f} %", lim,
-                 "" if st == "PASS" else "plug the laptop in: a laptop that dies mid-run leaves the MCS on its "
-                                         "last command")
+    return _graded("battery", capacity_pct, BATTERY_WARN, BATTERY_FAIL, f"{capacity_pct:.0f} %", lim,
+                   "plug the laptop in: a laptop that dies mid-run leaves the MCS on its last command",
+                   higher_is_worse=False)
