@@ -42,15 +42,17 @@ Item = Fix | Heading | SourceEvent | None  # Heading: a dual-antenna heading (gp
 class Source:
     """A stream of items from one receiver, file or simulator. Iterate it once; ``close()`` stops it.
 
-    ``counts``: what a source counts beyond the parser's stream stats (gpsd's skipped reports), or None."""
+    ``counts``: what a source counts beyond the parser's stream stats (gpsd's skipped reports), or None;
+    ``on_close``: what else ``close()`` releases (the port a source opened before it was first read)."""
 
     counts: Any = None
 
     def __init__(self, label: str, items: Iterator[Item], parser: NmeaStreamParser | None = None,
-                 counts: Any = None) -> None:
+                 counts: Any = None, on_close: Callable[[], None] | None = None) -> None:
         self.label = label  # e.g. "serial /dev/ttyACM0 @ 115200 baud", for the user and the track's source
         self.parser = parser
         self._items = items
+        self._on_close = on_close
         if counts is not None:
             self.counts = counts
 
@@ -64,6 +66,8 @@ class Source:
         close = getattr(self._items, "close", None)
         if close is not None:
             close()
+        if self._on_close is not None:
+            self._on_close()
 
 
 def sleep_ticks(seconds: float) -> Iterator[None]:

@@ -113,4 +113,5 @@ def serial_port(device: str, baud: int, parser: NmeaStreamParser | None = None,
         finally:
             close_quietly(port)
 
-    return Source(f"serial {device} @ {baud} baud", gen(), nmea)
+    # the port is open from here: closing a source never read (its generator never started) closes it too
+    return Source(f"serial {device} @ {baud} baud", gen(), nmea, on_close=lambda: close_quietly(port))
