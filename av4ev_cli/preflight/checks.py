@@ -1,7 +1,8 @@
 """The go/no-go checks: each a small function from what was observed to one :class:`Check`.
 
 The functions are pure (observations in, a verdict out), so their limits are tested without a
-kart; :mod:`av4ev_cli.preflight.listen` gathers the observations and :mod:`.run` wires both.
+kart; the observers of :mod:`av4ev_cli.preflight.observers` gather the observations from the device
+layer's links, :mod:`.device_checks` and :mod:`.run` wire both.
 Statuses: PASS, WARN (the run can go; look at it), FAIL (do not drive), SKIP (not checked: the
 device was not given, or it does not report that value).
 """
