@@ -1,8 +1,8 @@
 """The kart's pose sensors for ``--backend kart --mode pursuit``: GNSS, dual-antenna heading, BNO055.
 
-Both are read through the device layer: the receiver through :class:`~av4ev_cli.links.gnss_link.GnssLink`
-(serial NMEA or gpsd), the BNO055 through :class:`~av4ev_cli.links.imu_link.ImuLink`; this module
-only listens to them.
+The devices are read through the device layer: the receiver through
+:class:`~av4ev_cli.links.gnss_link.GnssLink` (serial NMEA or gpsd), the BNO055 through
+:class:`~av4ev_cli.links.imu_link.ImuLink`; this module only listens to them.
 
 * GNSS: each fix with a position becomes a :class:`GnssFix` of the main antenna in the track's
   local ENU frame, stamped (loop clock, s) when it arrived.

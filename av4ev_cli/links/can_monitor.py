@@ -173,14 +173,12 @@ def monitor_live(link: CanLink, spec: Any, duration_s: float | None, on_tick: Ca
     if given (see :func:`run_live`). The link is closed at the end, before the log."""
     from av4ev_cli.links.can_bus import open_writer
 
+    writer = None
     try:
         stats = BusStats(spec, link.bitrate, start_time=time.time())
         writer = open_writer(log_path, spec, log_where) if log_path is not None else None
-        try:
-            return run_live(link, stats, duration_s, on_tick, writer, log_path)
-        finally:
-            link.close()  # no frame reaches the writer after this
-            if writer is not None:
-                writer.stop()
+        return run_live(link, stats, duration_s, on_tick, writer, log_path)
     finally:
-        link.close()
+        link.close()  # no frame reaches the writer after this
+        if writer is not None:
+            writer.stop()
