@@ -1,7 +1,7 @@
 """Synthetic camera frames of a kart track with exact ground truth, through a calibration.
 
-Each image pixel is taken to the ground by the calibration's homography (image -> BEV -> ground),
-textured (grass outside the track edges, asphalt inside, optional brown grass patches, red-and-white
+Each image pixel is taken to the ground by :func:`~av4ev_cli.perception.ground_projection.pixel_ground`
+(the calibration's homography, image -> BEV -> ground; the simulated camera uses the same), textured (grass outside the track edges, asphalt inside, optional brown grass patches, red-and-white
 kerbs, white lines), lit (hard shadows, gain, gamma, colour cast), blurred by motion and given
 sensor noise. The frame is rendered ``supersample`` times larger and reduced (area average), so the
 far distance does not alias. The ground truth marks grass -- everything outside the edges, green
@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from av4ev_cli.perception.calibration import BevCalibration, ground_to_bev_matrix
+from av4ev_cli.perception.calibration import BevCalibration
+from av4ev_cli.perception.ground_projection import pixel_ground
 
-SKY_BGR = (235.0, 200.0, 170.0)
-FAR_M = 80.0  # ground beyond this is drawn as sky haze
+SKY_BGR = (235.0, 200.0, 170.0)  # drawn where no ground is (above the horizon, beyond ground_projection.FAR_M)
 
 
 @dataclass
@@ -73,33 +73,9 @@ def procedural_textures(seed: int = 0, size: int = 512) -> tuple[np.ndarray, np.
     return np.clip(grass, 0, 255).astype(np.uint8), np.clip(asphalt, 0, 255).astype(np.uint8)
 
 
-def image_to_ground(cal: BevCalibration) -> np.ndarray:
-    """3x3 homography image px -> ground metres (x forward, y left) of a calibration without a lens model."""
-    a = ground_to_bev_matrix(cal.vehicle_px, cal.resolution_m_per_px)
-    return np.linalg.inv(a) @ cal.H
-
-
-def _pixel_ground(cal: BevCalibration, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ground x, y (m) of every pixel centre of a width x height frame, and whether it is ground."""
-    c = cal.scaled(width, height)
-    g = image_to_ground(c)
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    p0 = g[0, 0] * u + g[0, 1] * v + g[0, 2]
-    p1 = g[1, 0] * u + g[1, 1] * v + g[1, 2]
-    w = g[2, 0] * u + g[2, 1] * v + g[2, 2]
-    wb = (c.H @ np.array([(width - 1) / 2.0, height - 1.0, 1.0]))[2]
-    wg = (g @ np.array([(width - 1) / 2.0, height - 1.0, 1.0]))[2]
-    sign = np.sign(wg) if wg != 0 else np.sign(wb)
-    front = w * sign > 1e-9
-    ws = np.where(front, w, sign)
-    x, y = p0 / ws, p1 / ws
-    ground = front & (x > 0) & (np.hypot(x, y) < FAR_M)
-    return x, y, ground
-
-
 def truth_mask(cal: BevCalibration, width: int, height: int, scene: Scene) -> np.ndarray:
     """Ground-truth grass mask (uint8 255 = grass) at pixel centres."""
-    x, y, ground = _pixel_ground(cal, width, height)
+    x, y, ground = pixel_ground(cal, width, height)
     return (ground & _is_grass(x, y, scene)).astype(np.uint8) * 255
 
 
@@ -141,9 +117,7 @@ def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asph
     scene = scene or Scene()
     rng = np.random.default_rng(scene.seed)
     s = max(1, int(supersample))
-    x, y, ground = _pixel_ground(cal, width * s, height * s)
-    xg = np.where(ground, x, 0.0)
-    yg = np.where(ground, y, 0.0)
+    xg, yg, ground = pixel_ground(cal, width * s, height * s)  # xg, yg: 0 off the ground
     img = _sample(asphalt, xg, yg, scene.asphalt_m)
     is_grass = _is_grass(xg, yg, scene)
     gtex = _sample(grass, xg, yg, scene.grass_m)

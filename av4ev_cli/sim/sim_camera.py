@@ -1,7 +1,7 @@
 """The simulated camera: what the calibrated camera would see of the track, grass outside the edges.
 
-Every pixel of the frame is taken to the ground once, through the inverse of the calibration's
-homography (:func:`av4ev_cli.perception.render.image_to_ground`), into the vehicle frame (the
+Every pixel of the frame is taken to the ground once, by the projection the renderer uses too
+(:func:`av4ev_cli.perception.ground_projection.pixel_ground`), into the vehicle frame (the
 calibration's ``reference_offset_m`` from the rear axle). The track is drawn once into a world
 raster (asphalt inside the edges, grass outside, with the procedural textures of
 :mod:`av4ev_cli.perception.render`), and each frame is one ``cv2.remap`` of that raster at the
@@ -16,7 +16,8 @@ import math
 import numpy as np
 
 from av4ev_cli.perception.calibration import BevCalibration
-from av4ev_cli.perception.render import FAR_M, SKY_BGR, image_to_ground, procedural_textures
+from av4ev_cli.perception.ground_projection import pixel_ground
+from av4ev_cli.perception.render import SKY_BGR, procedural_textures
 from av4ev_cli.track import Track
 
 RASTER_M = 0.05  # world raster resolution, m/px
@@ -61,18 +62,7 @@ class SimCamera:
 
     def __init__(self, cal: BevCalibration, track: Track, width: int, height: int, noise_sigma: float = 3.0,
                  seed: int = 0) -> None:
-        c = cal.scaled(width, height)
-        g = image_to_ground(c)
-        u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-        p0 = g[0, 0] * u + g[0, 1] * v + g[0, 2]
-        p1 = g[1, 0] * u + g[1, 1] * v + g[1, 2]
-        w = g[2, 0] * u + g[2, 1] * v + g[2, 2]
-        wg = (g @ np.array([(width - 1) / 2.0, height - 1.0, 1.0]))[2]
-        sign = 1.0 if wg >= 0 else -1.0
-        front = w * sign > 1e-9
-        ws = np.where(front, w, sign)
-        gx, gy = p0 / ws, p1 / ws
-        ground = front & (gx > 0) & (np.hypot(gx, gy) < FAR_M)
+        gx, gy, ground = pixel_ground(cal, width, height)
         ox, oy = cal.reference_offset_m
         rows = np.flatnonzero(ground.any(axis=1))
         self.row0 = int(rows[0]) if len(rows) else height
@@ -93,9 +83,11 @@ class SimCamera:
             self._noise = [(np.clip(a, 0, 255).astype(np.uint8), np.clip(-a, 0, 255).astype(np.uint8)) for a in n]
 
     def frame(self, x_m: float, y_m: float, yaw_rad: float) -> np.ndarray:
-        """The frame seen from the rear-axle pose (x, y, yaw)."""
+        """The frame seen from the rear-axle pose (x, y, yaw); all sky when no pixel sees the ground."""
         import cv2
 
+        if self.row0 >= self.height:
+            return self._buf.copy()
         c, s = math.cos(yaw_rad), math.sin(yaw_rad)
         k = 1.0 / RASTER_M
         # vehicle (gx, gy) -> world raster (col, row): one affine map for both
