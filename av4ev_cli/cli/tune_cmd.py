@@ -7,9 +7,10 @@ from pathlib import Path
 import typer
 
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, as_flags, positive
+from av4ev_cli.cli.options import JSON, positive
 from av4ev_cli.cli.perceive_cmd import DEFAULT_CALIBRATION, calibration_path, check_out, open_calibration
 from av4ev_cli.errors import InputError
+from av4ev_cli.files import atomic_write_bytes
 
 
 def tune_grass(
@@ -51,31 +52,11 @@ def tune_grass(
       av4ev tune-grass frames/ --masks masks/ -o calibrations/mykart.yaml
       av4ev tune-grass run.mcap --sheet sheet.png --exposure-us 8000 --white-balance 5500 -o calibrations/mykart.yaml
     """
-    import numpy as np
-
-    from av4ev_cli.config import update_yaml
-    from av4ev_cli.files import atomic_write_bytes, atomic_write_text
-    from av4ev_cli.log.images import frames as read_frames
-    from av4ev_cli.log.images import read_mask
     from av4ev_cli.perception import tune
-    from av4ev_cli.perception.calibration import BevCalibration, calibration_text
-    from av4ev_cli.perception.draw import contact_sheet, encode_png, sheet_row
-    from av4ev_cli.perception.grass import MAX_KERNEL_PX, odd_px
-    from av4ev_cli.perception.pipeline import Perception
+    from av4ev_cli.perception.tune_run import CameraLock, choose_tau, pipelines, read_tune_frames, sheet_png, store_tau
 
     env = get_env()
-    if tau is not None and not np.isfinite(tau):
-        raise InputError(f"must be a finite number, got {tau}", "--tau")
-    if max_frames < 1:
-        raise InputError(f"must be at least 1, got {max_frames}", "--max-frames")
-    if every < 1:
-        raise InputError(f"must be at least 1, got {every}", "--every")
-    for v, f in ((blur_px, "--blur-px"), (open_px, "--open-px"), (close_px, "--close-px")):
-        if v is not None:
-            odd_px(v, f, MAX_KERNEL_PX)
-    for v2, f2 in ((exposure_us, "--exposure-us"), (iso, "--iso"), (white_balance, "--white-balance")):
-        if v2 is not None:
-            positive(v2, f2)
+    _check_options(tau, max_frames, every, (blur_px, open_px, close_px), (exposure_us, iso, white_balance))
     taus = tune.parse_range(tau_range, "--range")
     if masks is not None and not masks.is_dir():
         raise InputError("folder not found", f"--masks {masks}")
@@ -90,88 +71,52 @@ def tune_grass(
     check_out(output, "-o", update=update)
     check_out(sheet, "--sheet", force)
 
-    frames, names = [], []
-    for i, fr in enumerate(read_frames(images, topic)):
-        if i % every:
-            continue
-        frames.append(fr.image)
-        names.append(fr.name)
-        if len(frames) >= max_frames:
-            break
-    truths = []
-    if masks is not None:
-        for name, img in zip(names, frames, strict=True):
-            if "#" in name:
-                raise InputError("--masks works with image files, not MCAP frames", "--masks")
-            mp = masks / (Path(name).stem + ".png")
-            if not mp.is_file():
-                raise InputError(f"no mask for {Path(name).name} (expected {mp})", "--masks")
-            truths.append(read_mask(mp, img.shape[:2]).astype(np.uint8))
-    cache: dict[tuple[int, int], Perception] = {}
-    pipes = []
-    for name, img in zip(names, frames, strict=True):
-        wh = (img.shape[1], img.shape[0])
-        if wh not in cache:
-            with as_flags({"image_size": name, "frame": name}):
-                cache[wh] = Perception(cal, wh[0], wh[1])
-        pipes.append(cache[wh])
-
-    out: dict = {"frames": len(frames), "calibration": cal.name}
-    if masks is not None:
-        sweep_taus = np.array([tau]) if tau is not None else taus
-        rows = tune.sweep(pipes, frames, truths, sweep_taus)
-        pick = tune.best(rows)
-        chosen, method = pick.tau, ("pinned" if tau is not None else "masks")
-        out.update({"tau": chosen, "method": method, "mean_iou": pick.iou, "precision": pick.precision,
-                    "recall": pick.recall, "table": [r.as_json() for r in rows]})
-    else:
-        values = [p.grass.value(p.crop(f)) for p, f in zip(pipes, frames, strict=True)]
-        chosen = float(tau) if tau is not None else round(tune.otsu(values), 2)
-        method = "pinned" if tau is not None else "auto"
-        around = [chosen + d for d in (-10.0, -5.0, 0.0, 5.0, 10.0)]
-        out.update({"tau": chosen, "method": method, "mean_iou": None,
-                    "table": tune.auto_table(pipes, frames, around)})
-    out.update({"feature": cal.feature, "blur_px": cal.blur_px, "open_px": cal.open_px, "close_px": cal.close_px})
-
+    frames = read_tune_frames(images, topic, every, max_frames, masks)
+    pipes = pipelines(cal, frames)
+    out = choose_tau(cal, pipes, frames, tau, taus, with_masks=masks is not None)
     if sheet is not None:
-        around = [chosen + d for d in (-10.0, -5.0, 0.0, 5.0, 10.0)]
-        rows_img = [sheet_row(frames[i], pipes[i], t) for i in range(min(2, len(frames))) for t in around]
-        atomic_write_bytes(sheet, encode_png(contact_sheet(rows_img)))
+        atomic_write_bytes(sheet, sheet_png(frames, pipes, out["tau"]))
         out["sheet"] = str(sheet)
     if output is not None:
-        controls = cal.camera_controls.model_dump()
-        for key, val in (("exposure_us", exposure_us), ("iso", iso), ("white_balance_k", white_balance)):
-            if val is not None:
-                controls[key] = float(val)
-        if exposure_us is not None:
-            controls["auto_exposure"] = False
-        if white_balance is not None:
-            controls["auto_white_balance"] = False
-        updates = {"tau": float(chosen), "blur_px": cal.blur_px, "open_px": cal.open_px, "close_px": cal.close_px,
-                   "camera_controls": controls}
-        if update:
-            from av4ev_cli.config import read_yaml, validate
-
-            current = read_yaml(output)
-            if not isinstance(current, dict):
-                raise InputError("top level must be a mapping", str(output))
-            validate(BevCalibration, {**current, **updates}, str(output))  # refuse to write a broken file
-            update_yaml(output, updates)
-        else:
-            new = cal.model_copy(update={**updates, "camera_controls": type(cal.camera_controls)(**controls),
-                                         "name": output.stem})
-            atomic_write_text(output, calibration_text(new))
+        store_tau(output, cal, out["tau"], CameraLock(exposure_us, iso, white_balance), update)
         out["output"] = str(output)
         out["updated"] = bool(update)
     out["calibration_file"] = str(cal_file)
     if json_out:
         env.print_json(out)
         return
+    _print_result(out, with_masks=masks is not None, update=update)
+
+
+def _check_options(tau: float | None, max_frames: int, every: int, kernels_px: tuple[int | None, ...],
+                   camera: tuple[float | None, ...]) -> None:
+    """InputError for a bad --tau, --max-frames, --every, kernel (odd px) or camera setting (> 0)."""
+    import math
+
+    from av4ev_cli.perception.grass import MAX_KERNEL_PX, odd_px
+
+    if tau is not None and not math.isfinite(tau):
+        raise InputError(f"must be a finite number, got {tau}", "--tau")
+    if max_frames < 1:
+        raise InputError(f"must be at least 1, got {max_frames}", "--max-frames")
+    if every < 1:
+        raise InputError(f"must be at least 1, got {every}", "--every")
+    for v, f in zip(kernels_px, ("--blur-px", "--open-px", "--close-px"), strict=True):
+        if v is not None:
+            odd_px(v, f, MAX_KERNEL_PX)
+    for v2, f2 in zip(camera, ("--exposure-us", "--iso", "--white-balance"), strict=True):
+        if v2 is not None:
+            positive(v2, f2)
+
+
+def _print_result(out: dict, with_masks: bool, update: bool) -> None:
+    """The sweep (or the auto table) on the terminal, the choice, and what was written."""
     from rich.table import Table
 
-    if masks is not None:
-        table = Table("tau", "mean IoU", "precision", "recall", title=f"tau sweep over {len(frames)} frame(s)")
-        rows_j = out["table"]
+    env = get_env()
+    chosen, method, rows_j = out["tau"], out["method"], out["table"]
+    if with_masks:
+        table = Table("tau", "mean IoU", "precision", "recall", title=f"tau sweep over {out['frames']} frame(s)")
         show = {0, len(rows_j) - 1} | set(range(0, len(rows_j), max(1, len(rows_j) // 16)))
         ibest = next(i for i, r in enumerate(rows_j) if r["tau"] == chosen)
         show |= {i for i in range(ibest - 2, ibest + 3) if 0 <= i < len(rows_j)}
@@ -183,7 +128,7 @@ def tune_grass(
         env.info(f"tau {chosen:g} ({method}): mean IoU {out['mean_iou']:.4f}")
     else:
         table = Table("tau", "grass share", "hit rays", title=f"around tau {chosen:g} ({method})")
-        for r in out["table"]:
+        for r in rows_j:
             table.add_row(f"{r['tau']:g}", f"{r['grass_share']:.3f}", f"{r['hit_rays']:.1f}")
         env.console.print(table)
         env.info(f"tau {chosen:g} ({'Otsu on 0.6 g - b' if method == 'auto' else method}); check the contact sheet")

@@ -109,17 +109,10 @@ def _blobs(rng: np.random.Generator, x: np.ndarray, y: np.ndarray, cell_m: float
     return cv2.remap(field_, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
-def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asphalt: np.ndarray,
-           scene: Scene | None = None, supersample: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """(BGR uint8 frame, ground-truth grass mask) of ``scene`` seen through ``cal`` at width x height."""
-    import cv2
-
-    scene = scene or Scene()
-    rng = np.random.default_rng(scene.seed)
-    s = max(1, int(supersample))
-    xg, yg, ground = pixel_ground(cal, width * s, height * s)  # xg, yg: 0 off the ground
+def _ground_texture(xg: np.ndarray, yg: np.ndarray, ground: np.ndarray, is_grass: np.ndarray, grass: np.ndarray,
+                    asphalt: np.ndarray, scene: Scene, rng: np.random.Generator) -> np.ndarray:
+    """Float BGR of the bare ground: asphalt inside the edges, grass (with its dry patches) outside."""
     img = _sample(asphalt, xg, yg, scene.asphalt_m)
-    is_grass = _is_grass(xg, yg, scene)
     gtex = _sample(grass, xg, yg, scene.grass_m)
     if scene.brown_fraction > 0:
         b = _blobs(rng, xg, yg, 3.0)
@@ -128,7 +121,11 @@ def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asph
         lum = gtex.mean(axis=2, keepdims=True)
         brown = np.concatenate([0.55 * lum, 0.95 * lum, 1.05 * lum], axis=2) * 0.9 + gtex * 0.1
         gtex = np.where(dry, brown, gtex)
-    img = np.where(is_grass[..., None], gtex, img)
+    return np.where(is_grass[..., None], gtex, img)
+
+
+def _paint_track(img: np.ndarray, xg: np.ndarray, yg: np.ndarray, is_grass: np.ndarray, scene: Scene) -> np.ndarray:
+    """The kerbs (0.4 m red/white, 1 m stripes) and white lines (0.12 m) over the asphalt."""
     lateral = np.abs(yg - _centre(xg, scene))
     if scene.kerbs:
         kerb = (~is_grass) & (lateral > scene.half_width_m - 0.4)
@@ -142,30 +139,46 @@ def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asph
         centre_line = (lateral < 0.06) & ((np.floor(xg / 1.5).astype(np.int64) % 2) == 0)
         line = (edge_line | centre_line) & (~is_grass)
         img = np.where(line[..., None], np.float32(235.0) * (0.9 + 0.1 * img / 128.0), img)
-    if scene.shadows:
-        shade = np.zeros(xg.shape, dtype=bool)
-        for _ in range(scene.shadows):
-            cx, cy = rng.uniform(2.0, 16.0), rng.uniform(-6.0, 6.0)
-            ax, ay = rng.uniform(0.6, 2.5), rng.uniform(0.6, 3.0)
-            shade |= ((xg - cx) / ax) ** 2 + ((yg - cy) / ay) ** 2 < 1.0
-        tint = np.array([1.1, 1.0, 0.9], dtype=np.float32) * scene.shadow_gain
-        img = np.where(shade[..., None], img * tint, img)
-    if scene.board is not None:
-        cols, rows, sq, bx0, by0, yaw_deg = scene.board
-        yaw = np.deg2rad(yaw_deg)
-        dx, dy = xg - bx0, yg - by0
-        along = (np.cos(yaw) * dx + np.sin(yaw) * dy) / sq  # board rows, away from the kart
-        right = -(-np.sin(yaw) * dx + np.cos(yaw) * dy) / sq  # board columns, to the right
-        on = (along > -1) & (along < rows) & (right > -1) & (right < cols) & ground
-        black = ((np.floor(along) + np.floor(right)).astype(np.int64) % 2) == 0
-        rim = (along > -1.5) & (along < rows + 0.5) & (right > -1.5) & (right < cols + 0.5) & ground & ~on
-        img = np.where(rim[..., None], np.float32(230.0), img)
-        img = np.where((on & black)[..., None], np.float32(25.0), np.where((on & ~black)[..., None],
-                                                                             np.float32(230.0), img))
-    sky_t = np.clip((np.arange(height * s, dtype=np.float32) / (height * s))[:, None, None], 0, 1)
-    sky = np.array(SKY_BGR, dtype=np.float32) * (0.9 + 0.1 * sky_t)
-    img = np.where(ground[..., None], img, sky)
-    if s > 1:
+    return img
+
+
+def _cast_shadows(img: np.ndarray, xg: np.ndarray, yg: np.ndarray, scene: Scene,
+                  rng: np.random.Generator) -> np.ndarray:
+    """``scene.shadows`` hard elliptic shadows, 2-16 m ahead, up to 6 m to either side."""
+    if not scene.shadows:
+        return img
+    shade = np.zeros(xg.shape, dtype=bool)
+    for _ in range(scene.shadows):
+        cx, cy = rng.uniform(2.0, 16.0), rng.uniform(-6.0, 6.0)
+        ax, ay = rng.uniform(0.6, 2.5), rng.uniform(0.6, 3.0)
+        shade |= ((xg - cx) / ax) ** 2 + ((yg - cy) / ay) ** 2 < 1.0
+    tint = np.array([1.1, 1.0, 0.9], dtype=np.float32) * scene.shadow_gain
+    return np.where(shade[..., None], img * tint, img)
+
+
+def _lay_board(img: np.ndarray, xg: np.ndarray, yg: np.ndarray, ground: np.ndarray, scene: Scene) -> np.ndarray:
+    """The checkerboard of ``scene.board`` flat on the ground, with a white rim of half a square."""
+    if scene.board is None:
+        return img
+    cols, rows, sq, bx0, by0, yaw_deg = scene.board
+    yaw = np.deg2rad(yaw_deg)
+    dx, dy = xg - bx0, yg - by0
+    along = (np.cos(yaw) * dx + np.sin(yaw) * dy) / sq  # board rows, away from the kart
+    right = -(-np.sin(yaw) * dx + np.cos(yaw) * dy) / sq  # board columns, to the right
+    on = (along > -1) & (along < rows) & (right > -1) & (right < cols) & ground
+    black = ((np.floor(along) + np.floor(right)).astype(np.int64) % 2) == 0
+    rim = (along > -1.5) & (along < rows + 0.5) & (right > -1.5) & (right < cols + 0.5) & ground & ~on
+    img = np.where(rim[..., None], np.float32(230.0), img)
+    return np.where((on & black)[..., None], np.float32(25.0), np.where((on & ~black)[..., None],
+                                                                          np.float32(230.0), img))
+
+
+def _through_the_lens(img: np.ndarray, width: int, height: int, scene: Scene, rng: np.random.Generator) -> np.ndarray:
+    """The supersampled float image reduced to width x height (area average), then colour cast, gain,
+    gamma, motion blur and sensor noise: the uint8 frame."""
+    import cv2
+
+    if img.shape[:2] != (height, width):
         img = cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
     img = img * np.asarray(scene.cast_bgr, dtype=np.float32) * scene.gain
     if scene.gamma != 1.0:
@@ -175,8 +188,25 @@ def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asph
         img = cv2.filter2D(img, -1, k, borderType=cv2.BORDER_REFLECT)
     if scene.noise_sigma > 0:
         img = img + rng.normal(0.0, scene.noise_sigma, img.shape).astype(np.float32)
-    frame = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    return frame, truth_mask(cal, width, height, scene)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asphalt: np.ndarray,
+           scene: Scene | None = None, supersample: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(BGR uint8 frame, ground-truth grass mask) of ``scene`` seen through ``cal`` at width x height."""
+    scene = scene or Scene()
+    rng = np.random.default_rng(scene.seed)  # drawn in this order: dry patches, shadows, noise
+    s = max(1, int(supersample))
+    xg, yg, ground = pixel_ground(cal, width * s, height * s)  # xg, yg: 0 off the ground
+    is_grass = _is_grass(xg, yg, scene)
+    img = _ground_texture(xg, yg, ground, is_grass, grass, asphalt, scene, rng)
+    img = _paint_track(img, xg, yg, is_grass, scene)
+    img = _cast_shadows(img, xg, yg, scene, rng)
+    img = _lay_board(img, xg, yg, ground, scene)
+    sky_t = np.clip((np.arange(height * s, dtype=np.float32) / (height * s))[:, None, None], 0, 1)
+    sky = np.array(SKY_BGR, dtype=np.float32) * (0.9 + 0.1 * sky_t)
+    img = np.where(ground[..., None], img, sky)
+    return _through_the_lens(img, width, height, scene, rng), truth_mask(cal, width, height, scene)
 
 
 def load_texture(path: str) -> np.ndarray:
