@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
@@ -11,6 +12,11 @@ from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
 from av4ev_cli.cli.perceive_cmd import check_out
 from av4ev_cli.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from av4ev_cli.perception.bev_fit import Lens
 
 
 def calibrate_bev(
@@ -58,17 +64,49 @@ def calibrate_bev(
     """
     import numpy as np
 
-    from av4ev_cli.files import atomic_write_bytes, atomic_write_text
-    from av4ev_cli.log.images import read_image
-    from av4ev_cli.perception.calibration import BevCalibration, calibration_text
-    from av4ev_cli.perception.draw import encode_png
-    from av4ev_cli.perception.draw import preview as draw_preview
-    from av4ev_cli.perception.homography import board_points, fit_homography, parse_board
+    from av4ev_cli.perception.bev_fit import BevLayout, calibration_from_fit, fit_source, fit_summary, write_files
+    from av4ev_cli.perception.homography import fit_homography
 
     env = get_env()
     positive(resolution, "--resolution")
     positive(max_range, "--max-range")
     bw, bh = parse.size(bev_size, "--bev-size")
+    use_board = _check_point_options(image, image_points, ground_points, checkerboard, square, board_origin)
+    check_out(output, "-o", force, inputs=(image,))
+    check_out(preview, "--preview", force, inputs=(image,))
+    if output is not None and preview is not None and Path(output).resolve() == Path(preview).resolve():
+        raise InputError("-o and --preview name the same file", "--preview")
+    frame, size = _frame_and_size(image, image_size)
+    u0v0 = parse.pair(vehicle_px, "--vehicle-px", "U0,V0") if vehicle_px else (float(bw // 2), float(bh - 1))
+    layout = BevLayout((bw, bh), resolution, (u0v0[0], u0v0[1]), _reference_offset(reference_offset, vehicle),
+                       max_range)
+    lens = _lens(intrinsics, distortion)
+    if use_board:
+        assert frame is not None and board_origin is not None and square is not None
+        img_pts, gnd_pts = _board_pairs(frame, image, checkerboard, square, board_origin)
+    else:
+        img_pts = np.asarray(parse.points(image_points, "--image-points", "U,V"), dtype=np.float64)
+        gnd_pts = np.asarray(parse.points(ground_points, "--ground-points", "X,Y"), dtype=np.float64)
+    with as_flags({"image_points": "--image-points" if not use_board else "--checkerboard",
+                   "ground_points": "--ground-points" if not use_board else "--board-origin"}):
+        fit = fit_homography(img_pts, gnd_pts, size, layout.vehicle_px, resolution,
+                             lens.camera_matrix() if lens else None, lens.distortion_array() if lens else None)
+    source = fit_source(checkerboard if use_board else None, len(img_pts), fit.method, image)
+    with as_flags({"calibration": "--bev-size"}):
+        cal = calibration_from_fit(name or (output.stem if output is not None else "bev"), source, size, layout, fit,
+                                   img_pts, gnd_pts, lens)
+    write_files(cal, output, preview, frame, img_pts, gnd_pts)
+    out = fit_summary(cal, fit, len(img_pts), output, preview)
+    if json_out:
+        env.print_json(out)
+        return
+    _print_fit(cal, fit, len(img_pts), output, preview)
+
+
+def _check_point_options(image: Path | None, image_points: str | None, ground_points: str | None,
+                         checkerboard: str | None, square: float | None, board_origin: str | None) -> bool:
+    """Whether the pairs come from a board (True) or from --image-points/--ground-points; InputError for
+    both, neither, or a board without its image, square size or origin."""
     use_board = checkerboard is not None
     if use_board and (image_points or ground_points):
         raise InputError("give either --checkerboard or --image-points/--ground-points, not both", "--checkerboard")
@@ -82,10 +120,13 @@ def calibrate_bev(
             raise InputError("--checkerboard needs --square M and --board-origin X,Y[,YAW]",
                              "--square" if square is None else "--board-origin")
         positive(square, "--square")
-    check_out(output, "-o", force, inputs=(image,))
-    check_out(preview, "--preview", force, inputs=(image,))
-    if output is not None and preview is not None and Path(output).resolve() == Path(preview).resolve():
-        raise InputError("-o and --preview name the same file", "--preview")
+    return use_board
+
+
+def _frame_and_size(image: Path | None, image_size: str | None) -> tuple[np.ndarray | None, tuple[int, int]]:
+    """The IMAGE (None without one) and the frame size (width, height, px): the image's, which
+    --image-size must match, or --image-size's."""
+    from av4ev_cli.log.images import read_image
 
     frame = read_image(image) if image is not None else None
     if frame is not None:
@@ -93,78 +134,57 @@ def calibrate_bev(
         if image_size is not None and parse.size(image_size, "--image-size") != size:
             raise InputError(f"says {image_size} but IMAGE is {size[0]}x{size[1]}; the image size contradicts",
                              "--image-size")
-    elif image_size is not None:
-        size = parse.size(image_size, "--image-size")
-    else:
-        raise InputError("give the IMAGE (or --image-size WxH) so the fit knows the frame size", "IMAGE")
+        return frame, size
+    if image_size is not None:
+        return None, parse.size(image_size, "--image-size")
+    raise InputError("give the IMAGE (or --image-size WxH) so the fit knows the frame size", "IMAGE")
 
-    u0v0 = parse.pair(vehicle_px, "--vehicle-px", "U0,V0") if vehicle_px else (float(bw // 2), float(bh - 1))
+
+def _reference_offset(reference_offset: str | None, vehicle: str) -> tuple[float, float]:
+    """--reference-offset X,Y, or the camera position in the --vehicle file (m from the rear-axle centre)."""
     if reference_offset is not None:
-        ref_off = parse.pair(reference_offset, "--reference-offset")
-    else:
-        from av4ev_cli.resources import open_vehicle
+        return parse.pair(reference_offset, "--reference-offset")
+    from av4ev_cli.resources import open_vehicle
 
-        cam = open_vehicle(vehicle, env.search("calibrations")).camera
-        ref_off = (cam.x_m, cam.y_m)
+    cam = open_vehicle(vehicle, get_env().search("calibrations")).camera
+    return (cam.x_m, cam.y_m)
 
-    lens: dict = {}
-    k_mat = dist = None
+
+def _lens(intrinsics: str | None, distortion: str | None) -> Lens | None:
+    """--intrinsics FX,FY,CX,CY with --distortion K1,K2,P1,P2[,K3...] (both or neither)."""
+    from av4ev_cli.perception.bev_fit import Lens
+
     if (intrinsics is None) != (distortion is None):
         raise InputError("give --intrinsics and --distortion together", "--intrinsics" if intrinsics is None
                          else "--distortion")
-    if intrinsics is not None and distortion is not None:
-        fx, fy, cx, cy = parse.numbers(intrinsics, "--intrinsics", "FX,FY,CX,CY", (4,))
-        coeffs = parse.numbers(distortion, "--distortion", "K1,K2,P1,P2[,K3...]",
-                               (4, 5, 8, 12, 14))
-        if fx <= 0 or fy <= 0:
-            raise InputError("fx and fy must be > 0", "--intrinsics")
-        lens = {"intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy}, "distortion": list(coeffs)}
-        k_mat = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-        dist = np.asarray(coeffs, dtype=np.float64)
-    if use_board:
-        assert frame is not None and board_origin is not None and square is not None
-        cols, rows = parse_board(checkerboard, "--checkerboard")
-        org = parse.numbers(board_origin, "--board-origin", "X,Y[,YAW]", (2, 3))
-        with as_flags({"image": str(image)}):
-            img_pts, gnd_pts = board_points(frame, cols, rows, square, org[0], org[1], org[2] if len(org) > 2 else 0.0)
-    else:
-        img_pts = np.asarray(parse.points(image_points, "--image-points", "U,V"), dtype=np.float64)
-        gnd_pts = np.asarray(parse.points(ground_points, "--ground-points", "X,Y"), dtype=np.float64)
-    with as_flags({"image_points": "--image-points" if not use_board else "--checkerboard",
-                   "ground_points": "--ground-points" if not use_board else "--board-origin"}):
-        fit = fit_homography(img_pts, gnd_pts, size, (u0v0[0], u0v0[1]), resolution, k_mat, dist)
-    cal_name = name or (output.stem if output is not None else "bev")
-    src = (f"av4ev calibrate-bev: {'checkerboard ' + checkerboard if use_board else 'point pairs'}, "
-           f"{len(img_pts)} pairs, {fit.method} fit" + (f", image {image.name}" if image is not None else ""))
-    cal = BevCalibration(
-        name=cal_name, source=src, image_size=size, bev_size=(bw, bh), resolution_m_per_px=resolution,
-        vehicle_px=(float(u0v0[0]), float(u0v0[1])), reference_offset_m=(float(ref_off[0]), float(ref_off[1])),
-        homography=tuple(tuple(float(x) for x in r) for r in fit.homography),
-        image_points=[(float(u), float(v)) for u, v in img_pts] if len(img_pts) <= 64 else None,
-        ground_points=[(float(x), float(y)) for x, y in gnd_pts] if len(img_pts) <= 64 else None,
-        rms_px=fit.rms_px, rms_m=fit.rms_m, max_range_m=max_range, **lens)
-    from av4ev_cli.perception.pipeline import Perception
+    if intrinsics is None or distortion is None:
+        return None
+    fx, fy, cx, cy = parse.numbers(intrinsics, "--intrinsics", "FX,FY,CX,CY", (4,))
+    coeffs = parse.numbers(distortion, "--distortion", "K1,K2,P1,P2[,K3...]", (4, 5, 8, 12, 14))
+    if fx <= 0 or fy <= 0:
+        raise InputError("fx and fy must be > 0", "--intrinsics")
+    return Lens(fx, fy, cx, cy, tuple(coeffs))
 
-    with as_flags({"calibration": "--bev-size"}):
-        Perception(cal, size[0], size[1])  # the BEV must see some ground within --max-range
-    if output is not None:
-        atomic_write_text(output, calibration_text(cal))
-    if preview is not None:
-        atomic_write_bytes(preview, encode_png(draw_preview(cal, frame, img_pts, gnd_pts)))
-    out = {"homography": [[float(x) for x in r] for r in fit.homography], "rms_px": fit.rms_px, "rms_m": fit.rms_m,
-           "image_size": list(size), "bev_size": [bw, bh], "resolution_m_per_px": resolution,
-           "vehicle_px": list(cal.vehicle_px), "reference_offset_m": list(cal.reference_offset_m),
-           "n_points": int(len(img_pts)), "inliers": int(fit.inliers.sum()), "method": fit.method,
-           "horizon_v": cal.horizon_v(), "output": str(output) if output is not None else None,
-           "preview": str(preview) if preview is not None else None}
-    if json_out:
-        env.print_json(out)
-        return
-    env.info(f"{fit.method} fit of {len(img_pts)} pairs ({int(fit.inliers.sum())} inliers): "
+
+def _board_pairs(frame: np.ndarray, image: Path | None, checkerboard: str, square: float,
+                 board_origin: str) -> tuple[np.ndarray, np.ndarray]:
+    """(image px, ground m) of the inner corners of the --checkerboard found in the IMAGE."""
+    from av4ev_cli.perception.homography import board_points, parse_board
+
+    cols, rows = parse_board(checkerboard, "--checkerboard")
+    org = parse.numbers(board_origin, "--board-origin", "X,Y[,YAW]", (2, 3))
+    with as_flags({"image": str(image)}):
+        return board_points(frame, cols, rows, square, org[0], org[1], org[2] if len(org) > 2 else 0.0)
+
+
+def _print_fit(cal, fit, n_pairs: int, output: Path | None, preview: Path | None) -> None:
+    """The fit, the horizon, the homography and what was written, on the terminal."""
+    env = get_env()
+    env.info(f"{fit.method} fit of {n_pairs} pairs ({int(fit.inliers.sum())} inliers): "
              f"RMS {fit.rms_px:.3f} px in the image, {fit.rms_m:.4f} m on the ground")
     hv = cal.horizon_v()
     if hv is not None:
-        env.info(f"horizon at image row {hv:.0f} (of {size[1]})")
+        env.info(f"horizon at image row {hv:.0f} (of {cal.image_size[1]})")
     env.info("homography (image px -> BEV px):")
     for r in fit.homography:
         env.info("  " + "  ".join(f"{x: .6g}" for x in r))
