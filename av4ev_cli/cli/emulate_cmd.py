@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
-import os
 import time
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, positive
 from av4ev_cli.errors import ExitStatus, InputError
+
+if TYPE_CHECKING:
+    from av4ev_cli.emulate.emulator import Emulator
+    from av4ev_cli.emulate.launch import PtyLinks
+    from av4ev_cli.links.dbc import BusSpec
 
 
 class GnssHeading(StrEnum):
@@ -72,12 +77,9 @@ def emulate(
       av4ev can-monitor --interface slcan --channel /tmp/slcan --check
       av4ev emulate --mcs-link /tmp/mcs --gnss-link /tmp/gnss --imu-link /tmp/imu
     """
-    from av4ev_cli.emulate.emulator import Emulator, EmulatorConfig
-    from av4ev_cli.files import check_output
-    from av4ev_cli.links.can_bus import parse_frame_id
+    from av4ev_cli.emulate.emulator import Emulator
+    from av4ev_cli.emulate.launch import Faults, PoseOptions, PtyLinks, emulator_config, ports_summary, stopped_line
     from av4ev_cli.links.dbc import load_dbc
-    from av4ev_cli.plant import PlantParams
-    from av4ev_cli.resources import open_vehicle
 
     env = get_env()
     if error_frames < 0 or error_frames != error_frames or error_frames > 10000:
@@ -87,74 +89,56 @@ def emulate(
     if duration is not None:
         positive(duration, "--duration")
     dbc = load_dbc()
-    names = {s.name: fid for fid, s in dbc.by_id.items()}
-    silenced = frozenset(parse_frame_id(s, "--silence", names) for s in (silence or []))
-
+    faults = Faults(_silenced(silence or [], dbc), error_frames, corrupt_serial, seed)
     if not -360.0 <= imu_offset <= 360.0:
         raise InputError(f"must be from -360 to 360 degrees, got {imu_offset}", "--imu-offset")
-    links = [(p, opt) for p, opt in ((mcs_link, "--mcs-link"), (slcan_link, "--slcan-link"),
-                                     (gnss_link, "--gnss-link"), (imu_link, "--imu-link")) if p is not None]
-    for p, opt in links:
-        if p.is_symlink() or p.exists():
-            raise InputError("exists; refusing to replace it (choose another path or delete it)", f"{opt} {p}")
-        check_output(p, where=f"{opt} {p}")
-    veh = open_vehicle(vehicle, env.search("calibrations"))
-    params = PlantParams.from_vehicle(veh)
-    pose_kw: dict = {}
-    if gnss_link is not None or imu_link is not None:
-        from av4ev_cli.emulate.emulator import pose_sensors
-        from av4ev_cli.resources import open_track
-
-        t = open_track(track, env.search("tracks"))
-        pose_kw = pose_sensors(t, veh, gnss=gnss_link is not None, imu=imu_link is not None,
-                               gnss_heading=gnss_heading, imu_heading_offset_deg=imu_offset)
-    emu = Emulator(EmulatorConfig(params=params, channel=channel or "", silence=silenced, error_frames_hz=error_frames,
-                                  corrupt_serial=corrupt_serial, seed=seed, gnss_fix=gnss_fix, **pose_kw), dbc)
-    made: list[tuple[Path, str]] = []
+    links = PtyLinks({opt: p for opt, p in (("--mcs-link", mcs_link), ("--slcan-link", slcan_link),
+                                            ("--gnss-link", gnss_link), ("--imu-link", imu_link)) if p is not None})
+    links.check()
+    pose = PoseOptions(gnss_link is not None, imu_link is not None, track, gnss_heading, gnss_fix, imu_offset)
+    emu = Emulator(emulator_config(vehicle, pose, faults, channel or "", env.search("calibrations"),
+                                   env.search("tracks")), dbc)
     started: float | None = None
     try:
         emu.start()
-        for p, opt in links:
-            port = {"--mcs-link": emu.mcs_port, "--slcan-link": emu.slcan_port, "--gnss-link": emu.gnss_port,
-                    "--imu-link": emu.imu_port}[opt]
-            assert port is not None
-            try:
-                os.symlink(port, p)
-            except OSError as exc:
-                raise InputError(f"cannot make the link: {exc.strerror or exc}", f"{opt} {p}") from None
-            made.append((p, port))
+        links.make(emu)
         if json_out:
-            env.print_json({"mcs_port": emu.mcs_port, "slcan_port": emu.slcan_port, "virtual_channel": emu.channel,
-                            "mcs_link": str(mcs_link) if mcs_link else None,
-                            "slcan_link": str(slcan_link) if slcan_link else None,
-                            "gnss_port": emu.gnss_port, "imu_port": emu.imu_port,
-                            "gnss_link": str(gnss_link) if gnss_link else None,
-                            "imu_link": str(imu_link) if imu_link else None})
+            env.print_json(ports_summary(emu, links))
         else:
-            env.info(f"MCS serial port (115200 8N1): {emu.mcs_port}" + (f"  -> {mcs_link}" if mcs_link else ""))
-            env.info(f"SLCAN adapter (50 kbit/s bus): {emu.slcan_port}" + (f"  -> {slcan_link}" if slcan_link else ""))
-            if emu.gnss_port:
-                env.info(f"GNSS receiver (NMEA, 10 Hz, heading {gnss_heading}, fix {gnss_fix}; RTCM in): {emu.gnss_port}"
-                         + (f"  -> {gnss_link}" if gnss_link else ""))
-            if emu.imu_port:
-                env.info(f"BNO055 IMU (UART 115200 8N1): {emu.imu_port}" + (f"  -> {imu_link}" if imu_link else ""))
-            if silenced:
-                env.info("silenced: " + ", ".join(f"0x{f:03X}" for f in sorted(silenced)))
-            env.info("running; Ctrl-C stops")
+            _print_ports(emu, links, gnss_heading, gnss_fix, faults.silence)
         started = time.monotonic()
         emu.run(duration_s=duration)
     finally:
         emu.close()
-        for p, port in made:
-            try:
-                if p.is_symlink() and os.readlink(p) == port:
-                    p.unlink()
-            except OSError:
-                pass
+        links.remove()
         if not json_out and started is not None:  # also after Ctrl-C / SIGTERM: what the kart heard
-            st = emu.stats
-            rtcm = (f", RTCM frames received: {st.rtcm.frames} good, {st.rtcm.bad_crc_frames} bad CRC"
-                    if emu.gnss_port else "")
-            env.info(f"stopped after {time.monotonic() - started:.1f} s: {st.commands} serial commands, "
-                     f"{sum(st.frames_sent.values())} frames sent, {st.error_frames} error frames{rtcm}")
+            env.info(stopped_line(emu.stats, time.monotonic() - started, bool(emu.gnss_port)))
     return ExitStatus.OK
+
+
+def _silenced(silence: list[str], dbc: BusSpec) -> frozenset[int]:
+    """The frame IDs of --silence (0x101 or a message name of the DBC)."""
+    from av4ev_cli.links.can_bus import parse_frame_id
+
+    names = {s.name: fid for fid, s in dbc.by_id.items()}
+    return frozenset(parse_frame_id(s, "--silence", names) for s in silence)
+
+
+def _print_ports(emu: Emulator, links: PtyLinks, gnss_heading: str, gnss_fix: str, silenced: frozenset[int]) -> None:
+    """The ptys (and their links) on the terminal, the silenced IDs, and how to stop."""
+    env = get_env()
+
+    def arrow(opt: str) -> str:
+        p = links.wanted.get(opt)
+        return f"  -> {p}" if p else ""
+
+    env.info(f"MCS serial port (115200 8N1): {emu.mcs_port}" + arrow("--mcs-link"))
+    env.info(f"SLCAN adapter (50 kbit/s bus): {emu.slcan_port}" + arrow("--slcan-link"))
+    if emu.gnss_port:
+        env.info(f"GNSS receiver (NMEA, 10 Hz, heading {gnss_heading}, fix {gnss_fix}; RTCM in): {emu.gnss_port}"
+                 + arrow("--gnss-link"))
+    if emu.imu_port:
+        env.info(f"BNO055 IMU (UART 115200 8N1): {emu.imu_port}" + arrow("--imu-link"))
+    if silenced:
+        env.info("silenced: " + ", ".join(f"0x{f:03X}" for f in sorted(silenced)))
+    env.info("running; Ctrl-C stops")
