@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.table import Table
@@ -14,6 +15,9 @@ from av4ev_cli.cli.track_cmd import csv_warnings
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import same_file
 from av4ev_cli.resources import is_shipped_file, open_track, open_vehicle
+
+if TYPE_CHECKING:
+    from av4ev_cli.track import Track
 
 DEFAULT_VEHICLE = "av4ev-gokart"
 
@@ -69,36 +73,20 @@ def optimize_raceline(
       av4ev optimize-raceline Monza.csv --vehicle race-car --step 3 --json
     """
     from av4ev_cli.raceline import optimize
+    from av4ev_cli.raceline.line_outputs import write_line_outputs
 
     env = get_env()
     t = open_track(track, env.search("tracks"))
     veh_path = env.search("calibrations").resolve(vehicle, "vehicle file")
     veh = open_vehicle(veh_path, env.search("calibrations"))
     inputs = [t.path, veh_path]
-    warnings: list[str] = []
-    track_file = None
-    if write_track:
-        if t.path is None or t.path.suffix.lower() not in (".yaml", ".yml"):
-            raise InputError("--write-track needs a track YAML (name or path), not a CSV", "--write-track")
-        from av4ev_cli.track_io import check_updatable
-
-        check_updatable(t.path)
-        if is_shipped_file(t.path):  # never written: the updated copy goes to ./tracks/
-            track_file = (env.cwd or Path.cwd()) / "tracks" / f"{t.path.stem}.yaml"
-            if same_file(track_file, t.path):  # the source checkout's own tracks/
-                raise InputError(f"{t.path} is a shipped track and is never written; copy it and pass the copy, "
-                                 "or run from a folder whose ./tracks/ should get the updated copy", "--write-track")
-            check_output(track_file, "--write-track", inputs=inputs, force=force, make_folder=True)
-            env.info(f"{t.path.stem} is a shipped track, which is never written: the race line goes to a copy, "
-                     f"{track_file}")
-        else:
-            track_file = check_output(t.path, "--write-track", update=True)
+    track_file = _track_file_to_write(t, inputs, force) if write_track else None
     if output is not None:
         check_output(output, "-o", inputs=inputs, force=force)
     if plot is not None:
         check_plot(plot, inputs=inputs, force=force)
     distinct_outputs([("-o", output), ("--plot", plot), ("--write-track", track_file)])
-    warnings += csv_warnings(t)
+    warnings = csv_warnings(t)
     if max_speed is not None and max_speed == max_speed and max_speed > veh.max_speed_mps:
         warnings.append(f"--max-speed {max_speed:g} is above {veh.name}'s max_speed_mps; "
                         f"the cap is {veh.max_speed_mps:g} m/s")
@@ -110,11 +98,38 @@ def optimize_raceline(
     if max_speed is not None:
         summary["max_speed_asked_mps"] = max_speed
     summary["warnings"] = warnings
-    _write_outputs(res, output, fmt, track_file, t.path, plot, summary)
+    summary.update(write_line_outputs(res, output, fmt.value, track_file, t.path, plot))
     if json_out:
         env.print_json(summary)
         return
-    table = Table(show_header=False, title=f"race line {t.name} ({method.value}, {veh.name})")
+    _print_summary(summary, f"race line {t.name} ({method.value}, {veh.name})", margin)
+
+
+def _track_file_to_write(t: Track, inputs: list, force: bool) -> Path:
+    """Where --write-track stores the line: the track YAML itself, or for a shipped track a copy in
+    ./tracks/ (said on the terminal); checked as an output."""
+    env = get_env()
+    if t.path is None or t.path.suffix.lower() not in (".yaml", ".yml"):
+        raise InputError("--write-track needs a track YAML (name or path), not a CSV", "--write-track")
+    from av4ev_cli.track_io import check_updatable
+
+    check_updatable(t.path)
+    if not is_shipped_file(t.path):
+        return check_output(t.path, "--write-track", update=True)
+    track_file = (env.cwd or Path.cwd()) / "tracks" / f"{t.path.stem}.yaml"  # a shipped track is never written
+    if same_file(track_file, t.path):  # the source checkout's own tracks/
+        raise InputError(f"{t.path} is a shipped track and is never written; copy it and pass the copy, "
+                         "or run from a folder whose ./tracks/ should get the updated copy", "--write-track")
+    check_output(track_file, "--write-track", inputs=inputs, force=force, make_folder=True)
+    env.info(f"{t.path.stem} is a shipped track, which is never written: the race line goes to a copy, "
+             f"{track_file}")
+    return track_file
+
+
+def _print_summary(summary: dict, title: str, margin: float) -> None:
+    """The summary as a table on the terminal, and what was written."""
+    env = get_env()
+    table = Table(show_header=False, title=title)
     for key, value in (
         ("lap time", f"{summary['lap_time_s']:.3f} s (centre line {summary['centerline_lap_time_s']:.3f} s)"),
         ("length", f"{summary['length_m']:.1f} m (centre line {summary['centerline_length_m']:.1f} m)"),
@@ -138,32 +153,3 @@ def optimize_raceline(
     for key in ("output", "track_file", "plot"):
         if key in summary:
             env.info(f"wrote {summary[key]}")
-
-
-def _write_outputs(res, output: Path | None, fmt: Format, track_file: Path | None, track_path: Path | None,
-                   plot: Path | None, summary: dict) -> None:
-    """Render every output in memory, then write them together: all are replaced or none is."""
-    from av4ev_cli.files import write_together
-    from av4ev_cli.raceline.export import av4ev_csv_text, tum_csv_text, tum_table
-    from av4ev_cli.track_io import updated_track_text
-
-    files: list[tuple[Path, bytes]] = []
-    ln = res.line
-    if output is not None:
-        if fmt == Format.tum:
-            text = tum_csv_text(tum_table(ln.s_m, ln.xy_m, ln.yaw_rad, ln.kappa_radpm, ln.v_mps, ln.ax_mps2,
-                                          ln.length_m, res.ref.closed))
-        else:
-            text = av4ev_csv_text(ln.xy_m, ln.v_mps, res.ref.closed)
-        files.append((output, text.encode()))
-        summary["output"] = str(output)
-    if track_file is not None and track_path is not None:
-        files.append((track_file, updated_track_text(track_path, res.xyv()).encode()))
-        summary["track_file"] = str(track_file)
-    if plot is not None:
-        from av4ev_cli.plotting import figure_bytes
-        from av4ev_cli.raceline.line_plot import raceline_figure
-
-        files.append((plot, figure_bytes(raceline_figure(res), plot)))
-        summary["plot"] = str(plot)
-    write_together(files)
