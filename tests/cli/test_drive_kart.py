@@ -246,40 +246,24 @@ def test_kart_pose_aligns_the_imu_from_the_gnss_course_when_no_dual_antenna(pose
 
 def test_kart_pose_from_gpsd_with_the_bno055_aligned_on_the_course(pose_kart):
     """gpsd (no dual-antenna heading): TPV fixes with speed and track align the IMU, then fixes flow."""
+    import itertools
     import math
-    import socket
+    import sys
     import time
 
     from av4ev_cli.drive.kart_pose import PoseConfig, PoseSensors
     from av4ev_cli.geo import local_to_geodetic
 
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gnss"))
+    from _gpsd_server import GpsdServer, tpv
+
     emu = pose_kart
     lat, lon, _ = local_to_geodetic(12.0, -3.0, 0.0, emu.cfg.origin, emu.cfg.projection)
-    tpv = json.dumps({"class": "TPV", "mode": 3, "status": 3, "time": "2024-06-01T12:00:00.000Z",
-                      "lat": float(lat), "lon": float(lon), "altHAE": 180.0, "speed": 3.0, "track": 30.0,
-                      "eph": 0.02}).encode() + b"\n"
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(1)
-    done = threading.Event()
-
-    def serve() -> None:  # a tiny gpsd: ?WATCH, then a TPV every 0.1 s
-        conn, _ = srv.accept()
-        with conn:
-            conn.recv(1024)
-            conn.sendall(b'{"class":"VERSION","release":"3.25","proto_major":3,"proto_minor":15}\n')
-            while not done.is_set():
-                try:
-                    conn.sendall(tpv)
-                except OSError:
-                    return
-                time.sleep(0.1)
-
-    th = threading.Thread(target=serve, daemon=True)
-    th.start()
+    fix = tpv(1717243200.0, float(lat), float(lon), speed=3.0, track=30.0)  # RTK fixed, 3 m/s on track 30
+    srv = GpsdServer([itertools.repeat(fix)], period_s=0.1)  # THE test gpsd: a TPV every 0.1 s until closed
     t0 = time.monotonic()
     ps = PoseSensors(PoseConfig(emu.cfg.origin, emu.cfg.projection, emu.cfg.heading_offset_deg,
-                                gpsd=f"127.0.0.1:{srv.getsockname()[1]}", imu_port=emu.imu_port, course_fixes=3),
+                                gpsd=srv.address, imu_port=emu.imu_port, course_fixes=3),
                      lambda: time.monotonic() - t0)
     ps.start()
     try:
@@ -287,7 +271,6 @@ def test_kart_pose_from_gpsd_with_the_bno055_aligned_on_the_course(pose_kart):
         out = ps.take()
     finally:
         ps.close()
-        done.set()
         srv.close()
     assert ps.aligned_by == "gnss-course"  # the emulated kart stands (yaw rate 0); gpsd says 3 m/s on track 30
     fixes = [s for s in out if s.__class__.__name__ == "GnssFix"]

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import datetime as dt
-import json
+import itertools
 import os
 import select
-import socket
 import sys
 import threading
 import time
@@ -20,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gnss"))
 import contextlib
 
 from _caster import Caster  # noqa: E402
+from _gpsd_server import GpsdServer, tpv  # noqa: E402
 from pyrtcm import RTCMParseError, RTCMReader  # noqa: E402
 from pyrtcm.rtcmtypes_core import PARSE_NONE  # noqa: E402
 
@@ -205,49 +205,29 @@ def test_sourcetable_unreachable_is_exit_2(cli):
     assert r.code == ExitStatus.USAGE and "cannot connect" in r.err and "Traceback" not in r.err
 
 
-def _gpsd(stop: threading.Event) -> tuple[socket.socket, threading.Thread]:
-    """A gpsd stand-in: one client, a TPV (RTK fixed, dgpsAge 0.8 s) every 0.1 s until ``stop``."""
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(1)
-
-    def serve() -> None:
-        conn, _ = srv.accept()
-        with conn:
-            conn.recv(1024)  # ?WATCH
-            i = 0
-            while not stop.is_set():
-                tpv = {"class": "TPV", "mode": 3, "status": 3, "time": f"2026-05-01T14:00:{i / 10:06.3f}Z",
-                       "lat": 40.4372 + i * 5e-6, "lon": -86.9447, "altHAE": 190.0, "speed": 0.55, "track": 0.0,
-                       "eph": 0.02, "dgpsAge": 0.8}
-                try:
-                    conn.sendall(json.dumps(tpv).encode() + b"\n")
-                except OSError:
-                    return
-                time.sleep(0.1)
-                i += 1
-
-    t = threading.Thread(target=serve, daemon=True)
-    t.start()
-    return srv, t
+def _gpsd() -> GpsdServer:
+    """THE test gpsd (tests/gnss/_gpsd_server.py): one client, a TPV (RTK fixed, dgpsAge 0.8 s) every 0.1 s
+    until closed."""
+    start = dt.datetime(2026, 5, 1, 14, 0, tzinfo=dt.UTC).timestamp()
+    epochs = (tpv(start + i / 10, 40.4372 + i * 5e-6, -86.9447, speed=0.55, track=0.0, alt_hae_m=190.0, dgpsAge=0.8)
+              for i in itertools.count())
+    return GpsdServer([epochs], period_s=0.1)
 
 
 def test_gpsd_with_rtcm_port(cli, tmp_path, capture, password):
-    stop = threading.Event()
-    srv, t = _gpsd(stop)
+    srv = _gpsd()
     rtcm_rx = Receiver()  # only its pty is used: the corrections' port
     rtcm_rx._stop.set()
     rtcm_rx._t.join(2)
     caster = Caster(capture.read_bytes())
     got = bytearray()
     try:
-        r = cli("record-waypoints", "--gpsd", f"127.0.0.1:{srv.getsockname()[1]}", "--rtcm-port", rtcm_rx.name,
+        r = cli("record-waypoints", "--gpsd", srv.address, "--rtcm-port", rtcm_rx.name,
                 "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1", "--gga-interval", "0.3",
                 "--max-duration", "1.5", "--min-speed", "0", "-o", tmp_path / "g.yaml", "--json")
         while select.select([rtcm_rx.master], [], [], 0.05)[0]:
             got += os.read(rtcm_rx.master, 65536)
     finally:
-        stop.set()
         caster.stop()
         srv.close()
         rtcm_rx.close()

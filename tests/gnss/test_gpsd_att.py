@@ -261,3 +261,67 @@ def test_drive_pose_sensors_take_their_heading_from_gpsd_att():
         round(math.degrees(yaw_from_heading(30.0 + i, -90.0)), 6) for i in range(3, 12)]
     assert fixes and fixes[0].t_s >= heads[0].t_s  # no fix before the heading is known
     assert abs(fixes[0].x_m) < 0.01 and abs(fixes[0].y_m) < 0.01  # the origin itself
+
+
+# --- the test gpsd against the real one --------------------------------------------------------------
+# Lines gpsd 3.22 (Debian 12) sent to a JSON watcher, fed by gpsfake: TPV and ATT from an NMEA log of
+# receiver_model.loop_stream with a $GNHDT after each GGA (RMC before GGA: a 2D TPV, then the 3D one
+# of the same epoch), the SKY (its satellite list cut to three of 13) and GST from gpsd's own
+# skytraq-dgps.log (shared/data/nmea, BSD terms).
+GPSD_3_22 = b"".join(ln + b"\r\n" for ln in (
+    b'{"class":"DEVICE","path":"/dev/pts/1","driver":"NMEA0183","activated":"2026-12-23T23:15:31.613Z",'
+    b'"native":0,"bps":4800,"parity":"N","stopbits":1,"cycle":1.00}',
+    b'{"class":"SKY","device":"/dev/pts/1","xdop":1.05,"ydop":0.88,"vdop":1.70,"tdop":1.47,"hdop":1.10,'
+    b'"gdop":2.80,"pdop":2.10,"nSat":13,"uSat":8,"satellites":[{"PRN":7,"el":73.0,"az":42.0,"ss":19.0,"used":true,'
+    b'"gnssid":0,"svid":7},{"PRN":30,"el":64.0,"az":305.0,"ss":15.0,"used":true,"gnssid":0,"svid":30},'
+    b'{"PRN":51,"el":37.0,"az":160.0,"ss":31.0,"used":false,"gnssid":1,"svid":138}]}',
+    b'{"class":"GST","device":"/dev/pts/1","time":"2035-11-22T21:31:41.000Z","rms":14.000,"major":31.600,'
+    b'"minor":14.400,"orient":5.900,"lat":0.500,"lon":0.300,"alt":1.100}',
+    b'{"class":"TPV","device":"/dev/pts/1","status":3,"mode":2,"time":"2024-06-01T12:00:09.600Z","ept":0.005,'
+    b'"lat":40.437826926,"lon":-86.944460487,"track":249.9900,"magtrack":245.6254,"magvar":-4.4,"speed":3.000}',
+    b'{"class":"ATT","device":"/dev/pts/1","heading":123.400}',
+    b'{"class":"TPV","device":"/dev/pts/1","status":3,"mode":3,"time":"2024-06-01T12:00:09.600Z","ept":0.005,'
+    b'"lat":40.437826926,"lon":-86.944460487,"altHAE":146.0000,"altMSL":180.0000,"alt":180.0000,'
+    b'"track":249.9900,"magtrack":245.6254,"magvar":-4.4,"speed":3.000,"geoidSep":-34.000,"eph":13.300}',
+))
+
+
+def test_the_test_gpsd_greets_and_answers_the_watch_as_gpsd_3_22():
+    import json
+    import socket
+
+    srv = GpsdServer([[tpv(T0, LAT, LON) + att(None, 45.0)]])
+    try:
+        with socket.create_connection(("127.0.0.1", srv.port), timeout=5) as conn:
+            reader = conn.makefile("rb")
+            first = json.loads(reader.readline())  # before any request, as gpsd does
+            conn.sendall(WATCH)
+            got = [reader.readline() for _ in range(5)]
+    finally:
+        srv.close()
+    assert first == {"class": "VERSION", "release": "3.22", "rev": "3.22", "proto_major": 3, "proto_minor": 14}
+    assert all(ln.endswith(b"\r\n") for ln in got)
+    reports = [json.loads(ln) for ln in got]
+    assert [r["class"] for r in reports] == ["DEVICES", "WATCH", "DEVICE", "TPV", "ATT"]
+    assert reports[1] == {"class": "WATCH", "enable": True, "json": True, "nmea": False, "raw": 0, "scaled": False,
+                          "timing": False, "split24": False, "pps": False}
+    assert reports[2]["path"] == reports[0]["devices"][0]["path"] == reports[3]["device"]
+    assert {"status", "mode", "time", "lat", "lon", "altHAE", "altMSL", "track", "speed", "eph"} <= set(reports[3])
+    assert reports[4] == {"class": "ATT", "device": reports[3]["device"], "heading": 45.0}  # from HDT: no time
+
+
+def test_reports_as_gpsd_3_22_sent_them_give_fixes_and_a_heading():
+    from av4ev_cli.gnss.fix import FixQuality
+
+    srv = GpsdServer([[GPSD_3_22]])
+    src = gpsd(srv.address)
+    items = _collect(src, want=3)
+    srv.close()
+    two_d, head, three_d = _data(items)
+    assert isinstance(two_d, Fix) and isinstance(head, Heading) and isinstance(three_d, Fix)
+    assert two_d.time_s == three_d.time_s == pytest.approx(1717243209.6)
+    assert (two_d.alt_m, two_d.sigma_m) == (None, None) and two_d.speed_mps == 3.0 and two_d.course_deg == 249.99
+    assert three_d.quality is FixQuality.RTK_FIXED and three_d.alt_m == 146.0 and three_d.sigma_m == 13.3
+    assert (three_d.sats, three_d.hdop) == (8, 1.1)  # uSat and hdop of the SKY before
+    assert head.heading_deg == 123.4 and head.kind == GPSD_ATT
+    assert src.counts == GpsdCounts(att_headings=1)

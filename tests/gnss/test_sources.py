@@ -1,5 +1,6 @@
 """Sources against real local stand-ins: a gpsd-protocol server, MCAP bags written here, a pty as the serial port."""
 
+import itertools
 import json
 import os
 import socket
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _gpsd_server import GpsdServer, sky, tpv
 from _pty_receiver import FakeReceiver, fds_on, wait_for
 
 from av4ev_cli.errors import ExitStatus, InputError
@@ -24,60 +26,23 @@ LOOP = dict(laps=1.4, radius_m=15.0, speed_mps=3.0, rate_hz=5.0)
 
 # --- gpsd ----------------------------------------------------------------------
 def _tpvs(status_of=lambda i: 3) -> list[bytes]:
-    out = []
-    for i, f in enumerate(parse_bytes(loop_stream(**LOOP))[0]):
-        sec = f.time_s % 86400
-        iso = f"2024-06-01T{int(sec // 3600):02d}:{int(sec % 3600 // 60):02d}:{sec % 60:06.3f}Z"
-        out.append(json.dumps({"class": "TPV", "device": "/dev/ttyACM0", "mode": 3, "status": status_of(i),
-                               "time": iso, "lat": f.lat_deg, "lon": f.lon_deg, "altHAE": f.alt_m,
-                               "speed": f.speed_mps, "track": f.course_deg, "eph": 0.02}).encode() + b"\n")
-    return out
+    return [tpv(f.time_s, f.lat_deg, f.lon_deg, f.speed_mps, f.course_deg, status=status_of(i), alt_hae_m=f.alt_m)
+            for i, f in enumerate(parse_bytes(loop_stream(**LOOP))[0])]
 
 
-class GpsdServer:
-    """A tiny gpsd: answers ?WATCH with VERSION/DEVICES/WATCH, then streams SKY + TPV lines.
+def _session(tpvs: list[bytes]) -> list[bytes]:
+    """A SKY and a line of garbage first, then the TPVs in bursts of 20 (a receiver behind gpsd, sped up)."""
+    return [sky(hdop=0.6, used=17) + b"not json at all\r\n"] + [b"".join(tpvs[i:i + 20])
+                                                                for i in range(0, len(tpvs), 20)]
 
-    ``sessions`` is a list of TPV-line lists, one per client connection (the server
-    closes the connection after each, which is how gpsd restarting looks to a client).
-    """
 
-    def __init__(self, sessions: list[list[bytes]]):
-        self.sessions = sessions
-        self.watch_requests: list[bytes] = []
-        self.sock = socket.socket()
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.listen(4)
-        self.port = self.sock.getsockname()[1]
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-        self.thread.start()
-
-    def _serve(self):
-        for lines in self.sessions:
-            conn, _ = self.sock.accept()
-            with conn:
-                conn.settimeout(5)
-                req = b""
-                while b"\n" not in req:
-                    req += conn.recv(1024)
-                self.watch_requests.append(req)
-                conn.sendall(b'{"class":"VERSION","release":"3.25","proto_major":3,"proto_minor":15}\n'
-                             b'{"class":"DEVICES","devices":[{"class":"DEVICE","path":"/dev/ttyACM0"}]}\n'
-                             b'{"class":"WATCH","enable":true,"json":true}\n'
-                             b'{"class":"SKY","hdop":0.6,"uSat":17}\nnot json at all\n')
-                for i in range(0, len(lines), 20):
-                    try:
-                        conn.sendall(b"".join(lines[i:i + 20]))
-                    except OSError:
-                        return
-                    time.sleep(0.005)
-                time.sleep(0.2)
-
-    def close(self):
-        self.sock.close()
+def _gpsd(sessions: list[list[bytes]]) -> GpsdServer:
+    """THE test gpsd (_gpsd_server.py) serving these TPV sessions, one per connection."""
+    return GpsdServer([_session(s) for s in sessions], period_s=0.005)
 
 
 def test_gpsd_records_a_closed_loop(cli, tmp_path):
-    srv = GpsdServer([_tpvs()])
+    srv = _gpsd([_tpvs()])
     r = cli("record-waypoints", "--gpsd", f"127.0.0.1:{srv.port}", "--auto-close", "--min-length", "40",
             "-o", tmp_path / "g.yaml", "--json", "--max-duration", "30")
     srv.close()
@@ -92,7 +57,7 @@ def test_gpsd_records_a_closed_loop(cli, tmp_path):
 
 def test_gpsd_status_3_and_4_are_rtk_fixed_and_float(cli, tmp_path):
     tpvs = _tpvs(lambda i: 4 if 30 <= i < 50 else 3)
-    srv = GpsdServer([tpvs])
+    srv = _gpsd([tpvs])
     r = cli("record-waypoints", "--gpsd-server", f"127.0.0.1:{srv.port}", "--min-fix", "rtk-fixed", "--auto-close",
             "--min-length", "40", "-o", tmp_path / "g.yaml", "--json", "--max-duration", "30")
     srv.close()
@@ -102,7 +67,7 @@ def test_gpsd_status_3_and_4_are_rtk_fixed_and_float(cli, tmp_path):
 
 def test_gpsd_restart_reconnects_and_keeps_points(cli, tmp_path):
     tpvs = _tpvs()
-    srv = GpsdServer([tpvs[:120], tpvs[120:]])
+    srv = _gpsd([tpvs[:120], tpvs[120:]])
     r = cli("record-waypoints", "--gpsd-server", f"127.0.0.1:{srv.port}", "--auto-close", "--min-length", "40",
             "-o", tmp_path / "g.yaml", "--json", "--max-duration", "30")
     srv.close()
@@ -125,24 +90,11 @@ def test_gpsd_that_closes_at_once_backs_off_longer_each_time(monkeypatch):
     # a gpsd that accepts and hangs up at once (or sends only garbage) must not be hammered every 0.5 s
     from av4ev_cli.gnss import sources
 
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(8)
-
-    def serve():
-        while True:
-            try:
-                conn, _ = srv.accept()
-            except OSError:
-                return
-            conn.sendall(b'{"class":"VERSION","release":"3.25"}\nnot json\n')
-            conn.close()
-
-    threading.Thread(target=serve, daemon=True).start()
+    srv = GpsdServer(itertools.repeat([b"not json\r\n"]), close_at_once=True)  # VERSION, garbage, hang up
     delays = []
     monkeypatch.setattr(sources.base, "sleep_ticks", lambda seconds: delays.append(seconds) or iter(()))
     events, fixes = [], []
-    items = sources.gpsd(f"127.0.0.1:{srv.getsockname()[1]}")
+    items = sources.gpsd(srv.address)
     for item in items:
         if isinstance(item, sources.SourceEvent):
             events.append(item.kind)

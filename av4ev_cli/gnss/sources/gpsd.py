@@ -114,6 +114,74 @@ class GpsdSource(Source):
 WATCH = b'?WATCH={"enable":true,"json":true}\n'
 
 
+class _ReportLines:
+    """gpsd's byte stream cut into report lines (newline ended; a line longer than MAX_GPSD_LINE is
+    dropped and counted as bad)."""
+
+    def __init__(self, counts: GpsdCounts) -> None:
+        self.counts = counts
+        self._buf = b""
+
+    def feed(self, data: bytes) -> list[bytes]:
+        self._buf += data
+        *lines, self._buf = self._buf.split(b"\n")
+        if len(self._buf) > MAX_GPSD_LINE:
+            self._buf = b""
+            self.counts.bad_lines += 1
+        return lines
+
+    def reset(self) -> None:
+        """Forget a partial line (the connection it came on is gone)."""
+        self._buf = b""
+
+
+class _Reports:
+    """Items of gpsd's reports: TPV -> Fix (with the latest SKY), ATT -> Heading, ERROR -> a note; the
+    other classes (VERSION, DEVICES, WATCH, DEVICE, GST, ...) are skipped."""
+
+    def __init__(self, counts: GpsdCounts) -> None:
+        self.counts = counts
+        self.sky: dict | None = None  # kept over a reconnect, as the receiver's sky does not change
+
+    def items(self, line: bytes) -> Iterator[Item]:
+        try:
+            obj = json.loads(line)
+        except (ValueError, RecursionError):
+            if line.strip():
+                self.counts.bad_lines += 1
+            return
+        if not isinstance(obj, dict):
+            self.counts.bad_lines += 1
+            return
+        cls = obj.get("class")
+        if cls == "SKY":
+            self.sky = obj
+        elif cls == "TPV":
+            yield fix_from_tpv(obj, self.sky)
+        elif cls == "ATT":
+            yield from self._heading(obj)
+        elif cls == "ERROR":
+            yield SourceEvent("note", f"gpsd: {obj.get('message', '')}")
+
+    def _heading(self, att: dict) -> Iterator[Item]:
+        head = heading_from_att(att)
+        if head is not None:
+            self.counts.att_headings += 1
+            yield head
+        elif "heading" in att:
+            self.counts.att_bad += 1
+        else:
+            self.counts.att_no_heading += 1
+
+
+def _connect(host: str, port: int) -> socket.socket:
+    """A connection to gpsd with the WATCH sent; reads time out after TICK_S (the idle tick)."""
+    sock = socket.create_connection((host, port), timeout=2.0)
+    sock.settimeout(TICK_S)
+    sock.sendall(WATCH)
+    return sock
+
+
 def gpsd(server: str = GPSD_DEFAULT) -> GpsdSource:
     """TPV reports (as Fix) and ATT headings (as Heading) from gpsd's JSON protocol at ``server``
     (HOST[:PORT]); reconnects with backoff if gpsd goes away. InputError (``server``) if the address
@@ -121,73 +189,41 @@ def gpsd(server: str = GPSD_DEFAULT) -> GpsdSource:
     (``counts``) and skipped."""
     host, port = parse_host_port(server)
     counts = GpsdCounts()
-
-    def connect() -> socket.socket:
-        sock = socket.create_connection((host, port), timeout=2.0)
-        sock.settimeout(TICK_S)
-        sock.sendall(WATCH)
-        return sock
-
     try:
-        sock = connect()
+        sock = _connect(host, port)
     except OSError as exc:
         raise InputError(f"cannot connect to gpsd at {host}:{port}: {exc.strerror or exc}", "server") from None
+    return GpsdSource(f"gpsd {host}:{port}", _read(sock, host, port, counts), counts)
 
-    def gen() -> Iterator[Item]:
-        nonlocal sock
-        sky: dict | None = None
-        buf = b""
-        failures = 0
-        try:
-            while True:
-                try:
-                    data = sock.recv(CHUNK_BYTES)
-                    if not data:
-                        raise ConnectionError("gpsd closed the connection")
-                except TimeoutError:
-                    yield None
-                    continue
-                except OSError as exc:
-                    close_quietly(sock)
-                    buf = b""
-                    yield SourceEvent("disconnected", f"gpsd {host}:{port} lost ({exc}); reconnecting")
-                    sock = yield from reconnect(connect, (OSError,), failures, f"gpsd {host}:{port}")
-                    failures += 1
-                    continue
-                buf += data
-                *lines, buf = buf.split(b"\n")
-                if len(buf) > MAX_GPSD_LINE:
-                    buf = b""
-                    counts.bad_lines += 1
-                for line in lines:
-                    try:
-                        obj = json.loads(line)
-                    except (ValueError, RecursionError):
-                        if line.strip():
-                            counts.bad_lines += 1
-                        continue
-                    if not isinstance(obj, dict):
-                        counts.bad_lines += 1
-                        continue
-                    cls = obj.get("class")
-                    if cls == "SKY":
-                        sky = obj
-                    elif cls == "TPV":
+
+def _read(sock: socket.socket, host: str, port: int, counts: GpsdCounts) -> Iterator[Item]:
+    """The items of a gpsd connection, reconnecting when it is lost; a tick when nothing came for TICK_S.
+
+    ``failures`` counts the losses since the last Fix or Heading, so a gpsd that hangs up at once is
+    retried ever more slowly (:func:`reconnect`).
+    """
+    lines, reports = _ReportLines(counts), _Reports(counts)
+    failures = 0
+    try:
+        while True:
+            try:
+                data = sock.recv(CHUNK_BYTES)
+                if not data:
+                    raise ConnectionError("gpsd closed the connection")
+            except TimeoutError:
+                yield None
+                continue
+            except OSError as exc:
+                close_quietly(sock)
+                lines.reset()
+                yield SourceEvent("disconnected", f"gpsd {host}:{port} lost ({exc}); reconnecting")
+                sock = yield from reconnect(lambda: _connect(host, port), (OSError,), failures, f"gpsd {host}:{port}")
+                failures += 1
+                continue
+            for line in lines.feed(data):
+                for item in reports.items(line):
+                    if isinstance(item, (Fix, Heading)):
                         failures = 0
-                        yield fix_from_tpv(obj, sky)
-                    elif cls == "ATT":
-                        head = heading_from_att(obj)
-                        if head is not None:
-                            failures = 0
-                            counts.att_headings += 1
-                            yield head
-                        elif "heading" in obj:
-                            counts.att_bad += 1
-                        else:
-                            counts.att_no_heading += 1
-                    elif cls == "ERROR":
-                        yield SourceEvent("note", f"gpsd: {obj.get('message', '')}")
-        finally:
-            close_quietly(sock)
-
-    return GpsdSource(f"gpsd {host}:{port}", gen(), counts)
+                    yield item
+    finally:
+        close_quietly(sock)
