@@ -134,6 +134,11 @@ def _check_projection(projection: str) -> None:
         raise InputError(f"unknown projection {projection!r}, expected one of {', '.join(PROJECTIONS)}")
 
 
+def _float_arrays(a: np.ndarray | float, b: np.ndarray | float,
+                  c: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(c, dtype=float)
+
+
 def geodetic_to_local(
     lat_deg: np.ndarray | float,
     lon_deg: np.ndarray | float,
@@ -143,14 +148,11 @@ def geodetic_to_local(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """WGS84 (deg, deg, m) to local (x east, y north, z up) metres about ``origin``."""
     _check_projection(projection)
-    lat = np.asarray(lat_deg, dtype=float)
-    lon = np.asarray(lon_deg, dtype=float)
-    alt = np.asarray(alt_m, dtype=float)
+    lat, lon, alt = _float_arrays(lat_deg, lon_deg, alt_m)
     if projection == "enu":
         import pymap3d
 
-        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
-        return np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)
+        return _float_arrays(*pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m))
     lat0 = math.radians(origin.lat_deg)
     dlon = np.radians(lon - origin.lon_deg)
     dlon = (dlon + np.pi) % (2 * np.pi) - np.pi  # across the antimeridian
@@ -168,14 +170,11 @@ def local_to_geodetic(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local (x east, y north, z up) metres about ``origin`` to WGS84 (deg, deg, m)."""
     _check_projection(projection)
-    x = np.asarray(x_m, dtype=float)
-    y = np.asarray(y_m, dtype=float)
-    z = np.asarray(z_m, dtype=float)
+    x, y, z = _float_arrays(x_m, y_m, z_m)
     if projection == "enu":
         import pymap3d
 
-        lat, lon, alt = pymap3d.enu2geodetic(x, y, z, origin.lat_deg, origin.lon_deg, origin.alt_m)
-        return np.asarray(lat, float), np.asarray(lon, float), np.asarray(alt, float)
+        return _float_arrays(*pymap3d.enu2geodetic(x, y, z, origin.lat_deg, origin.lon_deg, origin.alt_m))
     lat0 = math.radians(origin.lat_deg)
     lat = origin.lat_deg + np.degrees(y / EARTH_RADIUS_M)
     lon = origin.lon_deg + np.degrees(x / (EARTH_RADIUS_M * math.cos(lat0)))

@@ -15,6 +15,7 @@ import importlib
 import os
 import signal
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 import typer
@@ -163,19 +164,22 @@ class LazyGroup(TyperGroup):
         except KeyboardInterrupt as exc:  # typer would turn it into a silent exit 130
             raise _Interrupted() from exc
 
-    def format_help(self, ctx: Any, formatter: Any) -> Any:
+    @contextlib.contextmanager
+    def _listing_only(self) -> Iterator[None]:
+        """While the root's help or a completion is formed: commands not yet imported are listed, not loaded."""
         self._listing = True
         try:
-            return super().format_help(ctx, formatter)
+            yield
         finally:
             self._listing = False
 
+    def format_help(self, ctx: Any, formatter: Any) -> Any:
+        with self._listing_only():
+            return super().format_help(ctx, formatter)
+
     def shell_complete(self, ctx: Any, incomplete: str) -> Any:
-        self._listing = True
-        try:
+        with self._listing_only():
             return super().shell_complete(ctx, incomplete)
-        finally:
-            self._listing = False
 
 
 app = typer.Typer(

@@ -211,8 +211,9 @@ class _Scaled:
 
 
 @dataclass
-class _Iterate:
-    """Primal, equality multipliers, slacks and bound multipliers of the interior-point method."""
+class _PrimalDual:
+    """A point of the interior-point method's space, or a step in it: primal, equality multipliers,
+    lower and upper slacks, lower and upper bound multipliers."""
 
     x: np.ndarray
     nu: np.ndarray
@@ -220,6 +221,10 @@ class _Iterate:
     s_u: np.ndarray
     z_l: np.ndarray
     z_u: np.ndarray
+
+
+class _Iterate(_PrimalDual):
+    """The current point of the interior-point method."""
 
     def copy(self) -> _Iterate:
         return _Iterate(self.x.copy(), self.nu.copy(), self.s_l.copy(), self.s_u.copy(), self.z_l.copy(),
@@ -234,14 +239,8 @@ class _Iterate:
         self.z_u += t * d.z_u
 
 
-@dataclass
-class _Direction:
-    x: np.ndarray
-    nu: np.ndarray
-    s_l: np.ndarray
-    s_u: np.ndarray
-    z_l: np.ndarray
-    z_u: np.ndarray
+class _Direction(_PrimalDual):
+    """A Newton direction from an iterate."""
 
     def max_step(self, st: _Iterate) -> float:
         """Longest step keeping slacks and multipliers >= 0 (may exceed 1)."""
