@@ -65,6 +65,7 @@ class Vehicle(Strict):
     track_width_m: Positive
     width_m: Positive  # overall width
     length_m: Positive
+    rear_overhang_m: NonNeg = 0.35  # the footprint behind the rear axle (the AV4EV's, estimated, not measured)
     mass_kg: Positive
     max_steer_shaft_deg: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, lt=90)]
     steering_ratio: Positive = 2.0  # steering-shaft angle / road-wheel angle
@@ -81,6 +82,8 @@ class Vehicle(Strict):
     def _check(self) -> Vehicle:
         if self.track_width_m > self.width_m:
             raise ValueError(f"track_width_m ({self.track_width_m}) must not exceed width_m ({self.width_m})")
+        if self.rear_overhang_m > self.length_m:
+            raise ValueError(f"rear_overhang_m ({self.rear_overhang_m}) must not exceed length_m ({self.length_m})")
         if self.max_steer_shaft_deg / self.steering_ratio >= 90:
             raise ValueError("max_steer_shaft_deg / steering_ratio must be below 90 degrees")
         if self.ggv is not None:

@@ -9,6 +9,7 @@ wheelbase_m: 1.04
 track_width_m: 0.95
 width_m: 1.32        # overall width
 length_m: 2.0
+rear_overhang_m: 0.35       # footprint behind the rear axle (counts off-track events); ESTIMATED, not measured
 mass_kg: 120.0
 max_steer_shaft_deg: 55.0   # the main control unit clamps the command here
 steering_ratio: 2.0         # shaft / road wheel; NOT measured yet (55 deg -> 27.5 deg)

@@ -36,7 +36,13 @@ safety:
   resume_after_s: 1.0        # of fresh data
   geofence_margin_m: 1.0     # localised position this far outside the edges stops the kart
   stop_repeats: 5            # stop commands sent on any exit
-sim:                         # simulator (estimates)
+camera:                      # the camera on every backend (sim, kart, replay)
+  rate_hz: 30.0              # frames per second; reactive ticks once a frame
+  width_px: 640              # the frame size the simulator renders; the kart's when its capture does not say
+  height_px: 360
+log:                         # the MCAP log
+  image_hz: 2.0              # CompressedImage rate in the log (every frame with --log-raw)
+sim:                         # simulator sensor models (estimates)
   gnss_rate_hz: 10.0
   gnss_sigma_m: 0.02
   gnss_float_sigma_m: 0.15
@@ -46,11 +52,7 @@ sim:                         # simulator (estimates)
   imu_rate_bias_radps: 0.002
   wheel_sigma_mps: 0.03
   mcs_rate_hz: 20.0
-  camera_width_px: 640
-  camera_height_px: 360
-  camera_fps: 30.0
   camera_noise_sigma: 3.0
   camera_latency_s: 0.05     # capture-to-loop delay of the simulated frames (stamped at capture)
-  image_log_hz: 2.0          # CompressedImage rate in the log (every frame with --log-raw)
-  rear_overhang_m: 0.35      # kart footprint behind the rear axle (estimated, not measured)
   start_offset_m: 1.0        # start on the race line this far past the start/finish line
+# The kart's footprint behind the rear axle (rear_overhang_m) is in the vehicle file (docs/files.md).

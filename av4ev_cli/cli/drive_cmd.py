@@ -243,8 +243,8 @@ def drive(
             cam = be.camera
             assert cam is not None
             try:
-                perception = Perception(cal, cam.width or cfg.sim.camera_width_px,
-                                        cam.height or cfg.sim.camera_height_px)
+                perception = Perception(cal, cam.width or cfg.camera.width_px,
+                                        cam.height or cfg.camera.height_px)
             except BaseException:
                 _close_kart(be, corr)
                 raise
@@ -253,7 +253,7 @@ def drive(
         from av4ev_cli.perception.pipeline import Perception
 
         be = ReplayBackend(samples)
-        perception = Perception(cal, cfg.sim.camera_width_px, cfg.sim.camera_height_px) if mode == "reactive" else None
+        perception = Perception(cal, cfg.camera.width_px, cfg.camera.height_px) if mode == "reactive" else None
     else:
         be, perception = make_sim_backend(mode, t, line, veh, cal, cfg, seed, faults)
     setup = DriveSetup(mode, t, line, veh, cfg, laps=laps, duration_s=duration, max_speed_mps=cap,
@@ -264,7 +264,7 @@ def drive(
                      "kill_switch_tested": str(preflight.get("kill_switch_tested", False)).lower(),
                      "ntrip": "" if corr is None else corr.label})
     try:
-        rl = RunLog(log, meta, attachments, image_hz=cfg.sim.image_log_hz, raw=log_raw,
+        rl = RunLog(log, meta, attachments, image_hz=cfg.log.image_hz, raw=log_raw,
                     extra_topics=None if corr is None else {NTRIP_TOPIC: "av4ev.NtripEvent"})
     except BaseException:  # no log, no run: close the kart's links and the corrections
         _close_kart(be, corr)

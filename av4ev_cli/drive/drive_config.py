@@ -1,6 +1,7 @@
 """The drive config (YAML, ``configs/drive.yaml`` documents it): every parameter of the loop with its default.
 
-Read through :func:`av4ev_cli.config.load_model`; unknown keys are refused. Defaults are the issue's
+Read through :func:`av4ev_cli.config.load_model`; unknown keys are refused, and a key that has moved (``sim.camera_fps``
+is ``camera.rate_hz`` now) is refused in one line naming its new place. Defaults are the issue's
 (the paper's values with its errata fixed). Command-line options override single values with
 :meth:`DriveConfig.with_overrides`.
 """
@@ -10,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from av4ev_cli.config import load_model, validate
 from av4ev_cli.schema import Finite, NonNeg, Positive, Strict
@@ -71,8 +72,23 @@ class SafetyConfig(Strict):
     stop_repeats: Annotated[int, Field(strict=True, gt=0, le=100)] = 5
 
 
+class CameraConfig(Strict):
+    """The camera, on every backend: its frame rate is the reactive loop's rate (a tick per frame), its size
+    what the simulator renders and what the kart's frames are taken to be when the capture does not say."""
+
+    rate_hz: RateHz = 30.0
+    width_px: Annotated[int, Field(strict=True, gt=0, le=8192)] = 640
+    height_px: Annotated[int, Field(strict=True, gt=0, le=8192)] = 360
+
+
+class LogConfig(Strict):
+    """What the run's MCAP log keeps beyond every message."""
+
+    image_hz: RateHz = 2.0  # decimated CompressedImage rate (every frame with --log-raw)
+
+
 class SimConfig(Strict):
-    """Simulator sensor models and the kart footprint (estimates, marked so)."""
+    """The simulator's sensor models and start (estimates, marked so)."""
 
     gnss_rate_hz: RateHz = 10.0
     gnss_sigma_m: NonNeg = 0.02  # RTK fixed, per axis
@@ -83,14 +99,25 @@ class SimConfig(Strict):
     imu_rate_bias_radps: Finite = 0.002
     wheel_sigma_mps: NonNeg = 0.03
     mcs_rate_hz: RateHz = 20.0
-    camera_width_px: Annotated[int, Field(strict=True, gt=0, le=8192)] = 640
-    camera_height_px: Annotated[int, Field(strict=True, gt=0, le=8192)] = 360
-    camera_fps: RateHz = 30.0
     camera_noise_sigma: NonNeg = 3.0
     camera_latency_s: NonNeg = 0.05  # frames reach the loop this long after capture (stamped at capture)
-    image_log_hz: RateHz = 2.0  # decimated CompressedImage rate in the log
-    rear_overhang_m: NonNeg = 0.35  # footprint behind the rear axle (estimate, not measured)
     start_offset_m: Finite = 1.0  # start this far past the start/finish line along the race line
+
+
+# keys that have left ``sim``: a config naming one is refused with the new place; an old log's is migrated
+MOVED_TO_CONFIG = {"camera_fps": ("camera", "rate_hz"), "camera_width_px": ("camera", "width_px"),
+                   "camera_height_px": ("camera", "height_px"), "image_log_hz": ("log", "image_hz")}
+MOVED_TO_VEHICLE = ("rear_overhang_m",)  # the kart's footprint: the vehicle file, under the same name
+
+
+def _moved(key: str) -> str | None:
+    """Where ``sim.<key>`` is now, in words for the one-line refusal; None if it has not moved."""
+    if key in MOVED_TO_CONFIG:
+        section, field = MOVED_TO_CONFIG[key]
+        return f"sim.{key} has moved: use {section}.{field} (docs/drive.md)"
+    if key in MOVED_TO_VEHICLE:
+        return f"sim.{key} has moved to the vehicle file: use {key} there (docs/files.md)"
+    return None
 
 
 class DriveConfig(Strict):
@@ -101,7 +128,20 @@ class DriveConfig(Strict):
     pursuit: PursuitConfig = PursuitConfig()
     ftg: FtgConfig = FtgConfig()
     safety: SafetyConfig = SafetyConfig()
+    camera: CameraConfig = CameraConfig()
+    log: LogConfig = LogConfig()
     sim: SimConfig = SimConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _refuse_moved_keys(cls, data: Any) -> Any:
+        """One line naming the new place of a key that has moved (docs/drive.md, Config)."""
+        sim = data.get("sim") if isinstance(data, dict) else None
+        for key in sim if isinstance(sim, dict) else ():
+            moved = _moved(key) if isinstance(key, str) else None
+            if moved is not None:
+                raise ValueError(moved)
+        return data
 
     def with_overrides(self, values: dict[str, Any], where: str = "config") -> DriveConfig:
         """A copy with dotted keys set (``{"pursuit.kp": 1.5}``), validated again."""
@@ -113,6 +153,23 @@ class DriveConfig(Strict):
                 node = node.setdefault(p, {})
             node[parts[-1]] = value
         return validate(DriveConfig, data, where)
+
+
+def migrate_recorded(data: Any) -> Any:
+    """A config as an older log recorded it (``config_json``), with the moved keys put where they are now.
+
+    ``sim.rear_overhang_m`` is dropped: the footprint is the vehicle file's now (the same 0.35 m by default).
+    """
+    if not isinstance(data, dict) or not isinstance(data.get("sim"), dict):
+        return data
+    sim = dict(data["sim"])
+    data = {**data, "sim": sim}
+    for key in MOVED_TO_VEHICLE:
+        sim.pop(key, None)
+    for key, (section, field) in MOVED_TO_CONFIG.items():
+        if key in sim:
+            data[section] = {**data.get(section, {}), field: sim.pop(key)}
+    return data
 
 
 def load_drive_config(path: Path | None) -> DriveConfig:

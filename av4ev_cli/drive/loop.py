@@ -79,7 +79,7 @@ def run(setup: DriveSetup, backend: Backend, log: Any = None, geo: Callable[[flo
     """
     cfg, veh, mode = setup.cfg, setup.vehicle, setup.mode
     reactive = mode == "reactive"
-    rate = cfg.sim.camera_fps if reactive else cfg.pursuit.rate_hz
+    rate = cfg.camera.rate_hz if reactive else cfg.pursuit.rate_hz
     period_us = round(1e6 / rate)
     max_shaft = math.radians(veh.max_steer_shaft_deg)
     ekf = Ekf(cfg.ekf)
@@ -168,7 +168,7 @@ def run(setup: DriveSetup, backend: Backend, log: Any = None, geo: Callable[[flo
             tx, ty, tyaw, tv = (truth.x_m, truth.y_m, truth.yaw_rad, truth.speed_mps) if truth is not None else (
                 x, y, yaw, ekf.v_mps)
             # one look-up on the track for the footprint, the localised pose and the metrics pose
-            pts = np.vstack([footprint(tx, ty, tyaw, veh.length_m, veh.width_m, cfg.sim.rear_overhang_m),
+            pts = np.vstack([footprint(tx, ty, tyaw, veh.length_m, veh.width_m, veh.rear_overhang_m),
                              [[x, y], [tx, ty]]])
             ti, tlat = frame.locate(pts)
             outside = np.maximum(tlat - frame.w_left[ti], -tlat - frame.w_right[ti])
@@ -291,7 +291,7 @@ def run(setup: DriveSetup, backend: Backend, log: Any = None, geo: Callable[[flo
         "off_track_events": off.events,
         "max_outside_m": round(off.max_outside_m, 3),
         "footprint_m": {"length_m": veh.length_m, "width_m": veh.width_m,
-                        "rear_overhang_m": cfg.sim.rear_overhang_m},
+                        "rear_overhang_m": veh.rear_overhang_m},
         "max_cross_track_error_m": round(float(x_arr.max()), 4) if len(x_arr) else None,
         "rms_cross_track_error_m": round(float(np.sqrt(np.mean(x_arr**2))), 4) if len(x_arr) else None,
         "stops": stops,

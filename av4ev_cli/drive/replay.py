@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.drive.backend import Backend
-from av4ev_cli.drive.drive_config import DriveConfig
+from av4ev_cli.drive.drive_config import DriveConfig, migrate_recorded
 from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample
 from av4ev_cli.errors import InputError
 from av4ev_cli.log.run_log import RAW_IMAGE_TOPIC
@@ -163,10 +163,11 @@ class ReplayBackend(Backend):
 
 
 def recorded_config(meta: dict[str, str]) -> DriveConfig | None:
-    """The drive config a log was recorded with (its metadata), or None."""
+    """The drive config a log was recorded with (its metadata), or None. A log from before a key moved
+    (``sim.camera_fps`` is ``camera.rate_hz`` now) replays as it was: its config is migrated, silently."""
     from av4ev_cli.config import validate
 
     text = meta.get("config_json")
     if not text:
         return None
-    return validate(DriveConfig, json.loads(text), "config_json")
+    return validate(DriveConfig, migrate_recorded(json.loads(text)), "config_json")

@@ -3,8 +3,8 @@ to t and returns the sensor samples taken on the way, in time order; ``send`` is
 simulated MCS; ``truth()`` the kart's true pose. :func:`make_sim_backend` builds it for a run, standing on
 the race line just past the start/finish line.
 
-Rates: GNSS ``gnss_rate_hz``, IMU ``imu_rate_hz``, MCS feedback ``mcs_rate_hz``, camera
-``camera_fps`` (only when the mode needs it). Times are whole microseconds, so runs repeat exactly
+Rates: GNSS ``gnss_rate_hz``, IMU ``imu_rate_hz``, MCS feedback ``mcs_rate_hz`` (the sensor models of
+``sim``), camera the drive config's ``camera.rate_hz`` (only when the mode needs it). Times are whole microseconds, so runs repeat exactly
 for a seed. Faults (:mod:`av4ev_cli.sim.faults`) remove or spoil samples.
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from av4ev_cli.drive.backend import Backend
-from av4ev_cli.drive.drive_config import DriveConfig, SimConfig
+from av4ev_cli.drive.drive_config import CameraConfig, DriveConfig, SimConfig
 from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample
 from av4ev_cli.perception.calibration import BevCalibration
@@ -48,7 +48,7 @@ class SimBackend(Backend):
     armed = True  # the simulated MCS takes every command
 
     def __init__(self, vehicle: Vehicle, start: KartState, cfg: SimConfig, seed: int, faults: Faults,
-                 camera: SimCamera | None = None) -> None:
+                 camera: SimCamera | None = None, camera_rate_hz: float = CameraConfig().rate_hz) -> None:
         self.vehicle = vehicle
         self.kart = SimKart(vehicle, start)
         self.cfg = cfg
@@ -59,7 +59,7 @@ class SimBackend(Backend):
         self.clocks = {"imu": _Clock(round(US / cfg.imu_rate_hz)), "gnss": _Clock(round(US / cfg.gnss_rate_hz)),
                        "mcs": _Clock(round(US / cfg.mcs_rate_hz))}
         if camera is not None:
-            self.clocks["camera"] = _Clock(round(US / cfg.camera_fps))
+            self.clocks["camera"] = _Clock(round(US / camera_rate_hz))
         self.lever = (vehicle.gnss.antenna_x_m, vehicle.gnss.antenna_y_m)
         self.sent = 0  # commands received (for tests and the summary)
         self._latency_us = round(cfg.camera_latency_s * US)
@@ -155,12 +155,13 @@ def make_sim_backend(mode: str, track: Track, line: RaceLine, vehicle: Vehicle, 
                      cfg: DriveConfig, seed: int, faults: Faults) -> tuple[SimBackend, Any]:
     """The simulator backend for a mode (the camera only for reactive) and the perception pipeline."""
     camera = perception = None
-    sc = cfg.sim
+    sc, size = cfg.sim, (cfg.camera.width_px, cfg.camera.height_px)
     if mode == "reactive":
         from av4ev_cli.perception.pipeline import Perception
 
         assert cal is not None
-        camera = SimCamera(cal, track, sc.camera_width_px, sc.camera_height_px, sc.camera_noise_sigma, seed)
-        perception = Perception(cal, sc.camera_width_px, sc.camera_height_px)
-    backend = SimBackend(vehicle, start_pose(track, line, sc.start_offset_m), sc, seed, faults, camera)
+        camera = SimCamera(cal, track, *size, sc.camera_noise_sigma, seed)
+        perception = Perception(cal, *size)
+    backend = SimBackend(vehicle, start_pose(track, line, sc.start_offset_m), sc, seed, faults, camera,
+                         cfg.camera.rate_hz)
     return backend, perception

@@ -91,7 +91,7 @@ def test_a_brief_no_gap_holds_the_stop_for_the_resume_time():
     held = [v for t, v in ticks if stop_t <= t < blind.clear_s + HOLD_S - 1e-6]
     assert len(held) > 30 and all(v == 0.0 for v in held)  # stopped for the hold after the gap came back
     resumed = next(t for t, v in ticks if t >= stop_t and v > 0)
-    assert blind.clear_s + HOLD_S - 1e-6 <= resumed <= blind.clear_s + HOLD_S + 1.5 / cfg.sim.camera_fps
+    assert blind.clear_s + HOLD_S - 1e-6 <= resumed <= blind.clear_s + HOLD_S + 1.5 / cfg.camera.rate_hz
     assert inner.truth().speed_mps > 0.5  # and drove on
 
 
