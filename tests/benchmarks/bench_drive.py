@@ -7,7 +7,8 @@ RMS / max cross-track error, stops, the simulated-seconds-per-wall-second speed 
 and the loop's p99 latency. Targets: pursuit 3 laps without leaving the track, RMS XTE <= 0.15 m,
 laps within 5 % of the profile; reactive 3 laps without leaving the track; a 2 s GNSS dropout
 stops within 0.5 s of the data going stale and drives on; a camera freeze stops reactive;
-speed >= 20x (pursuit) and >= 5x (reactive).
+speed >= 20x (pursuit) and >= 5x (reactive). tests/drive/test_drive_targets.py asserts the targets but the
+speed (``python -m pytest -m slow``).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
-"""The drive targets on the simulator as assertions (slow: a minute or more). Not collected by default;
-run with: pytest tests/benchmarks/test_drive_targets.py   (the figures: bench_drive.py)
+"""The drive targets on the simulator as assertions (slow: about a minute). Marked ``slow``: the default run
+leaves them out; run them with ``python -m pytest -m slow`` (.ci/run does). The figures: bench_drive.py.
 
-Pursuit runs with kd = 0.02 s (the paper's 1.0 per 50 Hz tick, docs/drive.md): with kd = 1.0 per
-second it leaves the track (the known gap, asserted as such below so a change shows up).
+Pursuit runs with the default kd = 0.02 s (the paper's 1.0 per 50 Hz tick, docs/drive.md); with kd = 1.0
+per second it leaves the track (the known gap, asserted as such below so that a change shows up).
 """
 
 from __future__ import annotations
@@ -10,12 +10,23 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pytest
+
+from av4ev_cli.drive.drive_config import DriveConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from bench_drive import drive  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+
+def test_the_default_kd_is_the_papers_gain_per_tick():
+    cfg = DriveConfig()
+    assert cfg.pursuit.kd == pytest.approx(1.0 / cfg.pursuit.rate_hz)
 
 
 def test_pursuit_three_laps_on_track_within_the_profile():
-    s = drive("pursuit", 3, overrides={"pursuit.kd": 0.02}, log=False)
+    s = drive("pursuit", 3, log=False)
     assert s["laps_completed"] == 3 and s["off_track_events"] == 0 and s["stops"] == []
     assert s["rms_cross_track_error_m"] <= 0.15
     for lap in s["lap_times_s"]:
@@ -23,8 +34,8 @@ def test_pursuit_three_laps_on_track_within_the_profile():
 
 
 def test_pursuit_with_the_literal_kd_is_the_known_gap():
-    s = drive("pursuit", 1, log=False)
-    assert s["laps_completed"] == 1 and s["rms_cross_track_error_m"] > 0.15
+    s = drive("pursuit", 1, overrides={"pursuit.kd": 1.0}, log=False)
+    assert s["laps_completed"] == 1 and s["rms_cross_track_error_m"] > 0.15 and s["off_track_events"] > 0
 
 
 def test_reactive_three_laps_on_track():
