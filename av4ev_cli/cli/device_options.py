@@ -1,4 +1,5 @@
-"""The kart's device options, shared by ``preflight`` and ``drive --backend kart``: one name, one help text.
+"""The kart's device options (and the run's files), shared by ``preflight`` and ``drive --backend kart``: one name,
+one help text.
 
 ``note`` says where the option applies in that command (``drive``: ``--backend kart``); the same
 device goes to the same option everywhere, so preflight's command line is the drive's.
@@ -50,3 +51,20 @@ def kill_switch_tested(note: str) -> Any:
 
 
 VEHICLE = typer.Option("av4ev-gokart", "--vehicle", help="Vehicle file name or path.")
+
+
+# The run's files, shared by drive and preflight the same way: one option each, the note says what it is for.
+def track(note: str = "") -> Any:
+    return typer.Option("purdue-gp", "--track", help=_with(note, "Track name or YAML file"))
+
+
+def raceline(help_text: str) -> Any:
+    return typer.Option(None, "--raceline", metavar="CSV", dir_okay=False, help=help_text)
+
+
+def calibration(note: str = "") -> Any:
+    return typer.Option("oakd-bev", "--calibration", help=_with(note, "BEV calibration name or path"))
+
+
+def drive_config(help_text: str) -> Any:
+    return typer.Option(None, "--config", dir_okay=False, help=help_text)

@@ -38,14 +38,12 @@ class Backend(StrEnum):
 def drive(
     mode: Mode = typer.Option(..., "--mode", case_sensitive=False, help="pursuit (follow the race line on GNSS + IMU) or reactive "
                              "(follow the gap in the camera's grass scan)."),
-    track: str = typer.Option("purdue-gp", "--track", help="Track name or YAML file."),
-    raceline: Path = typer.Option(None, "--raceline", metavar="CSV", dir_okay=False,
-                                  help="Race line CSV (TUM from optimize-raceline, or x,y,v). Default: the track's "
-                                       "race line, else optimised now."),
+    track: str = devices.track(),
+    raceline: Path = devices.raceline("Race line CSV (TUM from optimize-raceline, or x,y,v). Default: the track's "
+                                      "race line, else optimised now."),
     vehicle: str = devices.VEHICLE,
-    calibration: str = typer.Option("oakd-bev", "--calibration", help="BEV calibration name or path (reactive)."),
-    config: Path = typer.Option(None, "--config", dir_okay=False, help="Drive config YAML (docs/drive.md); "
-                                "options below override it."),
+    calibration: str = devices.calibration("reactive"),
+    config: Path = devices.drive_config("Drive config YAML (docs/drive.md); options below override it."),
     backend: Backend = typer.Option(Backend.sim, "--backend", case_sensitive=False,
                                     help="sim (default), kart (the real kart), replay."),
     input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
