@@ -45,17 +45,17 @@ class Safety:
     def __call__(self, t_s: float, proposal: Proposal, pose: PoseEstimate, placement: Placement,
                  seen: list[tuple[str, float]], backend: Backend) -> Verdict:
         """Judge the proposal at ``t_s`` and send the command to ``backend``."""
-        dog = self.watchdog
+        watchdog = self.watchdog
         for sensor, sample_t_s in seen:
-            dog.seen(sensor, sample_t_s)
+            watchdog.seen(sensor, sample_t_s)
         if pose.localised and placement.estimate_outside_m > self.cfg.geofence_margin_m:
-            dog.latch("geofence", t_s)
+            watchdog.latch("geofence", t_s)
         own = ("no-gap",) if proposal.no_gap else ()
-        stopped, causes = dog.update(t_s, also=own)
+        stopped, causes = watchdog.update(t_s, also=own)
         if stopped and causes and not self.stopped:
             backend.disarm()  # the kart: resuming needs the operator to arm again
         if not backend.armed:  # after the disarm, so that the first stop names it
-            stopped, causes = dog.update(t_s, also=(*own, "disarmed"))
+            stopped, causes = watchdog.update(t_s, also=(*own, "disarmed"))
         command = cap_speed(stop_command(self.held_steer_deg) if stopped else proposal.command, self.max_speed_mps)
         backend.send(command.steer_deg, command.speed_mps)
         self.held_steer_deg = command.steer_deg
