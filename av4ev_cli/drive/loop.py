@@ -19,47 +19,22 @@ from typing import Any
 
 from av4ev_cli.drive.backend import Backend
 from av4ev_cli.drive.control import Controller, GapControl, PursuitControl
-from av4ev_cli.drive.drive_config import DriveConfig
+from av4ev_cli.drive.drive_setup import DriveSetup
 from av4ev_cli.drive.emit import Geo, LogEmit, NoLog, StatusEmit, Tick
 from av4ev_cli.drive.geofence import TrackFrame
 from av4ev_cli.drive.ingest import Ingest
 from av4ev_cli.drive.laps import LapCounter
 from av4ev_cli.drive.localise import Localiser
 from av4ev_cli.drive.perceive import Perceive
-from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.drive.run_end import RunEnd
 from av4ev_cli.drive.run_score import RunScore, Trace
 from av4ev_cli.drive.run_summary import run_summary
 from av4ev_cli.drive.safety import Safety
 from av4ev_cli.drive.tick_clock import TickClock
 from av4ev_cli.drive.track_position import TrackPosition
-from av4ev_cli.track import Track
-from av4ev_cli.vehicle import Vehicle
 
 MODES = ("pursuit", "reactive")
 __all__ = ["MODES", "DriveSetup", "RunResult", "Stages", "Trace", "run"]
-
-
-@dataclass
-class DriveSetup:
-    """Everything a run needs besides the backend."""
-
-    mode: str
-    track: Track
-    raceline: RaceLine
-    vehicle: Vehicle
-    cfg: DriveConfig
-    laps: int = 3
-    duration_s: float | None = None
-    max_speed_mps: float = 5.0
-    perception: Any = None  # av4ev_cli.perception.pipeline.Perception (reactive)
-    realtime: bool = False
-    log_raw: bool = False
-
-    @property
-    def rate_hz(self) -> float:
-        """The tick rate: a tick per camera frame in reactive, the controller's rate in pursuit."""
-        return self.cfg.camera.rate_hz if self.mode == "reactive" else self.cfg.pursuit.rate_hz
 
 
 @dataclass

@@ -3,15 +3,13 @@ off-track events and cross-track error of the judged pose, the stops, and how fa
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from av4ev_cli.drive.drive_setup import DriveSetup
 from av4ev_cli.drive.run_score import RunScore
 from av4ev_cli.drive.safety import Safety
-
-if TYPE_CHECKING:
-    from av4ev_cli.drive.loop import DriveSetup
 
 
 def _rounded(values: list[float], digits: int = 3) -> list[float]:

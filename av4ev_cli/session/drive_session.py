@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from av4ev_cli.drive.backend import Backend
-from av4ev_cli.drive.loop import DriveSetup, RunResult
+from av4ev_cli.drive.drive_setup import DriveSetup
+from av4ev_cli.drive.loop import RunResult
 from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.session.drive_files import DriveFiles, attachments, geodetic, run_metadata
 from av4ev_cli.session.drive_request import DriveRequest, Operator
