@@ -138,8 +138,8 @@ def _drive(env: Environment, request: DriveRequest, log: Path | None, plot: Path
     if plot is not None:
         check_output(plot, inputs=[*inputs, log_path], force=force, where=f"--plot {plot}")
     with build_drive_session(request, files, log_path, operator) as session:
-        if session.rearm is not None:
-            arm_at_terminal(env, session.rearm, request.kart is not None and request.kart.auto_rearm)
+        if session.arm is not None:
+            arm_at_terminal(env, session.arm, request.kart is not None and request.kart.auto_rearm)
         if serve is not None:
             port = session.log.serve(*serve)
             env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")

@@ -81,7 +81,7 @@ def drive_with_view(env: Environment, session: Any, mode: str, backend: str, jso
     """Run the session under the live view and the space bar (on a terminal); the run's result."""
     with LiveView(env, mode, backend, enabled=env.is_terminal and not json_out,
                   corrections=session.corrections) as view, \
-            SpaceBar(env, enabled=env.is_terminal, on_rearm=session.rearm) as space:
+            SpaceBar(env, enabled=env.is_terminal, on_rearm=session.arm) as space:
         def ntrip_note(message: str) -> None:
             view.ntrip_note = message
             if not view.enabled:

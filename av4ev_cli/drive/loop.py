@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from av4ev_cli.drive.backend import Backend
 from av4ev_cli.drive.control import Controller, GapControl, PursuitControl
@@ -32,6 +32,9 @@ from av4ev_cli.drive.run_summary import run_summary
 from av4ev_cli.drive.safety import Safety
 from av4ev_cli.drive.tick_clock import TickClock
 from av4ev_cli.drive.track_position import TrackPosition
+
+if TYPE_CHECKING:
+    from av4ev_cli.log.run_log import RunLog
 
 MODES = ("pursuit", "reactive")
 __all__ = ["MODES", "DriveSetup", "RunResult", "Stages", "Trace", "run"]
@@ -60,7 +63,7 @@ class Stages:
     end: RunEnd
 
     @classmethod
-    def for_run(cls, setup: DriveSetup, backend: Backend, clock: TickClock, log: Any, geo: Geo | None,
+    def for_run(cls, setup: DriveSetup, backend: Backend, clock: TickClock, log: RunLog | None, geo: Geo | None,
                 status: Callable[[dict[str, Any]], None] | None) -> Stages:
         cfg, veh, reactive = setup.cfg, setup.vehicle, setup.mode == "reactive"
         max_shaft_rad = math.radians(veh.max_steer_shaft_deg)
@@ -101,7 +104,7 @@ class Stages:
         return tick
 
 
-def run(setup: DriveSetup, backend: Backend, log: Any = None, geo: Geo | None = None,
+def run(setup: DriveSetup, backend: Backend, log: RunLog | None = None, geo: Geo | None = None,
         should_stop: Callable[[], bool] | None = None,
         status: Callable[[dict[str, Any]], None] | None = None) -> RunResult:
     """Drive until ``laps`` laps, ``duration_s``, a latched stop at standstill, ``should_stop()`` or an exception.

@@ -55,7 +55,7 @@ class DriveSession:
         return None if self.kart is None else self.kart.corrections
 
     @property
-    def rearm(self) -> Callable[[], None] | None:
+    def arm(self) -> Callable[[], None] | None:
         """Arming the kart (the operator's ARM, the A key after a safety stop); None off the kart."""
         return None if self.kart is None else self.kart.backend.arm
 

@@ -44,7 +44,7 @@ def read(path: Path) -> tuple[dict[str, dict], list[str], dict[str, list[dict]]]
 def test_a_simulated_session(tmp_path):
     request = DriveRequest("pursuit", duration_s=3.0, seed=2, max_speed_mps=4.0)
     with build(request, tmp_path / "sim.mcap") as session:
-        assert isinstance(session.backend, SimBackend) and session.rearm is None and session.corrections is None
+        assert isinstance(session.backend, SimBackend) and session.arm is None and session.corrections is None
         assert session.setup.max_speed_mps == 4.0 and session.raceline_source == "optimised"
         result = session.run()
     s = session.summary(result)
@@ -107,10 +107,10 @@ def test_a_kart_session_against_the_emulator(tmp_path, kart):
     request = DriveRequest("pursuit", backend="kart", kart=devices, duration_s=3.0)
     operator = Armed()
     with build(request, tmp_path / "kart.mcap", operator) as session:
-        assert session.backend.name == "kart" and session.preflight["ok"] and session.rearm is not None
+        assert session.backend.name == "kart" and session.preflight["ok"] and session.arm is not None
         assert operator.preflight and operator.preflight[0].ok
         assert emu.command.speed_mps == 0.0  # only neutral until armed
-        session.rearm()
+        session.arm()
         result = session.run()
     s = session.summary(result)
     assert s["backend"] == "kart" and s["preflight"] == {"ok": True, "failed": [], "skipped_failures": False}
