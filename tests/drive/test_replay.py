@@ -64,6 +64,19 @@ def _in_complete_chunks(path: Path, offset: int) -> int:
     return n
 
 
+def _data_offset(path: Path, frac: float) -> int:
+    """The byte ``frac`` of the way through the log's chunks (not the file: its summary and attachments vary with
+    how many chunks the wall clock's flushes made, which a loaded machine changes)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) >= 4
+    first = min(ci.chunk_start_offset for ci in summary.chunk_indexes)
+    last = max(ci.chunk_start_offset + ci.chunk_length for ci in summary.chunk_indexes)
+    return int(first + frac * (last - first))
+
+
 def _commands(path: Path) -> list[dict]:
     from mcap.reader import make_reader
 
@@ -93,7 +106,7 @@ def test_a_log_cut_short_is_read_up_to_the_cut(raw_logs, tmp_path, mode, frac):
     src = raw_logs[mode]
     full = load_raw_log(src)
     data = src.read_bytes()
-    offset = int(len(data) * frac)
+    offset = _data_offset(src, frac)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[:offset])
     expected = _in_complete_chunks(src, offset)
@@ -122,7 +135,7 @@ def test_a_cut_log_replays_to_the_cut_with_the_same_commands(raw_logs, tmp_path,
     src = raw_logs["pursuit"]
     data = src.read_bytes()
     cut, again = tmp_path / "cut.mcap", tmp_path / "again.mcap"
-    cut.write_bytes(data[: int(len(data) * 0.7)])
+    cut.write_bytes(data[: _data_offset(src, 0.7)])
     got, full = load_raw_log(cut), load_raw_log(src)
     kept = {_key(*x) for x in got.samples}
     first_lost = min(t for t, s in full.samples if _key(t, s) not in kept)
