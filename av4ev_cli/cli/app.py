@@ -215,13 +215,14 @@ _typed: dict[str, str] = {}  # value option -> the optional-value flag the user 
 
 
 def _say_error(message: str) -> None:
-    """``error: message`` on stderr, naming options as the user typed them."""
-    from rich.markup import escape
+    """``error: message`` on stderr, naming options as the user typed them; the text is printed literally
+    (it may quote a caster, a receiver or a log: control characters escaped, no markup read)."""
+    from av4ev_cli.cli.literal import markup
 
     for value_opt, flag in _typed.items():
         message = message.replace(value_opt, flag)
 
-    get_env().console.print(f"[red]error:[/red] {escape(message)}", markup=True, highlight=False, soft_wrap=True)
+    get_env().console.print(f"[red]error:[/red] {markup(message)}", markup=True, highlight=False, soft_wrap=True)
 
 
 def _with_force_hint(exc: Av4evError) -> str:

@@ -10,6 +10,7 @@ from typing import Any
 import typer
 
 from av4ev_cli.cli.env import Environment, get_env
+from av4ev_cli.cli.literal import cell, markup, shown
 from av4ev_cli.cli.options import JSON, as_flags, positive
 from av4ev_cli.errors import ExitStatus, InputError
 
@@ -93,7 +94,7 @@ def _monitor_result(env: Environment, end: Any, source: str, spec: Any, bitrate:
         result["log"] = str(log)
     code = {INTERRUPTED: ExitStatus.SIGINT, TERMINATED: ExitStatus.SIGTERM}.get(end.reason, ExitStatus.OK)
     if end.replay_stopped:
-        env.warn(f"the replay stopped early: {end.replay_stopped}")
+        env.warn(shown(f"the replay stopped early: {end.replay_stopped}"))
         result["replay_stopped"] = end.replay_stopped
     if check:
         res = health_check(snap, spec)
@@ -108,7 +109,7 @@ def _monitor_result(env: Environment, end: Any, source: str, spec: Any, bitrate:
     elif check:
         env.console.print("[red]check failed:[/red]", markup=True)
         for p in res.problems:
-            env.info(f"  {p}")
+            env.info(shown(f"  {p}"))
     return code
 
 
@@ -134,9 +135,9 @@ class _Live:
         elif self._plain and time.monotonic() >= self._next_plain:
             self._next_plain = time.monotonic() + self.PLAIN_EVERY_S
             stale = [r.name or f"0x{r.id:03X}" for r in snap.rows if r.stale]
-            self.env.info(f"{snap.elapsed_s:.0f} s: {snap.frames} frames, load {snap.bus_load_pct:.1f}%, "
-                          f"{sum(snap.error_frames.values())} error frames, {snap.dropped} dropped"
-                          + (f", silent: {', '.join(stale)}" if stale else ""))
+            self.env.info(shown(f"{snap.elapsed_s:.0f} s: {snap.frames} frames, load {snap.bus_load_pct:.1f}%, "
+                                f"{sum(snap.error_frames.values())} error frames, {snap.dropped} dropped"
+                                + (f", silent: {', '.join(stale)}" if stale else "")))
 
     def stop(self) -> None:
         if self._live is not None:
@@ -171,9 +172,9 @@ def _table(snap: Any, spec: Any, bitrate: int) -> Any:
         if r.raw is not None:
             sig = (sig + "  " if sig else "") + (f"malformed {r.malformed}, raw {r.raw}" if r.malformed else f"raw {r.raw}")
         style = "red" if r.stale else ("yellow" if r.malformed else None)
-        t.add_row(fid, r.name or "(unknown)", r.sender or "", str(r.count), f"{r.rate_hz:.1f}",
+        t.add_row(fid, cell(r.name or "(unknown)"), cell(r.sender or ""), str(r.count), f"{r.rate_hz:.1f}",
                   f"{r.expected_hz:g}" if r.expected_hz else "", "" if r.jitter_ms is None else f"{r.jitter_ms:.1f}",
-                  "never" if r.age_s is None else f"{r.age_s:.1f}", sig, style=style)
+                  "never" if r.age_s is None else f"{r.age_s:.1f}", cell(sig), style=style)
     return Group(head, t)
 
 
@@ -266,7 +267,8 @@ def _selftest_result(env: Environment, results: list[Any], direct: bool, json_ou
     else:
         for r in results:
             colour = {"pass": "green", "fail": "red"}.get(r.result, "yellow")
-            env.console.print(f"[{colour}]{r.result:7}[/{colour}] {r.name}: {r.detail}", markup=True, highlight=False)
+            env.console.print(f"[{colour}]{r.result:7}[/{colour}] {markup(r.name)}: {markup(r.detail)}", markup=True,
+                              highlight=False)
         env.info("ended in neutral: " + ended)
     return ExitStatus.FAILED if failed else ExitStatus.OK
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from av4ev_cli.cli.env import get_env
+from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.options import JSON, as_flags, parse_origin_opt
 from av4ev_cli.errors import ExitStatus, InputError
 
@@ -71,15 +71,21 @@ def sourcetable(
     if json_out:
         env.print_json({"caster": format_host_port(host, port), "mountpoints": rows})
         return ExitStatus.OK
+    _print_table(env, f"{format_host_port(host, port)}: {len(rows)} mountpoint(s)", rows)
+    return ExitStatus.OK
+
+
+def _print_table(env: Environment, title: str, rows: list[dict[str, Any]]) -> None:
+    """The mountpoints as a table on stdout; the caster's text printed literally (:mod:`av4ev_cli.cli.literal`)."""
+    from rich.console import Console
     from rich.table import Table
 
-    t = Table(title=f"{format_host_port(host, port)}: {len(rows)} mountpoint(s)")
+    from av4ev_cli.cli.literal import cell
+
+    t = Table(title=cell(title))
     for col in ("mountpoint", "format", "systems", "VRS", "km", "identifier"):
         t.add_column(col, justify="right" if col == "km" else "left")
     for r in rows:
-        t.add_row(r["mountpoint"], r["format"], r["systems"], "yes" if r["vrs"] else "no",
-                  "-" if r["distance_km"] is None else f"{r['distance_km']:.1f}", r["identifier"])
-    from rich.console import Console
-
+        t.add_row(cell(r["mountpoint"]), cell(r["format"]), cell(r["systems"]), "yes" if r["vrs"] else "no",
+                  "-" if r["distance_km"] is None else f"{r['distance_km']:.1f}", cell(r["identifier"]))
     Console(file=env.out, highlight=False, soft_wrap=True).print(t)
-    return ExitStatus.OK

@@ -226,20 +226,21 @@ def kill_switch_answer(env: Environment, flag: bool, may_ask: bool) -> str:
 
 def print_result(env: Environment, res: Any) -> None:
     """The verdict table, then one line per failure or warning with what to do, then GO / NO GO."""
-    from rich.markup import escape
     from rich.table import Table
+
+    from av4ev_cli.cli.literal import cell, markup
 
     t = Table(header_style="bold", title=f"preflight ({res.mode}, {res.duration_s:g} s)")
     for col in ("check", "value", "limit", "status"):
         t.add_column(col)
     for c in res.checks:
         colour = COLOURS[c.status]
-        t.add_row(escape(c.name), escape(c.value), escape(c.limit), f"[{colour}]{c.status}[/{colour}]")
+        t.add_row(cell(c.name), cell(c.value), cell(c.limit), f"[{colour}]{c.status}[/{colour}]")
     env.console.print(t)
     for c in res.checks:
         if c.status in ("FAIL", "WARN") and c.hint:
             colour = COLOURS[c.status]
-            env.console.print(f"[{colour}]{c.status}[/{colour}] {escape(c.name)}: {escape(c.hint)}", markup=True)
+            env.console.print(f"[{colour}]{c.status}[/{colour}] {markup(c.name)}: {markup(c.hint)}", markup=True)
     bad = [c.name for c in res.checks if c.status == "FAIL"]
     env.console.print("[green]GO[/green]: nothing failed" if not bad else
                       f"[red]NO GO[/red]: {len(bad)} check(s) failed", markup=True)

@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
-from rich.markup import escape
 
 from av4ev_cli.cli.env import Environment, get_env
+from av4ev_cli.cli.literal import cell, markup, shown
 from av4ev_cli.cli.ntrip_options import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
 from av4ev_cli.cli.options import JSON, as_flags, parse_origin_opt, positive
 from av4ev_cli.errors import ExitStatus, InputError, WorkFailed
@@ -271,12 +271,12 @@ def _default_max_speed(env: Environment) -> float:
 def _report(env: Environment, summary: dict[str, Any], json_out: bool, code: int) -> int:
     rej = ", ".join(f"{k} {v}" for k, v in summary["rejected"].items() if v) or "none"
     if summary["output"]:
-        env.info(f"{summary['ended']}: wrote {summary['output']}: {summary['n_points']} points, "
-                 f"{summary['length_m']:.1f} m, {'closed' if summary['closed'] else 'open'}; "
-                 f"{summary['accepted_fixes']} fixes accepted (raw in {summary['fixes_csv']}), rejected: {rej}")
+        env.info(shown(f"{summary['ended']}: wrote {summary['output']}: {summary['n_points']} points, "
+                       f"{summary['length_m']:.1f} m, {'closed' if summary['closed'] else 'open'}; "
+                       f"{summary['accepted_fixes']} fixes accepted (raw in {summary['fixes_csv']}), rejected: {rej}"))
     else:
-        env.info(f"{summary['ended']}: {summary['accepted_fixes']} fixes accepted, rejected: {rej}"
-                 + (f"; raw fixes in {summary['fixes_csv']}" if summary["fixes_csv"] else ""))
+        env.info(shown(f"{summary['ended']}: {summary['accepted_fixes']} fixes accepted, rejected: {rej}"
+                       + (f"; raw fixes in {summary['fixes_csv']}" if summary["fixes_csv"] else "")))
     if json_out:
         env.print_json(summary)
     if code == ExitStatus.FAILED:
@@ -310,7 +310,7 @@ class _Live:
 
     def event(self, ev: sources.SourceEvent) -> None:
         style = "yellow" if ev.kind == "disconnected" else "green" if ev.kind == "reconnected" else "cyan"
-        text = f"[{style}]{escape(ev.kind)}:[/{style}] {escape(ev.message)}"
+        text = f"[{style}]{markup(ev.kind)}:[/{style}] {markup(ev.message)}"
         if self._live is not None:
             self._live.console.print(text)
         else:
@@ -325,14 +325,14 @@ class _Live:
         elif now - self._last_plain >= PLAIN_EVERY_S:
             self._last_plain = now
             rows = status_fields(rec) + (self.extra() if self.extra is not None else [])
-            self.env.info(" | ".join(f"{k} {v}" for k, v in rows))
+            self.env.info(shown(" | ".join(f"{k} {v}" for k, v in rows)))
 
     def _table(self, rec: Recorder) -> Any:
         from rich.table import Table
 
         t = Table(show_header=False, title="record-waypoints", box=None)
         for k, v in status_fields(rec) + (self.extra() if self.extra is not None else []):
-            t.add_row(k, v)
+            t.add_row(cell(k), cell(v))
         return t
 
     def stop(self) -> None:

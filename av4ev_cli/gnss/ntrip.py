@@ -24,7 +24,7 @@ import ssl
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 from urllib.parse import unquote
@@ -117,6 +117,18 @@ def redact(text: str, secret: str | None, user: str = "") -> str:
     return text
 
 
+@contextlib.contextmanager
+def scrubbed_errors(secret: str | None, user: str = "") -> Iterator[None]:
+    """The InputErrors and WorkFailed raised inside come out with their text :func:`redact`-ed: every message
+    that may quote a caster (its status line, its refusal, its mountpoint names) passes here once."""
+    try:
+        yield
+    except InputError as exc:
+        raise InputError(redact(exc.detail, secret, user), exc.where) from None
+    except WorkFailed as exc:
+        raise WorkFailed(redact(str(exc), secret, user)) from None
+
+
 # --- source table ---------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -194,6 +206,12 @@ class _Response:
     @property
     def chunked(self) -> bool:
         return "chunked" in self.headers.get("transfer-encoding", "").lower()
+
+    def scrubbed(self, secret: str | None, user: str) -> _Response:
+        """The answer with ``secret`` (and any Basic token) scrubbed from its status line and headers, as
+        soon as it is read: a caster echoing the credentials never gets them into a message."""
+        return _Response(redact(self.status_line, secret, user), self.code,
+                         {k: redact(v, secret, user) for k, v in self.headers.items()}, self.body_start)
 
 
 _SSL_NOISE = re.compile(r"^\[[A-Z0-9_: ]+\]\s*|\s*\(_ssl\.c:\d+\)$")
@@ -323,9 +341,14 @@ def fetch_sourcetable(host: str, port: int = DEFAULT_PORT, tls: bool = False, ve
                       user: str = "", password: str | None = None,
                       timeout_s: float = CONNECT_TIMEOUT_S) -> list[Mountpoint]:
     """The caster's source table (``GET /``). InputError (``caster``) if it cannot be reached or answers
-    with something else; WorkFailed if it refuses the credentials."""
-    from av4ev_cli.netaddr import format_host_port
+    with something else; WorkFailed if it refuses the credentials. The password never appears in the
+    errors nor in the table (:func:`redact`), whatever the caster echoes."""
+    with scrubbed_errors(password, user):
+        return _fetch_sourcetable(host, port, tls, version, user, password, timeout_s)
 
+
+def _fetch_sourcetable(host: str, port: int, tls: bool, version: int, user: str, password: str | None,
+                       timeout_s: float) -> list[Mountpoint]:
     url = NtripUrl(host, port, "", user, tls, version)
     where = format_host_port(host, port)
     try:
@@ -334,7 +357,7 @@ def fetch_sourcetable(host: str, port: int = DEFAULT_PORT, tls: bool = False, ve
         raise InputError(f"cannot connect to the caster at {where}: {exc.strerror or exc}", "caster") from None
     try:
         sock.sendall(_request(url, "", password, None))
-        resp = _read_response(sock)
+        resp = _read_response(sock).scrubbed(password, user)
         body = _read_body(sock, resp.body_start)
     except OSError as exc:
         hint = f" ({_TLS_HINT})" if not tls and _maybe_tls_port(exc) else ""
@@ -343,14 +366,14 @@ def fetch_sourcetable(host: str, port: int = DEFAULT_PORT, tls: bool = False, ve
         with contextlib.suppress(OSError):
             sock.close()
     if resp.code in (401, 403):
-        raise WorkFailed(redact(f"the caster at {where} refused: {resp.status_line}", password, user))
+        raise WorkFailed(f"the caster at {where} refused: {resp.status_line}")
     if not tls and _looks_like_tls(resp):
         raise InputError(f"the caster at {where} answered in TLS ({_TLS_HINT})", "caster")
     if resp.chunked:
         body = _dechunk(body)[0]
     if not resp.is_table and b"STR;" not in body:
         raise InputError(f"the caster at {where} sent no source table: {resp.status_line!r}", "caster")
-    return parse_sourcetable(body.decode("utf-8", "replace"))
+    return parse_sourcetable(redact(body.decode("utf-8", "replace"), password, user))
 
 
 def _dechunk(data: bytes) -> tuple[bytes, bytes]:
@@ -480,7 +503,7 @@ class NtripClient:
                 self._last_gga = time.monotonic()
                 with self._lock:
                     self.stats.gga_sent += 1
-            resp = _read_response(sock)
+            resp = _read_response(sock).scrubbed(self._password, self.url.user)
             if not self.url.tls and _looks_like_tls(resp):
                 raise ConnectionError(f"the caster answered in TLS ({_TLS_HINT})")
         except BaseException as exc:
@@ -492,15 +515,13 @@ class NtripClient:
         return sock, resp
 
     def _refusal(self, sock: socket.socket, resp: _Response) -> Exception:
-        """The error for an answer that is not a stream (the socket is closed)."""
-        where = f"{self.url.host}:{self.url.port}"
+        """The error for an answer that is not a stream (the socket is closed); the caller scrubs its text."""
         try:
             sock.settimeout(1.0)  # a caster that keeps a refused connection open must not hold us long
             if resp.code in (401, 403):
                 said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace").strip()
                 answer = resp.status_line + (f" ({' '.join(said.split())[:200]})" if said else "")
-                return WorkFailed(redact(f"the caster at {where} refused user {self.url.user!r}: {answer}",
-                                         self._password, self.url.user))
+                return WorkFailed(f"the caster at {self._where} refused user {self.url.user!r}: {answer}")
             if resp.is_table:
                 body = _read_body(sock, resp.body_start)
                 table = parse_sourcetable((_dechunk(body)[0] if resp.chunked else body).decode("utf-8", "replace"))
@@ -508,23 +529,29 @@ class NtripClient:
                 table = fetch_sourcetable(self.url.host, self.url.port, self.url.tls, self.url.version,
                                           self.url.user, self._password)
             else:
-                said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace") if resp.code == 400 else ""
-                hint = (f" ({_TLS_HINT})" if not self.url.tls and re.search(r"https|ssl|tls", said, re.I) else "")
-                if 200 <= resp.code < 300:  # an answer, but no NTRIP stream: a web server, not a caster
-                    return InputError(f"the server at {where} answered {resp.status_line!r} without an NTRIP stream "
-                                      "(gnss/data or ICY 200): is it an NTRIP caster, and the port its NTRIP port?",
-                                      "url")
-                return WorkFailed(redact(f"the caster at {where} answered {resp.status_line!r}{hint}", self._password,
-                                         self.url.user))
+                return self._other_answer(sock, resp)
         finally:
             with contextlib.suppress(OSError):
                 sock.close()
         names = ", ".join(m.name for m in table) or "none"
         if any(m.name == self.url.mountpoint for m in table):
-            return WorkFailed(f"the caster at {where} lists {self.url.mountpoint!r} but answered with its source "
-                              f"table: the mountpoint is offline, or user {self.url.user!r} may not use it")
-        return InputError(f"no mountpoint {self.url.mountpoint!r} at {where}; its source table has: {names}",
+            return WorkFailed(f"the caster at {self._where} lists {self.url.mountpoint!r} but answered with its "
+                              f"source table: the mountpoint is offline, or user {self.url.user!r} may not use it")
+        return InputError(f"no mountpoint {self.url.mountpoint!r} at {self._where}; its source table has: {names}",
                           "mountpoint")
+
+    def _other_answer(self, sock: socket.socket, resp: _Response) -> Exception:
+        """The error for an answer that is neither a stream, a refusal of the credentials nor a source table."""
+        said = _read_body(sock, resp.body_start, 2048).decode("utf-8", "replace") if resp.code == 400 else ""
+        hint = f" ({_TLS_HINT})" if not self.url.tls and re.search(r"https|ssl|tls", said, re.I) else ""
+        if 200 <= resp.code < 300:  # an answer, but no NTRIP stream: a web server, not a caster
+            return InputError(f"the server at {self._where} answered {resp.status_line!r} without an NTRIP stream "
+                              "(gnss/data or ICY 200): is it an NTRIP caster, and the port its NTRIP port?", "url")
+        return WorkFailed(f"the caster at {self._where} answered {resp.status_line!r}{hint}")
+
+    @property
+    def _where(self) -> str:
+        return f"{self.url.host}:{self.url.port}"
 
     def _mount_wants_gga(self) -> bool:
         if self.send_gga is not None:
@@ -538,18 +565,19 @@ class NtripClient:
         return True if mp is None else mp.nmea
 
     def start(self) -> None:
-        """Connect once (InputError: unreachable, wrong mountpoint; WorkFailed: refused), then stream."""
-        self.gga_wanted = self._mount_wants_gga()
-        try:
-            sock, resp = self._open()
-        except (InputError, WorkFailed):
-            raise
-        except Exception as exc:  # noqa: BLE001 - unreachable (OSError), or an answer that makes no sense
-            raise InputError(f"cannot connect to the caster at {self.url.host}:{self.url.port}: "
-                             f"{redact(str(exc), self._password, self.url.user) or type(exc).__name__}",
-                             "url") from None
-        if not resp.is_stream:
-            raise self._refusal(sock, resp)
+        """Connect once (InputError: unreachable, wrong mountpoint; WorkFailed: refused), then stream. No error
+        holds the password or a Basic token, whatever the caster echoes (:func:`scrubbed_errors`)."""
+        with scrubbed_errors(self._password, self.url.user):
+            self.gga_wanted = self._mount_wants_gga()
+            try:
+                sock, resp = self._open()
+            except (InputError, WorkFailed):
+                raise
+            except Exception as exc:  # noqa: BLE001 - unreachable (OSError), or an answer that makes no sense
+                raise InputError(f"cannot connect to the caster at {self._where}: {str(exc) or type(exc).__name__}",
+                                 "url") from None
+            if not resp.is_stream:
+                raise self._refusal(sock, resp)
         with self._lock:
             self.stats.connects += 1
         self._thread = threading.Thread(target=self._run, args=(sock, resp), name="ntrip", daemon=True)

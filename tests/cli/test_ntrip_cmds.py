@@ -306,3 +306,106 @@ def test_live_view_rows(capture):
     assert rows["receiver diff age"] == "1.3 s" and rows["correction age"].endswith(" s")
     assert rows["GGA sent"] == "0"  # BASE2 is a single base: no GGA
     assert len(out.getvalue()) == corr.report()["bytes_forwarded"] > 0
+
+
+# --- a caster that echoes the credentials, or names its mountpoints with terminal codes (issue 22, 11-12) ---
+
+ECHO = f"user kart, password {PW}, Authorization: {{auth}}"
+
+
+def _echoing_caster(status: str = "500 Internal Server Error", **kw) -> Caster:
+    text = f"HTTP/1.1 {status} {ECHO}\r\nContent-Type: text/plain\r\n\r\nerror page: {ECHO}\r\n"
+    return Caster(b"", answer=text.encode(), **kw)
+
+
+def _leaks(*texts: str) -> list[str]:
+    import base64
+
+    token = base64.b64encode(f"kart:{PW}".encode()).decode()
+    return [s for s in (PW, token) for t in texts if s in t]
+
+
+def test_sourcetable_500_with_the_credentials_echoed_is_one_clean_line(cli, password):
+    caster = _echoing_caster()
+    try:
+        r = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}", "--user", "kart")
+    finally:
+        caster.stop()
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1, r.err
+    assert "sent no source table: 'HTTP/1.1 500 Internal Server Error user kart, password ***, Authorization: " \
+           "Basic ***'" in r.err
+    assert _leaks(r.out, r.err) == []
+
+
+def test_record_with_a_caster_answering_500_with_the_credentials(cli, tmp_path, receiver, password):
+    caster = _echoing_caster()
+    try:
+        r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1",
+                "-o", tmp_path / "t.yaml", "--json")
+    finally:
+        caster.stop()
+    assert r.code == ExitStatus.FAILED and "answered 'HTTP/1.1 500" in r.err and "password ***" in r.err, r.err
+    assert _leaks(r.out, r.err) == []
+    no_password_in(tmp_path, r.out, r.err)
+
+
+def test_preflight_with_a_caster_answering_503_with_the_credentials(cli, kart, password):
+    from conftest import kart_config
+
+    emu = kart(**kart_config(pose=True))
+    caster = _echoing_caster("503 Service Unavailable")
+    try:
+        r = cli("preflight", "--mcs-port", emu.mcs_port, "--gnss-port", emu.gnss_port, "--duration", "0.5",
+                "--kill-switch-tested", "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1")
+    finally:
+        caster.stop()
+    assert r.code == ExitStatus.FAILED and "answered 'HTTP/1.1 503" in r.err, r.err
+    assert _leaks(r.out, r.err) == []
+
+
+def test_record_prints_the_casters_later_answers_scrubbed(cli, tmp_path, receiver, capture, password):
+    """Served once, then every reconnect is refused with the credentials echoed: the ntrip events say so, scrubbed."""
+    text = f"HTTP/1.1 503 [bold]busy\x1b[31m {ECHO}\r\n\r\n".encode()
+    caster = Caster(capture.read_bytes(), hold_s=0.2, answer=text, answer_after=1)
+    try:
+        r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/VRS1",
+                "--max-duration", "2.5", "--min-speed", "0", "--spacing", "0.2", "-o", tmp_path / "t.yaml", "--json")
+    finally:
+        caster.stop()
+    assert r.code == ExitStatus.OK, r.err
+    assert "ntrip: NTRIP caster answered 'HTTP/1.1 503 [bold]busy\\x1b[31m user kart, password ***" in r.err, r.err
+    assert "\x1b" not in r.err and _leaks(r.out, r.err) == []
+    no_password_in(tmp_path, r.out, r.err)
+
+
+NASTY = "\x1b[31mRED[bold]B"  # an ESC sequence and rich markup in one mountpoint name
+
+
+def test_sourcetable_prints_mountpoint_names_literally(cli):
+    table = table_with(NASTY)
+    caster = Caster(b"", table=table)
+    try:
+        r = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}")
+        j = cli("ntrip", "sourcetable", f"127.0.0.1:{caster.port}", "--json").json()
+    finally:
+        caster.stop()
+    assert r.code == ExitStatus.OK, r.err
+    assert "\\x1b[31mRED[bold]B" in r.out and "\x1b" not in r.out and "Purdue\\x07" in r.out
+    assert j["mountpoints"][2]["mountpoint"] == NASTY  # JSON carries the name as it is (escaped by JSON itself)
+
+
+def test_wrong_mountpoint_lists_the_names_literally(cli, tmp_path, receiver, password):
+    caster = Caster(b"", table=table_with(NASTY))
+    try:
+        r = cli("record-waypoints", "--port", receiver.name, "--ntrip", f"ntrip://kart@127.0.0.1:{caster.port}/NOPE",
+                "-o", tmp_path / "t.yaml")
+    finally:
+        caster.stop()
+    assert r.code == ExitStatus.USAGE and "VRS1, BASE2, \\x1b[31mRED[bold]B" in r.err and "\x1b" not in r.err, r.err
+
+
+def table_with(name: str) -> str:
+    """The test caster's table with a BEL in an identifier and one more mountpoint named ``name``."""
+    from _caster import TABLE
+
+    return TABLE.replace("Purdue VRS", "Purdue\x07") + f"STR;{name};ident;RTCM 3.3;1005(1);2;GPS;;USA;40.5;-86.9;0;\r\n"

@@ -1,5 +1,7 @@
 """A small NTRIP caster on 127.0.0.1 for the tests: serves a real RTCM capture, checks Basic auth,
-answers a wrong mountpoint with its source table (v1) or 404 (v2), and records the GGA it receives."""
+answers a wrong mountpoint with its source table (v1) or 404 (v2), and records the GGA it receives.
+It can also misbehave: answer every request with a given text (echoing the Authorization header it got,
+as a careless caster's error page does), or list mountpoints with any names."""
 
 from __future__ import annotations
 
@@ -19,13 +21,17 @@ class Caster:
     """``Caster(data, user, password)``; ``.port``; ``.gga`` (lines received); ``stop()`` / ``restart()``.
 
     Each stream sends ``data`` in ``chunk``-byte pieces, then waits ``hold_s`` (reading GGA) and
-    closes (``hold_s`` None: keeps the stream open until the caster stops).
+    closes (``hold_s`` None: keeps the stream open until the caster stops). ``table``: the source
+    table's text. ``answer``: once ``answer_after`` streams were served, every request gets these bytes
+    (``{auth}`` replaced by the request's Authorization header) and the connection closes.
     """
 
     def __init__(self, data: bytes, user: str = "kart", password: str = "s3cret-Pw", chunk: int = 200,
-                 hold_s: float | None = None, chunked: bool = False, port: int = 0, pause_s: float = 0.005) -> None:
+                 hold_s: float | None = None, chunked: bool = False, port: int = 0, pause_s: float = 0.005,
+                 table: str = TABLE, answer: bytes | None = None, answer_after: int = 0) -> None:
         self.data, self.user, self.password, self.chunk = data, user, password, chunk
         self.hold_s, self.chunked, self.pause_s = hold_s, chunked, pause_s
+        self.table, self.answer, self.answer_after = table, answer, answer_after
         self.gga: list[str] = []
         self.requests: list[str] = []
         self.streams = 0
@@ -83,7 +89,10 @@ class Caster:
         if "ntrip-gga" in headers:
             self._record_gga(headers["ntrip-gga"])
         self._record_gga(rest.decode("latin-1"))
-        table = TABLE.encode()
+        if self.answer is not None and self.streams >= self.answer_after:
+            sock.sendall(self.answer.replace(b"{auth}", headers.get("authorization", "").encode("latin-1")))
+            return
+        table = self.table.encode()
         if path == "":
             if v2:
                 sock.sendall(b"HTTP/1.1 200 OK\r\nContent-Type: gnss/sourcetable\r\nContent-Length: "
@@ -91,7 +100,7 @@ class Caster:
             else:
                 sock.sendall(b"SOURCETABLE 200 OK\r\nContent-Type: text/plain\r\n\r\n" + table)
             return
-        if path not in ("VRS1", "BASE2"):
+        if path not in {ln.split(";")[1] for ln in self.table.splitlines() if ln.startswith("STR;")}:
             if v2:
                 sock.sendall(b"HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\n\r\n")
             else:
