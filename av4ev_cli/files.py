@@ -15,6 +15,8 @@ Rules (docs/cli.md, "Files the tool writes"):
   and saying that the old one was kept; no temporary file is left behind.
 * :func:`write_together` writes several files so that either all are replaced or none is
   (a recording's track, ``.fixes.csv`` and journal).
+* :class:`ReplaceWhenWhole` is for a file written over a whole run (a log): a new file is written in
+  place, an existing one is replaced only when the new one is whole.
 * :func:`read_input_bytes` / :func:`read_input_text` open an input or fail with one line
   (missing, a folder, unreadable, too large, binary, not UTF-8).
 
@@ -216,6 +218,49 @@ def write_together(files: Sequence[tuple[Path, Content]]) -> None:
         raise
     for folder in {t.parent if str(t.parent) else Path(".") for _, t in temps}:
         fsync_dir(folder)
+
+
+class ReplaceWhenWhole:
+    """A file written over a run (a log) that replaces an existing ``path`` only once it is whole.
+
+    :attr:`name` is where the writer writes: for a new file the path itself (a run killed with -9 leaves
+    what it synced there); over an existing file a temporary file beside it with the same suffix (writers
+    that pick their format by suffix pick the same one), which :meth:`commit` fsyncs and renames over the
+    path, keeping its mode. :meth:`discard` removes the temporary file: the old file stays as it was.
+    """
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        self.target = _target(self.path)
+        self.replacing = self.target.exists()
+        self.name = self.target
+        if self.replacing:
+            folder = self.target.parent if str(self.target.parent) else Path(".")
+            mode = os.stat(self.target).st_mode & 0o7777
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.target.stem}.", suffix=self.target.suffix, dir=folder)
+            os.fchmod(fd, mode)
+            os.close(fd)
+            self.name = Path(tmp)
+
+    def commit(self) -> None:
+        """The written file in place (fsynced); WriteFailed if that fails, the old file then kept."""
+        try:
+            fd = os.open(self.name, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            if self.replacing:
+                os.replace(self.name, self.target)
+        except OSError as exc:
+            self.discard()
+            raise WriteFailed(self.path, exc) from None
+        fsync_dir(self.target.parent if str(self.target.parent) else Path("."))
+
+    def discard(self) -> None:
+        """Remove the temporary file (replacing only): the old file is left as it was."""
+        if self.replacing:
+            _unlink(str(self.name))
 
 
 def fsync_dir(folder: Path) -> None:

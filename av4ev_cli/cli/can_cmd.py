@@ -93,9 +93,13 @@ def _monitor_result(env: Environment, end: Any, source: str, spec: Any, bitrate:
     if log is not None:
         result["log"] = str(log)
     code = {INTERRUPTED: ExitStatus.SIGINT, TERMINATED: ExitStatus.SIGTERM}.get(end.reason, ExitStatus.OK)
-    if end.replay_stopped:
-        env.warn(shown(f"the replay stopped early: {end.replay_stopped}"))
-        result["replay_stopped"] = end.replay_stopped
+    skipped = None if end.replay is None else end.replay.skipped
+    if end.replay is not None:
+        result["replay_skipped"] = skipped
+        if end.replay.stopped:
+            result["replay_stopped"] = end.replay.stopped
+        if end.replay.warning:
+            env.warn(shown(end.replay.warning))
     if check:
         res = health_check(snap, spec)
         result["check"] = {"ok": res.ok, "problems": res.problems}
@@ -103,7 +107,7 @@ def _monitor_result(env: Environment, end: Any, source: str, spec: Any, bitrate:
     if json_out:
         env.print_json(result)
         return code
-    env.console.print(_table(snap, spec, bitrate))
+    env.console.print(_table(snap, spec, bitrate, skipped))
     if check and res.ok:
         env.info(f"check passed: every sender heard at its rate (±30%) over {snap.elapsed_s:.1f} s")
     elif check:
@@ -151,7 +155,8 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _table(snap: Any, spec: Any, bitrate: int) -> Any:
+def _table(snap: Any, spec: Any, bitrate: int, skipped: int | None = None) -> Any:
+    """The monitor's table: a header line (load, counts; ``skipped``: a replay's unreadable lines), a row per ID."""
     from rich.console import Group
     from rich.table import Table
     from rich.text import Text
@@ -159,7 +164,7 @@ def _table(snap: Any, spec: Any, bitrate: int) -> Any:
     errs = ", ".join(f"{k} {v}" for k, v in sorted(snap.error_frames.items())) or "none"
     head = Text(f"bus load {snap.bus_load_pct:.1f}% (worst-case stuffing {snap.bus_load_worst_pct:.1f}%) at "
                 f"{bitrate} bit/s   frames {snap.frames}   dropped {snap.dropped}   malformed {snap.malformed}   "
-                f"error frames: {errs}")
+                + (f"unreadable lines {skipped}   " if skipped is not None else "") + f"error frames: {errs}")
     t = Table(show_lines=False, header_style="bold")
     for col in ("ID", "name", "sender", "count", "rate Hz", "expected", "jitter ms", "age s", "signals"):
         t.add_column(col, justify="right" if col in ("count", "rate Hz", "expected", "jitter ms", "age s") else "left")

@@ -3,8 +3,7 @@
 * :func:`open_bus`: interface/channel/bitrate as python-can names them, plus a sample point for
   the interfaces that take a bit timing (slcan, pcan: an 8 MHz clock). The kart's bxCAN uses 1 us
   quanta, segments 11 and 8, SJW 1: a 60% sample point at 50 kbit/s.
-* :func:`read_log`: .asc, .blf, .log (candump), .trc, .csv through python-can's readers and the
-  .mcap this tool writes (one JSON channel per message).
+* reading recorded logs is :mod:`av4ev_cli.links.can_logs` (``read_log``).
 * :func:`open_writer`: the same formats for writing; .mcap through the one MCAP logger.
 
 CAN frames in MCAP (topic ``/can/<MessageName>``, ``/can/raw/0x123`` for unknown IDs,
@@ -14,24 +13,22 @@ CAN frames in MCAP (topic ``/can/<MessageName>``, ``/can/raw/0x123`` for unknown
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
-from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.links.can_logs import CAN_TOPIC, READ_SUFFIXES, check_suffix, one_line
 
-READ_SUFFIXES = (".asc", ".blf", ".log", ".trc", ".csv", ".mcap")
 WRITE_SUFFIXES = READ_SUFFIXES
 F_CLOCK_HZ = 8_000_000  # the clock python-can's slcan and pcan bit timings are given in
 TIMING_INTERFACES = ("slcan", "pcan")
 FIRMWARE_SAMPLE_POINT_PCT = 60.0
 LOG_SYNC_S = 0.5  # a killed monitor loses at most this (plus one drawing tick) of its --log
 PTY_SLEEP_S = 0.05  # a pty needs no settle time; a real adapter gets python-can's default
-CAN_TOPIC = "/can/"
 
 FRAME_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -98,7 +95,7 @@ def open_bus(interface: str, channel: str | None, bitrate: int = 50000, sample_p
     except can.CanInterfaceNotImplementedError as exc:
         raise InputError(f"interface not available here: {exc}", "interface") from None
     except (can.CanError, OSError, ValueError, TypeError) as exc:
-        raise InputError(f"cannot open {interface} channel {channel}: {_one_line(exc)}", "channel") from None
+        raise InputError(f"cannot open {interface} channel {channel}: {one_line(exc)}", "channel") from None
 
 
 def _robust_slcan() -> Any:
@@ -127,98 +124,6 @@ def can_errors() -> type[Exception]:
     return can.CanOperationError
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
-
-
-@dataclass
-class ReplayStats:
-    """What a replay met: frames read and why it stopped early (a torn tail, an unreadable line)."""
-
-    frames: int = 0
-    stopped: str | None = None
-
-
-def _check_suffix(path: Path, suffixes: tuple[str, ...], where: str) -> str:
-    suffix = path.suffix.lower()
-    if suffix not in suffixes:
-        raise InputError(f"unknown log format {suffix or '(no suffix)'}; expected one of {', '.join(suffixes)}", where)
-    return suffix
-
-
-def read_log(path: Path | str, stats: ReplayStats | None = None, realtime: bool = False,
-             where: str = "replay") -> Iterator[Any]:
-    """can.Message objects of a recorded log in file order (paced by their timestamps with ``realtime``).
-
-    A file that cannot be opened or is not the format of its suffix raises InputError before
-    the first frame; a problem later (a log cut short) ends the replay with ``stats.stopped``.
-    """
-    p = Path(path)
-    label = f"{where} {p}"
-    suffix = _check_suffix(p, READ_SUFFIXES, label)
-    if not p.is_file():
-        raise InputError("file not found" if not p.exists() else "is not a file", label)
-    st = stats if stats is not None else ReplayStats()
-    frames = _mcap_frames(p, label) if suffix == ".mcap" else _can_frames(p, label)
-    try:
-        first = next(frames)
-    except StopIteration:
-        return
-    except InputError:
-        raise
-    except Exception as exc:  # python-can readers raise many kinds on a file that is not their format
-        raise InputError(f"not a readable {suffix} log: {_one_line(exc)}", label) from None
-    st.frames = 1
-    yield first
-    t0_log, t0_wall = first.timestamp, time.monotonic()
-    try:
-        if not realtime:
-            for msg in frames:  # the fast path: no per-frame work beyond the count
-                st.frames += 1
-                yield msg
-            return
-        for msg in frames:
-            delay = (msg.timestamp - t0_log) - (time.monotonic() - t0_wall)
-            if delay > 0:
-                time.sleep(delay)
-            st.frames += 1
-            yield msg
-    except InputError:
-        raise
-    except Exception as exc:  # a bad line or record later on (a log cut short): end the replay there
-        st.stopped = f"unreadable after {st.frames} frames: {_one_line(exc)}"
-
-
-def _can_frames(p: Path, label: str) -> Iterator[Any]:
-    import can
-
-    try:
-        reader = can.LogReader(str(p))
-    except Exception as exc:
-        raise InputError(f"cannot open as a {p.suffix} log: {_one_line(exc)}", label) from None
-    try:
-        yield from reader
-    finally:
-        reader.stop()
-
-
-def _mcap_frames(p: Path, label: str) -> Iterator[Any]:
-    import can
-
-    from av4ev_cli.log.mcap_log import read_mcap
-
-    for m in read_mcap(p, prefix=CAN_TOPIC, where=label):
-        d = m.payload
-        try:
-            data = bytes.fromhex(str(d.get("data", "")))
-            yield can.Message(timestamp=m.log_time_ns / 1e9, arbitration_id=int(d.get("id", 0)),
-                              is_extended_id=bool(d.get("extended", False)), is_error_frame=bool(d.get("error_frame")),
-                              dlc=len(data), data=data, check=False)
-        except (TypeError, ValueError):
-            continue  # a message this tool did not write
-
-
 def frame_topic(name: str | None, frame_id: int, error_frame: bool) -> str:
     """The MCAP topic of a frame: /can/NAME, /can/raw/0x123 for unknown IDs, /can/error."""
     if error_frame:
@@ -226,20 +131,76 @@ def frame_topic(name: str | None, frame_id: int, error_frame: bool) -> str:
     return CAN_TOPIC + (name if name else f"raw/0x{frame_id:03X}")
 
 
-class McapFrameWriter:
-    """A python-can style listener that writes each frame as JSON to the one MCAP logger."""
+class _LogWriter:
+    """A ``--log`` file written frame by frame (python-can listener style), thread-safe, in place for a new file
+    and beside an existing one until it is whole (files.ReplaceWhenWhole): :meth:`stop` puts it in place,
+    :meth:`abort` leaves the earlier file as it was."""
 
-    def __init__(self, path: Path, decode: Any = None, sync_s: float = LOG_SYNC_S) -> None:
-        from av4ev_cli.log.mcap_log import McapLog
+    def __init__(self, path: Path) -> None:
+        from av4ev_cli.files import ReplaceWhenWhole
 
-        self._log = McapLog(path, profile="av4ev-can", sync_s=sync_s)
-        self._decode = decode  # BusSpec or None
-        self._names = {fid: s.name for fid, s in decode.by_id.items()} if decode is not None else {}
+        self.path = path
+        self.file = ReplaceWhenWhole(path)
         self._lock = threading.Lock()  # frames come from the Notifier thread, sync() from the drawing one
 
     def on_message_received(self, msg: Any) -> None:
         with self._lock:
             self._write(msg)
+
+    def __call__(self, msg: Any) -> None:
+        self.on_message_received(msg)
+
+    def sync(self) -> None:
+        with self._lock:
+            self._sync()
+
+    def failed(self, exc: BaseException) -> str:
+        """One line for a write that failed (disk full, device gone): the run stops there."""
+        from av4ev_cli.files import WriteFailed
+
+        if isinstance(exc, WriteFailed) and exc.errno:  # the MCAP logger's own: it names the temporary file
+            why = os.strerror(exc.errno)
+        else:
+            why = getattr(exc, "strerror", None) or one_line(exc)
+        kept = f"; the earlier {self.path} was left as it was" if self.file.replacing else ""
+        return f"could not write {self.path}: {why}; stopped{kept}"
+
+    def stop(self) -> None:
+        """Close the file and put it in place; WorkFailed (one line, the earlier file kept) if it cannot be."""
+        try:
+            with self._lock:
+                self._close()
+        except Exception as exc:  # noqa: BLE001 - the last buffers did not fit (ENOSPC, EFBIG, EIO)
+            self.file.discard()
+            raise WorkFailed(self.failed(exc)) from None
+        self.file.commit()
+
+    def abort(self) -> None:
+        """Close the file after a failure, quietly; an earlier file is left as it was."""
+        with contextlib.suppress(Exception), self._lock:
+            self._close()
+        self.file.discard()
+
+    def _write(self, msg: Any) -> None:
+        raise NotImplementedError
+
+    def _sync(self) -> None:
+        raise NotImplementedError
+
+    def _close(self) -> None:
+        raise NotImplementedError
+
+
+class McapFrameWriter(_LogWriter):
+    """The frames as JSON, one channel per message, through the one MCAP logger."""
+
+    def __init__(self, path: Path, decode: Any = None, sync_s: float = LOG_SYNC_S) -> None:
+        from av4ev_cli.log.mcap_log import McapLog
+
+        super().__init__(path)
+        self._log = McapLog(self.file.name, profile="av4ev-can", sync_s=sync_s)
+        self._decode = decode  # BusSpec or None
+        self._names = {fid: s.name for fid, s in decode.by_id.items()} if decode is not None else {}
 
     def _write(self, msg: Any) -> None:
         data = bytes(msg.data)
@@ -252,43 +213,30 @@ class McapFrameWriter:
                                 "error_frame": err, "signals": signals, "malformed": known and signals is None},
                         log_time_ns=int(msg.timestamp * 1e9), schema_name="av4ev.CanFrame", schema=FRAME_SCHEMA)
 
-    def __call__(self, msg: Any) -> None:
-        self.on_message_received(msg)
+    def _sync(self) -> None:
+        self._log.maybe_sync()
 
-    def sync(self) -> None:
-        with self._lock:
-            self._log.maybe_sync()
-
-    def stop(self) -> None:
-        with self._lock:
-            self._log.close()
+    def _close(self) -> None:
+        self._log.close()
 
 
-class CanLogWriter:
+class CanLogWriter(_LogWriter):
     """One python-can writer chosen by suffix, synced to disk every ``sync_s`` (at each drawing tick after that)."""
 
     def __init__(self, path: Path, sync_s: float = LOG_SYNC_S) -> None:
         import can
 
-        self.path = path
+        super().__init__(path)
         try:
-            self._w = can.Logger(str(path))
+            self._w = can.Logger(str(self.file.name))
         except Exception as exc:
-            raise WorkFailed(f"cannot write {path}: {_one_line(exc)}") from None
+            self.file.discard()
+            raise WorkFailed(f"cannot write {path}: {one_line(exc)}") from None
         self._sync_s = sync_s
         self._last = time.monotonic()
-        self._lock = threading.Lock()  # frames come from the Notifier thread, sync() from the drawing one
 
-    def on_message_received(self, msg: Any) -> None:
-        with self._lock:
-            self._w.on_message_received(msg)
-
-    def __call__(self, msg: Any) -> None:
-        self.on_message_received(msg)
-
-    def sync(self) -> None:
-        with self._lock:
-            self._sync()
+    def _write(self, msg: Any) -> None:
+        self._w.on_message_received(msg)
 
     def _sync(self) -> None:
         now = time.monotonic()
@@ -307,16 +255,15 @@ class CanLogWriter:
         except (OSError, ValueError):
             pass
 
-    def stop(self) -> None:
-        with self._lock:
-            self._w.stop()
+    def _close(self) -> None:
+        self._w.stop()
 
 
 def open_writer(path: Path | str, decode: Any = None, where: str = "log",
                 sync_s: float = LOG_SYNC_S) -> McapFrameWriter | CanLogWriter:
     """A writer for ``path`` by its suffix (the caller has run files.check_output on it)."""
     p = Path(path)
-    suffix = _check_suffix(p, WRITE_SUFFIXES, f"{where} {p}")
+    suffix = check_suffix(p, WRITE_SUFFIXES, f"{where} {p}")
     return McapFrameWriter(p, decode, sync_s) if suffix == ".mcap" else CanLogWriter(p, sync_s)
 
 
@@ -337,7 +284,5 @@ def parse_frame_id(text: str, where: str, names: dict[str, int] | None = None) -
 
 def close_bus(bus: Any) -> None:
     """Shut a bus down; a device that is already gone (its close command fails) is not an error."""
-    import contextlib
-
     with contextlib.suppress(Exception):
         bus.shutdown()

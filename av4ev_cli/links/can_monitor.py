@@ -10,15 +10,17 @@ the listener is taken off the link (the caller closes the link and the log write
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from av4ev_cli.errors import Terminated, WorkFailed
 from av4ev_cli.links.can_link import CanLink
+from av4ev_cli.links.can_logs import ReplayStats
 from av4ev_cli.links.can_stats import BusStats, Snapshot
 
 TICK_S = 0.2  # drawing at 5 Hz
@@ -31,7 +33,12 @@ GIVE_UP_ERRORS = 100  # consecutive reception errors (no good frame between): th
 class RunEnd:
     snapshot: Snapshot
     reason: str  # "duration", "replay ended", "stopped", "interrupted (Ctrl-C)", "terminated (SIGTERM)"
-    replay_stopped: str | None = None  # why a replay ended early (a torn log)
+    replay: ReplayStats | None = None  # what a replay met: lines skipped, a log cut short
+
+    @property
+    def replay_stopped(self) -> str | None:
+        """Why a replay ended early (a log cut short or damaged, and how far it was read), or None."""
+        return None if self.replay is None else self.replay.stopped
 
 
 class BusCounter:
@@ -55,7 +62,7 @@ class BusCounter:
             try:
                 self.writer.on_message_received(msg)
             except Exception as exc:  # disk full, device gone: the main loop stops with exit 1
-                self.failure = f"could not write {self.log_path}: {exc}; stopped"
+                self.failure = self.writer.failed(exc)
 
     def on_error(self, exc: Exception) -> None:
         self.stats.on_error(exc)
@@ -102,7 +109,7 @@ def run_live(link: CanLink, stats: BusStats, duration_s: float | None,
 
 def run_replay(frames: Iterable[Any], stats: BusStats, duration_s: float | None = None,
                on_tick: Callable[[Snapshot], None] | None = None, writer: Any = None, log_path: Path | None = None,
-               replay_stats: Any = None, tick_s: float = TICK_S, batch_size: int = BATCH) -> RunEnd:
+               replay_stats: ReplayStats | None = None, tick_s: float = TICK_S, batch_size: int = BATCH) -> RunEnd:
     """Count every frame of a replay (``read_log``), ticking ``on_tick`` by wall time.
 
     ``batch_size=1`` for a paced (real-time) replay, so drawing keeps up with the frames.
@@ -118,7 +125,7 @@ def run_replay(frames: Iterable[Any], stats: BusStats, duration_s: float | None 
         reason = INTERRUPTED
     except Terminated:
         reason = TERMINATED
-    return RunEnd(stats.snapshot(), reason, getattr(replay_stats, "stopped", None))
+    return RunEnd(stats.snapshot(), reason, replay_stats)
 
 
 class _Duration(Exception):
@@ -137,8 +144,8 @@ def _replay_loop(it: Any, stats: BusStats, t_end: float | None, on_tick: Callabl
             try:
                 for m in batch:
                     writer.on_message_received(m)
-            except Exception as exc:
-                raise WorkFailed(f"could not write {log_path}: {exc}; stopped") from None
+            except Exception as exc:  # disk full, device gone
+                raise WorkFailed(writer.failed(exc)) from None
         now_m = time.monotonic()
         if on_tick is not None and now_m >= next_tick:
             next_tick = now_m + tick_s
@@ -152,19 +159,17 @@ def monitor_replay(path: Path, spec: Any, bitrate: int, duration_s: float | None
                    where: str = "replay", log_where: str = "log") -> RunEnd:
     """A recorded log (``read_log``) counted into new :class:`BusStats`, and written to ``log_path`` if given.
     A file that is not a log fails before anything is written (InputError naming ``where``)."""
-    from av4ev_cli.links.can_bus import ReplayStats, open_writer, read_log
+    from av4ev_cli.links.can_bus import open_writer
+    from av4ev_cli.links.can_logs import read_log
 
     rstats = ReplayStats()
     frames = read_log(path, rstats, realtime=realtime, where=where)
     first = next(frames, None)  # a file that is not a log fails here, before any output is made
     writer = open_writer(log_path, spec, log_where) if log_path is not None else None
-    try:
-        every = frames if first is None else itertools.chain((first,), frames)
+    every = frames if first is None else itertools.chain((first,), frames)
+    with _log_closed(writer):
         return run_replay(every, BusStats(spec, bitrate), duration_s, on_tick, writer, log_path, rstats,
                           batch_size=1 if realtime else BATCH)
-    finally:
-        if writer is not None:
-            writer.stop()
 
 
 def monitor_live(link: CanLink, spec: Any, duration_s: float | None, on_tick: Callable[[Snapshot], None] | None,
@@ -175,10 +180,29 @@ def monitor_live(link: CanLink, spec: Any, duration_s: float | None, on_tick: Ca
 
     writer = None
     try:
-        stats = BusStats(spec, link.bitrate, start_time=time.time())
         writer = open_writer(log_path, spec, log_where) if log_path is not None else None
+    except BaseException:
+        link.close()
+        raise
+    with _log_closed(writer, before=link.close):
+        stats = BusStats(spec, link.bitrate, start_time=time.time())
         return run_live(link, stats, duration_s, on_tick, writer, log_path)
-    finally:
-        link.close()  # no frame reaches the writer after this
+
+
+@contextlib.contextmanager
+def _log_closed(writer: Any, before: Callable[[], None] | None = None) -> Iterator[None]:
+    """Run the block, then ``before()`` (the link closed: no frame reaches the writer after it) and put the log in
+    place (an earlier file replaced only now: WorkFailed if the last writes fail); after a failure the log is
+    closed quietly and an earlier file is left as it was."""
+    try:
+        yield
+    except BaseException:
+        if before is not None:
+            before()
         if writer is not None:
-            writer.stop()
+            writer.abort()
+        raise
+    if before is not None:
+        before()
+    if writer is not None:
+        writer.stop()

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import can
 
-from av4ev_cli.links.can_bus import ReplayStats, read_log
+from av4ev_cli.links.can_logs import ReplayStats, read_log
 from av4ev_cli.links.can_monitor import run_replay
 from av4ev_cli.links.can_stats import BusStats
 from av4ev_cli.links.dbc import load_dbc

@@ -360,3 +360,167 @@ def test_selftest_asks_first_and_a_no_sends_nothing(cli, kart):
     assert "on a stand" in r.err and "steering ±20 deg" in r.err
     time.sleep(0.1)
     assert emu.stats.commands == 0  # nothing went to the MCS
+
+
+# --- --log on a full disk: the earlier file is kept until the new one is whole (issue 22, item 10) -------------
+
+def _source_log(tmp_path: Path, n: int = 2000) -> Path:
+    src = tmp_path / "src.blf"
+    w = open_writer(src)
+    for i in range(n):
+        w.on_message_received(can.Message(timestamp=100.0 + i * 0.01, arbitration_id=0x100 + i % 5,
+                                          is_extended_id=False, data=bytes([55 + i % 10, 0, 0, 1])))
+    w.stop()
+    return src
+
+
+def _stray(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+@pytest.mark.parametrize(("suffix", "where"), [(".asc", "write"), (".asc", "close"), (".mcap", "write"),
+                                               (".blf", "close")])
+def test_a_full_disk_keeps_the_earlier_log(cli, tmp_path, monkeypatch, suffix, where):
+    import errno
+
+    from av4ev_cli.log.mcap_log import McapLog
+
+    src = _source_log(tmp_path)
+    keep = tmp_path / f"keep{suffix}"
+    keep.write_bytes(b"the earlier log, to be kept\n")
+    before = keep.read_bytes()
+    calls = {"n": 0}
+
+    def full(*args, **kwargs):
+        calls["n"] += 1
+        if where == "close" or calls["n"] > 100:
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    target = {".asc": can.ASCWriter, ".mcap": McapLog, ".blf": can.BLFWriter}[suffix]
+    name = {"write": {".asc": "log_event", ".mcap": "write"}.get(suffix), "close": {".mcap": "close"}.get(suffix, "stop")}
+    original = getattr(target, name[where])
+
+    def patched(self, *args, **kwargs):
+        full()
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(target, name[where], patched)
+    r = cli("can-monitor", "--replay", src, "--log", keep, "--force")
+    assert r.code == ExitStatus.FAILED, r.err
+    (line,) = r.err.strip().splitlines()
+    assert line == f"error: could not write {keep}: No space left on device; stopped; the earlier {keep} was left as it was"
+    assert keep.read_bytes() == before and _stray(tmp_path) == []
+
+
+def _limited(limit_bytes: int):
+    """preexec_fn: files larger than ``limit_bytes`` cannot be written (EFBIG), as on a full disk."""
+    import resource
+
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return apply
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".log", ".mcap", ".blf"])
+def test_a_real_write_failure_keeps_the_earlier_log(tmp_path, suffix):
+    """The kernel refuses the writes past 20 kB (RLIMIT_FSIZE): python-can's and the MCAP writer's real errors."""
+    src = _source_log(tmp_path, 8000)  # 8000 frames: far more than 20 kB in every format
+    keep = tmp_path / f"keep{suffix}"
+    keep.write_bytes(b"the earlier log\n" * 100)
+    before = keep.read_bytes()
+    p = subprocess.run([sys.executable, "-m", "av4ev_cli", "can-monitor", "--replay", str(src), "--log", str(keep),
+                        "--force"], cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=60,
+                       preexec_fn=_limited(20_000))
+    assert p.returncode == ExitStatus.FAILED, p.stderr
+    (line,) = p.stderr.strip().splitlines()
+    assert line.startswith(f"error: could not write {keep}: File too large; stopped") and "left as it was" in line
+    assert keep.read_bytes() == before and _stray(tmp_path) == []
+
+
+def test_force_replaces_the_log_when_it_is_whole(cli, tmp_path):
+    src = _source_log(tmp_path, 300)
+    keep = tmp_path / "keep.asc"
+    keep.write_text("earlier\n")
+    keep.chmod(0o640)
+    r = cli("can-monitor", "--replay", src, "--log", keep, "--force", "--json")
+    assert r.code == ExitStatus.OK, r.err
+    assert (keep.stat().st_mode & 0o777) == 0o640 and _stray(tmp_path) == []
+    assert cli("can-monitor", "--replay", keep, "--json").json()["frames"] == 300
+    new = tmp_path / "new.log"  # a new file is written in place, as it goes
+    assert cli("can-monitor", "--replay", src, "--log", new).code == ExitStatus.OK
+    assert cli("can-monitor", "--replay", new, "--json").json()["frames"] == 300 and _stray(tmp_path) == []
+
+
+def test_kill_9_while_replacing_leaves_the_earlier_log_and_the_new_one_beside(tmp_path):
+    link = tmp_path / "slcan"
+    emu = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "emulate", "--json", "--slcan-link", str(link),
+                            "--duration", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    keep = tmp_path / "keep.asc"
+    keep.write_text("earlier\n")
+    try:
+        json.loads(emu.stdout.readline())
+        mon = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "can-monitor", "--interface", "slcan", "--channel",
+                                str(link), "--log", str(keep), "--force"], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, env=_env())
+        time.sleep(3.0)  # a few syncs of the new log
+        mon.kill()
+        mon.wait(10)
+    finally:
+        emu.send_signal(signal.SIGTERM)
+        emu.communicate(timeout=10)
+    assert keep.read_text() == "earlier\n"
+    (beside,) = [tmp_path / n for n in _stray(tmp_path)]
+    assert beside.name.startswith(".keep.") and beside.suffix == ".asc"
+    assert sum(1 for _ in can.ASCReader(str(beside))) > 20  # what was synced before the kill is there
+
+
+# --- replays of logs that are not whole (issue 22, item 15) ----------------------------------------------------
+
+def test_replay_of_a_cut_log_warns_once_and_says_how_far(cli, tmp_path):
+    src = _source_log(tmp_path, 3000)
+    cut = tmp_path / "cut.blf"
+    cut.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
+    r = cli("can-monitor", "--replay", cut, "--json")
+    assert r.code == ExitStatus.OK, r.err
+    j = r.json()
+    assert 0 < j["frames"] < 3000 and j["replay_skipped"] == 0
+    assert j["replay_stopped"].startswith("the log is cut short (") and f"first {j['frames']} frames" in j["replay_stopped"]
+    assert r.err.strip() == f"warning: {j['replay_stopped']}"
+
+
+def test_replay_counts_bad_lines_and_goes_on(cli, tmp_path):
+    log = tmp_path / "run.log"
+    w = can.Logger(str(log))
+    for m in _mixed_frames()[:200]:
+        w.on_message_received(m)
+    w.stop()
+    lines = log.read_text().splitlines(keepends=True)
+    log.write_text("".join(lines[:100] + ["(51.xx) vcan0 10G#zz\n", "(51.2) vcan0 123456789#00\n"] + lines[100:]))
+    r = cli("can-monitor", "--replay", log)
+    assert r.code == ExitStatus.OK, r.err
+    assert "frames 200 " in r.err and "unreadable lines 2 " in r.err
+    assert "warning: 2 unreadable line(s) or frame(s) skipped (the first: line 101: could not convert" in r.err
+    j = cli("can-monitor", "--replay", log, "--json").json()
+    assert j["frames"] == 200 and j["replay_skipped"] == 2 and "replay_stopped" not in j
+
+
+@pytest.mark.parametrize("text", ["hello world\n", ""])
+@pytest.mark.parametrize("suffix", [".asc", ".log", ".trc", ".csv", ".blf", ".mcap"])
+def test_replay_of_what_is_not_a_log_is_exit_2(cli, tmp_path, text, suffix):
+    p = tmp_path / f"x{suffix}"
+    p.write_text(text)
+    r = cli("can-monitor", "--replay", p, "--log", tmp_path / "out.asc")
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1, r.err
+    assert not (tmp_path / "out.asc").exists()  # refused before any output
+
+
+@pytest.mark.parametrize("out", ["o.blf", "o.mcap", "o.asc", "o.trc"])
+def test_replay_of_impossible_timestamps_and_ids(cli, tmp_path, out):
+    log = tmp_path / "t.log"
+    log.write_text("(-5.000000) vcan0 101#14000000\n(1.000000) vcan0 101#14000000\n(1e300) vcan0 101#14000000\n"
+                   "(1.100000) vcan0 1234567890#01\n(1.200000) vcan0 101#15000000\n")
+    r = cli("can-monitor", "--replay", log, "--log", tmp_path / out, "--realtime", "--json")
+    assert r.code == ExitStatus.OK, r.err
+    assert r.json()["frames"] == 2 and r.json()["replay_skipped"] == 3 and "unexpected" not in r.err
+    assert cli("can-monitor", "--replay", tmp_path / out, "--json").json()["frames"] == 2

@@ -6,7 +6,8 @@ import can
 import pytest
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.links.can_bus import READ_SUFFIXES, ReplayStats, bit_timing, open_bus, open_writer, read_log
+from av4ev_cli.links.can_bus import bit_timing, open_bus, open_writer
+from av4ev_cli.links.can_logs import READ_SUFFIXES, ReplayStats, read_log
 from av4ev_cli.links.dbc import load_dbc
 
 
