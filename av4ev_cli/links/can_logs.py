@@ -17,7 +17,6 @@ python-can's own log lines (its TRC reader logs the lines it cannot parse) are c
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import re
 import time
@@ -310,24 +309,15 @@ class _TextSource(_Source):
         self._fh.close()
 
 
-@contextlib.contextmanager
-def _python_can_logs(st: ReplayStats, position: Callable[[], str]) -> Iterator[None]:
+def _python_can_logs(st: ReplayStats, position: Callable[[], str]) -> Any:
     """python-can's reader logs (a TRC line it cannot parse) counted as skipped lines, never printed."""
+    from av4ev_cli.links.library_logs import captured
 
-    class Count(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            if record.name == "can.io.trc" and record.levelno >= logging.WARNING:  # "Failed to parse message"
-                st.skip(position(), record.getMessage())
+    def count(record: logging.LogRecord) -> None:
+        if record.name == "can.io.trc" and record.levelno >= logging.WARNING:  # "Failed to parse message"
+            st.skip(position(), record.getMessage())
 
-    logger = logging.getLogger("can.io")
-    handler, propagate = Count(), logger.propagate
-    logger.addHandler(handler)
-    logger.propagate = False
-    try:
-        yield
-    finally:
-        logger.removeHandler(handler)
-        logger.propagate = propagate
+    return captured(count, ("can",))
 
 
 # --- BLF: python-can's reader on a file that notices where it ends ---------------------------------------------

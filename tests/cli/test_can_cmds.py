@@ -524,3 +524,15 @@ def test_replay_of_impossible_timestamps_and_ids(cli, tmp_path, out):
     assert r.code == ExitStatus.OK, r.err
     assert r.json()["frames"] == 2 and r.json()["replay_skipped"] == 3 and "unexpected" not in r.err
     assert cli("can-monitor", "--replay", tmp_path / out, "--json").json()["frames"] == 2
+
+
+@pytest.mark.parametrize("command", [["can-monitor", "--interface", "virtual", "--duration", "0.1"],
+                                     ["can-selftest", "--port", "/dev/null", "--yes"]])
+def test_a_dbc_with_two_messages_on_one_id_is_exit_2(cli, tmp_path, command, capfd):
+    lies = tmp_path / "lies.dbc"
+    lies.write_text(SHIPPED_DBC.read_text().replace("BO_ 258 EBS_Feedback", "BO_ 257 EBS_Feedback"))
+    r = cli(*command, "--dbc", lies)
+    assert r.code == ExitStatus.USAGE, r.err
+    assert r.err.strip() == f"error: --dbc {lies}: two messages on ID 0x101: TBWS_Feedback and EBS_Feedback; an ID " \
+                            "has one message"
+    assert "Overwriting" not in capfd.readouterr().err

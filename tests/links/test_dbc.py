@@ -84,3 +84,29 @@ def test_other_dbc_files(tmp_path):
         load_dbc(tmp_path / "missing.dbc", "--dbc")
     with pytest.raises(InputError, match="is not a file"):
         load_dbc(tmp_path, "--dbc")
+
+
+LIES = {  # a DBC that lies (issue 22, item 16): what it says, and the one line that refuses it
+    "a negative cycle time": (('BA_ "GenMsgCycleTime" BO_ 257 200;', 'BA_ "GenMsgCycleTime" BO_ 257 -50;'),
+                              "message TBWS_Feedback (0x101) has GenMsgCycleTime -50 ms; expected 0 (not cyclic) "
+                              "to 65535 ms"),
+    "a cycle time of days": (('BA_ "GenMsgCycleTime" BO_ 258 200;', 'BA_ "GenMsgCycleTime" BO_ 258 99999999;'),
+                             "message EBS_Feedback (0x102) has GenMsgCycleTime 99999999 ms"),
+    "two messages on one ID": (("BO_ 258 EBS_Feedback", "BO_ 257 EBS_Feedback"),
+                               "two messages on ID 0x101: TBWS_Feedback and EBS_Feedback; an ID has one message"),
+    "a 200-byte frame": (("BO_ 257 TBWS_Feedback: 4", "BO_ 257 TBWS_Feedback: 200"),
+                         "message TBWS_Feedback (0x101) is 200 bytes long; a classic CAN frame carries 0 to 8"),
+}
+
+
+@pytest.mark.parametrize("lie", sorted(LIES))
+def test_a_dbc_that_lies_is_refused_in_one_line(tmp_path, capsys, lie):
+    (old, new), says = LIES[lie]
+    text = SHIPPED_DBC.read_text()
+    assert old in text
+    p = tmp_path / "lies.dbc"
+    p.write_text(text.replace(old, new))
+    with pytest.raises(InputError) as err:
+        load_dbc(p, "--dbc")
+    assert str(err.value).startswith(f"--dbc {p}: {says}")
+    assert capsys.readouterr().err == ""  # cantools' "Overwriting message ..." never reaches the terminal

@@ -17,6 +17,8 @@ from av4ev_cli.errors import InputError
 
 SHIPPED_DBC = Path(__file__).resolve().parent / "av4ev.dbc"
 DECODE_CACHE_MAX = 65536
+CLASSIC_MAX_BYTES = 8  # the kart's bus is classic CAN (50 kbit/s, the bus load counts classic frames)
+MAX_CYCLE_MS = 65535  # GenMsgCycleTime's usual range (INT 0 65535); 0 = not cyclic
 
 # The shipped database's IDs, by role (the firmware's table).
 MCS_COMMAND_ID = 0x100
@@ -110,20 +112,47 @@ class BusSpec:
 
 
 def load_dbc(path: Path | str | None = None, where: str = "dbc") -> BusSpec:
-    """Load a DBC file (default: the shipped av4ev.dbc). InputError with one line if it cannot be read."""
+    """Load a DBC file (default: the shipped av4ev.dbc). InputError with one line if it cannot be read, or if
+    it says what no bus does (:func:`check_database`); cantools' own log lines are never printed."""
     import cantools
 
+    from av4ev_cli.links.library_logs import captured
+
     p = Path(path) if path is not None else SHIPPED_DBC
+    label = f"{where} {p}"
     if not p.is_file():
-        raise InputError("file not found" if not p.exists() else "is not a file", f"{where} {p}")
+        raise InputError("file not found" if not p.exists() else "is not a file", label)
     try:
-        db = cantools.database.load_file(str(p), database_format="dbc", strict=True)
+        with captured(names=("cantools",)):  # "Overwriting message ...": check_database says it, once
+            db = cantools.database.load_file(str(p), database_format="dbc", strict=True)
     except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read: {exc}", f"{where} {p}") from None
+        raise InputError(f"cannot read: {exc}", label) from None
     except Exception as exc:  # cantools/textparser raise their own parse errors
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"not a valid DBC file: {first}", f"{where} {p}") from None
+        raise InputError(f"not a valid DBC file: {first}", label) from None
+    check_database(db, label)
     spec = BusSpec(db, str(p))
     if not spec.by_id:
-        raise InputError("has no messages with 11-bit IDs", f"{where} {p}")
+        raise InputError("has no messages with 11-bit IDs", label)
     return spec
+
+
+def check_database(db: Any, where: str) -> None:
+    """InputError unless every 11-bit message has its own ID, a classic CAN length (0-8 bytes) and a cycle time
+    of 0 (not cyclic) to :data:`MAX_CYCLE_MS` ms: a DBC that lies would make the monitor expect -20 Hz."""
+    names: dict[int, str] = {}
+    for m in db.messages:
+        if m.is_extended_frame:
+            continue
+        what = f"message {m.name} (0x{m.frame_id:03X})"
+        if m.frame_id in names:
+            raise InputError(f"two messages on ID 0x{m.frame_id:03X}: {names[m.frame_id]} and {m.name}; an ID has "
+                             "one message", where)
+        names[m.frame_id] = m.name
+        if not 0 <= m.length <= CLASSIC_MAX_BYTES:
+            raise InputError(f"{what} is {m.length} bytes long; a classic CAN frame carries 0 to "
+                             f"{CLASSIC_MAX_BYTES}", where)
+        cycle = m.cycle_time
+        if cycle is not None and not 0 <= cycle <= MAX_CYCLE_MS:
+            raise InputError(f"{what} has GenMsgCycleTime {cycle} ms; expected 0 (not cyclic) to "
+                             f"{MAX_CYCLE_MS} ms", where)
