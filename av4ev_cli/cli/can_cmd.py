@@ -64,22 +64,30 @@ def can_monitor(
         check_output(log, inputs=[replay, dbc], force=force, where=f"--log {log}")
     live = _Live(env, spec, bitrate, enabled=env.is_terminal and not json_out, plain=not env.is_terminal and not json_out)
     try:
-        if replay is not None:
-            from av4ev_cli.links.can_monitor import monitor_replay
-
-            end = monitor_replay(replay, spec, bitrate, duration, live.tick, log, realtime, where="--replay",
-                                 log_where="--log")
-        else:
-            from av4ev_cli.links.can_link import CanLink
-            from av4ev_cli.links.can_monitor import monitor_live
-
-            with as_flags(BUS_FLAGS):
-                link = CanLink(interface, channel, bitrate, sample_point)
-            end = monitor_live(link, spec, duration, live.tick, log, log_where="--log")
+        end = _watch(spec, bitrate, duration, live, log, replay, realtime, (interface, channel, sample_point))
     finally:
         live.stop()
     source = f"replay {replay}" if replay is not None else f"{interface} {channel or ''}".strip()
     return _monitor_result(env, end, source, spec, bitrate, log, check, json_out)
+
+
+def _watch(spec: Any, bitrate: int, duration: float | None, live: _Live, log: Path | None, replay: Path | None,
+           realtime: bool, bus: tuple[Any, ...]) -> Any:
+    """The replay of ``replay``, or the live bus (``bus``: interface, channel, sample point); python-can's log
+    lines are never printed."""
+    from av4ev_cli.links.can_monitor import monitor_live, monitor_replay
+    from av4ev_cli.links.library_logs import captured
+
+    with captured():
+        if replay is not None:
+            return monitor_replay(replay, spec, bitrate, duration, live.tick, log, realtime, where="--replay",
+                                  log_where="--log")
+        from av4ev_cli.links.can_link import CanLink
+
+        interface, channel, sample_point = bus
+        with as_flags(BUS_FLAGS):
+            link = CanLink(interface, channel, bitrate, sample_point)
+        return monitor_live(link, spec, duration, live.tick, log, log_where="--log")
 
 
 def _monitor_result(env: Environment, end: Any, source: str, spec: Any, bitrate: int, log: Path | None, check: bool,
@@ -212,9 +220,32 @@ def can_selftest(
       av4ev can-selftest --direct --interface socketcan --channel can0 --brake 60
     """
     from av4ev_cli.links.dbc import load_dbc
-    from av4ev_cli.links.selftest import SelftestConfig, run_selftest
+    from av4ev_cli.links.selftest import SelftestConfig
 
     env = get_env()
+    _check_selftest_options(port, direct, interface, channel, steer, brake, throttle_pct, speed, hold, tolerance, baud)
+    spec = load_dbc(dbc, "--dbc")
+    cfg = SelftestConfig(steer_deg=steer, hold_s=hold, tol_deg=tolerance, throttle=throttle, speed_mps=speed,
+                         throttle_pct=throttle_pct, brake_psi=brake)
+    what = (f"send 0x100 from this laptop: steering ±{steer:g} deg, brake {brake:g} psi"
+            + (f", throttle {throttle_pct:g} %" if throttle else ", throttle 0") if direct else
+            f"drive the MCS over {port}: steering ±{steer:g} deg" + (f", speed {speed:g} m/s" if throttle else ""))
+    if not yes:
+        _confirm(env, f"The kart must be on a stand{' with the driven wheels off the ground' if throttle else ''}. "
+                 f"This will {what}.")
+    results = _run_selftest(env, cfg, spec, port, baud, (interface, channel, bitrate, sample_point), json_out)
+    return _selftest_result(env, results, direct, json_out)
+
+
+MAX_HOLD_S = 60.0  # --hold: a step longer than a minute is a typo (1e9 would hold the kart for 30 years)
+
+
+def _check_selftest_options(port: str | None, direct: bool, interface: str | None, channel: str | None,
+                            steer: float, brake: float, throttle_pct: float, speed: float, hold: float,
+                            tolerance: float, baud: int) -> None:
+    """InputError naming the option, before any device is opened."""
+    from av4ev_cli.cli.options import distinct_devices, seconds
+
     if direct and port is not None:
         raise InputError("--direct sends on CAN; it takes no --port", "can-selftest")
     if not direct and port is None:
@@ -227,27 +258,42 @@ def can_selftest(
                             (speed, "--speed", 5.0)):
         if not 0.0 < value <= hi:
             raise InputError(f"must be > 0 and at most {hi:g}, got {value}", flag)
-    positive(hold, "--hold")
+    seconds(hold, "--hold", MAX_HOLD_S)
     positive(tolerance, "--tolerance")
     positive(baud, "--baud")
-    spec = load_dbc(dbc, "--dbc")
-    cfg = SelftestConfig(steer_deg=steer, hold_s=hold, tol_deg=tolerance, throttle=throttle, speed_mps=speed,
-                         throttle_pct=throttle_pct, brake_psi=brake)
-    what = (f"send 0x100 from this laptop: steering ±{steer:g} deg, brake {brake:g} psi"
-            + (f", throttle {throttle_pct:g} %" if throttle else ", throttle 0") if direct else
-            f"drive the MCS over {port}: steering ±{steer:g} deg" + (f", speed {speed:g} m/s" if throttle else ""))
-    if not yes:
-        _confirm(env, f"The kart must be on a stand{' with the driven wheels off the ground' if throttle else ''}. "
-                 f"This will {what}.")
+    distinct_devices([("--port", port), ("--channel", None if interface == "virtual" else channel)])
+
+
+def _run_selftest(env: Environment, cfg: Any, spec: Any, port: str | None, baud: int, bus: tuple[Any, ...],
+                  json_out: bool) -> list[Any]:
+    """Open the links (``bus``: interface, channel, bitrate, sample point), run the test, close them. After a
+    signal the "ended in neutral" line is said once the neutral commands went out, then the signal goes on
+    (exit 130 / 143). python-can's log lines are never printed."""
+    from av4ev_cli.errors import Terminated
+    from av4ev_cli.links.library_logs import captured
+    from av4ev_cli.links.selftest import run_selftest
+
+    interface, channel, bitrate, sample_point = bus
+    neutral = {"sent": False}
     say = env.info if not json_out else (lambda s: None)
-    with contextlib.ExitStack() as links:
-        can_link = None
-        if interface is not None:
-            with as_flags(BUS_FLAGS):
-                can_link = links.enter_context(contextlib.closing(_open_can(interface, channel, bitrate, sample_point)))
-        mcs = None if direct else links.enter_context(contextlib.closing(_open_mcs(port, baud)))
-        results = run_selftest(cfg, spec, say, mcs=mcs, can_link=can_link)
-    return _selftest_result(env, results, direct, json_out)
+    try:
+        with captured(), contextlib.ExitStack() as links:
+            can_link = None
+            if interface is not None:
+                with as_flags(BUS_FLAGS):
+                    can_link = links.enter_context(contextlib.closing(_open_can(interface, channel, bitrate,
+                                                                                sample_point)))
+            mcs = None if port is None else links.enter_context(contextlib.closing(_open_mcs(port, baud)))
+            return run_selftest(cfg, spec, say, mcs=mcs, can_link=can_link,
+                                on_neutral=lambda: neutral.update(sent=True))
+    except (KeyboardInterrupt, Terminated):
+        if neutral["sent"]:
+            env.info("ended in neutral: " + _neutral_text(port is None))
+        raise
+
+
+def _neutral_text(direct: bool) -> str:
+    return "steer 0, throttle 0, brake applied" if direct else "steer 0, speed 0 (no brake at standstill)"
 
 
 def _open_can(interface: str, channel: str | None, bitrate: int, sample_point: float | None) -> Any:
@@ -265,7 +311,7 @@ def _open_mcs(port: str, baud: int) -> Any:
 def _selftest_result(env: Environment, results: list[Any], direct: bool, json_out: bool) -> int:
     """One line per subsystem (or the JSON) and how it ended; exit 1 if one failed."""
     failed = [r for r in results if r.result == "fail"]
-    ended = "steer 0, throttle 0, brake applied" if direct else "steer 0, speed 0 (no brake at standstill)"
+    ended = _neutral_text(direct)
     if json_out:
         env.print_json({"mode": "direct" if direct else "serial", "ok": not failed,
                         "subsystems": [r.as_json() for r in results], "ended": f"neutral: {ended}"})

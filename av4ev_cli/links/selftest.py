@@ -16,7 +16,6 @@ steer 0 and speed 0 (no brake at standstill), directly steer 0, throttle 0 and t
 
 from __future__ import annotations
 
-import contextlib
 import math
 import threading
 import time
@@ -29,6 +28,7 @@ from av4ev_cli.links import dbc
 from av4ev_cli.links.can_link import CanLink
 from av4ev_cli.links.mcs_link import McsLink
 from av4ev_cli.links.mcs_protocol import Report
+from av4ev_cli.links.wire import error_text
 
 SERIAL_PERIOD_S = 0.1  # commands to the MCS at 10 Hz
 DIRECT_PERIOD_S = 0.05  # 0x100 at the firmware's 20 Hz
@@ -39,6 +39,7 @@ BRAKE_OVER_SERIAL = ("cannot be tested over serial: the MCS brakes only when the
                      "never on a stand; use --direct on a bench without the MCS")
 
 Say = Callable[[str], None]
+Done = Callable[[], None] | None  # called once the neutral commands went out (after an error or a signal too)
 Samples = list[tuple[float, float | None]]  # (commanded, measured at the end of the hold) per sweep step
 
 
@@ -164,21 +165,22 @@ def _sweep(cfg: SelftestConfig, say: Say, steer_to: Callable[[float], None],
 
 
 def run_selftest(cfg: SelftestConfig, spec: dbc.BusSpec, say: Say, *, mcs: McsLink | None,
-                 can_link: CanLink | None) -> list[SubsystemResult]:
+                 can_link: CanLink | None, on_neutral: Done = None) -> list[SubsystemResult]:
     """The self-test: the serial path over ``mcs`` (the CAN link, if given, only listening), or without ``mcs``
-    the direct path on ``can_link``, refused when another node sends 0x100. Starts the links it is given."""
+    the direct path on ``can_link``, refused when another node sends 0x100. Starts the links it is given.
+    ``on_neutral`` is called once the neutral commands went out, also when an error or a signal ends the test."""
     fb = Feedback(spec)
     if can_link is not None:
         can_link.add_listener(fb)
         can_link.start()
     if mcs is not None:
-        return run_serial(mcs, fb if can_link is not None else None, cfg, say)
+        return run_serial(mcs, fb if can_link is not None else None, cfg, say, on_neutral)
     if can_link is None:
         raise ValueError("the direct self-test needs a CAN link")
     if other_sender(fb, cfg.listen_s):
         raise WorkFailed("another node sends 0x100 (the MCS?): two senders of one ID corrupt the bus. "
                          "Unplug the MCS for --direct, or use the serial path (--port)")
-    return run_direct(can_link, fb, cfg, say)
+    return run_direct(can_link, fb, cfg, say, on_neutral)
 
 
 # --- the serial path ----------------------------------------------------------------------------------
@@ -192,23 +194,28 @@ class _SerialCommand:
         try:
             self.mcs.send(self.steer_deg, self.speed_mps)
         except Exception as exc:  # pyserial's SerialException: the adapter went away
-            raise WorkFailed(f"serial port failed: {exc}") from None
+            raise WorkFailed(f"serial port failed: {error_text(exc)}") from None
 
     def watch(self) -> None:
         failed = self.mcs.stats().last_error
         if failed is not None:
-            raise WorkFailed(f"serial port failed: {failed}")
+            raise WorkFailed(f"serial port failed: {error_text(failed)}")
 
     def hold(self, seconds: float) -> None:
         _hold(seconds, SERIAL_PERIOD_S, self.send, self.watch)
 
-    def neutral(self) -> None:
-        self.steer_deg, self.speed_mps = 0.0, 0.0  # steer 0, speed 0 (no brake at standstill)
-        with contextlib.suppress(WorkFailed):  # the link is gone: nothing more can be sent
+    def neutral(self) -> bool:
+        """Steer 0, speed 0 (no brake at standstill) for NEUTRAL_S; False if the link is gone."""
+        self.steer_deg, self.speed_mps = 0.0, 0.0
+        try:
             _hold(NEUTRAL_S, SERIAL_PERIOD_S, self.send)
+        except WorkFailed:  # the link is gone: nothing more can be sent
+            return False
+        return True
 
 
-def run_serial(mcs: McsLink, fb: Feedback | None, cfg: SelftestConfig, say: Say) -> list[SubsystemResult]:
+def run_serial(mcs: McsLink, fb: Feedback | None, cfg: SelftestConfig, say: Say,
+               on_neutral: Done = None) -> list[SubsystemResult]:
     """The serial path: commands over ``mcs`` (started here if it is not), ``fb`` a CAN feedback listening
     on a CAN link (or None: the MCS's info reports are the feedback)."""
     info = InfoReports()
@@ -224,7 +231,8 @@ def run_serial(mcs: McsLink, fb: Feedback | None, cfg: SelftestConfig, say: Say)
         if fb is not None:
             results.append(_feedback_check(fb, (dbc.MCS_COMMAND_ID, *SUBSYSTEM_IDS)))
     finally:
-        cmd.neutral()
+        if cmd.neutral() and on_neutral is not None:
+            on_neutral()
     return results
 
 
@@ -286,8 +294,8 @@ class _DirectCommand:
         data = self.fb.spec.encode(dbc.MCS_COMMAND_ID, self.signals)
         try:
             self.link.send(can.Message(arbitration_id=dbc.MCS_COMMAND_ID, is_extended_id=False, data=data))
-        except can.CanError as exc:
-            raise WorkFailed(f"cannot send 0x100: {exc}") from None
+        except (can.CanError, OSError) as exc:  # python-can's text can be long: its first line
+            raise WorkFailed(f"cannot send 0x100: {error_text(exc)}") from None
 
     def watch(self) -> None:
         if self.fb.count(dbc.MCS_COMMAND_ID) > self._others:
@@ -296,14 +304,18 @@ class _DirectCommand:
     def hold(self, seconds: float) -> None:
         _hold(seconds, DIRECT_PERIOD_S, self.send, self.watch)
 
-    def neutral(self, brake_psi: float) -> None:
-        # steer 0, throttle 0, brake applied (the subsystems keep the last 0x100)
+    def neutral(self, brake_psi: float) -> bool:
+        """Steer 0, throttle 0, the brake applied (the subsystems keep the last 0x100); False if the link is gone."""
         self.signals.update({"SteerCmd": 0.0, "ThrottleCmd": 0.0, "BrakeCmd": round(brake_psi), "Direction": 1})
-        with contextlib.suppress(WorkFailed):  # the link is gone: nothing more can be sent
+        try:
             _hold(NEUTRAL_S, DIRECT_PERIOD_S, self.send)
+        except WorkFailed:  # the link is gone: nothing more can be sent
+            return False
+        return True
 
 
-def run_direct(can_link: CanLink, fb: Feedback, cfg: SelftestConfig, say: Say) -> list[SubsystemResult]:
+def run_direct(can_link: CanLink, fb: Feedback, cfg: SelftestConfig, say: Say,
+               on_neutral: Done = None) -> list[SubsystemResult]:
     """The direct path: the laptop is the only 0x100 sender (checked first by the caller with other_sender);
     ``fb`` listens on ``can_link``."""
     cmd = _DirectCommand(can_link, fb)
@@ -314,7 +326,8 @@ def run_direct(can_link: CanLink, fb: Feedback, cfg: SelftestConfig, say: Say) -
         results.append(_direct_throttle(cmd, fb, cfg, say))
         results.append(_feedback_check(fb, SUBSYSTEM_IDS))
     finally:
-        cmd.neutral(cfg.brake_psi)
+        if cmd.neutral(cfg.brake_psi) and on_neutral is not None:
+            on_neutral()
     return results
 
 

@@ -61,8 +61,10 @@ class WireStats:
 
 
 def error_text(error: BaseException | str) -> str:
-    """``Type: message`` of an exception (a message as it is)."""
-    return error if isinstance(error, str) else f"{type(error).__name__}: {error}"
+    """``Type: message`` of an exception (a message as it is), on one line: the first line of a library's text."""
+    text = error if isinstance(error, str) else f"{type(error).__name__}: {error}"
+    lines = text.strip().splitlines()
+    return lines[0] if lines else text
 
 
 class _Counters:

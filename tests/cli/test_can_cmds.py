@@ -536,3 +536,103 @@ def test_a_dbc_with_two_messages_on_one_id_is_exit_2(cli, tmp_path, command, cap
     assert r.err.strip() == f"error: --dbc {lies}: two messages on ID 0x101: TBWS_Feedback and EBS_Feedback; an ID " \
                             "has one message"
     assert "Overwriting" not in capfd.readouterr().err
+
+
+# --- can-selftest: one device per option, a bounded hold, neutral said after a signal (issue 22, item 18) -------
+
+def test_selftest_refuses_one_pty_for_port_and_channel(cli, kart):
+    emu = kart()
+    r = cli("can-selftest", "--port", emu.mcs_port, "--interface", "slcan", "--channel", emu.mcs_port, "--yes")
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1, r.err
+    assert f"--channel {emu.mcs_port}: is the same device as --port {emu.mcs_port}" in r.err
+    assert emu.stats.commands == 0  # refused before anything was opened
+
+
+@pytest.mark.parametrize("hold", ["1e9", "61", "inf", "nan", "0"])
+def test_selftest_hold_is_bounded(cli, kart, hold):
+    emu = kart()
+    r = cli("can-selftest", "--port", emu.mcs_port, "--yes", "--hold", hold)
+    assert r.code == ExitStatus.USAGE and "--hold" in r.err and len(r.err.strip().splitlines()) == 1, r.err
+    assert emu.stats.commands == 0
+
+
+@pytest.mark.parametrize(("sig", "code", "said"), [(signal.SIGINT, ExitStatus.SIGINT, "interrupted"),
+                                                   (signal.SIGTERM, ExitStatus.SIGTERM, "terminated")])
+@pytest.mark.parametrize("path", ["serial", "direct"])
+def test_a_signal_mid_test_still_ends_in_neutral_and_says_so(kart, sig, code, said, path):
+    from conftest import sigint_default
+
+    if path == "serial":
+        emu = kart()
+        args = ["--port", emu.mcs_port]
+        neutral = "steer 0, speed 0 (no brake at standstill)"
+    else:
+        emu = kart(silence=frozenset({0x100}))  # a bench without the MCS; the laptop sends 0x100 over slcan
+        args = ["--direct", "--interface", "slcan", "--channel", emu.slcan_port, "--brake", "40"]
+        neutral = "steer 0, throttle 0, brake applied"
+    p = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "can-selftest", *args, "--yes", "--hold", "1.0"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), preexec_fn=sigint_default)
+    lines = []
+    try:
+        while True:  # the sweep has begun: the kart is steered away from neutral
+            line = p.stderr.readline()
+            assert line, "".join(lines)
+            lines.append(line)
+            if line.startswith("steer +20 deg"):
+                break
+        time.sleep(0.5)
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    tail = err.strip().splitlines()
+    assert p.returncode == code, "".join(lines) + err
+    assert tail == [f"ended in neutral: {neutral}", said], err
+    time.sleep(0.1)
+    if path == "serial":
+        assert (emu.command.steer_deg, emu.command.speed_mps) == (0.0, 0.0)
+    else:
+        assert (emu.actuators.steer_deg, emu.actuators.throttle, emu.actuators.brake_psi) == (0.0, 0.0, 40.0)
+
+
+def test_selftest_port_lost_mid_test_is_one_line_of_ours(cli):
+    """An MCS adapter pulled out during the sweep: pyserial's error becomes the test's one line, exit 1."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    os.close(slave)
+    os.set_blocking(master, False)
+
+    def mcs():
+        end = time.monotonic() + 1.2
+        while time.monotonic() < end:
+            with contextlib.suppress(OSError):
+                os.write(master, b"steer 0.00 speed 0.00 type info")
+                os.read(master, 4096)
+            time.sleep(0.05)
+        os.close(master)  # unplugged
+
+    th = threading.Thread(target=mcs, daemon=True)
+    th.start()
+    r = cli("can-selftest", "--port", path, "--yes", "--hold", "0.5")
+    th.join(3)
+    assert r.code == ExitStatus.FAILED, r.err
+    last = r.err.strip().splitlines()[-1]
+    assert last.startswith("error: serial port failed: ") and "Traceback" not in r.err
+    assert [ln for ln in r.err.strip().splitlines() if not ln.startswith("steer ")] == [last]
+
+
+def test_library_log_lines_are_taken_not_printed(capfd):
+    import logging
+
+    from av4ev_cli.links.library_logs import captured
+
+    got = []
+    with captured(got.append):
+        logging.getLogger("can.interfaces.slcan").warning("an adapter said %s", "something")
+        logging.getLogger("cantools.database").warning("Overwriting message")
+    assert [r.getMessage() for r in got] == ["an adapter said something", "Overwriting message"]
+    assert capfd.readouterr().err == ""
+    assert logging.getLogger("can").propagate and not logging.getLogger("can").handlers
