@@ -29,7 +29,7 @@ from av4ev_cli.drive.perceive import Perceive
 from av4ev_cli.drive.run_end import RunEnd
 from av4ev_cli.drive.run_score import RunScore, Trace
 from av4ev_cli.drive.run_summary import run_summary
-from av4ev_cli.drive.safety import Safety
+from av4ev_cli.drive.safety import Safety, watched_sensors
 from av4ev_cli.drive.tick_clock import TickClock
 from av4ev_cli.drive.track_position import TrackPosition
 
@@ -71,8 +71,7 @@ class Stages:
         control: Controller = (
             GapControl(cfg.ftg, veh.steering_ratio, max_shaft_rad, setup.max_speed_mps) if reactive
             else PursuitControl(setup.raceline, cfg.pursuit, max_shaft_rad, setup.max_speed_mps))
-        safety = Safety(cfg.safety, ("camera", "mcs") if reactive else ("gnss", "mcs", *backend.needs),
-                        setup.max_speed_mps)
+        safety = Safety(cfg.safety, watched_sensors(setup.mode, backend.needs), setup.max_speed_mps)
         perceive = Perceive(setup.perception if reactive else None)
         score = RunScore(frame, setup.raceline)
         emit = NoLog() if log is None else LogEmit(log, geo, setup.log_raw, clock.period_us, safety, perceive)

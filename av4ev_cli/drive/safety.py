@@ -20,6 +20,12 @@ from av4ev_cli.drive.track_position import Placement
 from av4ev_cli.drive.watchdog import Command, Watchdog, cap_speed, stop_command
 
 
+def watched_sensors(mode: str, backend_needs: tuple[str, ...]) -> tuple[str, ...]:
+    """The sensors the watchdog keeps fresh: the camera and the MCS in reactive; GNSS, the MCS and what the
+    backend adds (the kart's heading) in pursuit."""
+    return ("camera", "mcs") if mode == "reactive" else ("gnss", "mcs", *backend_needs)
+
+
 @dataclass(slots=True)
 class Verdict:
     """What went out, whether it is a stop and why; ``event`` "stop" when a stop began this tick, "resume"

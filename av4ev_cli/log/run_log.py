@@ -4,7 +4,8 @@ Typed channels (``foxglove.messages``, protobuf): ``/gnss/fix`` LocationFix, ``/
 ``/tf`` FrameTransform (map -> base_link), ``/perception/scan`` LaserScan, ``/camera/image/compressed``
 CompressedImage (JPEG, decimated), ``/scene`` SceneUpdate (edges and race line once, the
 lookahead point). JSON channels: ``/drive/command``, ``/mcs/feedback``, ``/drive/watchdog``,
-``/drive/timing``, ``/sim/truth``. Metadata record ``av4ev`` (version, seed, mode, ...) and
+``/drive/timing``, ``/sim/truth`` (with ``--log-raw`` also ``/raw/imu``, ``/raw/gnss``; on the kart with
+``--ntrip`` ``/ntrip/event``), each with a complete JSON Schema (:mod:`av4ev_cli.log.channel_schemas`). Metadata record ``av4ev`` (version, seed, mode, ...) and
 attachments (the track, vehicle, calibration and config files) make the run repeatable.
 
 Chunks are small and flushed at least every ``flush_s`` wall seconds, so ``kill -9`` loses about a
@@ -24,16 +25,9 @@ import numpy as np
 
 from av4ev_cli.errors import WorkFailed
 from av4ev_cli.jsonsafe import finite_json
+from av4ev_cli.log.channel_schemas import CHANNELS, DRIVE_TOPICS, RAW_TOPICS, SENSORS, schema_bytes
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
-JSON_TOPICS = {  # topic -> schema name (JSON Schema, "json" encoding)
-    "/drive/command": "av4ev.DriveCommand",
-    "/mcs/feedback": "av4ev.McsFeedback",
-    "/drive/watchdog": "av4ev.WatchdogEvent",
-    "/drive/timing": "av4ev.LoopTiming",
-    "/sim/truth": "av4ev.SimTruth",
-}
-RAW_TOPICS = {"/raw/imu": "av4ev.RawImu", "/raw/gnss": "av4ev.RawGnss"}  # --log-raw only
 RAW_IMAGE_TOPIC = "/camera/image/raw"
 
 
@@ -44,11 +38,15 @@ def _quat_yaw(yaw_rad: float) -> Any:
 
 
 class RunLog:
-    """One run's MCAP file; every ``t_s`` is seconds on the loop's clock."""
+    """One run's MCAP file; every ``t_s`` is seconds on the loop's clock.
+
+    ``sensors``: the sensors the run's watchdog watches (``/drive/timing``'s ``ages_s``); ``extra_topics``: JSON
+    channels of :data:`~av4ev_cli.log.channel_schemas.CHANNELS` beyond the drive's own (``/ntrip/event``).
+    """
 
     def __init__(self, path: Path | str, metadata: dict[str, str], attachments: Sequence[tuple[str, str, bytes]] = (),
                  t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0, raw: bool = False,
-                 extra_topics: dict[str, str] | None = None) -> None:
+                 extra_topics: Sequence[str] = (), sensors: Sequence[str] = SENSORS) -> None:
         import foxglove
         from foxglove import channels as ch
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
@@ -69,10 +67,11 @@ class RunLog:
         self.scan_ch = ch.LaserScanChannel("/perception/scan", context=c)
         self.image_ch = ch.CompressedImageChannel("/camera/image/compressed", context=c)
         self.scene_ch = ch.SceneUpdateChannel("/scene", context=c)
-        self.json = {t: foxglove.Channel(t, schema=foxglove.Schema(name=n, encoding="jsonschema",
-                                                                  data=b'{"type": "object"}'),
+        topics = (*DRIVE_TOPICS, *(RAW_TOPICS if raw else ()), *extra_topics)
+        self.json = {t: foxglove.Channel(t, schema=foxglove.Schema(name=CHANNELS[t].schema_name, encoding="jsonschema",
+                                                                  data=schema_bytes(t, sensors)),
                                          message_encoding="json", context=c)
-                     for t, n in (JSON_TOPICS | (RAW_TOPICS if raw else {}) | (extra_topics or {})).items()}
+                     for t in topics}
         self.raw_image_ch = ch.RawImageChannel(RAW_IMAGE_TOPIC, context=c) if raw else None
         self.writer.write_metadata("av4ev", {**{k: str(v) for k, v in metadata.items()}, "t0_ns": str(self.t0_ns)})
         for name, media, data in attachments:
@@ -191,7 +190,7 @@ class RunLog:
 
     # --- JSON channels ------------------------------------------------------------
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
-        """A JSON message on one of :data:`JSON_TOPICS` (or :data:`RAW_TOPICS`); NaN becomes null."""
+        """A JSON message on one of the log's JSON channels (its fields: their schema); NaN becomes null."""
         self.json[topic].log(finite_json({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
 
     def close(self) -> None:

@@ -24,6 +24,8 @@ from av4ev_cli.drive.backend import Backend
 from av4ev_cli.drive.drive_setup import DriveSetup
 from av4ev_cli.drive.loop import RunResult
 from av4ev_cli.drive.race_line import RaceLine
+from av4ev_cli.drive.safety import watched_sensors
+from av4ev_cli.log.channel_schemas import NTRIP_TOPIC
 from av4ev_cli.session.drive_files import DriveFiles, attachments, geodetic, run_metadata
 from av4ev_cli.session.drive_request import DriveRequest, Operator
 
@@ -31,7 +33,6 @@ if TYPE_CHECKING:
     from av4ev_cli.log.run_log import RunLog
     from av4ev_cli.session.kart_session import KartParts
 
-NTRIP_TOPIC = "/ntrip/event"  # the log's channel of the caster's drops and reconnects (with --ntrip)
 Status = Callable[[dict[str, Any]], None]
 
 
@@ -170,8 +171,8 @@ def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path
         meta.update(_kart_metadata(kart, request.kart.skip_preflight))
     try:
         log = RunLog(log_path, meta, files_used, image_hz=files.cfg.log.image_hz, raw=request.log_raw,
-                     extra_topics=None if kart is None or kart.corrections is None
-                     else {NTRIP_TOPIC: "av4ev.NtripEvent"})
+                     extra_topics=() if kart is None or kart.corrections is None else (NTRIP_TOPIC,),
+                     sensors=watched_sensors(request.mode, backend.needs))
     except BaseException:  # no log, no run: close the kart's links and the corrections
         if kart is None:
             backend.close()
