@@ -4,7 +4,10 @@ The log (:class:`av4ev_cli.log.run_log.RunLog`, docs/drive.md "The log"): every 
 the EKF pose once it has one; the inputs as they came (``/mcs/feedback``, ``/gnss/fix`` through ``geo``,
 with ``--log-raw`` also ``/raw/imu``, ``/raw/gnss`` and every camera frame); each scan and its image (the
 image decimated); stop and resume events on ``/drive/watchdog``; every 5th tick ``/drive/timing``, the
-simulator's ``/sim/truth`` and the lookahead point. The live view gets a status dict every 10th tick.
+simulator's ``/sim/truth`` and the lookahead point. The static scene (the edges and the race line, entity
+``track`` on ``/scene``) goes out at the start and again at the first tick of every second of loop time, so a
+viewer that seeks or connects late draws the track within a second. The live view gets a status dict every
+10th tick.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from av4ev_cli.drive.control import Proposal
 from av4ev_cli.drive.localise import PoseEstimate
@@ -30,6 +35,8 @@ if TYPE_CHECKING:
 Geo = Callable[[float, float], tuple[float, float, float]]  # local (x_m, y_m) -> (lat_deg, lon_deg, alt_m)
 EDGE_RGB, LINE_RGB = (0.9, 0.9, 0.9), (0.1, 0.6, 1.0)
 LOG_EVERY, STATUS_EVERY = 5, 10  # ticks between the log's decimated records, between status dicts
+SCENE_PERIOD_S = 1.0  # the static scene again every second of loop time (what viewers expect of static data)
+Lines = dict[str, tuple[np.ndarray, tuple[float, float, float]]]  # name -> ((N, 2) points in map, rgb)
 
 
 @dataclass(slots=True)
@@ -56,16 +63,23 @@ class LogEmit:
                  perceive: Perceive) -> None:
         self.log, self.geo, self.raw, self.period_us = log, geo, raw, period_us
         self.safety, self.perceive = safety, perceive
+        self.static_lines: Lines | None = None
+        self.next_scene_s = math.inf
 
     def wants_xte(self, k: int, has_truth: bool) -> bool:
         return has_truth and k % LOG_EVERY == 0
 
     def scene(self, track: Track, line: RaceLine) -> None:
+        """The static scene at t = 0, sent again every :data:`SCENE_PERIOD_S` by the ticks."""
         left, right = track.edges()
-        self.log.scene_static(0.0, {"left": (left, EDGE_RGB), "right": (right, EDGE_RGB),
-                                    "raceline": (line.xy_m, LINE_RGB)})
+        self.static_lines = {"left": (left, EDGE_RGB), "right": (right, EDGE_RGB), "raceline": (line.xy_m, LINE_RGB)}
+        self.log.scene_static(0.0, self.static_lines)
+        self.next_scene_s = SCENE_PERIOD_S
 
     def __call__(self, tick: Tick) -> None:
+        if self.static_lines is not None and tick.t_s >= self.next_scene_s:
+            self.log.scene_static(tick.t_s, self.static_lines)
+            self.next_scene_s = (math.floor(tick.t_s / SCENE_PERIOD_S) + 1) * SCENE_PERIOD_S
         self.inputs(tick.samples, tick.t_s)
         if tick.perceived is not None:
             self.scan(tick.perceived)

@@ -2,8 +2,8 @@
 
 Typed channels (``foxglove.messages``, protobuf): ``/gnss/fix`` LocationFix, ``/ekf/pose`` PoseInFrame,
 ``/tf`` FrameTransform (map -> base_link), ``/perception/scan`` LaserScan, ``/camera/image/compressed``
-CompressedImage (JPEG, decimated), ``/scene`` SceneUpdate (edges and race line once, the
-lookahead point). JSON channels: ``/drive/command``, ``/mcs/feedback``, ``/drive/watchdog``,
+CompressedImage (JPEG, decimated), ``/scene`` SceneUpdate (edges and race line, entity ``track``, once a
+second; the lookahead point). JSON channels: ``/drive/command``, ``/mcs/feedback``, ``/drive/watchdog``,
 ``/drive/timing``, ``/sim/truth`` (with ``--log-raw`` also ``/raw/imu``, ``/raw/gnss``; on the kart with
 ``--ntrip`` ``/ntrip/event``), each with a complete JSON Schema (:mod:`av4ev_cli.log.channel_schemas`). Metadata record ``av4ev`` (version, seed, mode, ...) and
 attachments (the track, vehicle, calibration and config files) make the run repeatable.
@@ -169,7 +169,7 @@ class RunLog:
                               log_time=self.ns(t_s if received_s is None else received_s))
 
     def scene_static(self, t_s: float, lines: dict[str, tuple[np.ndarray, tuple[float, float, float]]]) -> None:
-        """Polylines (closed loops) drawn once: name -> ((N, 2) points, rgb)."""
+        """Polylines (closed loops) of entity ``track``, which each call replaces: name -> ((N, 2) points, rgb)."""
         from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity, SceneUpdate
 
         prims = [LinePrimitive(type=LinePrimitiveLineType.LineLoop, thickness=2.0, scale_invariant=True,

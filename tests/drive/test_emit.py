@@ -130,3 +130,41 @@ def test_the_status_dict_every_tenth_tick():
     assert s["ages_s"] == {"camera": math.inf} and s["latency_ms"] == 4.0 and s["off_track"] == 0
     assert view.wants_xte(10) and not view.wants_xte(11)
     assert not StatusEmit(None, 3, score, Safety(SafetyConfig(), (), 5.0)).wants_xte(10)
+
+
+def test_the_static_scene_goes_out_at_the_start_and_at_every_second_of_loop_time():
+    """Issue 22 item 2: a viewer that seeks, or connects late, gets the track again within a second."""
+    from conftest import REPO
+
+    from av4ev_cli.track import load_track
+
+    track = load_track(REPO / "tracks" / "purdue-gp.yaml")
+    line = RaceLine(track.xy_m, np.full(len(track.xy_m), 3.0), closed=True)
+    emit, log = emitter()
+    emit.scene(track, line)
+    for k in range(1, 160):  # 50 Hz: 0.02 .. 3.18 s
+        emit(tick(k))
+    scenes = [c for c in log.calls if c[0] == "scene_static"]
+    assert [t_s for _, t_s, _ in scenes] == pytest.approx([0.0, 1.0, 2.0, 3.0])
+    assert all(lines is scenes[0][2] for _, _, lines in scenes) and set(scenes[0][2]) == {"left", "right", "raceline"}
+    emit, log = emitter()
+    emit(tick(50))  # no scene given (a replay's first tick before it): nothing to repeat
+    assert "scene_static" not in log.topics()
+
+
+def test_the_static_scene_on_a_real_log_is_one_entity_a_second(cli, tmp_path):
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from av4ev_cli.errors import ExitStatus
+
+    log = tmp_path / "r.mcap"
+    assert cli("drive", "--mode", "reactive", "--duration", "3.5", "--log", log).code == ExitStatus.OK
+    with open(log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        scenes = [(m.log_time, u.entities[0]) for _, _, m, u in reader.iter_decoded_messages(topics=["/scene"])]
+    t0_ns = scenes[0][0]
+    times_s = [round((t - t0_ns) / 1e9, 3) for t, _ in scenes]
+    assert times_s == [0.0, 1.033, 2.033, 3.033], times_s  # 30 Hz ticks: the first at or after each second
+    assert {e.id for _, e in scenes} == {"track"} and all(len(e.lines) == 3 for _, e in scenes)
+    assert all(e.timestamp.ToNanoseconds() == t for t, e in scenes)

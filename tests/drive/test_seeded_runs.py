@@ -2,7 +2,8 @@
 (issue 18, commit cac5d8e), so a refactor of the drive's edge cannot change what the kart does.
 
 Each case is ``av4ev drive ... --json`` in-process; the summary's figures and the log's message count per
-topic must match what that commit printed to the last digit.
+topic must match what that commit printed to the last digit, but for ``/scene``: it gained the static scene (the
+edges and race line) once a second of loop time in issue 22 item 2 (pursuit 40 s: 387 + 40; reactive 20 s: 1 + 20).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ CASES = {
          "max_outside_m": 0.0, "max_cross_track_error_m": 0.4459, "rms_cross_track_error_m": 0.1551,
          "stops": [{"reason": "gnss-stale", "t_s": 20.42}, {"reason": "mcs-stale", "t_s": 33.46}],
          "sim_time_s": 40.0, "raceline_lap_time_s": 81.609, "footprint_m": FOOTPRINT},
-        {"/scene": 387, "/gnss/fix": 381, "/mcs/feedback": 781, "/ekf/pose": 2001, "/tf": 2001,
+        {"/scene": 427, "/gnss/fix": 381, "/mcs/feedback": 781, "/ekf/pose": 2001, "/tf": 2001,
          "/drive/command": 2001, "/drive/timing": 401, "/sim/truth": 401, "/drive/watchdog": 5}),
     "reactive-faults": (
         ["--mode", "reactive", "--seed", "3", "--duration", "20", "--sim-fault", "camera-freeze@10:0.5",
@@ -50,7 +51,7 @@ CASES = {
          "max_outside_m": 0.0, "max_cross_track_error_m": 3.7333, "rms_cross_track_error_m": 2.178,
          "stops": [{"reason": "camera-stale", "t_s": 10.333}], "sim_time_s": 20.033, "raceline_lap_time_s": 81.609,
          "footprint_m": FOOTPRINT},
-        {"/scene": 1, "/gnss/fix": 198, "/mcs/feedback": 401, "/ekf/pose": 602, "/tf": 602, "/drive/command": 602,
+        {"/scene": 21, "/gnss/fix": 198, "/mcs/feedback": 401, "/ekf/pose": 602, "/tf": 602, "/drive/command": 602,
          "/drive/timing": 121, "/sim/truth": 121, "/perception/scan": 585, "/camera/image/compressed": 37,
          "/drive/watchdog": 3}),
 }
