@@ -10,7 +10,9 @@ attachments (the track, vehicle, calibration and config files) make the run repe
 
 Chunks are small and flushed at least every ``flush_s`` wall seconds, so ``kill -9`` loses about a
 second. Log times are ``t0_ns`` plus the loop's seconds. The caller checks the output path with
-:func:`av4ev_cli.files.check_output` first; a log is a stream, not an atomic write.
+:func:`av4ev_cli.files.check_output` first. The file is a :class:`~av4ev_cli.log.log_file.LogFile`: an old
+file of that name is replaced only once the new log is whole, and a failed write ends the run in one line
+(raised by :meth:`RunLog.maybe_flush`, which the loop calls every tick).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 from av4ev_cli.errors import WorkFailed
 from av4ev_cli.jsonsafe import finite_json
 from av4ev_cli.log.channel_schemas import CHANNELS, DRIVE_TOPICS, RAW_TOPICS, SENSORS, schema_bytes
+from av4ev_cli.log.log_file import LogFile
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
 RAW_IMAGE_TOPIC = "/camera/image/raw"
@@ -55,10 +58,11 @@ class RunLog:
         self.t0_ns = time.time_ns() if t0_ns is None else int(t0_ns)
         self.ctx = foxglove.Context()
         opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=256 * 1024, profile="")
+        self.file = LogFile(self.path)
         try:
-            self.writer = foxglove.open_mcap(str(self.path), allow_overwrite=True, context=self.ctx,
-                                             writer_options=opts)
+            self.writer = foxglove.open_mcap(self.file, context=self.ctx, writer_options=opts)
         except Exception as exc:  # foxglove raises its own error types
+            self.file.discard()
             raise WorkFailed(f"could not open the log {self.path}: {exc}") from None
         c = self.ctx
         self.fix = ch.LocationFixChannel("/gnss/fix", context=c)
@@ -76,6 +80,9 @@ class RunLog:
         self.writer.write_metadata("av4ev", {**{k: str(v) for k, v in metadata.items()}, "t0_ns": str(self.t0_ns)})
         for name, media, data in attachments:
             self.writer.attach(log_time=self.t0_ns, create_time=self.t0_ns, name=name, media_type=media, data=data)
+        if self.file.error is not None:  # no room even for the attachments: nothing worth keeping
+            self.file.discard()
+            self.file.check()
         self.image_period_s = 1.0 / image_hz if image_hz > 0 else math.inf
         self._last_image = -math.inf
         self._flush_s = flush_s
@@ -104,10 +111,12 @@ class RunLog:
         return Timestamp(sec=n // 1_000_000_000, nsec=n % 1_000_000_000)
 
     def maybe_flush(self) -> None:
+        """Flush the chunk when the last flush is ``flush_s`` old; WorkFailed once a write has failed."""
         now = time.monotonic()
         if now - self._last_flush >= self._flush_s:
             self.writer.flush()
             self._last_flush = now
+        self.file.check()
 
     # --- typed channels ---------------------------------------------------------
     def gnss(self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float, sigma_m: float) -> None:
@@ -203,5 +212,7 @@ class RunLog:
         try:
             self.writer.close()
         except Exception as exc:
+            self.file.check()  # a failed write says more than the SDK
             raise WorkFailed(f"could not finish the log {self.path}: {exc}") from None
+        self.file.finish()
 
