@@ -11,14 +11,22 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import Field, model_validator
+from pydantic import AfterValidator, Field, model_validator
 
 from av4ev_cli.config import load_model, validate
+from av4ev_cli.perception.scan import N_RAYS
 from av4ev_cli.schema import Finite, NonNeg, Positive, Strict
 
 PosInt = Annotated[int, Field(strict=True, gt=0, le=1_000_000)]
 RateHz = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.1, le=1000.0)]  # a loop or sensor rate
 Seconds = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, le=60.0)]  # an age, a hold, a step
+
+
+def _within_the_scan(rays: int) -> int:
+    if rays > N_RAYS:
+        raise ValueError(f"must be <= {N_RAYS}, the rays of a scan (no gap is ever that wide: the kart would "
+                         f"never move), got {rays}")
+    return rays
 
 
 class EkfConfig(Strict):
@@ -56,7 +64,7 @@ class FtgConfig(Strict):
     vmin_mps: Positive = 2.0
     vmax_mps: Positive = 5.0
     deltamax_rad: Positive = 1.0
-    min_gap_rays: PosInt = 1
+    min_gap_rays: Annotated[PosInt, AfterValidator(_within_the_scan)] = 1
 
 
 class SafetyConfig(Strict):
@@ -142,6 +150,15 @@ class DriveConfig(Strict):
             if moved is not None:
                 raise ValueError(moved)
         return data
+
+    @model_validator(mode="after")
+    def _frames_can_be_fresh(self) -> DriveConfig:
+        """A simulated frame older than the watchdog's limit when it arrives would hold the kart for good."""
+        latency_s, max_age_s = self.sim.camera_latency_s, self.safety.camera_max_age_s
+        if latency_s >= max_age_s:
+            raise ValueError(f"sim.camera_latency_s: must be < safety.camera_max_age_s ({max_age_s:g} s: every frame "
+                             f"would arrive stale and the kart would never move), got {latency_s:g}")
+        return self
 
     def with_overrides(self, values: dict[str, Any], where: str = "config") -> DriveConfig:
         """A copy with dotted keys set (``{"pursuit.kp": 1.5}``), validated again."""

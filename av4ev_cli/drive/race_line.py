@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from av4ev_cli.drive.line_fit import refuse_misfit
 from av4ev_cli.errors import InputError
 from av4ev_cli.polyline import segment_lengths
 from av4ev_cli.track import Track
@@ -76,11 +77,21 @@ def read_raceline_csv(path: Path, closed: bool = True) -> RaceLine:
 
 
 def race_line_for(track: Track, vehicle: Vehicle, path: Path | None, max_speed_mps: float) -> tuple[RaceLine, str]:
-    """(race line, where it came from): the CSV, the track file's ``raceline``, or an optimisation."""
+    """(race line, where it came from): the CSV, the track file's ``raceline``, or an optimisation.
+
+    A given line (the CSV, the track file's) that does not fit the track is refused (InputError:
+    :func:`av4ev_cli.drive.line_fit.refuse_misfit`): off the track, away from the start line, open on a closed
+    track, or the wrong way round.
+    """
+    half_width_m = vehicle.width_m / 2
     if path is not None:
-        return read_raceline_csv(Path(path), track.closed), str(path)
+        line = read_raceline_csv(Path(path), track.closed)
+        refuse_misfit(track, line.xy_m, line.closed, half_width_m, str(path))
+        return line, str(path)
     if track.raceline is not None:
-        return RaceLine.from_xyv(track.raceline, track.closed, "raceline"), "track"
+        line = RaceLine.from_xyv(track.raceline, track.closed, "raceline")
+        refuse_misfit(track, line.xy_m, line.closed, half_width_m, "the track file's raceline")
+        return line, "track"
     from av4ev_cli.raceline import optimize
 
     res = optimize(track, vehicle, max_speed_mps=max_speed_mps)

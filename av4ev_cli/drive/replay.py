@@ -116,6 +116,24 @@ def load_raw_log(path: Path | str) -> RawLog:
     return RawLog(out, meta, where, tail.error, tail.indexed and tail.error is not None)
 
 
+MODE_INPUTS: dict[str, tuple[tuple[type, str], ...]] = {  # what a mode cannot replay without
+    "pursuit": ((GnssFix, "GNSS fixes (/raw/gnss)"), (ImuSample, "IMU samples (/raw/imu)")),
+    "reactive": ((CameraFrame, f"camera frames ({RAW_IMAGE_TOPIC})"),),
+}
+
+
+def check_replay_mode(raw: RawLog, mode: str) -> None:
+    """InputError (one line) when the log lacks an input ``mode`` needs: reactive on a pursuit log (no camera
+    frames) would never move. The recorded mode (metadata ``mode``) is named; another mode whose inputs are
+    all there replays."""
+    recorded = raw.meta.get("mode", "")
+    for kind, what in MODE_INPUTS.get(mode, ()):
+        if not any(isinstance(sample, kind) for _, sample in raw.samples):
+            was = f"a {recorded} log" if recorded else "the log"
+            again = f"; replay it with --mode {recorded}" if recorded and recorded != mode else ""
+            raise InputError(f"{was} with no {what}: --mode {mode} cannot replay it{again}", raw.where)
+
+
 def read_raw_log(path: Path) -> tuple[list[tuple[float, Sample]], dict[str, str]]:
     """(samples, metadata) of :func:`load_raw_log`: the older entry point, which drops ``cut`` (a caller
     that warns about a log cut short uses :func:`load_raw_log`)."""

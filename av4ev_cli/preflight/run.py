@@ -17,8 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from av4ev_cli.errors import Av4evError, InputError
 from av4ev_cli.preflight import checks as C
 from av4ev_cli.preflight import device_checks as D
@@ -124,34 +122,17 @@ def files_checks(cfg: PreflightConfig) -> list[Check]:
 
 
 def raceline_check(track: Any, line: Any, vehicle: Any) -> Check:
-    """The race line fits this track: closed like it, its points at least half the kart inside each edge
-    (the optimiser's margin is a warning), its first point near the start line."""
-    from av4ev_cli.drive.geofence import TrackFrame
+    """The race line fits this track (:func:`av4ev_cli.drive.line_fit.race_line_fit`, the check ``drive`` refuses
+    a line by): closed like it, at least half the kart inside each edge (the optimiser's margin is a warning), its
+    first point near the start line, the track's way round."""
+    from av4ev_cli.drive.line_fit import race_line_fit
     from av4ev_cli.raceline import DEFAULT_MARGIN_M
 
     half = vehicle.width_m / 2 if vehicle is not None else 0.0
-    lim = f"closed, ≥ {half:.2f} + {DEFAULT_MARGIN_M:g} m inside the edges"
     if line is None:
-        return Check("race line", "SKIP", "none given", lim)
-    xy = line.xy_m
-    if track.closed:
-        seg = np.hypot(*np.diff(xy, axis=0).T)
-        gap = float(np.hypot(*(xy[-1] - xy[0])))
-        if not line.closed or gap > max(3 * float(np.median(seg)), 1.0):
-            return Check("race line", "FAIL", f"open (gap {gap:.1f} m)", lim,
-                         "the race line does not close on this closed track: export it again with optimize-raceline")
-    clearance = float(-np.max(TrackFrame(track).outside_m(xy))) - half  # body's distance inside the nearer edge
-    start = float(np.min(np.hypot(*(xy - track.xy_m[0]).T)))
-    if clearance < 0:
-        return Check("race line", "FAIL", f"{-clearance:.2f} m outside", lim,
-                     "the race line leaves this track: is it for this track (--track)? Optimise it again")
-    if start > 10.0:
-        return Check("race line", "FAIL", f"{start:.0f} m from the start line", lim,
-                     "the race line does not pass the start line: it belongs to another track or origin")
-    if clearance < DEFAULT_MARGIN_M - 0.05:
-        return Check("race line", "WARN", f"clearance {clearance:.2f} m", lim,
-                     "the race line runs closer to an edge than optimize-raceline's margin")
-    return Check("race line", "PASS", f"clearance {clearance:.2f} m", lim)
+        return Check("race line", "SKIP", "none given", f"closed, ≥ {half:.2f} + {DEFAULT_MARGIN_M:g} m inside the edges")
+    fit = race_line_fit(track, line.xy_m, line.closed, half)
+    return Check("race line", fit.status, fit.detail, fit.limit, fit.hint)
 
 
 def laptop_checks(log_dir: Path, rate_bps: float) -> list[Check]:

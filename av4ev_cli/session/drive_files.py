@@ -78,10 +78,11 @@ def open_drive_files(request: DriveRequest, search: Search, operator: Operator) 
         faults = Faults(tuple(parse_fault(spec) for spec in request.sim_faults))
     replay = None
     if request.backend == "replay":
-        from av4ev_cli.drive.replay import load_raw_log
+        from av4ev_cli.drive.replay import check_replay_mode, load_raw_log
 
         assert request.replay_input is not None
         replay = load_raw_log(request.replay_input)
+        check_replay_mode(replay, request.mode)
         if replay.warning:
             operator.warn(replay.warning)  # a log cut short replays up to the cut
     cfg = _config(request, replay)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from av4ev_cli.cli.app import main  # noqa: F401 - the CLI under test (via the cli fixture)
@@ -370,3 +371,53 @@ def test_sigterm_stops_and_closes_the_log(tmp_path):
     with open(log, "rb") as f:
         events = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/drive/watchdog"])]
     assert events[-1]["event"] == "exit" and events[-1]["stops_sent"] == 5
+
+
+def _centre_csv(path: Path, reverse: bool = False, shift_m: float = 0.0) -> Path:
+    from conftest import REPO
+
+    from av4ev_cli.track import load_track
+
+    xy = load_track(REPO / "tracks" / "purdue-gp.yaml").xy_m
+    if reverse:
+        xy = np.concatenate([xy[:1], xy[:0:-1]])
+    path.write_text("".join(f"{x + shift_m:.4f},{y:.4f},4.0\n" for x, y in xy))
+    return path
+
+
+@pytest.mark.parametrize("what, reverse, shift_m, words", [
+    ("reversed", True, 0.0, "against the track's direction"),
+    ("moved", False, 1e6, "m outside"),
+])
+def test_a_race_line_that_does_not_fit_the_track_is_refused(cli, tmp_path, what, reverse, shift_m, words):
+    """Issue 22 item 18: a reversed line gave sectors that did not add up, a moved one a geofence stop at t = 0."""
+    line = _centre_csv(tmp_path / f"{what}.csv", reverse, shift_m)
+    r = cli("drive", "--mode", "pursuit", "--duration", "2", "--raceline", line, "--log", tmp_path / "x.mcap")
+    assert r.code == ExitStatus.USAGE and words in r.err and f"{what}.csv" in r.err
+    assert len(r.err.strip().splitlines()) == 1 and not (tmp_path / "x.mcap").exists()
+    fits = cli("drive", "--mode", "pursuit", "--duration", "2", "--raceline", _centre_csv(tmp_path / "c.csv"),
+               "--log", tmp_path / "c.mcap", "--json")
+    assert fits.code == ExitStatus.OK and fits.json()["raceline_source"].endswith("c.csv")
+
+
+@pytest.mark.parametrize("config, words", [
+    ("ftg: {min_gap_rays: 100000}", "ftg.min_gap_rays: must be <= 361"),
+    ("sim: {camera_latency_s: 1.0e6}", "sim.camera_latency_s: must be < safety.camera_max_age_s (0.3 s"),
+    ("sim: {camera_latency_s: 0.2}\nsafety: {camera_max_age_s: 0.1}", "must be < safety.camera_max_age_s (0.1 s"),
+])
+def test_a_config_that_can_never_move_the_kart_is_refused(cli, tmp_path, config, words):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(config + "\n")
+    r = cli("drive", "--mode", "reactive", "--duration", "1", "--config", cfg, "--log", tmp_path / "x.mcap")
+    assert r.code == ExitStatus.USAGE and words in r.err and "never move" in r.err, r.err
+    assert len(r.err.strip().splitlines()) == 1 and not (tmp_path / "x.mcap").exists()
+
+
+def test_replay_refuses_a_mode_the_log_has_no_inputs_for(cli, tmp_path):
+    """Reactive on a pursuit log (no camera frames) ran and never moved; now one line, exit 2."""
+    raw = tmp_path / "raw.mcap"
+    assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log-raw", "--log", raw).code == ExitStatus.OK
+    r = cli("drive", "--mode", "reactive", "--backend", "replay", "--input", raw, "--log", tmp_path / "again.mcap")
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1
+    assert "a pursuit log with no camera frames" in r.err and "--mode pursuit" in r.err
+    assert not (tmp_path / "again.mcap").exists()
