@@ -26,7 +26,7 @@ ftg:                         # follow-the-gap on the 361-ray scan
   vmin_mps: 2.0              # v = vmax - (|delta| / deltamax)(vmax - vmin), clipped
   vmax_mps: 5.0
   deltamax_rad: 1.0
-  min_gap_rays: 1
+  min_gap_rays: 1            # at most 361, the rays of a scan
 safety:
   gnss_max_age_s: 0.5        # pursuit
   camera_max_age_s: 0.3      # reactive
@@ -53,6 +53,6 @@ sim:                         # simulator sensor models (estimates)
   wheel_sigma_mps: 0.03
   mcs_rate_hz: 20.0
   camera_noise_sigma: 3.0
-  camera_latency_s: 0.05     # capture-to-loop delay of the simulated frames (stamped at capture)
+  camera_latency_s: 0.05     # capture-to-loop delay of the simulated frames (stamped at capture); < safety.camera_max_age_s
   start_offset_m: 1.0        # start on the race line this far past the start/finish line
 # The kart's footprint behind the rear axle (rear_overhang_m) is in the vehicle file (docs/files.md).
