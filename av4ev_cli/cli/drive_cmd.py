@@ -25,6 +25,7 @@ __all__ = ["Backend", "LiveView", "drive", "parse_host_port"]
 MAX_DRIVE_S = 86400.0  # --duration: a day
 MAX_PREFLIGHT_S = 600.0
 POSE_FLAGS = "--gnss-port/--gpsd/--imu-port"
+Address = tuple[str, int]  # (host, port) of a live server
 
 
 class Backend(StrEnum):
@@ -78,6 +79,10 @@ def drive(
     foxglove: str = typer.Option(None, "--foxglove", metavar="[HOST:]PORT",
                                  help="Also serve the log's channels live to Foxglove (WebSocket; host default "
                                       "127.0.0.1, e.g. 8765)."),
+    foxglove_legacy: str = typer.Option(None, "--foxglove-legacy", metavar="[HOST:]PORT",
+                                        help="Also serve viewers that ask for the older foxglove.websocket.v1 "
+                                             "(Foxglove Studio's open-source releases, Lichtblick before December "
+                                             "2025): a relay to the live server (docs/drive.md)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing --log or --plot file."),
     plot: Path = PLOT,
     sim_fault: list[str] = typer.Option(None, "--sim-fault", metavar="SPEC",
@@ -112,11 +117,12 @@ def drive(
     if duration is not None:
         seconds(duration, "--duration", MAX_DRIVE_S)
     serve = None if foxglove is None else parse_host_port(foxglove, "--foxglove")
+    legacy = None if foxglove_legacy is None else parse_host_port(foxglove_legacy, "--foxglove-legacy")
     if max_speed is not None:
         positive(max_speed, "--max-speed")
     request = DriveRequest(mode.value, backend.value, track, raceline, vehicle, calibration, config, input_, kart,
                            laps, duration, max_speed, seed, realtime, log_raw, tuple(sim_fault or ()))
-    summary = _drive(env, request, log, plot, force, serve, json_out)
+    summary = _drive(env, request, log, plot, force, (serve, legacy), json_out)
     if json_out:
         env.print_json(summary)
     else:
@@ -124,8 +130,22 @@ def drive(
     return ExitStatus.OK
 
 
+def _serve_live(env: Environment, log: Any, serve: Address | None, legacy: Address | None) -> None:
+    """The live server (``--foxglove``; on a free local port when only ``--foxglove-legacy`` asks for it) and the
+    relay for older viewers."""
+    if serve is None and legacy is None:
+        return
+    host, port = serve or ("127.0.0.1", 0)
+    port = log.serve(host, port)
+    if serve is not None:
+        env.info(f"Foxglove: open ws://{host}:{port} (Open connection, Foxglove WebSocket)")
+    if legacy is not None:
+        relay_port = log.relay_legacy(*legacy)
+        env.info(f"Foxglove, older viewers (foxglove.websocket.v1): open ws://{legacy[0]}:{relay_port}")
+
+
 def _drive(env: Environment, request: DriveRequest, log: Path | None, plot: Path | None, force: bool,
-           serve: tuple[str, int] | None, json_out: bool) -> dict[str, Any]:
+           live: tuple[Address | None, Address | None], json_out: bool) -> dict[str, Any]:
     """Open the files, check the outputs, build the session, arm (the kart), drive; the summary."""
     from av4ev_cli.files import check_output
     from av4ev_cli.session.drive_files import open_drive_files
@@ -140,9 +160,7 @@ def _drive(env: Environment, request: DriveRequest, log: Path | None, plot: Path
     with build_drive_session(request, files, log_path, operator) as session:
         if session.arm is not None:
             arm_at_terminal(env, session.arm, request.kart is not None and request.kart.auto_rearm)
-        if serve is not None:
-            port = session.log.serve(*serve)
-            env.info(f"Foxglove: open ws://{serve[0]}:{port} (Open connection, Foxglove WebSocket)")
+        _serve_live(env, session.log, *live)
         result = drive_with_view(env, session, request.mode, request.backend, json_out)
     return session.summary(result, plot)
 

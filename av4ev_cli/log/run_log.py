@@ -89,6 +89,8 @@ class RunLog:
         self._last_flush = time.monotonic()
         self.closed = False
         self.server: Any = None
+        self.relay: Any = None
+        self._served_host = ""
 
     def serve(self, host: str, port: int) -> int:
         """Serve the same channels live over the Foxglove WebSocket protocol; returns the port bound."""
@@ -98,7 +100,19 @@ class RunLog:
             self.server = foxglove.start_server(name="av4ev drive", host=host, port=port, context=self.ctx)
         except Exception as exc:
             raise WorkFailed(f"could not start the Foxglove server on {host}:{port}: {exc}") from None
+        self._served_host = host
         return int(self.server.port)
+
+    def relay_legacy(self, host: str, port: int) -> int:
+        """Relay viewers that ask for ``foxglove.websocket.v1`` to the server :meth:`serve` started (call it first);
+        returns the port bound (:mod:`av4ev_cli.log.legacy_relay`)."""
+        from av4ev_cli.log.legacy_relay import LegacyRelay
+
+        assert self.server is not None, "serve() first"
+        upstream = "127.0.0.1" if self._served_host in ("0.0.0.0", "::", "") else self._served_host
+        upstream = f"[{upstream}]" if ":" in upstream else upstream  # an IPv6 address in a URL
+        self.relay = LegacyRelay(host, port, f"ws://{upstream}:{int(self.server.port)}")
+        return self.relay.start()
 
     # --- helpers --------------------------------------------------------------
     def ns(self, t_s: float) -> int:
@@ -206,6 +220,9 @@ class RunLog:
         if self.closed:
             return
         self.closed = True
+        if self.relay is not None:
+            self.relay.stop()
+            self.relay = None
         if self.server is not None:
             self.server.stop()
             self.server = None

@@ -421,3 +421,102 @@ def test_replay_refuses_a_mode_the_log_has_no_inputs_for(cli, tmp_path):
     assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1
     assert "a pursuit log with no camera frames" in r.err and "--mode pursuit" in r.err
     assert not (tmp_path / "again.mcap").exists()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+async def _subscribe(url: str, subprotocol: str, topic: str, n: int) -> tuple[str | None, list[bytes]]:
+    """A real websockets client: connect (retrying while the drive starts), subscribe to ``topic``, take ``n``
+    messages; (the subprotocol agreed, the binary frames)."""
+    import asyncio
+
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import InvalidStatus
+
+    for _ in range(200):
+        try:
+            ws = await connect(url, subprotocols=[subprotocol], max_size=None)
+            break
+        except (OSError, InvalidStatus):
+            await asyncio.sleep(0.05)
+    else:
+        raise AssertionError(f"{url} did not come up")
+    got: list[bytes] = []
+    async with ws:
+        while len(got) < n:
+            m = await asyncio.wait_for(ws.recv(), 5)
+            if isinstance(m, str):
+                d = json.loads(m)
+                if d.get("op") == "advertise":
+                    ids = {c["topic"]: c["id"] for c in d["channels"]}
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": ids[topic]}]}))
+            else:
+                got.append(bytes(m))
+    return ws.subprotocol, got
+
+
+def _live_drive(tmp_path: Path, *live: str):
+    import threading
+
+    from conftest import run_cli
+
+    result: dict = {}
+    th = threading.Thread(target=lambda: result.setdefault("r", run_cli(
+        ["drive", "--mode", "pursuit", "--duration", "3", "--realtime", *live, "--log", str(tmp_path / "live.mcap"),
+         "--json"], cwd=tmp_path)))
+    th.start()
+    return th, result
+
+
+def test_an_older_viewer_connects_through_the_legacy_relay(tmp_path):
+    """foxglove.websocket.v1 (Foxglove Studio 1.x, Lichtblick before December 2025): the SDK server answers HTTP 400,
+    --foxglove-legacy relays it, frame for frame, to the same server."""
+    import asyncio
+
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import InvalidStatus
+
+    sdk_port, relay_port = _free_port(), _free_port()
+    th, result = _live_drive(tmp_path, "--foxglove", f"127.0.0.1:{sdk_port}", "--foxglove-legacy",
+                             f"127.0.0.1:{relay_port}")
+
+    async def both() -> tuple[tuple[str | None, list[bytes]], int]:
+        agreed = await _subscribe(f"ws://127.0.0.1:{relay_port}", "foxglove.websocket.v1", "/drive/command", 3)
+        try:
+            await connect(f"ws://127.0.0.1:{sdk_port}", subprotocols=["foxglove.websocket.v1"])
+        except InvalidStatus as exc:
+            return agreed, exc.response.status_code
+        return agreed, 101
+
+    try:
+        (subprotocol, frames), direct_status = asyncio.run(both())
+    finally:
+        th.join(30)
+    assert result["r"].code == ExitStatus.OK, result["r"].err
+    assert direct_status == 400  # the SDK server refuses the older name itself
+    assert subprotocol == "foxglove.websocket.v1" and len(frames) == 3
+    for m in frames:  # opcode 1 (message data), subscription id 3, log time, the JSON payload: as the SDK sent it
+        assert m[0] == 1 and int.from_bytes(m[1:5], "little") == 3
+        assert set(json.loads(m[13:])) == {"t_s", "steer_deg", "speed_mps", "stopped"}
+    assert "older viewers (foxglove.websocket.v1): open ws://127.0.0.1:" in result["r"].err
+
+
+def test_the_legacy_relay_alone_starts_the_live_server_itself(tmp_path):
+    import asyncio
+
+    relay_port = _free_port()
+    th, result = _live_drive(tmp_path, "--foxglove-legacy", str(relay_port))
+    try:
+        subprotocol, frames = asyncio.run(_subscribe(f"ws://127.0.0.1:{relay_port}", "foxglove.websocket.v1",
+                                                     "/ekf/pose", 2))
+    finally:
+        th.join(30)
+    assert result["r"].code == ExitStatus.OK, result["r"].err
+    assert subprotocol == "foxglove.websocket.v1" and len(frames) == 2 and all(m[0] == 1 for m in frames)
+    assert "Foxglove: open" not in result["r"].err  # only the relay's address is given
