@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from av4ev_cli.log.run_log import RunLog
 
 Geo = Callable[[float, float], tuple[float, float, float]]  # local (x_m, y_m) -> (lat_deg, lon_deg, alt_m)
-EDGE_RGB, LINE_RGB = (0.9, 0.9, 0.9), (0.1, 0.6, 1.0)
+EDGE_RGB, LINE_RGB = (0.5, 0.5, 0.5), (0.1, 0.6, 1.0)  # mid grey: seen on a light and a dark background
 LOG_EVERY, STATUS_EVERY = 5, 10  # ticks between the log's decimated records, between status dicts
 SCENE_PERIOD_S = 1.0  # the static scene again every second of loop time (what viewers expect of static data)
 Lines = dict[str, tuple[np.ndarray, tuple[float, float, float]]]  # name -> ((N, 2) points in map, rgb)

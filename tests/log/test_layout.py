@@ -22,10 +22,13 @@ def _placed(node: object) -> list[str]:
 
 
 def _topics(config: dict) -> set[str]:
-    """The topics a panel's config names (3D ``topics``, Image ``imageTopic``, Map ``topicColors``, Plot paths)."""
+    """The topics a panel's config names (3D ``topics``, Image ``cameraTopic`` or ``imageMode.imageTopic``, Map
+    ``topicColors``, Plot paths)."""
     out = set(config.get("topics", {})) | set(config.get("topicColors", {}))
     if "imageMode" in config:
         out.add(config["imageMode"]["imageTopic"])
+    if "cameraTopic" in config:
+        out.add(config["cameraTopic"])
     out |= {p["value"].split(".")[0] for p in config.get("paths", [])}
     return out
 
