@@ -2,14 +2,17 @@
 
 Typed channels (``foxglove.messages``, protobuf): ``/gnss/fix`` LocationFix, ``/ekf/pose`` PoseInFrame,
 ``/tf`` FrameTransform (map -> base_link), ``/perception/scan`` LaserScan, ``/camera/image/compressed``
-CompressedImage (JPEG, decimated), ``/scene`` SceneUpdate (edges and race line once, the
-lookahead point). JSON channels: ``/drive/command``, ``/mcs/feedback``, ``/drive/watchdog``,
-``/drive/timing``, ``/sim/truth``. Metadata record ``av4ev`` (version, seed, mode, ...) and
+CompressedImage (JPEG, decimated), ``/scene`` SceneUpdate (edges and race line, entity ``track``, once a
+second; the lookahead point). JSON channels: ``/drive/command``, ``/mcs/feedback``, ``/drive/watchdog``,
+``/drive/timing``, ``/sim/truth`` (with ``--log-raw`` also ``/raw/imu``, ``/raw/gnss``; on the kart with
+``--ntrip`` ``/ntrip/event``), each with a complete JSON Schema (:mod:`av4ev_cli.log.channel_schemas`). Metadata record ``av4ev`` (version, seed, mode, ...) and
 attachments (the track, vehicle, calibration and config files) make the run repeatable.
 
 Chunks are small and flushed at least every ``flush_s`` wall seconds, so ``kill -9`` loses about a
 second. Log times are ``t0_ns`` plus the loop's seconds. The caller checks the output path with
-:func:`av4ev_cli.files.check_output` first; a log is a stream, not an atomic write.
+:func:`av4ev_cli.files.check_output` first. The file is a :class:`~av4ev_cli.log.log_file.LogFile`: an old
+file of that name is replaced only once the new log is whole, and a failed write ends the run in one line
+(raised by :meth:`RunLog.maybe_flush`, which the loop calls every tick).
 """
 
 from __future__ import annotations
@@ -24,16 +27,10 @@ import numpy as np
 
 from av4ev_cli.errors import WorkFailed
 from av4ev_cli.jsonsafe import finite_json
+from av4ev_cli.log.channel_schemas import CHANNELS, DRIVE_TOPICS, RAW_TOPICS, SENSORS, schema_bytes
+from av4ev_cli.log.log_file import LogFile
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
-JSON_TOPICS = {  # topic -> schema name (JSON Schema, "json" encoding)
-    "/drive/command": "av4ev.DriveCommand",
-    "/mcs/feedback": "av4ev.McsFeedback",
-    "/drive/watchdog": "av4ev.WatchdogEvent",
-    "/drive/timing": "av4ev.LoopTiming",
-    "/sim/truth": "av4ev.SimTruth",
-}
-RAW_TOPICS = {"/raw/imu": "av4ev.RawImu", "/raw/gnss": "av4ev.RawGnss"}  # --log-raw only
 RAW_IMAGE_TOPIC = "/camera/image/raw"
 
 
@@ -44,11 +41,15 @@ def _quat_yaw(yaw_rad: float) -> Any:
 
 
 class RunLog:
-    """One run's MCAP file; every ``t_s`` is seconds on the loop's clock."""
+    """One run's MCAP file; every ``t_s`` is seconds on the loop's clock.
+
+    ``sensors``: the sensors the run's watchdog watches (``/drive/timing``'s ``ages_s``); ``extra_topics``: JSON
+    channels of :data:`~av4ev_cli.log.channel_schemas.CHANNELS` beyond the drive's own (``/ntrip/event``).
+    """
 
     def __init__(self, path: Path | str, metadata: dict[str, str], attachments: Sequence[tuple[str, str, bytes]] = (),
                  t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0, raw: bool = False,
-                 extra_topics: dict[str, str] | None = None) -> None:
+                 extra_topics: Sequence[str] = (), sensors: Sequence[str] = SENSORS) -> None:
         import foxglove
         from foxglove import channels as ch
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
@@ -57,10 +58,11 @@ class RunLog:
         self.t0_ns = time.time_ns() if t0_ns is None else int(t0_ns)
         self.ctx = foxglove.Context()
         opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=256 * 1024, profile="")
+        self.file = LogFile(self.path)
         try:
-            self.writer = foxglove.open_mcap(str(self.path), allow_overwrite=True, context=self.ctx,
-                                             writer_options=opts)
+            self.writer = foxglove.open_mcap(self.file, context=self.ctx, writer_options=opts)
         except Exception as exc:  # foxglove raises its own error types
+            self.file.discard()
             raise WorkFailed(f"could not open the log {self.path}: {exc}") from None
         c = self.ctx
         self.fix = ch.LocationFixChannel("/gnss/fix", context=c)
@@ -69,20 +71,26 @@ class RunLog:
         self.scan_ch = ch.LaserScanChannel("/perception/scan", context=c)
         self.image_ch = ch.CompressedImageChannel("/camera/image/compressed", context=c)
         self.scene_ch = ch.SceneUpdateChannel("/scene", context=c)
-        self.json = {t: foxglove.Channel(t, schema=foxglove.Schema(name=n, encoding="jsonschema",
-                                                                  data=b'{"type": "object"}'),
+        topics = (*DRIVE_TOPICS, *(RAW_TOPICS if raw else ()), *extra_topics)
+        self.json = {t: foxglove.Channel(t, schema=foxglove.Schema(name=CHANNELS[t].schema_name, encoding="jsonschema",
+                                                                  data=schema_bytes(t, sensors)),
                                          message_encoding="json", context=c)
-                     for t, n in (JSON_TOPICS | (RAW_TOPICS if raw else {}) | (extra_topics or {})).items()}
+                     for t in topics}
         self.raw_image_ch = ch.RawImageChannel(RAW_IMAGE_TOPIC, context=c) if raw else None
         self.writer.write_metadata("av4ev", {**{k: str(v) for k, v in metadata.items()}, "t0_ns": str(self.t0_ns)})
         for name, media, data in attachments:
             self.writer.attach(log_time=self.t0_ns, create_time=self.t0_ns, name=name, media_type=media, data=data)
+        if self.file.error is not None:  # no room even for the attachments: nothing worth keeping
+            self.file.discard()
+            self.file.check()
         self.image_period_s = 1.0 / image_hz if image_hz > 0 else math.inf
         self._last_image = -math.inf
         self._flush_s = flush_s
         self._last_flush = time.monotonic()
         self.closed = False
         self.server: Any = None
+        self.relay: Any = None
+        self._served_host = ""
 
     def serve(self, host: str, port: int) -> int:
         """Serve the same channels live over the Foxglove WebSocket protocol; returns the port bound."""
@@ -92,7 +100,19 @@ class RunLog:
             self.server = foxglove.start_server(name="av4ev drive", host=host, port=port, context=self.ctx)
         except Exception as exc:
             raise WorkFailed(f"could not start the Foxglove server on {host}:{port}: {exc}") from None
+        self._served_host = host
         return int(self.server.port)
+
+    def relay_legacy(self, host: str, port: int) -> int:
+        """Relay viewers that ask for ``foxglove.websocket.v1`` to the server :meth:`serve` started (call it first);
+        returns the port bound (:mod:`av4ev_cli.log.legacy_relay`)."""
+        from av4ev_cli.log.legacy_relay import LegacyRelay
+
+        assert self.server is not None, "serve() first"
+        upstream = "127.0.0.1" if self._served_host in ("0.0.0.0", "::", "") else self._served_host
+        upstream = f"[{upstream}]" if ":" in upstream else upstream  # an IPv6 address in a URL
+        self.relay = LegacyRelay(host, port, f"ws://{upstream}:{int(self.server.port)}")
+        return self.relay.start()
 
     # --- helpers --------------------------------------------------------------
     def ns(self, t_s: float) -> int:
@@ -105,10 +125,12 @@ class RunLog:
         return Timestamp(sec=n // 1_000_000_000, nsec=n % 1_000_000_000)
 
     def maybe_flush(self) -> None:
+        """Flush the chunk when the last flush is ``flush_s`` old; WorkFailed once a write has failed."""
         now = time.monotonic()
         if now - self._last_flush >= self._flush_s:
             self.writer.flush()
             self._last_flush = now
+        self.file.check()
 
     # --- typed channels ---------------------------------------------------------
     def gnss(self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float, sigma_m: float) -> None:
@@ -170,7 +192,7 @@ class RunLog:
                               log_time=self.ns(t_s if received_s is None else received_s))
 
     def scene_static(self, t_s: float, lines: dict[str, tuple[np.ndarray, tuple[float, float, float]]]) -> None:
-        """Polylines (closed loops) drawn once: name -> ((N, 2) points, rgb)."""
+        """Polylines (closed loops) of entity ``track``, which each call replaces: name -> ((N, 2) points, rgb)."""
         from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity, SceneUpdate
 
         prims = [LinePrimitive(type=LinePrimitiveLineType.LineLoop, thickness=2.0, scale_invariant=True,
@@ -191,18 +213,23 @@ class RunLog:
 
     # --- JSON channels ------------------------------------------------------------
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
-        """A JSON message on one of :data:`JSON_TOPICS` (or :data:`RAW_TOPICS`); NaN becomes null."""
+        """A JSON message on one of the log's JSON channels (its fields: their schema); NaN becomes null."""
         self.json[topic].log(finite_json({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
 
     def close(self) -> None:
         if self.closed:
             return
         self.closed = True
+        if self.relay is not None:
+            self.relay.stop()
+            self.relay = None
         if self.server is not None:
             self.server.stop()
             self.server = None
         try:
             self.writer.close()
         except Exception as exc:
+            self.file.check()  # a failed write says more than the SDK
             raise WorkFailed(f"could not finish the log {self.path}: {exc}") from None
+        self.file.finish()
 

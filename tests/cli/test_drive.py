@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from av4ev_cli.cli.app import main  # noqa: F401 - the CLI under test (via the cli fixture)
@@ -370,3 +371,152 @@ def test_sigterm_stops_and_closes_the_log(tmp_path):
     with open(log, "rb") as f:
         events = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/drive/watchdog"])]
     assert events[-1]["event"] == "exit" and events[-1]["stops_sent"] == 5
+
+
+def _centre_csv(path: Path, reverse: bool = False, shift_m: float = 0.0) -> Path:
+    from conftest import REPO
+
+    from av4ev_cli.track import load_track
+
+    xy = load_track(REPO / "tracks" / "purdue-gp.yaml").xy_m
+    if reverse:
+        xy = np.concatenate([xy[:1], xy[:0:-1]])
+    path.write_text("".join(f"{x + shift_m:.4f},{y:.4f},4.0\n" for x, y in xy))
+    return path
+
+
+@pytest.mark.parametrize("what, reverse, shift_m, words", [
+    ("reversed", True, 0.0, "against the track's direction"),
+    ("moved", False, 1e6, "m outside"),
+])
+def test_a_race_line_that_does_not_fit_the_track_is_refused(cli, tmp_path, what, reverse, shift_m, words):
+    """Issue 22 item 18: a reversed line gave sectors that did not add up, a moved one a geofence stop at t = 0."""
+    line = _centre_csv(tmp_path / f"{what}.csv", reverse, shift_m)
+    r = cli("drive", "--mode", "pursuit", "--duration", "2", "--raceline", line, "--log", tmp_path / "x.mcap")
+    assert r.code == ExitStatus.USAGE and words in r.err and f"{what}.csv" in r.err
+    assert len(r.err.strip().splitlines()) == 1 and not (tmp_path / "x.mcap").exists()
+    fits = cli("drive", "--mode", "pursuit", "--duration", "2", "--raceline", _centre_csv(tmp_path / "c.csv"),
+               "--log", tmp_path / "c.mcap", "--json")
+    assert fits.code == ExitStatus.OK and fits.json()["raceline_source"].endswith("c.csv")
+
+
+@pytest.mark.parametrize("config, words", [
+    ("ftg: {min_gap_rays: 100000}", "ftg.min_gap_rays: must be <= 361"),
+    ("sim: {camera_latency_s: 1.0e6}", "sim.camera_latency_s: must be < safety.camera_max_age_s (0.3 s"),
+    ("sim: {camera_latency_s: 0.2}\nsafety: {camera_max_age_s: 0.1}", "must be < safety.camera_max_age_s (0.1 s"),
+])
+def test_a_config_that_can_never_move_the_kart_is_refused(cli, tmp_path, config, words):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(config + "\n")
+    r = cli("drive", "--mode", "reactive", "--duration", "1", "--config", cfg, "--log", tmp_path / "x.mcap")
+    assert r.code == ExitStatus.USAGE and words in r.err and "never move" in r.err, r.err
+    assert len(r.err.strip().splitlines()) == 1 and not (tmp_path / "x.mcap").exists()
+
+
+def test_replay_refuses_a_mode_the_log_has_no_inputs_for(cli, tmp_path):
+    """Reactive on a pursuit log (no camera frames) ran and never moved; now one line, exit 2."""
+    raw = tmp_path / "raw.mcap"
+    assert cli("drive", "--mode", "pursuit", "--duration", "1", "--log-raw", "--log", raw).code == ExitStatus.OK
+    r = cli("drive", "--mode", "reactive", "--backend", "replay", "--input", raw, "--log", tmp_path / "again.mcap")
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1
+    assert "a pursuit log with no camera frames" in r.err and "--mode pursuit" in r.err
+    assert not (tmp_path / "again.mcap").exists()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+async def _subscribe(url: str, subprotocol: str, topic: str, n: int) -> tuple[str | None, list[bytes]]:
+    """A real websockets client: connect (retrying while the drive starts), subscribe to ``topic``, take ``n``
+    messages; (the subprotocol agreed, the binary frames)."""
+    import asyncio
+
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import InvalidStatus
+
+    for _ in range(200):
+        try:
+            ws = await connect(url, subprotocols=[subprotocol], max_size=None)
+            break
+        except (OSError, InvalidStatus):
+            await asyncio.sleep(0.05)
+    else:
+        raise AssertionError(f"{url} did not come up")
+    got: list[bytes] = []
+    async with ws:
+        while len(got) < n:
+            m = await asyncio.wait_for(ws.recv(), 5)
+            if isinstance(m, str):
+                d = json.loads(m)
+                if d.get("op") == "advertise":
+                    ids = {c["topic"]: c["id"] for c in d["channels"]}
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": ids[topic]}]}))
+            else:
+                got.append(bytes(m))
+    return ws.subprotocol, got
+
+
+def _live_drive(tmp_path: Path, *live: str):
+    import threading
+
+    from conftest import run_cli
+
+    result: dict = {}
+    th = threading.Thread(target=lambda: result.setdefault("r", run_cli(
+        ["drive", "--mode", "pursuit", "--duration", "3", "--realtime", *live, "--log", str(tmp_path / "live.mcap"),
+         "--json"], cwd=tmp_path)))
+    th.start()
+    return th, result
+
+
+def test_an_older_viewer_connects_through_the_legacy_relay(tmp_path):
+    """foxglove.websocket.v1 (Foxglove Studio 1.x, Lichtblick before December 2025): the SDK server answers HTTP 400,
+    --foxglove-legacy relays it, frame for frame, to the same server."""
+    import asyncio
+
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import InvalidStatus
+
+    sdk_port, relay_port = _free_port(), _free_port()
+    th, result = _live_drive(tmp_path, "--foxglove", f"127.0.0.1:{sdk_port}", "--foxglove-legacy",
+                             f"127.0.0.1:{relay_port}")
+
+    async def both() -> tuple[tuple[str | None, list[bytes]], int]:
+        agreed = await _subscribe(f"ws://127.0.0.1:{relay_port}", "foxglove.websocket.v1", "/drive/command", 3)
+        try:
+            await connect(f"ws://127.0.0.1:{sdk_port}", subprotocols=["foxglove.websocket.v1"])
+        except InvalidStatus as exc:
+            return agreed, exc.response.status_code
+        return agreed, 101
+
+    try:
+        (subprotocol, frames), direct_status = asyncio.run(both())
+    finally:
+        th.join(30)
+    assert result["r"].code == ExitStatus.OK, result["r"].err
+    assert direct_status == 400  # the SDK server refuses the older name itself
+    assert subprotocol == "foxglove.websocket.v1" and len(frames) == 3
+    for m in frames:  # opcode 1 (message data), subscription id 3, log time, the JSON payload: as the SDK sent it
+        assert m[0] == 1 and int.from_bytes(m[1:5], "little") == 3
+        assert set(json.loads(m[13:])) == {"t_s", "steer_deg", "speed_mps", "stopped"}
+    assert "older viewers (foxglove.websocket.v1): open ws://127.0.0.1:" in result["r"].err
+
+
+def test_the_legacy_relay_alone_starts_the_live_server_itself(tmp_path):
+    import asyncio
+
+    relay_port = _free_port()
+    th, result = _live_drive(tmp_path, "--foxglove-legacy", str(relay_port))
+    try:
+        subprotocol, frames = asyncio.run(_subscribe(f"ws://127.0.0.1:{relay_port}", "foxglove.websocket.v1",
+                                                     "/ekf/pose", 2))
+    finally:
+        th.join(30)
+    assert result["r"].code == ExitStatus.OK, result["r"].err
+    assert subprotocol == "foxglove.websocket.v1" and len(frames) == 2 and all(m[0] == 1 for m in frames)
+    assert "Foxglove: open" not in result["r"].err  # only the relay's address is given
