@@ -1,6 +1,7 @@
 """WGS84 <-> local metric frame, and heading conventions.
 
-Local frame: ENU about an origin, x east, y north, z up, metres.
+Local frame: ENU about an origin, x east, y north, z up, metres. Heights are metres above the
+WGS84 ellipsoid (what pymap3d's ENU expects), the project's one datum (docs/files.md).
 Yaw: radians, counter-clockwise from east (+x). The TUM trajectory format's
 ``psi`` is measured from north (+y), counter-clockwise: ``psi = yaw - pi/2``.
 
@@ -54,18 +55,31 @@ def lat_lon_error(lat_deg: np.ndarray | float, lon_deg: np.ndarray | float) -> t
 
 @dataclass(frozen=True)
 class Origin:
-    """Reference point of a local frame: WGS84 latitude/longitude in degrees, altitude in metres.
+    """Reference point of a local frame: WGS84 latitude/longitude in degrees, altitude in metres above
+    the WGS84 ellipsoid, or None when it is not known (never a made-up 0).
 
     The one origin type of the project (track files, the recorder, importers). In files it is
-    written ``{lat: .., lon: .., alt: ..}`` (:meth:`from_mapping`, :meth:`as_mapping`).
+    written ``{lat: .., lon: .., alt: ..}``, ``alt`` left out when unknown (:meth:`from_mapping`,
+    :meth:`as_mapping`). The altitude moves only the local z: x and y do not depend on it.
     """
 
     lat_deg: float
     lon_deg: float
-    alt_m: float = 0.0
+    alt_m: float | None = None
+
+    @property
+    def height_m(self) -> float:
+        """The altitude for the frame's arithmetic: ``alt_m``, 0 when unknown (it moves only z)."""
+        return 0.0 if self.alt_m is None else self.alt_m
+
+    def with_altitude(self, alt_m: float | None) -> Origin:
+        """The same point with ``alt_m`` (m above the ellipsoid) where its own is unknown."""
+        if self.alt_m is not None or alt_m is None:
+            return self
+        return Origin(self.lat_deg, self.lon_deg, alt_m)
 
     def __post_init__(self) -> None:
-        if not math.isfinite(self.alt_m):
+        if self.alt_m is not None and not math.isfinite(self.alt_m):
             raise InputError(f"origin altitude must be a finite number, got {self.alt_m}")
         bad = lat_lon_error(self.lat_deg, self.lon_deg)
         if bad is not None:
@@ -81,11 +95,11 @@ class Origin:
         extra = sorted(set(map(str, data)) - {"lat", "lon", "alt"})
         if extra:
             raise ValueError(f"unknown field {extra[0]!r} (expected lat, lon, alt)")
-        vals = []
+        vals: list[float | None] = []
         for key in ("lat", "lon", "alt"):
             if key not in data:
-                if key == "alt":
-                    vals.append(0.0)
+                if key == "alt":  # unknown: left out, never a made-up 0
+                    vals.append(None)
                     continue
                 raise ValueError(f"{key}: required field is missing")
             v = data[key]
@@ -96,30 +110,33 @@ class Origin:
             except OverflowError:
                 raise ValueError(f"{key}: must be a number of degrees or metres, got a {len(str(v))}-digit "
                                  "number") from None
-        if not math.isfinite(vals[2]) or abs(vals[2]) > 1e6:
-            raise ValueError(f"alt: must be a finite number of metres (|alt| ≤ 1e6), got {vals[2]}")
-        bad = lat_lon_error(vals[0], vals[1])
+        lat, lon, alt = vals
+        assert lat is not None and lon is not None
+        if alt is not None and (not math.isfinite(alt) or abs(alt) > 1e6):
+            raise ValueError(f"alt: must be a finite number of metres (|alt| ≤ 1e6), got {alt}")
+        bad = lat_lon_error(lat, lon)
         if bad is not None:
             if bad[1].startswith("latitude/longitude"):  # not finite: name the one that is not
-                key = "lat" if not math.isfinite(vals[0]) else "lon"
+                key = "lat" if not math.isfinite(lat) else "lon"
             else:
                 key = "lat" if bad[1].startswith("latitude must") else "lon"
             raise ValueError(f"{key}: {bad[1].split(' ', 1)[1]}")
         try:
-            return cls(vals[0], vals[1], vals[2])
+            return cls(lat, lon, alt)
         except InputError as exc:
             raise ValueError(exc.detail.removeprefix("origin ")) from None
 
-    def as_mapping(self) -> dict[str, float]:
-        """``{lat, lon, alt}`` as in the files and JSON summaries."""
+    def as_mapping(self) -> dict[str, float | None]:
+        """``{lat, lon, alt}`` as in the JSON summaries (``alt`` None when unknown; files leave it out)."""
         return {"lat": self.lat_deg, "lon": self.lon_deg, "alt": self.alt_m}
 
 
 def parse_origin(text: str, where: str = "origin") -> Origin:
-    """Parse ``LAT,LON[,ALT]`` (degrees, metres). InputError if malformed."""
+    """Parse ``LAT,LON[,ALT]`` (degrees, metres above the WGS84 ellipsoid; no ALT: unknown). InputError if
+    malformed."""
     vals = parse.numbers(text, where, "LAT,LON[,ALT] in degrees and metres", (2, 3))
     try:
-        return Origin(vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0)
+        return Origin(vals[0], vals[1], vals[2] if len(vals) == 3 else None)
     except InputError as exc:
         raise InputError(exc.detail.removeprefix("origin "), where) from None
 
@@ -152,13 +169,13 @@ def geodetic_to_local(
     if projection == "enu":
         import pymap3d
 
-        return _float_arrays(*pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m))
+        return _float_arrays(*pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.height_m))
     lat0 = math.radians(origin.lat_deg)
     dlon = np.radians(lon - origin.lon_deg)
     dlon = (dlon + np.pi) % (2 * np.pi) - np.pi  # across the antimeridian
     x = EARTH_RADIUS_M * math.cos(lat0) * dlon
     y = EARTH_RADIUS_M * np.radians(lat - origin.lat_deg)
-    return x, y, alt - origin.alt_m
+    return x, y, alt - origin.height_m
 
 
 def local_to_geodetic(
@@ -174,12 +191,12 @@ def local_to_geodetic(
     if projection == "enu":
         import pymap3d
 
-        return _float_arrays(*pymap3d.enu2geodetic(x, y, z, origin.lat_deg, origin.lon_deg, origin.alt_m))
+        return _float_arrays(*pymap3d.enu2geodetic(x, y, z, origin.lat_deg, origin.lon_deg, origin.height_m))
     lat0 = math.radians(origin.lat_deg)
     lat = origin.lat_deg + np.degrees(y / EARTH_RADIUS_M)
     lon = origin.lon_deg + np.degrees(x / (EARTH_RADIUS_M * math.cos(lat0)))
     lon = (lon + 180.0) % 360.0 - 180.0
-    return lat, lon, z + origin.alt_m
+    return lat, lon, z + origin.height_m
 
 
 def wrap_pi(angle_rad: float) -> float:

@@ -137,8 +137,7 @@ def read_survey(path: Path, crs: str | None = None) -> Survey:
     if crs is None:
         return s
     lat, lon = _from_crs(s.xy_m, crs, str(path))  # type: ignore[arg-type]
-    alt = s.alt_m if s.alt_m is not None else np.zeros(len(lat))
-    return Survey(lat, lon, alt, None, s.dropped_rows)
+    return Survey(lat, lon, s.alt_m, None, s.dropped_rows)
 
 
 def _read_survey(path: Path, projected: bool = False) -> Survey:
@@ -179,7 +178,7 @@ def _read_survey(path: Path, projected: bool = False) -> Survey:
         if max(a_col, b_col) >= len(row):
             raise InputError(f"row has {len(row)} columns, header has {len(header)}", where)
         vals.append((_to_float(row[a_col], where, header[a_col].strip()), _to_float(row[b_col], where, header[b_col].strip())))
-        alts.append(_to_float(row[ialt], where, header[ialt].strip()) if ialt is not None and ialt < len(row) and row[ialt].strip() else 0.0)
+        alts.append(_to_float(row[ialt], where, header[ialt].strip()) if ialt is not None and ialt < len(row) and row[ialt].strip() else math.nan)
         status.append(row[istat].strip().upper() if istat is not None and istat < len(row) else "")
     if not vals:
         raise InputError("no data rows after the header", str(path))
@@ -189,13 +188,14 @@ def _read_survey(path: Path, projected: bool = False) -> Survey:
     if istat is not None and "FIX" in status:
         keep = np.array([s == "FIX" for s in status])
         dropped = [int(i) + 1 for i in np.flatnonzero(~keep)]
+    heights = np.array(alts)[keep] if ialt is not None else None  # NaN: a row without its height
     if geodetic:
         lat, lon = a[:, 0], a[:, 1]
         bad = lat_lon_error(lat, lon)
         if bad is not None:
             raise InputError(bad[1], f"{path}:{bad[0] + 2}")
-        return Survey(lat[keep], lon[keep], np.array(alts)[keep], None, dropped)
-    return Survey(None, None, np.array(alts)[keep] if projected else None, a[keep], dropped)
+        return Survey(lat[keep], lon[keep], heights, None, dropped)
+    return Survey(None, None, heights if projected else None, a[keep], dropped)
 
 
 # --- geometry helpers --------------------------------------------------------
@@ -360,10 +360,21 @@ def import_waypoints(
 
 
 def _survey_xy(s: Survey, origin: Origin, projection: str) -> np.ndarray:
+    """The survey in local metres; a point without a height is taken at the origin's."""
     if s.xy_m is not None:
         return s.xy_m
-    x, y, _ = geodetic_to_local(s.lat_deg, s.lon_deg, s.alt_m, origin, projection)  # type: ignore[arg-type]
+    assert s.lat_deg is not None and s.lon_deg is not None
+    alt = np.full(len(s.lat_deg), origin.height_m) if s.alt_m is None else np.where(
+        np.isfinite(s.alt_m), s.alt_m, origin.height_m)
+    x, y, _ = geodetic_to_local(s.lat_deg, s.lon_deg, alt, origin, projection)  # type: ignore[arg-type]
     return np.column_stack([x, y])
+
+
+def _first_height_m(s: Survey) -> float | None:
+    """The first height the survey has (m above the ellipsoid), None if it has none."""
+    if s.alt_m is None or not np.isfinite(s.alt_m).any():
+        return None
+    return float(s.alt_m[np.isfinite(s.alt_m)][0])
 
 
 def _read_pair(left_path: Path, right_path: Path, crs: str | None, warnings: list[str]) -> tuple[Survey, Survey]:
@@ -482,7 +493,7 @@ def import_boundaries(
     stage()
     if ls.xy_m is None:  # geodetic
         if origin is None:
-            origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), float(ls.alt_m[0]))  # type: ignore[index]
+            origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), _first_height_m(ls))  # type: ignore[index]
             warnings.append(f"no origin given: using the first left survey point "
                             f"{origin.lat_deg:.8f},{origin.lon_deg:.8f}")
         left, right = _survey_xy(ls, origin, projection), _survey_xy(rs, origin, projection)

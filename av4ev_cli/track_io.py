@@ -44,7 +44,8 @@ def track_to_yaml(track: Track) -> str:
         lines.append(f"license: {q(track.license)}")
     if track.origin is not None:
         o = track.origin
-        lines.append(f"origin: {{lat: {o.lat_deg!r}, lon: {o.lon_deg!r}, alt: {_num(o.alt_m)}}}")
+        alt = "" if o.alt_m is None else f", alt: {_num(o.alt_m)}"  # unknown: left out, never a made-up 0
+        lines.append(f"origin: {{lat: {o.lat_deg!r}, lon: {o.lon_deg!r}{alt}}}")
     lines.append(f"projection: {track.projection}")
     lines.append("# Centre line in driving order; the first point is the start/finish line.")
     lines.append("# w_right / w_left: metres from the centre line to the right / left edge.")

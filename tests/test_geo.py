@@ -99,7 +99,7 @@ def test_parse_origin_rejects(text):
 
 
 def test_parse_origin_accepts():
-    assert parse_origin("40.4377,-86.9444") == Origin(40.4377, -86.9444, 0.0)
+    assert parse_origin("40.4377,-86.9444") == Origin(40.4377, -86.9444, None)  # no ALT: unknown, not 0
     assert parse_origin(" 40.4377 , -86.9444 , 172.9 ").alt_m == 172.9
 
 

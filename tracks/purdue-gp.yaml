@@ -1,7 +1,7 @@
 # AV4EV track file, see docs/files.md. Local metres: x east, y north.
 name: "purdue-gp"
 closed: true
-source: "Purdue Grand Prix kart track, West Lafayette IN. RTK survey of both edges, 2021-06-01 (boundary_left_rtk.csv = outer edge, boundary_right_rtk.csv = inner edge), from mlab-upenn/gokart-simulation simulator/models/purdue_racetrack/gps_data/. Built by tracks/make-purdue-gp.sh. Driven counter-clockwise as raced in 2024; origin and start/finish from the 2024 waypoints (mlab-upenn/gokart-autoware.universe gokart/configs/purdue_2024/)."
+source: "Purdue Grand Prix kart track, West Lafayette IN. RTK survey of both edges, 2021-06-01 (boundary_left_rtk.csv = outer edge, boundary_right_rtk.csv = inner edge), from mlab-upenn/gokart-simulation simulator/models/purdue_racetrack/gps_data/. Built by tracks/make-purdue-gp.sh. Driven counter-clockwise as raced in 2024; origin and start/finish from the 2024 waypoints (mlab-upenn/gokart-autoware.universe gokart/configs/purdue_2024/). Origin altitude 172.91 m above the WGS84 ellipsoid: the origin_altitude of that config, which its EKF uses as an ellipsoidal height; the survey gives ellipsoidal heights of 173.1-174.7 m on the track."
 license: "Apache-2.0 (survey data of mlab-upenn/gokart-simulation and gokart-autoware.universe)"
 origin: {lat: 40.437687525, lon: -86.944410401, alt: 172.91}
 projection: enu

@@ -347,7 +347,7 @@ def status_fields(rec: Recorder) -> list[tuple[str, str]]:
     q = f.quality.label if f is not None else "waiting"
     acc = "-"
     if f is not None and f.sigma_m is not None:
-        acc = f"σ {f.sigma_m:.3f} m"
+        acc = f"σ {f.sigma_m:.3f} m" + (" (estimate)" if f.sigma_is_estimate else "")
     elif f is not None and f.hdop is not None:
         acc = f"HDOP {f.hdop:.1f}"
     sp = rec.stats.speed_mps

@@ -125,7 +125,8 @@ def show(
                    f"mean {summary['spacing_mean_m']:.2f} m)"),
         ("width", f"{summary['min_width_m']:.2f}-{summary['max_width_m']:.2f} m (left + right)"),
         ("closed", "yes" if t.closed else "no"),
-        ("origin", f"{o['lat']:.9f}, {o['lon']:.9f}, {o['alt']:.2f} m ({t.projection})" if o else "none (no GNSS use)"),
+        ("origin", f"{o['lat']:.9f}, {o['lon']:.9f}, " + (f"{o['alt']:.2f} m above the WGS84 ellipsoid"
+                   if o["alt"] is not None else "altitude unknown") + f" ({t.projection})" if o else "none (no GNSS use)"),
         ("boundaries", ("measured " + " and ".join(measured) + ("" if len(measured) == 2 else ", the other from widths"))
          if measured else "from widths"),
         ("race line", f"{len(t.raceline)} points" if t.raceline is not None else "none"),

@@ -1,9 +1,15 @@
 """One GNSS fix, and the single fix-quality scale every source is mapped onto.
 
-Positions are WGS84: latitude/longitude in degrees, altitude in metres above the
-ellipsoid when the source says so (GGA gives height above mean sea level; the
-difference, the geoid separation, is constant over a kart track and cancels in
-the local frame).
+Positions are WGS84: latitude/longitude in degrees, altitude in metres above the WGS84
+ellipsoid (height above ellipsoid, HAE), the one datum of the project (docs/files.md):
+GGA's altitude above mean sea level plus its geoid separation (field 11), gpsd's
+``altHAE``. A source that gives no ellipsoidal height gives no altitude (None), never
+a height in another datum.
+
+``sigma_source`` says where the horizontal sigma came from: ``receiver`` (the receiver's
+own error statistics: NMEA GST, gpsd's GST report, a bag's known covariance) or
+``estimate`` (a figure made without them: gpsd's ``eph`` from the HDOP, a bag's
+approximated covariance).
 """
 
 from __future__ import annotations
@@ -53,6 +59,9 @@ _MODE = {"A": FixQuality.GPS, "D": FixQuality.DGPS, "P": FixQuality.DGPS, "R": F
 _GPSD_STATUS = {0: FixQuality.GPS, 1: FixQuality.GPS, 2: FixQuality.DGPS, 3: FixQuality.RTK_FIXED,
                 4: FixQuality.RTK_FLOAT, 5: FixQuality.NONE, 6: FixQuality.GPS, 7: FixQuality.NONE,
                 8: FixQuality.NONE, 9: FixQuality.GPS}
+
+SIGMA_RECEIVER = "receiver"  # the receiver's own error statistics (GST)
+SIGMA_ESTIMATE = "estimate"  # an estimate made without them (gpsd's eph from the HDOP)
 
 RTK_FIXED_SIGMA_M = 0.05  # a GBAS/unknown-type fix this good is taken as RTK fixed
 RTK_FLOAT_SIGMA_M = 0.5
@@ -114,7 +123,9 @@ class Fix:
     ``time_s`` is UTC seconds on a clock that only needs to be monotonic within one
     stream: UNIX time for gpsd and bags; for NMEA (whose GGA has no date) seconds
     since midnight UTC of the stream's first day. Only differences are used.
-    ``sigma_m`` is the horizontal 1-sigma error in metres when the source gives one.
+    ``sigma_m`` is the horizontal 1-sigma error in metres when the source gives one, and
+    ``sigma_source`` where it came from (:data:`SIGMA_RECEIVER` or :data:`SIGMA_ESTIMATE`).
+    ``alt_m`` is metres above the WGS84 ellipsoid, None when unknown.
     ``lat_deg``/``lon_deg`` are None when the receiver sent empty fields.
     """
 
@@ -130,6 +141,12 @@ class Fix:
     course_deg: float | None = None
     utc: str | None = None  # ISO 8601 (or hh:mm:ss.sss without a date), for the CSV
     diff_age_s: float | None = None  # age of the corrections the receiver used (GGA field 13, gpsd dgpsAge)
+    sigma_source: str | None = None  # SIGMA_RECEIVER or SIGMA_ESTIMATE; None without a sigma
+
+    @property
+    def sigma_is_estimate(self) -> bool:
+        """True when the sigma is an estimate, not the receiver's own error statistics."""
+        return self.sigma_m is not None and self.sigma_source == SIGMA_ESTIMATE
 
     @property
     def has_position(self) -> bool:

@@ -4,11 +4,15 @@ Framing finds ``$....*hh`` sentences of printable ASCII in the byte stream, so
 binary packets (u-blox UBX, RTCM) mixed into the stream, comment lines (``#``),
 truncated and over-long lines are skipped; pynmea2 parses the sentences and
 checks their checksums. GGA (quality, satellites, HDOP, altitude), RMC (speed,
-course, date) and GST (sigma) with the same UTC time form one epoch; an epoch
+course, date) and GST (sigma, ``sigma_source`` "receiver") with the same UTC time form one epoch; an epoch
 is emitted when the next one starts or when :meth:`NmeaStreamParser.flush` is
 called (end of file, or the line going quiet). Any talker (GP, GN, GL, BD, ...)
 is accepted. Empty latitude/longitude fields give a fix without a position,
 never (0, 0).
+
+Altitude: metres above the WGS84 ellipsoid, GGA's altitude above mean sea level (field 9)
+plus its geoid separation (field 11; 10 and 12 are their units, "M"). A GGA that leaves the
+geoid separation empty gives no altitude: its height is in a datum the parser cannot convert.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from dataclasses import dataclass, field
 
 import pynmea2
 
-from av4ev_cli.gnss.fix import Fix, FixQuality, quality_from_gga, quality_from_rmc_mode
+from av4ev_cli.gnss.fix import SIGMA_RECEIVER, Fix, FixQuality, quality_from_gga, quality_from_rmc_mode
 
 MAX_SENTENCE_CHARS = 256  # longer "sentences" are garbage (NMEA allows 82)
 MAX_PENDING_BYTES = 4096  # an unterminated line longer than this is dropped
@@ -241,7 +245,7 @@ class NmeaStreamParser:
             quality = quality_from_gga(_i(_field(g, 5)))
             sats = _i(_field(g, 6))
             hdop = _f(_field(g, 7))
-            alt = _f(_field(g, 8))
+            alt = ellipsoidal_height_m(_f(_field(g, 8)), _f(_field(g, 10)))
             diff_age = _f(_field(g, 12))
         if ep.rmc is not None:
             r = ep.rmc
@@ -263,7 +267,16 @@ class NmeaStreamParser:
             lat = lon = None
         return Fix(time_s=time_s, lat_deg=lat, lon_deg=lon, alt_m=alt, quality=quality, sats=sats, hdop=hdop,
                    sigma_m=sigma, speed_mps=speed, course_deg=course, utc=utc,
-                   diff_age_s=diff_age if diff_age is not None and diff_age >= 0 else None)
+                   diff_age_s=diff_age if diff_age is not None and diff_age >= 0 else None,
+                   sigma_source=SIGMA_RECEIVER if sigma is not None else None)
+
+
+def ellipsoidal_height_m(alt_msl_m: float | None, geoid_sep_m: float | None) -> float | None:
+    """Height above the WGS84 ellipsoid from GGA's altitude above mean sea level and its geoid
+    separation (the geoid above the ellipsoid), metres; None when either is missing."""
+    if alt_msl_m is None or geoid_sep_m is None:
+        return None
+    return alt_msl_m + geoid_sep_m
 
 
 def _field(msg: pynmea2.NMEASentence, i: int) -> str:

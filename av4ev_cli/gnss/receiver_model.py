@@ -38,13 +38,14 @@ def nmea_stream(t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, origin: Origi
                 quality: np.ndarray | FixQuality = FixQuality.RTK_FIXED, sigma_m: np.ndarray | float | None = 0.01,
                 sats: np.ndarray | int = 12, hdop: np.ndarray | float = 0.7,
                 start: dt.datetime = SIM_START, diff_age_s: float | None = None,
-                station_id: int | None = None) -> Iterator[tuple[float, bytes]]:
+                station_id: int | None = None, with_sky: bool = False) -> Iterator[tuple[float, bytes]]:
     """Yield (t_s, NMEA bytes) per epoch of a receiver at local (x_m, y_m, z_m) about ``origin``.
 
     Arrays broadcast against ``t_s`` (seconds since ``start``); ``course_deg`` is from north,
     clockwise; ``quality`` is a FixQuality per epoch; ``sigma_m`` (horizontal 1-sigma) None
     writes no GST; ``diff_age_s`` / ``station_id`` (the corrections' age in s and station) go to
-    every GGA's fields 13/14 (None: empty). The truth given is what the receiver reports: add noise before.
+    every GGA's fields 13/14 (None: empty); ``with_sky`` adds GSA/GSV (the satellites, for gpsd's SKY).
+    The truth given is what the receiver reports: add noise before. Heights are above the ellipsoid.
     """
     t = np.asarray(t_s, dtype=float)
     n = t.shape[0]
@@ -61,7 +62,8 @@ def nmea_stream(t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, origin: Origi
         yield float(t[i]), nmea_write.epoch(when, float(lat[i]), float(lon[i]), float(alt[i]), FixQuality(int(q[i])),
                                             float(sp[i]), float(co[i]) % 360.0,
                                             None if sig is None else float(sig[i]), sats=int(sa[i]),
-                                            hdop=float(hd[i]), diff_age_s=diff_age_s, station_id=station_id)
+                                            hdop=float(hd[i]), diff_age_s=diff_age_s, station_id=station_id,
+                                            with_sky=with_sky)
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ class SimSettings:
     sigma_float_m: float = 0.15
     float_s: float = 3.0
     seed: int = 0
+    with_sky: bool = False  # also write GSA/GSV (satellites in view and used), as gpsd needs for SKY
 
 
 @dataclass(frozen=True)
@@ -132,11 +135,12 @@ class GnssSensor:
     def epochs(self, t_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, *, speed_mps: np.ndarray | float,
                course_deg: np.ndarray | float, is_float: np.ndarray | bool = False, gps: np.ndarray | bool = False,
                z_m: float = 1.0, diff_age_s: float | None = None,
-               station_id: int | None = None) -> Iterator[tuple[float, bytes]]:
+               station_id: int | None = None, with_sky: bool = False) -> Iterator[tuple[float, bytes]]:
         """(t_s, NMEA bytes) per epoch of the receiver at the true (x_m, y_m) at ``t_s`` seconds since start.
 
         Per epoch the solution is RTK fixed, RTK float (``is_float``) or a plain GPS fix (``gps``, which
-        wins); ``diff_age_s`` / ``station_id`` fill GGA fields 13/14 (the corrections' age, s, and station).
+        wins); ``diff_age_s`` / ``station_id`` fill GGA fields 13/14 (the corrections' age, s, and station);
+        ``with_sky`` adds GSA/GSV sentences.
         """
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         flt = np.broadcast_to(np.asarray(is_float, dtype=bool), t.shape)
@@ -152,7 +156,7 @@ class GnssSensor:
                                course_deg=course_deg, quality=quality, sigma_m=sigma,
                                sats=np.where(plain, 8, np.where(flt, 11, 18)),
                                hdop=np.where(plain, 1.6, np.where(flt, 1.1, 0.6)), start=self.start,
-                               diff_age_s=diff_age_s, station_id=station_id)
+                               diff_age_s=diff_age_s, station_id=station_id, with_sky=with_sky)
 
 
 def simulate(track: Track, settings: SimSettings = SimSettings(),
@@ -196,7 +200,8 @@ def simulate(track: Track, settings: SimSettings = SimSettings(),
     course = np.degrees(np.arctan2(tangent[:, 0], tangent[:, 1])) % 360.0  # from north, clockwise
     sensor = GnssSensor(origin, cast(Projection, track.projection),
                         RtkNoise(settings.sigma_fixed_m, settings.sigma_float_m), settings.seed, start)
-    yield from sensor.epochs(t_arr, x, y, speed_mps=np.asarray(vs), course_deg=course, is_float=is_float)
+    yield from sensor.epochs(t_arr, x, y, speed_mps=np.asarray(vs), course_deg=course, is_float=is_float,
+                             with_sky=settings.with_sky)
 
 
 def loop_stream(lat0_deg: float = 40.4377, lon0_deg: float = -86.9444, radius_m: float = 20.0,

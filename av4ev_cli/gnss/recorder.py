@@ -39,7 +39,7 @@ import numpy as np
 from av4ev_cli.errors import InputError, WorkFailed
 from av4ev_cli.files import fsync_dir, read_input_bytes
 from av4ev_cli.geo import Origin, geodetic_to_local
-from av4ev_cli.gnss.fix import Fix, FixQuality
+from av4ev_cli.gnss.fix import SIGMA_ESTIMATE, SIGMA_RECEIVER, Fix, FixQuality
 from av4ev_cli.gnss.settings import RecorderSettings as RecorderSettings  # also imported from here
 from av4ev_cli.polyline import left_normals
 from av4ev_cli.track import Track, repeated_points
@@ -69,10 +69,13 @@ class RecorderStats:
 
 
 def fix_to_record(fix: Fix, rx_unix_s: float | None = None) -> dict[str, Any]:
-    """The journal / CSV fields of an accepted fix."""
+    """The journal / CSV fields of an accepted fix (``alt``: m above the ellipsoid; ``sigma_src``:
+    receiver or estimate)."""
     rec = {"t": fix.time_s, "utc": fix.utc, "lat": fix.lat_deg, "lon": fix.lon_deg, "alt": fix.alt_m,
            "q": fix.quality.label, "sats": fix.sats, "hdop": fix.hdop, "sigma": fix.sigma_m,
            "speed": fix.speed_mps, "course": fix.course_deg}
+    if fix.sigma_source is not None:
+        rec["sigma_src"] = fix.sigma_source
     if rx_unix_s is not None:
         rec["rx"] = round(rx_unix_s, 3)
     return rec
@@ -92,7 +95,13 @@ def fix_from_record(rec: dict[str, Any]) -> Fix:
     return Fix(time_s=num("t"), lat_deg=num("lat"), lon_deg=num("lon"), alt_m=num("alt"),
                quality=FixQuality.parse(rec["q"]), sats=int(sats) if isinstance(sats, int) else None,
                hdop=num("hdop"), sigma_m=num("sigma"), speed_mps=num("speed"), course_deg=num("course"),
-               utc=rec.get("utc") if isinstance(rec.get("utc"), str) else None)
+               utc=rec.get("utc") if isinstance(rec.get("utc"), str) else None,
+               sigma_source=_sigma_source(rec.get("sigma_src")))
+
+
+def _sigma_source(value: Any) -> str | None:
+    """A journal's ``sigma_src``: receiver, estimate, or None (older journals have none)."""
+    return value if value in (SIGMA_RECEIVER, SIGMA_ESTIMATE) else None
 
 
 class JournalExists(InputError):
@@ -299,9 +308,14 @@ class Recorder:
             self.journal.sync()
 
     def _xy(self, fix: Fix, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        alt = fix.alt_m or 0.0
+        """The fix in the local frame. Without a given origin, the first accepted fix is the origin, at
+        the altitude of the first fix that has one (until then its altitude is unknown: it moves only z).
+        A fix without an altitude is taken at the origin's."""
         if self.origin is None:
-            self.origin = Origin(lat_deg, lon_deg, alt)
+            self.origin = Origin(lat_deg, lon_deg, fix.alt_m)
+        elif self.s.origin is None:
+            self.origin = self.origin.with_altitude(fix.alt_m)
+        alt = fix.alt_m if fix.alt_m is not None else self.origin.height_m
         x, y, _ = geodetic_to_local(lat_deg, lon_deg, alt, self.origin, self.s.projection)
         return float(x), float(y)
 
@@ -531,7 +545,7 @@ def _dedupe(pts: np.ndarray, closed: bool) -> np.ndarray:
 
 
 CSV_COLUMNS = ("time_s", "utc", "lat_deg", "lon_deg", "alt_m", "quality", "sigma_m", "sats", "hdop", "speed_mps",
-               "course_deg")
+               "course_deg", "sigma_source")
 
 
 def fixes_csv_text(fixes: list[Fix]) -> str:
@@ -546,7 +560,7 @@ def fixes_csv_text(fixes: list[Fix]) -> str:
     for f in fixes:
         w.writerow([c(f.time_s, ".3f"), c(f.utc), c(f.lat_deg, ".10f"), c(f.lon_deg, ".10f"), c(f.alt_m, ".3f"),
                     f.quality.label, c(f.sigma_m, ".4f"), c(f.sats), c(f.hdop, ".2f"), c(f.speed_mps, ".3f"),
-                    c(f.course_deg, ".2f")])
+                    c(f.course_deg, ".2f"), c(f.sigma_source)])
     return buf.getvalue()
 
 

@@ -59,19 +59,23 @@ class RecorderSettings(Strict):
     @field_validator("origin", mode="before")
     @classmethod
     def _origin(cls, v: Any) -> Any:
-        """``[lat, lon, alt]`` (journal headers) or ``{lat_deg, lon_deg, alt_m}`` -> Origin."""
+        """``[lat, lon, alt]`` (journal headers; ``alt`` null or left out: unknown) or ``{lat_deg, lon_deg,
+        alt_m}`` -> Origin."""
         if v is None or isinstance(v, Origin):
             return v
         if isinstance(v, dict):
-            v = [v.get("lat_deg"), v.get("lon_deg"), v.get("alt_m", 0.0)]
+            v = [v.get("lat_deg"), v.get("lon_deg"), v.get("alt_m")]
         if not isinstance(v, (list, tuple)) or len(v) not in (2, 3):
             raise ValueError("must be [lat_deg, lon_deg, alt_m]")
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v):
+        v = list(v) + [None] * (3 - len(v))
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                   for x in v if x is not None) or v[0] is None or v[1] is None:
             raise ValueError(f"must be finite numbers [lat_deg, lon_deg, alt_m], got {v}")
-        return Origin(*(float(x) for x in v))  # its own range check raises ValueError (InputError)
+        # its own range check raises ValueError (InputError)
+        return Origin(float(v[0]), float(v[1]), None if v[2] is None else float(v[2]))
 
     @field_serializer("origin")
-    def _origin_out(self, v: Origin | None) -> list[float] | None:
+    def _origin_out(self, v: Origin | None) -> list[float | None] | None:
         return None if v is None else [v.lat_deg, v.lon_deg, v.alt_m]
 
     @model_validator(mode="after")

@@ -8,7 +8,7 @@ What a client sees, as from the real gpsd fed by gpsfake:
 2. its ``?WATCH={...}`` line answered with DEVICES, WATCH (every watch attribute, as 3.22 echoes them)
    and DEVICE; a WATCH that is not a JSON object of gpsd's documented WATCH attributes gets
    ``{"class":"ERROR","message":"Invalid WATCH: ..."}`` and nothing else, as a strict gpsd would;
-3. then the session's epochs: the report lines the test scripted (:func:`tpv`, :func:`sky`,
+3. then the session's epochs: the report lines the test scripted (:func:`tpv`, :func:`sky`, :func:`gst`,
    :func:`att` -- ATT only when a test adds it, as gpsd sends ATT only for a receiver with a heading),
    CR-LF ended, with field names and classes as gpsd 3.22 writes them.
 
@@ -80,6 +80,18 @@ def sky(hdop: float = 0.6, used: int = 17, visible: int | None = None) -> bytes:
              "gnssid": 0, "svid": i + 1} for i in range(n)]
     return line({"class": "SKY", "device": DEVICE_PATH, "hdop": hdop, "pdop": round(hdop * 1.8, 2), "nSat": n,
                  "uSat": used, "satellites": sats})
+
+
+def gst(t_s: float | None, sd_lat_m: float, sd_lon_m: float, sd_alt_m: float = 0.03) -> bytes:
+    """A GST report (the receiver's error statistics, from its $xxGST) as gpsd 3.22 writes it: 1-sigma
+    errors in metres; ``t_s`` None leaves the time out (gpsd's first GST of a session has none)."""
+    fields: dict = {"class": "GST", "device": DEVICE_PATH}
+    if t_s is not None:
+        fields["time"] = iso(t_s)
+    rms = math.hypot(sd_lat_m, sd_lon_m)
+    fields.update({"rms": round(rms, 3), "major": max(sd_lat_m, sd_lon_m), "minor": min(sd_lat_m, sd_lon_m),
+                   "orient": 0.0, "lat": sd_lat_m, "lon": sd_lon_m, "alt": sd_alt_m})
+    return line(fields)
 
 
 def att(t_s: float | None, heading: object, **extra: object) -> bytes:

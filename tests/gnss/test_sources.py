@@ -108,11 +108,13 @@ def test_gpsd_that_closes_at_once_backs_off_longer_each_time(monkeypatch):
 
 
 def test_tpv_parsing():
-    f = fix_from_tpv({"class": "TPV", "mode": 3, "status": 4, "lat": 1.5, "lon": 2.5, "alt": 9.0,
+    f = fix_from_tpv({"class": "TPV", "mode": 3, "status": 4, "lat": 1.5, "lon": 2.5, "alt": 9.0, "geoidSep": -34.0,
                       "time": "2024-06-01T12:00:00.000Z", "epx": 0.3, "epy": 0.4}, {"hdop": 0.9, "satellites": [
                           {"used": True}, {"used": False}, {"used": True}]})
     assert f.quality is Q.RTK_FLOAT and f.sigma_m == pytest.approx(0.5) and f.sats == 2 and f.hdop == 0.9
-    assert f.alt_m == 9.0 and f.time_s == pytest.approx(1717243200.0)
+    assert f.sigma_source == "estimate" and f.sigma_is_estimate  # epx/epy: gpsd's, from the DOPs
+    # an older gpsd's "alt" is above mean sea level: with its geoidSep it is above the ellipsoid
+    assert f.alt_m == -25.0 and f.time_s == pytest.approx(1717243200.0)
     g = fix_from_tpv({"class": "TPV", "mode": 1, "lat": "x", "lon": None})
     assert g.quality is Q.NONE and not g.has_position
 

@@ -1,5 +1,8 @@
 """A ROS 2 / Foxglove MCAP bag: ``sensor_msgs/msg/NavSatFix`` (CDR) or ``foxglove.LocationFix`` (protobuf as
-``av4ev drive`` writes it with the Foxglove SDK, JSON, or CDR), read through :mod:`av4ev_cli.log.mcap_read`."""
+``av4ev drive`` writes it with the Foxglove SDK, JSON, or CDR), read through :mod:`av4ev_cli.log.mcap_read`.
+
+Both define ``altitude`` as metres above the WGS84 ellipsoid, the project's datum. A covariance of type
+"approximated" gives a sigma marked as an estimate; "diagonal known" and "known" the receiver's own."""
 
 from __future__ import annotations
 
@@ -10,10 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.gnss.fix import Fix, quality_from_navsatfix, quality_from_sigma
+from av4ev_cli.gnss.fix import SIGMA_ESTIMATE, SIGMA_RECEIVER, Fix, quality_from_navsatfix, quality_from_sigma
 from av4ev_cli.gnss.sources.base import Item, Source, SourceEvent, finite_or_none, paced
 
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
+COVARIANCE_APPROXIMATED = 1  # position_covariance_type: 0 unknown, 1 approximated, 2 diagonal known, 3 known
 LOCATIONFIX = ("foxglove.LocationFix", "foxglove_msgs/msg/LocationFix")
 
 
@@ -51,8 +55,10 @@ def fix_from_message(schema: str, msg: Any, log_time_ns: int) -> Fix:
     else:  # LocationFix has no fix type: judge by the covariance
         quality = quality_from_sigma(sigma)
     utc = dt.datetime.fromtimestamp(t, dt.UTC).isoformat().replace("+00:00", "Z")
+    approximated = _get(msg, "position_covariance_type", 0) == COVARIANCE_APPROXIMATED
     return Fix(time_s=t, lat_deg=finite_or_none(_get(msg, "latitude")), lon_deg=finite_or_none(_get(msg, "longitude")),
-               alt_m=finite_or_none(_get(msg, "altitude")), quality=quality, sigma_m=sigma, utc=utc)
+               alt_m=finite_or_none(_get(msg, "altitude")), quality=quality, sigma_m=sigma, utc=utc,
+               sigma_source=None if sigma is None else SIGMA_ESTIMATE if approximated else SIGMA_RECEIVER)
 
 
 def _usable(ch: Any, sc: Any) -> bool:

@@ -1,6 +1,13 @@
-"""gpsd's JSON protocol: ``?WATCH``, TPV (position, mode, status, speed, track, eph) plus SKY reports,
+"""gpsd's JSON protocol: ``?WATCH``, TPV (position, mode, status, speed, track, eph) plus SKY and GST reports,
 and ATT reports' true heading (a dual-antenna receiver's, which gpsd turns from ``$xxHDT`` and
 u-blox/Septentrio attitude messages into ATT).
+
+Altitude: TPV's ``altHAE`` (above the WGS84 ellipsoid, the project's one datum); an older gpsd's
+``altMSL``/``alt`` counts only with its ``geoidSep`` (none: no altitude). Accuracy: the receiver's
+own figures, gpsd's GST report of the same epoch (``lat``/``lon`` 1-sigma, metres), are preferred
+to TPV's ``eph``, which gpsd 3.22 makes from the HDOP when the receiver sends no error statistics
+(an RTK-fixed lap shows 11.4 m); ``eph`` is kept as ``sigma_source`` "estimate". Satellites used and
+HDOP come from the latest SKY report (gpsd sends SKY when the receiver sends GSV/GSA).
 
 Fields relied on (gpsd_json(5), "ATT"): ``class`` "ATT" and ``heading``, degrees from true north,
 optional. ``mheading`` (magnetic), ``yaw``, ``pitch``, ``roll`` and ``time`` are not used. gpsd sends
@@ -19,7 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.gnss.fix import Fix, quality_from_gpsd
+from av4ev_cli.gnss.fix import SIGMA_ESTIMATE, SIGMA_RECEIVER, Fix, quality_from_gpsd
 from av4ev_cli.gnss.heading import GPSD_ATT, Heading
 from av4ev_cli.gnss.sources.base import (
     CHUNK_BYTES,
@@ -34,6 +41,7 @@ from av4ev_cli.gnss.sources.base import (
 
 GPSD_DEFAULT = "127.0.0.1:2947"
 MAX_GPSD_LINE = 1 << 20
+GST_MATCH_S = 1.5  # a GST report this close in time to a TPV is that epoch's (or the one before)
 
 
 def parse_host_port(text: str, where: str = "server") -> tuple[str, int]:
@@ -59,28 +67,56 @@ def _iso_time(text: Any) -> float | None:
     return t.timestamp()
 
 
-def fix_from_tpv(tpv: dict, sky: dict | None = None) -> Fix:
-    """A gpsd TPV report (plus the latest SKY for satellites/HDOP) -> Fix."""
+def _altitude_hae(tpv: dict) -> float | None:
+    """Metres above the WGS84 ellipsoid: ``altHAE``, else ``altMSL`` (or the old ``alt``) + ``geoidSep``."""
+    hae = _num(tpv, "altHAE")
+    if hae is not None:
+        return hae
+    msl, sep = _num(tpv, "altMSL"), _num(tpv, "geoidSep")
+    if msl is None:
+        msl = _num(tpv, "alt")
+    return msl + sep if msl is not None and sep is not None else None
+
+
+def gst_sigma_m(gst: dict | None, time_s: float | None) -> float | None:
+    """Horizontal 1-sigma (m) of a gpsd GST report (its ``lat`` and ``lon`` errors) for a TPV at
+    ``time_s``; None without a report, or when the report is not of that time (within GST_MATCH_S)."""
+    if not gst or time_s is None:
+        return None
+    t, sd_lat, sd_lon = _iso_time(gst.get("time")), _num(gst, "lat"), _num(gst, "lon")
+    if t is None or abs(t - time_s) > GST_MATCH_S or sd_lat is None or sd_lon is None or sd_lat < 0 or sd_lon < 0:
+        return None
+    return math.hypot(sd_lat, sd_lon)
+
+
+def _sky_figures(sky: dict | None) -> tuple[int | None, float | None]:
+    """(satellites used, HDOP) of a SKY report: ``uSat``, or the satellites marked used."""
+    if not sky:
+        return None, None
+    used = _num(sky, "uSat")
+    if used is None and isinstance(sky.get("satellites"), list):
+        used = float(sum(1 for s in sky["satellites"] if isinstance(s, dict) and s.get("used")))
+    return (int(used) if used is not None else None), _num(sky, "hdop")
+
+
+def fix_from_tpv(tpv: dict, sky: dict | None = None, gst: dict | None = None) -> Fix:
+    """A gpsd TPV report (plus the latest SKY for satellites/HDOP, and the latest GST for the
+    receiver's own sigma) -> Fix."""
     mode, status = _num(tpv, "mode"), _num(tpv, "status")
     quality = quality_from_gpsd(int(mode) if mode is not None else None,
                                 int(status) if status is not None else None)
-    sigma, epx, epy = _num(tpv, "eph"), _num(tpv, "epx"), _num(tpv, "epy")
-    if sigma is None and epx is not None and epy is not None:
-        sigma = math.hypot(epx, epy)
-    sats = hdop = None
-    if sky:
-        hdop = _num(sky, "hdop")
-        used = _num(sky, "uSat")
-        if used is None and isinstance(sky.get("satellites"), list):
-            used = float(sum(1 for s in sky["satellites"] if isinstance(s, dict) and s.get("used")))
-        sats = int(used) if used is not None else None
-    alt = _num(tpv, "altHAE")
-    if alt is None:
-        alt = _num(tpv, "alt")
     t = tpv.get("time")
-    return Fix(time_s=_iso_time(t), lat_deg=_num(tpv, "lat"), lon_deg=_num(tpv, "lon"), alt_m=alt,
+    time_s = _iso_time(t)
+    sigma, source = gst_sigma_m(gst, time_s), SIGMA_RECEIVER
+    if sigma is None:
+        sigma, epx, epy, source = _num(tpv, "eph"), _num(tpv, "epx"), _num(tpv, "epy"), SIGMA_ESTIMATE
+        if sigma is None and epx is not None and epy is not None:
+            sigma = math.hypot(epx, epy)
+    sats, hdop = _sky_figures(sky)
+    return Fix(time_s=time_s, lat_deg=_num(tpv, "lat"), lon_deg=_num(tpv, "lon"), alt_m=_altitude_hae(tpv),
                quality=quality, sats=sats, hdop=hdop, sigma_m=sigma, speed_mps=_num(tpv, "speed"),
-               course_deg=_num(tpv, "track"), utc=t if isinstance(t, str) else None, diff_age_s=_num(tpv, "dgpsAge"))
+               course_deg=_num(tpv, "track"), utc=t if isinstance(t, str) else None, diff_age_s=_num(tpv, "dgpsAge"),
+               sigma_source=source if sigma is not None else None)
 
 
 def heading_from_att(att: dict) -> Heading | None:
@@ -136,12 +172,13 @@ class _ReportLines:
 
 
 class _Reports:
-    """Items of gpsd's reports: TPV -> Fix (with the latest SKY), ATT -> Heading, ERROR -> a note; the
-    other classes (VERSION, DEVICES, WATCH, DEVICE, GST, ...) are skipped."""
+    """Items of gpsd's reports: TPV -> Fix (with the latest SKY and GST), ATT -> Heading, ERROR -> a note;
+    the other classes (VERSION, DEVICES, WATCH, DEVICE, ...) are skipped."""
 
     def __init__(self, counts: GpsdCounts) -> None:
         self.counts = counts
         self.sky: dict | None = None  # kept over a reconnect, as the receiver's sky does not change
+        self.gst: dict | None = None  # the latest GST report (used only for a TPV of its time)
 
     def items(self, line: bytes) -> Iterator[Item]:
         try:
@@ -156,8 +193,10 @@ class _Reports:
         cls = obj.get("class")
         if cls == "SKY":
             self.sky = obj
+        elif cls == "GST":
+            self.gst = obj
         elif cls == "TPV":
-            yield fix_from_tpv(obj, self.sky)
+            yield fix_from_tpv(obj, self.sky, self.gst)
         elif cls == "ATT":
             yield from self._heading(obj)
         elif cls == "ERROR":
