@@ -9,7 +9,7 @@ import io
 
 import pynmea2
 import pytest
-from _gpsd_server import GpsdServer, gst, sky, tpv
+from _gpsd_server import GpsdServer, gst, line, sky, tpv
 
 from av4ev_cli.errors import ExitStatus
 from av4ev_cli.geo import Origin, geodetic_to_local, parse_origin
@@ -227,3 +227,16 @@ def test_a_bag_covariance_of_type_approximated_is_an_estimate():
     assert fix_from_message(NAVSATFIX, msg, 0).sigma_source == SIGMA_ESTIMATE
     assert fix_from_message(NAVSATFIX, {**msg, "position_covariance_type": 2}, 0).sigma_source == SIGMA_RECEIVER
     assert fix_from_message(NAVSATFIX, {**msg, "position_covariance_type": 0}, 0).sigma_source is None
+
+
+def test_gpsd_first_sky_of_a_session_with_usat_0_gives_unknown_satellites():
+    import json
+
+    from av4ev_cli.gnss.sources.gpsd import GpsdCounts, _Reports
+
+    reports = _Reports(GpsdCounts())
+    first_sky = line({"class": "SKY", "nSat": 8, "uSat": 0})  # gpsd's first SKY: GSV before any GSA
+    one = tpv(T0, 40.4377, -86.9444)
+    got = [it for ln in (first_sky, one) for it in reports.items(ln.strip())]
+    assert len(got) == 1 and got[0].sats is None
+    assert fix_from_tpv(json.loads(one), json.loads(sky(used=12))).sats == 12

@@ -90,13 +90,14 @@ def gst_sigma_m(gst: dict | None, time_s: float | None) -> float | None:
 
 
 def _sky_figures(sky: dict | None) -> tuple[int | None, float | None]:
-    """(satellites used, HDOP) of a SKY report: ``uSat``, or the satellites marked used."""
+    """(satellites used, HDOP) of a SKY report: ``uSat``, or the satellites marked used. None used is
+    "not known yet", not 0: gpsd's first SKY of a session comes from GSV alone, before any GSA."""
     if not sky:
         return None, None
     used = _num(sky, "uSat")
     if used is None and isinstance(sky.get("satellites"), list):
         used = float(sum(1 for s in sky["satellites"] if isinstance(s, dict) and s.get("used")))
-    return (int(used) if used is not None else None), _num(sky, "hdop")
+    return (int(used) if used else None), _num(sky, "hdop")
 
 
 def fix_from_tpv(tpv: dict, sky: dict | None = None, gst: dict | None = None) -> Fix:
