@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -88,7 +90,8 @@ def calibrate_bev(
         img_pts = np.asarray(parse.points(image_points, "--image-points", "U,V"), dtype=np.float64)
         gnd_pts = np.asarray(parse.points(ground_points, "--ground-points", "X,Y"), dtype=np.float64)
     with as_flags({"image_points": "--image-points" if not use_board else "--checkerboard",
-                   "ground_points": "--ground-points" if not use_board else "--board-origin"}):
+                   "ground_points": "--ground-points" if not use_board else "--board-origin"}), \
+            _board_hint(checkerboard if use_board else None):
         fit = fit_homography(img_pts, gnd_pts, size, layout.vehicle_px, resolution,
                              lens.camera_matrix() if lens else None, lens.distortion_array() if lens else None)
     source = fit_source(checkerboard if use_board else None, len(img_pts), fit.method, image)
@@ -164,6 +167,26 @@ def _lens(intrinsics: str | None, distortion: str | None) -> Lens | None:
     if fx <= 0 or fy <= 0:
         raise InputError("fx and fy must be > 0", "--intrinsics")
     return Lens(fx, fy, cx, cy, tuple(coeffs))
+
+
+@contextlib.contextmanager
+def _board_hint(checkerboard: str | None) -> Iterator[None]:
+    """A board fit that is mirrored or turned: its COLSxROWS the wrong way round (or its yaw wrong)."""
+    from av4ev_cli.perception.homography import Misoriented, parse_board
+
+    try:
+        yield
+    except Misoriented as exc:
+        if checkerboard is None:
+            raise
+        cols, rows = parse_board(checkerboard, "--checkerboard")
+        o = exc.orientation
+        turned = f"turns the ground {o.turn_deg:+.0f} deg" + (" and mirrors it" if o.mirrored else "")
+        fix = (f"give --checkerboard {rows}x{cols}, or check --board-origin's yaw" if cols != rows
+               else "check --board-origin's yaw")
+        raise InputError(f"the board's axes run the other way in the image (the fit {turned}): COLS count the "
+                         f"inner corners across the view, ROWS those away from the camera; {fix}",
+                         "--checkerboard") from None
 
 
 def _board_pairs(frame: np.ndarray, image: Path | None, checkerboard: str, square: float,

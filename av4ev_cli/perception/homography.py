@@ -20,6 +20,7 @@ from av4ev_cli.errors import InputError
 from av4ev_cli.perception.calibration import ground_to_bev_matrix
 
 RANSAC_PX = 3.0  # BEV px: inlier threshold of the robust fit
+MAX_TURN_DEG = 45.0  # up the image must map within this of forward (+x): a forward camera, not a turned fit
 
 
 @dataclass
@@ -31,6 +32,66 @@ class Fit:
     rms_m: float  # image points projected onto the ground vs the measured ground points
     inliers: np.ndarray  # bool per pair
     method: str  # "exact" (4 pairs) or "ransac"
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """How a fit lays the image on the ground, at the image's centre column: ``mirrored`` (the image's
+    right goes to the ground's left: left and right swapped) and ``turn_deg``, where up the image goes,
+    in degrees counter-clockwise from forward (+x). A forward camera: not mirrored, |turn| <= 45 deg."""
+
+    mirrored: bool
+    turn_deg: float
+
+    @property
+    def ok(self) -> bool:
+        return not self.mirrored and abs(self.turn_deg) <= MAX_TURN_DEG
+
+
+class Misoriented(InputError):
+    """A fit that is mirrored or turned (exit 2): the message says what to swap; ``orientation`` how."""
+
+    def __init__(self, orientation: Orientation, message: str, where: str) -> None:
+        self.orientation = orientation
+        super().__init__(message, where)
+
+
+def orientation(h: np.ndarray, image_pts: np.ndarray, image_size: tuple[int, int],
+                vehicle_px: tuple[float, float], resolution_m_per_px: float) -> Orientation:
+    """The orientation of the image -> ground map ``A^-1 H`` (ground in the vehicle frame, x forward,
+    y left) at the image's centre column and the pairs' median row (their centroid if that point is
+    beyond the horizon). The sign of its Jacobian's determinant is the handedness: image right and
+    down (u, v) go to ground right and back for a real camera, a determinant < 0."""
+    g = np.linalg.inv(ground_to_bev_matrix(vehicle_px, resolution_m_per_px)) @ h
+    p0 = np.array([(image_size[0] - 1) / 2.0, float(np.median(image_pts[:, 1])), 1.0])
+    w_pts = (np.concatenate([image_pts, np.ones((len(image_pts), 1))], axis=1) @ g.T)[:, 2]
+    if np.sign((g @ p0)[2]) != np.sign(np.median(w_pts)):
+        p0 = np.append(image_pts.mean(axis=0), 1.0)
+    q = g @ p0
+    x0, y0, w0 = q
+    # d(ground)/d(u, v) of (x/w, y/w): (g_row * w - q * g_w_row) / w^2
+    jac = (g[:2, :2] * w0 - np.outer(q[:2], g[2, :2])) / (w0 * w0)
+    up = -jac[:, 1]  # where moving up the image (-v) goes on the ground
+    turn = math.degrees(math.atan2(up[1], up[0]))
+    return Orientation(mirrored=bool(np.linalg.det(jac) > 0), turn_deg=turn)
+
+
+def check_orientation(h: np.ndarray, image_pts: np.ndarray, image_size: tuple[int, int],
+                      vehicle_px: tuple[float, float], resolution_m_per_px: float) -> None:
+    """:class:`Misoriented` (``ground_points``) for a mirrored or turned fit, saying what to swap."""
+    o = orientation(h, image_pts, image_size, vehicle_px, resolution_m_per_px)
+    if o.ok:
+        return
+    if o.mirrored and abs(o.turn_deg) <= MAX_TURN_DEG:
+        msg = ("the fit is mirrored: the ground points' left and right are swapped (y is positive to the kart's "
+               "left, x forward); swap the left and right ground points, or the sign of their y")
+    elif o.mirrored:
+        msg = (f"the fit is mirrored and turns the ground {o.turn_deg:+.0f} deg: the ground points read as Y,X; "
+               "give each as X,Y (x forward, y left)")
+    else:
+        msg = (f"the fit turns the ground {o.turn_deg:+.0f} deg (up the image must be forward, +x); check the "
+               "ground points' order against the image points' (x forward, y left)")
+    raise Misoriented(o, msg, "ground_points")
 
 
 def _check_distinct(pts: np.ndarray, tol: float, unit: str, where: str) -> None:
@@ -123,6 +184,7 @@ def fit_homography(image_pts: np.ndarray, ground_pts: np.ndarray, image_size: tu
         raise InputError("the points give a degenerate homography; check the pairs", "image_points")
     h = h / h[2, 2]
     _check_horizon(h, image_pts, image_size if raw is None else None)
+    check_orientation(h, image_pts, image_size, vehicle_px, resolution_m_per_px)
     rms_px, rms_m = reprojection_rms(h, image_pts, ground_pts, vehicle_px, resolution_m_per_px)
     return Fit(h, rms_px, rms_m, inl, method)
 
