@@ -58,10 +58,12 @@ def bench_perception(
     import cv2
 
     from av4ev_cli.perception.pipeline import Perception
-    from av4ev_cli.perception.render import Scene, load_texture, procedural_textures, render
+    from av4ev_cli.perception.render import Scene, check_render_size, load_texture, procedural_textures, render
 
     env = get_env()
     w, h = parse.size(size, "--size")
+    with as_flags({"frame": "--size"}):
+        check_render_size(w, h)
     if frames < 1 or frames > 10_000_000:
         raise InputError(f"expected 1 to 10000000 frames, got {frames}", "--frames")
     if threads < 1:

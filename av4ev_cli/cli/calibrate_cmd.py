@@ -72,14 +72,14 @@ def calibrate_bev(
     env = get_env()
     positive(resolution, "--resolution")
     positive(max_range, "--max-range")
-    bw, bh = parse.size(bev_size, "--bev-size")
+    bw, bh = _bev_size(bev_size, resolution, max_range)
     use_board = _check_point_options(image, image_points, ground_points, checkerboard, square, board_origin)
     check_out(output, "-o", force, inputs=(image,))
     check_out(preview, "--preview", force, inputs=(image,))
     if output is not None and preview is not None and Path(output).resolve() == Path(preview).resolve():
         raise InputError("-o and --preview name the same file", "--preview")
     frame, size = _frame_and_size(image, image_size)
-    u0v0 = parse.pair(vehicle_px, "--vehicle-px", "U0,V0") if vehicle_px else (float(bw // 2), float(bh - 1))
+    u0v0 = _vehicle_px(vehicle_px, bw, bh)
     layout = BevLayout((bw, bh), resolution, (u0v0[0], u0v0[1]), _reference_offset(reference_offset, vehicle),
                        max_range)
     lens = _lens(intrinsics, distortion)
@@ -95,7 +95,7 @@ def calibrate_bev(
         fit = fit_homography(img_pts, gnd_pts, size, layout.vehicle_px, resolution,
                              lens.camera_matrix() if lens else None, lens.distortion_array() if lens else None)
     source = fit_source(checkerboard if use_board else None, len(img_pts), fit.method, image)
-    with as_flags({"calibration": "--bev-size"}):
+    with as_flags(CALIBRATION_FIELDS):
         cal = calibration_from_fit(name or (output.stem if output is not None else "bev"), source, size, layout, fit,
                                    img_pts, gnd_pts, lens)
     write_files(cal, output, preview, frame, img_pts, gnd_pts)
@@ -104,6 +104,37 @@ def calibrate_bev(
         env.print_json(out)
         return
     _print_fit(cal, fit, len(img_pts), output, preview)
+
+
+# calibration fields -> the option that sets them (a value the file would refuse is the option's fault)
+CALIBRATION_FIELDS = {"calibration": "--bev-size", "bev_size": "--bev-size", "max_range_m": "--max-range",
+                      "resolution_m_per_px": "--resolution", "reference_offset_m": "--reference-offset",
+                      "vehicle_px": "--vehicle-px", "name": "--name", "homography": "--image-points",
+                      "intrinsics": "--intrinsics", "distortion": "--distortion"}
+
+
+def _bev_size(bev_size: str, resolution: float, max_range: float) -> tuple[int, int]:
+    """--bev-size WxH, refused (exit 2) with --max-range and --resolution when the BEV or a scan ray
+    would be too large to build (the limits a calibration file has too)."""
+    from av4ev_cli.perception.calibration import MAX_BEV_SIDE_PX, layout_problem
+
+    size = parse.size(bev_size, "--bev-size", example="500x700", most=MAX_BEV_SIDE_PX)
+    problem = layout_problem(size, resolution, max_range)
+    if problem is not None:
+        raise InputError(problem[1], "--bev-size" if problem[0] == "bev_size" else "--max-range, --resolution")
+    return size
+
+
+def _vehicle_px(vehicle_px: str | None, bw: int, bh: int) -> tuple[float, float]:
+    """--vehicle-px U0,V0 (BEV pixels, within a few BEV sizes of it), default the bottom centre."""
+    from av4ev_cli.perception.calibration import MAX_BEV_SIDE_PX
+
+    if not vehicle_px:
+        return float(bw // 2), float(bh - 1)
+    u0, v0 = parse.pair(vehicle_px, "--vehicle-px", "U0,V0")
+    if max(abs(u0), abs(v0)) > 4 * MAX_BEV_SIDE_PX:
+        raise InputError(f"must be BEV pixels within ±{4 * MAX_BEV_SIDE_PX}, got {vehicle_px}", "--vehicle-px")
+    return u0, v0
 
 
 def _check_point_options(image: Path | None, image_points: str | None, ground_points: str | None,
@@ -146,7 +177,12 @@ def _frame_and_size(image: Path | None, image_size: str | None) -> tuple[np.ndar
 def _reference_offset(reference_offset: str | None, vehicle: str) -> tuple[float, float]:
     """--reference-offset X,Y, or the camera position in the --vehicle file (m from the rear-axle centre)."""
     if reference_offset is not None:
-        return parse.pair(reference_offset, "--reference-offset")
+        from av4ev_cli.schema import MAX_MAGNITUDE
+
+        xy = parse.pair(reference_offset, "--reference-offset")
+        if max(abs(xy[0]), abs(xy[1])) > MAX_MAGNITUDE:
+            raise InputError(f"must be metres within ±{MAX_MAGNITUDE:g}, got {reference_offset}", "--reference-offset")
+        return xy
     from av4ev_cli.resources import open_vehicle
 
     cam = open_vehicle(vehicle, get_env().search("calibrations")).camera

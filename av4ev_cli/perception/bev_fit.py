@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from av4ev_cli.errors import InputError
 from av4ev_cli.perception.calibration import BevCalibration
 from av4ev_cli.perception.homography import Fit
 
@@ -66,7 +67,7 @@ def calibration_from_fit(name: str, source: str, image_size: tuple[int, int], la
     from av4ev_cli.perception.pipeline import Perception
 
     keep = len(image_pts) <= MAX_STORED_PAIRS
-    cal = BevCalibration(
+    cal = _checked(dict(
         name=name, source=source, image_size=image_size, bev_size=layout.bev_size,
         resolution_m_per_px=layout.resolution_m_per_px,
         vehicle_px=(float(layout.vehicle_px[0]), float(layout.vehicle_px[1])),
@@ -75,9 +76,26 @@ def calibration_from_fit(name: str, source: str, image_size: tuple[int, int], la
         image_points=[(float(u), float(v)) for u, v in image_pts] if keep else None,
         ground_points=[(float(x), float(y)) for x, y in ground_pts] if keep else None,
         rms_px=fit.rms_px, rms_m=fit.rms_m, max_range_m=layout.max_range_m,
-        **(lens.calibration_fields() if lens is not None else {}))
+        **(lens.calibration_fields() if lens is not None else {})))
     Perception(cal, image_size[0], image_size[1])  # the BEV must see some ground within max_range_m
     return cal
+
+
+def _checked(fields: dict) -> BevCalibration:
+    """The calibration of ``fields``, validated as a file is: InputError of one line whose ``where`` is
+    the field at fault (``bev_size``, ``reference_offset_m``, ...), for the command to name its option."""
+    import re
+
+    from pydantic import ValidationError
+
+    from av4ev_cli.config import format_validation_error
+
+    try:
+        return BevCalibration(**fields)
+    except ValidationError as exc:
+        msg = format_validation_error(exc)
+        field = re.match(r"[a-z_]+", msg)
+        raise InputError(msg, field.group(0) if field else "calibration") from None
 
 
 def write_files(cal: BevCalibration, output: Path | None, preview: Path | None, frame: np.ndarray | None,

@@ -29,6 +29,25 @@ PosInt = Annotated[int, Field(strict=True, gt=0)]
 OddInt = Annotated[int, Field(strict=True, ge=1, le=MAX_KERNEL_PX)]
 Pair = tuple[Finite, Finite]
 FEATURES = ("paper", "abs-bg")  # 0.6 g - b >= tau (paper); |b - g| > tau (the 2024 code)
+# What a pipeline may be built for: its BEV grid and its rays are held in memory (tens of bytes a cell
+# and a sample). The shipped calibration: 500x700 px, 500 samples a ray.
+MAX_BEV_SIDE_PX = 2048  # each side of the BEV
+MAX_RAY_SAMPLES = 5000  # max_range_m / resolution_m_per_px: the samples of one scan ray
+
+
+def layout_problem(bev_size: tuple[int, int], resolution_m_per_px: float, max_range_m: float,
+                   step_px: float = 1.0) -> tuple[str, str] | None:
+    """(field, what is wrong) when a BEV of ``bev_size`` px or a scan ray of ``max_range_m`` at
+    ``resolution_m_per_px`` (every ``step_px`` BEV px) is too large to build, else None."""
+    bw, bh = bev_size
+    if max(bw, bh) > MAX_BEV_SIDE_PX:
+        return "bev_size", f"at most {MAX_BEV_SIDE_PX}x{MAX_BEV_SIDE_PX} pixels, got {bw}x{bh}"
+    samples = max_range_m / (resolution_m_per_px * step_px)
+    if not samples <= MAX_RAY_SAMPLES:
+        return "max_range_m", (f"a scan ray of {max_range_m:g} m at {resolution_m_per_px:g} m a BEV pixel has "
+                               f"{samples:.3g} samples, at most {MAX_RAY_SAMPLES} (max_range_m / "
+                               "resolution_m_per_px); give a shorter range or a coarser resolution")
+    return None
 
 
 class Intrinsics(Strict):
@@ -80,6 +99,9 @@ class BevCalibration(Strict):
 
     @model_validator(mode="after")
     def _check(self) -> BevCalibration:
+        problem = layout_problem(self.bev_size, self.resolution_m_per_px, self.max_range_m)
+        if problem is not None:
+            raise ValueError(f"{problem[0]}: {problem[1]}")
         h = np.asarray(self.homography, dtype=float)
         if abs(np.linalg.det(h)) < 1e-12 * max(1.0, float(np.abs(h).max()) ** 3):
             raise ValueError("homography: is singular")

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.perception.calibration import BevCalibration
+from av4ev_cli.perception.calibration import BevCalibration, layout_problem
 from av4ev_cli.perception.grass import GrassMask
 from av4ev_cli.perception.scan import RayCaster, ScanResult, ray_angles_rad
 
@@ -42,6 +42,9 @@ class Perception:
 
         if width < 8 or height < 8:
             raise InputError(f"frame is {width}x{height}, expected at least 8x8 pixels", "frame")
+        problem = layout_problem(cal.bev_size, cal.resolution_m_per_px, cal.max_range_m, step_px)
+        if problem is not None:  # a model built without validation, or a finer step
+            raise InputError(f"{problem[0]}: {problem[1]}", "calibration")
         cal = cal.scaled(width, height)
         if tau is not None:
             cal = cal.model_copy(update={"tau": float(tau)})

@@ -21,6 +21,7 @@ from av4ev_cli.perception.calibration import BevCalibration
 from av4ev_cli.perception.ground_projection import pixel_ground
 
 SKY_BGR = (235.0, 200.0, 170.0)  # drawn where no ground is (above the horizon, beyond ground_projection.FAR_M)
+MAX_RENDER_PIXELS = 3840 * 2160  # a 4K frame: the largest a render (and so bench perception) makes
 
 
 @dataclass
@@ -193,10 +194,12 @@ def _through_the_lens(img: np.ndarray, width: int, height: int, scene: Scene, rn
 
 def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asphalt: np.ndarray,
            scene: Scene | None = None, supersample: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """(BGR uint8 frame, ground-truth grass mask) of ``scene`` seen through ``cal`` at width x height."""
+    """(BGR uint8 frame, ground-truth grass mask) of ``scene`` seen through ``cal`` at width x height
+    (at most MAX_RENDER_PIXELS rendered, supersampling included: InputError ``frame``)."""
     scene = scene or Scene()
     rng = np.random.default_rng(scene.seed)  # drawn in this order: dry patches, shadows, noise
     s = max(1, int(supersample))
+    check_render_size(width * s, height * s)
     xg, yg, ground = pixel_ground(cal, width * s, height * s)  # xg, yg: 0 off the ground
     is_grass = _is_grass(xg, yg, scene)
     img = _ground_texture(xg, yg, ground, is_grass, grass, asphalt, scene, rng)
@@ -207,6 +210,16 @@ def render(cal: BevCalibration, width: int, height: int, grass: np.ndarray, asph
     sky = np.array(SKY_BGR, dtype=np.float32) * (0.9 + 0.1 * sky_t)
     img = np.where(ground[..., None], img, sky)
     return _through_the_lens(img, width, height, scene, rng), truth_mask(cal, width, height, scene)
+
+
+def check_render_size(width: int, height: int) -> None:
+    """InputError (``frame``) for a frame larger than a 4K camera's: a render holds tens of bytes a pixel
+    (1.1 GB at 3840x2160)."""
+    if width * height > MAX_RENDER_PIXELS:
+        from av4ev_cli.errors import InputError
+
+        raise InputError(f"at most {MAX_RENDER_PIXELS} pixels (3840x2160) can be rendered, got {width}x{height}",
+                         "frame")
 
 
 def load_texture(path: str) -> np.ndarray:

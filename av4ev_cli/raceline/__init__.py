@@ -160,9 +160,9 @@ def _check_params(method: str, margin_m: float, max_speed_mps: float | None, ste
         raise InputError(f"must be a finite number > 0, got {step_m}", "step_m")
 
 
-def node_step_m(track: Track, step_m: float | None) -> float:
+def node_step_m(track: Track, step_m: float | None, what: str = "track") -> float:
     """The node spacing to use: ``step_m`` or the default, refused (InputError on ``step_m``) if the track
-    cannot support it.
+    (or the line, ``what``) cannot support it.
 
     Too coarse: fewer than 20 nodes. Too fine: below ``1 / MIN_STEP_FRACTION`` of the
     median input spacing (detail the input does not have), or more than ``MAX_NODES``
@@ -171,7 +171,7 @@ def node_step_m(track: Track, step_m: float | None) -> float:
     step = default_step_m(track.length_m) if step_m is None else float(step_m)
     length = track.length_m
     if step > length / 20:
-        raise InputError(f"step {step:g} m is too coarse for a {length:.0f} m track (at most {length / 20:.1f} m)",
+        raise InputError(f"step {step:g} m is too coarse for a {length:.0f} m {what} (at most {length / 20:.1f} m)",
                          "step_m")
     spacing = float(np.median(segment_lengths(track.xy_m, track.closed)))
     finest = max(spacing / MIN_STEP_FRACTION, length / MAX_NODES)
@@ -179,7 +179,7 @@ def node_step_m(track: Track, step_m: float | None) -> float:
         why = (f"the input points are {spacing:.3g} m apart (median), and a step below 1/{MIN_STEP_FRACTION:g} of "
                "that adds no detail" if finest > length / MAX_NODES else
                f"{length / step:.0f} nodes, at most {MAX_NODES} (over a minute of solving)")
-        raise InputError(f"step {step:g} m is too fine for this {length:.0f} m track: {why}; use at least "
+        raise InputError(f"step {step:g} m is too fine for this {length:.0f} m {what}: {why}; use at least "
                          f"{math.ceil(finest * 1000) / 1000:g} m", "step_m")
     return step
 

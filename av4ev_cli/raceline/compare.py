@@ -32,9 +32,9 @@ import numpy as np
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.polyline import EdgeDistance, points_in_polygon, segment_lengths
-from av4ev_cli.raceline import LineMetrics, line_metrics
+from av4ev_cli.raceline import LineMetrics, line_metrics, node_step_m
 from av4ev_cli.raceline.line_csv import read_line_csv
-from av4ev_cli.raceline.preprocess import Reference, crosses_itself, default_step_m, prepare
+from av4ev_cli.raceline.preprocess import Reference, crosses_itself, prepare
 from av4ev_cli.track import Track
 from av4ev_cli.vehicle import Vehicle
 
@@ -204,11 +204,7 @@ def report_line(name: str, xy_m: np.ndarray, track: Track, ref: Reference, vehic
         keep = np.concatenate([[True], segment_lengths(xy, False) > 1e-6])
         xy = xy[keep]  # repeated points
     line_track = Track(name, xy, np.ones(len(xy)), np.ones(len(xy)), track.closed)
-    length = float(np.sum(segment_lengths(xy, track.closed)))
-    step = default_step_m(length) if step_m is None else float(step_m)
-    if step > length / 20:
-        raise InputError(f"step {step:g} m is too coarse for a {length:.0f} m line", "step_m")
-    line_ref = prepare(line_track, step)
+    line_ref = prepare(line_track, node_step_m(line_track, step_m, "line"))
     m = line_metrics(line_ref.xy_m, line_ref.step_m, line_ref.closed, vehicle, v_max_mps)
     s_c, j, lateral = _project(ref, m.xy_m, m.s_m, m.length_m)
     half = vehicle.width_m / 2
@@ -232,7 +228,7 @@ def compare_lines(track: Track, lines: list[tuple[str, np.ndarray]], vehicle: Ve
     if step_m is not None and not (math.isfinite(step_m) and step_m > 0):
         raise InputError(f"must be a finite number > 0, got {step_m}", "step_m")
     v_max = vehicle.max_speed_mps if max_speed_mps is None else min(float(max_speed_mps), vehicle.max_speed_mps)
-    ref = prepare(track, default_step_m(track.length_m) if step_m is None else float(step_m))
+    ref = prepare(track, node_step_m(track, step_m))  # bounded: at most MAX_NODES nodes
     left, right = track.edges()
     edges = (EdgeDistance(left, track.closed), EdgeDistance(right, track.closed))
     centre = report_line("centre line", ref.xy_m, track, ref, vehicle, v_max, ref.step_m, edges)
