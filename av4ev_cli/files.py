@@ -16,7 +16,9 @@ Rules (docs/cli.md, "Files the tool writes"):
 * :func:`write_together` writes several files so that either all are replaced or none is
   (a recording's track, ``.fixes.csv`` and journal).
 * :func:`read_input_bytes` / :func:`read_input_text` open an input or fail with one line
-  (missing, a folder, unreadable, too large, binary, not UTF-8).
+  (missing, a folder, not a regular file, unreadable, too large, binary, not UTF-8). Every file
+  input goes through them: a FIFO or a device is refused at once (opened without blocking and
+  checked with fstat), never read until it ends.
 
 Nothing here knows about the terminal or command-line flags.
 """
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -240,16 +243,17 @@ def read_input_bytes(path: Path | str, what: str = "file", max_bytes: int = DEFA
     """The bytes of an input file, or an InputError of one line naming the file.
 
     ``what`` says what was expected (``"a YAML file"``, ``"an NMEA log"``). Refused: a missing
-    file, a folder, an unreadable file (permission, I/O error such as ``/proc/self/mem``) and a
-    file larger than ``max_bytes`` (read in chunks, so pipes and ``/proc`` files whose size is
-    reported as 0 are capped too).
+    file, a folder, anything but a regular file (a FIFO nobody writes would block the read for ever,
+    a device never ends), an unreadable file (permission, I/O error such as ``/proc/self/mem``) and a
+    file larger than ``max_bytes`` (read in chunks, so ``/proc`` files whose size is reported as 0
+    are capped too).
     """
     path = Path(path)
     where = str(path)
     if path.is_dir():
         raise InputError(f"is a folder, expected {what}", where)
     try:
-        with open(path, "rb") as fh:
+        with _open_regular(path, what) as fh:
             chunks: list[bytes] = []
             total = 0
             while True:
@@ -267,6 +271,26 @@ def read_input_bytes(path: Path | str, what: str = "file", max_bytes: int = DEFA
     except OSError as exc:
         raise InputError(f"cannot read file: {exc.strerror or exc}", where) from None
     return b"".join(chunks)
+
+
+def _open_regular(path: Path, what: str) -> BinaryIO:
+    """``path`` open for reading, or InputError unless it is a regular file. Opened with O_NONBLOCK, so a
+    FIFO without a writer does not block the open; fstat then says what was opened (no race with a
+    file swapped in between)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise InputError(f"is a folder, expected {what}", str(path))
+        if not stat.S_ISREG(mode):
+            kind = "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode) or \
+                stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
+            raise InputError(f"is {kind}, expected {what} (a regular file)", str(path))
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def read_input_text(

@@ -44,9 +44,13 @@ def test_read_input_missing_folder_and_large(tmp_path):
     assert files.read_input_bytes(big, max_bytes=101) == b"x" * 101
 
 
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs /proc")
 def test_read_input_caps_files_of_unknown_size():
-    # /dev/zero reports size 0 and never ends: the cap still holds
-    with pytest.raises(InputError, match="larger than the 1000 bytes"):
+    # /proc/self/maps is a regular file that reports size 0: the cap still holds
+    with pytest.raises(InputError, match="larger than the 100 bytes"):
+        files.read_input_bytes("/proc/self/maps", max_bytes=100)
+    # /dev/zero never ends: a device is refused before it is read (issue 22, item 17)
+    with pytest.raises(InputError, match="is a device"):
         files.read_input_bytes("/dev/zero", max_bytes=1000)
 
 

@@ -48,20 +48,11 @@ def decode_image(data: bytes, where: str) -> np.ndarray:
 
 
 def read_image(path: Path) -> np.ndarray:
-    """An image file as BGR uint8."""
-    where = str(path)
-    if not path.exists():
-        raise InputError("file not found", where)
-    if path.is_dir():
-        raise InputError("is a folder, expected an image file", where)
-    try:
-        size = path.stat().st_size
-        if size > MAX_IMAGE_BYTES:
-            raise InputError(f"is {size} bytes, larger than the {MAX_IMAGE_BYTES} allowed for one image", where)
-        data = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror or exc}", where) from None
-    return decode_image(data, where)
+    """An image file as BGR uint8, read through the one input reader (files.read_input_bytes: a FIFO, a
+    device, a folder, a file over MAX_IMAGE_BYTES are refused in one line)."""
+    from av4ev_cli.files import read_input_bytes
+
+    return decode_image(read_input_bytes(path, "an image file", MAX_IMAGE_BYTES), str(path))
 
 
 def read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray:

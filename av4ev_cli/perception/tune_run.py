@@ -51,7 +51,7 @@ def read_tune_frames(inputs: list[str], topic: str | None, every: int, max_frame
             if "#" in name:
                 raise InputError("--masks works with image files, not MCAP frames", "--masks")
             mp = masks / (Path(name).stem + ".png")
-            if not mp.is_file():
+            if not mp.exists():  # anything else (a folder, a FIFO) the reader refuses by name
                 raise InputError(f"no mask for {Path(name).name} (expected {mp})", "--masks")
             out.truths.append(read_mask(mp, img.shape[:2]).astype(np.uint8))
     return out
