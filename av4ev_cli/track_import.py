@@ -40,6 +40,7 @@ from av4ev_cli.track import REPEAT_TOL_M, Track, repeated_points
 MAX_CSV_BYTES = 256 * 1024 * 1024
 GAP_WARN_M = 10.0  # survey gaps longer than this are reported
 SURVEY_REPEAT_TOL_M = 1e-3  # survey points within 1 mm of the previous one are repeats
+MIN_EDGE_GAP_M = 0.5  # two edges whose points all lie this close are one line (no track is this narrow)
 LAT_NAMES = ("latitude", "lat", "lat_deg")
 LON_NAMES = ("longitude", "lon", "lng", "long", "lon_deg")
 ALT_NAMES = ("ellipsoidal height", "alt", "altitude", "alt_m", "height", "elevation")
@@ -370,6 +371,16 @@ def _survey_xy(s: Survey, origin: Origin, projection: str) -> np.ndarray:
     return np.column_stack([x, y])
 
 
+def check_distinct_edges(left: np.ndarray, right: np.ndarray, closed: bool, right_path: Path) -> None:
+    """InputError when the two edges are one line: every right point within MIN_EDGE_GAP_M of the left edge
+    (the same survey under two names, or in the other order) would make a track with no width."""
+    if len(left) < 2 or len(right) < 2:
+        return
+    if float(distance_to_polyline(right, left, closed).max()) < MIN_EDGE_GAP_M:
+        raise InputError(f"is the same line as the left edge (every point within {MIN_EDGE_GAP_M:g} m of it); "
+                         "give each edge its own survey", str(right_path))
+
+
 def _first_height_m(s: Survey) -> float | None:
     """The first height the survey has (m above the ellipsoid), None if it has none."""
     if s.alt_m is None or not np.isfinite(s.alt_m).any():
@@ -378,7 +389,13 @@ def _first_height_m(s: Survey) -> float | None:
 
 
 def _read_pair(left_path: Path, right_path: Path, crs: str | None, warnings: list[str]) -> tuple[Survey, Survey]:
-    """Both surveys, the same kind (lat/lon or local x,y), with dropped-row warnings."""
+    """Both surveys, the same kind (lat/lon or local x,y), with dropped-row warnings; InputError when the
+    two are one file."""
+    from av4ev_cli.files import same_file
+
+    if same_file(left_path, right_path):
+        raise InputError(f"is the same file as the left edge {left_path}; give each edge its own survey",
+                         str(right_path))
     ls, rs = read_survey(left_path, crs), read_survey(right_path, crs)
     for label, s, p in (("left", ls, left_path), ("right", rs, right_path)):
         if s.dropped_rows:
@@ -499,6 +516,7 @@ def import_boundaries(
         left, right = _survey_xy(ls, origin, projection), _survey_xy(rs, origin, projection)
     else:
         left, right = ls.xy_m, rs.xy_m  # type: ignore[assignment]
+    check_distinct_edges(left, right, bool(closed), right_path)
     first_left = left[0].copy() if len(left) else None
     if closed is None:
         closed = bool(len(left) >= 3 and len(right) >= 3 and

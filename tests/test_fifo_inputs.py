@@ -42,7 +42,7 @@ COMMANDS = {  # name -> the command line, with {fifo} where the FIFO goes
     "drive --raceline": ["drive", "--mode", "pursuit", "--laps", "1", "--raceline", "{fifo}"],
     "drive --config": ["drive", "--mode", "pursuit", "--laps", "1", "--config", "{fifo}"],
     "track import --tum": ["track", "import", "--tum", "{fifo}", "-o", "tracks/x.yaml"],
-    "track import --left": ["track", "import", "--left", "{fifo}", "--right", "{fifo}", "-o", "tracks/x.yaml"],
+    "track import --left": ["track", "import", "--left", "{fifo}", "--right", "{fifo_csv}", "-o", "tracks/x.yaml"],
     "track import --waypoints": ["track", "import", "--waypoints", "{fifo}", "--half-width", "2", "-o", "x.yaml"],
     "perceive": ["perceive", "{fifo}"],
     "tune-grass": ["tune-grass", "{fifo}"],

@@ -12,7 +12,7 @@ import typer
 from av4ev_cli import parse
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.cli.perceive_cmd import check_out
+from av4ev_cli.cli.perceive_cmd import check_out, check_picture
 from av4ev_cli.errors import InputError
 
 if TYPE_CHECKING:
@@ -54,7 +54,8 @@ def calibrate_bev(
     output: Path = typer.Option(None, "-o", "--output", dir_okay=False, help="Calibration YAML to write."),
     force: bool = typer.Option(False, "--force", help="Replace an existing -o or --preview file."),
     preview: Path = typer.Option(None, "--preview", metavar="OUT.png", dir_okay=False,
-                                 help="Write the BEV with a metric grid beside the image with the ground grid."),
+                                 help="Write the BEV with a metric grid beside the image with the ground grid "
+                                      "(the suffix picks the format: .png, .jpg, ...)."),
     json_out: bool = JSON,
 ) -> None:
     """Fit the camera's bird's-eye-view homography from ground points (tape measure and cones) or a board.
@@ -75,7 +76,7 @@ def calibrate_bev(
     bw, bh = _bev_size(bev_size, resolution, max_range)
     use_board = _check_point_options(image, image_points, ground_points, checkerboard, square, board_origin)
     check_out(output, "-o", force, inputs=(image,))
-    check_out(preview, "--preview", force, inputs=(image,))
+    check_picture(preview, "--preview", force, inputs=(image,))
     if output is not None and preview is not None and Path(output).resolve() == Path(preview).resolve():
         raise InputError("-o and --preview name the same file", "--preview")
     frame, size = _frame_and_size(image, image_size)

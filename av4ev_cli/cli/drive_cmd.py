@@ -64,7 +64,7 @@ def drive(
     duration: float = typer.Option(None, "--duration", metavar="S", help="Stop after S seconds instead of laps."),
     max_speed: float = typer.Option(None, "--max-speed", metavar="MPS",
                                     help="Hard speed cap, applied after every controller (default: the vehicle's)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the simulator's noise (runs repeat exactly)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the simulator's noise (runs repeat exactly; 0 or more)."),
     realtime: bool = typer.Option(False, "--realtime", help="Run the simulator at wall-clock speed."),
     log: Path = typer.Option(None, "--log", metavar="FILE.mcap", dir_okay=False,
                              help="MCAP log to write (default: runs/<timestamp>.mcap)."),

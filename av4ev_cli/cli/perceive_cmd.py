@@ -34,11 +34,22 @@ def check_out(path: Path | None, flag: str, force: bool = False, inputs: tuple =
         check_output(path, flag, inputs=inputs, force=force, update=update)
 
 
+def check_picture(path: Path | None, flag: str, force: bool = False, inputs: tuple = ()) -> None:
+    """An optional picture output (``--overlay``, ``--preview``, ``--sheet``): a suffix cv2 can write
+    (.png, .jpg, ...; it picks the format), then as any output."""
+    if path is not None:
+        from av4ev_cli.perception.draw import picture_suffix
+
+        picture_suffix(path, f"{flag} {path}")
+        check_output(path, flag, inputs=inputs, force=force)
+
+
 def perceive(
     image: Path = typer.Argument(..., help="Camera frame (PNG or JPEG), BGR colour.", dir_okay=False),
     calibration: str = CALIBRATION,
     overlay: Path = typer.Option(None, "--overlay", metavar="OUT.png", dir_okay=False,
-                                 help="Write the frame with its grass mask beside the BEV and the scan rays."),
+                                 help="Write the frame with its grass mask beside the BEV and the scan rays "
+                                      "(the suffix picks the format: .png, .jpg, ...)."),
     tau: float = typer.Option(None, "--tau", metavar="T", help="Grass threshold on 0.6 g - b (0-255), "
                               "instead of the calibration's."),
     force: bool = typer.Option(False, "--force", help="Replace an existing --overlay file."),
@@ -54,14 +65,14 @@ def perceive(
 
     from av4ev_cli.files import atomic_write_bytes
     from av4ev_cli.log.images import read_image
-    from av4ev_cli.perception.draw import encode_png
+    from av4ev_cli.perception.draw import encode_picture
     from av4ev_cli.perception.draw import overlay as draw_overlay
     from av4ev_cli.perception.pipeline import Perception
 
     env = get_env()
     if tau is not None and not np.isfinite(tau):
         raise InputError(f"must be a finite number, got {tau}", "--tau")
-    check_out(overlay, "--overlay", force, inputs=(image,))
+    check_picture(overlay, "--overlay", force, inputs=(image,))
     cal = open_calibration(calibration)
     frame = read_image(image)
     h, w = frame.shape[:2]
@@ -78,7 +89,7 @@ def perceive(
            "tau": pipe.grass.tau, "time_ms": round(ms, 3), "stage_ms": {k: round(v, 3) for k, v in res.stage_ms.items()},
            "reference_offset_m": list(cal.reference_offset_m)}
     if overlay is not None:
-        atomic_write_bytes(overlay, encode_png(draw_overlay(frame, pipe, res.mask, scan)))
+        atomic_write_bytes(overlay, encode_picture(draw_overlay(frame, pipe, res.mask, scan), overlay))
         out["overlay"] = str(overlay)
     if json_out:
         env.print_json(out)

@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from av4ev_cli.cli.env import get_env
-from av4ev_cli.cli.options import JSON, PLOT, as_flags, positive
+from av4ev_cli.cli.options import JSON, PLOT, as_flags, check_plot, positive
 from av4ev_cli.errors import WorkFailed
 from av4ev_cli.resources import open_track, open_vehicle
 
@@ -36,7 +36,6 @@ def compare(
       av4ev raceline compare purdue-gp ours.csv theirs.csv --plot compare.png
       av4ev raceline compare Monza.csv Monza_raceline.csv --vehicle race-car --json
     """
-    from av4ev_cli.files import check_output
     from av4ev_cli.raceline.compare import compare_lines, plot_comparison, read_line
 
     env = get_env()
@@ -46,7 +45,7 @@ def compare(
         positive(max_speed, "--max-speed")
     t = open_track(track, env.search("tracks"))
     if plot is not None:
-        check_output(plot, inputs=[t.path, *lines], force=force, where=f"--plot {plot}")
+        check_plot(plot, inputs=[t.path, *lines], force=force)
     veh = open_vehicle(vehicle, env.search("calibrations"))
     named = [(str(p), read_line(p)) for p in lines]
     with env.status(f"comparing {len(named)} line(s) on {t.name}..."), \

@@ -8,7 +8,7 @@ import typer
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, positive
-from av4ev_cli.cli.perceive_cmd import DEFAULT_CALIBRATION, calibration_path, check_out, open_calibration
+from av4ev_cli.cli.perceive_cmd import DEFAULT_CALIBRATION, calibration_path, check_out, check_picture, open_calibration
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import atomic_write_bytes
 
@@ -39,7 +39,8 @@ def tune_grass(
                                 help="Calibration to write tau into: updated in place if it exists (other keys "
                                      "kept), else a copy of --calibration with the new values."),
     sheet: Path = typer.Option(None, "--sheet", metavar="OUT.png", dir_okay=False,
-                               help="Contact sheet: image | mask | BEV | scan for taus around the choice."),
+                               help="Contact sheet: image | mask | BEV | scan for taus around the choice (the suffix "
+                                    "picks the format: .png, .jpg, ...)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing --sheet file."),
     json_out: bool = JSON,
 ) -> None:
@@ -69,13 +70,13 @@ def tune_grass(
     if kernels:
         cal = cal.model_copy(update=kernels)
     check_out(output, "-o", update=update)
-    check_out(sheet, "--sheet", force)
+    check_picture(sheet, "--sheet", force)
 
     frames = read_tune_frames(images, topic, every, max_frames, masks)
     pipes = pipelines(cal, frames)
     out = choose_tau(cal, pipes, frames, tau, taus, with_masks=masks is not None)
     if sheet is not None:
-        atomic_write_bytes(sheet, sheet_png(frames, pipes, out["tau"]))
+        atomic_write_bytes(sheet, sheet_png(frames, pipes, out["tau"], sheet))
         out["sheet"] = str(sheet)
     if output is not None:
         store_tau(output, cal, out["tau"], CameraLock(exposure_us, iso, white_balance), update)

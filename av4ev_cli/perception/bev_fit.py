@@ -100,17 +100,17 @@ def _checked(fields: dict) -> BevCalibration:
 
 def write_files(cal: BevCalibration, output: Path | None, preview: Path | None, frame: np.ndarray | None,
                 image_pts: np.ndarray, ground_pts: np.ndarray) -> None:
-    """The calibration YAML (``output``) and the preview PNG (``preview``: the BEV with a metric grid
-    beside the image with the ground grid), each when asked for."""
+    """The calibration YAML (``output``) and the preview picture (``preview``, in the format its suffix
+    names: the BEV with a metric grid beside the image with the ground grid), each when asked for."""
     from av4ev_cli.files import atomic_write_bytes, atomic_write_text
     from av4ev_cli.perception.calibration import calibration_text
-    from av4ev_cli.perception.draw import encode_png
+    from av4ev_cli.perception.draw import encode_picture
     from av4ev_cli.perception.draw import preview as draw_preview
 
     if output is not None:
         atomic_write_text(output, calibration_text(cal))
     if preview is not None:
-        atomic_write_bytes(preview, encode_png(draw_preview(cal, frame, image_pts, ground_pts)))
+        atomic_write_bytes(preview, encode_picture(draw_preview(cal, frame, image_pts, ground_pts), preview))
 
 
 def fit_summary(cal: BevCalibration, fit: Fit, n_pairs: int, output: Path | None, preview: Path | None) -> dict:

@@ -1,9 +1,12 @@
 """Pictures for people: the perceive overlay, the calibration preview, the tune-grass contact sheet.
 
-All return BGR uint8 arrays; the commands encode and write them (av4ev_cli.files).
+All return BGR uint8 arrays; the commands encode them in the format their file's suffix names
+(:func:`encode_picture`) and write them (av4ev_cli.files).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 
@@ -16,13 +19,35 @@ GREEN, RED, BLUE, GREY, YELLOW, WHITE = (0, 200, 0), (0, 0, 255), (255, 160, 0),
     255, 255, 255)
 
 
-def encode_png(img: np.ndarray) -> bytes:
+PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")  # what cv2.imencode writes
+
+
+def picture_suffix(path: Path | str, where: str = "picture") -> str:
+    """The picture format of a file name (its suffix, lower case); InputError (``where``) for another suffix,
+    so ``--overlay x.txt`` is refused instead of getting a PNG under the wrong name."""
+    from av4ev_cli.errors import InputError
+
+    suffix = Path(path).suffix.lower()
+    if suffix not in PICTURE_SUFFIXES:
+        got = suffix or "no suffix"
+        raise InputError(f"picture file must end in {', '.join(PICTURE_SUFFIXES)} (the suffix picks the format), "
+                         f"got {got}", where)
+    return suffix
+
+
+def encode_picture(img: np.ndarray, path: Path | str) -> bytes:
+    """``img`` encoded in the format ``path``'s suffix names (PNG, JPEG, BMP, TIFF, WebP)."""
     import cv2
 
-    ok, buf = cv2.imencode(".png", img)
+    suffix = picture_suffix(path)
+    ok, buf = cv2.imencode(suffix, img)
     if not ok:
-        raise RuntimeError("PNG encoding failed")
+        raise RuntimeError(f"{suffix} encoding failed")
     return buf.tobytes()
+
+
+def encode_png(img: np.ndarray) -> bytes:
+    return encode_picture(img, "x.png")
 
 
 def _fit_height(img: np.ndarray, height: int) -> np.ndarray:

@@ -102,13 +102,14 @@ def taus_around(tau: float) -> list[float]:
     return [tau + d for d in SHEET_TAU_STEPS]
 
 
-def sheet_png(frames: TuneFrames, pipes: list[Perception], tau: float) -> bytes:
-    """The contact sheet (image | mask | BEV | scan) of the first frames at the taus around ``tau``, PNG."""
-    from av4ev_cli.perception.draw import contact_sheet, encode_png, sheet_row
+def sheet_png(frames: TuneFrames, pipes: list[Perception], tau: float, name: Path | str = "sheet.png") -> bytes:
+    """The contact sheet (image | mask | BEV | scan) of the first frames at the taus around ``tau``, in the
+    format ``name``'s suffix names (PNG by default)."""
+    from av4ev_cli.perception.draw import contact_sheet, encode_picture, sheet_row
 
     rows = [sheet_row(frames.images[i], pipes[i], t) for i in range(min(SHEET_FRAMES, len(frames.images)))
             for t in taus_around(tau)]
-    return encode_png(contact_sheet(rows))
+    return encode_picture(contact_sheet(rows), name)
 
 
 @dataclass(frozen=True)

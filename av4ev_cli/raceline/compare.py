@@ -242,14 +242,12 @@ def compare_lines(track: Track, lines: list[tuple[str, np.ndarray]], vehicle: Ve
 
 
 def plot_comparison(cmp: Comparison, out: Path) -> None:
-    """PNG: the track with every line (plan view) and speed against the centre line's distance.
+    """A plot of the track with every line (plan view) and speed against the centre line's distance.
 
-    Written with :func:`av4ev_cli.files.atomic_write_bytes` (the caller ran ``check_output`` first).
+    In the format of ``out``'s suffix (png, svg, pdf), written atomically (:func:`av4ev_cli.plotting.save_figure`;
+    the caller ran ``check_plot`` first).
     """
-    import io
-
-    from av4ev_cli.files import atomic_write_bytes
-    from av4ev_cli.plotting import _pyplot, draw_track
+    from av4ev_cli.plotting import _pyplot, draw_track, save_figure
     from av4ev_cli.polyline import loop
 
     plt = _pyplot()
@@ -284,7 +282,4 @@ def plot_comparison(cmp: Comparison, out: Path) -> None:
     av.grid(True, alpha=0.4)
     av.legend(loc="best", fontsize=7)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(out, buf.getvalue())
+    save_figure(fig, out)

@@ -137,14 +137,14 @@ def test_one_wording_of_an_existing_output(cli, tmp_path):
     own refusal and app.main's catch-all alike: ``WHERE: exists; add --force to replace it``, once."""
     import ast
 
-    mine, track = tmp_path / "mine.yaml", tmp_path / "t.csv"
+    mine = tmp_path / "mine.yaml"
     mine.write_text("mine\n")
     said = {
         "options.check_output": cli("optimize-raceline", "purdue-gp", "-o", mine),
         "record-waypoints": cli("record-waypoints", "--sim", "purdue-gp", "-o", mine),
-        "app.main": cli("raceline", "compare", "purdue-gp", track, "--plot", mine),
+        "app.main": cli("drive", "--mode", "pursuit", "--log", mine),  # files.check_output's own OutputExists
     }
-    wants = {"options.check_output": f"-o {mine}", "record-waypoints": str(mine), "app.main": f"--plot {mine}"}  # the flag is named too
+    wants = {"options.check_output": f"-o {mine}", "record-waypoints": str(mine), "app.main": f"--log {mine}"}  # the flag is named too
     for route, r in said.items():
         assert r.code == ExitStatus.USAGE and r.err.strip() == f"error: {wants[route]}: exists; add --force to replace it", route
     assert mine.read_text() == "mine\n"
