@@ -12,7 +12,7 @@ import typer
 from av4ev_cli import parse
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.cli.perceive_cmd import check_out, check_picture
+from av4ev_cli.cli.perceive_cmd import check_calibration_out, check_picture
 from av4ev_cli.errors import InputError
 
 if TYPE_CHECKING:
@@ -51,7 +51,8 @@ def calibrate_bev(
                                         "undistorted before the fit."),
     max_range: float = typer.Option(20.0, "--max-range", metavar="M", help="Scan range, metres."),
     name: str = typer.Option(None, "--name", help="Calibration name (default: the output file's stem)."),
-    output: Path = typer.Option(None, "-o", "--output", dir_okay=False, help="Calibration YAML to write."),
+    output: Path = typer.Option(None, "-o", "--output", dir_okay=False,
+                                help="Calibration YAML to write (a missing calibrations/ folder is made)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing -o or --preview file."),
     preview: Path = typer.Option(None, "--preview", metavar="OUT.png", dir_okay=False,
                                  help="Write the BEV with a metric grid beside the image with the ground grid "
@@ -75,7 +76,7 @@ def calibrate_bev(
     positive(max_range, "--max-range")
     bw, bh = _bev_size(bev_size, resolution, max_range)
     use_board = _check_point_options(image, image_points, ground_points, checkerboard, square, board_origin)
-    check_out(output, "-o", force, inputs=(image,))
+    check_calibration_out(output, force, inputs=(image,))
     check_picture(preview, "--preview", force, inputs=(image,))
     if output is not None and preview is not None and Path(output).resolve() == Path(preview).resolve():
         raise InputError("-o and --preview name the same file", "--preview")

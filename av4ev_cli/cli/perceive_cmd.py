@@ -28,10 +28,12 @@ def calibration_path(ref: str) -> Path:
     return get_env().search("calibrations").resolve(ref, "calibration")
 
 
-def check_out(path: Path | None, flag: str, force: bool = False, inputs: tuple = (), update: bool = False) -> None:
-    """options.check_output for an optional output (None: not asked for)."""
+def check_calibration_out(path: Path | None, force: bool = False, inputs: tuple = (), update: bool = False) -> None:
+    """``-o`` of a calibration, checked before any work: a missing ``calibrations/`` folder is made for an
+    output under it (one level only), as ``tracks/`` is for a track."""
     if path is not None:
-        check_output(path, flag, inputs=inputs, force=force, update=update)
+        check_output(path, "-o", inputs=inputs, force=force, update=update,
+                     make_folder=not update and Path(path).parent.name == "calibrations")
 
 
 def check_picture(path: Path | None, flag: str, force: bool = False, inputs: tuple = ()) -> None:

@@ -8,7 +8,13 @@ import typer
 
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, positive
-from av4ev_cli.cli.perceive_cmd import DEFAULT_CALIBRATION, calibration_path, check_out, check_picture, open_calibration
+from av4ev_cli.cli.perceive_cmd import (
+    DEFAULT_CALIBRATION,
+    calibration_path,
+    check_calibration_out,
+    check_picture,
+    open_calibration,
+)
 from av4ev_cli.errors import InputError
 from av4ev_cli.files import atomic_write_bytes
 
@@ -37,7 +43,8 @@ def tune_grass(
     every: int = typer.Option(1, "--every", metavar="N", help="Use every N-th frame (thin out a long log)."),
     output: Path = typer.Option(None, "-o", "--output", dir_okay=False,
                                 help="Calibration to write tau into: updated in place if it exists (other keys "
-                                     "kept), else a copy of --calibration with the new values."),
+                                     "kept), else a copy of --calibration with the new values (a missing calibrations/ "
+                                     "folder is made)."),
     sheet: Path = typer.Option(None, "--sheet", metavar="OUT.png", dir_okay=False,
                                help="Contact sheet: image | mask | BEV | scan for taus around the choice (the suffix "
                                     "picks the format: .png, .jpg, ...)."),
@@ -69,7 +76,7 @@ def tune_grass(
     kernels = {k: v for k, v in (("blur_px", blur_px), ("open_px", open_px), ("close_px", close_px)) if v is not None}
     if kernels:
         cal = cal.model_copy(update=kernels)
-    check_out(output, "-o", update=update)
+    check_calibration_out(output, update=update)
     check_picture(sheet, "--sheet", force)
 
     frames = read_tune_frames(images, topic, every, max_frames, masks)

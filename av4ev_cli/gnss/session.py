@@ -98,7 +98,8 @@ def check_outputs(output: Path, inputs: list[Path], force: bool, recovering: Pat
 
     None of them may be the same file as an input (``recovering``, the journal being rebuilt, may be
     the journal beside ``output``); an existing track or CSV needs ``force``; a live run refuses to
-    start while a journal of an earlier run is beside ``output``. InputError (exit 2) otherwise.
+    start while a journal of an earlier run is beside ``output``. InputError (exit 2) otherwise. A
+    missing ``tracks/`` folder is made for an output under it (one level), as ``track import`` does.
     """
     csv_path, j_path = fixes_csv_path(output), journal_for(output)
     for derived in (csv_path, j_path):
@@ -108,7 +109,7 @@ def check_outputs(output: Path, inputs: list[Path], force: bool, recovering: Pat
             if same_file(derived, inp):
                 raise InputError(f"would write {derived}, which is the input {inp}; choose another output",
                                  str(output))
-    check_output(output, inputs=inputs, force=force)
+    check_output(output, inputs=inputs, force=force, make_folder=output.parent.name == "tracks")  # as track import
     check_output(csv_path, inputs=inputs, force=force)
     if recovering is None:
         if j_path.exists() or j_path.is_symlink():  # before opening the receiver
