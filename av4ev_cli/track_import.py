@@ -40,6 +40,7 @@ from av4ev_cli.track import REPEAT_TOL_M, Track, repeated_points
 MAX_CSV_BYTES = 256 * 1024 * 1024
 GAP_WARN_M = 10.0  # survey gaps longer than this are reported
 SURVEY_REPEAT_TOL_M = 1e-3  # survey points within 1 mm of the previous one are repeats
+MIN_EDGE_GAP_M = 0.5  # two edges whose points all lie this close are one line (no track is this narrow)
 LAT_NAMES = ("latitude", "lat", "lat_deg")
 LON_NAMES = ("longitude", "lon", "lng", "long", "lon_deg")
 ALT_NAMES = ("ellipsoidal height", "alt", "altitude", "alt_m", "height", "elevation")
@@ -137,8 +138,7 @@ def read_survey(path: Path, crs: str | None = None) -> Survey:
     if crs is None:
         return s
     lat, lon = _from_crs(s.xy_m, crs, str(path))  # type: ignore[arg-type]
-    alt = s.alt_m if s.alt_m is not None else np.zeros(len(lat))
-    return Survey(lat, lon, alt, None, s.dropped_rows)
+    return Survey(lat, lon, s.alt_m, None, s.dropped_rows)
 
 
 def _read_survey(path: Path, projected: bool = False) -> Survey:
@@ -179,7 +179,7 @@ def _read_survey(path: Path, projected: bool = False) -> Survey:
         if max(a_col, b_col) >= len(row):
             raise InputError(f"row has {len(row)} columns, header has {len(header)}", where)
         vals.append((_to_float(row[a_col], where, header[a_col].strip()), _to_float(row[b_col], where, header[b_col].strip())))
-        alts.append(_to_float(row[ialt], where, header[ialt].strip()) if ialt is not None and ialt < len(row) and row[ialt].strip() else 0.0)
+        alts.append(_to_float(row[ialt], where, header[ialt].strip()) if ialt is not None and ialt < len(row) and row[ialt].strip() else math.nan)
         status.append(row[istat].strip().upper() if istat is not None and istat < len(row) else "")
     if not vals:
         raise InputError("no data rows after the header", str(path))
@@ -189,13 +189,14 @@ def _read_survey(path: Path, projected: bool = False) -> Survey:
     if istat is not None and "FIX" in status:
         keep = np.array([s == "FIX" for s in status])
         dropped = [int(i) + 1 for i in np.flatnonzero(~keep)]
+    heights = np.array(alts)[keep] if ialt is not None else None  # NaN: a row without its height
     if geodetic:
         lat, lon = a[:, 0], a[:, 1]
         bad = lat_lon_error(lat, lon)
         if bad is not None:
             raise InputError(bad[1], f"{path}:{bad[0] + 2}")
-        return Survey(lat[keep], lon[keep], np.array(alts)[keep], None, dropped)
-    return Survey(None, None, np.array(alts)[keep] if projected else None, a[keep], dropped)
+        return Survey(lat[keep], lon[keep], heights, None, dropped)
+    return Survey(None, None, heights if projected else None, a[keep], dropped)
 
 
 # --- geometry helpers --------------------------------------------------------
@@ -360,14 +361,41 @@ def import_waypoints(
 
 
 def _survey_xy(s: Survey, origin: Origin, projection: str) -> np.ndarray:
+    """The survey in local metres; a point without a height is taken at the origin's."""
     if s.xy_m is not None:
         return s.xy_m
-    x, y, _ = geodetic_to_local(s.lat_deg, s.lon_deg, s.alt_m, origin, projection)  # type: ignore[arg-type]
+    assert s.lat_deg is not None and s.lon_deg is not None
+    alt = np.full(len(s.lat_deg), origin.height_m) if s.alt_m is None else np.where(
+        np.isfinite(s.alt_m), s.alt_m, origin.height_m)
+    x, y, _ = geodetic_to_local(s.lat_deg, s.lon_deg, alt, origin, projection)  # type: ignore[arg-type]
     return np.column_stack([x, y])
 
 
+def check_distinct_edges(left: np.ndarray, right: np.ndarray, closed: bool, right_path: Path) -> None:
+    """InputError when the two edges are one line: every right point within MIN_EDGE_GAP_M of the left edge
+    (the same survey under two names, or in the other order) would make a track with no width."""
+    if len(left) < 2 or len(right) < 2:
+        return
+    if float(distance_to_polyline(right, left, closed).max()) < MIN_EDGE_GAP_M:
+        raise InputError(f"is the same line as the left edge (every point within {MIN_EDGE_GAP_M:g} m of it); "
+                         "give each edge its own survey", str(right_path))
+
+
+def _first_height_m(s: Survey) -> float | None:
+    """The first height the survey has (m above the ellipsoid), None if it has none."""
+    if s.alt_m is None or not np.isfinite(s.alt_m).any():
+        return None
+    return float(s.alt_m[np.isfinite(s.alt_m)][0])
+
+
 def _read_pair(left_path: Path, right_path: Path, crs: str | None, warnings: list[str]) -> tuple[Survey, Survey]:
-    """Both surveys, the same kind (lat/lon or local x,y), with dropped-row warnings."""
+    """Both surveys, the same kind (lat/lon or local x,y), with dropped-row warnings; InputError when the
+    two are one file."""
+    from av4ev_cli.files import same_file
+
+    if same_file(left_path, right_path):
+        raise InputError(f"is the same file as the left edge {left_path}; give each edge its own survey",
+                         str(right_path))
     ls, rs = read_survey(left_path, crs), read_survey(right_path, crs)
     for label, s, p in (("left", ls, left_path), ("right", rs, right_path)):
         if s.dropped_rows:
@@ -482,12 +510,13 @@ def import_boundaries(
     stage()
     if ls.xy_m is None:  # geodetic
         if origin is None:
-            origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), float(ls.alt_m[0]))  # type: ignore[index]
+            origin = Origin(float(ls.lat_deg[0]), float(ls.lon_deg[0]), _first_height_m(ls))  # type: ignore[index]
             warnings.append(f"no origin given: using the first left survey point "
                             f"{origin.lat_deg:.8f},{origin.lon_deg:.8f}")
         left, right = _survey_xy(ls, origin, projection), _survey_xy(rs, origin, projection)
     else:
         left, right = ls.xy_m, rs.xy_m  # type: ignore[assignment]
+    check_distinct_edges(left, right, bool(closed), right_path)
     first_left = left[0].copy() if len(left) else None
     if closed is None:
         closed = bool(len(left) >= 3 and len(right) >= 3 and

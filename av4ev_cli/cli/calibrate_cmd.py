@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -10,7 +12,7 @@ import typer
 from av4ev_cli import parse
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import JSON, as_flags, positive
-from av4ev_cli.cli.perceive_cmd import check_out
+from av4ev_cli.cli.perceive_cmd import check_calibration_out, check_picture
 from av4ev_cli.errors import InputError
 
 if TYPE_CHECKING:
@@ -49,10 +51,12 @@ def calibrate_bev(
                                         "undistorted before the fit."),
     max_range: float = typer.Option(20.0, "--max-range", metavar="M", help="Scan range, metres."),
     name: str = typer.Option(None, "--name", help="Calibration name (default: the output file's stem)."),
-    output: Path = typer.Option(None, "-o", "--output", dir_okay=False, help="Calibration YAML to write."),
+    output: Path = typer.Option(None, "-o", "--output", dir_okay=False,
+                                help="Calibration YAML to write (a missing calibrations/ folder is made)."),
     force: bool = typer.Option(False, "--force", help="Replace an existing -o or --preview file."),
     preview: Path = typer.Option(None, "--preview", metavar="OUT.png", dir_okay=False,
-                                 help="Write the BEV with a metric grid beside the image with the ground grid."),
+                                 help="Write the BEV with a metric grid beside the image with the ground grid "
+                                      "(the suffix picks the format: .png, .jpg, ...)."),
     json_out: bool = JSON,
 ) -> None:
     """Fit the camera's bird's-eye-view homography from ground points (tape measure and cones) or a board.
@@ -70,14 +74,14 @@ def calibrate_bev(
     env = get_env()
     positive(resolution, "--resolution")
     positive(max_range, "--max-range")
-    bw, bh = parse.size(bev_size, "--bev-size")
+    bw, bh = _bev_size(bev_size, resolution, max_range)
     use_board = _check_point_options(image, image_points, ground_points, checkerboard, square, board_origin)
-    check_out(output, "-o", force, inputs=(image,))
-    check_out(preview, "--preview", force, inputs=(image,))
+    check_calibration_out(output, force, inputs=(image,))
+    check_picture(preview, "--preview", force, inputs=(image,))
     if output is not None and preview is not None and Path(output).resolve() == Path(preview).resolve():
         raise InputError("-o and --preview name the same file", "--preview")
     frame, size = _frame_and_size(image, image_size)
-    u0v0 = parse.pair(vehicle_px, "--vehicle-px", "U0,V0") if vehicle_px else (float(bw // 2), float(bh - 1))
+    u0v0 = _vehicle_px(vehicle_px, bw, bh)
     layout = BevLayout((bw, bh), resolution, (u0v0[0], u0v0[1]), _reference_offset(reference_offset, vehicle),
                        max_range)
     lens = _lens(intrinsics, distortion)
@@ -88,11 +92,12 @@ def calibrate_bev(
         img_pts = np.asarray(parse.points(image_points, "--image-points", "U,V"), dtype=np.float64)
         gnd_pts = np.asarray(parse.points(ground_points, "--ground-points", "X,Y"), dtype=np.float64)
     with as_flags({"image_points": "--image-points" if not use_board else "--checkerboard",
-                   "ground_points": "--ground-points" if not use_board else "--board-origin"}):
+                   "ground_points": "--ground-points" if not use_board else "--board-origin"}), \
+            _board_hint(checkerboard if use_board else None):
         fit = fit_homography(img_pts, gnd_pts, size, layout.vehicle_px, resolution,
                              lens.camera_matrix() if lens else None, lens.distortion_array() if lens else None)
     source = fit_source(checkerboard if use_board else None, len(img_pts), fit.method, image)
-    with as_flags({"calibration": "--bev-size"}):
+    with as_flags(CALIBRATION_FIELDS):
         cal = calibration_from_fit(name or (output.stem if output is not None else "bev"), source, size, layout, fit,
                                    img_pts, gnd_pts, lens)
     write_files(cal, output, preview, frame, img_pts, gnd_pts)
@@ -101,6 +106,37 @@ def calibrate_bev(
         env.print_json(out)
         return
     _print_fit(cal, fit, len(img_pts), output, preview)
+
+
+# calibration fields -> the option that sets them (a value the file would refuse is the option's fault)
+CALIBRATION_FIELDS = {"calibration": "--bev-size", "bev_size": "--bev-size", "max_range_m": "--max-range",
+                      "resolution_m_per_px": "--resolution", "reference_offset_m": "--reference-offset",
+                      "vehicle_px": "--vehicle-px", "name": "--name", "homography": "--image-points",
+                      "intrinsics": "--intrinsics", "distortion": "--distortion"}
+
+
+def _bev_size(bev_size: str, resolution: float, max_range: float) -> tuple[int, int]:
+    """--bev-size WxH, refused (exit 2) with --max-range and --resolution when the BEV or a scan ray
+    would be too large to build (the limits a calibration file has too)."""
+    from av4ev_cli.perception.calibration import MAX_BEV_SIDE_PX, layout_problem
+
+    size = parse.size(bev_size, "--bev-size", example="500x700", most=MAX_BEV_SIDE_PX)
+    problem = layout_problem(size, resolution, max_range)
+    if problem is not None:
+        raise InputError(problem[1], "--bev-size" if problem[0] == "bev_size" else "--max-range, --resolution")
+    return size
+
+
+def _vehicle_px(vehicle_px: str | None, bw: int, bh: int) -> tuple[float, float]:
+    """--vehicle-px U0,V0 (BEV pixels, within a few BEV sizes of it), default the bottom centre."""
+    from av4ev_cli.perception.calibration import MAX_BEV_SIDE_PX
+
+    if not vehicle_px:
+        return float(bw // 2), float(bh - 1)
+    u0, v0 = parse.pair(vehicle_px, "--vehicle-px", "U0,V0")
+    if max(abs(u0), abs(v0)) > 4 * MAX_BEV_SIDE_PX:
+        raise InputError(f"must be BEV pixels within ±{4 * MAX_BEV_SIDE_PX}, got {vehicle_px}", "--vehicle-px")
+    return u0, v0
 
 
 def _check_point_options(image: Path | None, image_points: str | None, ground_points: str | None,
@@ -143,7 +179,12 @@ def _frame_and_size(image: Path | None, image_size: str | None) -> tuple[np.ndar
 def _reference_offset(reference_offset: str | None, vehicle: str) -> tuple[float, float]:
     """--reference-offset X,Y, or the camera position in the --vehicle file (m from the rear-axle centre)."""
     if reference_offset is not None:
-        return parse.pair(reference_offset, "--reference-offset")
+        from av4ev_cli.schema import MAX_MAGNITUDE
+
+        xy = parse.pair(reference_offset, "--reference-offset")
+        if max(abs(xy[0]), abs(xy[1])) > MAX_MAGNITUDE:
+            raise InputError(f"must be metres within ±{MAX_MAGNITUDE:g}, got {reference_offset}", "--reference-offset")
+        return xy
     from av4ev_cli.resources import open_vehicle
 
     cam = open_vehicle(vehicle, get_env().search("calibrations")).camera
@@ -164,6 +205,26 @@ def _lens(intrinsics: str | None, distortion: str | None) -> Lens | None:
     if fx <= 0 or fy <= 0:
         raise InputError("fx and fy must be > 0", "--intrinsics")
     return Lens(fx, fy, cx, cy, tuple(coeffs))
+
+
+@contextlib.contextmanager
+def _board_hint(checkerboard: str | None) -> Iterator[None]:
+    """A board fit that is mirrored or turned: its COLSxROWS the wrong way round (or its yaw wrong)."""
+    from av4ev_cli.perception.homography import Misoriented, parse_board
+
+    try:
+        yield
+    except Misoriented as exc:
+        if checkerboard is None:
+            raise
+        cols, rows = parse_board(checkerboard, "--checkerboard")
+        o = exc.orientation
+        turned = f"turns the ground {o.turn_deg:+.0f} deg" + (" and mirrors it" if o.mirrored else "")
+        fix = (f"give --checkerboard {rows}x{cols}, or check --board-origin's yaw" if cols != rows
+               else "check --board-origin's yaw")
+        raise InputError(f"the board's axes run the other way in the image (the fit {turned}): COLS count the "
+                         f"inner corners across the view, ROWS those away from the camera; {fix}",
+                         "--checkerboard") from None
 
 
 def _board_pairs(frame: np.ndarray, image: Path | None, checkerboard: str, square: float,
