@@ -227,9 +227,11 @@ class ReplaceWhenWhole:
     """A file written over a run (a log) that replaces an existing ``path`` only once it is whole.
 
     :attr:`name` is where the writer writes: for a new file the path itself (a run killed with -9 leaves
-    what it synced there); over an existing file a temporary file beside it with the same suffix (writers
-    that pick their format by suffix pick the same one), which :meth:`commit` fsyncs and renames over the
-    path, keeping its mode. :meth:`discard` removes the temporary file: the old file stays as it was.
+    what it synced there); over an existing file ``NAME.XXXXXXXX.partial.SUFFIX`` beside it (the same suffix
+    last, so writers that pick their format by suffix pick the same one; a run cut short leaves it there,
+    readable, under a name that says what it is), which :meth:`commit` fsyncs and renames over the path,
+    keeping its mode. :meth:`discard` removes the temporary file: the old file stays as it was. The one rule
+    for every log written over a run: ``can-monitor --log`` and ``drive``'s MCAP log (:mod:`av4ev_cli.log.log_file`).
     """
 
     def __init__(self, path: Path | str) -> None:
@@ -240,7 +242,8 @@ class ReplaceWhenWhole:
         if self.replacing:
             folder = self.target.parent if str(self.target.parent) else Path(".")
             mode = os.stat(self.target).st_mode & 0o7777
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.target.stem}.", suffix=self.target.suffix, dir=folder)
+            fd, tmp = tempfile.mkstemp(prefix=f"{self.target.stem}.", suffix=f".partial{self.target.suffix}",
+                                       dir=folder)
             os.fchmod(fd, mode)
             os.close(fd)
             self.name = Path(tmp)

@@ -4,8 +4,9 @@ until the new one is whole.
 * No file of that name yet: the log is written under its own name. A run cut short (``kill -9``, the power
   lost) leaves it there, readable up to its last flushed chunk.
 * An old file (``--force``): the log is written beside it as ``NAME.XXXXXXXX.partial.mcap`` and renamed over
-  the old one only once closed whole (fsynced first), as :mod:`av4ev_cli.files`'s atomic writers do. A run cut
-  short leaves the old file as it was and the cut log under the partial name.
+  the old one only once closed whole (fsynced first): :class:`av4ev_cli.files.ReplaceWhenWhole`, the one rule
+  for every log written over a run. A run cut short leaves the old file as it was and the cut log under the
+  partial name.
 * A failed write (disk full, device gone) is not raised into the SDK, which would print a line for every
   later message; it is kept in :attr:`LogFile.error`, the owner checks :meth:`LogFile.check` every tick and
   ends the run in one line (exit 1). What was written up to the failure is kept, and the line says where.
@@ -16,12 +17,11 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
-import tempfile
 from pathlib import Path
 from typing import BinaryIO
 
 from av4ev_cli.errors import WorkFailed
-from av4ev_cli.files import WriteFailed, default_mode, fsync_dir
+from av4ev_cli.files import ReplaceWhenWhole, WriteFailed, default_mode
 
 
 def _open_fd(fd: int) -> BinaryIO:
@@ -34,19 +34,12 @@ class LogFile:
 
     def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
-        self.target = Path(os.path.realpath(self.path)) if self.path.is_symlink() else self.path
-        self.replacing = self.target.exists()
-        folder = self.target.parent if str(self.target.parent) else Path(".")
         try:
-            if self.replacing:
-                mode = os.stat(self.target).st_mode & 0o7777
-                fd, name = tempfile.mkstemp(prefix=f"{self.target.stem}.", suffix=f".partial{self.target.suffix}",
-                                            dir=folder)
-                self.written = folder / Path(name).name
-                os.fchmod(fd, mode)
-            else:
-                fd = os.open(self.target, os.O_RDWR | os.O_CREAT | os.O_TRUNC, default_mode())
-                self.written = self.target
+            self.place = ReplaceWhenWhole(self.path)
+            self.written = self.place.name
+            self.replacing = self.place.replacing
+            fd = (os.open(self.written, os.O_RDWR) if self.replacing else
+                  os.open(self.written, os.O_RDWR | os.O_CREAT | os.O_TRUNC, default_mode()))
         except OSError as exc:
             raise WriteFailed(self.path, exc) from None
         self._file = _open_fd(fd)
@@ -114,12 +107,7 @@ class LogFile:
                 self.error = exc
         self._file.close()
         self.check()
-        try:
-            if self.replacing:
-                os.replace(self.written, self.target)
-        except OSError as exc:
-            raise WriteFailed(self.path, exc) from None
-        fsync_dir(self.target.parent if str(self.target.parent) else Path("."))
+        self.place.commit()
 
     def discard(self) -> None:
         """The log could not even start (its header, metadata or attachments): remove what was written."""

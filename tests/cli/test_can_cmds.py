@@ -375,7 +375,7 @@ def _source_log(tmp_path: Path, n: int = 2000) -> Path:
 
 
 def _stray(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+    return sorted(p.name for p in folder.iterdir() if ".partial." in p.name or p.name.startswith("."))
 
 
 @pytest.mark.parametrize(("suffix", "where"), [(".asc", "write"), (".asc", "close"), (".mcap", "write"),
@@ -471,7 +471,7 @@ def test_kill_9_while_replacing_leaves_the_earlier_log_and_the_new_one_beside(tm
         emu.communicate(timeout=10)
     assert keep.read_text() == "earlier\n"
     (beside,) = [tmp_path / n for n in _stray(tmp_path)]
-    assert beside.name.startswith(".keep.") and beside.suffix == ".asc"
+    assert beside.name.startswith("keep.") and beside.name.endswith(".partial.asc")
     assert sum(1 for _ in can.ASCReader(str(beside))) > 20  # what was synced before the kill is there
 
 
