@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -197,9 +198,10 @@ def _run_sliced(solver: Any, budget: int, stats: QPStats) -> Any:
     """Run OSQP until it ends or ``budget`` iterations, in slices of about ``OSQP_SLICE_S``, continuing warm.
 
     Each call to OSQP's C code gets an iteration cap sized from the last slice's
-    speed, so the code returns often: OSQP catches Ctrl-C itself (status
-    'interrupted', raised here as KeyboardInterrupt) and Python's SIGTERM handler
-    runs when the C code returns. OSQP continues from its own iterate, so the
+    speed, so the code returns often. Ctrl-C and SIGTERM are held while a slice
+    runs and handled by Python when it returns (see ``_signals_held``); should
+    another thread take a Ctrl-C, OSQP's own handler reports it (status
+    'interrupted', raised here as KeyboardInterrupt). OSQP continues from its own iterate, so the
     answer is the one a single call would give. ``res.info.iter`` is the total.
     (OSQP's ``time_limit`` is not used: a run stopped by it continues differently.)
     """
@@ -208,7 +210,7 @@ def _run_sliced(solver: Any, budget: int, stats: QPStats) -> Any:
         n = min(chunk, budget - done)
         solver.update_settings(max_iter=n)
         t0 = time.perf_counter()
-        with _c_stdout_silenced():  # OSQP's C code prints "Solver interrupted" on Ctrl-C; stdout carries data only
+        with _c_stdout_silenced(), _signals_held():
             res = solver.solve(raise_error=False)
         took = time.perf_counter() - t0
         it = int(res.info.iter)
@@ -224,6 +226,26 @@ def _run_sliced(solver: Any, budget: int, stats: QPStats) -> Any:
             return res
         step = int(OSQP_SETTINGS["adaptive_rho_interval"])
         chunk = max(int(OSQP_SLICE_S * it / max(took, 1e-6)) // step * step, OSQP_FIRST_SLICE_ITER)
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM stay pending in this thread while the block runs, and are delivered after it.
+
+    OSQP installs its own SIGINT handler for each solve and clears its flag at
+    the start of the next: a Ctrl-C that lands after a slice's last check was
+    lost (the solve went on for minutes). Held, it reaches Python's handler as
+    soon as the slice returns (about ``OSQP_SLICE_S``)."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    try:
+        before = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    except (AttributeError, OSError, ValueError):  # no POSIX thread signals here: OSQP's own handler only
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 @contextlib.contextmanager

@@ -175,8 +175,10 @@ def test_a_synthetic_lap_through_gpsd_closes_like_the_file(cli, tmp_path):
     late = [r for r in own if float(r["sigma_m"]) != pytest.approx(want[r["quality"]], abs=2e-3)]
     assert len(late) <= 2 and all(float(r["sigma_m"]) == pytest.approx(0.01, abs=2e-3) or
                                   float(r["sigma_m"]) == pytest.approx(0.15, abs=2e-3) for r in late)
+    # SKY's uSat (none before the first SKY); a loaded machine may get a SKY gpsd assembled from part of
+    # an epoch's GSA/GSV (seen: 6 satellites), so a few are allowed
     fixed = [r["sats"] for r in rows if r["quality"] == "rtk-fixed"]
-    assert set(fixed) - {""} == {"18"} and fixed.count("") <= 3  # SKY's uSat (none before the first SKY)
+    assert fixed.count("18") >= 0.97 * len(fixed) and fixed.count("") <= 3
     pairs = _matched(file_rows, gpsd_rows, 0.9 * len(file_rows) - 250)  # gpsd misses a few seconds at the start
     assert all(float(a["alt_m"]) == pytest.approx(float(b["alt_m"]), abs=2e-3) for a, b in pairs if b["alt_m"])
     assert sg["gpsd"]["bad_lines"] == 0

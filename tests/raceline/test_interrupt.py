@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -55,3 +56,15 @@ def test_signal_ends_a_long_solve(shared_data, tmp_path, code, after_s, sig):
     assert stderr.strip().splitlines()[-1] == want_word, stderr
     assert stdout == ""  # no JSON, and nothing OSQP's C code may print
     assert not out.exists() and list(tmp_path.glob("spa*")) == []
+
+
+def test_a_signal_held_over_a_slice_is_delivered_when_it_returns():
+    """The Ctrl-C that lands inside a slice of OSQP's C code waits, and is raised as the slice returns."""
+    from av4ev_cli.raceline.mincurv import _signals_held
+
+    reached_end = False
+    with pytest.raises(KeyboardInterrupt), _signals_held():
+        signal.pthread_kill(threading.main_thread().ident or 0, signal.SIGINT)  # to this thread, as a Ctrl-C is
+        time.sleep(0.05)  # not raised here: held
+        reached_end = True
+    assert reached_end
