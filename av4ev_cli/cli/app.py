@@ -265,7 +265,8 @@ def _run(args: list[str]) -> int:
             return ExitStatus.OK
         ctx = getattr(exc, "ctx", None)
         hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
-        _say_error(f"{exc.format_message()}{hint}")
+        one_line = " ".join(exc.format_message().split())  # click lists choices on lines of their own
+        _say_error(f"{one_line}{hint}")
         code = int(getattr(exc, "exit_code", ExitStatus.USAGE))
         return ExitStatus.USAGE if code == ExitStatus.USAGE else code
     except typer.Abort:  # end of input at a prompt

@@ -66,6 +66,13 @@ def test_usage_errors_are_one_line_exit_2(cli):
         assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.err, r.err
 
 
+def test_a_missing_choice_lists_the_choices_on_one_line(cli):
+    r = cli("drive", "--laps", "1")
+    assert r.code == ExitStatus.USAGE
+    assert r.err.strip() == ("error: Missing option '--mode'. Choose from: pursuit, reactive "
+                             "(see 'av4ev drive --help')"), r.err
+
+
 def test_optional_values_rewrite():
     f = expand_optional_values
     assert f(["record-waypoints", "--gpsd", "-o", "x.yaml"]) == ["record-waypoints", "--gpsd", "-o", "x.yaml"]
