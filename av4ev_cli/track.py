@@ -24,7 +24,7 @@ from av4ev_cli.geo import Origin
 from av4ev_cli.polyline import left_normals, segment_lengths, unit_tangents
 from av4ev_cli.track_schema import TrackFile
 
-__all__ = ["Track", "TrackFile", "check_polyline", "load_track", "repeated_points", "track_from_file"]
+__all__ = ["Track", "TrackFile", "check_polyline", "check_sectors", "load_track", "repeated_points", "track_from_file"]
 
 DUPLICATE_TOL_M = 1e-6  # consecutive points closer than this are duplicates
 REPEAT_TOL_M = 2e-4  # files keep 0.1 mm: points closer than this may be written as one (importers drop them)
@@ -46,10 +46,13 @@ class Track:
     left_m: np.ndarray | None = None  # (L, 2) measured left boundary
     right_m: np.ndarray | None = None  # (R, 2) measured right boundary
     raceline: np.ndarray | None = None  # (M, 3) x_m, y_m, v_mps
+    sectors_m: tuple[float, ...] | None = None  # sector lines, m along the centre line after the start line
     path: Path | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         check_polyline(self.xy_m, self.closed, "centerline", self.path)
+        if self.sectors_m is not None:
+            check_sectors(self.sectors_m, self.length_m, self.path)
 
     # --- geometry -------------------------------------------------------
     @property
@@ -130,6 +133,7 @@ class Track:
             left_m=None if self.right_m is None else self.right_m[::-1].copy(),
             right_m=None if self.left_m is None else self.left_m[::-1].copy(),
             raceline=rl,
+            sectors_m=None if self.sectors_m is None else tuple(sorted(self.length_m - s for s in self.sectors_m)),
         )
 
     def with_start_near(self, x_m: float, y_m: float) -> Track:
@@ -137,11 +141,15 @@ class Track:
         if not self.closed:
             raise InputError("needs a closed track; an open track starts at its first point", "start_xy")
         i = int(np.argmin(np.hypot(self.xy_m[:, 0] - x_m, self.xy_m[:, 1] - y_m)))
+        moved_m = float(self.s_m[i])
+        sectors = None if self.sectors_m is None else tuple(sorted(
+            (s - moved_m) % self.length_m for s in self.sectors_m if (s - moved_m) % self.length_m > 0))
         return replace(
             self,
             xy_m=np.roll(self.xy_m, -i, axis=0),
             w_right_m=np.roll(self.w_right_m, -i),
             w_left_m=np.roll(self.w_left_m, -i),
+            sectors_m=sectors or None,
         )
 
 
@@ -163,6 +171,18 @@ def check_polyline(xy: np.ndarray, closed: bool, what: str, path: Path | None = 
         raise InputError(f"{what}[{i}]: duplicate of point {i - 1} (consecutive points must differ)", where)
     if closed and math.hypot(*(xy[-1] - xy[0])) < DUPLICATE_TOL_M:
         raise InputError(f"{what}[{len(xy) - 1}]: duplicate of point 0", where)
+
+
+def check_sectors(sectors_m: tuple[float, ...], length_m: float, path: Path | None = None) -> None:
+    """Raise InputError unless the sector lines lie strictly inside the lap and increase."""
+    where = str(path) if path else None
+    for i, s in enumerate(sectors_m):
+        if not (math.isfinite(s) and 0.0 < s < length_m):
+            raise InputError(f"sectors[{i}]: must lie on the lap, after the start/finish line and before it comes "
+                             f"round again (0 < s < {length_m:.1f} m, the centre line's length), got {s}", where)
+        if i and s <= sectors_m[i - 1]:
+            raise InputError(f"sectors[{i}]: the sector lines must increase along the lap, got {s} after "
+                             f"{sectors_m[i - 1]}", where)
 
 
 def repeated_points(xy: np.ndarray, closed: bool, tol_m: float = REPEAT_TOL_M) -> np.ndarray:
@@ -225,6 +245,7 @@ def track_from_file(model: TrackFile, path: Path | None = None) -> Track:
         left_m=poly(model.left, "left"),
         right_m=poly(model.right, "right"),
         raceline=rl,
+        sectors_m=None if model.sectors is None else tuple(float(s) for s in model.sectors),
         path=path,
     )
 

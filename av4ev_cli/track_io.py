@@ -56,6 +56,9 @@ def track_to_yaml(track: Track) -> str:
         if poly is not None:
             lines.append(f"{key}:  # measured {key} boundary, [x, y] metres")
             lines.extend(f"  - [{_num(x)}, {_num(y)}]" for x, y in poly)
+    if track.sectors_m is not None:
+        lines.append("sectors:  # sector lines, metres along the centre line from the start/finish line")
+        lines.extend(f"  - {_num(s)}" for s in track.sectors_m)
     if track.raceline is not None:
         lines.extend(raceline_lines(track.raceline))
     return "\n".join(lines) + "\n"

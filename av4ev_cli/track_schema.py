@@ -38,3 +38,4 @@ class TrackFile(Strict):
     left: list[tuple[Finite, Finite]] | None = None
     right: list[tuple[Finite, Finite]] | None = None
     raceline: list[RacePoint] | None = None
+    sectors: list[Positive] | None = None  # sector lines, m along the centre line (checked on the track)

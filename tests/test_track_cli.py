@@ -94,6 +94,16 @@ def test_track_check(cli, tmp_path):
     assert res.code == ExitStatus.FAILED and res.json()["ok"] is False
     assert "crosses itself" in res.json()["reason"] or "turns" in res.json()["reason"]
     assert cli("optimize-raceline", curl).code == ExitStatus.USAGE  # the same check there
+    # sector lines: far enough apart, or the reason
+    ring = _track(tmp_path, circle, "ring.yaml")
+    ring.write_text(ring.read_text() + "sectors: [100, 250]\n")
+    res = cli("track", "check", ring)
+    assert res.code == ExitStatus.OK and res.err.endswith("with 0.3 m margin, 3 sectors from the file)\n")
+    assert cli("track", "check", ring, "--json").json()["sectors_m"] == [100.0, 250.0]
+    ring.write_text(ring.read_text().replace("sectors: [100, 250]", "sectors: [100, 106]"))
+    res = cli("track", "check", ring, "--json")
+    assert res.code == ExitStatus.FAILED and res.json()["reason"].startswith(
+        "sector 2 is 6.0 m long (from 100.0 to 106.0 m along the centre line): sectors must be at least 10 m apart")
     # too narrow for the vehicle
     narrow = _track(tmp_path, circle, "n.yaml", w=0.5)
     res = cli("track", "check", narrow)

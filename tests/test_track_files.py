@@ -61,6 +61,12 @@ BAD_TRACKS = [
     ("boundary wrong arity", GOOD_TRACK + "left:\n  - [0, 0, 0]\n  - [1, 0]\n  - [1, 1]\n", "left[0]"),
     ("empty name", GOOD_TRACK.replace("name: t", "name: ''"), "name:"),
     ("duplicate keys", GOOD_TRACK + "name: again\n", "invalid YAML"),
+    ("sector past the lap", GOOD_TRACK + "sectors: [10, 45]\n",
+     "sectors[1]: must lie on the lap, after the start/finish line and before it comes round again (0 < s < 40.0 m"),
+    ("sectors out of order", GOOD_TRACK + "sectors: [20, 10]\n", "sectors[1]: the sector lines must increase"),
+    ("sector at the line", GOOD_TRACK + "sectors: [0, 10]\n", "sectors[0]: must be > 0"),
+    ("sector not a number", GOOD_TRACK + "sectors: [ten]\n", "sectors[0]: must be a number"),
+    ("sectors not a list", GOOD_TRACK + "sectors: 10\n", "sectors: must be a list"),
 ]
 
 
@@ -115,6 +121,20 @@ def test_save_load_round_trip(tmp_path):
     assert np.allclose(t2.xy_m, t.xy_m, atol=1e-4) and np.allclose(t2.w_left_m, t.w_left_m, atol=1e-4)
     assert np.allclose(t2.raceline, t.raceline, atol=1e-4)
     assert track_to_yaml(t2) == f.read_text()  # second save is byte-identical
+
+
+def test_sector_lines_round_trip_and_follow_the_track(cli, tmp_path):
+    f = tmp_path / "t.yaml"
+    f.write_text(GOOD_TRACK + "sectors: [12.5, 30]  # metres along the centre line\n")
+    t = load_track(f)
+    assert t.sectors_m == (12.5, 30.0)
+    save_track(t, tmp_path / "again.yaml")
+    assert load_track(tmp_path / "again.yaml").sectors_m == (12.5, 30.0)
+    assert t.reversed().sectors_m == (10.0, 27.5)  # 40 m lap driven the other way
+    assert t.with_start_near(10, 0).sectors_m == (2.5, 20.0)  # the start moved 10 m on
+    show = cli("track", "show", f, "--json").json()
+    assert show["sectors_m"] == [12.5, 30.0]
+    assert cli("track", "show", "purdue-gp", "--json").json()["sectors_m"] is None
 
 
 def test_write_raceline_keeps_comments(tmp_path):

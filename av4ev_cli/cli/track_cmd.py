@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 app = typer.Typer(help="List, show, check and import track files.", no_args_is_help=True)
 
+MIN_SECTOR_M = 10.0  # a shorter sector is over in about 2 s at 5 m/s: a few GNSS fixes
 TRACK_ARG = typer.Argument(..., help="Track name (e.g. purdue-gp), YAML file or TUM CSV.")
 
 
@@ -52,6 +53,7 @@ def track_summary(track: Track) -> dict[str, Any]:
         "has_boundaries": bool(measured),
         "measured_boundaries": measured,
         "has_raceline": track.raceline is not None,
+        "sectors_m": None if track.sectors_m is None else [round(s, 3) for s in track.sectors_m],
         "source": track.source,
         "license": track.license,
         "path": str(track.path) if track.path else None,
@@ -66,6 +68,28 @@ def csv_warnings(t: Track) -> list[str]:
 
     w = closing_gap_warning(t.xy_m, t.path.name)
     return [w + " with track import --tum FILE --open"] if w else []
+
+
+def sectors_text(t: Track) -> str:
+    """The sector lines in words: the file's, or drive's thirds."""
+    if t.sectors_m is None:
+        return f"thirds of the lap (no sectors: block): lines at {t.length_m / 3:.1f}, {2 * t.length_m / 3:.1f} m"
+    return (f"{len(t.sectors_m) + 1} from the file: lines at " + ", ".join(f"{s:.1f}" for s in t.sectors_m)
+            + " m along the centre line")
+
+
+def short_sector(t: Track) -> str | None:
+    """Why the file's sector lines cannot be timed apart (a sector under MIN_SECTOR_M), None when they can."""
+    if t.sectors_m is None:
+        return None
+    ends = [0.0, *t.sectors_m, t.length_m]
+    lengths = [b - a for a, b in zip(ends, ends[1:], strict=False)]
+    shortest = min(range(len(lengths)), key=lengths.__getitem__)
+    if lengths[shortest] >= MIN_SECTOR_M:
+        return None
+    return (f"sector {shortest + 1} is {lengths[shortest]:.1f} m long (from {ends[shortest]:.1f} to "
+            f"{ends[shortest + 1]:.1f} m along the centre line): sectors must be at least {MIN_SECTOR_M:g} m "
+            "apart to be timed apart; move or drop a line in the sectors: block")
 
 
 @app.command("list")
@@ -130,6 +154,7 @@ def show(
         ("boundaries", ("measured " + " and ".join(measured) + ("" if len(measured) == 2 else ", the other from widths"))
          if measured else "from widths"),
         ("race line", f"{len(t.raceline)} points" if t.raceline is not None else "none"),
+        ("sectors", sectors_text(t)),
         ("source", t.source or "-"),
         ("licence", t.license or "-"),
         ("file", summary["path"] or "-"),
@@ -150,7 +175,7 @@ def check(
     """Run the geometry checks optimize-raceline runs before it solves; exit 1 with the reason if one fails.
 
     Checks: enough points, no big gaps or kinks, no self-crossing (also after smoothing),
-    and room for the vehicle plus the margin everywhere.
+    room for the vehicle plus the margin everywhere, and sector lines (a sectors: block) far enough apart.
 
     Example: av4ev track check tracks/new.yaml
     """
@@ -175,14 +200,17 @@ def check(
                        where, frac=frac)
     except InputError as exc:
         reason = exc.detail
-    summary = {"track": t.name, "path": where, "ok": reason is None, "reason": reason}
+    reason = reason or short_sector(t)
+    summary = {"track": t.name, "path": where, "ok": reason is None, "reason": reason,
+               "sectors_m": None if t.sectors_m is None else [round(s, 3) for s in t.sectors_m]}
     if json_out:
         env.print_json(summary)
     if reason is not None:
         raise WorkFailed(f"{where}: {reason}")
     if not json_out:
+        sectors = "" if t.sectors_m is None else f", {len(t.sectors_m) + 1} sectors from the file"
         env.info(f"{where}: ok ({t.n_points} points, {t.length_m:.1f} m, room for {veh.name} "
-                 f"with {margin:g} m margin)")
+                 f"with {margin:g} m margin{sectors})")
 
 
 @app.command("import")

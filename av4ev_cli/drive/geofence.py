@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from av4ev_cli.drive.arc_projection import ArcProjection
 from av4ev_cli.track import Track
 
 
 class TrackFrame:
-    """A KD-tree over the centre line with its normals and widths."""
+    """A KD-tree over the centre line with its normals and widths; :meth:`progress_m` the exact progress."""
 
     def __init__(self, track: Track) -> None:
         from scipy.spatial import cKDTree
@@ -29,6 +30,7 @@ class TrackFrame:
         self.s = track.s_m
         self.length_m = track.length_m
         self._tree = cKDTree(self.xy)
+        self._projection: ArcProjection | None = None
 
     def locate(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(index (K,), lateral offset (K,) m, left +) of points (K, 2)."""
@@ -41,6 +43,12 @@ class TrackFrame:
         """How far each point is beyond the nearer edge (m; <= 0 inside)."""
         i, lat = self.locate(pts)
         return np.maximum(lat - self.w_left[i], -lat - self.w_right[i])
+
+    def progress_m(self, pts: np.ndarray) -> np.ndarray:
+        """The arc length (K,) m of each point's projection on the centre line (not its nearest point's)."""
+        if self._projection is None:
+            self._projection = ArcProjection(self.xy, self.track.closed)
+        return self._projection.project(pts)[0]
 
 
 def footprint(x_m: float, y_m: float, yaw_rad: float, length_m: float, width_m: float,

@@ -27,10 +27,12 @@ def test_off_track_events_and_laps_come_from_the_placement():
     frame, line = ring()
     score = RunScore(frame, line)
     length = frame.length_m
-    ticks = [(0.0, -0.5, 0.1 * length), (10.0, 0.2, 0.5 * length), (20.0, -0.1, 0.9 * length),
+    ticks = [(0.0, -0.5, 0.01 * length), (10.0, 0.2, 0.5 * length), (20.0, -0.1, 0.9 * length),
              (30.0, 0.3, 0.05 * length)]
     done = [score(t, KartState(20.0, 0.0, 0.0), True, Placement(out, -1.0, s), False).lap_done for t, out, s in ticks]
-    assert done == [False, False, False, True] and score.laps.lap_times_s == [30.0]
+    assert done == [False, False, False, True]
+    # ticks 10 s apart are gaps: the line (at 1.0 of a lap, between 0.9 and 1.05) is crossed 2/3 into the last
+    assert score.laps.lap_times_s == [pytest.approx(20.0 + 10.0 * 0.1 / 0.15)] and len(score.laps.gaps) == 3
     assert score.off_track.events == 2 and score.off_track.max_outside_m == pytest.approx(0.3)
 
 
