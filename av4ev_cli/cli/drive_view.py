@@ -4,6 +4,7 @@ table; and the :class:`~av4ev_cli.session.drive_request.Operator` through which 
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Iterator
 from typing import Any
 
@@ -157,6 +158,16 @@ class SpaceBar:
             termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
 
 
+def _signed_s(value: float | None) -> str:
+    """A delta (s) as +0.42 s (slower) or -0.42 s (faster); '-' when there is none."""
+    return "-" if value is None or not math.isfinite(value) else f"{value:+.2f} s"
+
+
+def _delta_text(st: dict) -> str:
+    """The running lap's predicted delta against the best lap so far and against the plan (+ is slower)."""
+    return (f"{_signed_s(st.get('delta_best_s'))} vs best lap   {_signed_s(st.get('delta_plan_s'))} vs plan")
+
+
 class LiveView:
     """The live rich view on stderr (terminal only): mode, lap and sector times, speed, steer, ages, warnings."""
 
@@ -191,6 +202,7 @@ class LiveView:
         laps = ", ".join(f"{v:.2f}" for v in st["lap_times_s"]) or "-"
         tb.add_row("time", f"{st['t_s']:.1f} s   lap {min(st['lap'], st['laps'])}/{st['laps']}   laps {laps} s")
         tb.add_row("sectors", " / ".join(f"{v:.2f}" for v in st["sectors_s"]) or "-")
+        tb.add_row("delta", _delta_text(st))
         tb.add_row("speed", f"{st['speed_mps']:.2f} m/s (cmd {st['cmd_speed_mps']:.2f})   steer {st['steer_deg']:+.1f} deg")
         tb.add_row("sensor ages", "  ".join(f"{k} {v * 1e3:.0f} ms" for k, v in st["ages_s"].items()))
         tb.add_row("loop", f"{st['latency_ms']:.2f} ms   XTE {st['xte_m']:.2f} m   off-track {st['off_track']}")

@@ -60,9 +60,10 @@ class LogEmit:
     """Writes ticks to ``log``; ``raw`` (``--log-raw``) adds every input at full rate."""
 
     def __init__(self, log: RunLog, geo: Geo | None, raw: bool, period_us: int, safety: Safety,
-                 perceive: Perceive) -> None:
+                 perceive: Perceive, score: RunScore | None = None) -> None:
         self.log, self.geo, self.raw, self.period_us = log, geo, raw, period_us
-        self.safety, self.perceive = safety, perceive
+        self.safety, self.perceive, self.score = safety, perceive, score
+        self.lap_events = 0  # of score.laps.events, those logged
         self.static_lines: Lines | None = None
         self.next_scene_s = math.inf
 
@@ -85,6 +86,8 @@ class LogEmit:
             self.scan(tick.perceived)
         self.safety_event(tick.t_s, tick.verdict)
         self.decisions(tick)
+        if self.score is not None:
+            self.lap(tick)
         self.log.maybe_flush()
 
     def inputs(self, samples: list[Sample], received_s: float) -> None:
@@ -140,6 +143,22 @@ class LogEmit:
         if target is not None:
             log.lookahead(t_s, target[0], target[1])
 
+    def lap(self, tick: Tick) -> None:
+        """``/lap``: the lap and sector lines crossed this tick; ``/lap/delta``: the judged pose on the lap."""
+        assert self.score is not None
+        laps, log = self.score.laps, self.log
+        for ev in laps.events[self.lap_events:]:
+            log.record("/lap", ev.t_s, {"event": ev.kind, "lap": ev.lap, "sector": ev.sector, "time_s": ev.time_s,
+                                        "interpolated": ev.interpolated})
+        self.lap_events = len(laps.events)
+        if not tick.score.judged:
+            return
+        now, judged = self.score.delta.now, tick.judged
+        log.record("/lap/delta", tick.t_s, {
+            "lap": laps.lap_in_progress, "progress_m": tick.score.progress_m, "distance_m": now.distance_m,
+            "x_m": judged.x_m, "y_m": judged.y_m, "speed_mps": judged.speed_mps, "lateral_m": now.lateral_m,
+            "delta_best_s": now.delta_best_s, "delta_plan_s": now.delta_plan_s})
+
     def exit(self, t_s: float, stops_sent: int, steer_deg: float) -> None:
         """The way out: the stops sent and the steering they held (never masking why the loop ends)."""
         with contextlib.suppress(Exception):
@@ -182,4 +201,6 @@ class StatusEmit:
                      "speed_mps": tick.judged.speed_mps, "steer_deg": verdict.command.steer_deg,
                      "cmd_speed_mps": verdict.command.speed_mps, "ages_s": self.safety.ages_s(tick.t_s),
                      "latency_ms": tick.latency_s * 1e3, "stopped": verdict.stopped, "causes": verdict.causes,
-                     "xte_m": tick.score.xte_m, "off_track": self.score.off_track.events})
+                     "xte_m": tick.score.xte_m, "off_track": self.score.off_track.events,
+                     "delta_best_s": self.score.delta.now.delta_best_s,
+                     "delta_plan_s": self.score.delta.now.delta_plan_s})

@@ -73,8 +73,9 @@ class Stages:
             else PursuitControl(setup.raceline, cfg.pursuit, max_shaft_rad, setup.max_speed_mps))
         safety = Safety(cfg.safety, watched_sensors(setup.mode, backend.needs), setup.max_speed_mps)
         perceive = Perceive(setup.perception if reactive else None)
-        score = RunScore(frame, setup.raceline)
-        emit = NoLog() if log is None else LogEmit(log, geo, setup.log_raw, clock.period_us, safety, perceive)
+        score = RunScore(frame, setup.raceline, setup.max_speed_mps)
+        emit = NoLog() if log is None else LogEmit(log, geo, setup.log_raw, clock.period_us, safety,
+                                                          perceive, score)
         end = RunEnd(setup.laps, setup.duration_s, backend.end_s, setup.raceline.lap_time_s(setup.max_speed_mps))
         return cls(Ingest(), Localiser(cfg.ekf, (veh.gnss.antenna_x_m, veh.gnss.antenna_y_m),
                                        cfg.safety.gnss_max_age_s),

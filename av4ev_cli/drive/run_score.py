@@ -12,6 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from av4ev_cli.drive.geofence import OffTrackCounter, TrackFrame
+from av4ev_cli.drive.lap_delta import LiveDelta
 from av4ev_cli.drive.laps import LapCounter
 from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.drive.samples import GroundTruth
@@ -31,17 +32,21 @@ class Trace:
 
 
 class Score(NamedTuple):
-    """One tick's: the cross-track error (m; NaN unless asked for, or without a pose) and whether a lap ended."""
+    """One tick's: the cross-track error (m; NaN unless asked for, or without a pose), whether a lap ended,
+    whether the tick was judged (it had a pose) and the lap rule's progress then (m; NaN without)."""
 
     xte_m: float
     lap_done: bool
+    judged: bool = False
+    progress_m: float = math.nan
 
 
 class RunScore:
     """The counters over the track ``frame`` and the distance to ``line``."""
 
-    def __init__(self, frame: TrackFrame, line: RaceLine) -> None:
+    def __init__(self, frame: TrackFrame, line: RaceLine, cap_mps: float | None = None) -> None:
         self.laps = LapCounter(frame)
+        self.delta = LiveDelta(frame.track, line, cap_mps)  # the running lap's delta (``cap_mps``: the plan's cap)
         self.off_track = OffTrackCounter(frame)
         self.cross_track = EdgeDistance(line.xy_m, line.closed)  # cross-track error: distance to the line
         self.trace = Trace()
@@ -56,13 +61,14 @@ class RunScore:
             if want_xte:
                 xte_m = self.cross_track.one(judged.x_m, judged.y_m)
             lap_done = self.laps.update_s(t_s, placement.progress_m)
+            self.delta.update(t_s, judged.x_m, judged.y_m, self.laps)
         trace = self.trace
         trace.t_s.append(t_s)
         trace.x_m.append(judged.x_m if has_pose else math.nan)
         trace.y_m.append(judged.y_m if has_pose else math.nan)
         trace.speed_mps.append(judged.speed_mps)
         trace.xte_m.append(xte_m)
-        return Score(xte_m, lap_done)
+        return Score(xte_m, lap_done, has_pose, placement.progress_m if has_pose else math.nan)
 
     def fill_cross_track(self) -> np.ndarray:
         """``trace.xte_m`` for every tick with a pose (NaN without), in one vectorised query; returned too."""

@@ -19,7 +19,9 @@ from dataclasses import dataclass
 from typing import Any
 
 SENSORS = ("gnss", "camera", "mcs", "heading")  # every sensor a watchdog may watch
-DRIVE_TOPICS = ("/drive/command", "/mcs/feedback", "/drive/watchdog", "/drive/timing", "/sim/truth")
+DRIVE_TOPICS = ("/drive/command", "/mcs/feedback", "/drive/watchdog", "/drive/timing", "/sim/truth", "/lap",
+                "/lap/delta")
+LAP_TOPIC, DELTA_TOPIC = "/lap", "/lap/delta"  # lap and sector completions; the judged pose on the lap, each tick
 RAW_TOPICS = ("/raw/imu", "/raw/gnss")  # --log-raw only
 NTRIP_TOPIC = "/ntrip/event"  # the caster's drops and reconnects (--ntrip on the kart)
 
@@ -71,6 +73,21 @@ CHANNELS: dict[str, JsonChannel] = {
     "/raw/gnss": JsonChannel("av4ev.RawGnss", {
         "t_s": T_S, "x_m": _number("antenna x, local ENU (m)"), "y_m": _number("antenna y (m)"),
         "sigma_m": _number("1-sigma per axis (m)"), "quality": _string("rtk-fixed, rtk-float or gps")}),
+    "/lap": JsonChannel("av4ev.LapEvent", {
+        "t_s": T_S, "event": _string("start (timing of lap 1 starts), sector (a sector ends) or lap (a lap ends)"),
+        "lap": {"type": "integer", "description": "the lap (1 = the first timed lap)"},
+        "sector": {"type": "integer", "description": "the sector that ended (1 = the first; sector and lap)"},
+        "time_s": _number("the sector's or the lap's time (s); start: the out-lap's time, 0 for a standing start"),
+        "interpolated": {"type": "boolean", "description": "timed by interpolation over a gap in the poses"}}),
+    "/lap/delta": JsonChannel("av4ev.LapDelta", {
+        "t_s": T_S, "lap": {"type": "integer", "description": "the lap under way (0: the out-lap)"},
+        "progress_m": _number("arc length of the judged pose's nearest centre-line point (m): the lap rule's input"),
+        "distance_m": _number("distance along the race line into the lap (m)"),
+        "x_m": _number("judged rear-axle x, local ENU (m)"), "y_m": _number("judged rear-axle y (m)"),
+        "speed_mps": _number("judged speed (m/s)"),
+        "lateral_m": _number("offset from the race line (m, left +)"),
+        "delta_best_s": _number("predicted delta against the best lap so far (s, + is slower; null: none yet)"),
+        "delta_plan_s": _number("predicted delta against the plan, the race line's speeds (s, + is slower)")}),
     NTRIP_TOPIC: JsonChannel("av4ev.NtripEvent", {
         "t_s": T_S, "kind": _string("disconnected, reconnected or note"), "message": _string("what happened")}),
 }

@@ -24,7 +24,7 @@ from av4ev_cli.track import Track
 
 IMG = np.zeros((2, 2, 3), np.uint8)
 STATUS_KEYS = {"t_s", "lap", "laps", "lap_times_s", "sectors_s", "speed_mps", "steer_deg", "cmd_speed_mps", "ages_s",
-               "latency_ms", "stopped", "causes", "xte_m", "off_track"}
+               "latency_ms", "stopped", "causes", "xte_m", "off_track", "delta_best_s", "delta_plan_s"}
 
 
 class FakeLog:

@@ -3,7 +3,8 @@
 
 Each case is ``av4ev drive ... --json`` in-process; the summary's figures and the log's message count per
 topic must match what that commit printed to the last digit, but for ``/scene``: it gained the static scene (the
-edges and race line) once a second of loop time in issue 22 item 2 (pursuit 40 s: 387 + 40; reactive 20 s: 1 + 20).
+edges and race line) once a second of loop time in issue 22 item 2 (pursuit 40 s: 387 + 40; reactive 20 s: 1 + 20),
+and the new channels of issue 19: ``/lap`` (lap and sector completions) and ``/lap/delta`` (every judged tick).
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ CASES = {
          "stops": [{"reason": "gnss-stale", "t_s": 20.42}, {"reason": "mcs-stale", "t_s": 33.46}],
          "sim_time_s": 40.0, "raceline_lap_time_s": 81.609, "footprint_m": FOOTPRINT},
         {"/scene": 427, "/gnss/fix": 381, "/mcs/feedback": 781, "/ekf/pose": 2001, "/tf": 2001,
-         "/drive/command": 2001, "/drive/timing": 401, "/sim/truth": 401, "/drive/watchdog": 5}),
+         "/drive/command": 2001, "/drive/timing": 401, "/sim/truth": 401, "/drive/watchdog": 5,
+         "/lap": 2, "/lap/delta": 2001}),
     "reactive-faults": (
         ["--mode", "reactive", "--seed", "3", "--duration", "20", "--sim-fault", "camera-freeze@10:0.5",
          "--sim-fault", "sensor-nan@15:0.3"],
@@ -53,7 +55,7 @@ CASES = {
          "footprint_m": FOOTPRINT},
         {"/scene": 21, "/gnss/fix": 198, "/mcs/feedback": 401, "/ekf/pose": 602, "/tf": 602, "/drive/command": 602,
          "/drive/timing": 121, "/sim/truth": 121, "/perception/scan": 585, "/camera/image/compressed": 37,
-         "/drive/watchdog": 3}),
+         "/drive/watchdog": 3, "/lap": 1, "/lap/delta": 602}),
 }
 
 

@@ -125,7 +125,7 @@ def test_the_checker_refuses_what_the_viewer_refuses():
         _fits({"x": 1.0, "y": 2.0}, {"x": "number"}, "m")  # an undeclared field
 
 
-PURSUIT_JSON = {"/drive/command", "/mcs/feedback", "/drive/watchdog", "/drive/timing", "/sim/truth"}
+PURSUIT_JSON = {"/drive/command", "/mcs/feedback", "/drive/watchdog", "/drive/timing", "/sim/truth", "/lap", "/lap/delta"}
 
 
 @pytest.mark.parametrize("case", [
