@@ -18,7 +18,7 @@ LAYERS: list[tuple[str, ...]] = [  # top first; a unit imports only units of lay
     ("cli",),  # typer + rich, one thin module per command
     ("session",),  # building a run without the terminal
     ("preflight", "emulate"),
-    ("sim",),  # the simulated kart: a drive backend
+    ("sim", "analysis"),  # the simulated kart: a drive backend; lap analysis of runs (av4ev laps)
     ("drive",),  # the pipeline: samples, the Backend protocol, stages, the loop, the kart and replay backends
     ("links",),  # the device layer: one reader per wire, the wire protocols
     ("gnss", "perception", "raceline", "resources"),

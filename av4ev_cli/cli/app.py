@@ -55,6 +55,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
               "Drive the kart round the track: pursuit or reactive, on the simulator (or replay a --log-raw log)."),
     "log": ("av4ev_cli.cli.log_cmd", "app", "Look into MCAP logs written by av4ev drive."),
     "ntrip": ("av4ev_cli.cli.ntrip_cmd", "app", "NTRIP caster tools."),
+    "laps": ("av4ev_cli.cli.laps_cmd", "laps",
+             "Lap and sector times of drive logs and GNSS recordings, against the plan and each other."),
     # (further commands register here)
 }
 

@@ -14,10 +14,10 @@ items (a Fix, a SourceEvent or an idle tick ``None``), read its ``label`` and ``
 from av4ev_cli.gnss.sources.bag import LOCATIONFIX, NAVSATFIX, bag, fix_from_message
 from av4ev_cli.gnss.sources.base import BACKOFF_S, CHUNK_BYTES, TICK_S, Item, Source, SourceEvent
 from av4ev_cli.gnss.sources.file import MAX_NMEA_FILE_BYTES, nmea_file
-from av4ev_cli.gnss.sources.gpsd import GPSD_DEFAULT, fix_from_tpv, gpsd, parse_host_port
+from av4ev_cli.gnss.sources.gpsd import GPSD_DEFAULT, fix_from_tpv, gpsd, gpsd_capture, parse_host_port
 from av4ev_cli.gnss.sources.serial import serial_port
 from av4ev_cli.gnss.sources.sim import simulator
 
 __all__ = ["BACKOFF_S", "CHUNK_BYTES", "GPSD_DEFAULT", "LOCATIONFIX", "MAX_NMEA_FILE_BYTES", "NAVSATFIX", "TICK_S",
-           "Item", "Source", "SourceEvent", "bag", "fix_from_message", "fix_from_tpv", "gpsd", "nmea_file",
+           "Item", "Source", "SourceEvent", "bag", "fix_from_message", "fix_from_tpv", "gpsd", "gpsd_capture", "nmea_file",
            "parse_host_port", "serial_port", "simulator"]

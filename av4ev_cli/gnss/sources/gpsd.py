@@ -23,6 +23,7 @@ import math
 import socket
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from av4ev_cli.errors import InputError
@@ -267,3 +268,25 @@ def _read(sock: socket.socket, host: str, port: int, counts: GpsdCounts) -> Iter
                     yield item
     finally:
         close_quietly(sock)
+
+
+MAX_GPSD_CAPTURE_BYTES = 1 << 30  # hours of gpsd JSON at 20 Hz
+
+
+def gpsd_capture(path: Path) -> GpsdSource:
+    """The items of a captured gpsd JSON stream (``gpspipe -w > FILE``: one report a line), read whole here;
+    the same report handling as :func:`gpsd`."""
+    from av4ev_cli.files import read_input_bytes
+
+    data = read_input_bytes(path, "a gpsd capture", MAX_GPSD_CAPTURE_BYTES)
+    counts = GpsdCounts()
+    reports = _Reports(counts)
+
+    def gen() -> Iterator[Item]:
+        for line in data.splitlines():
+            if len(line) <= MAX_GPSD_LINE:
+                yield from reports.items(line)
+            else:
+                counts.bad_lines += 1
+
+    return GpsdSource(f"gpsd capture {path}", gen(), counts)
