@@ -58,7 +58,7 @@ def _track(req: LapsRequest, probes: list[Probe], tracks: SearchPath) -> Track:
         return open_track(req.track, tracks)
     named = next((p.meta["track"] for p in probes if p.meta is not None and p.meta.get("track")), None)
     if named is None:
-        raise InputError("give --track: a GNSS recording does not say which track it was made on", "--track")
+        raise InputError("needed: a GNSS recording does not say which track it was made on", "--track")
     return open_track(named, tracks)
 
 

@@ -171,9 +171,11 @@ def no_lap_reason(trace: RunTrace, course: Course, pts: np.ndarray, counter: Lap
     outside = course.frame.outside_m(pts)
     far = float(np.median(outside))
     if far > WRONG_TRACK_M:
-        return (f"{where}: no lap: the positions are {far:.0f} m (median) outside {name}'s edges: the wrong track, "
+        how_far = f"{far / 1000:.0f} km" if far > 10_000 else f"{far:.0f} m"
+        return (f"{where}: no lap: the positions are {how_far} (median) outside {name}'s edges: the wrong track, "
                 "or a recording from elsewhere? (give its --track)")
     span = float(trace.t_s[-1] - trace.t_s[0]) if len(trace.t_s) else 0.0
     started = "timing started but no lap was finished" if counter.lap_start_s is not None else \
         "never crossed the start/finish line going forward"
-    return f"{where}: no lap: {started} ({trace.seen} over {span:.1f} s on {name})"
+    cut = "" if trace.warning is None else f"; {trace.warning.removeprefix(where + ': ')}"
+    return f"{where}: no lap: {started} ({trace.seen} over {span:.1f} s on {name}){cut}"

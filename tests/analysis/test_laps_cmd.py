@@ -1,0 +1,187 @@
+"""``av4ev laps`` (issue 19) on drive sim logs made here and on GNSS recordings: the lap rule is drive's, the
+delta at the finish is the difference of the lap times, sectors add up, the theoretical best is the sum of
+the best sectors; the outputs and bad input."""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from av4ev_cli.errors import ExitStatus
+
+DRIVE = ("drive", "--mode", "pursuit", "--max-speed", "5", "--json")
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> dict:
+    """Two drive sim logs: 2 laps at 5 m/s (seed 7) and 1 lap at 4.5 m/s (seed 3), with drive's summaries."""
+    folder = tmp_path_factory.mktemp("laps")
+    out = {"folder": folder}
+    for name, extra in (("fast", ["--laps", "2", "--seed", "7"]), ("slow", ["--laps", "1", "--seed", "3",
+                                                                           "--max-speed", "4.5"])):
+        log = folder / f"{name}.mcap"
+        r = run_cli([*DRIVE, *extra, "--log", str(log)], cwd=folder)
+        assert r.code == ExitStatus.OK, r.err
+        out[name] = (log, r.json())
+    return out
+
+
+def test_on_a_drive_log_the_laps_and_sectors_are_drives_own(cli, runs):
+    log, summary = runs["fast"]
+    r = cli("laps", log, "--json")
+    assert r.code == ExitStatus.OK, r.err
+    run = r.json()["runs"][0]
+    assert [lap["lap_time_s"] for lap in run["laps"]] == summary["lap_times_s"]
+    assert [lap["sector_times_s"] for lap in run["laps"]] == summary["sector_times_s"]
+    assert r.json()["raceline_lap_time_s"] == summary["raceline_lap_time_s"]
+    assert run["kind"] == "drive log" and run["warning"] is None and r.err == ""
+
+
+def test_delta_at_the_finish_sectors_and_the_theoretical_best(runs):
+    from av4ev_cli.analysis.analyse import LapsRequest, analyse
+    from av4ev_cli.resources import SearchPath
+
+    folder = runs["folder"]
+    tracks, cals = (SearchPath.default(k, folder, Path("/nonexistent")) for k in ("tracks", "calibrations"))
+    for reference in ("best", "plan", f"{runs['slow'][0]}:1"):
+        res = analyse(LapsRequest([runs["fast"][0], runs["slow"][0]], reference=reference), tracks, cals)
+        ref = res.reference.profile
+        length = res.course.distance.length_m
+        for run in res.runs:
+            for lap in run.laps:
+                assert abs((lap.profile.at(length) - ref.at(length)) - (lap.lap_time_s - ref.lap_time_s)) < 1e-3
+                assert abs(math.fsum(lap.sector_times_s) - lap.lap_time_s) < 1e-9
+            best = run.best_sectors_s()
+            assert run.theoretical_best_s() == pytest.approx(math.fsum(best), abs=1e-12)
+            assert run.theoretical_best_s() <= run.best.lap_time_s + 1e-12
+            for j, b in enumerate(best):
+                assert b == min(lap.sector_times_s[j] for lap in run.laps)
+    assert res.reference.keys == {"kind": "log", "source": str(runs["slow"][0]), "lap": 1,
+                                  "lap_time_s": round(runs["slow"][1]["lap_times_s"][0], 3)}
+
+
+def test_several_runs_are_compared_best_lap_against_best_lap(cli, runs):
+    fast, slow = runs["fast"], runs["slow"]
+    r = cli("laps", slow[0], fast[0], "--json")
+    assert r.code == ExitStatus.OK, r.err
+    cmp = r.json()["comparison"]
+    best_fast, best_slow = min(fast[1]["lap_times_s"]), min(slow[1]["lap_times_s"])
+    assert cmp["fastest"] == str(fast[0]) and cmp["best_lap_time_s"] == best_fast
+    other = cmp["others"][0]
+    assert other["slower_by_s"] == pytest.approx(best_slow - best_fast, abs=1e-3)
+    k_fast = fast[1]["lap_times_s"].index(best_fast)
+    expected = [a - b for a, b in zip(slow[1]["sector_times_s"][0], fast[1]["sector_times_s"][k_fast], strict=True)]
+    assert other["sector_differences_s"] == pytest.approx(expected, abs=2e-3)
+    text = cli("laps", slow[0], fast[0])
+    assert f"fast.mcap is faster than slow.mcap by {other['slower_by_s']:.3f} s" in text.err
+
+
+def test_the_csv_is_every_lap_on_distance_and_the_plot_one_page(cli, runs, tmp_path):
+    log, summary = runs["fast"]
+    csv, png = tmp_path / "laps.csv", tmp_path / "laps.png"
+    r = cli("laps", log, "--csv", csv, "--plot", png, "--reference", "plan", "--json")
+    assert r.code == ExitStatus.OK, r.err
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = csv.read_text().splitlines()
+    assert rows[0] == "source,lap,s_m,t_s,x_m,y_m,speed_mps,delta_s,lateral_m"
+    data = np.array([[float(v) for v in row.split(",")[1:]] for row in rows[1:]])
+    plan = r.json()["raceline_lap_time_s"]
+    for k, lap_s in enumerate(summary["lap_times_s"]):
+        lap = data[data[:, 0] == k + 1]
+        assert np.all(np.diff(lap[:, 1]) > 0) and np.all(np.diff(lap[:, 2]) >= 0)  # distance and time go on
+        assert lap[-1, 2] == pytest.approx(lap_s, abs=1e-3)
+        assert lap[-1, 6] == pytest.approx(lap_s - plan, abs=2e-3)  # the delta at the finish
+    again = cli("laps", log, "--csv", csv)
+    assert again.code == ExitStatus.USAGE and "--force" in again.err
+    assert cli("laps", log, "--csv", log, "--force").code == ExitStatus.USAGE  # never the input
+    assert cli("laps", log, "--csv", csv, "--force").code == ExitStatus.OK
+
+
+@pytest.mark.parametrize("reference, what", [("fastest", "expected best, plan, LOG or LOG:LAP"),
+                                             ("{log}:9", "lap 9 is out of range"), ("{log}:0", "LAP counts from 1")])
+def test_a_bad_reference_is_one_line_and_exit_2(cli, runs, reference, what):
+    log = runs["fast"][0]
+    r = cli("laps", log, "--reference", reference.format(log=log))
+    assert r.code == ExitStatus.USAGE and what in r.err and len(r.err.strip().splitlines()) == 1, r.err
+
+
+def test_a_cut_log_is_analysed_to_the_cut_with_one_warning(cli, runs, tmp_path):
+    log, summary = runs["fast"]
+    cut = tmp_path / "cut.mcap"
+    data = log.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.8)])
+    r = cli("laps", cut, "--json")
+    assert r.code == ExitStatus.OK, r.err
+    run = r.json()["runs"][0]
+    assert run["laps"][0]["lap_time_s"] == summary["lap_times_s"][0]
+    assert r.err.count("warning:") == 1 and "cut short" in r.err and run["warning"] is not None
+
+
+@pytest.mark.parametrize("content, what", [(b"", "empty file"), (b"\x00garbage\xff" * 50, "no GNSS fixes"),
+                                           (b"$GPGGA,nan,nan,N,nan,E,1,08,0.9,nan,M,,M,,*47\r\n", "no GNSS fixes"),
+                                           (b"\x89MCAP0\r\n" + b"\x00" * 40, "")])
+def test_unreadable_sources_are_one_line_and_exit_2(cli, tmp_path, content, what):
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(content)
+    r = cli("laps", bad, "--track", "purdue-gp")
+    assert r.code == ExitStatus.USAGE and what in r.err and len(r.err.strip().splitlines()) == 1, r.err
+    assert "Traceback" not in r.err
+    assert cli("laps", tmp_path / "missing.mcap").code == ExitStatus.USAGE
+
+
+def test_a_log_without_poses_is_refused(cli, tmp_path):
+    from mcap.writer import Writer
+
+    log = tmp_path / "empty.mcap"
+    with open(log, "wb") as f:
+        w = Writer(f)
+        w.start()
+        w.add_metadata("av4ev", {"t0_ns": "0", "track": "purdue-gp"})
+        w.finish()
+    r = cli("laps", log)
+    assert r.code == ExitStatus.USAGE and "the log has no poses" in r.err
+
+
+def _nmea_lap(path: Path, speed_mps: float, laps: float, rate_hz: float = 10.0, start_m: float = 30.0) -> float:
+    """An NMEA recording driven along purdue-gp's centre line at ``speed_mps``; returns the lap length."""
+    from av4ev_cli.geo import local_to_geodetic
+    from av4ev_cli.gnss.fix import FixQuality
+    from av4ev_cli.gnss.nmea_write import epoch
+    from av4ev_cli.resources import SearchPath, open_track
+
+    track = open_track("purdue-gp", SearchPath.default("tracks", path.parent, Path("/nonexistent")))
+    xy = np.vstack([track.xy_m, track.xy_m[:1]])
+    s = np.concatenate([track.s_m, [track.length_m]])
+    along = np.mod(start_m + speed_mps * np.arange(0.0, laps * track.length_m / speed_mps, 1 / rate_hz),
+                   track.length_m)
+    lat, lon, _ = local_to_geodetic(np.interp(along, s, xy[:, 0]), np.interp(along, s, xy[:, 1]), 0.0,
+                                    track.require_origin("the test"))
+    t0 = dt.datetime(2026, 6, 1, 14, 0, 0, tzinfo=dt.timezone.utc)
+    path.write_bytes(b"".join(epoch(t0 + dt.timedelta(seconds=k / rate_hz), float(a), float(b), 180.0,
+                                    FixQuality.RTK_FIXED, speed_mps) for k, (a, b) in enumerate(zip(lat, lon))))
+    return track.length_m
+
+
+def test_a_recording_at_a_known_constant_speed_gives_its_known_lap_time(cli, tmp_path):
+    rec = tmp_path / "person.nmea"
+    length = _nmea_lap(rec, 4.0, 2.3)
+    r = cli("laps", rec, "--track", "purdue-gp", "--json")
+    assert r.code == ExitStatus.OK, r.err
+    run = r.json()["runs"][0]
+    assert run["laps_completed"] == 1  # an out-lap (it starts 30 m in), one lap, the in-lap
+    assert run["laps"][0]["lap_time_s"] == pytest.approx(length / 4.0, abs=0.01)
+    assert [p["kind"] for p in run["partial_laps"]] == ["out", "in"]
+    assert run["laps"][0]["top_speed_mps"] == pytest.approx(4.0, abs=0.01)
+    assert cli("laps", rec).code == ExitStatus.USAGE  # which track: a recording does not say
+
+
+def test_a_recording_from_elsewhere_has_no_lap_and_says_how_far(cli, shared_data):
+    r = cli("laps", shared_data / "nmea" / "ublox-zed-f9p_hpg1.11.log", "--track", "purdue-gp")
+    assert r.code == ExitStatus.FAILED and "no lap" in r.err and "outside purdue-gp's edges" in r.err, r.err
+    r = cli("laps", shared_data / "nmea" / "telit-he910.log", "--track", "purdue-gp")
+    assert r.code == ExitStatus.FAILED and "no lap" in r.err, r.err
