@@ -147,37 +147,88 @@ def test_a_log_without_poses_is_refused(cli, tmp_path):
     assert r.code == ExitStatus.USAGE and "the log has no poses" in r.err
 
 
-def _nmea_lap(path: Path, speed_mps: float, laps: float, rate_hz: float = 10.0, start_m: float = 30.0) -> float:
-    """An NMEA recording driven along purdue-gp's centre line at ``speed_mps``; returns the lap length."""
+def _lap_fixes(folder: Path, speed_mps: float, laps: float, rate_hz: float = 10.0, start_m: float = 30.0):
+    """(times s, lat, lon, lap length m) of a drive along purdue-gp's centre line at ``speed_mps``."""
     from av4ev_cli.geo import local_to_geodetic
-    from av4ev_cli.gnss.fix import FixQuality
-    from av4ev_cli.gnss.nmea_write import epoch
     from av4ev_cli.resources import SearchPath, open_track
 
-    track = open_track("purdue-gp", SearchPath.default("tracks", path.parent, Path("/nonexistent")))
+    track = open_track("purdue-gp", SearchPath.default("tracks", folder, Path("/nonexistent")))
     xy = np.vstack([track.xy_m, track.xy_m[:1]])
     s = np.concatenate([track.s_m, [track.length_m]])
-    along = np.mod(start_m + speed_mps * np.arange(0.0, laps * track.length_m / speed_mps, 1 / rate_hz),
-                   track.length_m)
+    t = np.arange(0.0, laps * track.length_m / speed_mps, 1 / rate_hz)
+    along = np.mod(start_m + speed_mps * t, track.length_m)
     lat, lon, _ = local_to_geodetic(np.interp(along, s, xy[:, 0]), np.interp(along, s, xy[:, 1]), 0.0,
                                     track.require_origin("the test"))
-    t0 = dt.datetime(2026, 6, 1, 14, 0, 0, tzinfo=dt.timezone.utc)
-    path.write_bytes(b"".join(epoch(t0 + dt.timedelta(seconds=k / rate_hz), float(a), float(b), 180.0,
-                                    FixQuality.RTK_FIXED, speed_mps) for k, (a, b) in enumerate(zip(lat, lon))))
-    return track.length_m
+    return t, lat, lon, track.length_m
 
 
-def test_a_recording_at_a_known_constant_speed_gives_its_known_lap_time(cli, tmp_path):
-    rec = tmp_path / "person.nmea"
-    length = _nmea_lap(rec, 4.0, 2.3)
+T0 = dt.datetime(2026, 6, 1, 14, 0, 0, tzinfo=dt.timezone.utc)
+
+
+def write_nmea(path: Path, t, lat, lon, speed_mps: float) -> None:
+    from av4ev_cli.gnss.fix import FixQuality
+    from av4ev_cli.gnss.nmea_write import epoch
+
+    path.write_bytes(b"".join(epoch(T0 + dt.timedelta(seconds=float(k)), float(a), float(b), 180.0,
+                                    FixQuality.RTK_FIXED, speed_mps) for k, a, b in zip(t, lat, lon, strict=True)))
+
+
+def write_gpsd(path: Path, t, lat, lon, speed_mps: float) -> None:
+    import json
+
+    lines = [json.dumps({"class": "VERSION", "release": "3.25"})]
+    lines += [json.dumps({"class": "TPV", "mode": 3, "status": 3, "time": (T0 + dt.timedelta(seconds=float(k)))
+                          .isoformat().replace("+00:00", "Z"), "lat": float(a), "lon": float(b), "altHAE": 180.0,
+                          "speed": speed_mps}) for k, a, b in zip(t, lat, lon, strict=True)]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def write_locationfix_mcap(path: Path, t, lat, lon, speed_mps: float) -> None:
+    import json
+
+    from mcap.writer import Writer
+
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        cid = w.register_channel("/gnss/fix", "json", w.register_schema("foxglove.LocationFix", "jsonschema",
+                                                                          b'{"type":"object"}'))
+        for k, a, b in zip(t, lat, lon, strict=True):
+            t_ns = 1_780_000_000_000_000_000 + round(float(k) * 1e9)
+            msg = {"timestamp": {"sec": t_ns // 10**9, "nsec": t_ns % 10**9}, "frame_id": "gnss",
+                   "latitude": float(a), "longitude": float(b), "altitude": 180.0,
+                   "position_covariance": [4e-4, 0, 0, 0, 4e-4, 0, 0, 0, 1e-3], "position_covariance_type": 2}
+            w.add_message(cid, log_time=t_ns, data=json.dumps(msg).encode(), publish_time=t_ns)
+        w.finish()
+
+
+@pytest.mark.parametrize("write", [write_nmea, write_gpsd, write_locationfix_mcap])
+def test_a_recording_at_a_known_constant_speed_gives_its_known_lap_time(cli, tmp_path, write):
+    rec = tmp_path / "person.rec"
+    t, lat, lon, length = _lap_fixes(tmp_path, 4.0, 2.3)
+    write(rec, t, lat, lon, 4.0)
     r = cli("laps", rec, "--track", "purdue-gp", "--json")
     assert r.code == ExitStatus.OK, r.err
     run = r.json()["runs"][0]
     assert run["laps_completed"] == 1  # an out-lap (it starts 30 m in), one lap, the in-lap
     assert run["laps"][0]["lap_time_s"] == pytest.approx(length / 4.0, abs=0.01)
+    assert sum(run["laps"][0]["sector_times_s"]) == pytest.approx(length / 4.0, abs=0.01)
     assert [p["kind"] for p in run["partial_laps"]] == ["out", "in"]
-    assert run["laps"][0]["top_speed_mps"] == pytest.approx(4.0, abs=0.01)
+    assert run["laps"][0]["top_speed_mps"] == pytest.approx(4.0, abs=0.05)
+    assert run["laps"][0]["max_offset_m"] < 3.0  # the centre line, not the race line
     assert cli("laps", rec).code == ExitStatus.USAGE  # which track: a recording does not say
+
+
+def test_a_person_and_the_kart_compared(cli, tmp_path, runs):
+    rec = tmp_path / "person.nmea"
+    t, lat, lon, length = _lap_fixes(tmp_path, 3.0, 2.2)
+    write_nmea(rec, t, lat, lon, 3.0)
+    r = cli("laps", runs["fast"][0], rec, "--json")  # the track from the drive log
+    assert r.code == ExitStatus.OK, r.err
+    cmp = r.json()["comparison"]
+    assert cmp["fastest"] == str(runs["fast"][0])
+    assert cmp["others"][0]["slower_by_s"] == pytest.approx(length / 3.0 - min(runs["fast"][1]["lap_times_s"]),
+                                                            abs=0.02)
 
 
 def test_a_recording_from_elsewhere_has_no_lap_and_says_how_far(cli, shared_data):
