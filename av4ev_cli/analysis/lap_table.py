@@ -155,12 +155,19 @@ def split_laps(trace: RunTrace, course: Course) -> RunLaps:
         d = unwrap_lap(dist[inside], course.distance.length_m)
         into = t[inside] - start
         laps.append(Lap(trace.where, ev.lap, start, ev.time_s, counter.sector_times_s[ev.lap - 1],
-                        any(e.interpolated for e in counter.events if e.lap == ev.lap and e.kind != "start"),
-                        [g for g in counter.gaps if g[1] > start and g[0] < ev.t_s], d, into,
+                        _over_gap(counter, ev.lap, start), [g for g in counter.gaps if g[1] > start and g[0] < ev.t_s],
+                        d, into,
                         pts[ok][inside, 0], pts[ok][inside, 1], speed[inside], lateral[inside], margin[inside],
                         TimeProfile.of_lap(d, into, course.distance.length_m, ev.time_s),
                         sum(1 for s, _ in trace.stops if start <= s < ev.t_s)))
     return RunLaps(trace, laps, counter.partial_laps(), counter, course.n_sectors)
+
+
+def _over_gap(counter: LapCounter, lap: int, start_s: float) -> bool:
+    """True when one of the lap's lines (its start, sectors, finish) was crossed inside a gap: timed by
+    interpolation between the samples either side."""
+    times = [start_s, *(e.t_s for e in counter.events if e.lap == lap and e.kind in ("sector", "lap"))]
+    return any(a < t < b for a, b in counter.gaps for t in times)
 
 
 def no_lap_reason(trace: RunTrace, course: Course, pts: np.ndarray, counter: LapCounter) -> str:

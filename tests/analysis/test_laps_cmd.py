@@ -162,7 +162,7 @@ def _lap_fixes(folder: Path, speed_mps: float, laps: float, rate_hz: float = 10.
     return t, lat, lon, track.length_m
 
 
-T0 = dt.datetime(2026, 6, 1, 14, 0, 0, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 6, 1, 14, 0, 0, tzinfo=dt.UTC)
 
 
 def write_nmea(path: Path, t, lat, lon, speed_mps: float) -> None:
@@ -216,6 +216,7 @@ def test_a_recording_at_a_known_constant_speed_gives_its_known_lap_time(cli, tmp
     assert [p["kind"] for p in run["partial_laps"]] == ["out", "in"]
     assert run["laps"][0]["top_speed_mps"] == pytest.approx(4.0, abs=0.05)
     assert run["laps"][0]["max_offset_m"] < 3.0  # the centre line, not the race line
+    assert not run["laps"][0]["interpolated"] and run["laps"][0]["gaps_s"] == []  # fixes 0.1 s apart: no gap
     assert cli("laps", rec).code == ExitStatus.USAGE  # which track: a recording does not say
 
 
@@ -236,3 +237,17 @@ def test_a_recording_from_elsewhere_has_no_lap_and_says_how_far(cli, shared_data
     assert r.code == ExitStatus.FAILED and "no lap" in r.err and "outside purdue-gp's edges" in r.err, r.err
     r = cli("laps", shared_data / "nmea" / "telit-he910.log", "--track", "purdue-gp")
     assert r.code == ExitStatus.FAILED and "no lap" in r.err, r.err
+
+
+def test_a_gap_in_the_fixes_is_marked_and_the_line_timed_across_it(cli, tmp_path):
+    rec = tmp_path / "gap.nmea"
+    t, lat, lon, length = _lap_fixes(tmp_path, 4.0, 2.3)
+    first_crossing_s = (length - 30.0) / 4.0
+    keep = np.abs(t - first_crossing_s) > 1.0  # 2 s without a fix across the start/finish line
+    write_nmea(rec, t[keep], lat[keep], lon[keep], 4.0)
+    r = cli("laps", rec, "--track", "purdue-gp", "--json")
+    assert r.code == ExitStatus.OK, r.err
+    lap = r.json()["runs"][0]["laps"][0]
+    assert lap["interpolated"] and len(lap["gaps_s"]) == 1
+    assert lap["gaps_s"][0][1] - lap["gaps_s"][0][0] == pytest.approx(2.1, abs=0.01)
+    assert lap["lap_time_s"] == pytest.approx(length / 4.0, abs=0.01)  # interpolated, not the next fix's time
