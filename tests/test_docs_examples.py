@@ -151,6 +151,20 @@ def surveys(cwd: Path) -> None:
     shutil.copy(SHARED / "purdue" / "boundary_right_rtk.csv", cwd / "inner.csv")
 
 
+def lap_runs(cwd: Path) -> None:
+    """docs/laps.md's sources: a one-lap sim drive log as runs/run.mcap, old.mcap and new.mcap, and a simulated
+    receiver's lap of purdue-gp as person.nmea."""
+    from av4ev_cli.gnss.receiver_model import simulate
+    from av4ev_cli.track import load_track
+
+    (cwd / "runs").mkdir()
+    _run(["drive", "--mode", "pursuit", "--laps", "1", "--max-speed", "5", "--log", "runs/run.mcap"], cwd)
+    for name in ("old", "new"):
+        shutil.copy(cwd / "runs" / "run.mcap", cwd / "runs" / f"{name}.mcap")
+    lap = b"".join(e for _, e in simulate(load_track(REPO / "tracks" / "purdue-gp.yaml")))
+    (cwd / "person.nmea").write_bytes(lap)
+
+
 def run(*args: str) -> Callable[[Path], None]:
     return lambda cwd: _run(list(args), cwd)
 
@@ -193,6 +207,9 @@ CASTER = "an NTRIP caster on the network (tests/gnss/test_ntrip*.py run the clie
 EMULATED = Spec(edit=plus("--duration", "1"))  # emulate runs until Ctrl-C: here for 1 s
 
 TABLE: dict[tuple[str, str], Spec] = {
+    ("laps.md", "laps runs/run.mcap --plot laps.png"): Spec(setup=lap_runs),
+    ("laps.md", "laps runs/old.mcap runs/new.mcap --reference plan --csv laps.csv"): Spec(setup=lap_runs),
+    ("laps.md", "laps person.nmea --track purdue-gp --reference runs/new.mcap:1"): Spec(setup=lap_runs),
     ("calibrate-bev.md", 'calibrate-bev [IMAGE] --image-points U,V U,V U,V U,V --ground-points X,Y X,Y X,Y X,Y'):
         SYNOPSIS,
     ("calibrate-bev.md", "calibrate-bev IMAGE --checkerboard COLSxROWS --square M --board-origin X,Y[,YAW] [...]"):
