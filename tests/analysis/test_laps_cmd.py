@@ -251,3 +251,34 @@ def test_a_gap_in_the_fixes_is_marked_and_the_line_timed_across_it(cli, tmp_path
     assert lap["interpolated"] and len(lap["gaps_s"]) == 1
     assert lap["gaps_s"][0][1] - lap["gaps_s"][0][0] == pytest.approx(2.1, abs=0.01)
     assert lap["lap_time_s"] == pytest.approx(length / 4.0, abs=0.01)  # interpolated, not the next fix's time
+
+
+def test_the_drive_log_has_its_laps_on_lap_and_the_live_delta(runs):
+    import json
+
+    from mcap.reader import make_reader
+
+    log, summary = runs["fast"]
+    with open(log, "rb") as f:
+        msgs = [(c.topic, json.loads(m.data)) for _, c, m in make_reader(f).iter_messages(topics=["/lap", "/lap/delta"])]
+    events = [d for t, d in msgs if t == "/lap"]
+    assert [d["time_s"] for d in events if d["event"] == "lap"] == pytest.approx(summary["lap_times_s"], abs=1e-6)
+    sectors = [[d["time_s"] for d in events if d["event"] == "sector" and d["lap"] == k + 1] for k in range(2)]
+    assert sectors == [pytest.approx(s, abs=1e-6) for s in summary["sector_times_s"]]
+    deltas = [d for t, d in msgs if t == "/lap/delta"]
+    assert all(d["delta_best_s"] is None for d in deltas if d["lap"] == 1)  # no best lap yet
+    last_of_lap2 = [d for d in deltas if d["lap"] == 2][-1]  # the tick before lap 2 ends: its predicted delta
+    lap1, lap2 = summary["lap_times_s"]
+    assert last_of_lap2["delta_best_s"] == pytest.approx(lap2 - lap1, abs=0.05)
+    # drive's lap rule ends a lap at the nearest centre-line vertex (about a metre apart), the plan at the line
+    # itself: a few hundredths of a second apart at 5 m/s
+    assert last_of_lap2["delta_plan_s"] == pytest.approx(lap2 - summary["raceline_lap_time_s"], abs=0.15)
+
+
+@pytest.mark.parametrize("args, what", [(["--sectors", "lots"], "--sectors"), (["--max-speed", "nan"], "--max-speed"),
+                                        (["--plot", "{log}"], "plot file must end in .png"),
+                                        (["--raceline", "{log}"], "")])
+def test_bad_options_are_one_line_and_exit_2(cli, runs, args, what):
+    log = runs["fast"][0]
+    r = cli("laps", log, *[a.format(log=log) for a in args])
+    assert r.code == ExitStatus.USAGE and what in r.err and len(r.err.strip().splitlines()) == 1, r.err
