@@ -9,7 +9,7 @@ from typing import Any
 
 from av4ev_cli.analysis.lap_table import Course, RunLaps, split_laps
 from av4ev_cli.analysis.report import Reference, ReferenceSpec, parse_reference, reference_of, table_keys
-from av4ev_cli.analysis.runs import Probe, probe, read_run
+from av4ev_cli.analysis.runs import Probe, logged_track, probe, read_run
 from av4ev_cli.errors import InputError
 from av4ev_cli.resources import SearchPath, open_track, open_vehicle
 from av4ev_cli.track import Track
@@ -53,10 +53,14 @@ def parse_sectors(text: str) -> int | None:
 
 
 def _track(req: LapsRequest, probes: list[Probe], tracks: SearchPath) -> Track:
-    """--track, else the track of the first drive log (its metadata)."""
+    """--track, else the track of the first drive log: the file it carries, else the one its metadata names."""
     if req.track is not None:
         return open_track(req.track, tracks)
-    named = next((p.meta["track"] for p in probes if p.meta is not None and p.meta.get("track")), None)
+    first = next((p for p in probes if p.meta is not None), None)
+    carried = logged_track(first.path) if first is not None else None
+    if carried is not None:
+        return carried
+    named = first.meta.get("track") if first is not None and first.meta is not None else None
     if named is None:
         raise InputError("needed: a GNSS recording does not say which track it was made on", "--track")
     return open_track(named, tracks)

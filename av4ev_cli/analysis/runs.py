@@ -95,6 +95,32 @@ def _drive_meta(path: Path) -> dict[str, str] | None:
     return meta if meta is not None and "t0_ns" in meta else None
 
 
+def logged_track(path: Path) -> Track | None:
+    """The track file a drive log carries as its ``track/...`` attachment (the exact track of the run), None
+    when it has none or it does not load."""
+    from av4ev_cli.config import validate_text
+    from av4ev_cli.log.mcap_read import Scan, open_log, summary_of
+    from av4ev_cli.track import TrackFile, track_from_file
+
+    with open_log(path, str(path)) as f:
+        try:
+            if summary_of(f) is not None:
+                from mcap.reader import make_reader
+
+                found = [(a.name, a.data) for a in make_reader(f).iter_attachments()]
+            else:
+                found = [(r.name, r.data) for r in Scan(f).records() if type(r).__name__ == "Attachment"]
+        except Exception:  # noqa: BLE001 - a damaged attachment: use the track's name instead
+            return None
+    for name, data in found:
+        if name.startswith("track/"):
+            try:
+                return track_from_file(validate_text(TrackFile, data.decode(), f"{path} attachment {name}"))
+            except (InputError, UnicodeDecodeError):
+                return None
+    return None
+
+
 def _cut_warning(where: str, error: str, end_s: float) -> str:
     return f"{where}: the log is cut short ({error}); analysing its first {end_s:.1f} s, up to the cut"
 
@@ -156,6 +182,7 @@ def read_recording(path: Path, track: Track, head: bytes) -> RunTrace:
     """The fixes of a GNSS recording, placed on ``track`` (its origin); fixes without a position dropped."""
     from av4ev_cli.geo import Projection, geodetic_to_local
     from av4ev_cli.gnss.fix import Fix, FixQuality
+    from av4ev_cli.gnss.sources import SourceEvent
 
     origin = track.require_origin(f"placing the fixes of {path}")
     src = _source(path, head)
@@ -167,7 +194,7 @@ def read_recording(path: Path, track: Track, head: bytes) -> RunTrace:
                 if item.quality > FixQuality.NONE and None not in (item.time_s, item.lat_deg, item.lon_deg):
                     rows.append((item.time_s, item.lat_deg, item.lon_deg,
                                  math.nan if item.speed_mps is None else item.speed_mps))
-            elif item is not None and hasattr(item, "message"):
+            elif isinstance(item, SourceEvent):
                 notes.append(item.message)
     finally:
         src.close()

@@ -52,6 +52,8 @@ def laps(
         positive(max_speed, "--max-speed")
     req = LapsRequest(list(sources), track, raceline, reference, parse_sectors(sectors), vehicle, max_speed)
     inputs = [*sources, raceline]
+    if reference not in ("best", "plan"):  # a LOG or LOG:LAP is an input too
+        inputs += [Path(reference), Path(reference.rpartition(":")[0] or reference)]
     if plot is not None:
         check_plot(plot, inputs=inputs, force=force)
     if csv is not None:

@@ -282,3 +282,24 @@ def test_bad_options_are_one_line_and_exit_2(cli, runs, args, what):
     log = runs["fast"][0]
     r = cli("laps", log, *[a.format(log=log) for a in args])
     assert r.code == ExitStatus.USAGE and what in r.err and len(r.err.strip().splitlines()) == 1, r.err
+
+
+def test_the_tracks_own_sectors_in_drive_and_laps_and_n_equal_sectors(cli, tmp_path, runs):
+    from conftest import REPO
+
+    (tmp_path / "tracks").mkdir()
+    text = (REPO / "tracks" / "purdue-gp.yaml").read_text()
+    (tmp_path / "tracks" / "purdue-sectors.yaml").write_text(text + "sectors: [100, 200, 300]\n")
+    log = tmp_path / "s.mcap"
+    r = cli("drive", "--mode", "pursuit", "--track", "purdue-sectors", "--laps", "1", "--max-speed", "5", "--json",
+            "--log", log)
+    assert r.code == ExitStatus.OK, r.err
+    summary = r.json()
+    assert len(summary["sector_times_s"][0]) == 4
+    laps = cli("laps", log, "--json", cwd=tmp_path / "tracks").json()  # the track the log carries
+    assert laps["track"] == "purdue-gp" and laps["sector_lines_m"] == [100.0, 200.0, 300.0]
+    assert laps["runs"][0]["laps"][0]["sector_times_s"] == summary["sector_times_s"][0]
+    five = cli("laps", runs["fast"][0], "--sectors", "5", "--json").json()
+    for lap, lap_s in zip(five["runs"][0]["laps"], runs["fast"][1]["lap_times_s"], strict=True):
+        assert len(lap["sector_times_s"]) == 5 and lap["lap_time_s"] == lap_s
+        assert sum(lap["sector_times_s"]) == pytest.approx(lap_s, abs=3e-3)  # five values rounded to 1 ms
