@@ -22,6 +22,8 @@ from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.polyline import unit_tangents
 from av4ev_cli.track import Track
 
+WINDOW = 6  # segments either side of the last one searched for the next tick's point
+
 
 class LapDistance:
     """Distance (m) along ``line`` from its start/finish crossing, and the lateral offset from it (m, left +)."""
@@ -32,10 +34,39 @@ class LapDistance:
         across = unit_tangents(track.xy_m, track.closed)[0]  # the start/finish line is crossed along it
         self.start_m = self.projection.crossing_m(track.xy_m[0], across)
 
+        p = self.projection
+        self._segments = list(zip(p.a[:, 0].tolist(), p.a[:, 1].tolist(), p.ab[:, 0].tolist(), p.ab[:, 1].tolist(),
+                                  p.ab2.tolist(), p.s_m[:-1].tolist(), strict=True))
+        self._hint: int | None = None
+
     def __call__(self, pts_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(distance (K,) m in [0, length), lateral offset (K,) m) of points (K, 2)."""
         s_m, lateral_m, _ = self.projection.project(pts_m)
         return np.mod(s_m - self.start_m, self.length_m), lateral_m
+
+    def one(self, x_m: float, y_m: float) -> tuple[float, float]:
+        """(distance m, lateral offset m) of one point, searched near the last one's segment (a tick moves the
+        kart a few centimetres): pure Python over :data:`WINDOW` segments, the full look-up when it is not
+        inside them (the first point, a jump)."""
+        n = len(self._segments)
+        if self._hint is not None:
+            best = (math.inf, 0, 0.0, 0.0)
+            for k in range(self._hint - WINDOW, self._hint + WINDOW + 1):
+                j = k % n if self.projection.closed else min(max(k, 0), n - 1)
+                ax, ay, bx, by, b2, _ = self._segments[j]
+                u = min(max(((x_m - ax) * bx + (y_m - ay) * by) / b2, 0.0), 1.0)
+                ox, oy = x_m - ax - u * bx, y_m - ay - u * by
+                d2 = ox * ox + oy * oy
+                if d2 < best[0]:
+                    best = (d2, j, u, math.copysign(math.sqrt(d2), bx * oy - by * ox))
+            _, j, u, lat = best
+            if j != (self._hint - WINDOW) % n and j != (self._hint + WINDOW) % n:  # a minimum inside the window
+                self._hint = j
+                s = self._segments[j][5] + u * math.sqrt(self._segments[j][4])
+                return (s - self.start_m) % self.length_m, lat
+        s_arr, lat_arr, _ = self.projection.project(np.array([[x_m, y_m]]))
+        self._hint = int(np.searchsorted(self.projection.s_m, s_arr[0], side="right") - 1) % n
+        return float((s_arr[0] - self.start_m) % self.length_m), float(lat_arr[0])
 
 
 def unwrap_lap(d_m: np.ndarray, length_m: float) -> np.ndarray:
@@ -126,8 +157,8 @@ class LiveDelta:
 
     def update(self, t_s: float, x_m: float, y_m: float, laps: LapCounter) -> DeltaNow:
         """Feed the judged pose after ``laps`` took it; the delta now."""
-        d, lat = self.distance(np.array([[x_m, y_m]]))
-        raw_m, length_m = float(d[0]), self.distance.length_m
+        raw_m, lat_m = self.distance.one(x_m, y_m)
+        length_m = self.distance.length_m
         if laps.laps > self._laps:  # a lap ended: its profile, the best so far
             self._laps = laps.laps
             lap_s = laps.lap_times_s[-1]
@@ -138,7 +169,7 @@ class LiveDelta:
         start = laps.lap_start_s
         if start is None:
             self._raw_m = raw_m
-            self.now = DeltaNow(math.nan, float(lat[0]))
+            self.now = DeltaNow(math.nan, lat_m)
             return self.now
         if math.isnan(self._into_m):  # the lap starts at the line: just before it is 0, just past it a little
             self._into_m = raw_m if raw_m < length_m / 2 else raw_m - length_m
@@ -150,5 +181,5 @@ class LiveDelta:
         self._d.append(into)
         self._t.append(elapsed)
         best = math.nan if self.best is None else elapsed - float(self.best.at(into))
-        self.now = DeltaNow(into, float(lat[0]), best, elapsed - float(self.plan.at(into)))
+        self.now = DeltaNow(into, lat_m, best, elapsed - float(self.plan.at(into)))
         return self.now

@@ -73,3 +73,17 @@ def test_the_live_delta_against_the_best_lap_and_the_plan():
     # at half a lap at 4 m/s against a best lap at 5 m/s: 0.5 * L * (1/4 - 1/5) lost; against a 4 m/s plan: none
     assert halfway.delta_best_s == pytest.approx(halfway.distance_m * (1 / 4 - 1 / 5), abs=0.05)
     assert halfway.delta_plan_s == pytest.approx(0.0, abs=0.05)
+
+
+def test_the_tick_by_tick_look_up_is_the_full_projection():
+    track = ring()
+    dist = LapDistance(track, line(19.5, 4.0))
+    a = np.arange(0.0, 4 * np.pi, 0.004)
+    rng = np.random.default_rng(3)
+    r = 20.0 + rng.normal(0.0, 0.5, len(a))
+    pts = np.column_stack([r * np.cos(a), r * np.sin(a)])
+    pts[700] += 15.0  # a jump: the full look-up again
+    d, lat = dist(pts)
+    one = np.array([dist.one(float(x), float(y)) for x, y in pts])
+    gap = np.abs(one[:, 0] - d)
+    assert np.minimum(gap, dist.length_m - gap).max() < 1e-9 and np.abs(one[:, 1] - lat).max() < 1e-9
