@@ -303,3 +303,43 @@ def test_the_tracks_own_sectors_in_drive_and_laps_and_n_equal_sectors(cli, tmp_p
     for lap, lap_s in zip(five["runs"][0]["laps"], runs["fast"][1]["lap_times_s"], strict=True):
         assert len(lap["sector_times_s"]) == 5 and lap["lap_time_s"] == lap_s
         assert sum(lap["sector_times_s"]) == pytest.approx(lap_s, abs=3e-3)  # five values rounded to 1 ms
+
+
+def _without(log: Path, out: Path, drop: set[str]) -> None:
+    """A copy of ``log`` without the topics ``drop`` (a log from before they existed)."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(log, "rb") as f, open(out, "wb") as g:
+        reader, w = make_reader(f), Writer(g)
+        w.start()
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, dict(m.metadata))
+        for a in reader.iter_attachments():
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for sc, ch, msg in reader.iter_messages():
+            if ch.topic in drop:
+                continue
+            if sc is not None and sc.id not in schemas:
+                schemas[sc.id] = w.register_schema(sc.name, sc.encoding, sc.data)
+            if ch.id not in channels:
+                channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
+                                                     schemas.get(ch.schema_id, 0), dict(ch.metadata))
+            w.add_message(channels[ch.id], msg.log_time, msg.data, msg.publish_time)
+        w.finish()
+
+
+def test_an_older_log_without_lap_delta_is_timed_from_the_truth_or_the_ekf(cli, runs, tmp_path):
+    log, summary = runs["fast"]
+    truth, ekf = tmp_path / "truth.mcap", tmp_path / "ekf.mcap"
+    _without(log, truth, {"/lap", "/lap/delta"})
+    _without(log, ekf, {"/lap", "/lap/delta", "/sim/truth"})
+    for older, within_s in ((truth, 0.1), (ekf, 0.3)):  # truth every 5th tick; the EKF's pose, not the truth
+        r = cli("laps", older, "--json")
+        assert r.code == ExitStatus.OK, r.err
+        got = [lap["lap_time_s"] for lap in r.json()["runs"][0]["laps"]]
+        # the run ended on the tick its last lap ended: a pose every 5th tick may stop short of the line
+        assert len(summary["lap_times_s"]) - 1 <= len(got) <= len(summary["lap_times_s"])
+        assert got == pytest.approx(summary["lap_times_s"][: len(got)], abs=within_s)
