@@ -135,8 +135,10 @@ def comparison_lines(cmp: dict[str, Any]) -> list[str]:
         where = ""
         if o["sector_differences_s"] is not None:
             where = "; sectors " + ", ".join(f"S{j + 1} {d:+.2f} s" for j, d in enumerate(o["sector_differences_s"]))
-        lines.append(f"{Path(cmp['fastest']).name} is faster than {Path(o['source']).name} by {o['slower_by_s']:.3f} s"
-                     f" (best laps){where}")
+        fast, slow = Path(cmp["fastest"]).name, Path(o["source"]).name
+        said = (f"{fast} and {slow} are level" if o["slower_by_s"] < 0.0005 else
+                f"{fast} is faster than {slow} by {o['slower_by_s']:.3f} s")
+        lines.append(f"{said} (best laps){where}")
     return lines
 
 

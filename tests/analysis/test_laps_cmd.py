@@ -343,3 +343,14 @@ def test_an_older_log_without_lap_delta_is_timed_from_the_truth_or_the_ekf(cli, 
         # the run ended on the tick its last lap ended: a pose every 5th tick may stop short of the line
         assert len(summary["lap_times_s"]) - 1 <= len(got) <= len(summary["lap_times_s"])
         assert got == pytest.approx(summary["lap_times_s"][: len(got)], abs=within_s)
+
+
+def test_two_runs_level_on_their_best_laps_are_said_to_be_level():
+    from av4ev_cli.analysis.report import comparison_lines
+
+    cmp = {"fastest": "/x/a.mcap", "best_lap_time_s": 81.56,
+           "others": [{"source": "/x/b.mcap", "slower_by_s": 0.0, "sector_differences_s": [0.0, 0.02, -0.02]},
+                      {"source": "/x/c.mcap", "slower_by_s": 0.412, "sector_differences_s": None}]}
+    assert comparison_lines(cmp) == [
+        "a.mcap and b.mcap are level (best laps); sectors S1 +0.00 s, S2 +0.02 s, S3 -0.02 s",
+        "a.mcap is faster than c.mcap by 0.412 s (best laps)"]
