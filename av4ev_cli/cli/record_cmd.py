@@ -54,8 +54,8 @@ def record_waypoints(
     gpsd_flag: bool = typer.Option(False, "--gpsd", help="Read fixes from gpsd (see --gpsd-server)."),
     gpsd_server: str = typer.Option(None, "--gpsd-server", metavar="HOST:PORT",
                                     help=f"gpsd address, implies --gpsd (default {GPSD_DEFAULT})."),
-    bag: Path = typer.Option(None, "--bag", metavar="FILE.mcap", help="MCAP: an av4ev drive log, or a ROS 2 / Foxglove bag with NavSatFix or LocationFix."),
-    topic: str = typer.Option(None, "--topic", help="Topic in --bag (needed when it has several GNSS topics)."),
+    bag: Path = typer.Option(None, "--bag", metavar="BAG", help="A recording: a rosbag2 folder (metadata.yaml + .db3 or .mcap), a .db3, or an MCAP file (ROS 2 bag, av4ev drive log, Foxglove MCAP) with NavSatFix or LocationFix."),
+    topic: list[str] = typer.Option(None, "--topic", metavar="[ROLE=]/NAME", help="A topic of --bag: gnss=/name (or /name alone) for the fixes (default /navsatfix, /gnss/fix, or the only one), heading=/name for AttEuler headings (default /atteuler). Repeatable."),
     sim: bool = typer.Option(False, "--sim", help="Simulated RTK receiver driving one lap (see --sim-track)."),
     sim_track: str = typer.Option(None, "--sim-track", metavar="TRACK",
                                   help="Track the simulator drives, implies --sim (default purdue-gp)."),
@@ -96,7 +96,7 @@ def record_waypoints(
     env = get_env()
     gpsd_at = gpsd_server if gpsd_server is not None else GPSD_DEFAULT if gpsd_flag else None
     sim_name = sim_track if sim_track is not None else "purdue-gp" if sim else None
-    src = _SourceArgs(port, baud, nmea_file, gpsd_at, bag, topic, sim_name, recover, realtime)
+    src = _SourceArgs(port, baud, nmea_file, gpsd_at, bag, list(topic or ()), sim_name, recover, realtime)
     with as_flags(FLAGS):
         src.check()
         ntrip_args = corrections_config(ntrip_url, ntrip_version, rtcm_port, gga_interval, receiver_port=src.port,
@@ -137,7 +137,7 @@ class _SourceArgs:
     nmea_file: Path | None
     gpsd: str | None  # HOST:PORT
     bag: Path | None
-    topic: str | None
+    topic: list[str]
     sim_track: str | None
     recover: Path | None
     realtime: bool
@@ -153,7 +153,7 @@ class _SourceArgs:
         if len(chosen) != 1:
             raise InputError("give exactly one source: --port, --nmea-file, --gpsd, --bag, --sim or --recover "
                              f"(got {', '.join(chosen) or 'none'})", "record-waypoints")
-        if self.topic is not None and self.bag is None:
+        if self.topic and self.bag is None:
             raise InputError("--topic goes with --bag", "record-waypoints")
 
     def open(self, env: Environment, corrections: Corrections | None = None) -> sources.Source:
@@ -167,7 +167,10 @@ class _SourceArgs:
         if self.nmea_file is not None:
             return sources.nmea_file(self.nmea_file, realtime=self.realtime)
         if self.bag is not None:
-            return sources.bag(self.bag, self.topic, self.realtime)
+            from av4ev_cli.log.recording import parse_topics
+
+            roles = parse_topics(self.topic, "gnss", sources.bag_roles)
+            return sources.bag(self.bag, realtime=self.realtime, topics=roles)
         name = self.sim_track or "purdue-gp"
         return sources.simulator(open_track(name, env.search("tracks")), realtime=self.realtime, name=name)
 
@@ -226,11 +229,11 @@ def _record(env: Environment, source: sources.Source, settings: RecorderSettings
     summary = session.write_outputs(rec, output, source.label, journal, end,
                                     no_data_reason=stats.no_valid_nmea() if stats is not None else None)
     summary["stream"] = stats.as_dict() if stats is not None else None  # NMEA sources only
-    counts = source.counts  # gpsd: what it skipped or passed on
+    counts = source.counts  # gpsd: what it skipped or passed on; a bag: its topics and headings
     if counts is not None:
         import dataclasses
 
-        summary["gpsd"] = dataclasses.asdict(counts)
+        summary["bag" if isinstance(counts, sources.BagCounts) else "gpsd"] = dataclasses.asdict(counts)
     if corr is not None:
         summary["ntrip"] = corr.report()
     return _report(env, summary, json_out, end.exit_code)

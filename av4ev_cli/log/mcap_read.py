@@ -9,7 +9,7 @@ opened, checked and cut short the same way everywhere:
 * :func:`open_log` refuses a missing, unreadable or non-MCAP file with one InputError;
 * :func:`summary_of` gives the summary of a cleanly closed file, None for one cut short;
 * :class:`Scan` reads records from the start and ends quietly at the damage (``scan.error``);
-* :class:`Decoders` decodes protobuf (Foxglove SDK), CDR (ROS 2) and JSON messages;
+* :class:`Decoders` decodes protobuf (Foxglove SDK), CDR (ROS 2, through rosbags) and JSON messages;
 * :func:`messages` reads through the index when there is one and falls back to a scan;
 * :func:`metadata_of` finds a metadata record the same way.
 """
@@ -134,18 +134,40 @@ class _JsonFactory:
         return json.loads if message_encoding == "json" else None
 
 
+class _CdrFactory:
+    """ROS 2 CDR messages, deserialised by rosbags from the channel's ``ros2msg`` or ``ros2idl`` schema (or the
+    standard definition of its type, :mod:`av4ev_cli.log.ros2_types`); ``types`` decodes a whole file's types."""
+
+    def __init__(self, types: Any = None) -> None:
+        self.types = types
+
+    def decoder_for(self, message_encoding: str, schema: Any) -> Callable[[bytes], Any] | None:
+        if message_encoding != "cdr" or schema is None:
+            return None
+        from av4ev_cli.log.ros2_types import CdrTypes
+
+        types = self.types if self.types is not None else CdrTypes(cdr_definitions([schema]))
+        return types.decoder(schema.name) if types.knows(schema.name) else None
+
+
+def cdr_definitions(schemas: Iterable[Any]) -> dict[str, tuple[str, str]]:
+    """{type: (schema encoding, definition text)} of MCAP schema records, for :class:`~av4ev_cli.log.ros2_types.CdrTypes`."""
+    return {sc.name: (sc.encoding, bytes(sc.data).decode("utf-8", "replace")) for sc in schemas if sc is not None}
+
+
 class Decoders:
-    """Decodes messages by their channel's encoding: protobuf, ROS 2 CDR or JSON (one decoder per channel)."""
+    """Decodes messages by their channel's encoding: protobuf, ROS 2 CDR or JSON (one decoder per channel).
 
-    def __init__(self) -> None:
+    ``cdr_types``: a :class:`~av4ev_cli.log.ros2_types.CdrTypes` of the file's schemas (else one per schema)."""
+
+    def __init__(self, cdr_types: Any = None) -> None:
         from mcap_protobuf.decoder import DecoderFactory as ProtobufFactory
-        from mcap_ros2.decoder import DecoderFactory as Ros2Factory
 
-        self._factories: list[Any] = [ProtobufFactory(), Ros2Factory(), _JsonFactory()]
+        self._factories: list[Any] = [ProtobufFactory(), _CdrFactory(cdr_types), _JsonFactory()]
         self._by_channel: dict[int, Callable[[bytes], Any]] = {}
 
-    def decode(self, schema: Any, channel: Any, data: bytes) -> Any:
-        """The decoded message; ValueError when no decoder knows the encoding, the decoder's error if bad."""
+    def decoder_for(self, schema: Any, channel: Any) -> Callable[[bytes], Any]:
+        """The decoder of ``channel``'s messages; ValueError when no decoder knows its encoding."""
         dec = self._by_channel.get(channel.id)
         if dec is None:
             for factory in self._factories:
@@ -155,7 +177,11 @@ class Decoders:
             if dec is None:
                 raise ValueError(f"no decoder for {channel.message_encoding} messages on {channel.topic}")
             self._by_channel[channel.id] = dec
-        return dec(data)
+        return dec
+
+    def decode(self, schema: Any, channel: Any, data: bytes) -> Any:
+        """The decoded message; ValueError when no decoder knows the encoding, the decoder's error if bad."""
+        return self.decoder_for(schema, channel)(data)
 
 
 @dataclass

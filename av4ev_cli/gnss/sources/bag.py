@@ -1,24 +1,36 @@
-"""A ROS 2 / Foxglove MCAP bag: ``sensor_msgs/msg/NavSatFix`` (CDR) or ``foxglove.LocationFix`` (protobuf as
-``av4ev drive`` writes it with the Foxglove SDK, JSON, or CDR), read through :mod:`av4ev_cli.log.mcap_read`.
+"""A recording's GNSS fixes: a rosbag2 recording (a folder with ``metadata.yaml``, SQLite ``.db3`` or MCAP) or an
+MCAP file (a ROS 2 bag, av4ev drive's log, any Foxglove MCAP), read through the one reader interface
+(:mod:`av4ev_cli.log.recording`).
 
-Both define ``altitude`` as metres above the WGS84 ellipsoid, the project's datum. A covariance of type
-"approximated" gives a sigma marked as an estimate; "diagonal known" and "known" the receiver's own."""
+The ``gnss`` role: ``sensor_msgs/msg/NavSatFix`` (CDR; ``status`` mapped to the fix quality) on ``/navsatfix``
+(the original AV4EV stack's topic), or ``foxglove.LocationFix`` (protobuf as ``av4ev drive`` writes it with the
+Foxglove SDK, JSON, or CDR) on ``/gnss/fix``; the only such topic when neither name is there. The ``heading``
+role (optional): the Septentrio driver's ``AttEuler`` on ``/atteuler``, passed on as a :class:`Heading` per
+valid attitude. ``--topic ROLE=/name`` picks others.
+
+Both fix types define ``altitude`` as metres above the WGS84 ellipsoid, the project's datum. A covariance of
+type "approximated" gives a sigma marked as an estimate; "diagonal known" and "known" the receiver's own."""
 
 from __future__ import annotations
 
 import datetime as dt
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from av4ev_cli.errors import InputError
 from av4ev_cli.gnss.fix import SIGMA_ESTIMATE, SIGMA_RECEIVER, Fix, quality_from_navsatfix, quality_from_sigma
+from av4ev_cli.gnss.heading import Heading
 from av4ev_cli.gnss.sources.base import Item, Source, SourceEvent, finite_or_none, paced
 
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
 COVARIANCE_APPROXIMATED = 1  # position_covariance_type: 0 unknown, 1 approximated, 2 diagonal known, 3 known
 LOCATIONFIX = ("foxglove.LocationFix", "foxglove_msgs/msg/LocationFix")
+ATT_EULER = "septentrio_gnss_driver/msg/AttEuler"
+ATT_EULER_KIND = "AttEuler"  # Heading.kind of a heading from a recording's attitude
+ROLES = ("gnss", "heading")  # what --bag reads
 
 
 def _sigma_from_cov(cov: Any, cov_type: Any) -> float | None:
@@ -48,102 +60,109 @@ def _stamp(obj: Any, log_time_ns: int) -> float:
 def fix_from_message(schema: str, msg: Any, log_time_ns: int) -> Fix:
     """A decoded NavSatFix or LocationFix (object or JSON dict) -> Fix."""
     t = _stamp(msg, log_time_ns)
-    sigma = _sigma_from_cov(_get(msg, "position_covariance"), _get(msg, "position_covariance_type", 0))
+    cov_type = _get(msg, "position_covariance_type", 0)
+    sigma = _sigma_from_cov(_get(msg, "position_covariance"), cov_type)
     if schema == NAVSATFIX:
         status = _get(_get(msg, "status"), "status", -1)
         quality = quality_from_navsatfix(int(status) if isinstance(status, int) else -1, sigma)
     else:  # LocationFix has no fix type: judge by the covariance
         quality = quality_from_sigma(sigma)
     utc = dt.datetime.fromtimestamp(t, dt.UTC).isoformat().replace("+00:00", "Z")
-    approximated = _get(msg, "position_covariance_type", 0) == COVARIANCE_APPROXIMATED
     return Fix(time_s=t, lat_deg=finite_or_none(_get(msg, "latitude")), lon_deg=finite_or_none(_get(msg, "longitude")),
                alt_m=finite_or_none(_get(msg, "altitude")), quality=quality, sigma_m=sigma, utc=utc,
-               sigma_source=None if sigma is None else SIGMA_ESTIMATE if approximated else SIGMA_RECEIVER)
+               sigma_source=None if sigma is None else SIGMA_ESTIMATE if cov_type == COVARIANCE_APPROXIMATED
+               else SIGMA_RECEIVER)
 
 
-def _usable(ch: Any, sc: Any) -> bool:
-    name = sc.name if sc else ""
-    return (name == NAVSATFIX and ch.message_encoding == "cdr"
-            or name in LOCATIONFIX and ch.message_encoding in ("json", "cdr", "protobuf"))
+def heading_from_atteuler(msg: Any) -> Heading | None:
+    """The heading (deg clockwise from true north) of an ``AttEuler``; None without one (an error, mode 0 "no
+    attitude", or the receiver's do-not-use value)."""
+    heading = float(msg.heading)
+    if msg.error or not msg.mode or not math.isfinite(heading) or not 0.0 <= heading <= 360.0:
+        return None
+    return Heading(heading % 360.0, ATT_EULER_KIND)
 
 
-def _read_index(f: Any, path: Path) -> tuple[dict[str, tuple[Any, Any]], list[tuple[Any, Any, Any]] | None,
-                                             str | None]:
-    """(channels by topic, messages, note) of an MCAP file.
+@dataclass
+class BagCounts:
+    """What ``--bag`` read, for the summary: the topics of its roles, the recording's format, headings passed on
+    and refused, messages that did not decode."""
 
-    An intact file is read through its summary and ``messages`` is None (read lazily later).
-    A file without a readable summary (the recorder was killed, the copy was cut short) is
-    scanned from the start up to the damage: its GNSS messages come back in log-time order,
-    with a note saying how far the scan got.
-    """
-    from av4ev_cli.log.mcap_read import Scan, summary_of
+    format: str
+    topics: dict[str, str] = field(default_factory=dict)
+    headings: int = 0
+    headings_invalid: int = 0
+    undecodable: int = 0
 
-    summary = summary_of(f)
-    if summary is not None:
-        return {ch.topic: (ch, summary.schemas.get(ch.schema_id)) for ch in summary.channels.values()}, None, None
-    scan = Scan(f)
-    messages = list(scan.messages(lambda sc, ch: _usable(ch, sc)))
-    channels = {ch.topic: (ch, scan.schemas.get(ch.schema_id)) for ch in scan.channels.values()}
-    damage = scan.error
-    if not channels:
+
+def _topics(rec: Any, topics: dict[str, str], path: Path) -> dict[str, str]:
+    """{role: topic} of ``gnss`` (required) and ``heading`` (if the recording has one)."""
+    from av4ev_cli.log.recording import choose
+
+    if not rec.topics:
+        damage = rec.damage
         why = f"damaged before its first message: {damage}" if damage else "no messages"
-        raise InputError(f"{path} is not a readable MCAP file ({why})", "bag")
-    messages.sort(key=lambda t: t[2].log_time)
-    note = "MCAP file has no index (cut short?): read from the start" + (
-        f" up to the damage ({damage})" if damage else "")
-    return channels, messages, note
+        raise InputError(f"{path} is not a readable MCAP file ({why})" if rec.format == "MCAP"
+                         else f"{path} has no messages", "bag")
+    gnss = choose(rec, "gnss", topics)
+    assert gnss is not None  # required: choose raised otherwise
+    out = {"gnss": gnss.name}
+    heading = choose(rec, "heading", topics, required=False)
+    if heading is not None:
+        out["heading"] = heading.name
+    return out
 
 
-def _choose_topics(channels: dict[str, tuple[Any, Any]], topic: str | None, path: Path) -> list[str]:
-    usable = sorted(t for t, (ch, sc) in channels.items() if _usable(ch, sc))
-    if topic is not None:
-        if topic not in usable:
-            raise InputError(f"no NavSatFix/LocationFix topic {topic!r} in {path}; topics: "
-                             f"{', '.join(sorted(channels)) or 'none'}", "topic")
-        return [topic]
-    if not usable:
-        raise InputError(f"no {NAVSATFIX} (CDR) or foxglove.LocationFix (protobuf or JSON) channel in {path}",
-                         "bag")
-    if len(usable) > 1:
-        raise InputError(f"{path} has several GNSS topics ({', '.join(usable)}): choose one", "topic")
-    return usable
+def _items(rec: Any, chosen: dict[str, str], counts: BagCounts) -> Iterator[Item]:
+    """Fix and Heading items in log-time order, notes for what could not be read."""
+    messages: Any = rec.messages(chosen.values())
+    if not rec.indexed:  # an MCAP cut short comes in file order: put it in log-time order
+        yield SourceEvent("note", "MCAP file has no index (cut short?): read from the start" + (
+            f" up to the damage ({rec.damage})" if rec.damage else ""))
+        messages = sorted(messages, key=lambda m: m.log_time_ns)
+    heading_topic = chosen.get("heading")
+    for m in messages:
+        try:
+            obj = m.decode()
+        except Exception:  # noqa: BLE001 - protobuf/CDR/JSON decoders raise their own errors
+            counts.undecodable += 1
+            yield SourceEvent("note", f"undecodable message on {m.topic} at {m.log_time_ns} ns")
+            continue
+        if m.topic == heading_topic:
+            heading = heading_from_atteuler(obj)
+            counts.headings += heading is not None
+            counts.headings_invalid += heading is None
+            if heading is not None:
+                yield heading
+            continue
+        yield fix_from_message(m.type, obj, m.log_time_ns)
+    if rec.indexed and rec.damage:
+        yield SourceEvent("note", f"bag read stopped early: {rec.damage}")
 
 
-def bag(path: Path, topic: str | None = None, realtime: bool = False) -> Source:
-    """NavSatFix (CDR) or LocationFix (protobuf, JSON or CDR) messages of an MCAP file, in log-time order.
+def bag(path: Path, topic: str | None = None, realtime: bool = False, topics: dict[str, str] | None = None) -> Source:
+    """The GNSS fixes (and headings) of a recording, in log-time order; ``topic`` is ``topics={"gnss": topic}``.
 
-    InputError (``bag``, or ``topic`` when the topic is missing or must be chosen) before any item.
+    InputError (``bag``, or ``topic`` when a topic is missing, of the wrong type or must be chosen) before
+    any item. ``Source.counts`` is a :class:`BagCounts`.
     """
-    from av4ev_cli.log.mcap_read import Decoders, Tail, open_log
-    from av4ev_cli.log.mcap_read import messages as read_messages
+    from av4ev_cli.log.recording import open_recording
 
     path = Path(path)
-    f = open_log(path, "bag", prefix=f"{path}: ", not_mcap="not a readable MCAP file (bad magic)")
+    asked = dict(topics or {})
+    if topic is not None:
+        asked["gnss"] = topic
+    rec = open_recording(path, "bag", prefix=f"{path}: ", not_mcap="not a readable MCAP file (bad magic)")
     try:
-        channels, scanned, note = _read_index(f, path)
-        chosen = _choose_topics(channels, topic, path)
-        decoders = Decoders()
+        chosen = _topics(rec, asked, path)
     except BaseException:
-        f.close()
+        rec.close()
         raise
+    counts = BagCounts(rec.format, chosen)
 
     def gen() -> Iterator[Item]:
-        tail = Tail()
-        with f:
-            if note is not None:
-                yield SourceEvent("note", note)
-            if scanned is None:  # through the index, in log-time order; a bad chunk ends it (tail.error)
-                messages: Iterator[tuple[Any, Any, Any]] = read_messages(f, topics=chosen, tail=tail)
-            else:
-                messages = iter([t for t in scanned if t[1].topic in chosen])
-            for sc, ch, m in messages:
-                try:
-                    obj = decoders.decode(sc, ch, m.data)
-                except Exception:  # noqa: BLE001 - protobuf/CDR/JSON decoders raise their own errors
-                    yield SourceEvent("note", f"undecodable message on {ch.topic} at {m.log_time} ns")
-                    continue
-                yield fix_from_message(sc.name if sc else "", obj, m.log_time)
-            if tail.error:
-                yield SourceEvent("note", f"bag read stopped early: {tail.error}")
+        with rec:
+            yield from _items(rec, chosen, counts)
 
-    return Source(f"bag {path}" + (f" topic {topic}" if topic else ""), paced(gen(), realtime))
+    label = f"bag {path}" + (f" topic {asked['gnss']}" if "gnss" in asked else "")
+    return Source(label, paced(gen(), realtime), counts=counts)
