@@ -20,8 +20,9 @@ from av4ev_cli.files import atomic_write_bytes
 
 
 def tune_grass(
-    images: list[str] = typer.Argument(..., help="Frames: image files, folders, globs, or MCAP logs with a "
-                                       "foxglove.CompressedImage channel."),
+    images: list[str] = typer.Argument(..., help="Frames: image files, folders, globs, MCAP logs with a "
+                                       "foxglove.CompressedImage channel, or ROS 2 recordings (rosbag2 folder, "
+                                       ".db3, MCAP) with sensor_msgs Image or CompressedImage."),
     masks: Path = typer.Option(None, "--masks", metavar="DIR", file_okay=False,
                                help="Ground-truth masks: for each image a PNG of the same name, nonzero = grass."),
     calibration: str = typer.Option(None, "--calibration", metavar="NAME|FILE",
@@ -37,7 +38,8 @@ def tune_grass(
     iso: float = typer.Option(None, "--iso", help="Locked sensor sensitivity (ISO) of the frames."),
     white_balance: float = typer.Option(None, "--white-balance", metavar="K",
                                         help="Locked white balance of the frames, kelvin."),
-    topic: str = typer.Option(None, "--topic", help="MCAP topic to read (default: every CompressedImage channel)."),
+    topic: str = typer.Option(None, "--topic", metavar="[camera=]/NAME",
+                              help="Image topic of a recording (default /color/image, else every image topic)."),
     max_frames: int = typer.Option(40, "--max-frames", metavar="N",
                                    help="Use at most N frames (they are held in memory)."),
     every: int = typer.Option(1, "--every", metavar="N", help="Use every N-th frame (thin out a long log)."),
@@ -59,6 +61,7 @@ def tune_grass(
     Examples:
       av4ev tune-grass frames/ --masks masks/ -o calibrations/mykart.yaml
       av4ev tune-grass run.mcap --sheet sheet.png --exposure-us 8000 --white-balance 5500 -o calibrations/mykart.yaml
+      av4ev tune-grass old_bag/ --topic camera=/color/image -o calibrations/mykart.yaml
     """
     from av4ev_cli.perception import tune
     from av4ev_cli.perception.tune_run import CameraLock, choose_tau, pipelines, read_tune_frames, sheet_png, store_tau

@@ -1,8 +1,9 @@
-"""Camera frames from image files, folders, globs and MCAP logs (``foxglove.CompressedImage``).
+"""Camera frames from image files, folders, globs, MCAP logs (``foxglove.CompressedImage``) and ROS 2
+recordings (``sensor_msgs/msg/CompressedImage`` or raw ``Image``; rosbag2 folders, ``.db3``, MCAP).
 
 Every frame comes out as a BGR uint8 array with a name (the file, or ``LOG.mcap#TOPIC@NS``).
 Bad input raises :class:`InputError` naming the file: empty, truncated (a JPEG without its end
-marker, a PNG without IEND), not an image, or an MCAP log without a CompressedImage channel.
+marker, a PNG without IEND), not an image, or a recording without an image topic.
 """
 
 from __future__ import annotations
@@ -19,6 +20,12 @@ from av4ev_cli.errors import InputError
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 MAX_IMAGE_BYTES = 200 * 1024 * 1024
 COMPRESSED_IMAGE = "foxglove.CompressedImage"
+RECORDING_SUFFIXES = (".mcap", ".db3")
+
+
+def is_recording(path: Path) -> bool:
+    """An MCAP log, a rosbag2 ``.db3`` or a rosbag2 folder (with its ``metadata.yaml``)."""
+    return path.suffix.lower() in RECORDING_SUFFIXES or path.is_dir()
 
 
 @dataclass
@@ -65,46 +72,73 @@ def read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) > 0
 
 
-def mcap_frames(path: Path, topic: str | None = None) -> Iterator[Frame]:
-    """The ``foxglove.CompressedImage`` messages of an MCAP log, decoded, in log order.
+def recording_frames(path: Path, topic: str | None = None) -> Iterator[Frame]:
+    """The camera frames of a recording, decoded, in log order: ``foxglove.CompressedImage`` of an MCAP log
+    (protobuf as ``av4ev drive`` writes them, or JSON with base64 data), ``sensor_msgs/msg/CompressedImage``
+    or raw ``sensor_msgs/msg/Image`` (CDR) of a ROS 2 bag or rosbag2 recording (folder or ``.db3``).
 
-    Only CompressedImage channels are decoded (protobuf as ``av4ev drive`` writes them, or JSON
-    with base64 data), so a log's JSON and other typed channels are no obstacle. A log cut short
-    is read up to the damage; InputError when it holds no frame at all.
+    ``topic``: ``/name`` or ``camera=/name`` (default: the original stack's ``/color/image``, else every image
+    topic). Only the image topics are decoded. An MCAP log cut short is read up to the damage; InputError when
+    it holds no frame at all, or when a topic is missing or of another type (its topics listed).
     """
-    from av4ev_cli.log.mcap_read import Decoders, Tail, messages, one_line, open_log
+    from av4ev_cli.log.mcap_read import one_line
+    from av4ev_cli.log.recording import choose_all, open_recording, parse_topics
 
     where = str(path)
-    tail = Tail()
+    overrides = parse_topics([topic], "camera", ("camera",)) if topic else {}
     found = False
-    with open_log(path, where) as f:
-        decoders = Decoders()
-        for schema, channel, message in messages(f, accept=lambda sc, ch: sc is not None and sc.name == COMPRESSED_IMAGE,
-                                                 topics=[topic] if topic else None, tail=tail):
-            name = f"{path.name}#{channel.topic}@{message.log_time}"
+    with open_recording(path, where, not_mcap="not a readable MCAP log (bad magic)") as rec:
+        if not rec.topics and rec.damage:
+            raise InputError(f"not a readable MCAP log ({rec.damage})", where)
+        chosen = [t.name for t in choose_all(rec, "camera", overrides)]
+        for m in rec.messages(chosen):
+            name = f"{path.name}#{m.topic}@{m.log_time_ns}"
             try:
-                decoded = decoders.decode(schema, channel, message.data)
-                data = _image_bytes(decoded)
-            except Exception as exc:  # noqa: BLE001 - protobuf/JSON decode errors: a bad message, one line
-                raise InputError(f"not a readable CompressedImage message ({one_line(exc)})", name) from None
+                data = image_of(m.type, m.decode())
+            except Exception as exc:  # noqa: BLE001 - protobuf/CDR/JSON decode errors: a bad message, one line
+                raise InputError(f"not a readable image message ({one_line(exc)})", name) from None
             found = True
-            yield Frame(name, decode_image(data, name))
-    if not found:
-        if tail.error:
-            raise InputError(f"not a readable MCAP log ({tail.error})", where)
-        raise InputError(f"no {COMPRESSED_IMAGE} messages" + (f" on topic {topic}" if topic else ""), where)
+            yield Frame(name, data if isinstance(data, np.ndarray) else decode_image(data, name))
+        if not found:
+            if rec.damage:
+                raise InputError(f"not a readable MCAP log ({rec.damage})", where)
+            raise InputError("no image messages on " + ", ".join(chosen), where)
 
 
-def _image_bytes(decoded: object) -> bytes:
-    """The image bytes of a decoded CompressedImage: protobuf ``data`` bytes, or JSON base64 text."""
+RAW_ENCODINGS = {"bgr8": (3, None), "rgb8": (3, 4), "bgra8": (4, 0), "rgba8": (4, 2), "mono8": (1, 8)}
+
+
+def image_of(msgtype: str, decoded: object) -> bytes | np.ndarray:
+    """The picture of a decoded image message: compressed bytes (CompressedImage: protobuf or CDR bytes, JSON
+    base64 text) or, for a raw ``sensor_msgs/msg/Image``, the BGR uint8 array (8-bit encodings only)."""
+    if msgtype == "sensor_msgs/msg/Image":
+        return _raw_image(decoded)
     data = decoded.get("data") if isinstance(decoded, dict) else getattr(decoded, "data", None)
     if isinstance(data, str):
         import base64
 
         return base64.b64decode(data, validate=True)
-    if not isinstance(data, (bytes, bytearray)):
+    if isinstance(data, np.ndarray):
+        return data.tobytes()
+    if not isinstance(data, (bytes, bytearray, memoryview)):
         raise ValueError("no image data")
     return bytes(data)
+
+
+def _raw_image(msg: object) -> np.ndarray:
+    """A ``sensor_msgs/msg/Image`` (bgr8, rgb8, bgra8, rgba8, mono8; rows ``step`` bytes apart) as BGR uint8."""
+    import cv2
+
+    enc = str(getattr(msg, "encoding", "")).lower()
+    if enc not in RAW_ENCODINGS:
+        raise ValueError(f"raw image encoding {enc!r} (expected one of {', '.join(RAW_ENCODINGS)})")
+    channels, code = RAW_ENCODINGS[enc]
+    h, w, step = int(getattr(msg, "height", 0)), int(getattr(msg, "width", 0)), int(getattr(msg, "step", 0))
+    data = np.asarray(getattr(msg, "data", b""), dtype=np.uint8).reshape(-1)
+    if h <= 0 or w <= 0 or step < w * channels or data.size < step * h:
+        raise ValueError(f"raw image of {w}x{h} {enc}, step {step}, holds {data.size} bytes")
+    img = data[: step * h].reshape(h, step)[:, : w * channels].reshape(h, w, channels)
+    return np.ascontiguousarray(img) if code is None else cv2.cvtColor(img, code)
 
 
 def expand_inputs(specs: list[str]) -> list[Path]:
@@ -112,10 +146,13 @@ def expand_inputs(specs: list[str]) -> list[Path]:
     out: list[Path] = []
     for spec in specs:
         p = Path(spec).expanduser()
-        if p.is_dir():
-            found = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES + (".mcap",) and f.is_file())
+        if p.is_dir() and (p / "metadata.yaml").is_file():  # a rosbag2 recording
+            out.append(p)
+        elif p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES + RECORDING_SUFFIXES
+                           and f.is_file() or f.is_dir() and (f / "metadata.yaml").is_file())
             if not found:
-                raise InputError("folder has no images (.png, .jpg, ...) or .mcap logs", spec)
+                raise InputError("folder has no images (.png, .jpg, ...), .mcap logs or rosbag2 recordings", spec)
             out += found
         elif p.exists():
             out.append(p)
@@ -132,7 +169,7 @@ def expand_inputs(specs: list[str]) -> list[Path]:
 def frames(specs: list[str], topic: str | None = None) -> Iterator[Frame]:
     """Every frame of the inputs: images are read one by one, MCAP logs message by message."""
     for p in expand_inputs(specs):
-        if p.suffix.lower() == ".mcap":
-            yield from mcap_frames(p, topic)
+        if is_recording(p):
+            yield from recording_frames(p, topic)
         else:
             yield Frame(str(p), read_image(p))

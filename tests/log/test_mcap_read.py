@@ -109,7 +109,7 @@ def test_json_compressed_images_are_read_too(tmp_path):
     import numpy as np
     from mcap.writer import Writer
 
-    from av4ev_cli.log.images import mcap_frames
+    from av4ev_cli.log.images import recording_frames
 
     img = np.zeros((20, 30, 3), np.uint8)
     img[:, :15] = (0, 200, 0)
@@ -126,7 +126,7 @@ def test_json_compressed_images_are_read_too(tmp_path):
             w.add_message(cid, log_time=i, publish_time=i,
                           data=json.dumps({"format": "png", "data": base64.b64encode(png).decode()}).encode())
         w.finish()
-    got = list(mcap_frames(p))
+    got = list(recording_frames(p))
     assert len(got) == 3 and (got[0].image == img).all() and got[0].name == "j.mcap#/cam@0"
 
 

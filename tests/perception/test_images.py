@@ -7,7 +7,7 @@ import pytest
 from _scenes import write_mcap
 
 from av4ev_cli.errors import InputError
-from av4ev_cli.log.images import decode_image, expand_inputs, frames, mcap_frames, read_image
+from av4ev_cli.log.images import decode_image, expand_inputs, frames, read_image, recording_frames
 
 
 def _png(img: np.ndarray) -> bytes:
@@ -66,21 +66,21 @@ def test_mcap_compressed_images(tmp_path):
     log = tmp_path / "run.mcap"
     imgs = [IMG, 255 - IMG, IMG // 2]
     write_mcap(log, imgs)
-    got = list(mcap_frames(log))
+    got = list(recording_frames(log))
     assert len(got) == 3 and all((g.image == i).all() for g, i in zip(got, imgs, strict=True))
     assert got[0].name == "run.mcap#/camera/image@1000000"
     assert len(list(frames([str(log), str(log)]))) == 6
     with pytest.raises(InputError, match="no foxglove.CompressedImage messages on topic /other"):
-        list(mcap_frames(log, "/other"))
+        list(recording_frames(log, "/other"))
 
 
 def test_bad_mcap(tmp_path):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 40)
     with pytest.raises(InputError):
-        list(mcap_frames(bad))
+        list(recording_frames(bad))
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"hello")
     with pytest.raises(InputError) as exc:
-        list(mcap_frames(junk))
+        list(recording_frames(junk))
     assert str(junk) in str(exc.value)
