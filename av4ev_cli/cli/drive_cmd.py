@@ -76,6 +76,9 @@ def drive(
                              help="MCAP log to write (default: runs/<timestamp>.mcap)."),
     log_raw: bool = typer.Option(False, "--log-raw", help="Log every input at full rate (IMU, GNSS, every camera "
                                  "frame uncompressed), so --backend replay can rerun the run exactly."),
+    log_ros2: Path = typer.Option(None, "--log-ros2", metavar="FILE.mcap", dir_okay=False,
+                                  help="Also write the run as a ROS 2 bag (what av4ev log export --ros2 makes of "
+                                       "the log), for ros2 bag play."),
     foxglove: str = typer.Option(None, "--foxglove", metavar="[HOST:]PORT",
                                  help="Also serve the log's channels live to Foxglove (WebSocket; host default "
                                       "127.0.0.1, e.g. 8765)."),
@@ -83,7 +86,7 @@ def drive(
                                         help="Also serve viewers that ask for the older foxglove.websocket.v1 "
                                              "(Foxglove Studio's open-source releases, Lichtblick before December "
                                              "2025): a relay to the live server (docs/drive.md)."),
-    force: bool = typer.Option(False, "--force", help="Replace an existing --log or --plot file."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --log, --log-ros2 or --plot file."),
     plot: Path = PLOT,
     sim_fault: list[str] = typer.Option(None, "--sim-fault", metavar="SPEC",
                                         help="Inject a fault: gnss-dropout@T:D, gnss-float@T:D, camera-freeze@T:D, imu-bias@T:RAD, "
@@ -100,6 +103,7 @@ def drive(
       av4ev drive --mode pursuit --laps 1 --plot run.png --json
       av4ev drive --mode pursuit --sim-fault gnss-dropout@20:2
       av4ev drive --mode pursuit --backend replay --input runs/raw.mcap --log again.mcap
+      av4ev drive --mode pursuit --laps 1 --log run.mcap --log-ros2 run_ros2.mcap
       av4ev drive --mode pursuit --backend kart --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 --imu-port /dev/ttyUSB1
       av4ev drive --mode pursuit --backend kart --mcs-port /dev/ttyUSB0 --gnss-port /dev/ttyACM0 \\
           --ntrip ntrip://me@caster.example.org:2101/VRS
@@ -121,7 +125,8 @@ def drive(
     if max_speed is not None:
         positive(max_speed, "--max-speed")
     request = DriveRequest(mode.value, backend.value, track, raceline, vehicle, calibration, config, input_, kart,
-                           laps, duration, max_speed, seed, realtime, log_raw, tuple(sim_fault or ()))
+                           laps, duration, max_speed, seed, realtime, log_raw, tuple(sim_fault or ()),
+                           log_ros2=log_ros2)
     summary = _drive(env, request, log, plot, force, (serve, legacy), json_out)
     if json_out:
         env.print_json(summary)
@@ -157,6 +162,9 @@ def _drive(env: Environment, request: DriveRequest, log: Path | None, plot: Path
     log_path = run_output(env.cwd or Path.cwd(), log, request.mode, ".mcap", inputs=inputs, force=force)
     if plot is not None:
         check_output(plot, inputs=[*inputs, log_path], force=force, where=f"--plot {plot}")
+    if request.log_ros2 is not None:
+        check_output(request.log_ros2, inputs=[*inputs, log_path, plot], force=force,
+                     where=f"--log-ros2 {request.log_ros2}")
     with build_drive_session(request, files, log_path, operator) as session:
         if session.arm is not None:
             arm_at_terminal(env, session.arm, request.kart is not None and request.kart.auto_rearm)

@@ -6,7 +6,8 @@ CompressedImage (JPEG, decimated), ``/scene`` SceneUpdate (edges and race line, 
 second; the lookahead point). JSON channels: ``/drive/command``, ``/mcs/feedback``, ``/drive/watchdog``,
 ``/drive/timing``, ``/sim/truth`` (with ``--log-raw`` also ``/raw/imu``, ``/raw/gnss``; on the kart with
 ``--ntrip`` ``/ntrip/event``), each with a complete JSON Schema (:mod:`av4ev_cli.log.channel_schemas`). Metadata record ``av4ev`` (version, seed, mode, ...) and
-attachments (the track, vehicle, calibration and config files) make the run repeatable.
+attachments (the track, vehicle, calibration and config files) make the run repeatable. With ``ros2`` a second
+sink writes the same run as a ROS 2 bag (:class:`~av4ev_cli.log.ros2_bag.Ros2RunLog`, ``drive --log-ros2``).
 
 Chunks are small and flushed at least every ``flush_s`` wall seconds, so ``kill -9`` loses about a
 second. Log times are ``t0_ns`` plus the loop's seconds. The caller checks the output path with
@@ -49,7 +50,7 @@ class RunLog:
 
     def __init__(self, path: Path | str, metadata: dict[str, str], attachments: Sequence[tuple[str, str, bytes]] = (),
                  t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0, raw: bool = False,
-                 extra_topics: Sequence[str] = (), sensors: Sequence[str] = SENSORS) -> None:
+                 extra_topics: Sequence[str] = (), sensors: Sequence[str] = SENSORS, ros2: Path | None = None) -> None:
         import foxglove
         from foxglove import channels as ch
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
@@ -91,6 +92,16 @@ class RunLog:
         self.server: Any = None
         self.relay: Any = None
         self._served_host = ""
+        self.ros2: Any = None  # the second sink: a Ros2RunLog, opened last (nothing to undo if it fails)
+        if ros2 is not None:
+            from av4ev_cli.log.ros2_bag import Ros2RunLog
+
+            try:
+                self.ros2 = Ros2RunLog(ros2, self.t0_ns, {k: str(v) for k, v in metadata.items()})
+            except BaseException:
+                self.writer.close()
+                self.file.discard()
+                raise
 
     def serve(self, host: str, port: int) -> int:
         """Serve the same channels live over the Foxglove WebSocket protocol; returns the port bound."""
@@ -131,6 +142,8 @@ class RunLog:
             self.writer.flush()
             self._last_flush = now
         self.file.check()
+        if self.ros2 is not None:
+            self.ros2.check()
 
     # --- typed channels ---------------------------------------------------------
     def gnss(self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float, sigma_m: float) -> None:
@@ -141,6 +154,8 @@ class RunLog:
                                  altitude=alt_m, position_covariance=[var, 0, 0, 0, var, 0, 0, 0, 4 * var],
                                  position_covariance_type=LocationFixPositionCovarianceType.DiagonalKnown),
                      log_time=self.ns(t_s))
+        if self.ros2 is not None:
+            self.ros2.gnss(t_s, lat_deg, lon_deg, alt_m, sigma_m)
 
     def pose(self, t_s: float, x_m: float, y_m: float, yaw_rad: float) -> None:
         from foxglove.messages import FrameTransform, Pose, PoseInFrame, Vector3
@@ -151,6 +166,8 @@ class RunLog:
                                      pose=Pose(position=Vector3(x=x_m, y=y_m, z=0.0), orientation=q)), log_time=ns)
         self.tf.log(FrameTransform(timestamp=ts, parent_frame_id=MAP_FRAME, child_frame_id=BASE_FRAME,
                                    translation=Vector3(x=x_m, y=y_m, z=0.0), rotation=q), log_time=ns)
+        if self.ros2 is not None:
+            self.ros2.pose(t_s, x_m, y_m, yaw_rad)
 
     def scan(self, t_s: float, angles_rad: np.ndarray, ranges_m: np.ndarray, offset_xy_m: tuple[float, float]) -> None:
         from foxglove.messages import LaserScan, Pose, Vector3
@@ -161,6 +178,8 @@ class RunLog:
                                              orientation=_quat_yaw(0.0)),
                                    start_angle=float(angles_rad[0]), end_angle=float(angles_rad[-1]),
                                    ranges=r.tolist(), intensities=[]), log_time=self.ns(t_s))
+        if self.ros2 is not None:
+            self.ros2.scan(t_s, angles_rad, ranges_m, offset_xy_m)
 
     def image(self, t_s: float, bgr: np.ndarray, force: bool = False) -> bool:
         """A JPEG of the frame, at most ``image_hz`` a second unless ``force`` (logs every frame)."""
@@ -175,6 +194,8 @@ class RunLog:
         self._last_image = t_s
         self.image_ch.log(CompressedImage(timestamp=self._ts(t_s), frame_id="camera", data=buf.tobytes(),
                                           format="jpeg"), log_time=self.ns(t_s))
+        if self.ros2 is not None:
+            self.ros2.image(t_s, bgr)
         return True
 
     def raw_image(self, t_s: float, bgr: np.ndarray, received_s: float | None = None) -> None:
@@ -190,6 +211,8 @@ class RunLog:
         self.raw_image_ch.log(RawImage(timestamp=self._ts(t_s), frame_id="camera", width=w, height=h,
                                        encoding="bgr8", step=3 * w, data=np.ascontiguousarray(bgr).tobytes()),
                               log_time=self.ns(t_s if received_s is None else received_s))
+        if self.ros2 is not None:
+            self.ros2.raw_image(t_s, bgr, received_s)
 
     def scene_static(self, t_s: float, lines: dict[str, tuple[np.ndarray, tuple[float, float, float]]]) -> None:
         """Polylines (closed loops) of entity ``track``, which each call replaces: name -> ((N, 2) points, rgb)."""
@@ -215,6 +238,8 @@ class RunLog:
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
         """A JSON message on one of the log's JSON channels (its fields: their schema); NaN becomes null."""
         self.json[topic].log(finite_json({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
+        if self.ros2 is not None:
+            self.ros2.record(topic, t_s, payload)
 
     def close(self) -> None:
         if self.closed:
@@ -227,9 +252,13 @@ class RunLog:
             self.server.stop()
             self.server = None
         try:
-            self.writer.close()
-        except Exception as exc:
-            self.file.check()  # a failed write says more than the SDK
-            raise WorkFailed(f"could not finish the log {self.path}: {exc}") from None
-        self.file.finish()
+            try:
+                self.writer.close()
+            except Exception as exc:
+                self.file.check()  # a failed write says more than the SDK
+                raise WorkFailed(f"could not finish the log {self.path}: {exc}") from None
+            self.file.finish()
+        finally:
+            if self.ros2 is not None:
+                self.ros2.close()
 

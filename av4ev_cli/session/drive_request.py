@@ -63,6 +63,7 @@ class DriveRequest:
     realtime: bool = False
     log_raw: bool = False
     sim_faults: tuple[str, ...] = field(default_factory=tuple)  # KIND@T:D specs (sim.faults)
+    log_ros2: Path | None = None  # --log-ros2: the same run as a ROS 2 bag beside the log
 
 
 class Operator(Protocol):

@@ -113,6 +113,8 @@ class DriveSession:
         summary["raceline_source"] = self.raceline_source
         summary["seed"] = self.request.seed
         summary["log_path"] = str(self.log_path)
+        if self.request.log_ros2 is not None:
+            summary["log_ros2_path"] = str(self.request.log_ros2)
         if plot is not None:
             from av4ev_cli.drive.run_plot import plot_run
 
@@ -172,7 +174,7 @@ def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path
     try:
         log = RunLog(log_path, meta, files_used, image_hz=files.cfg.log.image_hz, raw=request.log_raw,
                      extra_topics=() if kart is None or kart.corrections is None else (NTRIP_TOPIC,),
-                     sensors=watched_sensors(request.mode, backend.needs))
+                     sensors=watched_sensors(request.mode, backend.needs), ros2=request.log_ros2)
     except BaseException:  # no log, no run: close the kart's links and the corrections
         if kart is None:
             backend.close()
