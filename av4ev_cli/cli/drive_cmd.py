@@ -47,7 +47,7 @@ def drive(
     config: Path = devices.drive_config("Drive config YAML (docs/drive.md); options below override it."),
     backend: Backend = typer.Option(Backend.sim, "--backend", case_sensitive=False,
                                     help="sim (default), kart (the real kart), replay."),
-    input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay)."),
+    input_: Path = typer.Option(None, "--input", metavar="FILE.mcap", help="Log to replay (--backend replay): a --log-raw log, or a ROS 2 recording (rosbag2 folder, .db3, ROS 2 MCAP) with /navsatfix, /imu/data, /drive_info_from_nucleo, /color/image."),
     mcs_port: str = devices.mcs_port("--backend kart"),
     gnss_port: str = devices.gnss_port("--backend kart, pursuit"),
     gnss_baud: int = devices.GNSS_BAUD,
@@ -115,7 +115,7 @@ def drive(
                          skip_preflight=skip_preflight, sim_fault=sim_fault,
                          ntrip=(ntrip_url, ntrip_version, rtcm_port, gga_interval))
     if backend == "replay" and input_ is None:
-        raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw)", "--input")
+        raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw, or a ROS 2 recording)", "--input")
     if backend != "replay" and input_ is not None:
         raise InputError("only with --backend replay", "--input")
     if duration is not None:

@@ -1,4 +1,5 @@
-"""``--backend replay``: a log recorded with ``--log-raw`` fed back through the loop, open loop.
+"""``--backend replay``: a log recorded with ``--log-raw`` fed back through the loop, open loop (or a ROS 2
+recording of the original stack's sensors: :mod:`av4ev_cli.drive.replay_ros2`).
 
 The samples (``/raw/imu``, ``/raw/gnss``, ``/mcs/feedback``, ``/camera/image/raw``) come back in the
 order and with the timestamps they had, so localisation, perception and the controllers recompute
@@ -24,6 +25,7 @@ from av4ev_cli.drive.backend import Backend
 from av4ev_cli.drive.drive_config import DriveConfig, migrate_recorded
 from av4ev_cli.drive.samples import CameraFrame, GnssFix, ImuSample, McsFeedback, Sample
 from av4ev_cli.errors import InputError
+from av4ev_cli.geo import Origin
 from av4ev_cli.log.run_log import RAW_IMAGE_TOPIC
 
 _ORDER = {CameraFrame: 0, GnssFix: 1, ImuSample: 2, McsFeedback: 3}  # the simulator's tie order
@@ -64,8 +66,9 @@ class RawLog:
         return f"{self.where}: the log is {what} ({_damage(self.cut)}); replaying its first {end:.1f} s, up to {where}"
 
 
-def load_raw_log(path: Path | str) -> RawLog:
-    """A ``--log-raw`` log, read through :mod:`av4ev_cli.log.mcap_read`.
+def load_raw_log(path: Path | str, origin: Origin | None = None) -> RawLog:
+    """A ``--log-raw`` log, read through :mod:`av4ev_cli.log.mcap_read`; or a ROS 2 recording (rosbag2 folder,
+    ``.db3``, ROS 2 MCAP), its fixes put in the local frame about ``origin`` (the track's).
 
     A camera frame carries its capture time and reached the loop later (its log time); every other
     sample reached the loop at its own time. A log cut short is read up to the damage (``cut``).
@@ -75,6 +78,10 @@ def load_raw_log(path: Path | str) -> RawLog:
     from av4ev_cli.log.mcap_read import Decoders, Tail, messages, metadata_of, one_line, open_log
 
     where = str(path)
+    from av4ev_cli.drive.replay_ros2 import is_ros2
+
+    if is_ros2(Path(path)):
+        return _load_ros2(Path(path), origin)
     out: list[tuple[float, Sample]] = []
     tail = Tail()
     with open_log(path, where, not_mcap="not an MCAP file (bad magic); expected a log of av4ev drive --log-raw") as f:
@@ -114,6 +121,16 @@ def load_raw_log(path: Path | str) -> RawLog:
         raise InputError("the log has no raw inputs; record it with av4ev drive --log-raw", where)
     out.sort(key=lambda ts: (ts[0], _ORDER[type(ts[1])]))
     return RawLog(out, meta, where, tail.error, tail.indexed and tail.error is not None)
+
+
+def _load_ros2(path: Path, origin: Origin | None) -> RawLog:
+    from av4ev_cli.drive.replay_ros2 import load_ros2_recording
+    from av4ev_cli.log.recording import open_recording
+
+    with open_recording(path, str(path)) as rec:
+        samples, meta = load_ros2_recording(rec, origin)
+    samples.sort(key=lambda ts: (ts[0], _ORDER[type(ts[1])]))
+    return RawLog(samples, meta, str(path))
 
 
 MODE_INPUTS: dict[str, tuple[tuple[type, str], ...]] = {  # what a mode cannot replay without

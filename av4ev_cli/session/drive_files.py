@@ -77,16 +77,16 @@ def open_drive_files(request: DriveRequest, search: Search, operator: Operator) 
     with operator.named("files"):
         faults = Faults(tuple(parse_fault(spec) for spec in request.sim_faults))
     replay = None
+    track = open_track(request.track, search("tracks"))  # first: a ROS 2 recording's fixes need its origin
     if request.backend == "replay":
         from av4ev_cli.drive.replay import check_replay_mode, load_raw_log
 
         assert request.replay_input is not None
-        replay = load_raw_log(request.replay_input)
+        replay = load_raw_log(request.replay_input, track.origin)
         check_replay_mode(replay, request.mode)
         if replay.warning:
             operator.warn(replay.warning)  # a log cut short replays up to the cut
     cfg = _config(request, replay)
-    track = open_track(request.track, search("tracks"))
     vehicle = open_vehicle(request.vehicle, search("calibrations"))
     calibration_path = search("calibrations").resolve(request.calibration, "calibration")
     calibration = load_calibration(calibration_path)

@@ -204,7 +204,7 @@ def _not_a_raw_log(tmp_path: Path, what: str, raw: Path) -> Path:
     ("magic-then-garbage", "not a readable MCAP log"), ("magic-then-zeros", "av4ev"),
     ("first-5", "not a readable MCAP log"), ("first-8", "not a readable MCAP log"),
     ("first-300", "not a readable MCAP log"), ("first-3000", "cut short before its first raw input"),
-    ("json-log", "no av4ev metadata"), ("folder", "not a regular file"), ("missing", "file not found"),
+    ("json-log", "no av4ev metadata"), ("folder", "no metadata.yaml"), ("missing", "file not found"),  # a folder: rosbag2
 ])
 def test_what_is_no_raw_log_is_one_line_and_exit_2(raw_logs, tmp_path, cli, what, says):
     p = _not_a_raw_log(tmp_path, what, raw_logs["pursuit"])

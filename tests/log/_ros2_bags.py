@@ -27,6 +27,12 @@ ATT_EULER_MSG = {
                                            "uint8 nr_sv\nuint8 error\nuint16 mode\nfloat32 heading\nfloat32 pitch\n"
                                            "float32 roll\nfloat32 pitch_dot\nfloat32 roll_dot\nfloat32 heading_dot\n",
 }
+# ackermann_msgs (ros-drivers/ackermann_msgs, msg/): the original stack's MCS topics; not in rosbags' stores.
+ACKERMANN_MSG = {
+    "ackermann_msgs/msg/AckermannDrive": "float32 steering_angle\nfloat32 steering_angle_velocity\nfloat32 speed\n"
+                                         "float32 acceleration\nfloat32 jerk\n",
+    "ackermann_msgs/msg/AckermannDriveStamped": "std_msgs/Header header\nackermann_msgs/AckermannDrive drive\n",
+}
 T0_NS = 1_717_250_400_000_000_000  # 2024-06-01 14:00 UTC
 RECEIVE_DELAY_NS = 12_000_000  # header stamp -> the recorder's log time
 SPEED_MPS = 6.0
@@ -74,11 +80,11 @@ def purdue_lap(shared: Path, rate_hz: float = 10.0) -> Lap:
 
 
 def typestore():
-    """Humble's types with the driver's AttEuler (the original stack runs Humble)."""
+    """Humble's types with the driver's AttEuler and ackermann_msgs (the original stack runs Humble)."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)
-    for name, text in ATT_EULER_MSG.items():
+    for name, text in {**ATT_EULER_MSG, **ACKERMANN_MSG}.items():
         store.register(get_types_from_msg(text, name))
     return store
 

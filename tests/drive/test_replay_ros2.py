@@ -1,0 +1,111 @@
+"""``drive --backend replay`` of a ROS 2 recording: a --log-raw run's inputs written as the original stack would
+record them (NavSatFix, Imu, AckermannDriveStamped feedback; rosbags' writer, both storages), replayed; the loop
+recomputes what it did on the av4ev log itself."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO, run_cli
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "log"))
+
+import _ros2_bags as bags  # noqa: E402
+
+from av4ev_cli.errors import ExitStatus  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def raw_run(tmp_path_factory) -> tuple[Path, dict]:
+    """A 20 s pursuit run on the simulator with --log-raw, and its replay's summary."""
+    d = tmp_path_factory.mktemp("raw")
+    r = run_cli(["drive", "--mode", "pursuit", "--duration", "20", "--log-raw", "--log", d / "raw.mcap", "--json"],
+                cwd=d)
+    assert r.code == ExitStatus.OK, r.err
+    rep = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", d / "raw.mcap",
+                   "--log", d / "rep.mcap", "--json"], cwd=d)
+    assert rep.code == ExitStatus.OK, rep.err
+    return d / "raw.mcap", rep.json()
+
+
+def _as_original_stack(raw: Path, out: Path, storage: str) -> Path:
+    """The raw inputs of an av4ev log as the original stack's recording: fixes in lat/lon about the track's
+    origin, the IMU's yaw as a quaternion, the MCS feedback in radians; the same log times."""
+    import json
+
+    from mcap.reader import make_reader
+
+    from av4ev_cli.geo import local_to_geodetic
+    from av4ev_cli.track import load_track
+
+    origin = load_track(REPO / "tracks" / "purdue-gp.yaml").origin
+    store = bags.typestore()
+    T = store.types
+    topics: dict[str, tuple[str, list]] = {"/navsatfix": ("sensor_msgs/msg/NavSatFix", []),
+                                           "/imu/data": ("sensor_msgs/msg/Imu", []),
+                                           "/drive_info_from_nucleo": ("ackermann_msgs/msg/AckermannDriveStamped", [])}
+    with raw.open("rb") as f:
+        for _, ch, m in make_reader(f).iter_messages(topics=["/raw/gnss", "/raw/imu", "/mcs/feedback"],
+                                                     log_time_order=True):
+            d, t = json.loads(m.data), m.log_time
+            if ch.topic == "/raw/gnss":
+                lat, lon, alt = local_to_geodetic(d["x_m"], d["y_m"], 0.0, origin)
+                var = d["sigma_m"] ** 2
+                lap = bags.Lap([t], [float(lat)], [float(lon)], [float(alt)], [0.0])
+                status = {"rtk-fixed": 2, "rtk-float": 2, "gps": 0}[d["quality"]]
+                topics["/navsatfix"][1].append((t, bags.navsatfix(store, lap, 0, status=status, var_m2=var)))
+            elif ch.topic == "/raw/imu":
+                q = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(d["yaw_rad"] / 2),
+                                                      w=math.cos(d["yaw_rad"] / 2))
+                v = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=d["yaw_rate_radps"])
+                topics["/imu/data"][1].append((t, T["sensor_msgs/msg/Imu"](
+                    header=bags._header(store, t, "imu_link"), orientation=q, orientation_covariance=np.zeros(9),
+                    angular_velocity=v, angular_velocity_covariance=np.zeros(9),
+                    linear_acceleration=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=9.81),
+                    linear_acceleration_covariance=np.zeros(9))))
+            else:
+                drive = T["ackermann_msgs/msg/AckermannDrive"](steering_angle=math.radians(d["steer_deg"]),
+                                                               steering_angle_velocity=0.0, speed=d["speed_mps"],
+                                                               acceleration=0.0, jerk=0.0)
+                topics["/drive_info_from_nucleo"][1].append((t, T["ackermann_msgs/msg/AckermannDriveStamped"](
+                    header=bags._header(store, t, "base_link"), drive=drive)))
+    return bags.write_bag(out, storage, topics)
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_replay_of_the_original_stacks_recording(tmp_path, raw_run, storage):
+    raw, want = raw_run
+    bag = _as_original_stack(raw, tmp_path / "bag", storage)
+    r = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", bag, "--log", tmp_path / "b.mcap",
+                 "--json"], cwd=tmp_path)
+    assert r.code == ExitStatus.OK, r.err
+    got = r.json()
+    assert got["ended"] == "end-of-log" and got["sim_time_s"] == pytest.approx(want["sim_time_s"], abs=0.05)
+    # the same inputs up to float32 steering and a lat/lon round trip: the same run, to the mm
+    assert got["rms_cross_track_error_m"] == pytest.approx(want["rms_cross_track_error_m"], abs=2e-3)
+    assert got["max_cross_track_error_m"] == pytest.approx(want["max_cross_track_error_m"], abs=5e-3)
+    assert got["stops"] == want["stops"]
+
+
+def test_replay_needs_what_the_mode_reads(tmp_path):
+    store = bags.typestore()
+    T = store.types
+    drive = T["ackermann_msgs/msg/AckermannDrive"](steering_angle=0.0, steering_angle_velocity=0.0, speed=1.0,
+                                                   acceleration=0.0, jerk=0.0)
+    msgs = [(10**18 + i * 10**7, T["ackermann_msgs/msg/AckermannDriveStamped"](
+        header=bags._header(store, 10**18 + i * 10**7, "base_link"), drive=drive)) for i in range(10)]
+    only_feedback = bags.write_bag(tmp_path / "fb", "sqlite3",
+                                   {"/drive_info_from_nucleo": ("ackermann_msgs/msg/AckermannDriveStamped", msgs)})
+    r = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", only_feedback, "--log",
+                 tmp_path / "x.mcap"], cwd=tmp_path)
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1 and "GNSS fixes" in r.err
+    other = bags.write_bag(tmp_path / "other", "mcap",
+                           {"/status": ("ackermann_msgs/msg/AckermannDriveStamped", msgs),
+                            "/also": ("ackermann_msgs/msg/AckermannDriveStamped", msgs)})
+    r = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", other, "--log",
+                 tmp_path / "y.mcap"], cwd=tmp_path)
+    assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1, r.err
