@@ -57,8 +57,27 @@ def _stamp(obj: Any, log_time_ns: int) -> float:
     return log_time_ns * 1e-9
 
 
+def _finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def _from_cdr_navsatfix(msg: Any, log_time_ns: int) -> Fix:
+    """A NavSatFix as rosbags decodes it (the hot path of a long recording): its fields read directly."""
+    st = msg.header.stamp
+    t = st.sec + st.nanosec * 1e-9 if st.sec or st.nanosec else log_time_ns * 1e-9
+    cov_type = int(msg.position_covariance_type)
+    sigma = _sigma_from_cov(msg.position_covariance, cov_type)
+    utc = dt.datetime.fromtimestamp(t, dt.UTC).isoformat().replace("+00:00", "Z")
+    return Fix(time_s=t, lat_deg=_finite(float(msg.latitude)), lon_deg=_finite(float(msg.longitude)),
+               alt_m=_finite(float(msg.altitude)), quality=quality_from_navsatfix(int(msg.status.status), sigma),
+               sigma_m=sigma, utc=utc, sigma_source=None if sigma is None else SIGMA_ESTIMATE
+               if cov_type == COVARIANCE_APPROXIMATED else SIGMA_RECEIVER)
+
+
 def fix_from_message(schema: str, msg: Any, log_time_ns: int) -> Fix:
     """A decoded NavSatFix or LocationFix (object or JSON dict) -> Fix."""
+    if schema == NAVSATFIX and hasattr(msg, "header") and hasattr(msg.header, "stamp"):
+        return _from_cdr_navsatfix(msg, log_time_ns)
     t = _stamp(msg, log_time_ns)
     cov_type = _get(msg, "position_covariance_type", 0)
     sigma = _sigma_from_cov(_get(msg, "position_covariance"), cov_type)
