@@ -117,6 +117,25 @@ def att_euler(store, lap: Lap, i: int, valid: bool = True, offset_ns: int = 0):
         pitch_dot=np.float32(0), roll_dot=np.float32(0), heading_dot=np.float32(0))
 
 
+def imu(store, stamp_ns: int, yaw_rad: float, yaw_rate_radps: float):
+    """A BNO055 sample as the original stack publishes it: orientation (ENU), angular velocity; gravity."""
+    T = store.types
+    q = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw_rad / 2), w=math.cos(yaw_rad / 2))
+    return T["sensor_msgs/msg/Imu"](
+        header=_header(store, stamp_ns, "imu_link"), orientation=q, orientation_covariance=np.zeros(9),
+        angular_velocity=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=yaw_rate_radps),
+        angular_velocity_covariance=np.zeros(9), linear_acceleration=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=9.81),
+        linear_acceleration_covariance=np.zeros(9))
+
+
+def ackermann(store, stamp_ns: int, steer_rad: float, speed_mps: float):
+    """The MCS's feedback (or a command) as AckermannDriveStamped: steering-shaft angle (rad), speed (m/s)."""
+    T = store.types
+    drive = T["ackermann_msgs/msg/AckermannDrive"](steering_angle=steer_rad, steering_angle_velocity=0.0,
+                                                   speed=speed_mps, acceleration=0.0, jerk=0.0)
+    return T["ackermann_msgs/msg/AckermannDriveStamped"](header=_header(store, stamp_ns, "base_link"), drive=drive)
+
+
 def camera_frames(shared: Path, n: int, width: int = 320, height: int = 180) -> list[np.ndarray]:
     """``n`` BGR frames of the track ahead, rendered from the real grass and asphalt textures."""
     from av4ev_cli.perception.calibration import load_calibration
@@ -167,7 +186,8 @@ def write_bag(path: Path, storage: str, topics: dict[str, tuple[str, list[tuple[
 def original_bag(path: Path, shared: Path, storage: str, frames: int = 6, compressed_images: bool = False,
                  laps: int = 1) -> Path:
     """The original stack's recording of ``laps`` Purdue laps: /navsatfix (10 Hz, the first second without a
-    fix), /atteuler (10 Hz, the first second invalid), /color/image (raw, or /color/image/compressed JPEG) at
+    fix), /atteuler (10 Hz, the first second invalid), /imu/data (10 Hz, the heading of travel as ENU yaw),
+    /drive_info_from_nucleo (10 Hz, the lap's speed), /color/image (raw, or /color/image/compressed JPEG) at
     1 Hz for ``frames`` s."""
     store = typestore()
     lap = purdue_lap(shared)
@@ -180,6 +200,13 @@ def original_bag(path: Path, shared: Path, storage: str, frames: int = 6, compre
             first_second = k == 0 and i < 10
             fixes.append((t, navsatfix(store, lap, i, status=-1 if first_second else 2, offset_ns=k * lap_ns)))
             atts.append((t + 3_000_000, att_euler(store, lap, i, valid=not first_second, offset_ns=k * lap_ns)))
+    imus, feedback = [], []
+    for k, (t, fix) in enumerate(fixes):
+        yaw = math.radians(90.0 - lap.heading_deg[k % n])  # ENU, CCW from east (REP 103)
+        prev = math.radians(90.0 - lap.heading_deg[(k - 1) % n])
+        rate = math.remainder(yaw - prev, math.tau) * 10.0
+        imus.append((t + 5_000_000, imu(store, fix.header.stamp.sec * 10**9 + fix.header.stamp.nanosec, yaw, rate)))
+        feedback.append((t + 7_000_000, ackermann(store, t, 0.0, SPEED_MPS)))
     imgs = camera_frames(shared, frames)
     cam_type = "sensor_msgs/msg/CompressedImage" if compressed_images else "sensor_msgs/msg/Image"
     make = compressed if compressed_images else image
@@ -187,5 +214,7 @@ def original_bag(path: Path, shared: Path, storage: str, frames: int = 6, compre
     return write_bag(path, storage, {
         "/navsatfix": ("sensor_msgs/msg/NavSatFix", fixes),
         "/atteuler": ("septentrio_gnss_driver/msg/AttEuler", atts),
+        "/imu/data": ("sensor_msgs/msg/Imu", imus),
+        "/drive_info_from_nucleo": ("ackermann_msgs/msg/AckermannDriveStamped", feedback),
         "/color/image/compressed" if compressed_images else "/color/image": (cam_type, cam),
     })

@@ -40,12 +40,14 @@ def test_log_info_lists_topics_types_counts_and_span(cli, recording):
     rows = {c["topic"]: (c["schema"], c["messages"]) for c in s["channels"]}
     assert rows == {"/navsatfix": ("sensor_msgs/msg/NavSatFix", len(lap.stamps_ns)),
                     "/atteuler": ("septentrio_gnss_driver/msg/AttEuler", len(lap.stamps_ns)),
+                    "/imu/data": ("sensor_msgs/msg/Imu", len(lap.stamps_ns)),
+                    "/drive_info_from_nucleo": ("ackermann_msgs/msg/AckermannDriveStamped", len(lap.stamps_ns)),
                     "/color/image": ("sensor_msgs/msg/Image", 6)}
     assert s["start_time_ns"] == lap.stamps_ns[0] + bags.RECEIVE_DELAY_NS
-    assert s["end_time_ns"] == lap.stamps_ns[-1] + bags.RECEIVE_DELAY_NS + 3_000_000  # the last AttEuler
+    assert s["end_time_ns"] == lap.stamps_ns[-1] + bags.RECEIVE_DELAY_NS + 7_000_000  # the last feedback
     assert s["messages"] == sum(n for _, n in rows.values())
     table = cli("log", "info", bag)
-    assert table.code == ExitStatus.OK and "septentrio_gnss_driver/msg/AttEuler" in table.err  # the table: stderr
+    assert table.code == ExitStatus.OK and "/atteuler" in table.err and "rosbag2" in table.err  # the table: stderr
 
 
 def test_record_waypoints_reads_the_purdue_lap(cli, tmp_path, recording):
