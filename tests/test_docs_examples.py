@@ -151,6 +151,18 @@ def surveys(cwd: Path) -> None:
     shutil.copy(SHARED / "purdue" / "boundary_right_rtk.csv", cwd / "inner.csv")
 
 
+def old_recording(cwd: Path) -> None:
+    """The original ROS 2 stack's recording of a Purdue lap (rosbag2, SQLite), as docs/ros2.md names it."""
+    import sys
+
+    if not SHARED.is_dir():
+        pytest.skip("../shared/data not found")
+    sys.path.insert(0, str(REPO / "tests" / "log"))
+    import _ros2_bags
+
+    _ros2_bags.original_bag(cwd / "rosbag2_2024_06_01-14_00_00", SHARED, "sqlite3", frames=3)
+
+
 def run(*args: str) -> Callable[[Path], None]:
     return lambda cwd: _run(list(args), cwd)
 
@@ -297,6 +309,18 @@ TABLE: dict[tuple[str, str], Spec] = {
     ("tune-grass.md", "tune-grass frames/ --sheet sheet.png -o calibrations/mykart.yaml"): Spec(setup=frames("frames")),
     ("tune-grass.md", "tune-grass cloudy/*.png --masks cloudy-masks/ --range -20:20 -o calibrations/mykart-cloud.yaml "
                       "--exposure-us 12000 --white-balance 6500"): Spec(setup=frames("cloudy", "cloudy-masks")),
+    # ROS 2 (issue 20): the old recording is written first; the drive's lap is shortened
+    ("ros2.md", "log info rosbag2_2024_06_01-14_00_00"): Spec(setup=old_recording),
+    ("ros2.md", "record-waypoints --bag rosbag2_2024_06_01-14_00_00 -o tracks/purdue-2024.yaml"):
+        Spec(setup=old_recording),
+    ("ros2.md", "tune-grass rosbag2_2024_06_01-14_00_00 --topic camera=/color/image --sheet sheet.png -o "
+                "calibrations/mykart.yaml"): Spec(setup=old_recording),
+    ("ros2.md", "drive --mode pursuit --backend replay --input rosbag2_2024_06_01-14_00_00 --log replay.mcap"):
+        Spec(setup=old_recording),
+    ("ros2.md", "drive --mode pursuit --laps 1 --log run.mcap --log-ros2 run_ros2.mcap"):
+        Spec(edit=shorter("--laps 1", "--duration 5")),
+    ("ros2.md", "log export run.mcap --ros2 -o run_export.mcap"):
+        Spec(setup=run("drive", "--mode", "pursuit", "--duration", "3", "--log", "run.mcap")),
 }
 EXAMPLES = collect()
 
