@@ -133,6 +133,16 @@ def _load_ros2(path: Path, origin: Origin | None) -> RawLog:
     return RawLog(samples, meta, str(path))
 
 
+def frame_size(raw: RawLog) -> tuple[int, int] | None:
+    """(width, height) px of the log's first camera frame (a ROS 2 recording's camera has its own size), None
+    without frames."""
+    for _, sample in raw.samples:
+        if isinstance(sample, CameraFrame):
+            h, w = sample.image.shape[:2]
+            return int(w), int(h)
+    return None
+
+
 MODE_INPUTS: dict[str, tuple[tuple[type, str], ...]] = {  # what a mode cannot replay without
     "pursuit": ((GnssFix, "GNSS fixes (/raw/gnss)"), (ImuSample, "IMU samples (/raw/imu)")),
     "reactive": ((CameraFrame, f"camera frames ({RAW_IMAGE_TOPIC})"),),

@@ -133,11 +133,12 @@ def _backend(request: DriveRequest, files: DriveFiles, line: RaceLine, log_dir: 
         kart = open_kart(request, files, line, log_dir, operator)
         return kart.backend, kart.perception, kart
     if request.backend == "replay":
-        from av4ev_cli.drive.replay import ReplayBackend
+        from av4ev_cli.drive.replay import ReplayBackend, frame_size
         from av4ev_cli.perception.pipeline import Perception
 
         assert files.replay is not None
-        perception = Perception(cal, cfg.camera.width_px, cfg.camera.height_px) if request.mode == "reactive" else None
+        width, height = frame_size(files.replay) or (cfg.camera.width_px, cfg.camera.height_px)
+        perception = Perception(cal, width, height) if request.mode == "reactive" else None
         return ReplayBackend(files.replay.samples), perception, None
     from av4ev_cli.sim.sim_backend import make_sim_backend
 

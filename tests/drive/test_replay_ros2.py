@@ -109,3 +109,31 @@ def test_replay_needs_what_the_mode_reads(tmp_path):
     r = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", other, "--log",
                  tmp_path / "y.mcap"], cwd=tmp_path)
     assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1, r.err
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_reactive_replay_sees_the_recordings_frames(tmp_path, compressed):
+    """The camera frames of a recording (at the OAK-D's own size, not the config's) go through perception: the
+    replayed log's scans are the pipeline's scans of those very frames."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from av4ev_cli.log.images import recording_frames
+    from av4ev_cli.perception.calibration import load_calibration
+    from av4ev_cli.perception.pipeline import Perception
+
+    if not bags.SHARED_OK():
+        pytest.skip("../shared/data not found")
+    bag = bags.original_bag(tmp_path / "bag", bags.shared(), "mcap", frames=3, compressed_images=compressed)
+    r = run_cli(["drive", "--mode", "reactive", "--backend", "replay", "--input", bag, "--log", tmp_path / "r.mcap",
+                 "--json"], cwd=tmp_path)
+    assert r.code == ExitStatus.OK, r.err
+    frames = [f.image for f in recording_frames(bag)]
+    pipe = Perception(load_calibration(REPO / "calibrations" / "oakd-bev.yaml"), frames[0].shape[1], frames[0].shape[0])
+    want = [np.asarray(pipe(f).ranges_m, dtype=float) for f in frames]
+    with (tmp_path / "r.mcap").open("rb") as f:
+        got = [np.asarray(d.ranges) for _, _, _, d in make_reader(f, decoder_factories=[DecoderFactory()])
+               .iter_decoded_messages(topics=["/perception/scan"], log_time_order=True)]
+    assert len(got) == len(want) == 3
+    for g, w in zip(got, want, strict=True):
+        assert np.allclose(g, w, equal_nan=True)

@@ -39,6 +39,17 @@ SPEED_MPS = 6.0
 R_EARTH_M = 6_378_137.0
 
 
+def shared() -> Path:
+    """../shared/data (the Purdue survey and textures), where the tests' conftest finds it."""
+    from conftest import SHARED
+
+    return SHARED
+
+
+def SHARED_OK() -> bool:  # noqa: N802 - reads as the constant it stands for
+    return shared().is_dir()
+
+
 @dataclass
 class Lap:
     """The recorded lap: times (ns, the header stamps), positions (deg, m ellipsoidal), headings (deg)."""
