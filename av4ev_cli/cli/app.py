@@ -53,7 +53,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "raceline": ("av4ev_cli.cli.raceline_compare_cmd", "app", "Race-line tools: compare lines from any tool on a track."),
     "drive": ("av4ev_cli.cli.drive_cmd", "drive",
               "Drive the kart round the track: pursuit or reactive, on the simulator (or replay a --log-raw log)."),
-    "log": ("av4ev_cli.cli.log_cmd", "app", "Look into MCAP logs written by av4ev drive."),
+    "log": ("av4ev_cli.cli.log_cmd", "app", "Look into drive logs and ROS 2 recordings; export a log as a ROS 2 bag."),
     "ntrip": ("av4ev_cli.cli.ntrip_cmd", "app", "NTRIP caster tools."),
     # (further commands register here)
 }

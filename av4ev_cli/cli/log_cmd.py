@@ -11,7 +11,7 @@ from av4ev_cli.cli.env import get_env
 from av4ev_cli.cli.options import FORCE, JSON, check_output
 from av4ev_cli.errors import InputError
 
-app = typer.Typer(help="Look into MCAP logs written by av4ev drive and ROS 2 recordings; export a log as a ROS 2 bag.",
+app = typer.Typer(help="Look into drive logs and ROS 2 recordings; export a log as a ROS 2 bag.",
                   no_args_is_help=True)
 
 
