@@ -33,7 +33,10 @@ def info(file: Path = typer.Argument(..., help="MCAP log file, or a rosbag2 reco
     if json_out:
         env.print_json(s)
         return
-    state = s["format"] if s["format"] != "MCAP" else "closed cleanly" if s["complete"] else f"cut short, recovered to the last complete chunk ({s['error']})"
+    if s["complete"]:
+        state = "closed cleanly" if s["format"] == "MCAP" else s["format"]
+    else:
+        state = f"cut short, recovered to the last complete chunk ({s['error']})"
     table = Table(title=f"{file}: {s['messages']} messages over {s['duration_s']:.1f} s, {state}")
     for col in ("topic", "schema", "encoding", "messages"):
         table.add_column(col)

@@ -37,10 +37,13 @@ def rosbag_info(path: Path) -> dict[str, Any]:
 
 def log_info(path: Path) -> dict[str, Any]:
     """The summary of the MCAP file (or rosbag2 recording) at ``path`` (InputError if it is neither)."""
-    from av4ev_cli.log.recording import is_rosbag2
+    from av4ev_cli.log.recording import cut_mcap_of, is_rosbag2
 
     if is_rosbag2(path) and path.exists():
-        return rosbag_info(path)
+        cut = cut_mcap_of(path)
+        if cut is None:
+            return rosbag_info(path)
+        return {**log_info(cut), "path": str(path), "format": "rosbag2 (mcap, cut short)"}
     from mcap.records import Attachment, Message, Metadata
 
     from av4ev_cli.log.mcap_read import Scan, open_log

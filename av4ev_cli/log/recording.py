@@ -35,17 +35,46 @@ def open_recording(path: Path | str, where: str, prefix: str = "",
                    not_mcap: str = "not an MCAP file (bad magic)") -> Recording:
     """The recording at ``path``: a rosbag2 folder or ``.db3`` through rosbags, any other file as MCAP.
 
+    A rosbag2 folder of one MCAP file that rosbags refuses (the recorder was killed: no footer, no summary) is
+    read as that MCAP file, up to the damage, as av4ev's own logs are.
+
     InputError(``prefix`` + what is wrong, ``where``), one line: not found, unreadable, not MCAP (``not_mcap``),
     a folder without ``metadata.yaml``, a damaged ``.db3``.
     """
+    from av4ev_cli.log.mcap_recording import McapRecording
+
     p = Path(path)
     if is_rosbag2(p) and p.exists():
         from av4ev_cli.log.rosbag_recording import RosbagRecording
 
-        return RosbagRecording.open(p, where, prefix)
-    from av4ev_cli.log.mcap_recording import McapRecording
-
+        try:
+            return RosbagRecording.open(p, where, prefix)
+        except InputError:
+            cut = cut_mcap_of(p)
+            if cut is None:
+                raise
+        rec = McapRecording.open(cut, where, prefix, not_mcap)
+        rec.format = "rosbag2 (mcap, cut short)"
+        return rec
     return McapRecording.open(p, where, prefix, not_mcap)
+
+
+def cut_mcap_of(folder: Path) -> Path | None:
+    """The one MCAP file of a rosbag2 folder whose file has no footer (written by a recorder that was killed),
+    else None."""
+    from av4ev_cli.log.mcap_read import MAGIC
+
+    files = sorted(folder.glob("*.mcap")) if folder.is_dir() and (folder / "metadata.yaml").is_file() else []
+    if len(files) != 1:
+        return None
+    try:
+        with open(files[0], "rb") as f:
+            head = f.read(8)
+            f.seek(-8, 2)
+            tail = f.read(8)
+    except OSError:
+        return None
+    return files[0] if head.startswith(MAGIC) and not tail.startswith(MAGIC) else None
 
 
 # --- roles: which topic a command reads ---------------------------------------------------------------------

@@ -187,3 +187,22 @@ def test_topic_of_the_wrong_type(cli, tmp_path, recording):
     _one_line(cli("record-waypoints", "--bag", path, "-o", tmp_path / "t.yaml"),
               "/navsatfix", "it is sensor_msgs/msg/Imu")
     _one_line(cli("tune-grass", path, "--topic", "/navsatfix"), "it is sensor_msgs/msg/Imu")
+
+
+def test_mcap_recording_cut_short_is_read_to_the_damage(cli, tmp_path):
+    """A rosbag2 MCAP folder whose recorder was killed (no footer): read as the MCAP file up to the damage."""
+    if not SHARED.is_dir():
+        pytest.skip("../shared/data not found")
+    bag = bags.original_bag(tmp_path / "killed", SHARED, "mcap", frames=0, laps=3)
+    whole = cli("log", "info", bag, "--json").json()
+    f = next(bag.glob("*.mcap"))
+    data = f.read_bytes()
+    f.write_bytes(data[: int(len(data) * 0.6)])
+    s = cli("log", "info", bag, "--json").json()
+    assert s["format"] == "rosbag2 (mcap, cut short)" and s["recovered"] and s["error"]
+    assert 0 < s["messages"] < whole["messages"]
+    r = cli("record-waypoints", "--bag", bag, "-o", tmp_path / "t.yaml", "--json")
+    assert r.code == ExitStatus.OK, r.err
+    assert "no index" in r.err and 0 < r.json()["accepted_fixes"] < 3 * len(bags.purdue_lap(SHARED).stamps_ns)
+    f.write_bytes(data[:300])  # inside the first chunk
+    _one_line(cli("record-waypoints", "--bag", bag, "-o", tmp_path / "u.yaml"), "not a readable MCAP file")

@@ -121,7 +121,7 @@ def _topics(rec: Any, topics: dict[str, str], path: Path) -> dict[str, str]:
     if not rec.topics:
         damage = rec.damage
         why = f"damaged before its first message: {damage}" if damage else "no messages"
-        raise InputError(f"{path} is not a readable MCAP file ({why})" if rec.format == "MCAP"
+        raise InputError(f"{path} is not a readable MCAP file ({why})" if rec.format == "MCAP" or damage
                          else f"{path} has no messages", "bag")
     gnss = choose(rec, "gnss", topics)
     assert gnss is not None  # required: choose raised otherwise
