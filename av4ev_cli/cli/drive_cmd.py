@@ -76,6 +76,9 @@ def drive(
                              help="MCAP log to write (default: runs/<timestamp>.mcap)."),
     log_raw: bool = typer.Option(False, "--log-raw", help="Log every input at full rate (IMU, GNSS, every camera "
                                  "frame uncompressed), so --backend replay can rerun the run exactly."),
+    topic: list[str] = typer.Option(None, "--topic", metavar="ROLE=/NAME",
+                                    help="--backend replay of a ROS 2 recording: the topic of a role (gnss, imu, "
+                                         "feedback, camera) instead of its default (docs/ros2.md). Repeatable."),
     log_ros2: Path = typer.Option(None, "--log-ros2", metavar="FILE.mcap", dir_okay=False,
                                   help="Also write the run as a ROS 2 bag (what av4ev log export --ros2 makes of "
                                        "the log), for ros2 bag play."),
@@ -118,6 +121,9 @@ def drive(
         raise InputError("--backend replay needs --input FILE.mcap (a log recorded with --log-raw, or a ROS 2 recording)", "--input")
     if backend != "replay" and input_ is not None:
         raise InputError("only with --backend replay", "--input")
+    if topic and backend != "replay":
+        raise InputError("only with --backend replay (a ROS 2 recording)", "--topic")
+    replay_topics = _replay_topics(topic or [])
     if duration is not None:
         seconds(duration, "--duration", MAX_DRIVE_S)
     serve = None if foxglove is None else parse_host_port(foxglove, "--foxglove")
@@ -126,13 +132,21 @@ def drive(
         positive(max_speed, "--max-speed")
     request = DriveRequest(mode.value, backend.value, track, raceline, vehicle, calibration, config, input_, kart,
                            laps, duration, max_speed, seed, realtime, log_raw, tuple(sim_fault or ()),
-                           log_ros2=log_ros2)
+                           log_ros2=log_ros2, replay_topics=replay_topics)
     summary = _drive(env, request, log, plot, force, (serve, legacy), json_out)
     if json_out:
         env.print_json(summary)
     else:
         print_summary(env, summary)
     return ExitStatus.OK
+
+
+def _replay_topics(values: list[str]) -> tuple[tuple[str, str], ...]:
+    """``--topic ROLE=/name`` values -> ((role, topic), ...); InputError (``topic``) for a bad one."""
+    from av4ev_cli.drive.replay_ros2 import ROLES
+    from av4ev_cli.log.recording import parse_topics
+
+    return tuple(parse_topics(values, None, ROLES).items())
 
 
 def _serve_live(env: Environment, log: Any, serve: Address | None, legacy: Address | None) -> None:

@@ -66,9 +66,10 @@ class RawLog:
         return f"{self.where}: the log is {what} ({_damage(self.cut)}); replaying its first {end:.1f} s, up to {where}"
 
 
-def load_raw_log(path: Path | str, origin: Origin | None = None) -> RawLog:
+def load_raw_log(path: Path | str, origin: Origin | None = None, topics: dict[str, str] | None = None) -> RawLog:
     """A ``--log-raw`` log, read through :mod:`av4ev_cli.log.mcap_read`; or a ROS 2 recording (rosbag2 folder,
-    ``.db3``, ROS 2 MCAP), its fixes put in the local frame about ``origin`` (the track's).
+    ``.db3``, ROS 2 MCAP), its fixes put in the local frame about ``origin`` (the track's), ``topics`` the
+    ``--topic`` overrides of its roles (InputError ``--topic`` for an av4ev log, whose topics are fixed).
 
     A camera frame carries its capture time and reached the loop later (its log time); every other
     sample reached the loop at its own time. A log cut short is read up to the damage (``cut``).
@@ -81,7 +82,9 @@ def load_raw_log(path: Path | str, origin: Origin | None = None) -> RawLog:
     from av4ev_cli.drive.replay_ros2 import is_ros2
 
     if is_ros2(Path(path)):
-        return _load_ros2(Path(path), origin)
+        return _load_ros2(Path(path), origin, topics or {})
+    if topics:
+        raise InputError("goes with a ROS 2 recording; an av4ev --log-raw log's topics are fixed", "--topic")
     out: list[tuple[float, Sample]] = []
     tail = Tail()
     with open_log(path, where, not_mcap="not an MCAP file (bad magic); expected a log of av4ev drive --log-raw") as f:
@@ -123,12 +126,12 @@ def load_raw_log(path: Path | str, origin: Origin | None = None) -> RawLog:
     return RawLog(out, meta, where, tail.error, tail.indexed and tail.error is not None)
 
 
-def _load_ros2(path: Path, origin: Origin | None) -> RawLog:
+def _load_ros2(path: Path, origin: Origin | None, topics: dict[str, str]) -> RawLog:
     from av4ev_cli.drive.replay_ros2 import load_ros2_recording
     from av4ev_cli.log.recording import open_recording
 
     with open_recording(path, str(path)) as rec:
-        samples, meta = load_ros2_recording(rec, origin)
+        samples, meta = load_ros2_recording(rec, origin, topics)
     samples.sort(key=lambda ts: (ts[0], _ORDER[type(ts[1])]))
     return RawLog(samples, meta, str(path))
 

@@ -74,12 +74,12 @@ class _Samples:
         return GnssFix(t, float(x), float(y), fix.sigma_m if fix.sigma_m is not None else math.nan, quality)
 
 
-def _roles(rec: Any, origin: Origin | None) -> dict[str, str]:
+def _roles(rec: Any, origin: Origin | None, overrides: dict[str, str]) -> dict[str, str]:
     from av4ev_cli.log.recording import choose
 
     roles = {}
     for role in ROLES:
-        found = choose(rec, role, required=False)
+        found = choose(rec, role, overrides, required=False)
         if found is not None:
             roles[role] = found.name
     if not roles:
@@ -91,11 +91,13 @@ def _roles(rec: Any, origin: Origin | None) -> dict[str, str]:
     return roles
 
 
-def load_ros2_recording(rec: Any, origin: Origin | None) -> tuple[list[tuple[float, Sample]], dict[str, str]]:
-    """(samples in receive-time order, metadata with ``t0_ns``) of an open ROS 2 recording."""
+def load_ros2_recording(rec: Any, origin: Origin | None, overrides: dict[str, str] | None = None,
+                        ) -> tuple[list[tuple[float, Sample]], dict[str, str]]:
+    """(samples in receive-time order, metadata with ``t0_ns``) of an open ROS 2 recording; ``overrides``: the
+    ``--topic`` roles (:data:`ROLES`) -> topic."""
     from av4ev_cli.log.mcap_read import one_line
 
-    roles = _roles(rec, origin)
+    roles = _roles(rec, origin, overrides or {})
     span = rec.time_span_ns()
     t0 = span[0] if span is not None else 0
     conv, out = _Samples(roles, origin, t0), list[tuple[float, Sample]]()

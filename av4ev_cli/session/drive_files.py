@@ -82,7 +82,7 @@ def open_drive_files(request: DriveRequest, search: Search, operator: Operator) 
         from av4ev_cli.drive.replay import check_replay_mode, load_raw_log
 
         assert request.replay_input is not None
-        replay = load_raw_log(request.replay_input, track.origin)
+        replay = load_raw_log(request.replay_input, track.origin, dict(request.replay_topics))
         check_replay_mode(replay, request.mode)
         if replay.warning:
             operator.warn(replay.warning)  # a log cut short replays up to the cut

@@ -64,6 +64,7 @@ class DriveRequest:
     log_raw: bool = False
     sim_faults: tuple[str, ...] = field(default_factory=tuple)  # KIND@T:D specs (sim.faults)
     log_ros2: Path | None = None  # --log-ros2: the same run as a ROS 2 bag beside the log
+    replay_topics: tuple[tuple[str, str], ...] = ()  # --topic ROLE=/name of a replayed ROS 2 recording
 
 
 class Operator(Protocol):

@@ -109,6 +109,40 @@ def test_replay_needs_what_the_mode_reads(tmp_path):
     r = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", other, "--log",
                  tmp_path / "y.mcap"], cwd=tmp_path)
     assert r.code == ExitStatus.USAGE and len(r.err.strip().splitlines()) == 1, r.err
+    assert "several feedback topics" in r.err and "--topic feedback=" in r.err
+    r = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", other, "--topic", "feedback=/status",
+                 "--log", tmp_path / "y.mcap"], cwd=tmp_path)
+    assert r.code == ExitStatus.USAGE and "GNSS fixes" in r.err  # the feedback was taken; pursuit needs fixes
+    r = run_cli(["drive", "--mode", "pursuit", "--backend", "replay", "--input", other, "--topic", "gnss=/nope",
+                 "--log", tmp_path / "y.mcap"], cwd=tmp_path)
+    assert r.code == ExitStatus.USAGE and "/nope" in r.err and "/status (ackermann" in r.err
+    r = run_cli(["drive", "--mode", "pursuit", "--topic", "gnss=/fix", "--duration", "1"], cwd=tmp_path)
+    assert r.code == ExitStatus.USAGE and "only with --backend replay" in r.err
+
+
+def test_topic_picks_a_renamed_topic(tmp_path, raw_run):
+    raw, want = raw_run
+    bag = _as_original_stack(raw, tmp_path / "bag", "sqlite3")
+    from rosbags.rosbag2 import Reader, Writer
+
+    renamed = tmp_path / "renamed"
+    with Reader(bag) as rd, Writer(renamed, version=8) as w:
+        conns = {c.id: w.add_connection("/septentrio/fix" if c.topic == "/navsatfix" else c.topic, c.msgtype,
+                                        msgdef=c.msgdef.data, rihs01=c.digest) for c in rd.connections}
+        fix = next(c for c in rd.connections if c.topic == "/navsatfix")
+        frozen = w.add_connection("/frozen/fix", fix.msgtype, msgdef=fix.msgdef.data, rihs01=fix.digest)
+        first = None
+        for c, t, data in rd.messages():
+            w.write(conns[c.id], t, data)
+            if c.id == fix.id:
+                first = first or data
+                w.write(frozen, t, first)  # a second GNSS topic that never moves
+    args = ["drive", "--mode", "pursuit", "--backend", "replay", "--input", renamed, "--json"]
+    r = run_cli([*args, "--log", tmp_path / "b.mcap"], cwd=tmp_path)
+    assert r.code == ExitStatus.USAGE and "several gnss topics (/frozen/fix, /septentrio/fix)" in r.err
+    r = run_cli([*args, "--log", tmp_path / "a.mcap", "--topic", "gnss=/septentrio/fix"], cwd=tmp_path)
+    assert r.code == ExitStatus.OK, r.err
+    assert r.json()["rms_cross_track_error_m"] == pytest.approx(want["rms_cross_track_error_m"], abs=2e-3)
 
 
 @pytest.mark.parametrize("compressed", [False, True])
