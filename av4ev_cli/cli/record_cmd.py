@@ -89,6 +89,7 @@ def record_waypoints(
       av4ev record-waypoints --port /dev/ttyUSB0 --auto-close -o tracks/purdue.yaml
       av4ev record-waypoints --port /dev/ttyACM0 --ntrip ntrip://me@caster.example.org:2101/VRS -o tracks/purdue.yaml
       av4ev record-waypoints --nmea-file capture.nmea --min-fix gps -o tracks/test.yaml
+      av4ev record-waypoints --bag rosbag2_2024_06_01-14_00_00 --min-fix rtk-fixed -o tracks/purdue.yaml
       av4ev record-waypoints --recover tracks/purdue.yaml.journal -o tracks/purdue.yaml
     """
     from av4ev_cli.gnss import session  # the recorder and its numpy/scipy only when recording
