@@ -113,6 +113,8 @@ class DriveSession:
         summary["raceline_source"] = self.raceline_source
         summary["seed"] = self.request.seed
         summary["log_path"] = str(self.log_path)
+        if self.request.log_ros2 is not None:
+            summary["log_ros2_path"] = str(self.request.log_ros2)
         if plot is not None:
             from av4ev_cli.drive.run_plot import plot_run
 
@@ -131,11 +133,12 @@ def _backend(request: DriveRequest, files: DriveFiles, line: RaceLine, log_dir: 
         kart = open_kart(request, files, line, log_dir, operator)
         return kart.backend, kart.perception, kart
     if request.backend == "replay":
-        from av4ev_cli.drive.replay import ReplayBackend
+        from av4ev_cli.drive.replay import ReplayBackend, frame_size
         from av4ev_cli.perception.pipeline import Perception
 
         assert files.replay is not None
-        perception = Perception(cal, cfg.camera.width_px, cfg.camera.height_px) if request.mode == "reactive" else None
+        width, height = frame_size(files.replay) or (cfg.camera.width_px, cfg.camera.height_px)
+        perception = Perception(cal, width, height) if request.mode == "reactive" else None
         return ReplayBackend(files.replay.samples), perception, None
     from av4ev_cli.sim.sim_backend import make_sim_backend
 
@@ -172,7 +175,7 @@ def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path
     try:
         log = RunLog(log_path, meta, files_used, image_hz=files.cfg.log.image_hz, raw=request.log_raw,
                      extra_topics=() if kart is None or kart.corrections is None else (NTRIP_TOPIC,),
-                     sensors=watched_sensors(request.mode, backend.needs))
+                     sensors=watched_sensors(request.mode, backend.needs), ros2=request.log_ros2)
     except BaseException:  # no log, no run: close the kart's links and the corrections
         if kart is None:
             backend.close()
