@@ -177,6 +177,30 @@ def old_recording(cwd: Path) -> None:
     _ros2_bags.original_bag(cwd / "rosbag2_2024_06_01-14_00_00", SHARED, "sqlite3", frames=3)
 
 
+def old_recording_of_a_lap(cwd: Path) -> None:
+    """docs/ros2.md's laps examples: a person's lap of purdue-gp (the receiver model's) as the original stack
+    records it (/navsatfix in a rosbag2 folder, SQLite), and a one-lap sim drive log as run.mcap."""
+    import sys
+
+    from av4ev_cli.gnss.nmea import parse_bytes
+    from av4ev_cli.gnss.receiver_model import simulate
+    from av4ev_cli.track import load_track
+
+    sys.path.insert(0, str(REPO / "tests" / "log"))
+    import _ros2_bags
+
+    epochs = b"".join(e for _, e in simulate(load_track(REPO / "tracks" / "purdue-gp.yaml")))
+    fixes = [f for f in parse_bytes(epochs)[0] if f.lat_deg is not None and f.lon_deg is not None]
+    t0_ns = 1_717_250_400_000_000_000  # 2024-06-01 14:00 UTC, the folder's name
+    lap = _ros2_bags.Lap([t0_ns + round(k * 1e8) for k in range(len(fixes))], [f.lat_deg for f in fixes],
+                         [f.lon_deg for f in fixes], [f.alt_m or 173.9 for f in fixes], [0.0] * len(fixes))
+    store = _ros2_bags.typestore()
+    _ros2_bags.write_bag(cwd / "rosbag2_2024_06_01-14_00_00", "sqlite3", {"/navsatfix/use": (
+        "sensor_msgs/msg/NavSatFix", [(stamp + _ros2_bags.RECEIVE_DELAY_NS, _ros2_bags.navsatfix(store, lap, i))
+                                      for i, stamp in enumerate(lap.stamps_ns)])})
+    _run(["drive", "--mode", "pursuit", "--laps", "1", "--max-speed", "5", "--log", "run.mcap"], cwd)
+
+
 def run(*args: str) -> Callable[[Path], None]:
     return lambda cwd: _run(list(args), cwd)
 
@@ -328,6 +352,9 @@ TABLE: dict[tuple[str, str], Spec] = {
                       "--exposure-us 12000 --white-balance 6500"): Spec(setup=frames("cloudy", "cloudy-masks")),
     # ROS 2 (issue 20): the old recording is written first; the drive's lap is shortened
     ("ros2.md", "log info rosbag2_2024_06_01-14_00_00"): Spec(setup=old_recording),
+    ("ros2.md", "laps rosbag2_2024_06_01-14_00_00 --track purdue-gp"): Spec(setup=old_recording_of_a_lap),
+    ("ros2.md", "laps rosbag2_2024_06_01-14_00_00 run.mcap --track purdue-gp --topic gnss=/navsatfix/use"):
+        Spec(setup=old_recording_of_a_lap),
     ("ros2.md", "record-waypoints --bag rosbag2_2024_06_01-14_00_00 -o tracks/purdue-2024.yaml"):
         Spec(setup=old_recording),
     ("ros2.md", "tune-grass rosbag2_2024_06_01-14_00_00 --topic camera=/color/image --sheet sheet.png -o "

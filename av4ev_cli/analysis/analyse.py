@@ -29,6 +29,7 @@ class LapsRequest:
     sectors: int | None = None
     vehicle: str | None = None
     max_speed_mps: float | None = None
+    topics: dict[str, str] = field(default_factory=dict)  # a recording's topics by role (--topic gnss=/name)
 
 
 @dataclass
@@ -98,8 +99,8 @@ def analyse(req: LapsRequest, tracks: SearchPath, calibrations: SearchPath) -> A
     probes = [probe(p) for p in req.sources]
     ref_probe = probe(spec.path) if spec.path is not None else None
     course = _course(req, probes + ([ref_probe] if ref_probe else []), tracks, calibrations)
-    runs = [split_laps(read_run(p, course.track), course) for p in probes]
-    other = split_laps(read_run(ref_probe, course.track), course) if ref_probe is not None else None
+    runs = [split_laps(read_run(p, course.track, req.topics), course) for p in probes]
+    other = split_laps(read_run(ref_probe, course.track, req.topics), course) if ref_probe is not None else None
     ref = reference_of(spec, runs, course, other)
     warnings = [r.trace.warning for r in runs if r.trace.warning]
     return Analysis(course, runs, ref, table_keys(runs, course, ref), warnings)

@@ -68,6 +68,8 @@ def probe(path: Path) -> Probe:
     p, where = Path(path), str(path)
     if not p.exists():
         raise InputError("cannot read: file not found", where)
+    if p.is_dir():  # a rosbag2 recording (open_recording says what is wrong with a folder that is not one)
+        return Probe(p, None, b"")
     if not p.is_file():
         raise InputError("not a regular file, expected a drive log or a GNSS recording", where)
     try:
@@ -80,11 +82,12 @@ def probe(path: Path) -> Probe:
     return Probe(p, _drive_meta(p) if head.startswith(MAGIC) else None, head)
 
 
-def read_run(source: Probe, track: Track) -> RunTrace:
-    """The run of a probed source; a GNSS recording's fixes are placed by ``track``'s origin."""
+def read_run(source: Probe, track: Track, topics: dict[str, str] | None = None) -> RunTrace:
+    """The run of a probed source; a GNSS recording's fixes are placed by ``track``'s origin; ``topics``
+    picks a recording's fix topic (``{"gnss": "/name"}``), as ``record-waypoints --bag --topic`` does."""
     if source.meta is not None:
         return read_drive_log(source.path, source.meta)
-    return read_recording(source.path, track, source.head)
+    return read_recording(source.path, track, source.head, topics or {})
 
 
 def _drive_meta(path: Path) -> dict[str, str] | None:
@@ -168,24 +171,32 @@ def _take(topic: str, d: Any, log_s: float, rows: dict[str, list[tuple[float, ..
                             _num(d.get("progress_m"))))
 
 
-def _source(path: Path, head: bytes) -> Any:
+SQLITE_MAGIC = b"SQLite format 3\x00"  # a rosbag2 recording's .db3 file
+
+
+def _source(path: Path, head: bytes, topics: dict[str, str]) -> Any:
+    """The GNSS source of a recording: a rosbag2 folder, .db3 or MCAP through the one recording reader,
+    a gpsd JSON capture, else an NMEA capture."""
     from av4ev_cli.gnss import sources
 
-    if head.startswith(b"\x89MCAP"):
-        return sources.bag(path)
+    if path.is_dir() or head.startswith((b"\x89MCAP", SQLITE_MAGIC)):
+        return sources.bag(path, topics=topics)
+    if topics:
+        raise InputError("--topic picks a topic of a recording (MCAP or rosbag2), not of an NMEA or gpsd capture",
+                         str(path))
     if head.lstrip().startswith(b"{"):
         return sources.gpsd_capture(path)
     return sources.nmea_file(path)
 
 
-def read_recording(path: Path, track: Track, head: bytes) -> RunTrace:
+def read_recording(path: Path, track: Track, head: bytes, topics: dict[str, str] | None = None) -> RunTrace:
     """The fixes of a GNSS recording, placed on ``track`` (its origin); fixes without a position dropped."""
     from av4ev_cli.geo import Projection, geodetic_to_local
     from av4ev_cli.gnss.fix import Fix, FixQuality
     from av4ev_cli.gnss.sources import SourceEvent
 
     origin = track.require_origin(f"placing the fixes of {path}")
-    src = _source(path, head)
+    src = _source(path, head, topics or {})
     rows, n_fix, notes = [], 0, []
     try:
         for item in src:

@@ -12,7 +12,7 @@ from av4ev_cli.cli.options import FORCE, JSON, PLOT, check_plot, positive
 from av4ev_cli.files import check_output
 
 SOURCES = typer.Argument(..., help="drive logs (.mcap) and GNSS recordings (NMEA capture, gpsd JSON capture, MCAP "
-                         "of NavSatFix/LocationFix).", dir_okay=False)
+                         "of NavSatFix/LocationFix, a ROS 2 recording: rosbag2 folder, .db3 or .mcap).")
 
 
 LEGEND = ("* a best sector; interp.: a line crossed over a gap, timed by interpolation; delta: against the "
@@ -35,6 +35,9 @@ def laps(
     plot: Path = PLOT,
     csv: Path = typer.Option(None, "--csv", metavar="FILE.csv", dir_okay=False,
                              help="Every lap resampled every metre along the race line."),
+    topic: list[str] = typer.Option(None, "--topic", metavar="[gnss=]/NAME",
+                                    help="The fix topic of a recording (default /navsatfix, /gnss/fix, or the "
+                                    "only NavSatFix/LocationFix topic)."),
     force: bool = FORCE,
     json_out: bool = JSON,
 ) -> None:
@@ -44,13 +47,17 @@ def laps(
       av4ev laps run.mcap
       av4ev laps run1.mcap run2.mcap --reference plan --plot laps.png
       av4ev laps lap.nmea --track purdue-gp --reference run.mcap:2 --csv laps.csv
+      av4ev laps rosbag2_2024_06_01-14_00_00 --track purdue-gp
     """
     from av4ev_cli.analysis.analyse import LapsRequest, analyse, parse_sectors
 
     env = get_env()
     if max_speed is not None:
         positive(max_speed, "--max-speed")
-    req = LapsRequest(list(sources), track, raceline, reference, parse_sectors(sectors), vehicle, max_speed)
+    from av4ev_cli.log.recording import parse_topics
+
+    topics = parse_topics(list(topic or ()), "gnss", ("gnss",))
+    req = LapsRequest(list(sources), track, raceline, reference, parse_sectors(sectors), vehicle, max_speed, topics)
     inputs = [*sources, raceline]
     if reference not in ("best", "plan"):  # a LOG or LOG:LAP is an input too
         inputs += [Path(reference), Path(reference.rpartition(":")[0] or reference)]

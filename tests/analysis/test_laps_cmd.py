@@ -202,7 +202,34 @@ def write_locationfix_mcap(path: Path, t, lat, lon, speed_mps: float) -> None:
         w.finish()
 
 
-@pytest.mark.parametrize("write", [write_nmea, write_gpsd, write_locationfix_mcap])
+def _ros2_bags():
+    """tests/log/_ros2_bags.py: recordings as the original ROS 2 stack writes them."""
+    import importlib
+    import sys
+
+    folder = str(Path(__file__).resolve().parents[1] / "log")
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
+    return importlib.import_module("_ros2_bags")
+
+
+def _write_rosbag2(storage: str):
+    def write(path: Path, t, lat, lon, speed_mps: float) -> None:
+        """The original stack's /navsatfix (RTK fixed: status 2) at the fixes' times, in a rosbag2 folder."""
+        bags = _ros2_bags()
+        store = bags.typestore()
+        t0_ns = 1_780_000_000_000_000_000
+        lap = bags.Lap([t0_ns + round(float(k) * 1e9) for k in t], [float(a) for a in lat], [float(b) for b in lon],
+                       [180.0] * len(t), [0.0] * len(t))
+        path.unlink(missing_ok=True)
+        bags.write_bag(path, storage, {"/navsatfix": ("sensor_msgs/msg/NavSatFix", [
+            (stamp + bags.RECEIVE_DELAY_NS, bags.navsatfix(store, lap, i)) for i, stamp in enumerate(lap.stamps_ns)])})
+    write.__name__ = f"write_rosbag2_{storage}"
+    return write
+
+
+@pytest.mark.parametrize("write", [write_nmea, write_gpsd, write_locationfix_mcap, _write_rosbag2("sqlite3"),
+                                   _write_rosbag2("mcap")], ids=lambda w: w.__name__)
 def test_a_recording_at_a_known_constant_speed_gives_its_known_lap_time(cli, tmp_path, write):
     rec = tmp_path / "person.rec"
     t, lat, lon, length = _lap_fixes(tmp_path, 4.0, 2.3)
@@ -218,6 +245,10 @@ def test_a_recording_at_a_known_constant_speed_gives_its_known_lap_time(cli, tmp
     assert run["laps"][0]["max_offset_m"] < 3.0  # the centre line, not the race line
     assert not run["laps"][0]["interpolated"] and run["laps"][0]["gaps_s"] == []  # fixes 0.1 s apart: no gap
     assert cli("laps", rec).code == ExitStatus.USAGE  # which track: a recording does not say
+    if rec.is_dir():  # a ROS 2 recording: its fix topic by role, as record-waypoints --bag takes it
+        assert cli("laps", rec, "--track", "purdue-gp", "--topic", "gnss=/navsatfix").code == ExitStatus.OK
+        r = cli("laps", rec, "--track", "purdue-gp", "--topic", "gnss=/fix")
+        assert r.code == ExitStatus.USAGE and "/fix" in r.err and "/navsatfix" in r.err, r.err
 
 
 def test_a_person_and_the_kart_compared(cli, tmp_path, runs):
@@ -354,3 +385,13 @@ def test_two_runs_level_on_their_best_laps_are_said_to_be_level():
     assert comparison_lines(cmp) == [
         "a.mcap and b.mcap are level (best laps); sectors S1 +0.00 s, S2 +0.02 s, S3 -0.02 s",
         "a.mcap is faster than c.mcap by 0.412 s (best laps)"]
+
+
+def test_a_topic_for_a_capture_without_topics_is_refused(cli, tmp_path):
+    rec = tmp_path / "person.nmea"
+    t, lat, lon, _ = _lap_fixes(tmp_path, 4.0, 1.2)
+    write_nmea(rec, t, lat, lon, 4.0)
+    r = cli("laps", rec, "--track", "purdue-gp", "--topic", "/navsatfix")
+    assert r.code == ExitStatus.USAGE and "--topic" in r.err and len(r.err.strip().splitlines()) == 1, r.err
+    r = cli("laps", rec, "--track", "purdue-gp", "--topic", "imu=/imu/data")
+    assert r.code == ExitStatus.USAGE and "reads gnss" in r.err, r.err
