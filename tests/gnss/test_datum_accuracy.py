@@ -73,11 +73,7 @@ def test_a_track_origin_is_in_one_datum_from_a_file_and_from_gpsd(cli, tmp_path)
     assert r1.code == ExitStatus.OK, r1.err
     epochs = [tpv(T0 + 0.2 * i, f.lat_deg, f.lon_deg, f.speed_mps, f.course_deg, alt_hae_m=f.alt_m)
               for i, f in enumerate(fixes)]
-    srv = GpsdServer([epochs], period_s=0.001)
-    r2 = cli("record-waypoints", "--gpsd", srv.address, "--auto-close", "--min-length", "40",
-             "-o", tmp_path / "gpsd.yaml", "--json", "--max-duration", "30")
-    srv.close()
-    assert r2.code == ExitStatus.OK, r2.err
+    r2 = _record_through_gpsd(cli, epochs, tmp_path / "gpsd.yaml")
     o1, o2 = load_track(tmp_path / "file.yaml").origin, load_track(tmp_path / "gpsd.yaml").origin
     assert o1 is not None and o2 is not None
     assert o1.alt_m == pytest.approx(o2.alt_m, abs=1e-3) == pytest.approx(180.0, abs=1e-3)  # loop_stream's height
@@ -106,17 +102,25 @@ def test_the_origin_takes_the_first_fix_that_has_an_altitude():
     assert float(a[0]) == pytest.approx(float(b[0]), abs=1e-6) and float(a[1]) == pytest.approx(float(b[1]), abs=1e-6)
 
 
+def _record_through_gpsd(cli, epochs, out):
+    """``record-waypoints --gpsd`` of ``epochs`` served by the test gpsd to ``out``: the result (exit 0 checked)."""
+    srv = GpsdServer([epochs], period_s=0.001)
+    try:
+        r = cli("record-waypoints", "--gpsd", srv.address, "--auto-close", "--min-length", "40", "-o", out,
+                "--json", "--max-duration", "30")
+    finally:
+        srv.close()
+    assert r.code == ExitStatus.OK, r.err
+    return r
+
+
 def test_a_recording_without_any_altitude_writes_an_origin_without_alt(cli, tmp_path):
     """gpsd's first report (mode 2) has no altitude; a stream that never has one leaves ``alt`` out."""
     fixes = _loop_fixes()
     epochs = [tpv(T0 + 0.2 * i, f.lat_deg, f.lon_deg, f.speed_mps, f.course_deg, mode=2, alt_hae_m=None)
               for i, f in enumerate(fixes)]
-    srv = GpsdServer([epochs], period_s=0.001)
     out = tmp_path / "t.yaml"
-    r = cli("record-waypoints", "--gpsd", srv.address, "--auto-close", "--min-length", "40", "-o", out,
-            "--json", "--max-duration", "30")
-    srv.close()
-    assert r.code == ExitStatus.OK, r.err
+    r = _record_through_gpsd(cli, epochs, out)
     text = out.read_text()
     origin_line = next(ln for ln in text.splitlines() if ln.startswith("origin:"))
     assert "alt" not in origin_line and r.json()["origin"]["alt"] is None
@@ -131,12 +135,8 @@ def test_gpsd_2d_first_then_3d_gives_the_3d_altitude(cli, tmp_path):
     epochs = [tpv(T0 + 0.2 * i, f.lat_deg, f.lon_deg, f.speed_mps, f.course_deg,
                   mode=2 if i < 4 else 3, alt_hae_m=None if i < 4 else 139.01)
               for i, f in enumerate(fixes)]
-    srv = GpsdServer([epochs], period_s=0.001)
     out = tmp_path / "t.yaml"
-    r = cli("record-waypoints", "--gpsd", srv.address, "--auto-close", "--min-length", "40", "-o", out,
-            "--json", "--max-duration", "30")
-    srv.close()
-    assert r.code == ExitStatus.OK, r.err
+    r = _record_through_gpsd(cli, epochs, out)
     assert load_track(out).origin.alt_m == pytest.approx(139.01) and r.json()["origin"]["alt"] == 139.01
 
 
@@ -168,12 +168,7 @@ def test_record_waypoints_through_gpsd_takes_sigma_from_gst_and_satellites_from_
     epochs = [sky(used=14) + gst(T0 + 0.2 * i, 0.007, 0.007)
               + tpv(T0 + 0.2 * i, f.lat_deg, f.lon_deg, f.speed_mps, f.course_deg, eph=11.4)
               for i, f in enumerate(fixes)]
-    srv = GpsdServer([epochs], period_s=0.001)
-    out = tmp_path / "t.yaml"
-    r = cli("record-waypoints", "--gpsd", srv.address, "--auto-close", "--min-length", "40", "-o", out,
-            "--json", "--max-duration", "30")
-    srv.close()
-    assert r.code == ExitStatus.OK, r.err
+    _record_through_gpsd(cli, epochs, tmp_path / "t.yaml")
     rows = list(csv.DictReader(io.StringIO((tmp_path / "t.fixes.csv").read_text())))
     assert rows and all(row["sigma_source"] == "receiver" for row in rows)
     assert all(float(row["sigma_m"]) == pytest.approx(0.0099, abs=1e-4) for row in rows)
