@@ -4,7 +4,7 @@ Read through the one reader (:mod:`av4ev_cli.log.recording`), in log-time order;
 with a standard ROS 2 type is converted (:mod:`av4ev_cli.log.ros2_messages`, the topics and types there) and
 written with its source log time, and its header stamp is the source message's timestamp (the log time for the
 JSON channels, which have none). The others (``/scene``, ``/drive/timing``, ``/sim/truth``, ``/ntrip/event``,
-``/raw/gnss``) are left out and listed. The input is never written; a log cut short is exported up to the
+``/raw/gnss``, ``/lap``, ``/lap/delta``) are left out and listed. The input is never written; a log cut short is exported up to the
 damage, and said so.
 """
 

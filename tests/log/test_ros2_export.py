@@ -112,7 +112,8 @@ def test_the_file_is_a_ros2_bag(exported):
         "ackermann_msgs/msg/AckermannDriveStamped"
     assert types["/diagnostics"] == "diagnostic_msgs/msg/DiagnosticArray" and types["/tf"] == "tf2_msgs/msg/TFMessage"
     assert types["/imu/data"] == "sensor_msgs/msg/Imu" and types["/camera/image/raw"] == "sensor_msgs/msg/Image"
-    assert set(summary["left_out"]) == {"/drive/timing", "/scene", "/sim/truth", "/raw/gnss"}
+    assert set(summary["left_out"]) == {"/drive/timing", "/scene", "/sim/truth", "/raw/gnss", "/lap",
+                                          "/lap/delta"}
 
 
 @pytest.mark.parametrize("reader", [_with_rosbags, _with_mcap_ros2])
