@@ -120,7 +120,7 @@ def _densify(poly: np.ndarray, closed: bool, max_seg_m: float) -> tuple[np.ndarr
     out = out if closed else np.vstack([out, pts[-1:]])
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(out, axis=0).T))])
     total = cum[-1] + (np.hypot(*(out[0] - out[-1])) if closed else 0.0)
-    return out, cum / total
+    return out, (cum / total if total > 0 else np.zeros_like(cum))  # a polyline of one point: no fraction
 
 
 class PointGrid:
