@@ -221,6 +221,18 @@ def shorter(old: str, new: str) -> Callable[[list[str]], list[str]]:
     return edit
 
 
+def free_ports(argv: list[str]) -> list[str]:
+    """The example's fixed local ports (8765, 8766) swapped for free ones: another run on this machine may hold them."""
+    import socket
+
+    def free() -> str:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return str(s.getsockname()[1])
+
+    return [free() if a in ("8765", "8766") else a for a in argv]
+
+
 def plus(*words: str) -> Callable[[list[str]], list[str]]:
     return lambda argv: argv + list(words)
 
@@ -330,6 +342,7 @@ TABLE: dict[tuple[str, str], Spec] = {
                             "-o tracks/purdue-left.yaml"):
         Spec(skip="gpsd at 127.0.0.1:2947 and a receiver (tests/gnss/test_real_gpsd.py records through the real "
                   "gpsd, on a port of its own)"),
+    ("drive.md", "drive --mode reactive --realtime --foxglove 8765 --foxglove-legacy 8766"): Spec(edit=free_ports),
     ("record-waypoints.md", "record-waypoints --sim --realtime --auto-close -o /tmp/sim.yaml"):
         Spec(edit=shorter("--realtime ", "")),  # the lap at receiver speed takes two minutes
     ("record-waypoints.md", "record-waypoints --bag run.mcap --topic /gnss/fix -o tracks/from-bag.yaml --json"):
