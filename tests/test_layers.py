@@ -16,6 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "av4ev_cli"
 LAYERS: list[tuple[str, ...]] = [  # top first; a unit imports only units of layers below its own
     ("__main__",),
     ("cli",),  # typer + rich, one thin module per command
+    ("campaign",),  # batches of headless simulated drives (av4ev campaign), local or on Dask
     ("session",),  # building a run without the terminal
     ("preflight", "emulate"),
     ("sim", "analysis"),  # the simulated kart: a drive backend; lap analysis of runs (av4ev laps)

@@ -57,6 +57,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "ntrip": ("av4ev_cli.cli.ntrip_cmd", "app", "NTRIP caster tools."),
     "laps": ("av4ev_cli.cli.laps_cmd", "laps",
              "Lap and sector times of drive logs and GNSS recordings, against the plan and each other."),
+    "campaign": ("av4ev_cli.cli.campaign_cmd", "campaign",
+                 "Run a matrix of simulated drives (tracks x faults x vary grid x seeds): is a config safe, which "
+                 "gains are best."),
     # (further commands register here)
 }
 

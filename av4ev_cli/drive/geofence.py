@@ -68,6 +68,7 @@ class OffTrackCounter:
     events: int = 0
     outside: bool = False
     max_outside_m: float = 0.0
+    least_margin_m: float = math.inf  # the footprint's least margin inside the nearer edge (negative: outside)
 
     def __call__(self, corners: np.ndarray) -> bool:
         return self.feed(float(self.frame.outside_m(corners).max()))
@@ -79,6 +80,7 @@ class OffTrackCounter:
             self.events += 1
         self.outside = now
         self.max_outside_m = max(self.max_outside_m, d)
+        self.least_margin_m = min(self.least_margin_m, -d)
         return now
 
 

@@ -45,6 +45,7 @@ class RunResult:
     summary: dict[str, Any]
     trace: Trace
     laps: LapCounter
+    least_margin_m: float = math.inf  # the footprint's least margin inside the nearer edge over the run (m)
 
 
 @dataclass
@@ -135,4 +136,4 @@ def run(setup: DriveSetup, backend: Backend, log: RunLog | None = None, geo: Geo
     cross_track_m = stages.score.fill_cross_track()
     summary = run_summary(setup, backend.name, ended, stages.score, stages.safety, t_s, clock.wall_s(),
                           clock.latencies_s, cross_track_m)
-    return RunResult(summary, stages.score.trace, stages.score.laps)
+    return RunResult(summary, stages.score.trace, stages.score.laps, stages.score.off_track.least_margin_m)

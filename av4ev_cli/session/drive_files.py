@@ -68,8 +68,10 @@ def _config(request: DriveRequest, replay: RawLog | None) -> DriveConfig:
     return recorded_config(replay.meta) or load_drive_config(None)
 
 
-def open_drive_files(request: DriveRequest, search: Search, operator: Operator) -> DriveFiles:
-    """Every input of ``request`` opened and validated (InputError, one line, on the first bad one)."""
+def open_drive_files(request: DriveRequest, search: Search, operator: Operator,
+                     config: DriveConfig | None = None) -> DriveFiles:
+    """Every input of ``request`` opened and validated (InputError, one line, on the first bad one);
+    ``config``: the drive config itself (a campaign's, its varied values set) instead of ``request.config``'s."""
     from av4ev_cli.perception.calibration import load_calibration
     from av4ev_cli.resources import open_track, open_vehicle
     from av4ev_cli.sim.faults import parse_fault
@@ -86,7 +88,7 @@ def open_drive_files(request: DriveRequest, search: Search, operator: Operator) 
         check_replay_mode(replay, request.mode)
         if replay.warning:
             operator.warn(replay.warning)  # a log cut short replays up to the cut
-    cfg = _config(request, replay)
+    cfg = _config(request, replay) if config is None else config
     vehicle = open_vehicle(request.vehicle, search("calibrations"))
     calibration_path = search("calibrations").resolve(request.calibration, "calibration")
     calibration = load_calibration(calibration_path)

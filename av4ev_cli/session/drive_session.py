@@ -44,8 +44,8 @@ class DriveSession:
     files: DriveFiles
     setup: DriveSetup
     backend: Backend
-    log: RunLog
-    log_path: Path
+    log: RunLog | None  # None: a headless run (a campaign's) keeps no log
+    log_path: Path | None
     raceline_source: str  # the summary's raceline_source: "csv", "track" or "optimised"
     geo: Callable[[float, float], tuple[float, float, float]] | None
     kart: KartParts | None = None
@@ -74,7 +74,8 @@ class DriveSession:
         def on_status(st: dict[str, Any]) -> None:
             if corrections is not None:  # the caster's drops and reconnects: in the log, and said
                 for event in corrections.events():
-                    log.record(NTRIP_TOPIC, st["t_s"], {"kind": event.kind, "message": event.message})
+                    if log is not None:
+                        log.record(NTRIP_TOPIC, st["t_s"], {"kind": event.kind, "message": event.message})
                     if ntrip_note is not None:
                         ntrip_note(event.message)
             if status is not None:
@@ -91,7 +92,8 @@ class DriveSession:
                 if self.corrections is not None:
                     self.corrections.stop()
             finally:
-                self.log.close()
+                if self.log is not None:
+                    self.log.close()
 
     def __enter__(self) -> DriveSession:
         return self
@@ -112,7 +114,7 @@ class DriveSession:
             summary["ntrip"] = self.corrections.report()
         summary["raceline_source"] = self.raceline_source
         summary["seed"] = self.request.seed
-        summary["log_path"] = str(self.log_path)
+        summary["log_path"] = None if self.log_path is None else str(self.log_path)
         if self.request.log_ros2 is not None:
             summary["log_ros2_path"] = str(self.request.log_ros2)
         if plot is not None:
@@ -155,8 +157,10 @@ def _kart_metadata(kart: KartParts, skip_preflight: bool) -> dict[str, str]:
             "ntrip": "" if kart.corrections is None else kart.corrections.label}
 
 
-def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path, operator: Operator) -> DriveSession:
-    """The race line, the backend (on the kart: corrections and preflight first) and the open run log."""
+def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path | None,
+                        operator: Operator) -> DriveSession:
+    """The race line, the backend (on the kart: corrections and preflight first) and the open run log
+    (``log_path`` None: no log, a headless simulator run; not on the kart)."""
     from av4ev_cli.drive.race_line import race_line_for
     from av4ev_cli.log.run_log import RunLog
 
@@ -165,13 +169,18 @@ def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path
     meta = run_metadata(request, files, source)
     files_used = attachments(request, files)
     geo = geodetic(files.track)
-    backend, perception, kart = _backend(request, files, line, log_path.parent, operator)
+    if log_path is None and request.backend == "kart":
+        raise ValueError("a run on the kart always keeps its log")
+    backend, perception, kart = _backend(request, files, line, Path.cwd() if log_path is None else log_path.parent,
+                                         operator)
     setup = DriveSetup(request.mode, files.track, line, files.vehicle, files.cfg, laps=request.laps,
                        duration_s=request.duration_s, max_speed_mps=files.cap_mps, perception=perception,
                        realtime=request.realtime, log_raw=request.log_raw)
     if kart is not None:
         assert request.kart is not None
         meta.update(_kart_metadata(kart, request.kart.skip_preflight))
+    if log_path is None:
+        return DriveSession(request, files, setup, backend, None, None, source, geo)
     try:
         log = RunLog(log_path, meta, files_used, image_hz=files.cfg.log.image_hz, raw=request.log_raw,
                      extra_topics=() if kart is None or kart.corrections is None else (NTRIP_TOPIC,),
