@@ -16,6 +16,7 @@ from typing import Any
 from av4ev_cli.campaign.runs import Plan, Run, run_one
 from av4ev_cli.errors import InputError, WorkFailed
 
+CONNECT_TIMEOUT_S = 10.0  # --dask: how long to try the scheduler
 EXTRA_HINT = "pip install '.[campaign]' in the av4ev checkout (or pip install 'av4ev-cli[campaign]')"
 
 
@@ -62,7 +63,7 @@ def run_dask(plan: Plan, runs: Sequence[Run], address: str) -> Iterator[dict[str
     from dask.distributed import Client, as_completed
 
     try:
-        client = Client(address, timeout=10)
+        client = Client(address, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as exc:
         raise WorkFailed(f"--dask {address}: cannot reach the scheduler ({exc})") from None
     try:
