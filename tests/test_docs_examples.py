@@ -201,6 +201,13 @@ def old_recording_of_a_lap(cwd: Path) -> None:
     _run(["drive", "--mode", "pursuit", "--laps", "1", "--max-speed", "5", "--log", "run.mcap"], cwd)
 
 
+def safety_spec(cwd: Path) -> None:
+    """docs/campaign.md's safety.yaml, small: 2 seeds x 2 scenarios x 3 values of 3 s each."""
+    (cwd / "safety.yaml").write_text("mode: pursuit\ntracks: [purdue-gp]\nseeds: 0..1\n"
+                                     "faults: [none, gnss-dropout@1:1]\nlaps: 1\nduration_s: 3\n"
+                                     "vary: {pursuit.kp: [1.5, 2.0, 2.5]}\n")
+
+
 def run(*args: str) -> Callable[[Path], None]:
     return lambda cwd: _run(list(args), cwd)
 
@@ -243,6 +250,10 @@ CASTER = "an NTRIP caster on the network (tests/gnss/test_ntrip*.py run the clie
 EMULATED = Spec(edit=plus("--duration", "1"))  # emulate runs until Ctrl-C: here for 1 s
 
 TABLE: dict[tuple[str, str], Spec] = {
+    ("campaign.md", "campaign safety.yaml --csv safety.csv --fail-on off-track"): Spec(setup=safety_spec),
+    ("campaign.md", "drive --mode pursuit --track purdue-gp --laps 3 --seed 12 --config safety-configs/vary-3.yaml "
+                    "--sim-fault gnss-dropout@20:2"):
+        Spec(setup=both(safety_spec, run("campaign", "safety.yaml")), edit=shorter("--laps 3", "--duration 3")),
     ("laps.md", "laps runs/run.mcap --plot laps.png"): Spec(setup=lap_runs),
     ("laps.md", "laps runs/old.mcap runs/new.mcap --reference plan --csv laps.csv"): Spec(setup=lap_runs),
     ("laps.md", "laps person.nmea --track purdue-gp --reference runs/new.mcap:1"): Spec(setup=lap_runs),
