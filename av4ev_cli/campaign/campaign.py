@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,7 +40,7 @@ class Prepared:
     configs: list[Path]  # the grid's config files (none without vary)
     configs_todo: list[Path] = field(default_factory=list)
 
-    def rows(self) -> Iterator[dict[str, Any]]:
+    def rows(self) -> Generator[dict[str, Any], None, None]:
         """The rows as they finish, from the asked executor."""
         from av4ev_cli.campaign.executors import default_jobs, run_dask, run_local
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Sequence
 from typing import Any
 
 from av4ev_cli.campaign.runs import Plan, Run, run_one
@@ -40,7 +40,7 @@ def _quiet_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it keeps the finished rows
 
 
-def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Iterator[dict[str, Any]]:
+def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Generator[dict[str, Any], None, None]:
     """The rows, in the order they finish, from ``jobs`` worker processes (1: in this process)."""
     if jobs == 1:
         for run in runs:
@@ -57,7 +57,7 @@ def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Iterator[dict[str, 
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def run_dask(plan: Plan, runs: Sequence[Run], address: str) -> Iterator[dict[str, Any]]:
+def run_dask(plan: Plan, runs: Sequence[Run], address: str) -> Generator[dict[str, Any], None, None]:
     """The rows, in the order they finish, from the Dask scheduler at ``address`` (``tcp://HOST:8786``)."""
     require_extra("dask.distributed", "--dask")
     from dask.distributed import Client, as_completed

@@ -66,17 +66,23 @@ def campaign(
 
 def _collect(env: Environment, prepared: Any, rows: list[dict[str, Any]]) -> None:
     """Append the rows as they finish, under a progress bar (runs done, failures, time left) on a terminal."""
-    total = len(prepared.runs)
-    if not env.is_terminal:
-        rows.extend(prepared.rows())
-        return
+    from contextlib import closing
+
+    with closing(prepared.rows()) as finished:  # closed at once on Ctrl-C: the runs not started are cancelled
+        if not env.is_terminal:
+            rows.extend(finished)
+            return
+        _with_bar(env, finished, len(prepared.runs), rows)
+
+
+def _with_bar(env: Environment, finished: Any, total: int, rows: list[dict[str, Any]]) -> None:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
     with Progress("{task.description}", BarColumn(), MofNCompleteColumn(), "failed {task.fields[failed]}",
                   TimeRemainingColumn(), console=env.console, transient=True) as bar:
         task = bar.add_task("runs", total=total, failed=0)
         failed = 0
-        for row in prepared.rows():
+        for row in finished:
             rows.append(row)
             failed += bool(row["failed"])
             bar.update(task, advance=1, failed=failed)
