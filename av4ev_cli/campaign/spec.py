@@ -90,6 +90,8 @@ class CampaignSpec(Strict):
         for t in tracks:
             if t.startswith("/dev/"):
                 raise ValueError(f"a campaign only runs the simulator: a track is a name or a file, got {t!r}")
+        if len(set(tracks)) != len(tracks):
+            raise ValueError("a track is listed twice")
         return tracks
 
     @field_validator("faults")

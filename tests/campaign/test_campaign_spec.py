@@ -61,6 +61,7 @@ def test_unknown_and_device_keys_are_refused(tmp_path: Path, line: str, expect: 
     ("faults: [none, gnss-dropout@20:2, camera-freeze@30:0.5]", "faults: [gnss-dropout@x:2]", "T and D"),
     ("faults: [none, gnss-dropout@20:2, camera-freeze@30:0.5]", "faults: [warp-drive@1:2]", "KIND@T:D"),
     ("tracks: [purdue-gp]", "tracks: [/dev/ttyUSB0]", "only runs the simulator"),
+    ("tracks: [purdue-gp]", "tracks: [purdue-gp, purdue-gp]", "twice"),
     ("mode: pursuit", "mode: kart", "mode"),
     ("laps: 3", "laps: .nan", "laps"),
 ])

@@ -121,3 +121,26 @@ def test_a_kart_session_against_the_emulator(tmp_path, kart):
     assert (av["skip_preflight"], av["preflight_failed"], av["kill_switch_tested"], av["ntrip"]) == (
         "false", "", "true", "")
     assert len(msgs["/mcs/feedback"]) > 20 and max(c["speed_mps"] for c in msgs["/drive/command"]) > 0.5
+
+
+def test_a_headless_session_keeps_no_log_and_drives_the_same(tmp_path):
+    """log_path None (a campaign's run): no file, the same figures as the logged run; a config given as data."""
+    from av4ev_cli.drive.drive_config import DriveConfig
+
+    request = DriveRequest("pursuit", duration_s=3.0, seed=2, sim_faults=("gnss-dropout@1:1",))
+    with build(request, tmp_path / "logged.mcap") as session:
+        logged = session.summary(session.run())
+    operator = Headless()
+    files = open_drive_files(request, search, operator, DriveConfig().with_overrides({"pursuit.kp": 2.0}))
+    with build_drive_session(request, files, None, operator) as session:
+        assert session.log is None
+        result = session.run()
+    headless = session.summary(result)
+    assert headless["log_path"] is None and list(tmp_path.iterdir()) == [tmp_path / "logged.mcap"]
+    for key in ("ended", "lap_times_s", "off_track_events", "stops", "rms_cross_track_error_m",
+                "max_cross_track_error_m", "sim_time_s"):
+        assert headless[key] == logged[key], key
+    assert 0 < result.least_margin_m < 5
+    kart = DriveRequest("pursuit", backend="kart", kart=KartRequest(mcs_port="/dev/null"))
+    with pytest.raises(ValueError, match="keeps its log"):
+        build_drive_session(kart, files, None, operator)
