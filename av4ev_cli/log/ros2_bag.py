@@ -132,14 +132,10 @@ class Ros2RunLog:
         self._scan_frame_sent = write_scan(self.bag, n, n, float(angles_rad[0]), float(angles_rad[-1]), ranges_m,
                                            (offset_xy_m[0], offset_xy_m[1], 0.0), self._scan_frame_sent)
 
-    def image(self, t_s: float, bgr: np.ndarray) -> None:
-        """The frame RunLog logged (call it only when RunLog.image did): the same JPEG."""
-        import cv2
-
-        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 80])
-        if ok:
-            n = self.ns(t_s)
-            self.bag.write(rm.IMAGE_TOPIC, rm.COMPRESSED_IMAGE, n, rm.compressed_image(n, "camera", "jpeg", buf.tobytes()))
+    def image(self, t_s: float, jpeg: bytes) -> None:
+        """The JPEG RunLog.image logged (encoded once, there), as a CompressedImage."""
+        n = self.ns(t_s)
+        self.bag.write(rm.IMAGE_TOPIC, rm.COMPRESSED_IMAGE, n, rm.compressed_image(n, "camera", "jpeg", jpeg))
 
     def raw_image(self, t_s: float, bgr: np.ndarray, received_s: float | None = None) -> None:
         h, w = bgr.shape[:2]

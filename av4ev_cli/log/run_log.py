@@ -192,10 +192,11 @@ class RunLog:
         if not ok:
             return False
         self._last_image = t_s
-        self.image_ch.log(CompressedImage(timestamp=self._ts(t_s), frame_id="camera", data=buf.tobytes(),
+        jpeg = buf.tobytes()
+        self.image_ch.log(CompressedImage(timestamp=self._ts(t_s), frame_id="camera", data=jpeg,
                                           format="jpeg"), log_time=self.ns(t_s))
         if self.ros2 is not None:
-            self.ros2.image(t_s, bgr)
+            self.ros2.image(t_s, jpeg)
         return True
 
     def raw_image(self, t_s: float, bgr: np.ndarray, received_s: float | None = None) -> None:
