@@ -23,7 +23,7 @@ Angles: degrees of steering-shaft angle, positive left. Speed: m/s along vehicle
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -124,7 +124,7 @@ def step(state: PlantState, cmd: ActuatorCommand, dt_s: float, p: PlantParams) -
     v_new = v + a * dt_s
     if sign != 0.0 and v_new * sign < 0.0 and (a_brake > 0.0 or v_target * sign >= 0.0):
         v_new = 0.0  # braking or coasting stops the kart; it does not reverse it
-    return replace(state, steer_deg=steer, brake_psi=brake, speed_mps=v_new, time_s=state.time_s + dt_s)
+    return PlantState(steer, brake, v_new, state.time_s + dt_s)  # (not dataclasses.replace: a hot path)
 
 
 def mcs_command(steer_deg: float, v_des_mps: float, v_meas_mps: float, p: PlantParams) -> ActuatorCommand:

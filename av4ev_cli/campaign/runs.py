@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from av4ev_cli.campaign.spec import CampaignSpec, Value, scenario_faults
+from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.errors import InputError
 
 # the columns of every row, in order; the varied keys come after ``scenario``
@@ -45,6 +46,7 @@ class Plan:
     configs: tuple[dict[str, Any], ...]  # DriveConfig.model_dump() of each combo
     cwd: str
     config_dir: str
+    lines: dict[tuple[str, float], tuple[RaceLine, str]]  # (track, speed cap m/s) -> its race line and source
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -62,16 +64,23 @@ class Plan:
 
 
 def make_plan(spec: CampaignSpec, where: str, cwd: Path, config_dir: Path) -> Plan:
-    """The grid's configs (the base with each combination set), checked; the tracks opened once (InputError)."""
+    """The grid's configs (the base with each combination set), checked; the tracks opened and their race lines
+    prepared once per track and speed cap, for every run (InputError)."""
     from av4ev_cli.drive.drive_config import load_drive_config
-    from av4ev_cli.resources import SearchPath, open_track
+    from av4ev_cli.drive.race_line import race_line_for
+    from av4ev_cli.resources import SearchPath, open_track, open_vehicle
+    from av4ev_cli.session.drive_files import speed_cap_mps
 
     base = load_drive_config(None if spec.config is None else _from(cwd, spec.config))
     combos = tuple(spec.grid())
-    configs = tuple(base.with_overrides(dict(c), f"{where}: vary").model_dump() for c in combos)
-    for track in spec.tracks:
-        open_track(track, SearchPath.default("tracks", cwd, config_dir))
-    return Plan(spec, combos, configs, str(cwd), str(config_dir))
+    cfgs = [base.with_overrides(dict(c), f"{where}: vary") for c in combos]
+    vehicle = open_vehicle(spec.vehicle, SearchPath.default("calibrations", cwd, config_dir))
+    lines: dict[tuple[str, float], tuple[RaceLine, str]] = {}
+    for name in spec.tracks:
+        track = open_track(name, SearchPath.default("tracks", cwd, config_dir))
+        for cap_mps in sorted({speed_cap_mps(None, cfg, vehicle) for cfg in cfgs}):
+            lines[(name, cap_mps)] = race_line_for(track, vehicle, None, cap_mps)
+    return Plan(spec, combos, tuple(c.model_dump() for c in cfgs), str(cwd), str(config_dir), lines)
 
 
 def _from(cwd: Path, path: Path) -> Path:
@@ -115,7 +124,8 @@ def _drive(plan: Plan, run: Run, started: float) -> tuple[dict[str, Any], float]
     operator = Headless()
     files = open_drive_files(request, search, operator, DriveConfig.model_validate(plan.configs[run.combo]))
     deadline = math.inf if spec.timeout_s is None else started + spec.timeout_s
-    with build_drive_session(request, files, None, operator) as session:
+    line = plan.lines[(run.track, files.cap_mps)]
+    with build_drive_session(request, files, None, operator, line) as session:
         result = session.run(should_stop=lambda: time.monotonic() > deadline)
     if result.summary["ended"] == "interrupted":
         raise Timeout(f"timed out after {spec.timeout_s:g} s (timeout_s)")

@@ -27,11 +27,14 @@ wrap = wrap_pi  # (-pi, pi], radians
 
 @dataclass
 class Ekf:
-    """The filter. ``initialised`` is False until the first position fix (or :meth:`reset`)."""
+    """The filter. ``initialised`` is False until the first position fix (or :meth:`reset`).
+
+    The state and the (symmetric) covariance are kept as floats, the 3x3 algebra written out: the filter runs
+    several times a tick, where small numpy matrices cost more than the arithmetic. :attr:`x` and :attr:`P` give
+    (and take) them as arrays.
+    """
 
     cfg: EkfConfig = field(default_factory=EkfConfig)
-    x: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    P: np.ndarray = field(default_factory=lambda: np.eye(3))  # noqa: N815 - the usual name
     t_s: float = 0.0
     initialised: bool = False
     heading_known: bool = False
@@ -40,11 +43,36 @@ class Ekf:
     omega_radps: float = 0.0
 
     def __post_init__(self) -> None:
-        self._q_per_dt0 = np.diag(self.cfg.q_diag) / self.cfg.dt0_s  # Q = this * dt (built once)
+        q = [float(v) / self.cfg.dt0_s for v in self.cfg.q_diag]  # Q = diag(q) dt (built once)
+        self._q0, self._q1, self._q2 = q
+        self._x = [0.0, 0.0, 0.0]  # x_m, y_m, yaw_rad
+        self._p = [1.0, 0.0, 0.0, 1.0, 0.0, 1.0]  # P00, P01, P02, P11, P12, P22
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state [x_m, y_m, yaw_rad] (a copy)."""
+        return np.array(self._x)
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self._x = [float(v) for v in np.asarray(value, dtype=float).reshape(3)]
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 - the usual name
+        """The covariance (3, 3) (a copy; set it whole)."""
+        p00, p01, p02, p11, p12, p22 = self._p
+        return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])
+
+    @P.setter
+    def P(self, value: np.ndarray) -> None:  # noqa: N802
+        a = np.asarray(value, dtype=float).reshape(3, 3)
+        a = 0.5 * (a + a.T)
+        self._p = [float(a[0, 0]), float(a[0, 1]), float(a[0, 2]), float(a[1, 1]), float(a[1, 2]), float(a[2, 2])]
 
     def reset(self, x_m: float, y_m: float, yaw_rad: float, t_s: float) -> None:
-        self.x = np.array([x_m, y_m, wrap(yaw_rad)])
-        self.P = np.diag(self.cfg.p0_diag).astype(float)
+        self._x = [float(x_m), float(y_m), wrap(yaw_rad)]
+        d0, d1, d2 = (float(v) for v in self.cfg.p0_diag)
+        self._p = [d0, 0.0, 0.0, d1, 0.0, d2]
         self.t_s = t_s
         self.initialised = True
         self.rejects_in_row = 0
@@ -57,15 +85,19 @@ class Ekf:
             self.omega_radps = float(omega_radps)
 
     def predict(self, dt_s: float) -> None:
-        """Advance by ``dt_s`` with the held inputs (no-op for dt <= 0)."""
+        """Advance by ``dt_s`` with the held inputs (no-op for dt <= 0): P = F P F^T + Q dt with
+        F = [[1, 0, a], [0, 1, b], [0, 0, 1]], a = -v sin(yaw) dt, b = v cos(yaw) dt."""
         if dt_s <= 0.0:
             return
         v, w = self.v_mps, self.omega_radps
-        yaw = self.x[2]
+        x, y, yaw = self._x
         c, s = math.cos(yaw), math.sin(yaw)
-        self.x = np.array([self.x[0] + v * c * dt_s, self.x[1] + v * s * dt_s, wrap(yaw + w * dt_s)])
-        f = np.array([[1.0, 0.0, -v * s * dt_s], [0.0, 1.0, v * c * dt_s], [0.0, 0.0, 1.0]])
-        self.P = f @ self.P @ f.T + self._q_per_dt0 * dt_s
+        self._x = [x + v * c * dt_s, y + v * s * dt_s, wrap(yaw + w * dt_s)]
+        a, b = -v * s * dt_s, v * c * dt_s
+        p00, p01, p02, p11, p12, p22 = self._p
+        q02, q12 = p02 + a * p22, p12 + b * p22  # (F P) [0, 2], [1, 2]
+        self._p = [p00 + a * p02 + a * q02 + self._q0 * dt_s, p01 + b * p02 + a * q12, q02,
+                   p11 + b * p12 + b * q12 + self._q1 * dt_s, q12, p22 + self._q2 * dt_s]
         self.t_s += dt_s
 
     def predict_to(self, t_s: float) -> None:
@@ -86,18 +118,15 @@ class Ekf:
             return False
         ax, ay = lever_m
         if not self.initialised:
-            yaw = self.x[2]
+            yaw = self._x[2]
             self.reset(x_m - ax * math.cos(yaw) + ay * math.sin(yaw), y_m - ax * math.sin(yaw) - ay * math.cos(yaw),
                        yaw, t_s)
             return True
         self.predict_to(t_s)
-        yaw = self.x[2]
+        px, py, yaw = self._x
         c, s = math.cos(yaw), math.sin(yaw)
-        z_pred = np.array([self.x[0] + ax * c - ay * s, self.x[1] + ax * s + ay * c])
-        h = np.array([[1.0, 0.0, -ax * s - ay * c], [0.0, 1.0, ax * c - ay * s]])
-        r = np.eye(2) * sigma_m**2
-        innov = np.array([x_m, y_m]) - z_pred
-        ok = self._update(innov, h, r, self.cfg.gate_position)
+        ok = self._update_position(x_m - (px + ax * c - ay * s), y_m - (py + ax * s + ay * c),
+                                   -ax * s - ay * c, ax * c - ay * s, sigma_m * sigma_m)
         if ok:
             self.rejects_in_row = 0
         else:
@@ -112,39 +141,55 @@ class Ekf:
         if not (math.isfinite(yaw_rad) and math.isfinite(sigma_rad) and sigma_rad > 0):
             return False
         self.predict_to(t_s)
+        p00, p01, p02, p11, p12, p22 = self._p
         if not self.heading_known:
-            self.x[2] = wrap(yaw_rad)
-            self.P[2, :] = 0.0
-            self.P[:, 2] = 0.0
-            self.P[2, 2] = sigma_rad**2
+            self._x[2] = wrap(yaw_rad)
+            self._p = [p00, p01, 0.0, p11, 0.0, sigma_rad**2]
             self.heading_known = True
             return True
         # H = [0, 0, 1]: the scalar form of the update (the IMU runs at 100 Hz)
-        innov = wrap(yaw_rad - self.x[2])
-        p = self.P
-        s = p[2, 2] + sigma_rad**2
+        x, y, yaw = self._x
+        innov = wrap(yaw_rad - yaw)
+        s = p22 + sigma_rad**2
         if not innov * innov / s <= self.cfg.gate_heading:
             return False
-        k = p[:, 2] / s
-        self.x = self.x + k * innov
-        self.x[2] = wrap(self.x[2])
-        self.P = p - np.outer(k, p[2, :])
-        self.P = 0.5 * (self.P + self.P.T)
+        k0, k1, k2 = p02 / s, p12 / s, p22 / s
+        self._x = [x + k0 * innov, y + k1 * innov, wrap(yaw + k2 * innov)]
+        self._p = [p00 - k0 * p02, p01 - 0.5 * (k0 * p12 + k1 * p02), p02 - 0.5 * (k0 * p22 + k2 * p02),
+                   p11 - k1 * p12, p12 - 0.5 * (k1 * p22 + k2 * p12), p22 - k2 * p22]
         return True
 
-    def _update(self, innov: np.ndarray, h: np.ndarray, r: np.ndarray, gate: float) -> bool:
-        s = h @ self.P @ h.T + r
-        s_inv = np.linalg.inv(s)
-        d2 = float(innov @ s_inv @ innov)
-        if not d2 <= gate:
+    def _update_position(self, e0: float, e1: float, h02: float, h12: float, r: float) -> bool:
+        """The position update: innovation (e0, e1) m, H = [[1, 0, h02], [0, 1, h12]], R = r I (m^2); the gate on
+        the Mahalanobis distance, then the Joseph form (it stays symmetric and positive)."""
+        p00, p01, p02, p11, p12, p22 = self._p
+        # P H^T (3 x 2) and S = H P H^T + R (2 x 2, symmetric)
+        a00, a10, a20 = p00 + p02 * h02, p01 + p12 * h02, p02 + p22 * h02
+        a01, a11, a21 = p01 + p02 * h12, p11 + p12 * h12, p12 + p22 * h12
+        s00, s01, s11 = a00 + h02 * a20 + r, a01 + h02 * a21, a11 + h12 * a21 + r
+        det = s00 * s11 - s01 * s01
+        if not det > 0.0:
             return False
-        k = self.P @ h.T @ s_inv
-        self.x = self.x + k @ innov
-        self.x[2] = wrap(self.x[2])
-        i_kh = np.eye(3) - k @ h
-        self.P = i_kh @ self.P @ i_kh.T + k @ r @ k.T  # Joseph form: stays symmetric, positive
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        if not e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1) <= self.cfg.gate_position:
+            return False
+        k = [(a00 * i00 + a01 * i01, a00 * i01 + a01 * i11), (a10 * i00 + a11 * i01, a10 * i01 + a11 * i11),
+             (a20 * i00 + a21 * i01, a20 * i01 + a21 * i11)]  # K = P H^T S^-1 (3 x 2)
+        x, y, yaw = self._x
+        self._x = [x + k[0][0] * e0 + k[0][1] * e1, y + k[1][0] * e0 + k[1][1] * e1,
+                   wrap(yaw + k[2][0] * e0 + k[2][1] * e1)]
+        h = ((1.0, 0.0, h02), (0.0, 1.0, h12))
+        m = [[(1.0 if i == j else 0.0) - k[i][0] * h[0][j] - k[i][1] * h[1][j] for j in range(3)] for i in range(3)]
+        p = ((p00, p01, p02), (p01, p11, p12), (p02, p12, p22))
+        mp = [[sum(m[i][n] * p[n][j] for n in range(3)) for j in range(3)] for i in range(3)]
+
+        def joseph(i: int, j: int) -> float:  # (I - K H) P (I - K H)^T + K R K^T
+            return sum(mp[i][n] * m[j][n] for n in range(3)) + r * (k[i][0] * k[j][0] + k[i][1] * k[j][1])
+
+        self._p = [joseph(0, 0), joseph(0, 1), joseph(0, 2), joseph(1, 1), joseph(1, 2), joseph(2, 2)]
         return True
 
     @property
     def pose(self) -> tuple[float, float, float]:
-        return float(self.x[0]), float(self.x[1]), float(self.x[2])
+        x, y, yaw = self._x
+        return x, y, yaw

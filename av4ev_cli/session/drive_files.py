@@ -92,9 +92,14 @@ def open_drive_files(request: DriveRequest, search: Search, operator: Operator,
     vehicle = open_vehicle(request.vehicle, search("calibrations"))
     calibration_path = search("calibrations").resolve(request.calibration, "calibration")
     calibration = load_calibration(calibration_path)
-    cap_mps = min(v for v in (request.max_speed_mps, cfg.max_speed_mps, vehicle.max_speed_mps) if v is not None)
+    cap_mps = speed_cap_mps(request.max_speed_mps, cfg, vehicle)
     return DriveFiles(track, vehicle, _vehicle_path(search, request.vehicle), calibration, calibration_path, cfg,
                       cap_mps, faults, replay)
+
+
+def speed_cap_mps(asked_mps: float | None, cfg: DriveConfig, vehicle: Vehicle) -> float:
+    """The hard speed cap (m/s): the request's (``--max-speed``), else the config's, else the vehicle's; the least."""
+    return min(v for v in (asked_mps, cfg.max_speed_mps, vehicle.max_speed_mps) if v is not None)
 
 
 def run_metadata(request: DriveRequest, files: DriveFiles, raceline_source: str) -> dict[str, str]:

@@ -157,31 +157,36 @@ def _kart_metadata(kart: KartParts, skip_preflight: bool) -> dict[str, str]:
             "ntrip": "" if kart.corrections is None else kart.corrections.label}
 
 
-def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path | None,
-                        operator: Operator) -> DriveSession:
+def build_drive_session(request: DriveRequest, files: DriveFiles, log_path: Path | None, operator: Operator,
+                        prepared_line: tuple[RaceLine, str] | None = None) -> DriveSession:
     """The race line, the backend (on the kart: corrections and preflight first) and the open run log
-    (``log_path`` None: no log, a headless simulator run; not on the kart)."""
+    (``log_path`` None: no log, a headless simulator run; not on the kart). ``prepared_line``: the race
+    line and its source already prepared for these files (a campaign's, once per track), else it is prepared here."""
     from av4ev_cli.drive.race_line import race_line_for
-    from av4ev_cli.log.run_log import RunLog
 
-    with operator.busy("preparing the race line..."), operator.named("race line"):
-        line, source = race_line_for(files.track, files.vehicle, request.raceline, files.cap_mps)
-    meta = run_metadata(request, files, source)
-    files_used = attachments(request, files)
-    geo = geodetic(files.track)
     if log_path is None and request.backend == "kart":
         raise ValueError("a run on the kart always keeps its log")
+    if prepared_line is None:
+        with operator.busy("preparing the race line..."), operator.named("race line"):
+            prepared_line = race_line_for(files.track, files.vehicle, request.raceline, files.cap_mps)
+    line, source = prepared_line
+    logged = log_path is not None  # a headless run reads no file again for a log
+    meta = run_metadata(request, files, source) if logged else {}
+    files_used = attachments(request, files) if logged else []
+    geo = geodetic(files.track)
     backend, perception, kart = _backend(request, files, line, Path.cwd() if log_path is None else log_path.parent,
                                          operator)
     setup = DriveSetup(request.mode, files.track, line, files.vehicle, files.cfg, laps=request.laps,
                        duration_s=request.duration_s, max_speed_mps=files.cap_mps, perception=perception,
                        realtime=request.realtime, log_raw=request.log_raw)
+    if log_path is None:
+        return DriveSession(request, files, setup, backend, None, None, source, geo)
     if kart is not None:
         assert request.kart is not None
         meta.update(_kart_metadata(kart, request.kart.skip_preflight))
-    if log_path is None:
-        return DriveSession(request, files, setup, backend, None, None, source, geo)
     try:
+        from av4ev_cli.log.run_log import RunLog
+
         log = RunLog(log_path, meta, files_used, image_hz=files.cfg.log.image_hz, raw=request.log_raw,
                      extra_topics=() if kart is None or kart.corrections is None else (NTRIP_TOPIC,),
                      sensors=watched_sensors(request.mode, backend.needs), ros2=request.log_ros2)

@@ -9,7 +9,7 @@ ratio, the mean speed and steer over the step).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from av4ev_cli import plant
 from av4ev_cli.vehicle import Vehicle
@@ -55,5 +55,5 @@ class SimKart:
         p1 = plant.step(s.plant, cmd, dt_s, self.params)
         x, y, yaw, self.yaw_rate_radps = plant.bicycle_step(s.x_m, s.y_m, s.yaw_rad, s.plant, p1, dt_s,
                                                             self.vehicle.wheelbase_m, self.vehicle.steering_ratio)
-        self.state = replace(s, x_m=x, y_m=y, yaw_rad=yaw, plant=p1)
+        self.state = KartState(x, y, yaw, p1)  # (not dataclasses.replace: a hot path)
         return self.state

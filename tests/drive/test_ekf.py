@@ -67,7 +67,9 @@ def test_gates_reject_outliers():
     assert not f.update_position(0.0, 5.0, 0.0, 0.02)  # 9.21 gate, 2 dof
     assert f.pose[0] == pytest.approx(0.0, abs=0.01)
     f.update_heading(0.0, 0.0, 0.01)
-    f.P[2, 2] = 1e-4
+    p = f.P
+    p[2, 2] = 1e-4
+    f.P = p  # (P is a copy: set whole)
     assert not f.update_heading(0.0, 0.5, 0.01)  # 6.63 gate, 1 dof
 
 
