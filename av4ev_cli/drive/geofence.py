@@ -31,6 +31,9 @@ class TrackFrame:
         self.length_m = track.length_m
         self._tree = cKDTree(self.xy)
         self._projection: ArcProjection | None = None
+        # the same as plain floats, for :meth:`place` (a few points every tick)
+        self._rows = list(zip(self.xy[:, 0].tolist(), self.xy[:, 1].tolist(), self.normals[:, 0].tolist(),
+                              self.normals[:, 1].tolist(), self.w_left.tolist(), self.w_right.tolist(), strict=True))
 
     def locate(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(index (K,), lateral offset (K,) m, left +) of points (K, 2)."""
@@ -43,6 +46,17 @@ class TrackFrame:
         """How far each point is beyond the nearer edge (m; <= 0 inside)."""
         i, lat = self.locate(pts)
         return np.maximum(lat - self.w_left[i], -lat - self.w_right[i])
+
+    def place(self, pts: list[tuple[float, float]]) -> list[tuple[int, float]]:
+        """(nearest index, distance m beyond the nearer edge, <= 0 inside) of each of a few points: what
+        :meth:`outside_m` gives, in plain Python after the one KD-tree query (it runs every tick)."""
+        _, index = self._tree.query(pts)
+        out = []
+        for (x_m, y_m), i in zip(pts, index.tolist(), strict=True):
+            cx, cy, nx, ny, w_left, w_right = self._rows[i]
+            lat = (x_m - cx) * nx + (y_m - cy) * ny
+            out.append((i, max(lat - w_left, -lat - w_right)))
+        return out
 
     def progress_m(self, pts: np.ndarray) -> np.ndarray:
         """The arc length (K,) m of each point's projection on the centre line (not its nearest point's)."""

@@ -11,8 +11,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from av4ev_cli.drive.geofence import TrackFrame
 from av4ev_cli.drive.samples import GroundTruth
 from av4ev_cli.vehicle import Vehicle
@@ -35,13 +33,12 @@ class TrackPosition:
         self.frame = frame
         front_m, rear_m, half_m = vehicle.length_m - vehicle.rear_overhang_m, -vehicle.rear_overhang_m, vehicle.width_m / 2
         self.corners_m = ((front_m, half_m), (front_m, -half_m), (rear_m, -half_m), (rear_m, half_m))
+        self._s_m = frame.s.tolist()
 
     def __call__(self, judged: GroundTruth, estimate_xy_m: tuple[float, float]) -> Placement:
         x_m, y_m = judged.x_m, judged.y_m
         c, s = math.cos(judged.yaw_rad), math.sin(judged.yaw_rad)
-        points = [[x_m + c * ax - s * ay, y_m + s * ax + c * ay] for ax, ay in self.corners_m]
-        points += [list(estimate_xy_m), [x_m, y_m]]
-        frame = self.frame
-        index, lateral_m = frame.locate(np.array(points))
-        outside_m = np.maximum(lateral_m - frame.w_left[index], -lateral_m - frame.w_right[index])
-        return Placement(float(outside_m[:4].max()), float(outside_m[4]), float(frame.s[index[5]]))
+        points = [(x_m + c * ax - s * ay, y_m + s * ax + c * ay) for ax, ay in self.corners_m]
+        points += [(float(estimate_xy_m[0]), float(estimate_xy_m[1])), (x_m, y_m)]
+        placed = self.frame.place(points)
+        return Placement(max(out for _, out in placed[:4]), placed[4][1], self._s_m[placed[5][0]])

@@ -84,6 +84,7 @@ class RayCaster:
         rr = np.repeat(rays, lengths)
         self.k = kk.astype(np.int32)
         self.index = flat_index[rr, kk].astype(np.intp)
+        self.index_levels = np.ascontiguousarray(self.index[::LEVEL_EVERY])  # the samples the levels are read at
         # Sub-pixel refinement: each sample's exact position in the mask's image (float32).
         self.xy = None if sample_xy is None else sample_xy[rr, kk].astype(np.float32)
         self.ray_start = np.zeros(n_rays, dtype=np.intp)
@@ -112,7 +113,7 @@ class RayCaster:
         status = self.base_status.copy()
         ranges = self.base_range.copy()
         if self.n_samples:
-            vals = mask_flat[self.index]
+            vals = mask_flat.take(self.index)  # (take: several times faster than fancy indexing here)
             cand = np.where(vals != 0, self.k, self.big)
             first = np.minimum.reduceat(cand, self.starts)
             hit = first < self.big
@@ -135,7 +136,7 @@ class RayCaster:
         n_sub = int(np.count_nonzero(sub))
         if n_sub == 0 or n_sub == len(sub):
             return None
-        fv = value.reshape(-1)[self.index[::LEVEL_EVERY]]
+        fv = value.reshape(-1).take(self.index_levels)
         s_all = float(fv.sum(dtype=np.float64))
         s_on = float(np.dot(fv, sub.astype(np.float32)))
         return (s_all - s_on) / (len(sub) - n_sub), s_on / n_sub
@@ -160,7 +161,7 @@ class RayCaster:
         j = (self.ray_start[rays] + (kf - self.entry[rays]))[:, None] + offs[None, :]
         valid = (j >= start) & (j <= end)
         jc = np.clip(j, start, end)
-        pts = self.xy[jc.ravel()]
+        pts = self.xy.take(jc.ravel(), axis=0)
         v = cv2.remap(value, pts[:, 0].reshape(1, -1), pts[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(jc.shape).astype(np.float64)
         if levels is not None and levels[1] - levels[0] >= MIN_STEP:

@@ -93,15 +93,13 @@ class SimCamera:
         # vehicle (gx, gy) -> world raster (col, row): one affine map for both
         m = np.array([[c * k, -s * k, (x_m - self.x0) * k], [-s * k, -c * k, (self.y_top - y_m) * k]])
         maps = cv2.transform(self.gxy, m)
-        buf = self._buf
-        cv2.remap(self.world, maps, None, cv2.INTER_NEAREST, dst=buf[self.row0:], borderMode=cv2.BORDER_CONSTANT,
+        img = np.empty_like(self._buf)
+        img[: self.row0] = self._buf[: self.row0]  # the sky rows
+        g = img[self.row0:]
+        cv2.remap(self.world, maps, None, cv2.INTER_NEAREST, dst=g, borderMode=cv2.BORDER_CONSTANT,
                   borderValue=self._sky)
-        if self._noise is None:
-            return buf.copy()
-        k_n = int(self.rng.integers(len(self._noise)))
-        pos, neg = self._noise[k_n]
-        img = buf.copy()
-        g = img[self.row0:]  # the sky rows stay clean (nothing looks at them)
-        cv2.add(g, pos, dst=g)
-        cv2.subtract(g, neg, dst=g)
+        if self._noise is not None:  # the sky rows stay clean (nothing looks at them)
+            pos, neg = self._noise[int(self.rng.integers(len(self._noise)))]
+            cv2.add(g, pos, dst=g)
+            cv2.subtract(g, neg, dst=g)
         return img
