@@ -36,8 +36,14 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _quiet_worker() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it keeps the finished rows
+def _worker(mode: str) -> None:
+    """A local worker process: Ctrl-C is the parent's (it keeps the finished rows); one core each (OpenCV would
+    start a thread per core in every worker for the camera and the perception of a reactive run)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if mode == "reactive":
+        import cv2
+
+        cv2.setNumThreads(1)
 
 
 def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Generator[dict[str, Any], None, None]:
@@ -48,7 +54,7 @@ def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Generator[dict[str,
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_quiet_worker)
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker, initargs=(plan.spec.mode,))
     try:
         futures = [pool.submit(run_one, plan, run) for run in runs]
         for future in as_completed(futures):

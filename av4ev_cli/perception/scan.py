@@ -26,6 +26,8 @@ N_RAYS = 361
 REFINE_BACK = REFINE_AHEAD = 16  # samples looked at around a hit for the sub-sample edge
 LEVEL_EVERY = 8  # every 8th scanned sample gives the levels
 MIN_STEP = 8.0  # feature units: smaller level differences fall back to the crossing of tau
+_OFFS = np.arange(-REFINE_BACK, REFINE_AHEAD + 1)  # the refinement window, samples from the hit
+_PREF = np.abs(np.arange(len(_OFFS) - 1) - (REFINE_BACK - 1))[None, :]  # crossings nearer the mask's edge first
 
 
 def ray_angles_rad() -> np.ndarray:
@@ -85,8 +87,18 @@ class RayCaster:
         self.k = kk.astype(np.int32)
         self.index = flat_index[rr, kk].astype(np.intp)
         self.index_levels = np.ascontiguousarray(self.index[::LEVEL_EVERY])  # the samples the levels are read at
-        # Sub-pixel refinement: each sample's exact position in the mask's image (float32).
-        self.xy = None if sample_xy is None else sample_xy[rr, kk].astype(np.float32)
+        # Runs of samples that read the same mask pixel (most far samples do): a ray's first grass sample is the
+        # first sample of its first grass run, so the hit search reads each run once.
+        new_run = np.ones(len(kk), dtype=bool)
+        new_run[1:] = self.index[1:] != self.index[:-1]
+        if len(kk):  # (every entered ray has a sample)
+            new_run[self.starts] = True
+        self.run_index, self.run_k = self.index[new_run], self.k[new_run]
+        self.run_starts = ((np.cumsum(new_run) - 1)[self.starts] if len(kk) else self.starts).astype(np.intp)
+        # Sub-pixel refinement: each sample's exact position in the mask's image (float32, x and y apart).
+        xy = None if sample_xy is None else sample_xy[rr, kk].astype(np.float32)
+        self.xs = None if xy is None else np.ascontiguousarray(xy[:, 0])
+        self.ys = None if xy is None else np.ascontiguousarray(xy[:, 1])
         self.ray_start = np.zeros(n_rays, dtype=np.intp)
         self.ray_start[rays] = self.starts
         self.ray_end = self.ray_start.copy()
@@ -113,26 +125,25 @@ class RayCaster:
         status = self.base_status.copy()
         ranges = self.base_range.copy()
         if self.n_samples:
-            vals = mask_flat.take(self.index)  # (take: several times faster than fancy indexing here)
-            cand = np.where(vals != 0, self.k, self.big)
-            first = np.minimum.reduceat(cand, self.starts)
+            vals = mask_flat.take(self.run_index)  # (take: several times faster than fancy indexing here)
+            first = np.minimum.reduceat(np.where(vals != 0, self.run_k, self.big), self.run_starts)
             hit = first < self.big
             rays = self.rays[hit]
             kf = first[hit]
             r = self.r[kf] - 0.5 * self.step_m
             at_entry = kf == self.entry[rays]
             r[at_entry] = self.r[kf[at_entry]]
-            if value is not None and self.xy is not None and len(rays):
+            if value is not None and self.xs is not None and len(rays):
                 if levels is None:
-                    levels = self._levels(value, vals)
+                    levels = self._levels(value, mask_flat)
                 r = self._refine(rays, kf, r, at_entry, value, tau, levels)
             status[rays] = HIT
             ranges[rays] = r
         return ScanResult(self.angles_rad, ranges, status)
 
-    def _levels(self, value: np.ndarray, vals: np.ndarray) -> tuple[float, float] | None:
+    def _levels(self, value: np.ndarray, mask_flat: np.ndarray) -> tuple[float, float] | None:
         """(mean feature on track, on grass) over the scanned samples: the frame's two levels."""
-        sub = vals[::LEVEL_EVERY] != 0  # every LEVEL_EVERY-th sample is enough for two means
+        sub = mask_flat.take(self.index_levels) != 0  # every LEVEL_EVERY-th sample is enough for two means
         n_sub = int(np.count_nonzero(sub))
         if n_sub == 0 or n_sub == len(sub):
             return None
@@ -154,29 +165,24 @@ class RayCaster:
         """
         import cv2
 
-        assert self.xy is not None
-        offs = np.arange(-REFINE_BACK, REFINE_AHEAD + 1)
-        start = self.ray_start[rays][:, None]
-        end = self.ray_end[rays][:, None] - 1
-        j = (self.ray_start[rays] + (kf - self.entry[rays]))[:, None] + offs[None, :]
+        assert self.xs is not None and self.ys is not None
+        first = self.ray_start[rays]
+        start, end = first[:, None], self.ray_end[rays][:, None] - 1
+        j = (first + (kf - self.entry[rays]))[:, None] + _OFFS[None, :]
         valid = (j >= start) & (j <= end)
-        jc = np.clip(j, start, end)
-        pts = self.xy.take(jc.ravel(), axis=0)
-        v = cv2.remap(value, pts[:, 0].reshape(1, -1), pts[:, 1].reshape(1, -1), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE).reshape(jc.shape).astype(np.float64)
-        if levels is not None and levels[1] - levels[0] >= MIN_STEP:
-            level = np.full((len(rays), 1), 0.5 * (levels[0] + levels[1]))
-        else:
-            level = np.full((len(rays), 1), float(tau))
+        jc = np.minimum(np.maximum(j, start), end).ravel()
+        v = cv2.remap(value, self.xs.take(jc).reshape(1, -1), self.ys.take(jc).reshape(1, -1), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(j.shape).astype(np.float64)
+        level = 0.5 * (levels[0] + levels[1]) if levels is not None and levels[1] - levels[0] >= MIN_STEP else tau
         a, b = v[:, :-1], v[:, 1:]
         cross = (a < level) & (b >= level) & valid[:, :-1] & valid[:, 1:]
-        pref = np.abs(np.arange(len(offs) - 1) - (REFINE_BACK - 1))[None, :] + np.where(cross, 0, 10_000)
-        best = pref.argmin(axis=1)
+        best = np.where(cross, _PREF, _PREF + 10_000).argmin(axis=1)  # the crossing nearest the mask's edge
         row = np.arange(len(rays))
         ok = cross[row, best] & ~at_entry
         va, vb = a[row, best], b[row, best]
-        frac = np.clip((level[:, 0] - va) / np.where(vb - va == 0, 1.0, vb - va), 0.0, 1.0)
-        k_cross = kf + offs[best] + frac
+        step = vb - va
+        frac = np.minimum(np.maximum((level - va) / np.where(step == 0, 1.0, step), 0.0), 1.0)
+        k_cross = kf + _OFFS[best] + frac
         out = r.copy()
         out[ok] = k_cross[ok] * self.step_m
         return out

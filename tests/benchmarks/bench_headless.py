@@ -125,6 +125,9 @@ def main() -> None:
     ap.add_argument("--one", choices=("plain", "pursuit", "reactive"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one:
+        import cv2
+
+        cv2.setNumThreads(1)  # one core per run, as a campaign's workers run them
         sim_s = 82.0 * a.laps
         print(json.dumps(plain(sim_s) if a.one == "plain" else headless(a.one, a.laps, 0)))
         return
