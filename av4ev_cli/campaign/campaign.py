@@ -30,6 +30,7 @@ class CampaignRequest:
     fail_on: tuple[str, ...] = ()
     worst: int = 5
     force: bool = False
+    plot: Path | None = None  # the page of lap times and cross-track errors (png, svg or pdf)
 
 
 @dataclass
@@ -64,8 +65,10 @@ def prepare(request: CampaignRequest, cwd: Path, config_dir: Path) -> Prepared:
     if request.dask is not None:
         require_extra("dask.distributed", "--dask")
     inputs: list[Path | None] = [request.spec_path, spec.config]
-    for flag, path in (("--csv", request.csv), ("--parquet", request.parquet)):
+    for flag, path in (("--csv", request.csv), ("--parquet", request.parquet), ("--plot", request.plot)):
         if path is not None:
+            if flag == "--plot":
+                _check_plot_format(path)
             check_output(path, inputs=inputs, force=request.force, where=f"{flag} {path}")
             inputs.append(path)
     folder = request.configs_dir or request.spec_path.parent / f"{request.spec_path.stem}-configs"
@@ -73,14 +76,39 @@ def prepare(request: CampaignRequest, cwd: Path, config_dir: Path) -> Prepared:
     return Prepared(request, plan, plan.runs(), config_paths(plan, folder), todo)
 
 
+def _check_plot_format(path: Path) -> None:
+    """InputError under ``--plot PATH`` unless the suffix is png, svg or pdf."""
+    from av4ev_cli.errors import InputError
+    from av4ev_cli.plotting import plot_format
+
+    try:
+        plot_format(path)
+    except InputError as exc:
+        raise InputError(exc.detail, f"--plot {path}") from None
+
+
+def _plot(prepared: Prepared, rows: list[dict[str, Any]], interrupted: bool) -> bytes:
+    from av4ev_cli.campaign.plot import plot_bytes
+
+    request = prepared.request
+    assert request.plot is not None
+    return plot_bytes(rows, prepared.plan, len(prepared.runs), request.plot, interrupted, request.spec_path.name)
+
+
 def finish(prepared: Prepared, rows: list[dict[str, Any]], interrupted: bool) -> dict[str, Any]:
-    """The finished rows (sorted by run) written; the report: counts, summary, worst runs, ``--fail-on``."""
+    """The finished rows (sorted by run) written, with the plot; the report: counts, summary, worst runs,
+    ``--fail-on``."""
     from av4ev_cli.campaign.outputs import write_configs, write_tables
     from av4ev_cli.campaign.summary import breaks, summarise, worst
 
     request, plan = prepared.request, prepared.plan
     rows = sorted(rows, key=lambda r: r["run"])
-    write_tables(rows, plan.columns, request.csv, request.parquet)
+    try:
+        also = [] if request.plot is None else [(request.plot, _plot(prepared, rows, interrupted))]
+    except Exception:  # a bug in the plot: the rows are written all the same, then it is reported
+        write_tables(rows, plan.columns, request.csv, request.parquet)
+        raise
+    write_tables(rows, plan.columns, request.csv, request.parquet, also)
     if prepared.configs_todo:
         write_configs(plan, prepared.configs[0].parent, prepared.configs_todo)
     broken = {rule: [r["run"] for r in rows if breaks(r, rule)] for rule in request.fail_on}
@@ -90,4 +118,5 @@ def finish(prepared: Prepared, rows: list[dict[str, Any]], interrupted: bool) ->
             "fail_on": broken, "ok": not any(broken.values()),
             "csv": None if request.csv is None else str(request.csv),
             "parquet": None if request.parquet is None else str(request.parquet),
+            "plot": None if request.plot is None else str(request.plot),
             "configs": [str(p) for p in prepared.configs]}

@@ -44,11 +44,12 @@ def parquet_bytes(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> byt
 
 
 def write_tables(rows: Sequence[dict[str, Any]], columns: Sequence[str], csv_path: Path | None,
-                 parquet_path: Path | None) -> None:
-    """The table to each asked path, all or none replaced (checked with check_output beforehand)."""
+                 parquet_path: Path | None, also: Sequence[tuple[Path, bytes]] = ()) -> None:
+    """The table to each asked path, and ``also`` (the plot: (path, bytes)), all or none replaced (checked with
+    check_output beforehand)."""
     from av4ev_cli.files import write_together
 
-    out: list[tuple[Path, Any]] = []
+    out: list[tuple[Path, Any]] = list(also)
     if csv_path is not None:
         out.append((csv_path, csv_bytes(rows, columns)))
     if parquet_path is not None:

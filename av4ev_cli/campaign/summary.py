@@ -15,6 +15,12 @@ from av4ev_cli.campaign.runs import Plan, Run
 from av4ev_cli.campaign.spec import scenario_faults
 
 
+def off_track_rate(rows: Sequence[dict[str, Any]]) -> float | None:
+    """Runs with an off-track event over the finished runs (failed rows left out); None with none finished."""
+    done = [r for r in rows if not r["failed"]]
+    return round(sum(r["off_track_events"] > 0 for r in done) / len(done), 4) if done else None
+
+
 def _group(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Off-track rate (runs with an off-track event / finished runs), stop reasons (runs naming each), laps (s)."""
     done = [r for r in rows if not r["failed"]]
@@ -27,7 +33,7 @@ def _group(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         return round(float(laps.mean() if q is None else np.percentile(laps, q)), 3)
 
     return {"runs": len(rows), "failed": len(rows) - len(done),
-            "off_track_rate": round(sum(r["off_track_events"] > 0 for r in done) / len(done), 4) if done else None,
+            "off_track_rate": off_track_rate(rows),
             "stop_reasons": dict(sorted(reasons.items())), "laps": int(len(laps)),
             "lap_time_mean_s": lap(None), "lap_time_p5_s": lap(5), "lap_time_p95_s": lap(95)}
 

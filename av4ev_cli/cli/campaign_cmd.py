@@ -10,7 +10,7 @@ import typer
 
 from av4ev_cli.campaign.spec import FAIL_ON
 from av4ev_cli.cli.env import Environment, get_env
-from av4ev_cli.cli.options import FORCE, JSON
+from av4ev_cli.cli.options import FORCE, JSON, PLOT
 from av4ev_cli.errors import ExitStatus, InputError
 
 
@@ -28,6 +28,7 @@ def campaign(
     worst: int = typer.Option(5, "--worst", metavar="N", min=0, help="How many worst runs to list."),
     configs: Path = typer.Option(None, "--configs", metavar="DIR", file_okay=False,
                                  help="Where the vary grid's drive configs go (default: SPEC-configs/ beside the spec)."),
+    plot: Path = PLOT,
     force: bool = FORCE,
     json_out: bool = JSON,
 ) -> int:
@@ -35,6 +36,7 @@ def campaign(
 
     Examples:
       av4ev campaign safety.yaml --csv runs.csv
+      av4ev campaign safety.yaml --csv runs.csv --plot runs.png
       av4ev campaign safety.yaml --parquet runs.parquet --fail-on off-track --fail-on stop
       av4ev campaign safety.yaml --dask tcp://10.0.0.5:8786 --json
     """
@@ -47,7 +49,7 @@ def campaign(
     if dask is not None and jobs is not None:
         raise InputError("--jobs is for local workers; a Dask cluster has its own", "--jobs")
     request = CampaignRequest(spec, csv, parquet, configs, jobs, dask, tuple(dict.fromkeys(fail_on or ())), worst,
-                              force)
+                              force, plot)
     prepared = prepare(request, env.cwd or Path.cwd(), env.config_dir)
     rows: list[dict[str, Any]] = []
     try:
@@ -113,6 +115,8 @@ def _print(env: Environment, report: dict[str, Any]) -> None:
         what = row["error"] if row["failed"] else (
             f"off track {row['off_track_events']}, stops {row['stops']}, least margin {row['least_margin_m']} m")
         env.info(f"  run {row['run']}: {what}\n    {row['command']}")
+    if report["plot"] is not None:
+        env.info(f"plot written to {report['plot']}")
     for rule, runs in report["fail_on"].items():
         if runs:
             env.info(f"--fail-on {rule}: {len(runs)} runs break it (first: {runs[:5]})")
