@@ -93,22 +93,23 @@ def plot_data(rows: Sequence[dict[str, Any]], plan: Plan, planned: int, interrup
     return PlotData(_title(plan, name), planned, interrupted, figures(rows), groups, by_value, by_value_group)
 
 
-def _rate(rate: float | None) -> str:
-    return "-" if rate is None else f"{100 * rate:.0f} %"
+def _runs(n: int) -> str:
+    return f"{n} run" if n == 1 else f"{n} runs"
 
 
 def _header(data: PlotData) -> str:
+    """The page's second title line: runs done, failed, off-track rate, the laps' mean, p5 and p95."""
     a = data.all
-    done = a.runs
-    line = f"{done} of {data.planned} runs" + (" (interrupted)" if data.interrupted else "")
-    line += f", {a.failed} failed, off track in {_rate(a.off_track_rate)} of the finished runs"
+    line = f"{a.runs} of {_runs(data.planned)}" + (" (interrupted)" if data.interrupted else "")
+    line += f", {a.failed} failed"
+    if a.off_track_rate is None:
+        return f"{line}; {NO_RUNS}"
+    line += f", off track in {100 * a.off_track_rate:.0f} % of the finished runs"
     laps = a.lap_times_s
-    if len(laps):
-        line += (f"; {len(laps)} laps: mean {laps.mean():.2f} s, p5 {np.percentile(laps, 5):.2f} s, "
-                 f"p95 {np.percentile(laps, 95):.2f} s")
-    else:
-        line += f"; {NO_LAPS}"
-    return line
+    if not len(laps):
+        return f"{line}; {NO_LAPS}"
+    return (f"{line}; {len(laps)} laps: mean {laps.mean():.2f} s, p5 {np.percentile(laps, 5):.2f} s, "
+            f"p95 {np.percentile(laps, 95):.2f} s")
 
 
 def _horizontal() -> dict[str, Any]:
@@ -150,8 +151,10 @@ def _empty(ax: Any, text: str) -> None:
 
 
 def _group_label(label: str, f: Figures) -> str:
+    """A scenario's label: its name, then its runs, failed and off-track rate."""
     failed = f", {f.failed} failed" if f.failed else ""
-    return f"{label}\n{f.runs} runs{failed}, off track {_rate(f.off_track_rate)}"
+    rate = "" if f.off_track_rate is None else f", off track {100 * f.off_track_rate:.0f} %"
+    return f"{label}\n{_runs(f.runs)}{failed}{rate}"
 
 
 EMPTY = np.zeros(0)
@@ -208,7 +211,7 @@ def _by_scenario(axes: Sequence[Any], data: PlotData) -> None:
         axes[0].set_yticks(range(len(groups)), [_group_label(k, f) for k, f in zip(labels, groups, strict=True)],
                            fontsize=8)
         axes[0].set_ylim(len(groups) - 0.5, -0.5)
-        axes[0].tick_params(labelleft=True, length=3.5)
+        axes[0].tick_params(axis="y", labelleft=True, length=3.5)
     for ax in axes[1:]:
         ax.tick_params(labelleft=False)
 
