@@ -262,7 +262,8 @@ CASTER = "an NTRIP caster on the network (tests/gnss/test_ntrip*.py run the clie
 EMULATED = Spec(edit=plus("--duration", "1"))  # emulate runs until Ctrl-C: here for 1 s
 
 TABLE: dict[tuple[str, str], Spec] = {
-    ("campaign.md", "campaign safety.yaml --csv safety.csv --fail-on off-track"): Spec(setup=safety_spec),
+    ("campaign.md", "campaign safety.yaml --csv safety.csv --plot safety.png --fail-on off-track"):
+        Spec(setup=safety_spec),
     ("campaign.md", "drive --mode pursuit --track purdue-gp --laps 3 --seed 12 --config safety-configs/vary-3.yaml "
                     "--sim-fault gnss-dropout@20:2"):
         Spec(setup=both(safety_spec, run("campaign", "safety.yaml")), edit=shorter("--laps 3", "--duration 3")),
