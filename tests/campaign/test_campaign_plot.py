@@ -205,3 +205,15 @@ def test_ctrl_c_writes_the_page_of_the_finished_rows(cli, tmp_path: Path, monkey
     assert result.code == ExitStatus.SIGINT and "1 of 4 runs finished" in result.err
     assert png_size(tmp_path / "part.png")[1] == 1500
     assert [(d.all.runs, d.planned, d.interrupted) for d in pages] == [(1, 4, True)]
+
+
+def test_a_plot_that_breaks_does_not_lose_the_table(cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def broken(data: plot.PlotData) -> Any:
+        raise RuntimeError("a bug in the page")
+
+    monkeypatch.setattr(plot, "page", broken)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(SPEC.replace("seeds: 0..1", "seeds: [0]").replace("duration_s: 3", "duration_s: 1"))
+    result = cli("campaign", spec, "--jobs", "1", "--csv", tmp_path / "t.csv", "--plot", tmp_path / "t.png")
+    assert result.code == ExitStatus.FAILED and "a bug in the page" in result.err
+    assert len(list(csv.DictReader((tmp_path / "t.csv").open()))) == 2 and not (tmp_path / "t.png").exists()
