@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +46,8 @@ class Plan:
     configs: tuple[dict[str, Any], ...]  # DriveConfig.model_dump() of each combo
     cwd: str
     config_dir: str
-    lines: dict[tuple[str, float], tuple[RaceLine, str]]  # (track, speed cap m/s) -> its race line and source
+    # (track, speed cap m/s) -> its race line and source, prepared once (a run not in it prepares its own)
+    lines: dict[tuple[str, float], tuple[RaceLine, str]] = field(default_factory=dict)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -124,7 +125,7 @@ def _drive(plan: Plan, run: Run, started: float) -> tuple[dict[str, Any], float]
     operator = Headless()
     files = open_drive_files(request, search, operator, DriveConfig.model_validate(plan.configs[run.combo]))
     deadline = math.inf if spec.timeout_s is None else started + spec.timeout_s
-    line = plan.lines[(run.track, files.cap_mps)]
+    line = plan.lines.get((run.track, files.cap_mps))
     with build_drive_session(request, files, None, operator, line) as session:
         result = session.run(should_stop=lambda: time.monotonic() > deadline)
     if result.summary["ended"] == "interrupted":
