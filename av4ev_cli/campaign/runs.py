@@ -18,6 +18,7 @@ from typing import Any
 from av4ev_cli.campaign.spec import CampaignSpec, Value, scenario_faults
 from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.errors import InputError
+from av4ev_cli.track import Track
 
 # the columns of every row, in order; the varied keys come after ``scenario``
 HEAD = ("run", "track", "seed", "scenario")
@@ -46,8 +47,9 @@ class Plan:
     configs: tuple[dict[str, Any], ...]  # DriveConfig.model_dump() of each combo
     cwd: str
     config_dir: str
-    # (track, speed cap m/s) -> its race line and source, prepared once (a run not in it prepares its own)
+    # (track, speed cap m/s) -> its race line and source, and the tracks, loaded once (a run prepares what is not here)
     lines: dict[tuple[str, float], tuple[RaceLine, str]] = field(default_factory=dict)
+    tracks: dict[str, Track] = field(default_factory=dict)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -77,11 +79,11 @@ def make_plan(spec: CampaignSpec, where: str, cwd: Path, config_dir: Path) -> Pl
     cfgs = [base.with_overrides(dict(c), f"{where}: vary") for c in combos]
     vehicle = open_vehicle(spec.vehicle, SearchPath.default("calibrations", cwd, config_dir))
     lines: dict[tuple[str, float], tuple[RaceLine, str]] = {}
-    for name in spec.tracks:
-        track = open_track(name, SearchPath.default("tracks", cwd, config_dir))
+    tracks = {name: open_track(name, SearchPath.default("tracks", cwd, config_dir)) for name in spec.tracks}
+    for name, track in tracks.items():
         for cap_mps in sorted({speed_cap_mps(None, cfg, vehicle) for cfg in cfgs}):
             lines[(name, cap_mps)] = race_line_for(track, vehicle, None, cap_mps)
-    return Plan(spec, combos, tuple(c.model_dump() for c in cfgs), str(cwd), str(config_dir), lines)
+    return Plan(spec, combos, tuple(c.model_dump() for c in cfgs), str(cwd), str(config_dir), lines, tracks)
 
 
 def _from(cwd: Path, path: Path) -> Path:
@@ -123,7 +125,8 @@ def _drive(plan: Plan, run: Run, started: float) -> tuple[dict[str, Any], float]
     request = DriveRequest(spec.mode, "sim", run.track, vehicle=spec.vehicle, laps=spec.laps,
                            duration_s=spec.duration_s, seed=run.seed, sim_faults=scenario_faults(run.scenario))
     operator = Headless()
-    files = open_drive_files(request, search, operator, DriveConfig.model_validate(plan.configs[run.combo]))
+    files = open_drive_files(request, search, operator, DriveConfig.model_validate(plan.configs[run.combo]),
+                             plan.tracks.get(run.track))
     deadline = math.inf if spec.timeout_s is None else started + spec.timeout_s
     line = plan.lines.get((run.track, files.cap_mps))
     with build_drive_session(request, files, None, operator, line) as session:

@@ -69,9 +69,10 @@ def _config(request: DriveRequest, replay: RawLog | None) -> DriveConfig:
 
 
 def open_drive_files(request: DriveRequest, search: Search, operator: Operator,
-                     config: DriveConfig | None = None) -> DriveFiles:
+                     config: DriveConfig | None = None, track: Track | None = None) -> DriveFiles:
     """Every input of ``request`` opened and validated (InputError, one line, on the first bad one);
-    ``config``: the drive config itself (a campaign's, its varied values set) instead of ``request.config``'s."""
+    ``config``: the drive config itself (a campaign's, its varied values set) instead of ``request.config``'s;
+    ``track``: ``request.track`` already loaded (a campaign loads each once)."""
     from av4ev_cli.perception.calibration import load_calibration
     from av4ev_cli.resources import open_track, open_vehicle
     from av4ev_cli.sim.faults import parse_fault
@@ -79,7 +80,8 @@ def open_drive_files(request: DriveRequest, search: Search, operator: Operator,
     with operator.named("files"):
         faults = Faults(tuple(parse_fault(spec) for spec in request.sim_faults))
     replay = None
-    track = open_track(request.track, search("tracks"))  # first: a ROS 2 recording's fixes need its origin
+    if track is None:  # first: a ROS 2 recording's fixes need its origin
+        track = open_track(request.track, search("tracks"))
     if request.backend == "replay":
         from av4ev_cli.drive.replay import check_replay_mode, load_raw_log
 

@@ -151,6 +151,9 @@ def start_pose(track: Track, line: RaceLine, offset_m: float) -> KartState:
     return KartState(float(a[0]), float(a[1]), math.atan2(b[1] - a[1], b[0] - a[0]))
 
 
+_PERCEPTIONS: dict[tuple[str, tuple[int, int]], Any] = {}  # the last perception pipeline built (it keeps no state)
+
+
 def make_sim_backend(mode: str, track: Track, line: RaceLine, vehicle: Vehicle, cal: BevCalibration | None,
                      cfg: DriveConfig, seed: int, faults: Faults) -> tuple[SimBackend, Any]:
     """The simulator backend for a mode (the camera only for reactive) and the perception pipeline."""
@@ -161,7 +164,11 @@ def make_sim_backend(mode: str, track: Track, line: RaceLine, vehicle: Vehicle, 
 
         assert cal is not None
         camera = SimCamera(cal, track, *size, sc.camera_noise_sigma, seed)
-        perception = Perception(cal, *size)
+        key = (cal.model_dump_json(), size)
+        if key not in _PERCEPTIONS:  # a campaign's worker runs many seeds with one calibration: build it once
+            _PERCEPTIONS.clear()
+            _PERCEPTIONS[key] = Perception(cal, *size)
+        perception = _PERCEPTIONS[key]
     backend = SimBackend(vehicle, start_pose(track, line, sc.start_offset_m), sc, seed, faults, camera,
                          cfg.camera.rate_hz)
     return backend, perception
