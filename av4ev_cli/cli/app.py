@@ -60,6 +60,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "campaign": ("av4ev_cli.cli.campaign_cmd", "campaign",
                  "Run a matrix of simulated drives (tracks x faults x vary grid x seeds): is a config safe, which "
                  "gains are best."),
+    "tune": ("av4ev_cli.cli.tune_study_cmd", "tune",
+             "Tune drive config keys with Optuna over a spec's simulated runs; write the best config."),
     # (further commands register here)
 }
 
