@@ -208,6 +208,21 @@ def safety_spec(cwd: Path) -> None:
                                      "vary: {pursuit.kp: [1.5, 2.0, 2.5]}\n")
 
 
+def gains_spec(cwd: Path) -> None:
+    """docs/tune.md's gains.yaml, small: one lap of a 12 m ring (tracks/ring.yaml, about 13 s), 1 seed, 2 trials."""
+    import math
+
+    (cwd / "tracks").mkdir(exist_ok=True)
+    points = [f"  - {{x: {12 * math.cos(2 * math.pi * k / 80):.4f}, y: {12 * math.sin(2 * math.pi * k / 80):.4f}, "
+              "w_right: 2.5, w_left: 2.5}" for k in range(80)]
+    (cwd / "tracks" / "ring.yaml").write_text(
+        'name: "ring"\nclosed: true\nsource: "a test ring"\nlicense: "CC0-1.0"\n'
+        "origin: {lat: 40.437687525, lon: -86.944410401, alt: 172.91}\nprojection: enu\ncenterline:\n"
+        + "\n".join(points) + "\n")
+    (cwd / "gains.yaml").write_text("mode: pursuit\ntracks: [ring]\nseeds: [0]\nlaps: 1\n"
+                                    "params: {pursuit.kp: [1.5, 2.5], pursuit.lmin_m: [1.0, 3.0]}\ntrials: 2\n")
+
+
 def run(*args: str) -> Callable[[Path], None]:
     return lambda cwd: _run(list(args), cwd)
 
@@ -266,6 +281,11 @@ TABLE: dict[tuple[str, str], Spec] = {
     ("campaign.md", "drive --mode pursuit --track purdue-gp --laps 3 --seed 12 --config safety-configs/vary-3.yaml "
                     "--sim-fault gnss-dropout@20:2"):
         Spec(setup=both(safety_spec, run("campaign", "safety.yaml")), edit=shorter("--laps 3", "--duration 3")),
+    ("tune.md", "tune gains.yaml -o best.yaml"): Spec(setup=gains_spec),
+    ("tune.md", "tune gains.yaml --multi --study gains-multi -o fast-and-safe.yaml --plot gains.png"):
+        Spec(setup=gains_spec),
+    ("tune.md", "drive --mode pursuit --track purdue-gp --config best.yaml"):
+        Spec(setup=both(gains_spec, run("tune", "gains.yaml", "-o", "best.yaml")), edit=plus("--duration", "3")),
     ("laps.md", "laps runs/run.mcap --plot laps.png"): Spec(setup=lap_runs),
     ("laps.md", "laps runs/old.mcap runs/new.mcap --reference plan --csv laps.csv"): Spec(setup=lap_runs),
     ("laps.md", "laps person.nmea --track purdue-gp --reference runs/new.mcap:1"): Spec(setup=lap_runs),

@@ -127,6 +127,15 @@ def load_tune_spec(path: Path) -> TuneSpec:
 
 def check_params(spec: TuneSpec, base: Any, where: str) -> None:
     """Both ends of every range are values the base drive config takes (InputError naming the key)."""
+    from av4ev_cli.errors import InputError
+
     for key, r in spec.ranges().items():
         for end in (r.low, r.high):
-            base.with_overrides({key: end}, f"{where}: params")
+            try:
+                base.with_overrides({key: end}, f"{where}: params")
+            except InputError:
+                if r.is_int or not all(float(e).is_integer() for e in (r.low, r.high)):
+                    raise
+                base.with_overrides({key: int(end)}, f"{where}: params")  # it takes whole numbers only
+                raise InputError(f"{key}: takes whole numbers: write the range's ends without a point "
+                                 f"([{int(r.low)}, {int(r.high)}])", f"{where}: params") from None
