@@ -22,10 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from av4ev_cli.campaign.runs import Plan, Run
+from av4ev_cli.campaign.tune_output import FIGURES_ATTR
 from av4ev_cli.campaign.tune_spec import TuneSpec
 from av4ev_cli.errors import InputError
 
-FIGURES_ATTR = "av4ev_figures"  # a trial's user attribute: its figures (trial_figures)
 INTERRUPTED_ATTR = "av4ev_interrupted"  # a trial stopped by Ctrl-C (failed, not counted in ``trials``)
 SPEC_ATTR = "av4ev_spec"  # the study's user attribute: what its trials were run on (a resume must match)
 CONSTRAINTS = ("off_track_events", "stops", "runs_without_a_lap")
@@ -239,8 +239,11 @@ def _interrupted(prepared: Prepared, trials: Sequence[Any]) -> None:
     from optuna.trial import TrialState
 
     for trial in trials:
-        trial.set_user_attr(INTERRUPTED_ATTR, True)
-        prepared.study.tell(trial, state=TrialState.FAIL)
+        try:
+            trial.set_user_attr(INTERRUPTED_ATTR, True)
+            prepared.study.tell(trial, state=TrialState.FAIL)
+        except (RuntimeError, ValueError):  # already told (interrupted while its result was stored)
+            continue
 
 
 def optimise(prepared: Prepared) -> Generator[dict[str, Any], None, None]:
@@ -261,8 +264,14 @@ def optimise(prepared: Prepared) -> Generator[dict[str, Any], None, None]:
         except BaseException:
             _interrupted(prepared, trials)
             raise
-        for trial in trials:
-            yield _tell(prepared, trial, trial_figures(sorted(rows[trial.number], key=lambda r: r["run"])))
+        told = 0
+        try:
+            for trial in trials:
+                summary = _tell(prepared, trial, trial_figures(sorted(rows[trial.number], key=lambda r: r["run"])))
+                told += 1
+                yield summary
+        finally:  # closed (Ctrl-C) between two trials of a batch: the ones not stored are interrupted ones
+            _interrupted(prepared, trials[told:])
 
 
 def best_so_far(prepared: Prepared) -> float | None:

@@ -6,6 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+FIGURES_ATTR = "av4ev_figures"  # a trial's user attribute in the study: its figures (tune.trial_figures)
+
 
 def _num(value: Any, unit: str = "") -> str:
     return "-" if value is None else f"{value:g}{unit}"
@@ -13,7 +15,6 @@ def _num(value: Any, unit: str = "") -> str:
 
 def best_config_text(prepared: Any, trial: Any) -> str:
     """The file's text: ``# av4ev tune`` comments (study, trial, figures, params), then the config's YAML."""
-    from av4ev_cli.campaign.tune import FIGURES_ATTR
     from av4ev_cli.config import dump_yaml
 
     spec, request = prepared.spec, prepared.request

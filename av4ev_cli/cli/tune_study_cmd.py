@@ -75,23 +75,37 @@ def _line(t: dict[str, Any]) -> str:
             f"{t['off_track_events']}, stops {t['stops']}, no lap {t['runs_without_a_lap']}, least margin {margin}")
 
 
+def _done(t: dict[str, Any]) -> str:
+    """A trial just finished: its line, marked when infeasible."""
+    return _line(t) + ("" if t["feasible"] or t["failed_because"] else " (infeasible)")
+
+
 def _collect(env: Environment, prepared: Any) -> None:
     """Run the trials: a progress bar (trials done, best so far) on a terminal, a line per trial elsewhere."""
-    from av4ev_cli.campaign.tune import best_so_far, optimise
+    from contextlib import closing
 
-    if not env.is_terminal:
-        for t in optimise(prepared):
-            env.info(_line(t) + ("" if t["feasible"] else " (infeasible)"))
-        return
+    from av4ev_cli.campaign.tune import optimise
+
+    with closing(optimise(prepared)) as trials:  # closed at once on Ctrl-C: the trials in progress marked so
+        if not env.is_terminal:
+            for t in trials:
+                env.info(_done(t))
+            return
+        _with_bar(env, prepared, trials)
+
+
+def _with_bar(env: Environment, prepared: Any, trials: Any) -> None:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from av4ev_cli.campaign.tune import best_so_far
 
     with Progress("{task.description}", BarColumn(), MofNCompleteColumn(), "best {task.fields[best]}",
                   TimeElapsedColumn(), console=env.console, transient=True) as bar:
         task = bar.add_task("trials", total=prepared.spec.trials, completed=prepared.counted(), best="-")
-        for t in optimise(prepared):
+        for t in trials:
             best = best_so_far(prepared)
             bar.update(task, completed=prepared.counted(), best="-" if best is None else f"{best:.3f} s")
-            bar.console.print(_line(t), markup=False, highlight=False)
+            bar.console.print(_done(t), markup=False, highlight=False)
 
 
 def _print(env: Environment, report: dict[str, Any]) -> None:
