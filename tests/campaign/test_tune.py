@@ -232,3 +232,75 @@ def test_the_lines_without_json(cli, tmp_path: Path) -> None:
     assert re.search(r"trial 0 \(pursuit\.kp=[\d.]+\): lap [\d.]+ s over 1 laps", result.err)
     assert "1 of 1 trials (1 new)" in result.err and "Best trial:" in result.err
     assert f"wrote {tmp_path / 'b.yaml'}: trial 0" in result.err and result.out == ""
+
+
+def test_a_batch_runs_its_trials_together_and_ctrl_c_marks_the_whole_batch(cli, tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    from av4ev_cli.campaign import executors
+
+    real, seen = executors.run_one, []
+
+    def interrupted_in_the_second_batch(plan, run):
+        assert len(plan.combos) == 2 and len(plan.runs()) == 2  # the two trials' runs in one plan
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+        seen.append(plan.combos[run.combo]["pursuit.kp"])
+        return real(plan, run)
+
+    spec = write_spec(tmp_path, 4)
+    monkeypatch.setattr(executors, "run_one", interrupted_in_the_second_batch)
+    result = cli("tune", spec, "--jobs", "1", "--batch", "2")
+    assert result.code == ExitStatus.SIGINT, result.err
+    trials = trials_of(tmp_path / "gains-tune.db")
+    assert [t.state.name for t in trials] == ["COMPLETE", "COMPLETE", "FAIL", "FAIL"]
+    assert [t.params["pursuit.kp"] for t in trials[:2]] == seen[:2]
+    assert all(t.user_attrs["av4ev_interrupted"] for t in trials[2:])
+
+
+def test_a_real_ctrl_c_exits_130_soon_and_leaves_no_trial_running(tmp_path: Path) -> None:
+    """SIGINT to a tune on two workers: the finished trials stay, the one in progress is failed, not running."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import optuna
+
+    from tests.conftest import sigint_default
+
+    spec = write_spec(tmp_path, 40, seeds="[0, 1]")
+    proc = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "tune", str(spec), "--jobs", "2"],
+                            stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
+    db, deadline = tmp_path / "gains-tune.db", time.monotonic() + 60
+
+    def asked() -> int:
+        try:
+            return len(trials_of(db)) if db.exists() else 0
+        except KeyError:  # the file is there, the study not yet
+            return 0
+
+    while time.monotonic() < deadline and asked() < 2:
+        time.sleep(0.2)  # the second trial asked: the first one is stored
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == ExitStatus.SIGINT, err
+    assert time.monotonic() - t0 < 15 and "run again to go on" in err
+    states = [t.state for t in trials_of(db)]
+    assert optuna.trial.TrialState.RUNNING not in states and states.count(optuna.trial.TrialState.COMPLETE) >= 1
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_local_trials(cli, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("dask.distributed")
+    spec = write_spec(tmp_path, 2, seeds="[0, 1]")
+    local = cli("tune", spec, "--jobs", "2", "--storage", f"sqlite:///{tmp_path / 'local.db'}", "--json")
+    assert local.code == ExitStatus.OK, local.err
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        on_dask = cli("tune", spec, "--dask", cluster.scheduler_address, "--storage",
+                      f"sqlite:///{tmp_path / 'dask.db'}", "--json")
+    assert on_dask.code == ExitStatus.OK, on_dask.err
+    assert on_dask.json()["best"] == local.json()["best"]
+    for a, b in zip(trials_of(tmp_path / "local.db"), trials_of(tmp_path / "dask.db"), strict=True):
+        assert (a.params, a.values, a.user_attrs, a.constraints) == (b.params, b.values, b.user_attrs, b.constraints)
