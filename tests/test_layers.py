@@ -29,7 +29,7 @@ LAYERS: list[tuple[str, ...]] = [  # top first; a unit imports only units of lay
     ("schema", "polyline", "log"),
     ("geo", "config"),
     ("parse", "files", "netaddr", "serial_port"),
-    ("errors", "jsonsafe", "__init__"),
+    ("errors", "jsonsafe", "interrupts", "__init__"),
 ]
 TERMINAL = ("typer", "rich", "click")
 

@@ -24,6 +24,7 @@ from typer.core import TyperCommand, TyperGroup
 from av4ev_cli import __version__
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import Av4evError, ExitStatus, Terminated
+from av4ev_cli.interrupts import deliver
 
 HELP_NAMES = ["-h", "--help"]
 
@@ -219,7 +220,11 @@ def _root(
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
-    raise Terminated()
+    deliver(Terminated())  # (held while a log is being written: raised when the write is done)
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    deliver(KeyboardInterrupt())
 
 
 _typed: dict[str, str] = {}  # value option -> the optional-value flag the user typed (this run)
@@ -284,9 +289,11 @@ def main(argv: list[str] | None = None) -> int:
     """Run ``av4ev`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
     env = get_env()
     _debug["on"] = False
-    old = None
+    old = old_int = None
     with contextlib.suppress(ValueError):  # not the main thread
         old = signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # (not when Ctrl-C is ignored)
+            old_int = signal.signal(signal.SIGINT, _on_sigint)
     try:
         args, typed = _expand(list(sys.argv[1:] if argv is None else argv))
         _typed.clear()
@@ -308,6 +315,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
 
 
 if __name__ == "__main__":

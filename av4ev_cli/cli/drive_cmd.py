@@ -16,7 +16,7 @@ from av4ev_cli.cli import device_options as devices
 from av4ev_cli.cli.drive_view import LiveView, TerminalOperator, arm_at_terminal, drive_with_view, print_summary
 from av4ev_cli.cli.env import Environment, get_env
 from av4ev_cli.cli.ntrip_options import GGA_INTERVAL, NTRIP, NTRIP_VERSION, corrections_config, rtcm_port_option
-from av4ev_cli.cli.options import JSON, PLOT, Mode, distinct_devices, positive, run_output, seconds
+from av4ev_cli.cli.options import JSON, PLOT, Mode, check_plot, distinct_devices, positive, run_output, seconds
 from av4ev_cli.errors import ExitStatus, InputError
 from av4ev_cli.session.drive_request import DriveRequest, KartRequest
 
@@ -175,7 +175,7 @@ def _drive(env: Environment, request: DriveRequest, log: Path | None, plot: Path
     inputs = files.inputs(request)
     log_path = run_output(env.cwd or Path.cwd(), log, request.mode, ".mcap", inputs=inputs, force=force)
     if plot is not None:
-        check_output(plot, inputs=[*inputs, log_path], force=force, where=f"--plot {plot}")
+        check_plot(plot, inputs=[*inputs, log_path], force=force)
     if request.log_ros2 is not None:
         check_output(request.log_ros2, inputs=[*inputs, log_path, plot], force=force,
                      where=f"--log-ros2 {request.log_ros2}")

@@ -3,7 +3,6 @@ lap and sector times, beside cross-track error and speed against distance. Writt
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +10,7 @@ import numpy as np
 from av4ev_cli.drive.loop import RunResult
 from av4ev_cli.drive.race_line import RaceLine
 from av4ev_cli.files import atomic_write_bytes
-from av4ev_cli.plotting import _pyplot, draw_track
+from av4ev_cli.plotting import _pyplot, draw_track, figure_bytes
 from av4ev_cli.polyline import loop
 from av4ev_cli.track import Track
 
@@ -49,7 +48,4 @@ def plot_run(result: RunResult, track: Track, line: RaceLine, out: Path) -> None
     a2.set_ylabel("speed [m/s]")
     a2.grid(True, alpha=0.4)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(out, buf.getvalue())
+    atomic_write_bytes(out, figure_bytes(fig, out))  # png, svg or pdf by the suffix

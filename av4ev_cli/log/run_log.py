@@ -18,15 +18,17 @@ file of that name is replaced only once the new log is whole, and a failed write
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
 from av4ev_cli.errors import WorkFailed
+from av4ev_cli.interrupts import held
 from av4ev_cli.jsonsafe import finite_json
 from av4ev_cli.log.channel_schemas import CHANNELS, DRIVE_TOPICS, RAW_TOPICS, SENSORS, schema_bytes
 from av4ev_cli.log.log_file import LogFile
@@ -41,6 +43,21 @@ def _quat_yaw(yaw_rad: float) -> Any:
     return Quaternion(x=0.0, y=0.0, z=math.sin(yaw_rad / 2.0), w=math.cos(yaw_rad / 2.0))
 
 
+_M = TypeVar("_M", bound=Callable[..., Any])
+
+
+def _held(method: _M) -> _M:
+    """The method runs with Ctrl-C and SIGTERM held (:mod:`av4ev_cli.interrupts`): raised after the SDK returns,
+    never inside its write callback, which would leave the log unfinishable."""
+
+    @functools.wraps(method)
+    def call(self: RunLog, *args: Any, **kwargs: Any) -> Any:
+        with held:
+            return method(self, *args, **kwargs)
+
+    return cast(_M, call)
+
+
 class RunLog:
     """One run's MCAP file; every ``t_s`` is seconds on the loop's clock.
 
@@ -48,6 +65,7 @@ class RunLog:
     channels of :data:`~av4ev_cli.log.channel_schemas.CHANNELS` beyond the drive's own (``/ntrip/event``).
     """
 
+    @_held
     def __init__(self, path: Path | str, metadata: dict[str, str], attachments: Sequence[tuple[str, str, bytes]] = (),
                  t0_ns: int | None = None, image_hz: float = 2.0, flush_s: float = 1.0, raw: bool = False,
                  extra_topics: Sequence[str] = (), sensors: Sequence[str] = SENSORS, ros2: Path | None = None) -> None:
@@ -135,6 +153,7 @@ class RunLog:
         n = self.ns(t_s)
         return Timestamp(sec=n // 1_000_000_000, nsec=n % 1_000_000_000)
 
+    @_held
     def maybe_flush(self) -> None:
         """Flush the chunk when the last flush is ``flush_s`` old; WorkFailed once a write has failed."""
         now = time.monotonic()
@@ -146,6 +165,7 @@ class RunLog:
             self.ros2.check()
 
     # --- typed channels ---------------------------------------------------------
+    @_held
     def gnss(self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float, sigma_m: float) -> None:
         from foxglove.messages import LocationFix, LocationFixPositionCovarianceType
 
@@ -157,6 +177,7 @@ class RunLog:
         if self.ros2 is not None:
             self.ros2.gnss(t_s, lat_deg, lon_deg, alt_m, sigma_m)
 
+    @_held
     def pose(self, t_s: float, x_m: float, y_m: float, yaw_rad: float) -> None:
         from foxglove.messages import FrameTransform, Pose, PoseInFrame, Vector3
 
@@ -169,6 +190,7 @@ class RunLog:
         if self.ros2 is not None:
             self.ros2.pose(t_s, x_m, y_m, yaw_rad)
 
+    @_held
     def scan(self, t_s: float, angles_rad: np.ndarray, ranges_m: np.ndarray, offset_xy_m: tuple[float, float]) -> None:
         from foxglove.messages import LaserScan, Pose, Vector3
 
@@ -181,6 +203,7 @@ class RunLog:
         if self.ros2 is not None:
             self.ros2.scan(t_s, angles_rad, ranges_m, offset_xy_m)
 
+    @_held
     def image(self, t_s: float, bgr: np.ndarray, force: bool = False) -> bool:
         """A JPEG of the frame, at most ``image_hz`` a second unless ``force`` (logs every frame)."""
         if not force and t_s - self._last_image < self.image_period_s:
@@ -199,6 +222,7 @@ class RunLog:
             self.ros2.image(t_s, jpeg)
         return True
 
+    @_held
     def raw_image(self, t_s: float, bgr: np.ndarray, received_s: float | None = None) -> None:
         """Every frame, uncompressed (``--log-raw``), so a replay sees exactly what perception saw.
 
@@ -215,6 +239,7 @@ class RunLog:
         if self.ros2 is not None:
             self.ros2.raw_image(t_s, bgr, received_s)
 
+    @_held
     def scene_static(self, t_s: float, lines: dict[str, tuple[np.ndarray, tuple[float, float, float]]]) -> None:
         """Polylines (closed loops) of entity ``track``, which each call replaces: name -> ((N, 2) points, rgb)."""
         from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity, SceneUpdate
@@ -226,6 +251,7 @@ class RunLog:
         self.scene_ch.log(SceneUpdate(entities=[SceneEntity(timestamp=self._ts(t_s), frame_id=MAP_FRAME, id="track",
                                                             lines=prims)]), log_time=self.ns(t_s))
 
+    @_held
     def lookahead(self, t_s: float, x_m: float, y_m: float) -> None:
         from foxglove.messages import Color, Duration, Pose, SceneEntity, SceneUpdate, SpherePrimitive, Vector3
 
@@ -236,12 +262,14 @@ class RunLog:
                                                             spheres=[sphere])]), log_time=self.ns(t_s))
 
     # --- JSON channels ------------------------------------------------------------
+    @_held
     def record(self, topic: str, t_s: float, payload: dict[str, Any]) -> None:
         """A JSON message on one of the log's JSON channels (its fields: their schema); NaN becomes null."""
         self.json[topic].log(finite_json({"t_s": round(t_s, 6), **payload}), log_time=self.ns(t_s))
         if self.ros2 is not None:
             self.ros2.record(topic, t_s, payload)
 
+    @_held
     def close(self) -> None:
         if self.closed:
             return

@@ -168,15 +168,15 @@ def test_a_real_ctrl_c_on_two_workers_writes_the_rows_and_exits_130_soon(tmp_pat
     from tests.conftest import sigint_default
 
     spec = tmp_path / "long.yaml"
-    spec.write_text("mode: pursuit\ntracks: [purdue-gp]\nseeds: 0..39\nlaps: 1\nduration_s: 6\n")
+    spec.write_text("mode: pursuit\ntracks: [purdue-gp]\nseeds: 0..199\nlaps: 1\nduration_s: 30\n")
     proc = subprocess.Popen([sys.executable, "-m", "av4ev_cli", "campaign", str(spec), "--jobs", "2", "--csv",
                              str(tmp_path / "part.csv")], stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
-    time.sleep(5)  # a few seconds in: some runs done, most not started (40 runs take over 20 s on two cores)
+    time.sleep(5)  # a few seconds in: some runs done, most not started (200 runs of 30 s take a minute on two cores)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     t0 = time.monotonic()
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == ExitStatus.SIGINT, err
-    assert time.monotonic() - t0 < 15  # at most the runs in progress, not the 40
+    assert time.monotonic() - t0 < 15  # at most the runs in progress, not the 200
     rows = list(csv.DictReader((tmp_path / "part.csv").open()))
-    assert 0 <= len(rows) < 40 and f"{len(rows)} of 40 runs finished" in err
+    assert 0 <= len(rows) < 200 and f"{len(rows)} of 200 runs finished" in err

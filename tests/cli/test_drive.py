@@ -114,6 +114,17 @@ def test_plot_and_max_speed(cli, tmp_path):
     assert max(t["speed_mps"] for t in msgs["/sim/truth"]) <= 2.1
 
 
+def test_plot_format_is_the_suffix_and_a_wrong_one_is_refused_before_the_run(cli, tmp_path):
+    svg = tmp_path / "run.svg"
+    r = cli("drive", "--mode", "pursuit", "--duration", "2", "--plot", svg, "--log", tmp_path / "a.mcap")
+    assert r.code == ExitStatus.OK, r.err
+    assert b"<svg" in svg.read_bytes()[:500]
+    bad = cli("drive", "--mode", "pursuit", "--duration", "2", "--plot", tmp_path / "run.jpg", "--log",
+              tmp_path / "b.mcap")
+    assert bad.code == ExitStatus.USAGE and ".png, .svg or .pdf" in bad.err and "--plot" in bad.err
+    assert len(bad.err.strip().splitlines()) == 1 and not (tmp_path / "b.mcap").exists()
+
+
 @pytest.mark.parametrize("args, where", [
     (["--mode", "fast"], "--mode"),
     (["--mode", "pursuit", "--backend", "kart"], "--backend"),
