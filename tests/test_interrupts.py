@@ -38,10 +38,9 @@ def test_inside_a_held_block_it_is_raised_when_the_outermost_block_ends(sigterm_
 
 
 def test_an_error_already_raised_in_the_block_gives_way_to_the_signal(sigterm_delivers):
-    with pytest.raises(Terminated):
-        with held:
-            os.kill(os.getpid(), signal.SIGTERM)
-            raise ValueError("the block's own error")
+    with pytest.raises(Terminated), held:
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise ValueError("the block's own error")
 
 
 def test_another_threads_block_does_not_hold_the_main_threads_signals(sigterm_delivers):

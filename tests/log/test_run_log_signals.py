@@ -6,8 +6,6 @@ from __future__ import annotations
 import os
 import signal
 
-import pytest
-
 from av4ev_cli.errors import Terminated
 from av4ev_cli.interrupts import deliver
 from av4ev_cli.log import log_file
