@@ -36,14 +36,24 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _worker(mode: str) -> None:
+_plan: Plan | None = None  # a local worker's plan, sent once when it starts (not with every run)
+
+
+def _worker(plan: Plan) -> None:
     """A local worker process: Ctrl-C is the parent's (it keeps the finished rows); one core each (OpenCV would
     start a thread per core in every worker for the camera and the perception of a reactive run)."""
+    global _plan
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if mode == "reactive":
+    _plan = plan
+    if plan.spec.mode == "reactive":
         import cv2
 
         cv2.setNumThreads(1)
+
+
+def _run_in_worker(run: Run) -> dict[str, Any]:
+    assert _plan is not None
+    return run_one(_plan, run)
 
 
 def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Generator[dict[str, Any], None, None]:
@@ -54,9 +64,9 @@ def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Generator[dict[str,
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker, initargs=(plan.spec.mode,))
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker, initargs=(plan,))
     try:
-        futures = [pool.submit(run_one, plan, run) for run in runs]
+        futures = [pool.submit(_run_in_worker, run) for run in runs]
         for future in as_completed(futures):
             yield future.result()
     finally:

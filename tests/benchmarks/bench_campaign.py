@@ -1,6 +1,6 @@
 """av4ev campaign on local worker processes: a 40-run campaign on 1 worker against 2 workers.
 
-Run: PYTHONPATH=. .venv/bin/python tests/benchmarks/bench_campaign.py [--runs 40] [--duration 10]
+Run: PYTHONPATH=. .venv/bin/python tests/benchmarks/bench_campaign.py [--runs 40] [--duration 10] [--repeat 3]
 Prints the wall time of each and the speed-up (the issue's target: 2 workers at least 1.7 times as fast as one,
 on a machine with 2 free cores). The runs: pursuit on purdue-gp, seeds 0..N-1, --duration S of simulated time
 each (the whole lap is 82 s). Not collected by pytest (pyproject: norecursedirs = tests/benchmarks).
@@ -30,18 +30,20 @@ def timed(spec: Path, jobs: int) -> tuple[float, dict]:
 
 
 def _pool_of_one(prepared) -> list[dict]:
+    """The runs on one worker process started as run_local starts its workers (the plan sent once)."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from av4ev_cli.campaign.runs import run_one
+    from av4ev_cli.campaign.executors import _run_in_worker, _worker
 
-    with ProcessPoolExecutor(max_workers=1) as pool:
-        return list(pool.map(run_one, [prepared.plan] * len(prepared.runs), prepared.runs))
+    with ProcessPoolExecutor(max_workers=1, initializer=_worker, initargs=(prepared.plan,)) as pool:
+        return list(pool.map(_run_in_worker, prepared.runs))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=40)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
+    ap.add_argument("--repeat", type=int, default=3, help="alternate 1 and 2 workers this many times; medians")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "spec.yaml"
@@ -49,9 +51,14 @@ def main() -> None:
                         f"duration_s: {args.duration:g}\n")
         print(f"{args.runs} runs of {args.duration:g} s simulated, pursuit on purdue-gp; "
               f"{len(os.sched_getaffinity(0))} cores available")
-        one_s, one = timed(spec, 1)
-        two_s, two = timed(spec, 2)
+        ones, twos = [], []
+        for _ in range(args.repeat):
+            ones.append(timed(spec, 1))
+            twos.append(timed(spec, 2))
+    one_s, one = sorted(ones, key=lambda x: x[0])[len(ones) // 2]
+    two_s, two = sorted(twos, key=lambda x: x[0])[len(twos) // 2]
     assert one["failed"] == two["failed"] == 0
+    print(f"medians of {args.repeat}:")
     print(f"1 worker : {one_s:7.2f} s wall ({args.runs / one_s:.2f} runs/s)")
     print(f"2 workers: {two_s:7.2f} s wall ({args.runs / two_s:.2f} runs/s)")
     print(f"speed-up : {one_s / two_s:.2f}x (target >= 1.7x with 2 free cores)")
