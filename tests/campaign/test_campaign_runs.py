@@ -122,18 +122,8 @@ def test_a_run_past_its_timeout_is_a_failed_row(cli, spec: Path) -> None:
     assert "2 of 2 runs, 2 failed" in result.err and result.err.count("timed out after 0.001 s") == 2
 
 
-def test_ctrl_c_keeps_the_finished_rows(cli, spec: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from av4ev_cli.campaign import executors
-
-    real, seen = executors.run_one, []
-
-    def interrupted_on_the_third(plan, run):
-        if len(seen) == 2:
-            raise KeyboardInterrupt
-        seen.append(run.index)
-        return real(plan, run)
-
-    monkeypatch.setattr(executors, "run_one", interrupted_on_the_third)
+def test_ctrl_c_keeps_the_finished_rows(cli, spec: Path, tmp_path: Path, ctrl_c_on_the_third_run) -> None:
+    seen, _ = ctrl_c_on_the_third_run
     result = cli("campaign", spec, "--jobs", "1", "--csv", tmp_path / "part.csv")
     assert result.code == ExitStatus.SIGINT and "2 of 8 runs finished" in result.err
     assert [int(r["run"]) for r in csv.DictReader((tmp_path / "part.csv").open())] == seen

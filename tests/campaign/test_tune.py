@@ -176,26 +176,15 @@ def test_a_trial_with_no_lap_fails_and_nothing_is_written(cli, tmp_path: Path) -
     assert "no feasible trial" in result.err
 
 
-def test_ctrl_c_keeps_the_finished_trials_and_a_rerun_goes_on(cli, tmp_path: Path,
-                                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    from av4ev_cli.campaign import executors
-
-    real, seen = executors.run_one, []
-
-    def interrupted_on_the_third(plan, run):
-        if len(seen) == 2:
-            raise KeyboardInterrupt
-        seen.append(run.index)
-        return real(plan, run)
-
+def test_ctrl_c_keeps_the_finished_trials_and_a_rerun_goes_on(cli, tmp_path: Path, ctrl_c_on_the_third_run) -> None:
+    _, give_back = ctrl_c_on_the_third_run
     spec = write_spec(tmp_path, 3)
-    monkeypatch.setattr(executors, "run_one", interrupted_on_the_third)
     result = cli("tune", spec, "--jobs", "1")
     assert result.code == ExitStatus.SIGINT and "2 trials finished here, 2 of 3" in result.err, result.err
     trials = trials_of(tmp_path / "gains-tune.db")
     assert [t.state.name for t in trials] == ["COMPLETE", "COMPLETE", "FAIL"]
     assert trials[2].user_attrs["av4ev_interrupted"] is True
-    monkeypatch.setattr(executors, "run_one", real)
+    give_back()
     again = cli("tune", spec, "--jobs", "1", "--json")
     assert again.code == ExitStatus.OK and (again.json()["counted"], again.json()["new"]) == (3, 1)
 
