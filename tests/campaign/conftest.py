@@ -15,7 +15,7 @@ def ctrl_c_on_the_third_run(monkeypatch: pytest.MonkeyPatch) -> tuple[list[int],
 
     real, seen = executors.run_one, []
 
-    def interrupted_on_the_third(plan, run):  # noqa: ANN001 - run_one's arguments
+    def interrupted_on_the_third(plan, run):
         if len(seen) == 2:
             raise KeyboardInterrupt
         seen.append(run.index)
