@@ -7,12 +7,22 @@ written by the Foxglove SDK, which calls back into Python to write its bytes (:c
 LogFile`): an exception raised in that callback fails the write, and the SDK then refuses every later write, the
 closing summary included (the log was left unfinished, exit 1 instead of 143). Only the main thread's blocks
 count: the signal handlers run there.
+
+An interrupt raised while Python runs a finaliser or a weakref callback (SQLAlchemy's, inside Optuna's
+storage) is printed as "Exception ignored" and dropped: the Ctrl-C was lost and the command went on. The
+CLI installs :func:`unraisable_hook`, which keeps such an interrupt, and the long loops (drive's ticks, a
+campaign's rows, tune's trials) call :func:`raise_swallowed` where it is safe to stop.
 """
 
 from __future__ import annotations
 
+import sys
 import threading
+from collections.abc import Callable
 from types import TracebackType
+from typing import Any
+
+from av4ev_cli.errors import Terminated
 
 _MAIN = threading.main_thread().ident
 
@@ -49,3 +59,38 @@ def deliver(exc: BaseException) -> None:
             held.pending = exc
         return
     raise exc
+
+
+_swallowed: list[BaseException] = []  # an interrupt a finaliser dropped, until a loop raises it
+
+
+def unraisable_hook(previous: Callable[[Any], None]) -> Callable[[Any], None]:
+    """A ``sys.unraisablehook`` that keeps a dropped Ctrl-C or SIGTERM for :func:`raise_swallowed` (and says
+    nothing: the interrupt is not lost); anything else goes to ``previous``."""
+
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt | Terminated):
+            if not _swallowed:
+                _swallowed.append(unraisable.exc_value)
+            return
+        previous(unraisable)
+
+    return hook
+
+
+def raise_swallowed() -> None:
+    """Raise the interrupt a finaliser dropped, if any (call it where a long loop may stop)."""
+    if _swallowed:
+        raise _swallowed.pop()
+
+
+def forget_swallowed() -> None:
+    """Drop a kept interrupt (a command's end: the next command starts clean)."""
+    _swallowed.clear()
+
+
+def install_unraisable_hook() -> Callable[[Any], None]:
+    """Install :func:`unraisable_hook` over the current hook; returns the one to put back."""
+    previous = sys.unraisablehook
+    sys.unraisablehook = unraisable_hook(previous)
+    return previous

@@ -60,3 +60,59 @@ def test_another_threads_block_does_not_hold_the_main_threads_signals(sigterm_de
     finally:
         leave.set()
         t.join(5)
+
+
+class _DropsCtrlC:
+    """A finaliser that takes a Ctrl-C: Python prints "Exception ignored" and drops it."""
+
+    def __del__(self) -> None:
+        raise KeyboardInterrupt
+
+
+def test_a_ctrl_c_a_finaliser_drops_is_kept_for_the_next_loop(monkeypatch):
+    import sys
+
+    from av4ev_cli.interrupts import forget_swallowed, install_unraisable_hook, raise_swallowed
+
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: seen.append(u.exc_type))
+    previous = install_unraisable_hook()
+    try:
+        _DropsCtrlC()  # collected at once: the interrupt goes to the hook, not up the stack
+        with pytest.raises(KeyboardInterrupt):
+            raise_swallowed()
+        raise_swallowed()  # raised once, then forgotten
+        seen.clear()
+        obj = _Other()
+        del obj
+        assert seen == [ValueError]  # anything else goes to the hook that was there
+    finally:
+        sys.unraisablehook = previous
+        forget_swallowed()
+
+
+class _Other:
+    def __del__(self) -> None:
+        raise ValueError("not an interrupt")
+
+
+def test_the_drive_loop_stops_on_a_dropped_ctrl_c(cli, tmp_path, monkeypatch):
+    """The kart is stopped by a Ctrl-C even when a finaliser dropped it: the next tick raises it."""
+    from av4ev_cli import interrupts
+    from av4ev_cli.drive import loop
+    from av4ev_cli.log.info import log_info
+
+    calls = {"n": 0}
+    real = interrupts.raise_swallowed
+
+    def dropped_before_tick_50() -> None:
+        calls["n"] += 1
+        if calls["n"] == 50:
+            interrupts._swallowed.append(KeyboardInterrupt())
+        real()
+
+    monkeypatch.setattr(loop, "raise_swallowed", dropped_before_tick_50)
+    result = cli("drive", "--mode", "pursuit", "--duration", "30", "--log", tmp_path / "r.mcap")
+    assert result.code == 130 and calls["n"] == 50, result.err
+    info = log_info(tmp_path / "r.mcap")
+    assert info["complete"] and 0.9 < info["duration_s"] < 1.1  # 49 ticks at 50 Hz, then the stops

@@ -28,8 +28,8 @@ LAYERS: list[tuple[str, ...]] = [  # top first; a unit imports only units of lay
     ("track_schema", "vehicle"),
     ("schema", "polyline", "log"),
     ("geo", "config"),
-    ("parse", "files", "netaddr", "serial_port"),
-    ("errors", "jsonsafe", "interrupts", "__init__"),
+    ("parse", "files", "netaddr", "serial_port", "interrupts"),
+    ("errors", "jsonsafe", "__init__"),
 ]
 TERMINAL = ("typer", "rich", "click")
 

@@ -15,6 +15,7 @@ from typing import Any
 
 from av4ev_cli.campaign.runs import Plan, Run, run_one
 from av4ev_cli.errors import InputError, WorkFailed
+from av4ev_cli.interrupts import raise_swallowed
 
 CONNECT_TIMEOUT_S = 10.0  # --dask: how long to try the scheduler
 EXTRA_HINT = "pip install '.[campaign]' in the av4ev checkout (or pip install 'av4ev-cli[campaign]')"
@@ -60,6 +61,7 @@ def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Generator[dict[str,
     """The rows, in the order they finish, from ``jobs`` worker processes (1: in this process)."""
     if jobs == 1:
         for run in runs:
+            raise_swallowed()
             yield run_one(plan, run)
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -68,6 +70,7 @@ def run_local(plan: Plan, runs: Sequence[Run], jobs: int) -> Generator[dict[str,
     try:
         futures = [pool.submit(_run_in_worker, run) for run in runs]
         for future in as_completed(futures):
+            raise_swallowed()  # (a Ctrl-C dropped by a finaliser, e.g. in Optuna's storage, still stops it)
             yield future.result()
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
@@ -87,6 +90,7 @@ def run_dask(plan: Plan, runs: Sequence[Run], address: str) -> Generator[dict[st
         futures = client.map(run_one, [shared] * len(runs), runs, pure=False)
         try:
             for future in as_completed(futures):
+                raise_swallowed()
                 yield future.result()
         finally:
             client.cancel(futures)

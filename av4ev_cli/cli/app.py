@@ -24,7 +24,7 @@ from typer.core import TyperCommand, TyperGroup
 from av4ev_cli import __version__
 from av4ev_cli.cli.env import get_env
 from av4ev_cli.errors import Av4evError, ExitStatus, Terminated
-from av4ev_cli.interrupts import deliver
+from av4ev_cli.interrupts import deliver, forget_swallowed, install_unraisable_hook
 
 HELP_NAMES = ["-h", "--help"]
 
@@ -290,6 +290,8 @@ def main(argv: list[str] | None = None) -> int:
     env = get_env()
     _debug["on"] = False
     old = old_int = None
+    forget_swallowed()
+    old_hook = install_unraisable_hook()  # a Ctrl-C a finaliser dropped is kept, not lost
     with contextlib.suppress(ValueError):  # not the main thread
         old = signal.signal(signal.SIGTERM, _on_sigterm)
         if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # (not when Ctrl-C is ignored)
@@ -317,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, old)
         if old_int is not None:
             signal.signal(signal.SIGINT, old_int)
+        sys.unraisablehook = old_hook
+        forget_swallowed()
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ from av4ev_cli.drive.run_summary import run_summary
 from av4ev_cli.drive.safety import Safety, watched_sensors
 from av4ev_cli.drive.tick_clock import TickClock
 from av4ev_cli.drive.track_position import TrackPosition
+from av4ev_cli.interrupts import raise_swallowed
 
 if TYPE_CHECKING:
     from av4ev_cli.log.run_log import RunLog
@@ -120,6 +121,7 @@ def run(setup: DriveSetup, backend: Backend, log: RunLog | None = None, geo: Geo
     k, t_s, ended = 0, 0.0, None
     try:
         while ended is None:
+            raise_swallowed()  # a Ctrl-C a finaliser dropped still stops the kart
             t_s = clock.t_s(k)
             clock.wait(t_s)
             tick = stages.tick(k, t_s, backend, clock)
