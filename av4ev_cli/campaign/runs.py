@@ -40,14 +40,15 @@ class Run:
 
 @dataclass(frozen=True)
 class Plan:
-    """What every run shares: the spec, the drive configs of the grid (dumped), where names are looked up."""
+    """What every run shares: the spec, the drive configs of the grid (dumped), where names are looked up, and
+    what :func:`make_plan` prepared once for every run: the tracks and their race lines (by track and speed cap)."""
 
     spec: CampaignSpec
     combos: tuple[dict[str, Value], ...]
     configs: tuple[dict[str, Any], ...]  # DriveConfig.model_dump() of each combo
     cwd: str
     config_dir: str
-    # (track, speed cap m/s) -> its race line and source, and the tracks, loaded once (a run prepares what is not here)
+    # (track, speed cap m/s) -> race line and its source; a run prepares what is not here (a tune's other caps)
     lines: dict[tuple[str, float], tuple[RaceLine, str]] = field(default_factory=dict)
     tracks: dict[str, Track] = field(default_factory=dict)
 
