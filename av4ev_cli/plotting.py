@@ -18,12 +18,12 @@ from av4ev_cli.track import Track
 PLOT_FORMATS = ("png", "svg", "pdf")
 
 
-def plot_format(path: Path | str) -> str:
-    """The plot format from the file name's suffix; InputError (where ``plot``) if not png, svg or pdf."""
+def plot_format(path: Path | str, where: str = "plot") -> str:
+    """The plot format from the file name's suffix; InputError (at ``where``) if not png, svg or pdf."""
     suffix = Path(path).suffix.lower().lstrip(".")
     if suffix not in PLOT_FORMATS:
         got = f".{suffix}" if suffix else "no suffix"
-        raise InputError(f"plot file must end in .png, .svg or .pdf, got {got}", "plot")
+        raise InputError(f"plot file must end in .png, .svg or .pdf, got {got}", where)
     return suffix
 
 

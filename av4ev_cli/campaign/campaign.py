@@ -68,23 +68,14 @@ def prepare(request: CampaignRequest, cwd: Path, config_dir: Path) -> Prepared:
     for flag, path in (("--csv", request.csv), ("--parquet", request.parquet), ("--plot", request.plot)):
         if path is not None:
             if flag == "--plot":
-                _check_plot_format(path)
+                from av4ev_cli.plotting import plot_format
+
+                plot_format(path, f"--plot {path}")
             check_output(path, inputs=inputs, force=request.force, where=f"{flag} {path}")
             inputs.append(path)
     folder = request.configs_dir or request.spec_path.parent / f"{request.spec_path.stem}-configs"
     todo = check_configs(plan, folder, inputs, request.force)
     return Prepared(request, plan, plan.runs(), config_paths(plan, folder), todo)
-
-
-def _check_plot_format(path: Path) -> None:
-    """InputError under ``--plot PATH`` unless the suffix is png, svg or pdf."""
-    from av4ev_cli.errors import InputError
-    from av4ev_cli.plotting import plot_format
-
-    try:
-        plot_format(path)
-    except InputError as exc:
-        raise InputError(exc.detail, f"--plot {path}") from None
 
 
 def _plot(prepared: Prepared, rows: list[dict[str, Any]], interrupted: bool) -> bytes:

@@ -100,14 +100,14 @@ def prepare(request: TuneRequest, cwd: Path, config_dir: Path) -> Prepared:
     for inp in inputs:
         if db is not None and inp is not None and same_file(db, inp):
             raise InputError(f"is the input {inp}, expected an Optuna storage", f"--storage {storage}")
+    if request.plot is not None:
+        from av4ev_cli.plotting import plot_format
+
+        plot_format(request.plot, f"--plot {request.plot}")
     for flag, path in (("-o", request.output), ("--plot", request.plot)):
         if path is not None:
             check_output(path, inputs=[*inputs, db], force=request.force, where=f"{flag} {path}")
             inputs.append(path)
-    if request.plot is not None:
-        from av4ev_cli.plotting import plot_format
-
-        plot_format(request.plot)
     study = open_study(storage, request.study or request.spec_path.stem, request.multi, fingerprint(spec, base))
     prepared = Prepared(request, spec, base, plan, study, storage)
     study.sampler = make_sampler(spec, request.multi, request.sampler_seed + len(study.get_trials(deepcopy=False)))

@@ -38,8 +38,11 @@ def _panels(study: Any, multi: bool) -> tuple[list[tuple[str, Callable[[], Any]]
 
 def _pixels(draw: Callable[[], Any]) -> Any:
     """The panel's figure as an RGBA array; the figure closed."""
-    import matplotlib.pyplot as plt
     import numpy as np
+
+    from av4ev_cli.plotting import _pyplot
+
+    plt = _pyplot()
 
     ax = draw()
     fig = ax.figure if hasattr(ax, "figure") else ax.flat[0].figure
@@ -54,14 +57,11 @@ def _pixels(draw: Callable[[], Any]) -> Any:
 
 def write_plot(study: Any, multi: bool, path: Path) -> list[str]:
     """Draw the page to ``path`` (format by suffix, through plotting.save_figure); the notes (also on the page)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import warnings
 
-    import matplotlib.pyplot as plt
+    from av4ev_cli.plotting import _pyplot, save_figure
 
-    from av4ev_cli.plotting import save_figure
+    plt = _pyplot()
 
     panels, notes = _panels(study, multi)
     images = []

@@ -98,8 +98,7 @@ def check_plot(path: Path, *, inputs: Iterable[Path | str | None] = (), force: b
     """``--plot`` checked before any work: suffix png/svg/pdf, then as any output."""
     from av4ev_cli.plotting import plot_format
 
-    with as_flags({"plot": f"--plot {path}"}):
-        plot_format(path)
+    plot_format(path, f"--plot {path}")
     return check_output(path, "--plot", inputs=inputs, force=force)
 
 

@@ -9,8 +9,7 @@ import numpy as np
 
 from av4ev_cli.drive.loop import RunResult
 from av4ev_cli.drive.race_line import RaceLine
-from av4ev_cli.files import atomic_write_bytes
-from av4ev_cli.plotting import _pyplot, draw_track, figure_bytes
+from av4ev_cli.plotting import _pyplot, draw_track, save_figure
 from av4ev_cli.polyline import loop
 from av4ev_cli.track import Track
 
@@ -48,4 +47,4 @@ def plot_run(result: RunResult, track: Track, line: RaceLine, out: Path) -> None
     a2.set_ylabel("speed [m/s]")
     a2.grid(True, alpha=0.4)
     fig.tight_layout()
-    atomic_write_bytes(out, figure_bytes(fig, out))  # png, svg or pdf by the suffix
+    save_figure(fig, out)  # png, svg or pdf by the suffix
